@@ -1,0 +1,93 @@
+// Radix-k compositing plans as pure data (STYLE.md lesson 1): no MPI, no globals. A plan is
+// computed from the number of ranks P, a k-vector and a visibility order, and says for every rank
+// and round its group, the pixel range it holds, and the piece of that range each member keeps.
+//
+// Virtual ranks. Visibility position i (0 = front) belongs to rank order[i]. If the k-vector
+// multiplies to P' < P ("folding"), the first P - P' adjacent position pairs (2j, 2j+1) fold first:
+// position 2j+1 sends its whole image to position 2j, which blends it behind its own. The P'
+// survivors, in visibility order, are virtual ranks 0..P'-1.
+//
+// Rounds. In round i (stride s = k_0 ... k_{i-1}) virtual rank v's group is the k_i virtual ranks
+// that differ from v only in digit d = (v / s) % k_i. Every member holds the same range; it is cut
+// into k_i near-equal contiguous pieces and member d keeps piece d, receiving piece d of every
+// other member. Because the lowest digit varies first, every group is a contiguous run of
+// visibility order (round 1 merges runs of length 1, round i runs of length s), listed front to
+// back, which is what ordered blending needs; and with a locality order, round 1 groups are
+// topology neighbours.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace numacomp {
+
+struct Range {
+  std::int64_t begin = 0;
+  std::int64_t end = 0;
+  std::int64_t size() const { return end - begin; }
+  bool empty() const { return end <= begin; }
+  bool operator==(const Range&) const = default;
+};
+
+// The strategy a user asks for. `auto` and `bswap` may fold; an explicit radixk k-vector must
+// multiply to P exactly.
+struct Strategy {
+  enum class Kind { automatic, bswap, direct, radixk };
+  Kind kind = Kind::automatic;
+  std::vector<int> k;  // only for radixk
+
+  static Strategy parse(std::string_view s);  // "auto", "bswap", "direct", "radixk:4,2"
+  std::string to_string() const;
+};
+
+// Resolves a strategy to the k-vector used at P ranks (product P' with P/2 <= P' <= P).
+// Throws Error with a clear message for an invalid k-vector. P = 1 gives an empty vector.
+std::vector<int> resolve_k(const Strategy& s, int ranks);
+
+struct Round {
+  std::vector<int> group;     // actual ranks, front to back
+  int position = 0;           // this rank's index in group; it keeps pieces[position]
+  Range input;                // the range held (identical for all members) before the round
+  std::vector<Range> pieces;  // pieces[d] is kept by group[d]; they tile `input` in order
+};
+
+struct RankPlan {
+  enum class Fold { none, send, receive };
+  Fold fold = Fold::none;
+  int fold_peer = -1;     // send: the front partner that receives; receive: the partner behind us
+  int virtual_rank = -1;  // -1 for ranks that folded away
+  std::vector<Round> rounds;
+  Range result;  // range held after the last round (empty for fold senders)
+};
+
+struct Plan {
+  int ranks = 0;
+  std::int64_t pixels = 0;
+  std::vector<int> k;
+  std::vector<int> order;          // order[i] = rank at visibility position i
+  std::vector<int> virtual_ranks;  // virtual rank -> actual rank
+  std::vector<RankPlan> rank;      // indexed by actual rank
+
+  int rounds() const { return static_cast<int>(k.size()); }
+  // Human-readable, line-oriented dump; parse_plan reads it back exactly (STYLE.md lesson 2).
+  std::string to_text() const;
+  // Checks the invariants every consumer relies on; throws Error describing the first violation.
+  void validate() const;
+};
+
+// Builds the plan. `order` is a permutation of 0..ranks-1 (empty means identity). Requires
+// prod(k) = P' with P' <= ranks <= 2 P'.
+Plan make_plan(int ranks, const std::vector<int>& k, const std::vector<int>& order,
+               std::int64_t pixels);
+Plan parse_plan(std::string_view text);
+
+// The order [0, 1, ..., n-1], and a parser for "3,1,0,2" that checks it is a permutation of 0..n-1.
+std::vector<int> identity_order(int n);
+std::vector<int> parse_order(std::string_view s, int ranks);
+
+// Splits r into k near-equal contiguous pieces (the first r.size() % k pieces one pixel longer).
+std::vector<Range> split_range(Range r, int k);
+
+}  // namespace numacomp

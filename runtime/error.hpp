@@ -1,0 +1,43 @@
+// One error model for numacomp (STYLE.md lesson 8): C++ exceptions that carry the rank that saw
+// the problem, and a collective agreement step so that every rank throws the same error before any
+// of them blocks on a peer.
+#pragma once
+
+#include <mpi.h>
+
+#include <stdexcept>
+#include <string>
+
+namespace numacomp {
+
+class Error : public std::runtime_error {
+ public:
+  explicit Error(const std::string& what) : std::runtime_error(what) {}
+};
+
+// Thrown by agree_on_error: every rank of the communicator throws it with the same message, so a
+// program may report it once (rank 0) and exit normally instead of aborting the job.
+class CollectiveError : public Error {
+ public:
+  explicit CollectiveError(const std::string& what) : Error(what) {}
+};
+
+// Collective over `comm`: every rank passes its local error message (empty when it has none).
+// If any rank has one, every rank throws the same CollectiveError, naming the lowest failing rank
+// and how many ranks failed. Costs one MPI_Allreduce when nobody failed.
+void agree_on_error(MPI_Comm comm, const std::string& local_error);
+
+// Runs `check` (which may throw numacomp::Error or std::exception) and agrees on the outcome.
+template <class F>
+void agree(MPI_Comm comm, F&& check) {
+  std::string err;
+  try {
+    check();
+  } catch (const std::exception& e) {
+    err = e.what();
+    if (err.empty()) err = "unknown error";
+  }
+  agree_on_error(comm, err);
+}
+
+}  // namespace numacomp
