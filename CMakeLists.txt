@@ -84,6 +84,8 @@ add_library(numacomp
   collectives/plan.cpp
   collectives/compositor.cpp
   transport/mpi_transport.cpp
+  transport/shm_transport.cpp
+  runtime/config.cpp
 )
 add_library(numacomp::numacomp ALIAS numacomp)
 target_compile_options(numacomp PRIVATE $<$<COMPILE_LANGUAGE:CXX>:${NUMACOMP_CXX_FLAGS}>)

@@ -24,6 +24,8 @@ struct CompositeOptions {
   std::vector<int> order;  // visibility order, front to back; empty = 0, 1, ..., P-1
   int root = 0;
   bool gather = true;  // false: leave the result distributed, each rank holding owned()
+  // auto | mpi | shm; empty means Config::environment().transport (NUMACOMP_TRANSPORT).
+  std::string transport;
 };
 
 struct FrameStats {
@@ -51,6 +53,7 @@ class Compositor {
   const Plan& plan() const { return plan_; }
   const CompositeOptions& options() const { return opts_; }
   ImageDesc working_desc() const { return work_.desc(); }
+  std::string_view transport_name() const { return transport_->name(); }
   Range owned() const;  // the range this rank holds after composite() (empty if folded away)
   MPI_Comm comm() const { return comm_; }
 
@@ -61,6 +64,20 @@ class Compositor {
   void run_round(int r);
   void gather(const ImageView& output);
   void write_owned(const ImageView& output);
+  // Progress stages published to memory peers, unique per frame (see compositor.cpp).
+  std::uint64_t stage_loaded() const { return frame_ * (plan_.k.size() + 3) + 1; }
+  std::uint64_t stage_ready() const { return stage_loaded() + 1; }
+  std::uint64_t stage_round(int r) const {
+    return stage_ready() + 1 + static_cast<std::uint64_t>(r);
+  }
+  std::uint64_t stage_done() const {
+    return plan_.k.empty() ? stage_ready() : stage_round(plan_.rounds() - 1);
+  }
+  // A peer's exposed working image (colour plane, depth plane), same layout as ours.
+  const std::byte* peer_color(int peer) const { return transport_->peer_memory(peer); }
+  const float* peer_depth(int peer) const {
+    return reinterpret_cast<const float*>(transport_->peer_memory(peer) + depth_offset_);
+  }
 
   MPI_Comm comm_ = MPI_COMM_NULL;
   int rank_ = 0, size_ = 1;
@@ -68,7 +85,11 @@ class Compositor {
   CompositeOptions opts_;
   Plan plan_;
   std::unique_ptr<Transport> transport_;
-  Image work_;                                    // this rank's image, in the working format
+  ImageView
+      work_;  // this rank's image in the working format, inside the transport's exposed memory
+  std::size_t depth_offset_ = 0;  // byte offset of the depth plane in the exposed memory
+  bool mapped_ = false;           // some peer reads our memory in place
+  std::uint64_t frame_ = 0;
   std::vector<std::vector<std::byte>> color_in_;  // receive buffers, one per group member
   std::vector<std::vector<float>> depth_in_;
 };

@@ -1,3 +1,4 @@
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -16,6 +17,25 @@ int Transport::size() const {
   int s = 1;
   MPI_Comm_size(comm(), &s);
   return s;
+}
+
+bool Transport::maps_any_memory() const {
+  const int me = rank(), n = size();
+  for (int p = 0; p < n; ++p)
+    if (p != me && maps_memory(p)) return true;
+  return false;
+}
+
+std::byte* Transport::expose(std::size_t bytes) {
+  plain_.assign(bytes + 64, std::byte{0});
+  void* p = plain_.data();
+  std::size_t space = plain_.size();
+  return static_cast<std::byte*>(std::align(64, bytes, p, space));
+}
+
+const std::byte* Transport::peer_memory(int peer) const {
+  throw Error("transport " + std::string(name()) + " cannot map the memory of rank " +
+              std::to_string(peer));
 }
 
 namespace {

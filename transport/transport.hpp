@@ -8,7 +8,9 @@
 #include <cstdint>
 #include <memory>
 #include <span>
+#include <string>
 #include <string_view>
+#include <vector>
 
 #include <mpi.h>
 
@@ -31,14 +33,45 @@ class Transport {
   virtual void wait(Request r) = 0;
   virtual void wait_all() = 0;
 
-  // Bytes this rank has posted for sending since construction (payload only).
+  // --- Memory access (zero-copy paths). -------------------------------------------------------
+  // A transport that maps a peer's memory lets the engine read that peer's exposed region in place
+  // (read-and-blend in one pass) instead of exchanging messages with it. The relation is
+  // symmetric: maps_memory(q) on p equals maps_memory(p) on q.
+  virtual bool maps_memory(int peer) const { return false; }
+  bool maps_any_memory() const;
+  // Collective over the communicator, called once: allocates `bytes` of this rank's memory that
+  // mapped peers can read, and returns it (64-byte aligned). Default: plain memory, no peers.
+  virtual std::byte* expose(std::size_t bytes);
+  virtual const std::byte* peer_memory(int peer) const;
+  // Progress flags. publish(s): every write this rank made before the call is visible to a peer
+  // whose await(this rank, s') with s' <= s has returned. Stages only grow. await throws Error
+  // after the transport's timeout, naming the peer and stage.
+  virtual void publish(std::uint64_t stage) {}
+  virtual void await(int peer, std::uint64_t stage) {}
+
+  // Bytes this rank moved to peers since construction: posted sends plus, for memory peers,
+  // bytes read out of their memory (the bytes that cross between ranks either way).
   std::uint64_t bytes_sent() const { return bytes_sent_; }
+  void count_bytes(std::uint64_t n) { bytes_sent_ += n; }
 
  protected:
   std::uint64_t bytes_sent_ = 0;
+
+ private:
+  std::vector<std::byte> plain_;  // expose() storage of the default implementation
 };
 
 // MPI point-to-point (MPI_Isend / MPI_Irecv). Works between any ranks, on one host or several.
 std::unique_ptr<Transport> make_mpi_transport(MPI_Comm comm);
+
+// MPI shared memory: ranks of one host (MPI_Comm_split_type, optionally cut into `virtual_hosts`
+// pretend hosts for testing) map each other's exposed memory from MPI_Win_allocate_shared; ranks
+// on different hosts exchange messages over MPI point-to-point.
+std::unique_ptr<Transport> make_shm_transport(MPI_Comm comm, int virtual_hosts, double timeout_s);
+
+// "auto" picks shm when some peer shares this host, else mpi; "mpi" and "shm" force one.
+// Collective. With `log`, rank 0 prints the choice for every pair.
+std::unique_ptr<Transport> make_transport(MPI_Comm comm, const std::string& kind, int virtual_hosts,
+                                          double timeout_s, bool log);
 
 }  // namespace numacomp

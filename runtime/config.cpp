@@ -1,0 +1,46 @@
+#include "runtime/config.hpp"
+
+#include <cstdlib>
+#include <string>
+
+#include "runtime/error.hpp"
+
+namespace numacomp {
+
+namespace {
+
+Config read_environment() {
+  Config c;
+  auto get = [](const char* name) -> const char* {
+    const char* v = std::getenv(name);
+    return v && *v ? v : nullptr;
+  };
+  if (const char* v = get("NUMACOMP_TRANSPORT")) c.transport = v;
+  if (const char* v = get("NUMACOMP_STRATEGY")) c.strategy = v;
+  if (const char* v = get("NUMACOMP_TOPOLOGY")) c.topology_file = v;
+  try {
+    if (const char* v = get("NUMACOMP_VIRTUAL_HOSTS")) c.virtual_hosts = std::stoi(v);
+    if (const char* v = get("NUMACOMP_TIMEOUT")) c.timeout_s = std::stod(v);
+  } catch (const std::exception&) {
+    throw Error("NUMACOMP_VIRTUAL_HOSTS and NUMACOMP_TIMEOUT must be numbers");
+  }
+  if (const char* v = get("NUMACOMP_LOG_TRANSPORT")) c.log_transport = std::string(v) != "0";
+  return c;
+}
+
+}  // namespace
+
+const Config& Config::environment() {
+  static const Config c = read_environment();
+  return c;
+}
+
+std::string Config::to_text() const {
+  return "transport=" + transport + " strategy=" + strategy +
+         " topology=" + (topology_file.empty() ? "(this machine)" : topology_file) +
+         " virtual_hosts=" + std::to_string(virtual_hosts) +
+         " timeout_s=" + std::to_string(timeout_s) +
+         " log_transport=" + (log_transport ? "1" : "0");
+}
+
+}  // namespace numacomp

@@ -1,0 +1,23 @@
+// The one configuration object (STYLE.md lesson 9): read once from the environment, overridden by
+// command-line flags in the apps, passed explicitly to whatever needs it. No other code calls
+// getenv.
+#pragma once
+
+#include <string>
+
+namespace numacomp {
+
+struct Config {
+  std::string transport = "auto";  // NUMACOMP_TRANSPORT: auto | mpi | shm | cuda
+  std::string strategy = "auto";   // NUMACOMP_STRATEGY: default strategy for the apps
+  std::string topology_file;   // NUMACOMP_TOPOLOGY: hwloc XML to plan for instead of this machine
+  int virtual_hosts = 0;       // NUMACOMP_VIRTUAL_HOSTS: split one host's ranks into N hosts
+  double timeout_s = 120;      // NUMACOMP_TIMEOUT: seconds a rank waits on a peer before failing
+  bool log_transport = false;  // NUMACOMP_LOG_TRANSPORT=1: print the transport chosen per pair
+
+  // The process environment, read on first use.
+  static const Config& environment();
+  std::string to_text() const;
+};
+
+}  // namespace numacomp
