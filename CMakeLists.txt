@@ -131,6 +131,10 @@ target_link_libraries(numacomp_cli PRIVATE numacomp numacomp_io)
 
 # Optional parts, each owned by its own CMake file.
 include(cmake/topology.cmake OPTIONAL)
+include(cmake/sparse.cmake OPTIONAL)
+if(NUMACOMP_HAVE_CUDA)
+  include(cmake/cuda.cmake OPTIONAL)
+endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/icet/CMakeLists.txt)
   add_subdirectory(icet)
 endif()

@@ -7,13 +7,22 @@
 namespace numacomp {
 
 std::string_view to_string(Mode m) {
-  return m == Mode::z ? "z" : "over";
+  switch (m) {
+    case Mode::z:
+      return "z";
+    case Mode::over:
+      return "over";
+    case Mode::depth:
+      return "depth";
+  }
+  return "invalid";
 }
 
 Mode parse_mode(std::string_view s) {
   if (s == "z") return Mode::z;
   if (s == "over") return Mode::over;
-  throw Error("unknown mode '" + std::string(s) + "' (expected z or over)");
+  if (s == "depth") return Mode::depth;
+  throw Error("unknown mode '" + std::string(s) + "' (expected z, over or depth)");
 }
 
 namespace {

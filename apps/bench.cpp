@@ -1,0 +1,231 @@
+// `numacomp bench`: times compositing variants (strategy x precision) on the same images. The
+// variants run interleaved, frame by frame, with the starting variant rotating, so machine noise
+// (other jobs, frequency changes) falls on every variant alike instead of on whichever ran last.
+//
+// Structure for later options: a variant is data (what to run) plus its Compositor and samples;
+// make_variants() builds the list from the flags and measure() times one frame of one variant.
+// New dimensions (transport, scene) add fields to Variant and loops to make_variants().
+#include <algorithm>
+#include <cctype>
+#include <cstdio>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "apps/commands.hpp"
+#include "apps/options.hpp"
+#include "apps/scene.hpp"
+#include "apps/stats.hpp"
+#include "collectives/compositor.hpp"
+#include "runtime/error.hpp"
+
+namespace numacomp::apps {
+
+namespace {
+
+struct Options {
+  std::int64_t width = 512, height = 512;
+  std::vector<std::string> precisions{"rgba32f"};
+  std::vector<std::string> strategies{"auto,bswap,direct"};
+  std::string mode = "z";
+  int frames = 20, warmup = 3;
+  double active = 1.0;
+  int root = 0;
+  std::uint32_t seed = 1;
+  std::string json;
+};
+
+struct Variant {
+  Strategy strategy;
+  ColorFormat precision = ColorFormat::rgba32f;
+  std::unique_ptr<Compositor> comp;
+  // The images in the variant's own format, as a renderer producing that format would hand them
+  // over, so the time is compositing rather than format conversion.
+  Image input, output;
+  FrameSeries series;
+
+  std::string label() const { return strategy.to_string() + " " + std::string(to_string(precision)); }
+};
+
+// Splits a strategy list on commas, keeping a radix-k vector together: "bswap,radixk:2,2,direct"
+// is bswap, radixk:2,2 and direct (a bare number continues the radixk before it).
+std::vector<std::string> split_strategies(const std::vector<std::string>& args) {
+  std::vector<std::string> out;
+  for (const std::string& arg : args) {
+    std::size_t at = 0;
+    while (at <= arg.size()) {
+      std::size_t comma = arg.find(',', at);
+      if (comma == std::string::npos) comma = arg.size();
+      const std::string tok = arg.substr(at, comma - at);
+      at = comma + 1;
+      if (tok.empty()) throw Error("empty entry in --strategy list '" + arg + "'");
+      if (std::isdigit(static_cast<unsigned char>(tok[0])) && !out.empty() &&
+          out.back().rfind("radixk:", 0) == 0)
+        out.back() += "," + tok;
+      else
+        out.push_back(tok);
+    }
+  }
+  return out;
+}
+
+std::vector<std::string> split_commas(const std::vector<std::string>& args, const char* what) {
+  std::vector<std::string> out;
+  for (const std::string& arg : args) {
+    std::size_t at = 0;
+    while (at <= arg.size()) {
+      std::size_t comma = arg.find(',', at);
+      if (comma == std::string::npos) comma = arg.size();
+      if (comma == at) throw Error(std::string("empty entry in ") + what + " list '" + arg + "'");
+      out.push_back(arg.substr(at, comma - at));
+      at = comma + 1;
+    }
+  }
+  return out;
+}
+
+// Every (strategy, precision) pair, strategies outermost, each with its own Compositor and its
+// copies of `image` (and of the root's output) in its precision. Collective: a bad entry gives
+// every rank the same error.
+std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode, const Image& image) {
+  std::vector<Strategy> strategies;
+  std::vector<ColorFormat> precisions;
+  agree(comm, [&] {
+    for (const std::string& s : split_strategies(opt.strategies)) {
+      strategies.push_back(Strategy::parse(s));
+      resolve_k(strategies.back(), comm_size(comm));
+    }
+    for (const std::string& p : split_commas(opt.precisions, "--precision")) precisions.push_back(parse_color_format(p));
+  });
+  std::vector<Variant> variants;
+  for (const Strategy& s : strategies) {
+    for (ColorFormat p : precisions) {
+      Variant v;
+      v.strategy = s;
+      v.precision = p;
+      CompositeOptions co;
+      co.mode = mode;
+      co.precision = p;
+      co.strategy = s;
+      co.root = opt.root;
+      v.comp = std::make_unique<Compositor>(comm, opt.width, opt.height, co);
+      v.input = Image(ImageDesc{opt.width, opt.height, p, mode == Mode::z});
+      convert(image, v.input.view());
+      if (comm_rank(comm) == opt.root) v.output = Image(v.input.desc());
+      variants.push_back(std::move(v));
+    }
+  }
+  return variants;
+}
+
+// Times one frame of one variant: all ranks start together, and the result is reduced over ranks
+// (max time, total bytes). Collective.
+FrameStats measure(Variant& v) {
+  MPI_Barrier(v.comp->comm());
+  const ImageView out = v.output.desc().pixels() > 0 ? v.output.view() : ImageView{};
+  return reduce_stats(v.comp->comm(), v.comp->composite(v.input, out));
+}
+
+std::string format_bytes(std::uint64_t b) {
+  char buf[32];
+  if (b >= (1u << 20))
+    std::snprintf(buf, sizeof buf, "%.2f MiB", static_cast<double>(b) / (1 << 20));
+  else if (b >= 1024)
+    std::snprintf(buf, sizeof buf, "%.1f KiB", static_cast<double>(b) / 1024);
+  else
+    std::snprintf(buf, sizeof buf, "%llu B", static_cast<unsigned long long>(b));
+  return buf;
+}
+
+int run(const Options& opt) {
+  MPI_Comm comm = MPI_COMM_WORLD;
+  const int rank = comm_rank(comm), ranks = comm_size(comm);
+  Mode mode = Mode::z;
+  agree(comm, [&] {
+    mode = parse_mode(opt.mode);
+    if (opt.width <= 0 || opt.height <= 0)
+      throw Error("--width and --height must be positive, got " + std::to_string(opt.width) + "x" +
+                  std::to_string(opt.height));
+    if (opt.root < 0 || opt.root >= ranks)
+      throw Error("--root " + std::to_string(opt.root) + " is not a rank of this job (0.." +
+                  std::to_string(ranks - 1) + ")");
+    if (rank == opt.root && !opt.json.empty()) check_output_path(opt.json, "--json");
+  });
+  Image input;
+  agree(comm, [&] { input = synthetic_part(opt.width, opt.height, mode, opt.active, rank, ranks, opt.seed); });
+  std::vector<Variant> variants = make_variants(comm, opt, mode, input);
+  input = Image();  // every variant has its own copy
+
+  const std::size_t n = variants.size();
+  for (int f = 0; f < opt.warmup + opt.frames; ++f) {
+    for (std::size_t i = 0; i < n; ++i) {
+      Variant& v = variants[(i + static_cast<std::size_t>(f)) % n];
+      const FrameStats s = measure(v);
+      if (f >= opt.warmup) v.series.add(s);
+    }
+  }
+
+  if (rank != opt.root) return 0;
+  const double base = variants.empty() ? 0 : variants[0].series.composite_median();
+  std::printf("numacomp bench: %d ranks, %lldx%lld, %s mode, active %.2f, %d frame(s) after %d warmup, "
+              "transport %s\n",
+              ranks, static_cast<long long>(opt.width), static_cast<long long>(opt.height), opt.mode.c_str(),
+              opt.active, opt.frames, opt.warmup, variants.empty() ? "-" : std::string(variants[0].comp->transport_name()).c_str());
+  std::printf("  times are the max over ranks of one frame; median and min over frames\n");
+  std::printf("  %-24s %-10s %21s %21s %13s %7s\n", "variant", "k", "composite ms med/min", "gather ms med/min",
+              "sent/frame", "ratio");
+  nlohmann::json jv = nlohmann::json::array();
+  for (const Variant& v : variants) {
+    const FrameSeries& s = v.series;
+    const double ratio = base > 0 ? s.composite_median() / base : 0;
+    std::printf("  %-24s %-10s %10.3f %10.3f %10.3f %10.3f %13s %7.2f\n", v.label().c_str(),
+                k_to_string(v.comp->plan().k).c_str(), s.composite_median(), minimum(s.composite_ms),
+                s.gather_median(), minimum(s.gather_ms), format_bytes(s.bytes_per_frame()).c_str(), ratio);
+    nlohmann::json j = stats_json(*v.comp, s, opt.width, opt.height);
+    j["composite_ms_min"] = minimum(s.composite_ms);
+    j["gather_ms_min"] = minimum(s.gather_ms);
+    j["ratio"] = ratio;
+    jv.push_back(j);
+  }
+  std::fflush(stdout);
+  if (!opt.json.empty()) {
+    nlohmann::json j{{"ranks", ranks},       {"width", opt.width},   {"height", opt.height},
+                     {"mode", opt.mode},     {"active", opt.active}, {"frames", opt.frames},
+                     {"warmup", opt.warmup}, {"seed", opt.seed},     {"variants", jv}};
+    // Only the root writes; a failure here cannot leave other ranks waiting (they are done).
+    write_json_atomically(opt.json, j);
+  }
+  return 0;
+}
+
+}  // namespace
+
+Command register_bench(CLI::App& app) {
+  auto opt = std::make_shared<Options>();
+  CLI::App* sub = app.add_subcommand(
+      "bench", "Time compositing strategies and precisions side by side on synthetic images");
+  sub->add_option("--width", opt->width, "Image width")->capture_default_str();
+  sub->add_option("--height", opt->height, "Image height")->capture_default_str();
+  sub->add_option("--precision", opt->precisions, "Comma-separated formats: rgba8,rgba16f,rgba32f")
+      ->capture_default_str();
+  sub->add_option("--strategy", opt->strategies,
+                  "Comma-separated strategies, e.g. bswap,direct,radixk:2,2 (numbers after radixk: "
+                  "belong to it)")
+      ->capture_default_str();
+  sub->add_option("--mode", opt->mode, "z or over")->check(CLI::IsMember({"z", "over"}))->capture_default_str();
+  sub->add_option("--frames", opt->frames, "Measured frames per variant")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  sub->add_option("--warmup", opt->warmup, "Unmeasured frames per variant first")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  sub->add_option("--active", opt->active, "Fraction of each rank's pixels that are not empty")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
+  sub->add_option("--root", opt->root, "Rank that gathers the result")->capture_default_str();
+  sub->add_option("--seed", opt->seed, "Seed of the synthetic images")->capture_default_str();
+  sub->add_option("--json", opt->json, "Write the results as JSON to this file (root)");
+  return [opt] { return run(*opt); };
+}
+
+}  // namespace numacomp::apps

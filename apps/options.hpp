@@ -1,0 +1,111 @@
+// Compositing options that `numacomp composite` and `numacomp render` share, as CLI11 options and
+// as the checked CompositeOptions they turn into.
+#pragma once
+
+#include <mpi.h>
+
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "apps/stats.hpp"
+#include "collectives/compositor.hpp"
+#include "collectives/plan.hpp"
+#include "runtime/error.hpp"
+#include "runtime/image.hpp"
+
+namespace numacomp::apps {
+
+struct CompositeFlags {
+  std::string mode;  // empty: the command decides (composite: from the inputs; render: z)
+  std::string order;
+  std::string strategy = "auto";
+  std::string precision = "rgba32f";
+  int root = 0;
+  int frames = 1;
+  std::string stats;
+};
+
+inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::string& mode_help) {
+  sub->add_option("--mode", f.mode, mode_help)->check(CLI::IsMember({"z", "over"}));
+  sub->add_option("--order", f.order,
+                  "Visibility order front to back for over mode, a permutation of 0..P-1 such as "
+                  "3,1,0,2 (default 0,1,...,P-1)");
+  sub->add_option("--strategy", f.strategy,
+                  "auto, bswap (binary swap), direct (direct send) or radixk:K1,K2,... (the k "
+                  "factors must multiply to the number of ranks)")
+      ->capture_default_str();
+  sub->add_option("--precision", f.precision, "Format composited and sent: rgba8, rgba16f or rgba32f")
+      ->check(CLI::IsMember({"rgba8", "rgba16f", "rgba32f"}))
+      ->capture_default_str();
+  sub->add_option("--root", f.root, "Rank that gathers and writes the result")->capture_default_str();
+  sub->add_option("--frames", f.frames,
+                  "Composite this many times; times are the median over frames")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  sub->add_option("--stats", f.stats, "Write statistics as JSON to this file (root)");
+}
+
+// Turns the flags into CompositeOptions (mode set by the caller). Collective: every rank throws the
+// same CollectiveError for a bad flag, before any file is touched. The root also checks that the
+// given output files can be created.
+inline CompositeOptions resolve_composite_flags(MPI_Comm comm, const CompositeFlags& f,
+                                                const std::vector<std::string>& root_outputs) {
+  const int rank = comm_rank(comm), ranks = comm_size(comm);
+  CompositeOptions o;
+  agree(comm, [&] {
+    o.strategy = Strategy::parse(f.strategy);
+    resolve_k(o.strategy, ranks);  // an invalid k-vector for this P is reported now
+    o.precision = parse_color_format(f.precision);
+    if (!f.order.empty()) o.order = parse_order(f.order, ranks);
+    if (f.root < 0 || f.root >= ranks)
+      throw Error("--root " + std::to_string(f.root) + " is not a rank of this job (0.." +
+                  std::to_string(ranks - 1) + ")");
+    o.root = f.root;
+    if (rank == o.root) {
+      for (const std::string& out : root_outputs)
+        if (!out.empty()) check_output_path(out, "output");
+      if (!f.stats.empty()) check_output_path(f.stats, "--stats");
+    }
+  });
+  return o;
+}
+
+// The frames loop: composites `frames` times and reduces each frame's statistics over ranks.
+inline FrameSeries composite_frames(Compositor& comp, const ConstImageView& input,
+                                    const ImageView& output, int frames) {
+  FrameSeries series;
+  for (int f = 0; f < frames; ++f) {
+    // Start every frame together, so a rank that arrives late does not charge its lateness to
+    // the others' composite time.
+    MPI_Barrier(comp.comm());
+    series.add(reduce_stats(comp.comm(), comp.composite(input, output)));
+  }
+  return series;
+}
+
+// The statistics every compositing command writes (see README, `--stats`).
+inline nlohmann::json stats_json(const Compositor& comp, const FrameSeries& s, std::int64_t width,
+                                 std::int64_t height) {
+  const CompositeOptions& o = comp.options();
+  nlohmann::json j;
+  j["ranks"] = comp.plan().ranks;
+  j["width"] = width;
+  j["height"] = height;
+  j["mode"] = std::string(to_string(o.mode));
+  j["strategy"] = o.strategy.to_string();
+  j["k"] = comp.plan().k;
+  j["order"] = comp.plan().order;
+  j["root"] = o.root;
+  j["precision"] = std::string(to_string(o.precision));
+  j["transport"] = std::string(comp.transport_name());
+  j["frames"] = s.frames();
+  j["composite_ms"] = s.composite_median();
+  j["gather_ms"] = s.gather_median();
+  j["bytes_sent"] = s.bytes_per_frame();
+  j["composite_ms_per_frame"] = s.composite_ms;
+  j["gather_ms_per_frame"] = s.gather_ms;
+  return j;
+}
+
+}  // namespace numacomp::apps

@@ -1,0 +1,145 @@
+// Small helpers the subcommands share: per-frame statistics, atomic text files, the {rank}
+// pattern, and k-vector formatting. Header-only so adding a subcommand needs no build change.
+#pragma once
+
+#include <mpi.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <unistd.h>
+
+#include <nlohmann/json.hpp>
+
+#include "collectives/compositor.hpp"
+#include "runtime/error.hpp"
+
+namespace numacomp::apps {
+
+// Median of a sample (mean of the two middle values for an even count); 0 for no samples.
+inline double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const std::size_t m = v.size() / 2;
+  return v.size() % 2 ? v[m] : 0.5 * (v[m - 1] + v[m]);
+}
+
+inline double minimum(const std::vector<double>& v) {
+  return v.empty() ? 0 : *std::min_element(v.begin(), v.end());
+}
+
+// Frame statistics already reduced over ranks (reduce_stats: max of times, sum of bytes), one
+// entry per frame, summarised as the median over frames.
+struct FrameSeries {
+  std::vector<double> composite_ms, gather_ms;
+  std::vector<std::uint64_t> bytes_sent;
+
+  void add(const FrameStats& s) {
+    composite_ms.push_back(s.composite_ms);
+    gather_ms.push_back(s.gather_ms);
+    bytes_sent.push_back(s.bytes_sent);
+  }
+  std::size_t frames() const { return composite_ms.size(); }
+  double composite_median() const { return median(composite_ms); }
+  double gather_median() const { return median(gather_ms); }
+  // Bytes per frame. A plan sends the same bytes every frame; the median guards against a
+  // transport that, say, sends a one-off handshake in the first frame.
+  std::uint64_t bytes_per_frame() const {
+    std::vector<double> b(bytes_sent.begin(), bytes_sent.end());
+    return static_cast<std::uint64_t>(median(b));
+  }
+};
+
+// "{rank}" in a pattern becomes the rank number (every occurrence).
+inline std::string replace_rank(std::string pattern, int rank) {
+  const std::string key = "{rank}", value = std::to_string(rank);
+  for (std::size_t at = pattern.find(key); at != std::string::npos;
+       at = pattern.find(key, at + value.size()))
+    pattern.replace(at, key.size(), value);
+  return pattern;
+}
+
+inline std::string k_to_string(const std::vector<int>& k) {
+  std::string s = "[";
+  for (std::size_t i = 0; i < k.size(); ++i) s += (i ? "," : "") + std::to_string(k[i]);
+  return s + "]";
+}
+
+// What a k-vector amounts to at P ranks, for summaries: binary swap, direct send or radix-k.
+inline std::string k_description(const std::vector<int>& k, int ranks) {
+  if (k.empty()) return "single rank";
+  int prod = 1;
+  bool all2 = true;
+  for (int f : k) {
+    prod *= f;
+    all2 = all2 && f == 2;
+  }
+  std::string s = k.size() == 1 ? "direct send" : all2 ? "binary swap" : "radix-k";
+  if (prod < ranks) s += ", " + std::to_string(ranks - prod) + " rank(s) folded";
+  return s;
+}
+
+// Checks that `path` could be created: its directory exists. Cheap, so commands call it before
+// expensive work to fail early with a clear message.
+inline void check_output_path(const std::string& path, const std::string& what) {
+  if (path.empty()) throw Error(what + ": empty file name");
+  const std::filesystem::path parent = std::filesystem::path(path).parent_path();
+  std::error_code ec;
+  if (!parent.empty() && !std::filesystem::is_directory(parent, ec))
+    throw Error("cannot write " + what + " " + path + ": directory " + parent.string() +
+                " does not exist");
+}
+
+// Writes text to path through a temporary file in the same directory and a rename, so readers see
+// the whole file or none. Throws Error naming the file.
+inline void write_text_atomically(const std::string& path, const std::string& text) {
+  check_output_path(path, "file");
+  static std::atomic<unsigned> counter{0};
+  const std::filesystem::path p(path);
+  // Appended piecewise: GCC 12 warns (-Wrestrict, a false positive) on "." + std::string.
+  std::string name(1, '.');
+  name += p.filename().string();
+  name += ".tmp.";
+  name += std::to_string(::getpid());
+  name += '.';
+  name += std::to_string(counter++);
+  const std::filesystem::path tmp = p.parent_path() / name;
+  std::error_code ec;
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    out << text;
+    out.close();
+    if (!out) {
+      std::filesystem::remove(tmp, ec);
+      throw Error("cannot write " + path + ": write failed");
+    }
+  }
+  std::filesystem::rename(tmp, p, ec);
+  if (ec) {
+    std::error_code ignored;
+    std::filesystem::remove(tmp, ignored);
+    throw Error("cannot write " + path + ": " + ec.message());
+  }
+}
+
+inline void write_json_atomically(const std::string& path, const nlohmann::json& j) {
+  write_text_atomically(path, j.dump(2) + "\n");
+}
+
+inline int comm_rank(MPI_Comm c) {
+  int r = 0;
+  MPI_Comm_rank(c, &r);
+  return r;
+}
+inline int comm_size(MPI_Comm c) {
+  int s = 1;
+  MPI_Comm_size(c, &s);
+  return s;
+}
+
+}  // namespace numacomp::apps

@@ -1,0 +1,56 @@
+#include "collectives/cuda/bench_kernels.hpp"
+
+#include <algorithm>
+
+#include "collectives/cuda/cuda_check.hpp"
+
+namespace numacomp {
+
+namespace {
+
+// A 32-bit integer hash (lowbias32): good enough to make independent-looking pixels.
+__device__ __forceinline__ std::uint32_t mix(std::uint32_t x) {
+  x ^= x >> 16;
+  x *= 0x7feb352du;
+  x ^= x >> 15;
+  x *= 0x846ca68bu;
+  x ^= x >> 16;
+  return x;
+}
+
+__device__ __forceinline__ float unit(std::uint32_t h) {  // [0, 1)
+  return static_cast<float>(h >> 8) * (1.0f / 16777216.0f);
+}
+
+__global__ void synthetic_kernel(float4* color, float* depth, std::int64_t n, std::uint32_t seed,
+                                 std::uint32_t active24) {
+  const std::int64_t stride = static_cast<std::int64_t>(gridDim.x) * blockDim.x;
+  for (std::int64_t i = static_cast<std::int64_t>(blockIdx.x) * blockDim.x + threadIdx.x; i < n;
+       i += stride) {
+    const std::uint32_t h0 = mix(static_cast<std::uint32_t>(i) ^ mix(seed ^ static_cast<std::uint32_t>(i >> 32)));
+    if ((h0 & 0xffffffu) >= active24) {
+      color[i] = make_float4(0, 0, 0, 0);
+      if (depth) depth[i] = __int_as_float(0x7f800000);
+      continue;
+    }
+    const std::uint32_t h1 = mix(h0 + 1), h2 = mix(h0 + 2), h3 = mix(h0 + 3), h4 = mix(h0 + 4);
+    const float a = unit(h1);
+    color[i] = make_float4(a * unit(h2), a * unit(h3), a * unit(h4), a);
+    if (depth) depth[i] = unit(mix(h0 + 5));
+  }
+}
+
+}  // namespace
+
+void cuda_synthetic_image(float* color, float* depth, std::int64_t n, std::uint32_t seed,
+                          double active, cudaStream_t stream) {
+  if (n <= 0) return;
+  const double a = std::clamp(active, 0.0, 1.0);
+  const std::uint32_t active24 = static_cast<std::uint32_t>(a * 16777216.0);
+  const unsigned grid = static_cast<unsigned>(std::min<std::int64_t>((n + 255) / 256, 1 << 20));
+  synthetic_kernel<<<grid, 256, 0, stream>>>(reinterpret_cast<float4*>(color), depth, n, seed,
+                                             active24);
+  NUMACOMP_CUDA_CHECK(cudaGetLastError());
+}
+
+}  // namespace numacomp

@@ -1,0 +1,534 @@
+// CUDA compositing kernels. See blend_kernels.hpp for the contract; the comments here say how each
+// device operator reproduces its CPU counterpart in runtime/operators.hpp bit for bit.
+#include <cuda_fp16.h>
+
+#include <algorithm>
+#include <cstdint>
+#include <string>
+
+#include "collectives/cuda/blend_kernels.hpp"
+#include "collectives/cuda/cuda_check.hpp"
+#include "runtime/error.hpp"
+
+namespace numacomp {
+
+namespace {
+
+// --- per-channel operators ------------------------------------------------------------------------
+
+// div255_round and over8 of runtime/operators.hpp, integer arithmetic, so identical.
+__device__ __forceinline__ std::uint32_t d_div255_round(std::uint32_t t) {
+  return (t + 128u + ((t + 128u) >> 8)) >> 8;
+}
+__device__ __forceinline__ std::uint32_t d_over8(std::uint32_t f, std::uint32_t fa,
+                                                 std::uint32_t b) {
+  const std::uint32_t s = f + d_div255_round((255u - fa) * b);
+  return s > 255u ? 255u : s;
+}
+
+// f + (1 - fa) * b with each operation rounded separately (never an FMA), as the host evaluates it.
+__device__ __forceinline__ float d_over32(float f, float t, float b) {
+  return __fadd_rn(f, __fmul_rn(t, b));
+}
+
+__device__ __forceinline__ float d_h2f(std::uint16_t b) {
+  return __half2float(__ushort_as_half(b));
+}
+
+// Imath's float-to-half (the host's conversion): round to nearest even, overflow to infinity,
+// which __float2half_rn also does; for NaN, Imath keeps the sign and the top mantissa bits (forcing
+// one bit so the result stays a NaN), where the hardware would return a canonical NaN.
+__device__ __forceinline__ std::uint16_t d_f2h(float f) {
+  const std::uint32_t u = __float_as_uint(f), ui = u & 0x7fffffffu;
+  if (ui > 0x7f800000u) {
+    const std::uint32_t m = (ui & 0x7fffffu) >> 13;
+    return static_cast<std::uint16_t>(((u >> 16) & 0x8000u) | 0x7c00u | m | (m == 0 ? 1u : 0u));
+  }
+  return __half_as_ushort(__float2half_rn(f));
+}
+
+// --- pixel formats: load, store, over ------------------------------------------------------------
+//
+// Fmt<P>::Word is the unit a thread moves per pixel. With Vec (every pointer naturally aligned for
+// the word) it is one 4-, 8- or 16-byte access; otherwise the pixel struct's own members, which need
+// only the alignment C++ guarantees for the pixel type.
+
+template <class P>
+struct Fmt;
+
+template <>
+struct Fmt<Rgba8> {
+  using Word = std::uint32_t;  // r in the low byte (little-endian, as on every CUDA host)
+  static constexpr std::size_t kAlign = 4;
+  template <bool Vec>
+  __device__ static Word load(const void* base, std::int64_t i) {
+    if constexpr (Vec) {
+      return static_cast<const Word*>(base)[i];
+    } else {
+      const Rgba8 p = static_cast<const Rgba8*>(base)[i];
+      return p.r | (std::uint32_t{p.g} << 8) | (std::uint32_t{p.b} << 16) |
+             (std::uint32_t{p.a} << 24);
+    }
+  }
+  template <bool Vec>
+  __device__ static void store(void* base, std::int64_t i, Word w) {
+    if constexpr (Vec) {
+      static_cast<Word*>(base)[i] = w;
+    } else {
+      static_cast<Rgba8*>(base)[i] = {static_cast<std::uint8_t>(w), static_cast<std::uint8_t>(w >> 8),
+                                      static_cast<std::uint8_t>(w >> 16),
+                                      static_cast<std::uint8_t>(w >> 24)};
+    }
+  }
+  __device__ static Word over(Word f, Word b) {
+    const std::uint32_t fa = f >> 24;
+    Word r = 0;
+#pragma unroll
+    for (int c = 0; c < 4; ++c)
+      r |= d_over8((f >> (8 * c)) & 0xffu, fa, (b >> (8 * c)) & 0xffu) << (8 * c);
+    return r;
+  }
+  // over(f, b) == f whenever f is opaque: over8(f, 255, b) = f + round(0 * b / 255) = f. Lets the
+  // engine skip reading b. Only claimed for rgba8, where it is exact for every b.
+  __device__ static bool opaque(Word f) { return (f >> 24) == 255u; }
+  __device__ static float4 to_float(Word w) {
+    return make_float4(__fdiv_rn(static_cast<float>(w & 0xffu), 255.0f),
+                       __fdiv_rn(static_cast<float>((w >> 8) & 0xffu), 255.0f),
+                       __fdiv_rn(static_cast<float>((w >> 16) & 0xffu), 255.0f),
+                       __fdiv_rn(static_cast<float>(w >> 24), 255.0f));
+  }
+  // The host's float_to_unorm8: NaN and v <= 0 give 0, v >= 1 gives 255, else floor(v*255 + 0.5)
+  // with the product and the sum rounded separately.
+  __device__ static std::uint32_t unorm8(float v) {
+    if (!(v > 0.0f)) return 0u;
+    if (v >= 1.0f) return 255u;
+    return static_cast<std::uint32_t>(__fadd_rn(__fmul_rn(v, 255.0f), 0.5f));
+  }
+  __device__ static Word from_float(float4 c) {
+    return unorm8(c.x) | (unorm8(c.y) << 8) | (unorm8(c.z) << 16) | (unorm8(c.w) << 24);
+  }
+};
+
+template <>
+struct Fmt<Rgba16f> {
+  using Word = uint2;  // x = r | g << 16, y = b | a << 16
+  static constexpr std::size_t kAlign = 8;
+  template <bool Vec>
+  __device__ static Word load(const void* base, std::int64_t i) {
+    if constexpr (Vec) {
+      return static_cast<const Word*>(base)[i];
+    } else {
+      const Rgba16f p = static_cast<const Rgba16f*>(base)[i];
+      return make_uint2(p.r | (std::uint32_t{p.g} << 16), p.b | (std::uint32_t{p.a} << 16));
+    }
+  }
+  template <bool Vec>
+  __device__ static void store(void* base, std::int64_t i, Word w) {
+    if constexpr (Vec) {
+      static_cast<Word*>(base)[i] = w;
+    } else {
+      static_cast<Rgba16f*>(base)[i] = {
+          static_cast<std::uint16_t>(w.x), static_cast<std::uint16_t>(w.x >> 16),
+          static_cast<std::uint16_t>(w.y), static_cast<std::uint16_t>(w.y >> 16)};
+    }
+  }
+  __device__ static float4 to_float(Word w) {
+    return make_float4(d_h2f(static_cast<std::uint16_t>(w.x)), d_h2f(static_cast<std::uint16_t>(w.x >> 16)),
+                       d_h2f(static_cast<std::uint16_t>(w.y)), d_h2f(static_cast<std::uint16_t>(w.y >> 16)));
+  }
+  __device__ static Word from_float(float4 c) {
+    return make_uint2(d_f2h(c.x) | (std::uint32_t{d_f2h(c.y)} << 16),
+                      d_f2h(c.z) | (std::uint32_t{d_f2h(c.w)} << 16));
+  }
+  // The host's over(Rgba16f, Rgba16f): widen, blend as rgba32f, round once.
+  __device__ static Word over(Word f, Word b) {
+    const float4 x = to_float(f), y = to_float(b);
+    const float t = __fsub_rn(1.0f, x.w);
+    return from_float(make_float4(d_over32(x.x, t, y.x), d_over32(x.y, t, y.y),
+                                  d_over32(x.z, t, y.z), d_over32(x.w, t, y.w)));
+  }
+  __device__ static bool opaque(Word) { return false; }
+};
+
+template <>
+struct Fmt<Rgba32f> {
+  using Word = float4;
+  static constexpr std::size_t kAlign = 16;
+  template <bool Vec>
+  __device__ static Word load(const void* base, std::int64_t i) {
+    if constexpr (Vec) {
+      return static_cast<const Word*>(base)[i];
+    } else {
+      const Rgba32f p = static_cast<const Rgba32f*>(base)[i];
+      return make_float4(p.r, p.g, p.b, p.a);
+    }
+  }
+  template <bool Vec>
+  __device__ static void store(void* base, std::int64_t i, Word w) {
+    if constexpr (Vec)
+      static_cast<Word*>(base)[i] = w;
+    else
+      static_cast<Rgba32f*>(base)[i] = {w.x, w.y, w.z, w.w};
+  }
+  __device__ static float4 to_float(Word w) { return w; }
+  __device__ static Word from_float(float4 c) { return c; }
+  __device__ static Word over(Word f, Word b) {
+    const float t = __fsub_rn(1.0f, f.w);
+    return make_float4(d_over32(f.x, t, b.x), d_over32(f.y, t, b.y), d_over32(f.z, t, b.z),
+                       d_over32(f.w, t, b.w));
+  }
+  // Not claimed: f + 0 * b can differ from f (f = -0, or b infinite).
+  __device__ static bool opaque(Word) { return false; }
+};
+
+// --- launch geometry --------------------------------------------------------------------------------
+//
+// A block of 256 threads handles a tile of 1024 consecutive pixels, each thread 4 pixels 256 apart:
+// every access of a warp is coalesced and each thread has 4 independent loads per input in flight.
+// Blocks stride over tiles so any n fits the grid limit.
+constexpr int kThreads = 256;
+constexpr int kUnroll = 4;
+constexpr std::int64_t kTile = kThreads * kUnroll;
+
+unsigned grid_for(std::int64_t n) {
+  const std::int64_t tiles = (n + kTile - 1) / kTile;
+  return static_cast<unsigned>(std::min<std::int64_t>(tiles, 1 << 20));
+}
+
+void check_launch(const char* what) {
+  const cudaError_t e = cudaGetLastError();
+  if (e != cudaSuccess) cuda_detail::throw_cuda_error(e, what, __FILE__, __LINE__);
+}
+
+bool aligned(const void* p, std::size_t a) {
+  return reinterpret_cast<std::uintptr_t>(p) % a == 0;
+}
+
+// --- the fused round kernel -------------------------------------------------------------------------
+
+constexpr int kMaxSources = 16;
+struct SourceTable {
+  const void* color[kMaxSources];
+  const float* depth[kMaxSources];
+  int nfront;  // sources [0, nfront) go in front of acc, [nfront, count) behind
+  int count;
+};
+
+template <class P, bool Z, bool Vec>
+__global__ void __launch_bounds__(kThreads)
+    blend_sources_kernel(const __grid_constant__ SourceTable t, void* acc_c, float* acc_z,
+                         std::int64_t n) {
+  using F = Fmt<P>;
+  using W = typename F::Word;
+  for (std::int64_t tile = blockIdx.x; tile * kTile < n; tile += gridDim.x) {
+    const std::int64_t first = tile * kTile + threadIdx.x;
+    W a[kUnroll];
+    float za[kUnroll];
+#pragma unroll
+    for (int u = 0; u < kUnroll; ++u) {
+      const std::int64_t i = first + u * kThreads;
+      if (i < n) {
+        a[u] = F::template load<Vec>(acc_c, i);
+        if constexpr (Z) za[u] = acc_z[i];
+      }
+    }
+    for (int j = 0; j < t.count; ++j) {
+      const bool front = j < t.nfront;
+      if constexpr (Z) {
+        // blend_z(front=src, back=acc) takes the source where zs <= za; blend_z(front=acc,
+        // back=src) keeps acc where za <= zs, so it takes the source where !(za <= zs).
+        float zs[kUnroll];
+#pragma unroll
+        for (int u = 0; u < kUnroll; ++u) {
+          const std::int64_t i = first + u * kThreads;
+          zs[u] = i < n ? t.depth[j][i] : 0.0f;
+        }
+#pragma unroll
+        for (int u = 0; u < kUnroll; ++u) {
+          const std::int64_t i = first + u * kThreads;
+          if (i < n && (front ? zs[u] <= za[u] : !(za[u] <= zs[u]))) {
+            a[u] = F::template load<Vec>(t.color[j], i);
+            za[u] = zs[u];
+          }
+        }
+      } else {
+        W s[kUnroll];
+#pragma unroll
+        for (int u = 0; u < kUnroll; ++u) {
+          const std::int64_t i = first + u * kThreads;
+          // Behind an opaque accumulator a source cannot change it (exact for rgba8 only).
+          if (i < n && (front || !F::opaque(a[u]))) s[u] = F::template load<Vec>(t.color[j], i);
+        }
+#pragma unroll
+        for (int u = 0; u < kUnroll; ++u) {
+          const std::int64_t i = first + u * kThreads;
+          if (i < n) {
+            if (front)
+              a[u] = F::over(s[u], a[u]);
+            else if (!F::opaque(a[u]))
+              a[u] = F::over(a[u], s[u]);
+          }
+        }
+      }
+    }
+#pragma unroll
+    for (int u = 0; u < kUnroll; ++u) {
+      const std::int64_t i = first + u * kThreads;
+      if (i < n) {
+        F::template store<Vec>(acc_c, i, a[u]);
+        if constexpr (Z) acc_z[i] = za[u];
+      }
+    }
+  }
+}
+
+template <class P>
+void launch_sources(Mode mode, const SourceTable& t, void* acc_c, float* acc_z, std::int64_t n,
+                    cudaStream_t stream) {
+  bool vec = aligned(acc_c, Fmt<P>::kAlign);
+  for (int j = 0; j < t.count; ++j) vec = vec && aligned(t.color[j], Fmt<P>::kAlign);
+  const unsigned g = grid_for(n);
+  if (mode == Mode::z) {
+    if (vec)
+      blend_sources_kernel<P, true, true><<<g, kThreads, 0, stream>>>(t, acc_c, acc_z, n);
+    else
+      blend_sources_kernel<P, true, false><<<g, kThreads, 0, stream>>>(t, acc_c, acc_z, n);
+  } else {
+    if (vec)
+      blend_sources_kernel<P, false, true><<<g, kThreads, 0, stream>>>(t, acc_c, acc_z, n);
+    else
+      blend_sources_kernel<P, false, false><<<g, kThreads, 0, stream>>>(t, acc_c, acc_z, n);
+  }
+  check_launch("blend kernel launch");
+}
+
+void launch_table(ColorFormat fmt, Mode mode, const SourceTable& t, void* acc_c, float* acc_z,
+                  std::int64_t n, cudaStream_t stream) {
+  switch (fmt) {
+    case ColorFormat::rgba8:
+      return launch_sources<Rgba8>(mode, t, acc_c, acc_z, n, stream);
+    case ColorFormat::rgba16f:
+      return launch_sources<Rgba16f>(mode, t, acc_c, acc_z, n, stream);
+    case ColorFormat::rgba32f:
+      return launch_sources<Rgba32f>(mode, t, acc_c, acc_z, n, stream);
+  }
+  throw Error("cuda blend: invalid colour format");
+}
+
+// --- pairwise blends (out may differ from both inputs) --------------------------------------------
+
+template <class P, bool Z, bool Vec>
+__global__ void __launch_bounds__(kThreads)
+    blend_pair_kernel(const void* cf, const float* zf, const void* cb, const float* zb, void* co,
+                      float* zo, std::int64_t n) {
+  using F = Fmt<P>;
+  using W = typename F::Word;
+  for (std::int64_t tile = blockIdx.x; tile * kTile < n; tile += gridDim.x) {
+    const std::int64_t first = tile * kTile + threadIdx.x;
+    if constexpr (Z) {
+      float a[kUnroll], b[kUnroll];
+#pragma unroll
+      for (int u = 0; u < kUnroll; ++u) {
+        const std::int64_t i = first + u * kThreads;
+        if (i < n) a[u] = zf[i], b[u] = zb[i];
+      }
+      W c[kUnroll];
+#pragma unroll
+      for (int u = 0; u < kUnroll; ++u) {
+        const std::int64_t i = first + u * kThreads;
+        if (i < n) c[u] = F::template load<Vec>(a[u] <= b[u] ? cf : cb, i);
+      }
+#pragma unroll
+      for (int u = 0; u < kUnroll; ++u) {
+        const std::int64_t i = first + u * kThreads;
+        if (i < n) {
+          F::template store<Vec>(co, i, c[u]);
+          zo[i] = a[u] <= b[u] ? a[u] : b[u];
+        }
+      }
+    } else {
+      W f[kUnroll], b[kUnroll];
+#pragma unroll
+      for (int u = 0; u < kUnroll; ++u) {
+        const std::int64_t i = first + u * kThreads;
+        if (i < n) f[u] = F::template load<Vec>(cf, i), b[u] = F::template load<Vec>(cb, i);
+      }
+#pragma unroll
+      for (int u = 0; u < kUnroll; ++u) {
+        const std::int64_t i = first + u * kThreads;
+        if (i < n) F::template store<Vec>(co, i, F::over(f[u], b[u]));
+      }
+    }
+  }
+}
+
+template <class P>
+void launch_pair(bool z, const void* cf, const float* zf, const void* cb, const float* zb,
+                 void* co, float* zo, std::int64_t n, cudaStream_t stream) {
+  const std::size_t a = Fmt<P>::kAlign;
+  const bool vec = aligned(cf, a) && aligned(cb, a) && aligned(co, a);
+  const unsigned g = grid_for(n);
+  if (z) {
+    if (vec)
+      blend_pair_kernel<P, true, true><<<g, kThreads, 0, stream>>>(cf, zf, cb, zb, co, zo, n);
+    else
+      blend_pair_kernel<P, true, false><<<g, kThreads, 0, stream>>>(cf, zf, cb, zb, co, zo, n);
+  } else {
+    if (vec)
+      blend_pair_kernel<P, false, true><<<g, kThreads, 0, stream>>>(cf, zf, cb, zb, co, zo, n);
+    else
+      blend_pair_kernel<P, false, false><<<g, kThreads, 0, stream>>>(cf, zf, cb, zb, co, zo, n);
+  }
+  check_launch("blend kernel launch");
+}
+
+void launch_pair_fmt(ColorFormat fmt, bool z, const void* cf, const float* zf, const void* cb,
+                     const float* zb, void* co, float* zo, std::int64_t n, cudaStream_t stream) {
+  switch (fmt) {
+    case ColorFormat::rgba8:
+      return launch_pair<Rgba8>(z, cf, zf, cb, zb, co, zo, n, stream);
+    case ColorFormat::rgba16f:
+      return launch_pair<Rgba16f>(z, cf, zf, cb, zb, co, zo, n, stream);
+    case ColorFormat::rgba32f:
+      return launch_pair<Rgba32f>(z, cf, zf, cb, zb, co, zo, n, stream);
+  }
+  throw Error("cuda blend: invalid colour format");
+}
+
+// --- conversions -------------------------------------------------------------------------------------
+
+template <class From, class To, bool Vec>
+__global__ void __launch_bounds__(kThreads)
+    convert_kernel(const void* src, void* dst, std::int64_t n) {
+  for (std::int64_t tile = blockIdx.x; tile * kTile < n; tile += gridDim.x) {
+    const std::int64_t first = tile * kTile + threadIdx.x;
+    typename Fmt<From>::Word w[kUnroll];
+#pragma unroll
+    for (int u = 0; u < kUnroll; ++u) {
+      const std::int64_t i = first + u * kThreads;
+      if (i < n) w[u] = Fmt<From>::template load<Vec>(src, i);
+    }
+#pragma unroll
+    for (int u = 0; u < kUnroll; ++u) {
+      const std::int64_t i = first + u * kThreads;
+      if (i < n)
+        Fmt<To>::template store<Vec>(dst, i, Fmt<To>::from_float(Fmt<From>::to_float(w[u])));
+    }
+  }
+}
+
+template <class From, class To>
+void launch_convert(const void* src, void* dst, std::int64_t n, cudaStream_t stream) {
+  const bool vec = aligned(src, Fmt<From>::kAlign) && aligned(dst, Fmt<To>::kAlign);
+  const unsigned g = grid_for(n);
+  if (vec)
+    convert_kernel<From, To, true><<<g, kThreads, 0, stream>>>(src, dst, n);
+  else
+    convert_kernel<From, To, false><<<g, kThreads, 0, stream>>>(src, dst, n);
+  check_launch("convert kernel launch");
+}
+
+template <class From>
+void launch_convert_to(ColorFormat to, const void* src, void* dst, std::int64_t n,
+                       cudaStream_t stream) {
+  switch (to) {
+    case ColorFormat::rgba8:
+      return launch_convert<From, Rgba8>(src, dst, n, stream);
+    case ColorFormat::rgba16f:
+      return launch_convert<From, Rgba16f>(src, dst, n, stream);
+    case ColorFormat::rgba32f:
+      return launch_convert<From, Rgba32f>(src, dst, n, stream);
+  }
+  throw Error("cuda convert: invalid colour format");
+}
+
+__global__ void __launch_bounds__(kThreads)
+    copy_depth_kernel(const float* src, float* dst, std::int64_t n) {
+  const std::int64_t stride = static_cast<std::int64_t>(gridDim.x) * kThreads;
+  for (std::int64_t i = static_cast<std::int64_t>(blockIdx.x) * kThreads + threadIdx.x; i < n;
+       i += stride) {
+    const float z = src[i];
+    dst[i] = isnan(z) ? __int_as_float(0x7f800000) : z;
+  }
+}
+
+__global__ void __launch_bounds__(kThreads) fill_depth_kernel(float* dst, float v, std::int64_t n) {
+  const std::int64_t stride = static_cast<std::int64_t>(gridDim.x) * kThreads;
+  for (std::int64_t i = static_cast<std::int64_t>(blockIdx.x) * kThreads + threadIdx.x; i < n;
+       i += stride)
+    dst[i] = v;
+}
+
+}  // namespace
+
+void cuda_blend_over(ColorFormat fmt, const void* front, const void* back, void* out,
+                     std::int64_t n, cudaStream_t stream) {
+  if (n <= 0) return;
+  launch_pair_fmt(fmt, false, front, nullptr, back, nullptr, out, nullptr, n, stream);
+}
+
+void cuda_blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb,
+                  const float* zb, void* cout, float* zout, std::int64_t n, cudaStream_t stream) {
+  if (n <= 0) return;
+  launch_pair_fmt(fmt, true, cf, zf, cb, zb, cout, zout, n, stream);
+}
+
+void cuda_blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfront,
+                        const BlendSource* back, int nback, void* acc_color, float* acc_depth,
+                        std::int64_t n, cudaStream_t stream) {
+  if (n <= 0 || nfront + nback == 0) return;
+  // More sources than one kernel's table holds: consecutive launches over the same accumulator
+  // apply them in the same order, so the result does not depend on the table size.
+  SourceTable t{};
+  auto flush = [&] {
+    if (t.count > 0) launch_table(fmt, mode, t, acc_color, acc_depth, n, stream);
+    t = SourceTable{};
+  };
+  for (int j = 0; j < nfront; ++j) {
+    if (t.count == kMaxSources) flush();
+    t.color[t.count] = front[j].color;
+    t.depth[t.count] = front[j].depth;
+    t.nfront = ++t.count;
+  }
+  for (int j = 0; j < nback; ++j) {
+    if (t.count == kMaxSources) flush();
+    t.color[t.count] = back[j].color;
+    t.depth[t.count] = back[j].depth;
+    ++t.count;
+  }
+  flush();
+}
+
+void cuda_convert_color(ColorFormat from, const void* src, ColorFormat to, void* dst,
+                        std::int64_t n, cudaStream_t stream) {
+  if (n <= 0) return;
+  if (from == to) {
+    if (src != dst)
+      NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(dst, src, static_cast<std::size_t>(n) * bytes_per_pixel(to),
+                                          cudaMemcpyDefault, stream));
+    return;
+  }
+  switch (from) {
+    case ColorFormat::rgba8:
+      return launch_convert_to<Rgba8>(to, src, dst, n, stream);
+    case ColorFormat::rgba16f:
+      return launch_convert_to<Rgba16f>(to, src, dst, n, stream);
+    case ColorFormat::rgba32f:
+      return launch_convert_to<Rgba32f>(to, src, dst, n, stream);
+  }
+  throw Error("cuda convert: invalid colour format");
+}
+
+void cuda_copy_depth(const float* src, float* dst, std::int64_t n, cudaStream_t stream) {
+  if (n <= 0) return;
+  copy_depth_kernel<<<grid_for(n), kThreads, 0, stream>>>(src, dst, n);
+  check_launch("depth copy kernel launch");
+}
+
+void cuda_fill_depth(float* dst, float value, std::int64_t n, cudaStream_t stream) {
+  if (n <= 0) return;
+  fill_depth_kernel<<<grid_for(n), kThreads, 0, stream>>>(dst, value, n);
+  check_launch("depth fill kernel launch");
+}
+
+}  // namespace numacomp

@@ -1,0 +1,67 @@
+// Device (CUDA) counterparts of the compositing operators in runtime/operators.hpp, plus the colour
+// conversions the device engine needs. Host-callable launchers over device pointers; a pointer may
+// point into a peer's CUDA-IPC-mapped memory, so a kernel reads a peer's piece and blends it in
+// one pass (P2P read-and-blend).
+//
+// Bit-exactness with the CPU operators. rgba8 is integer arithmetic (div255_round, saturation),
+// identical by construction. rgba32f evaluates f + (1 - f.a) * b with __fsub_rn/__fmul_rn/__fadd_rn
+// (no FMA contraction; the library's CUDA sources are also built with -fmad=false -ftz=false, and
+// the host side with -ffp-contract=off, so both round the same three operations the same way,
+// denormals included). rgba16f widens exactly, blends as float and rounds to nearest even once
+// (__float2half_rn, which matches Imath's float-to-half for every non-NaN value; NaN inputs get
+// Imath's NaN encoding too). The depth test is a comparison and a select. The only inputs on which
+// CPU and GPU can differ are NaN results of rgba32f/rgba16f arithmetic (inf or NaN colour), whose
+// payload bits are platform-defined; both are NaN.
+//
+// All launchers are asynchronous on `stream`; a launch error throws numacomp::Error. n == 0 is a
+// no-op. Outputs may alias inputs (each thread reads pixel i of every input before writing it).
+// Pointers with less than the natural vector alignment (4, 8, 16 bytes per pixel) are handled by a
+// slower element-wise path.
+#pragma once
+
+#include <cuda_runtime_api.h>
+
+#include <cstdint>
+
+#include "runtime/image.hpp"
+#include "runtime/operators.hpp"
+
+namespace numacomp {
+
+// out[i] = over(front[i], back[i]), as blend_over.
+void cuda_blend_over(ColorFormat fmt, const void* front, const void* back, void* out,
+                     std::int64_t n, cudaStream_t stream);
+
+// Depth test, as blend_z: the front fragment wins when zf <= zb. Depth must be NaN-free.
+void cuda_blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb,
+                  const float* zb, void* cout, float* zout, std::int64_t n, cudaStream_t stream);
+
+// One fused pass of a compositing round over an accumulator (acc_depth only in z mode):
+//   for j in 0..nfront-1: acc = front[j] OP acc   (front[0] is the member nearest to acc)
+//   for j in 0..nback-1:  acc = acc OP back[j]    (back[0] is the member nearest to acc)
+// with OP = over or the depth test, rounding acc to `fmt` after every step. This is exactly the
+// sequence of pairwise blend_over/blend_z calls the CPU engine makes, so the result is identical,
+// but acc is read and written once instead of once per source. In z mode a source's colour is
+// read only where its depth wins.
+struct BlendSource {
+  const void* color = nullptr;
+  const float* depth = nullptr;  // z mode only
+};
+void cuda_blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfront,
+                        const BlendSource* back, int nback, void* acc_color, float* acc_depth,
+                        std::int64_t n, cudaStream_t stream);
+
+// Colour conversion with the rules of numacomp::convert: to float as v/255 (rgba8) or exact
+// widening (half); to rgba8 by clamping to [0,1] and floor(v * 255 + 0.5); to half by rounding to
+// nearest even. Same formats: a copy. src and dst must not overlap unless they are equal and the
+// formats are the same.
+void cuda_convert_color(ColorFormat from, const void* src, ColorFormat to, void* dst,
+                        std::int64_t n, cudaStream_t stream);
+
+// dst[i] = isnan(src[i]) ? +infinity : src[i]  (the engine's depth input rule). May alias.
+void cuda_copy_depth(const float* src, float* dst, std::int64_t n, cudaStream_t stream);
+
+// dst[i] = value.
+void cuda_fill_depth(float* dst, float value, std::int64_t n, cudaStream_t stream);
+
+}  // namespace numacomp

@@ -1,0 +1,312 @@
+#include "collectives/cuda/device_bench.hpp"
+
+#include <cuda_runtime_api.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <set>
+#include <sstream>
+
+#include "collectives/compositor.hpp"
+#include "collectives/cuda/bench_kernels.hpp"
+#include "collectives/cuda/blend_kernels.hpp"
+#include "collectives/cuda/cuda_check.hpp"
+#include "collectives/cuda/device.hpp"
+#include "collectives/cuda/device_engine.hpp"
+#include "runtime/error.hpp"
+
+namespace numacomp {
+
+namespace {
+
+double now_ms() {
+  return std::chrono::duration<double, std::milli>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+double max_over(MPI_Comm comm, double v) {
+  MPI_Allreduce(MPI_IN_PLACE, &v, 1, MPI_DOUBLE, MPI_MAX, comm);
+  return v;
+}
+
+// Device-to-device copy bandwidth of the current GPU, bytes read plus bytes written per second
+// (METHOD.md: measure the ceiling once rather than trust the datasheet).
+double measure_copy_gbs() {
+  const std::size_t bytes = std::size_t{512} << 20;
+  void *a = nullptr, *b = nullptr;
+  cudaEvent_t e0 = nullptr, e1 = nullptr;
+  double gbs = 0;
+  try {
+    NUMACOMP_CUDA_CHECK(cudaMalloc(&a, bytes));
+    NUMACOMP_CUDA_CHECK(cudaMalloc(&b, bytes));
+    NUMACOMP_CUDA_CHECK(cudaMemset(a, 1, bytes));
+    NUMACOMP_CUDA_CHECK(cudaEventCreate(&e0));
+    NUMACOMP_CUDA_CHECK(cudaEventCreate(&e1));
+    for (int i = 0; i < 3; ++i) NUMACOMP_CUDA_CHECK(cudaMemcpy(b, a, bytes, cudaMemcpyDeviceToDevice));
+    std::vector<double> ms;
+    for (int i = 0; i < 10; ++i) {
+      NUMACOMP_CUDA_CHECK(cudaEventRecord(e0));
+      NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(b, a, bytes, cudaMemcpyDeviceToDevice));
+      NUMACOMP_CUDA_CHECK(cudaEventRecord(e1));
+      NUMACOMP_CUDA_CHECK(cudaEventSynchronize(e1));
+      float t = 0;
+      NUMACOMP_CUDA_CHECK(cudaEventElapsedTime(&t, e0, e1));
+      ms.push_back(t);
+    }
+    gbs = 2.0 * static_cast<double>(bytes) / (median(ms) * 1e-3) / 1e9;
+  } catch (...) {
+    if (a) cudaFree(a);
+    if (b) cudaFree(b);
+    if (e0) cudaEventDestroy(e0);
+    if (e1) cudaEventDestroy(e1);
+    throw;
+  }
+  cudaFree(a);
+  cudaFree(b);
+  cudaEventDestroy(e0);
+  cudaEventDestroy(e1);
+  return gbs;
+}
+
+// The device engine's device-memory traffic for one frame, summed over ranks: load (read input,
+// write working image), the fold receiver's blend (read both, write), each round's fused blend
+// (read own piece and k-1 peer pieces, write own piece), and the gather (read results, write the
+// output). A lower bound on what any implementation of the plan moves on one GPU.
+double model_bytes(const Plan& plan, std::size_t px, std::size_t out_px) {
+  const double n = static_cast<double>(plan.pixels);
+  double total = 0;
+  for (const RankPlan& rp : plan.rank) {
+    total += n * 2.0 * static_cast<double>(px);
+    if (rp.fold == RankPlan::Fold::receive) total += 3.0 * n * static_cast<double>(px);
+    for (const Round& rd : rp.rounds)
+      total += static_cast<double>(rd.group.size() + 1) *
+               static_cast<double>(rd.pieces[static_cast<std::size_t>(rd.position)].size()) *
+               static_cast<double>(px);
+  }
+  return total + n * static_cast<double>(px + out_px);
+}
+
+bool same_image(const Image& a, const Image& b) {
+  const ConstImageView x = a.view(), y = b.view();
+  if (!(x.desc() == y.desc())) return false;
+  if (std::memcmp(x.color(), y.color(), x.desc().color_bytes()) != 0) return false;
+  return !x.desc().depth || std::memcmp(x.depth(), y.depth(), x.desc().depth_bytes()) == 0;
+}
+
+std::string fixed(double v, int digits) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", digits, v);
+  return buf;
+}
+
+}  // namespace
+
+std::string DeviceBenchResult::to_markdown() const {
+  std::ostringstream o;
+  std::string ks;
+  for (std::size_t i = 0; i < k.size(); ++i) ks += (i ? "," : "") + std::to_string(k[i]);
+  o << "GPU: " << device_name << " (" << ranks << " ranks on " << devices << " device"
+    << (devices == 1 ? "" : "s") << "); image " << image << "; k = [" << ks << "]\n";
+  o << "Measured device-to-device copy bandwidth: " << fixed(copy_gbs, 0)
+    << " GB/s (bytes read + written)\n\n";
+  o << "| path | median ms | min ms | composite ms | gather ms | bytes moved (GB, model) | "
+       "bound ms | median / bound | between ranks (MB) | identical to CPU |\n";
+  o << "|---|---|---|---|---|---|---|---|---|---|\n";
+  for (const DeviceBenchRow& r : rows) {
+    o << "| " << r.path << " | " << fixed(r.median_ms, 3) << " | " << fixed(r.min_ms, 3) << " | "
+      << fixed(r.composite_ms, 3) << " | " << fixed(r.gather_ms, 3) << " | "
+      << (r.bytes_moved > 0 ? fixed(r.bytes_moved / 1e9, 3) : "n/a") << " | "
+      << (r.bound_ms > 0 ? fixed(r.bound_ms, 3) : "n/a") << " | "
+      << (r.bound_ms > 0 ? fixed(r.median_ms / r.bound_ms, 2) + "x" : "n/a") << " | "
+      << fixed(static_cast<double>(r.bytes_sent) / 1e6, 1) << " | "
+      << (r.verified ? (r.identical ? "yes" : "NO") : "not checked") << " |\n";
+  }
+  return o.str();
+}
+
+DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
+  int rank = 0, size = 1;
+  MPI_Comm_rank(comm, &rank);
+  MPI_Comm_size(comm, &size);
+  const int dev = select_device(comm);
+  Plan plan;
+  agree(comm, [&] {
+    if (dev < 0 || !cuda_usable())
+      throw Error("the GPU benchmark needs a usable GPU: " +
+                  (dev < 0 ? std::string("no CUDA device is visible") : cuda_unusable_reason()));
+    if (o.width <= 0 || o.height <= 0) throw Error("benchmark image size must be positive");
+    if (o.frames < 1 || o.warmup < 0) throw Error("benchmark needs frames >= 1 and warmup >= 0");
+    plan = make_plan(size, resolve_k(o.strategy, size), o.order, o.width * o.height);
+  });
+  const bool z = o.mode == Mode::z;
+  const std::int64_t n = o.width * o.height;
+  CompositeOptions co;
+  co.mode = o.mode;
+  co.precision = o.precision;
+  co.strategy = o.strategy;
+  co.order = plan.order;
+  co.root = 0;
+  co.gather = true;
+
+  DeviceBenchResult res;
+  res.ranks = size;
+  res.k = plan.k;
+  res.image = ImageDesc{o.width, o.height, o.precision, z}.to_string() + ", " +
+              std::string(to_string(o.mode)) + ", " + fixed(100.0 * o.active, 0) + "% active";
+  {
+    cudaDeviceProp prop{};
+    NUMACOMP_CUDA_CHECK(cudaGetDeviceProperties(&prop, dev));
+    res.device_name = prop.name;
+    std::vector<char> all(static_cast<std::size_t>(size) * 16);
+    MPI_Allgather(&prop.uuid, 16, MPI_BYTE, all.data(), 16, MPI_BYTE, comm);
+    std::set<std::string> distinct;
+    for (int r = 0; r < size; ++r)
+      distinct.insert(std::string(all.data() + static_cast<std::size_t>(r) * 16, 16));
+    res.devices = static_cast<int>(distinct.size());
+  }
+
+  // This rank's input, generated on the GPU (float, then quantised to the working format).
+  const ImageDesc in_desc{o.width, o.height, o.precision, z};
+  DeviceImage input(in_desc);
+  {
+    DeviceImage f(ImageDesc{o.width, o.height, ColorFormat::rgba32f, false});
+    cuda_synthetic_image(reinterpret_cast<float*>(f.view().color()), z ? input.view().depth() : nullptr,
+                         n, 0x9e3779b9u * static_cast<std::uint32_t>(rank + 1), o.active, nullptr);
+    cuda_convert_color(ColorFormat::rgba32f, f.view().color(), o.precision, input.view().color(), n,
+                       nullptr);
+    NUMACOMP_CUDA_CHECK(cudaDeviceSynchronize());
+  }
+
+  // The copy ceiling, measured by rank 0 alone while the others wait.
+  MPI_Barrier(comm);
+  if (rank == 0) res.copy_gbs = measure_copy_gbs();
+  MPI_Bcast(&res.copy_gbs, 1, MPI_DOUBLE, 0, comm);
+  const std::size_t px = bytes_per_pixel(o.precision) + (z ? sizeof(float) : 0);
+  const double bytes = model_bytes(plan, px, px);
+  const double bound_ms = bytes / (res.copy_gbs * 1e9) * 1e3;
+
+  const ImageDesc out_desc{o.width, o.height, o.precision, z};
+  DeviceImage dev_out = rank == 0 ? DeviceImage(out_desc) : DeviceImage();
+  const ImageView out_view = rank == 0 ? dev_out.view() : ImageView();
+
+  // The CPU reference result and the host-staged path.
+  Image cpu_out = rank == 0 ? Image(out_desc) : Image();
+  {
+    Image host_in(in_desc);
+    const ImageView hv = host_in.view();
+    // Pin the host image so the staged path's copies run at full PCIe speed.
+    NUMACOMP_CUDA_CHECK(cudaHostRegister(hv.color(), in_desc.color_bytes(), cudaHostRegisterDefault));
+    if (z) NUMACOMP_CUDA_CHECK(cudaHostRegister(hv.depth(), in_desc.depth_bytes(), cudaHostRegisterDefault));
+    if (rank == 0) {
+      NUMACOMP_CUDA_CHECK(cudaHostRegister(cpu_out.view().color(), out_desc.color_bytes(), cudaHostRegisterDefault));
+      if (z) NUMACOMP_CUDA_CHECK(cudaHostRegister(cpu_out.view().depth(), out_desc.depth_bytes(), cudaHostRegisterDefault));
+    }
+    Compositor cpu(comm, o.width, o.height, co);
+    const ImageView cv = rank == 0 ? cpu_out.view() : ImageView();
+    const int frames = o.host_staged ? o.warmup + o.frames : (o.verify ? 1 : 0);
+    std::vector<double> t, tc, tg;
+    for (int f = 0; f < frames; ++f) {
+      MPI_Barrier(comm);
+      const double t0 = now_ms();
+      input.download(hv);
+      const FrameStats st = cpu.composite(host_in, cv);
+      if (rank == 0) dev_out.upload(cpu_out);
+      const double dt = max_over(comm, now_ms() - t0);
+      const FrameStats rs = reduce_stats(comm, st);
+      if (f >= o.warmup) t.push_back(dt), tc.push_back(rs.composite_ms), tg.push_back(rs.gather_ms);
+      if (f == frames - 1 && o.host_staged) {
+        DeviceBenchRow row;
+        row.path = "host-staged (D2H, CPU Compositor, H2D)";
+        row.median_ms = median(t);
+        row.min_ms = *std::min_element(t.begin(), t.end());
+        row.composite_ms = median(tc);
+        row.gather_ms = median(tg);
+        row.bytes_sent = rs.bytes_sent;
+        row.bound_ms = bound_ms;
+        row.verified = true;  // it is the reference
+        row.identical = true;
+        res.rows.push_back(row);
+      }
+    }
+    if (rank == 0) {
+      cudaHostUnregister(cpu_out.view().color());
+      if (z) cudaHostUnregister(cpu_out.view().depth());
+    }
+    cudaHostUnregister(hv.color());
+    if (z) cudaHostUnregister(hv.depth());
+  }
+
+  auto run_engine = [&](const std::string& name, const DeviceEngineConfig& cfg) {
+    MPI_Comm ec;
+    MPI_Comm_dup(comm, &ec);
+    DeviceBenchRow row;
+    row.path = name;
+    try {
+      DeviceEngine engine(ec, plan, co, o.width, o.height, cfg);
+      std::vector<double> t, tc, tg;
+      for (int f = 0; f < o.warmup + o.frames; ++f) {
+        if (rank == 0) {  // poison (not zeros, not a valid result): the engine must write it all
+          NUMACOMP_CUDA_CHECK(cudaMemset(out_view.color(), 0xa5, out_desc.color_bytes()));
+          if (z) NUMACOMP_CUDA_CHECK(cudaMemset(out_view.depth(), 0xa5, out_desc.depth_bytes()));
+        }
+        MPI_Barrier(ec);
+        const double t0 = now_ms();
+        const FrameStats st = engine.composite(input, out_view);
+        const double dt = max_over(ec, now_ms() - t0);
+        const FrameStats rs = reduce_stats(ec, st);
+        if (f >= o.warmup) t.push_back(dt), tc.push_back(rs.composite_ms), tg.push_back(rs.gather_ms);
+        row.bytes_sent = rs.bytes_sent;
+      }
+      row.median_ms = median(t);
+      row.min_ms = *std::min_element(t.begin(), t.end());
+      row.composite_ms = median(tc);
+      row.gather_ms = median(tg);
+    } catch (...) {
+      MPI_Comm_free(&ec);
+      throw;
+    }
+    MPI_Comm_free(&ec);
+    row.bytes_moved = bytes;
+    row.bound_ms = bound_ms;
+    if (o.verify) {
+      int same = 1;
+      if (rank == 0) {
+        Image got(out_desc);
+        dev_out.download(got.view());
+        same = same_image(got, cpu_out) ? 1 : 0;
+      }
+      MPI_Bcast(&same, 1, MPI_INT, 0, comm);
+      row.verified = true;
+      row.identical = same != 0;
+    }
+    res.rows.push_back(row);
+  };
+
+  DeviceEngineConfig base;
+  base.virtual_hosts = o.virtual_hosts;
+  base.timeout_s = o.timeout_s;
+  run_engine("device engine, cuda-ipc (P2P read+blend, one pass)", base);
+  if (o.copy_then_blend) {
+    DeviceEngineConfig c = base;
+    c.copy_then_blend = true;
+    run_engine("device engine, cuda-ipc (copy peer piece, then blend)", c);
+  }
+  if (o.staged_mpi) {
+    DeviceEngineConfig c = base;
+    c.transport = "mpi";
+    run_engine("device engine, staged via host memory (MPI)", c);
+  }
+  return res;
+}
+
+}  // namespace numacomp

@@ -1,0 +1,227 @@
+// What travels between ranks: the wire format of a pixel (channels and precision), the active-pixel
+// encoding of a piece, and the kernels that produce it from a working image and blend it into one
+// without decoding to dense. The design and the measurements behind it are in docs/SPARSE.md.
+//
+// Encoding. A piece (a contiguous range of the working image) travels either dense (every pixel,
+// in the wire format) or as run words plus its active pixels only:
+//   runs:   Run{skip, count} words: skip inactive pixels, then `count` active ones (16 bits each,
+//           so a longer gap or run takes several words; trailing inactive pixels need no word);
+//   colour: the active pixels' colour, packed, in the wire colour format;
+//   depth:  the active pixels' depth, packed, in the wire depth format.
+// The encoder counts both sizes and sends whichever is smaller, so an encoded piece of n pixels
+// with a active pixels in R run words costs min(4 R + a P, n P) bytes (P: wire bytes per pixel)
+// plus a 32-byte header: never more than dense plus the header, which is the bound the tests check.
+// At 100% active a piece is one run (per 65535 pixels), so it goes dense and costs the header only.
+//
+// Active pixels: in z and depth mode those with depth < +infinity; in over mode those with any
+// colour channel non-zero. Skipping the others is exact because the engine canonicalises them
+// on input (z mode: a fragment at +infinity has colour 0; over mode: -0 becomes +0), so that for
+// every x: x over empty == empty over x == x bit for bit, and the depth test between x and an
+// empty pixel returns x.
+//
+// In place. The working image is the scratch space: a piece a rank sends is never read again by
+// that rank in the same frame, so its active pixels are compacted (and narrowed to the wire
+// format) to the start of the piece's own range in the working planes, and the run words go to a
+// runs plane at the piece's offset. Every piece therefore has a fixed home whose size is its dense
+// size, which is what lets shared-memory peers read encoded pieces straight out of the sender's
+// exposed memory, and keeps the pieces of one round, which are disjoint, from overlapping.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "collectives/plan.hpp"
+#include "runtime/image.hpp"
+#include "runtime/operators.hpp"
+#include "runtime/region.hpp"
+
+namespace numacomp {
+
+// How pieces travel: dense (every pixel, sizes known in advance, no header) or sparse (a header,
+// then runs and active pixels, or dense when that is smaller).
+enum class Encoding : std::uint8_t { dense, sparse };
+std::string_view to_string(Encoding e);
+Encoding parse_encoding(std::string_view s);  // "dense" | "sparse"
+
+// Depth on the wire. u16 and u24 quantise [near, far] (docs/SPARSE.md, "Depth on the wire").
+enum class DepthWire : std::uint8_t { f32, u16, u24 };
+std::string_view to_string(DepthWire d);
+DepthWire parse_depth_wire(std::string_view s);  // "f32" | "u16" | "u24"
+
+// Depth quantisation. Code c in [0, 2^bits - 2] stands for near + c (far - near) / (2^bits - 2);
+// the top code is +infinity (empty). The working image of a quantising compositor holds codes (as
+// floats, exact: every code is below 2^24), so the depth test compares codes.
+// The rule that keeps the winner: quantising is monotonic (z1 <= z2 gives c1 <= c2), so it can
+// only change a winner by making two different depths equal, after which the tie goes to the
+// front fragment. Depths at least one step (far - near) / (2^bits - 2) apart never share a code,
+// so a scene whose fragments at one pixel are equal or at least a step apart composites to the
+// same winners as with float depth.
+struct DepthCodec {
+  DepthWire wire = DepthWire::f32;
+  double near = 0, far = 0;
+
+  bool quantised() const { return wire != DepthWire::f32; }
+  int bits() const { return wire == DepthWire::u16 ? 16 : 24; }
+  std::uint32_t empty_code() const { return (std::uint32_t{1} << bits()) - 1; }
+  double steps() const { return static_cast<double>(empty_code() - 1); }
+  double step() const { return (far - near) / steps(); }
+  // z in [near, far] or +infinity (the caller checks); returns the code as a float.
+  float encode(float z) const;
+  // A code (or +infinity) back to a depth: near + code * step, rounded once to float.
+  float decode(float code) const;
+};
+
+// What one pixel looks like on the wire.
+struct WireFormat {
+  Mode mode = Mode::z;                       // which pixels are active and how they blend
+  ColorFormat work = ColorFormat::rgba32f;   // working precision (what blends)
+  ColorFormat color = ColorFormat::rgba32f;  // colour precision on the wire (<= work)
+  bool has_color = true;                     // false in depth mode
+  bool alpha = true;                         // false: opaque, RGB travel and alpha is 1
+  bool has_depth = true;                     // false in over mode and for gathers without depth
+  DepthWire depth = DepthWire::f32;
+
+  std::size_t color_bytes() const;  // per pixel
+  std::size_t depth_bytes() const;  // per pixel
+  std::size_t pixel_bytes() const { return color_bytes() + depth_bytes(); }
+  // Pixels travel exactly as they are stored in the working planes (no conversion).
+  bool identity() const {
+    return (!has_color || (color == work && alpha)) && (!has_depth || depth == DepthWire::f32);
+  }
+};
+
+struct Run {
+  std::uint16_t skip, count;
+};
+inline constexpr std::int64_t kMaxRun = 65535;
+
+// Describes one encoded piece; travels first in sparse mode (32 bytes).
+struct PieceHeader {
+  std::uint64_t pixels = 0;  // length of the piece
+  std::uint64_t active = 0;  // pixels that travel (all of them when dense)
+  std::uint64_t runs = 0;    // run words (0 when dense)
+  std::uint64_t dense = 0;   // 1: every pixel travels, no run words
+
+  std::uint64_t carried() const { return dense ? pixels : active; }
+  std::size_t run_bytes() const { return static_cast<std::size_t>(runs) * sizeof(Run); }
+  std::size_t color_bytes(const WireFormat& w) const {
+    return static_cast<std::size_t>(carried()) * w.color_bytes();
+  }
+  std::size_t depth_bytes(const WireFormat& w) const {
+    return static_cast<std::size_t>(carried()) * w.depth_bytes();
+  }
+  std::size_t payload_bytes(const WireFormat& w) const {
+    return run_bytes() + color_bytes(w) + depth_bytes(w);
+  }
+  static PieceHeader dense_of(std::int64_t n) {
+    return {static_cast<std::uint64_t>(n), static_cast<std::uint64_t>(n), 0, 1};
+  }
+};
+static_assert(sizeof(PieceHeader) == 32);
+
+// The bound of the encoding, which every piece obeys: payload <= n P (dense) and the smaller of
+// 4 R + a P and n P; with the header, at most n P + 32 bytes.
+std::size_t encoded_bound(const WireFormat& w, std::int64_t pixels);
+
+// Where an encoded piece lies (in a sender's working planes, or a receive buffer).
+struct PieceView {
+  PieceHeader h;
+  const Run* runs = nullptr;
+  const std::byte* color = nullptr;
+  const std::byte* depth = nullptr;
+};
+
+// A receive buffer's layout for a piece: runs, colour and depth each on a 64-byte boundary.
+// A buffer of encoded_bound(w, n) + 128 bytes holds any piece of up to n pixels.
+struct BufferLayout {
+  std::size_t runs = 0, color = 0, depth = 0, end = 0;
+  static BufferLayout of(const PieceHeader& h, const WireFormat& w);
+};
+
+// Working planes: colour (working format, may be null in depth mode) and depth (null in over
+// mode), `width` pixels per row.
+struct Planes {
+  std::byte* color = nullptr;
+  float* depth = nullptr;
+  std::int64_t width = 0;
+};
+
+// Which pixels of a working image hold data: one column interval [lo, hi) per row. Pixels outside
+// it are empty by definition and their memory is stale, so an image with a small valid region
+// is neither read nor cleared outside it. Intervals only grow within a frame.
+class RowSpans {
+ public:
+  void reset(std::int64_t width, std::int64_t height);  // every row empty
+  void set_row(std::int64_t row, std::int64_t lo, std::int64_t hi) {
+    spans_[static_cast<std::size_t>(row)] = {lo, hi};
+  }
+  std::int64_t width() const { return width_; }
+  // Calls f(b, e) for the valid sub-ranges of r, in order.
+  template <class F>
+  void for_valid(Range r, F&& f) const {
+    if (r.empty() || width_ == 0) return;
+    for (std::int64_t row = r.begin / width_; row * width_ < r.end; ++row) {
+      const Span s = spans_[static_cast<std::size_t>(row)];
+      const std::int64_t b = std::max(r.begin, row * width_ + s.lo),
+                         e = std::min(r.end, row * width_ + s.hi);
+      if (b < e) f(b, e);
+    }
+  }
+  // Makes every pixel of r valid, writing empty pixels into the part that was stale.
+  void make_valid(const WireFormat& w, const Planes& p, Range r);
+
+ private:
+  struct Span {
+    std::int64_t lo = 0, hi = 0;
+  };
+  std::int64_t width_ = 0;
+  std::vector<Span> spans_;
+};
+
+// Writes empty pixels (colour 0, depth +infinity) over [b, e) of the working planes.
+void clear_pixels(const WireFormat& w, const Planes& p, std::int64_t b, std::int64_t e);
+
+// Loads n input pixels (src index s..s+n) into the working planes (index d..d+n): colour rounded
+// to the wire colour format and widened back to the working format (so every rank's own
+// fragments carry the precision its received ones do), depth NaN to +infinity and quantised when
+// the codec says so, inactive pixels canonicalised (see the top of this file). Returns the number
+// of active pixels. Throws Error when `opaque` and an active pixel's alpha is not 1, or a depth
+// lies outside the codec's range.
+std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaque,
+                         const ConstImageView& src, std::int64_t s, const Planes& p,
+                         std::int64_t d, std::int64_t n);
+
+// Encodes piece r of the working planes in place (see the top of this file): with
+// Encoding::sparse the smaller of runs and dense, with Encoding::dense always dense. `runs` is the
+// runs plane at r.begin (room for r.size() words). Dense pieces are made valid first, so stale
+// memory never travels. Returns the header; the piece then lies at piece_at(...).
+PieceHeader encode_piece(const WireFormat& w, const Planes& p, RowSpans& valid, Range r, Run* runs,
+                         Encoding e);
+// The encoded piece r of planes `p` (whose runs plane at r.begin is `runs`).
+PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, Range r,
+                   const Run* runs);
+
+// Blends an encoded piece into the working planes' range r (the accumulator), as the front
+// operand when `incoming_front`, else as the back one. Only active pixels are touched; stale parts
+// of the accumulator they land on are made valid first. Returns the pixels blended.
+std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes& acc,
+                         RowSpans& valid, Range r, bool incoming_front);
+
+// Writes an encoded piece that covers working range r into `out` (full image, any colour format):
+// active pixels converted from the wire format, inactive ones empty. `rows` maps working rows to
+// image rows (empty: identity). In z and depth mode with `with_depth` the depth plane gets the
+// depth (dequantised by `codec`); otherwise an output depth plane gets +infinity. Depth mode
+// writes colour 0.
+void decode_piece(const WireFormat& w, const DepthCodec& codec, const PieceView& in, Range r,
+                  const ImageView& out, const std::vector<std::int64_t>& rows, bool with_depth);
+
+// Row interleaving for load balance: working row v holds image row rows[v]. Rows are dealt
+// round-robin to `parts` classes (row y to class y mod parts) and the classes laid out one after
+// another, so every contiguous part of the working image, and so every radix-k piece, samples the
+// whole image. Returns the identity when parts <= 1.
+std::vector<std::int64_t> interleaved_rows(std::int64_t height, int parts);
+
+}  // namespace numacomp

@@ -1,0 +1,611 @@
+// icetCompositeImage and icetDrawFrame: IceT's single-tile frame on one numacomp::Compositor.
+//
+// A frame runs in four steps:
+//   1. local: read the state and arguments, project the geometry bounds, render (draw callback),
+//      and stage this rank's input in the Compositor's working format with IceT's conventions
+//      mapped to numacomp's (below). Nothing here communicates.
+//   2. agree: one MPI_Allreduce tells every rank whether any rank failed step 1 (all then raise
+//      the same error and return the null image, nobody blocks in the Compositor) and whether any
+//      rank's Compositor is stale because its options changed (all then rebuild it together).
+//   3. composite: Compositor::composite, the only compositing code.
+//   4. local, on the ranks holding result pixels: turn numacomp's result back into IceT's.
+//
+// IceT's conventions and their numacomp equivalents:
+//   * Rows. IceT buffers run bottom to top, numacomp images top to bottom. Compositing is per
+//     pixel, so an IceT buffer is handed over as is: numacomp composites the vertically mirrored
+//     image and its result, read in the same order, is IceT's. No flip copy is needed, and a
+//     pixel range left on a rank (ICET_COLLECT_IMAGES off) is directly IceT's valid pixel range.
+//   * Empty pixels. IceT z-buffer mode treats depth >= 1 (the far plane) as no fragment; numacomp
+//     uses +infinity. Staging maps depth >= 1, NaN and pixels outside the valid viewport to
+//     +infinity and gives those pixels the background colour, so where no rank has a fragment
+//     the depth test keeps a background pixel and the result needs no depth to be corrected.
+//     Blend mode composites on transparent black: pixels outside the valid viewport are zero.
+//   * Background. Blend mode blends the true background under the result at the end when
+//     ICET_CORRECT_COLORED_BACKGROUND is on and the background is not black, as IceT does.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <limits>
+
+#include "icet/context.hpp"
+#include "runtime/error.hpp"
+#include "runtime/operators.hpp"
+
+namespace numacomp::icet {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// A viewport x, y, width, height with y counted from the bottom, as IceT's.
+struct Viewport {
+  std::int64_t x = 0, y = 0, w = 0, h = 0;
+  bool empty() const { return w <= 0 || h <= 0; }
+};
+
+Viewport intersect(const Viewport& a, const Viewport& b) {
+  const std::int64_t x0 = std::max(a.x, b.x), y0 = std::max(a.y, b.y);
+  const std::int64_t x1 = std::min(a.x + a.w, b.x + b.w), y1 = std::min(a.y + a.h, b.y + b.h);
+  if (x1 <= x0 || y1 <= y0) return {x0, y0, 0, 0};
+  return {x0, y0, x1 - x0, y1 - y0};
+}
+
+// Column-major 4x4 matrices, as IceT's (element row r, column c at c * 4 + r).
+using Matrix = std::array<double, 16>;
+Matrix multiply(const Matrix& a, const Matrix& b) {
+  Matrix m{};
+  for (int c = 0; c < 4; ++c)
+    for (int r = 0; r < 4; ++r) {
+      double s = 0;
+      for (int k = 0; k < 4; ++k) s += a[k * 4 + r] * b[c * 4 + k];
+      m[c * 4 + r] = s;
+    }
+  return m;
+}
+
+void use_matrices(Context& c, const IceTDouble* projection, const IceTDouble* modelview) {
+  Matrix identity{};
+  for (int i = 0; i < 4; ++i) identity[i * 5] = 1;
+  c.projection = projection ? Matrix{} : identity;
+  c.modelview = modelview ? Matrix{} : identity;
+  if (projection) std::copy(projection, projection + 16, c.projection.begin());
+  if (modelview) std::copy(modelview, modelview + 16, c.modelview.begin());
+  if (projection && !modelview)
+    raise_warning(ICET_INVALID_VALUE,
+                  "drawing with a projection matrix but no modelview matrix; using identity");
+  if (modelview && !projection)
+    raise_warning(ICET_INVALID_VALUE,
+                  "drawing with a modelview matrix but no projection matrix; using identity");
+  if ((!projection || !modelview) && !c.bounds.empty()) {
+    raise_warning(ICET_INVALID_VALUE,
+                  "geometry bounds were given (icetBoundingBox or icetBoundingVertices) but not "
+                  "the projection matrices; clearing the bounds (call icetBoundingVertices(0, "
+                  "ICET_VOID, 0, 0, NULL) to avoid this warning)");
+    c.bounds.clear();
+  }
+}
+
+std::uint8_t to_byte_as_icet(float v) {
+  // IceT packs the background word with (IceTUByte)(255 * v), truncating.
+  if (!(v > 0.0f)) return 0;
+  return v >= 1.0f ? 255 : static_cast<std::uint8_t>(255.0f * v);
+}
+
+IceTInt word_of(const std::array<float, 4>& color) {
+  std::uint8_t b[4];
+  for (int i = 0; i < 4; ++i) b[i] = to_byte_as_icet(color[static_cast<std::size_t>(i)]);
+  IceTInt w;
+  std::memcpy(&w, b, 4);
+  return w;
+}
+
+void use_background(Context& c, const IceTFloat* background) {
+  std::array<float, 4> bg{};
+  if (background) std::copy(background, background + 4, bg.begin());
+  c.true_background = bg;
+  c.true_background_word = word_of(bg);
+  if (c.composite_mode == ICET_COMPOSITE_MODE_BLEND) {
+    // Blending adds every image's background, so composite on black and correct at the end.
+    c.background = {0, 0, 0, 0};
+    c.background_word = 0;
+    c.need_background_correction =
+        c.true_background_word != 0 && c.is_enabled(ICET_CORRECT_COLORED_BACKGROUND);
+  } else {
+    c.background = bg;
+    c.background_word = c.true_background_word;
+    c.need_background_correction = false;
+  }
+}
+
+// IceT's drawFindContainedViewport: the screen region (global viewport coordinates) and depth
+// range the bounding vertices project to, with vertices behind the near plane replaced by the
+// intersections of their edges with it.
+void project_bounds(Context& c, const Tile& t) {
+  const Viewport global{t.x, t.y, t.width, t.height};
+  if (c.bounds.empty()) {
+    c.contained_viewport = {t.x, t.y, t.width, t.height};
+    c.near_depth = -1;
+    c.far_depth = 1;
+    return;
+  }
+  Matrix viewport{};  // normalised device x, y to viewport pixels; z/w kept
+  viewport[0] = static_cast<double>(global.w);
+  viewport[5] = static_cast<double>(global.h);
+  viewport[10] = 2;
+  viewport[12] = static_cast<double>(global.w + 2 * global.x);
+  viewport[13] = static_cast<double>(global.h + 2 * global.y);
+  viewport[15] = 2;
+  const Matrix total = multiply(viewport, multiply(c.projection, c.modelview));
+  const std::size_t n = c.bounds.size() / 3;
+  std::vector<std::array<double, 4>> v(n);
+  for (std::size_t i = 0; i < n; ++i)
+    for (int r = 0; r < 4; ++r)
+      v[i][static_cast<std::size_t>(r)] = total[0 * 4 + r] * c.bounds[3 * i] +
+                                          total[1 * 4 + r] * c.bounds[3 * i + 1] +
+                                          total[2 * 4 + r] * c.bounds[3 * i + 2] + total[3 * 4 + r];
+  double left = static_cast<double>(global.x + global.w), right = static_cast<double>(global.x);
+  double bottom = static_cast<double>(global.y + global.h), top = static_cast<double>(global.y);
+  double znear = 1, zfar = -1;
+  auto include = [&](double x, double y) {
+    left = std::min(left, x);
+    right = std::max(right, x);
+    bottom = std::min(bottom, y);
+    top = std::max(top, y);
+  };
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto& p = v[i];
+    if (p[2] + p[3] >= 0) {  // in front of the near plane (z/w >= -1, safe for w = 0)
+      const double inv = 1 / p[3];
+      include(p[0] * inv, p[1] * inv);
+      znear = std::min(znear, p[2] * inv);
+      zfar = std::max(zfar, p[2] * inv);
+    } else {
+      for (std::size_t j = 0; j < n; ++j) {
+        const auto& q = v[j];
+        if (q[2] + q[3] < 0) continue;
+        const double s = (q[2] + q[3]) / (q[2] - p[2] + q[3] - p[3]);
+        const double inv = 1 / ((p[3] - q[3]) * s + q[3]);
+        include(((p[0] - q[0]) * s + q[0]) * inv, ((p[1] - q[1]) * s + q[1]) * inv);
+        znear = -1;
+      }
+    }
+  }
+  left = std::max(std::floor(left), static_cast<double>(global.x));
+  right = std::min(std::ceil(right), static_cast<double>(global.x + global.w));
+  bottom = std::max(std::floor(bottom), static_cast<double>(global.y));
+  top = std::min(std::ceil(top), static_cast<double>(global.y + global.h));
+  c.near_depth = std::max(znear, -1.0);
+  c.far_depth = std::min(zfar, 1.0);
+  c.contained_viewport = {static_cast<IceTInt>(left), static_cast<IceTInt>(bottom),
+                          static_cast<IceTInt>(right - left), static_cast<IceTInt>(top - bottom)};
+}
+
+// The pixels of the tile this rank contributes, relative to the tile (empty if none), from the
+// projected bounds and, for a pre-rendered image, the valid pixels viewport (buffer coordinates:
+// origin at the buffer's lower-left pixel).
+Viewport contributed_region(Context& c, const Tile& t, const IceTInt* valid_pixels) {
+  Viewport contained{c.contained_viewport[0], c.contained_viewport[1], c.contained_viewport[2],
+                     c.contained_viewport[3]};
+  c.rendered_viewport.clear();
+  if (valid_pixels) {
+    c.rendered_viewport.assign(valid_pixels, valid_pixels + 4);
+    contained = intersect(contained, Viewport{t.x + valid_pixels[0], t.y + valid_pixels[1],
+                                              valid_pixels[2], valid_pixels[3]});
+    c.contained_viewport = {static_cast<IceTInt>(contained.x), static_cast<IceTInt>(contained.y),
+                            static_cast<IceTInt>(contained.w), static_cast<IceTInt>(contained.h)};
+  }
+  const Viewport tile{t.x, t.y, t.width, t.height};
+  const Viewport in_tile = intersect(contained, tile);
+  c.tile_contained = c.near_depth <= 1 && c.far_depth >= -1 && !in_tile.empty();
+  if (!c.tile_contained) return {0, 0, 0, 0};
+  return {in_tile.x - t.x, in_tile.y - t.y, in_tile.w, in_tile.h};
+}
+
+// What one frame composites, decided from the state alone.
+struct FrameSetup {
+  Tile tile;
+  std::int64_t pixels = 0;
+  bool z = true;              // z-buffer mode (else blend)
+  bool result_depth = false;  // the result image carries depth
+  bool collect = true;        // gather on the display rank (else leave the result distributed)
+  CompositeOptions opts;
+};
+
+FrameSetup setup_frame(Context& c) {
+  if (!c.tile)
+    fail(ICET_INVALID_OPERATION, "no tile is defined; call icetAddTile before compositing");
+  FrameSetup f;
+  f.tile = *c.tile;
+  f.pixels = static_cast<std::int64_t>(f.tile.width) * f.tile.height;
+  f.z = c.composite_mode == ICET_COMPOSITE_MODE_Z_BUFFER;
+  const bool has_color = c.color_format != ICET_IMAGE_COLOR_NONE;
+  const bool has_depth = c.depth_format == ICET_IMAGE_DEPTH_FLOAT;
+  if (!has_color && !has_depth)
+    fail(ICET_INVALID_OPERATION, "both the color and the depth format are NONE: nothing to "
+                                 "composite");
+  if (f.z && !has_depth)
+    fail(ICET_INVALID_OPERATION,
+         "cannot use the z-buffer composite mode with no depth buffer (depth format NONE)");
+  if (!f.z) {
+    if (c.color_format == ICET_IMAGE_COLOR_NONE || c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT)
+      fail(ICET_INVALID_OPERATION,
+           "blend composite mode needs a color format with alpha (RGBA ubyte or RGBA float)");
+    if (has_depth)
+      raise_warning(ICET_INVALID_VALUE,
+                    "Z buffer ignored during blend composite operation. Output z buffer "
+                    "meaningless.");
+  }
+  // With ICET_COMPOSITE_ONE_BUFFER (the default) only the colour comes back, as in IceT.
+  f.result_depth = has_depth && (!has_color || !c.is_enabled(ICET_COMPOSITE_ONE_BUFFER));
+  f.collect = c.is_enabled(ICET_COLLECT_IMAGES);
+
+  const Schedule s = resolve_schedule(c);
+  f.opts.mode = f.z ? Mode::z : Mode::over;
+  f.opts.precision = c.color_format == ICET_IMAGE_COLOR_RGBA_UBYTE ||
+                             c.color_format == ICET_IMAGE_COLOR_NONE
+                         ? ColorFormat::rgba8
+                         : ColorFormat::rgba32f;
+  // resolve_k is pure: handing the Compositor the resolved vector pins the schedule that
+  // NUMACOMP_ICET_K_VECTOR reports. Folding schedules stay as they are (an explicit vector must
+  // multiply to the rank count).
+  f.opts.strategy = s.strategy;
+  // Unordered compositing (ICET_ORDERED_COMPOSITE off) uses rank order, rank 0 in front.
+  if (c.is_enabled(ICET_ORDERED_COMPOSITE))
+    f.opts.order.assign(c.composite_order.begin(), c.composite_order.end());
+  else
+    f.opts.order = identity_order(c.size);
+  f.opts.root = f.tile.display_rank;
+  f.opts.gather = f.collect;
+  return f;
+}
+
+bool compositor_matches(const Context& c, const FrameSetup& f) {
+  if (!c.compositor) return false;
+  const CompositeOptions& o = c.compositor->options();
+  const ImageDesc d = c.compositor->working_desc();
+  return d.width == f.tile.width && d.height == f.tile.height && o.mode == f.opts.mode &&
+         o.precision == f.opts.precision && o.strategy.kind == f.opts.strategy.kind &&
+         o.strategy.k == f.opts.strategy.k && o.order == f.opts.order && o.root == f.opts.root &&
+         o.gather == f.opts.gather;
+}
+
+// Collective over the context's communicator. Every rank passes its local error (code
+// ICET_NO_ERROR for none) and whether it needs a new Compositor. If any rank failed, every rank
+// throws the error of the lowest failing rank; otherwise returns whether any rank needs a new
+// Compositor. One MPI_Allreduce when nobody failed.
+bool agree_frame(const Context& c, IceTEnum code, const std::string& message, bool rebuild) {
+  int mine[2] = {code != ICET_NO_ERROR ? c.rank : c.size, rebuild ? 0 : 1};
+  int all[2] = {0, 0};
+  MPI_Allreduce(mine, all, 2, MPI_INT, MPI_MIN, c.mpi);
+  if (all[0] == c.size) return all[1] == 0;
+  const int first = all[0];
+  unsigned header[2] = {code, static_cast<unsigned>(message.size())};
+  MPI_Bcast(header, 2, MPI_UNSIGNED, first, c.mpi);
+  std::string text = c.rank == first ? message : std::string(header[1], ' ');
+  MPI_Bcast(text.data(), static_cast<int>(header[1]), MPI_CHAR, first, c.mpi);
+  throw IcetError(header[0], c.rank == first || c.size == 1
+                                 ? text
+                                 : "rank " + std::to_string(first) + ": " + text);
+}
+
+// This rank's input, staged in the Compositor's working format.
+struct Staged {
+  const void* color = nullptr;
+  const float* depth = nullptr;
+};
+
+// Source buffers: `stride` pixels per row, tile pixel (x, y) at index y * stride + x.
+struct Source {
+  const std::byte* color = nullptr;
+  const float* depth = nullptr;
+  std::int64_t stride = 0;
+};
+
+Staged stage_input(Context& c, const FrameSetup& f, const Source& src, const Viewport& region) {
+  const std::int64_t w = f.tile.width, h = f.tile.height;
+  const IceTEnum cf = c.color_format;
+  const std::size_t out_bpp = bytes_per_pixel(f.opts.precision);
+  const std::size_t in_bpp = color_pixel_bytes(cf);
+  const bool full = region.x == 0 && region.y == 0 && region.w == w && region.h == h;
+  // Row y has valid pixels [x0, x1) when region.y <= y < region.y + region.h.
+  const std::int64_t x0 = region.x, x1 = region.x + region.w;
+  auto row_valid = [&](std::int64_t y) {
+    return !region.empty() && y >= region.y && y < region.y + region.h;
+  };
+  Staged s;
+  if (cf == ICET_IMAGE_COLOR_NONE) {
+    s.color = c.dummy.data();  // stays zero; only the depth matters
+  } else if (!f.z && full && src.stride == w && cf != ICET_IMAGE_COLOR_RGB_FLOAT) {
+    s.color = src.color;  // blend mode, every pixel valid, same layout: no copy
+  } else {
+    // z mode gives empty pixels the background colour (see the top of this file); blend mode
+    // leaves them transparent black.
+    std::byte empty[16] = {};
+    if (f.z) {
+      if (f.opts.precision == ColorFormat::rgba8)
+        std::memcpy(empty, &c.background_word, 4);
+      else
+        std::memcpy(empty, c.background.data(), 16);
+    }
+    const float one = 1.0f;
+    for (std::int64_t y = 0; y < h; ++y) {
+      std::byte* out = c.in_color.data() + static_cast<std::size_t>(y * w) * out_bpp;
+      const std::byte* in = src.color + static_cast<std::size_t>(y * src.stride) * in_bpp;
+      const float* d = f.z ? src.depth + y * src.stride : nullptr;
+      const bool valid = row_valid(y);
+      for (std::int64_t x = 0; x < w; ++x, out += out_bpp, in += in_bpp) {
+        const bool active = valid && x >= x0 && x < x1 && (!f.z || d[x] < 1.0f);  // NaN: false
+        if (!active)
+          std::memcpy(out, empty, out_bpp);
+        else if (cf == ICET_IMAGE_COLOR_RGB_FLOAT) {
+          std::memcpy(out, in, 12);  // IceT's RGB colour is opaque
+          std::memcpy(out + 12, &one, 4);
+        } else
+          std::memcpy(out, in, out_bpp);
+      }
+    }
+    s.color = c.in_color.data();
+  }
+  if (f.z) {
+    for (std::int64_t y = 0; y < h; ++y) {
+      float* out = c.in_depth.data() + y * w;
+      const float* d = src.depth + y * src.stride;
+      const bool valid = row_valid(y);
+      for (std::int64_t x = 0; x < w; ++x)
+        out[x] = valid && x >= x0 && x < x1 && d[x] < 1.0f ? d[x] : kEmptyDepth;
+    }
+    s.depth = c.in_depth.data();
+  }
+  return s;
+}
+
+// Allocates (or reuses) every buffer the frame needs, before the agreement, so that running out
+// of memory is an error all ranks see.
+void reserve_buffers(Context& c, const FrameSetup& f, bool render) {
+  const std::size_t n = static_cast<std::size_t>(f.pixels);
+  const std::size_t work_bpp = bytes_per_pixel(f.opts.precision);
+  c.in_color.resize(c.color_format == ICET_IMAGE_COLOR_NONE ? 0 : n * work_bpp);
+  c.in_depth.resize(f.z ? n : 0);
+  if (c.color_format == ICET_IMAGE_COLOR_NONE && c.dummy.size() != n * work_bpp)
+    c.dummy.assign(n * work_bpp, std::byte{0});
+  const bool holds_result = !f.collect || c.rank == f.tile.display_rank;
+  const bool packs = c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT ||
+                     c.color_format == ICET_IMAGE_COLOR_NONE;
+  c.out_rgba.resize(holds_result && packs ? n * work_bpp : 0);
+  c.result_color.resize(holds_result ? n * color_pixel_bytes(c.color_format) : 0);
+  c.result_depth.resize(holds_result && f.result_depth ? n : 0);
+  if (render) {
+    const std::size_t pn = static_cast<std::size_t>(c.physical_width) *
+                           static_cast<std::size_t>(c.physical_height);
+    c.render_color.resize(pn * color_pixel_bytes(c.color_format));
+    c.render_depth.resize(c.depth_format == ICET_IMAGE_DEPTH_FLOAT ? pn : 0);
+  }
+}
+
+// Turns numacomp's result over `range` (pixel indices) into IceT's result image.
+void finish_result(Context& c, const FrameSetup& f, Range range) {
+  if (f.z && !c.result_depth.empty())
+    for (std::int64_t i = range.begin; i < range.end; ++i) {
+      float& d = c.result_depth[static_cast<std::size_t>(i)];
+      if (d == kEmptyDepth) d = 1.0f;  // IceT's far plane
+    }
+  if (!f.z && f.result_depth)  // IceT warned: blend mode has no meaningful depth
+    std::fill(c.result_depth.begin() + range.begin, c.result_depth.begin() + range.end, 1.0f);
+  if (c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT)
+    for (std::int64_t i = range.begin; i < range.end; ++i)
+      std::memcpy(c.result_color.data() + 12 * i, c.out_rgba.data() + 16 * i, 12);
+  if (c.need_background_correction) {
+    if (c.color_format == ICET_IMAGE_COLOR_RGBA_UBYTE) {
+      Rgba8 bg;
+      std::memcpy(&bg, &c.true_background_word, 4);
+      auto* px = reinterpret_cast<Rgba8*>(c.result_color.data());
+      for (std::int64_t i = range.begin; i < range.end; ++i) px[i] = over(px[i], bg);
+    } else {
+      const Rgba32f bg{c.true_background[0], c.true_background[1], c.true_background[2],
+                       c.true_background[3]};
+      auto* px = reinterpret_cast<Rgba32f*>(c.result_color.data());
+      for (std::int64_t i = range.begin; i < range.end; ++i) px[i] = over(px[i], bg);
+    }
+  }
+  c.result.color_format = c.color_format;
+  c.result.depth_format = f.result_depth ? ICET_IMAGE_DEPTH_FLOAT : ICET_IMAGE_DEPTH_NONE;
+  c.result.width = f.tile.width;
+  c.result.height = f.tile.height;
+  c.result.color = c.color_format == ICET_IMAGE_COLOR_NONE ? nullptr : c.result_color.data();
+  c.result.depth = f.result_depth ? c.result_depth.data() : nullptr;
+}
+
+// Marks the context as drawing for the duration of a frame, whatever way the frame ends.
+class DrawingScope {
+ public:
+  explicit DrawingScope(Context& c) : c_(c) { c_.is_drawing = true; }
+  ~DrawingScope() { c_.is_drawing = false; }
+  DrawingScope(const DrawingScope&) = delete;
+  DrawingScope& operator=(const DrawingScope&) = delete;
+
+ private:
+  Context& c_;
+};
+
+struct FrameInput {
+  // Pre-rendered (icetCompositeImage): the buffers and optional valid pixels viewport.
+  bool pre_rendered = false;
+  const IceTVoid* color = nullptr;
+  const IceTVoid* depth = nullptr;
+  const IceTInt* valid_pixels = nullptr;
+};
+
+IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
+                     const IceTDouble* modelview, const IceTFloat* background) {
+  Context& c = require_current();
+  if (c.is_drawing)
+    fail(ICET_INVALID_OPERATION, "recursive frame draw detected (icetDrawFrame or "
+                                 "icetCompositeImage called from a draw callback)");
+  const auto t0 = Clock::now();
+  DrawingScope drawing(c);
+  c.timing = Timing{};
+  c.valid_tile = -1;
+  c.valid_offset = c.valid_num = 0;
+  c.pre_rendered = in.pre_rendered;
+  ++c.frame_count;
+
+  // 1. Local work; a failure is recorded, not thrown, until every rank knows about it.
+  FrameSetup f;
+  Staged staged;
+  IceTEnum code = ICET_NO_ERROR;
+  std::string message;
+  try {
+    f = setup_frame(c);
+    use_matrices(c, projection, modelview);
+    use_background(c, background);
+    if (!in.pre_rendered) {
+      if (c.draw_callback == nullptr)
+        fail(ICET_INVALID_OPERATION, "drawing function not set; call icetDrawCallback");
+      if (c.physical_width < f.tile.width || c.physical_height < f.tile.height)
+        fail(ICET_INVALID_VALUE, "physical render size " + std::to_string(c.physical_width) +
+                                     "x" + std::to_string(c.physical_height) +
+                                     " is smaller than the tile (" +
+                                     std::to_string(f.tile.width) + "x" +
+                                     std::to_string(f.tile.height) + ")");
+    } else {
+      if (c.color_format != ICET_IMAGE_COLOR_NONE && in.color == nullptr)
+        fail(ICET_INVALID_VALUE, "icetCompositeImage: color_buffer is NULL but the color "
+                                 "format is not ICET_IMAGE_COLOR_NONE");
+      if (f.z && in.depth == nullptr)
+        fail(ICET_INVALID_VALUE,
+             "icetCompositeImage: depth_buffer is NULL but z-buffer compositing needs it");
+    }
+    reserve_buffers(c, f, !in.pre_rendered);
+    project_bounds(c, f.tile);
+    const Viewport region = contributed_region(c, f.tile, in.valid_pixels);
+
+    Source src;
+    if (in.pre_rendered) {
+      src = {static_cast<const std::byte*>(in.color), static_cast<const float*>(in.depth),
+             f.tile.width};
+    } else {
+      c.render.color_format = c.color_format;
+      c.render.depth_format = c.depth_format;
+      c.render.width = c.physical_width;
+      c.render.height = c.physical_height;
+      c.render.color = c.render_color.empty() ? nullptr : c.render_color.data();
+      c.render.depth = c.render_depth.empty() ? nullptr : c.render_depth.data();
+      if (c.tile_contained || c.is_enabled(ICET_RENDER_EMPTY_IMAGES)) {
+        // IceT's tile projection: the tile fills the lower-left corner of a physical render
+        // window larger than it.
+        Matrix fit{};
+        const double sx = static_cast<double>(f.tile.width) / c.physical_width;
+        const double sy = static_cast<double>(f.tile.height) / c.physical_height;
+        fit[0] = sx;
+        fit[5] = sy;
+        fit[10] = 1;
+        fit[12] = sx - 1;
+        fit[13] = sy - 1;
+        fit[15] = 1;
+        const Matrix tile_projection = multiply(fit, c.projection);
+        const IceTInt readback[4] = {static_cast<IceTInt>(region.x),
+                                     static_cast<IceTInt>(region.y),
+                                     static_cast<IceTInt>(region.w),
+                                     static_cast<IceTInt>(region.h)};
+        const auto tr = Clock::now();
+        c.draw_callback(tile_projection.data(), c.modelview.data(), c.background.data(),
+                        readback, make_image(&c.render));
+        c.timing.render = seconds_since(tr);
+      }
+      src = {c.render_color.data(), c.render_depth.empty() ? nullptr : c.render_depth.data(),
+             c.physical_width};
+    }
+    const auto ts = Clock::now();
+    staged = stage_input(c, f, src, region);
+    c.timing.buffer_read = seconds_since(ts);
+  } catch (const std::exception& e) {
+    code = code_of(e);
+    message = e.what();
+  }
+
+  // 2. Agree on errors and on rebuilding the Compositor.
+  const bool local_stale = code == ICET_NO_ERROR && !compositor_matches(c, f);
+  if (agree_frame(c, code, message, local_stale)) {
+    c.compositor.reset();
+    std::string err;
+    IceTEnum err_code = ICET_NO_ERROR;
+    try {
+      c.compositor = std::make_unique<Compositor>(c.mpi, f.tile.width, f.tile.height, f.opts);
+      debug("numacomp schedule " + f.opts.strategy.to_string() + " for " +
+            std::to_string(c.size) + " processes");
+    } catch (const std::exception& e) {
+      err = e.what();
+      err_code = code_of(e);
+    }
+    agree_frame(c, err_code, err, false);  // the constructor agrees on bad options itself;
+                                           // this catches failures after its agreement
+  }
+
+  // 3. Composite.
+  const bool holds_result = !f.collect || c.rank == f.tile.display_rank;
+  ImageView out;
+  if (holds_result) {
+    const bool packs = c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT ||
+                       c.color_format == ICET_IMAGE_COLOR_NONE;
+    const bool want_depth = f.z && f.result_depth;
+    out = ImageView(ImageDesc{f.tile.width, f.tile.height, f.opts.precision, want_depth},
+                    packs ? c.out_rgba.data() : c.result_color.data(),
+                    want_depth ? c.result_depth.data() : nullptr);
+  }
+  const ImageDesc in_desc{f.tile.width, f.tile.height, f.opts.precision, f.z};
+  const FrameStats st = c.compositor->composite(ConstImageView(in_desc, staged.color, staged.depth),
+                                                out);
+
+  // 4. IceT's result.
+  IceTImage image = icetImageNull();
+  if (holds_result) {
+    const Range range = f.collect ? Range{0, f.pixels} : c.compositor->owned();
+    finish_result(c, f, range);
+    c.valid_tile = range.empty() ? -1 : 0;
+    c.valid_offset = static_cast<IceTInt>(range.begin);
+    c.valid_num = static_cast<IceTInt>(range.size());
+    image = make_image(&c.result);
+  }
+  c.timing.blend = st.composite_ms / 1000;
+  c.timing.collect = st.gather_ms / 1000;
+  c.timing.bytes_sent = st.bytes_sent;
+  c.timing.total_draw = seconds_since(t0);
+  c.timing.composite = c.timing.total_draw - c.timing.render - c.timing.buffer_read;
+  return image;
+}
+
+}  // namespace
+
+}  // namespace numacomp::icet
+
+using namespace numacomp::icet;
+
+extern "C" {
+
+IceTImage icetDrawFrame(const IceTDouble* projection_matrix, const IceTDouble* modelview_matrix,
+                        const IceTFloat* background_color) {
+  return guarded(icetImageNull(), [&] {
+    return draw_frame(FrameInput{}, projection_matrix, modelview_matrix, background_color);
+  });
+}
+
+IceTImage icetCompositeImage(const IceTVoid* color_buffer, const IceTVoid* depth_buffer,
+                             const IceTInt* valid_pixels_viewport,
+                             const IceTDouble* projection_matrix,
+                             const IceTDouble* modelview_matrix,
+                             const IceTFloat* background_color) {
+  return guarded(icetImageNull(), [&] {
+    FrameInput in;
+    in.pre_rendered = true;
+    in.color = color_buffer;
+    in.depth = depth_buffer;
+    in.valid_pixels = valid_pixels_viewport;
+    return draw_frame(in, projection_matrix, modelview_matrix, background_color);
+  });
+}
+
+}  // extern "C"

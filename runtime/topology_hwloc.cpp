@@ -1,0 +1,259 @@
+// Reading a machine with hwloc into the topology graph (runtime/topology.hpp says what is kept).
+#include <hwloc.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <map>
+
+#include "runtime/error.hpp"
+#include "runtime/topology.hpp"
+
+namespace numacomp {
+
+namespace {
+
+// Owns an hwloc topology; the destructor runs on every error path.
+struct Hwloc {
+  hwloc_topology_t t = nullptr;
+  Hwloc() {
+    if (hwloc_topology_init(&t) != 0) throw Error("hwloc_topology_init failed");
+    // hwloc drops every I/O object by default; keep bridges and devices that matter (GPUs, NICs,
+    // disks) and the bridges leading to them.
+    hwloc_topology_set_io_types_filter(t, HWLOC_TYPE_FILTER_KEEP_IMPORTANT);
+  }
+  ~Hwloc() {
+    if (t) hwloc_topology_destroy(t);
+  }
+  Hwloc(const Hwloc&) = delete;
+  Hwloc& operator=(const Hwloc&) = delete;
+};
+
+bool is_gpu(hwloc_obj_t o) {
+  if (o->type != HWLOC_OBJ_PCI_DEVICE) return false;
+  const auto& p = o->attr->pcidev;
+  // NVIDIA (0x10de) VGA (0x0300) or 3D (0x0302) controllers. Server BMCs (e.g. ASPEED) are VGA
+  // controllers too, hence the vendor test.
+  return p.vendor_id == 0x10de && (p.class_id == 0x0300 || p.class_id == 0x0302);
+}
+
+std::string busid_of(const hwloc_obj_attr_u::hwloc_pcidev_attr_s& p) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%04x:%02x:%02x.%x", static_cast<unsigned>(p.domain), p.bus,
+                p.dev, p.func);
+  return buf;
+}
+
+class Converter {
+ public:
+  explicit Converter(hwloc_topology_t topo) : topo_(topo) {}
+
+  Topology run() {
+    hwloc_obj_t root = hwloc_get_root_obj(topo_);
+    const char* host = hwloc_obj_get_info_by_name(root, "HostName");
+    add(NodeKind::host, -1, host && *host ? host : "localhost");
+    std::map<unsigned, int> package_node;  // os index -> graph node
+    for (hwloc_obj_t p = nullptr; (p = hwloc_get_next_obj_by_type(topo_, HWLOC_OBJ_PACKAGE, p));) {
+      const int id = add(NodeKind::package, 0, "Package#" + std::to_string(p->os_index));
+      t_.nodes[id].os_index = static_cast<int>(p->os_index);
+      package_node[p->logical_index] = id;
+    }
+    for (hwloc_obj_t n = nullptr; (n = hwloc_get_next_obj_by_type(topo_, HWLOC_OBJ_NUMANODE, n));) {
+      hwloc_obj_t pkg = hwloc_get_ancestor_obj_by_type(topo_, HWLOC_OBJ_PACKAGE, n);
+      const int parent = pkg ? package_node.at(pkg->logical_index) : 0;
+      const int id = add(NodeKind::numa, parent, "NUMANode#" + std::to_string(n->os_index));
+      t_.nodes[id].os_index = static_cast<int>(n->os_index);
+      numa_node_[n->os_index] = id;
+    }
+    for (hwloc_obj_t b = nullptr; (b = hwloc_get_next_bridge(topo_, b));) {
+      if (b->attr->bridge.upstream_type != HWLOC_OBJ_BRIDGE_HOST) continue;
+      // A host bridge belongs where its locality does: one NUMA node, else its package, else the
+      // whole host (e.g. an I/O hub shared by both sockets).
+      hwloc_obj_t local = hwloc_get_non_io_ancestor_obj(topo_, b);
+      int parent = 0;
+      if (local && local->nodeset && hwloc_bitmap_weight(local->nodeset) == 1) {
+        auto it = numa_node_.find(static_cast<unsigned>(hwloc_bitmap_first(local->nodeset)));
+        if (it != numa_node_.end()) parent = it->second;
+      }
+      if (parent == 0 && local) {
+        hwloc_obj_t pkg = local->type == HWLOC_OBJ_PACKAGE
+                              ? local
+                              : hwloc_get_ancestor_obj_by_type(topo_, HWLOC_OBJ_PACKAGE, local);
+        if (pkg) parent = package_node.at(pkg->logical_index);
+      }
+      const auto& d = b->attr->bridge.downstream.pci;
+      char buf[48];
+      std::snprintf(buf, sizeof buf, "%04x:[%02x-%02x]", static_cast<unsigned>(d.domain),
+                    d.secondary_bus, d.subordinate_bus);
+      const int hb = add(NodeKind::hostbridge, parent, "");
+      t_.nodes[hb].busid = buf;
+      pci_children(b, hb, 0);
+    }
+    read_nvlinks();
+    prune();
+    t_.normalize();
+    t_.validate();
+    return std::move(t_);
+  }
+
+ private:
+  int add(NodeKind k, int parent, std::string name) {
+    const int id = static_cast<int>(t_.nodes.size());
+    TopoNode n;
+    n.id = id;
+    n.kind = k;
+    n.parent = parent;
+    n.name = std::move(name);
+    t_.nodes.push_back(std::move(n));
+    return id;
+  }
+
+  // bridge_depth: PCI-to-PCI bridges from the host bridge down to `obj` (0 for the host bridge).
+  void pci_children(hwloc_obj_t obj, int graph_parent, int bridge_depth) {
+    for (hwloc_obj_t c = obj->io_first_child; c; c = c->next_sibling) {
+      if (c->type == HWLOC_OBJ_BRIDGE && c->attr->bridge.upstream_type == HWLOC_OBJ_BRIDGE_PCI) {
+        const int d = bridge_depth + 1;
+        if (d >= 2 && d % 2 == 0) {
+          // A switch upstream port: one switch node; its downstream ports (odd depths) fold in.
+          const int sw = add(NodeKind::pcie_switch, graph_parent, "");
+          t_.nodes[sw].busid = busid_of(c->attr->bridge.upstream.pci);
+          t_.nodes[sw].link_gbs = positive(c->attr->bridge.upstream.pci.linkspeed);
+          pci_children(c, sw, d);
+        } else {
+          pci_children(c, graph_parent, d);  // root port or downstream port
+        }
+      } else if (is_gpu(c)) {
+        const char* model = hwloc_obj_get_info_by_name(c, "PCIDevice");
+        char ids[32];
+        std::snprintf(ids, sizeof ids, "NVIDIA %04x", c->attr->pcidev.device_id);
+        const int g = add(NodeKind::gpu, graph_parent, model && *model ? model : ids);
+        t_.nodes[g].busid = busid_of(c->attr->pcidev);
+        t_.nodes[g].link_gbs = positive(c->attr->pcidev.linkspeed);
+        gpu_by_bus_[t_.nodes[g].busid] = g;
+      }
+    }
+  }
+
+  static double positive(float v) { return std::isfinite(v) && v > 0 ? static_cast<double>(v) : 0.0; }
+
+  // The GPU graph node an object of the NVLink matrix stands for: a GPU PCI device, or an OS
+  // device (NVML's "nvml0") below one. -1 for anything else (NVSwitch ports, POWER NVLink ports).
+  int gpu_of(hwloc_obj_t o) {
+    for (; o && o->type == HWLOC_OBJ_OS_DEVICE; o = o->parent) {
+    }
+    if (!o || o->type != HWLOC_OBJ_PCI_DEVICE) return -1;
+    auto it = gpu_by_bus_.find(busid_of(o->attr->pcidev));
+    return it == gpu_by_bus_.end() ? -1 : it->second;
+  }
+
+  // hwloc reports NVLinks (from NVML, or an XML file) as a bandwidth matrix named
+  // "NVLinkBandwidth" in MB/s. With NVSwitches the matrix also holds the switches (heterogeneous
+  // types): a GPU pair then gets, through every switch, the smaller of its two bandwidths to it.
+  void read_nvlinks() {
+    unsigned nr = 0;
+    if (hwloc_distances_get_by_name(topo_, "NVLinkBandwidth", &nr, nullptr, 0) != 0 || nr == 0) return;
+    std::vector<hwloc_distances_s*> d(nr);
+    if (hwloc_distances_get_by_name(topo_, "NVLinkBandwidth", &nr, d.data(), 0) != 0) return;
+    std::map<std::pair<int, int>, double> bw;
+    for (unsigned m = 0; m < nr; ++m) {
+      const unsigned n = d[m]->nbobjs;
+      std::vector<int> g(n);
+      for (unsigned i = 0; i < n; ++i) g[i] = gpu_of(d[m]->objs[i]);
+      auto v = [&](unsigned i, unsigned j) { return static_cast<double>(d[m]->values[i * n + j]); };
+      for (unsigned i = 0; i < n; ++i) {
+        for (unsigned j = 0; j < n; ++j) {
+          if (i == j || g[i] < 0 || g[j] < 0 || g[i] >= g[j]) continue;
+          double b = v(i, j);
+          for (unsigned h = 0; h < n; ++h) {
+            if (g[h] < 0 && h != i && h != j) b += std::min(v(i, h), v(h, j));
+          }
+          if (b > 0) bw[{g[i], g[j]}] += b;
+        }
+      }
+      hwloc_distances_release(topo_, d[m]);
+    }
+    for (const auto& [k, b] : bw) {
+      // NV#: hwloc counts 25000 MB/s per link for NVLink 2 and later (20000 for NVLink 1, which
+      // therefore reads one link low here).
+      const int links = std::max(1, static_cast<int>(std::lround(b / 25000.0)));
+      t_.nvlinks.push_back(NvLink{k.first, k.second, b, links});
+    }
+  }
+
+  // Drop host bridges and switches that lead to no GPU: they carry no compositing traffic.
+  void prune() {
+    const int n = static_cast<int>(t_.nodes.size());
+    std::vector<char> keep(n, 0);
+    // Parents were added before their children, so one backwards pass sees every child first.
+    for (int i = n - 1; i >= 0; --i) {
+      const auto k = t_.nodes[i].kind;
+      if (k == NodeKind::gpu || k == NodeKind::host || k == NodeKind::package || k == NodeKind::numa) {
+        keep[i] = 1;
+      }
+      if (keep[i] && k == NodeKind::gpu) {
+        for (int p = t_.nodes[i].parent; p >= 0 && !keep[p]; p = t_.nodes[p].parent) keep[p] = 1;
+      }
+    }
+    std::vector<int> remap(n, -1);
+    std::vector<TopoNode> out;
+    for (int i = 0; i < n; ++i) {
+      if (!keep[i]) continue;
+      remap[i] = static_cast<int>(out.size());
+      TopoNode c = t_.nodes[i];
+      c.id = remap[i];
+      c.parent = c.parent < 0 ? -1 : remap[c.parent];
+      out.push_back(std::move(c));
+    }
+    for (auto& l : t_.nvlinks) {
+      l.a = remap[l.a];
+      l.b = remap[l.b];
+    }
+    t_.nodes = std::move(out);
+  }
+
+  hwloc_topology_t topo_;
+  Topology t_;
+  std::map<unsigned, int> numa_node_;
+  std::map<std::string, int> gpu_by_bus_;
+};
+
+Topology load(Hwloc& h, const std::string& source) {
+  if (hwloc_topology_load(h.t) != 0) {
+    throw Error("hwloc could not load the topology of " + source + ": " + std::strerror(errno));
+  }
+  return Converter(h.t).run();
+}
+
+}  // namespace
+
+Topology load_machine_hwloc() {
+  Hwloc h;
+  return load(h, "this machine");
+}
+
+Topology load_machine_xml(const std::string& path) {
+  Hwloc h;
+  // hwloc_topology_set_xml fails for unreadable or malformed files; if we ignored that, load()
+  // would silently read this machine instead.
+  errno = 0;
+  if (hwloc_topology_set_xml(h.t, path.c_str()) != 0) {
+    const int e = errno;
+    throw Error("cannot read hwloc XML topology '" + path + "': " +
+                (e ? std::strerror(e) : "not a valid hwloc XML file") +
+                " (check it with: lstopo --input " + path + ")");
+  }
+  return load(h, "'" + path + "'");
+}
+
+Topology load_machine_xml_text(std::string_view xml) {
+  Hwloc h;
+  std::string buf(xml);
+  errno = 0;
+  if (hwloc_topology_set_xmlbuffer(h.t, buf.c_str(), static_cast<int>(buf.size()) + 1) != 0) {
+    throw Error("cannot read hwloc XML topology from memory: not a valid hwloc XML document");
+  }
+  return load(h, "an XML document");
+}
+
+}  // namespace numacomp

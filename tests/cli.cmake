@@ -1,0 +1,216 @@
+# End-to-end tests of the numacomp command (included by tests/CMakeLists.txt): generated per-rank
+# EXR files composited by `mpirun -n P numacomp composite` and checked against reference_composite,
+# bad inputs that must fail on every rank with one message and exit code 1 (never hang: each case
+# has a timeout), `numacomp render` with its built-in check, and `numacomp bench`.
+#
+# Cases that read or write EXR files are registered without OpenEXR too, but DISABLED, so CTest
+# lists them as not run instead of passing them silently.
+
+add_executable(cli_tool cli/cli_tool.cpp)
+target_compile_options(cli_tool PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(cli_tool PRIVATE numacomp numacomp_io)
+if(OpenEXR_FOUND)
+  target_link_libraries(cli_tool PRIVATE OpenEXR::OpenEXR)
+endif()
+
+set(CLI_WORK ${CMAKE_CURRENT_BINARY_DIR}/cli)
+set(CLI_SCRIPT ${CMAKE_CURRENT_SOURCE_DIR}/cli/run_case.cmake)
+set(CLI_TOOL $<TARGET_FILE:cli_tool>)
+set(CLI_EXE $<TARGET_FILE:numacomp_cli>)
+
+# cli_case(name [EXR] [NP p] CMD a b ... [other run_case.cmake variables as KEY value])
+# List-valued keys (CMD CHECK EXISTS ABSENT JSON_EXPECT) take several values; no value may
+# contain "[" or "]" (CMake list syntax) or ";".
+function(cli_case name)
+  cmake_parse_arguments(C "EXR" "NP;WORKDIR;EXPECT_RC;EXPECT_ONCE;EXPECT_OUT_ONCE;EXPECT_REGEX;JSON"
+                        "CMD;CHECK;EXISTS;ABSENT;JSON_EXPECT;FIXTURES_SETUP;FIXTURES_REQUIRED"
+                        ${ARGN})
+  set(defs)
+  foreach(key WORKDIR EXPECT_RC EXPECT_ONCE EXPECT_OUT_ONCE EXPECT_REGEX JSON)
+    if(DEFINED C_${key})
+      list(APPEND defs "-D${key}=${C_${key}}")
+    endif()
+  endforeach()
+  foreach(key CMD CHECK EXISTS ABSENT JSON_EXPECT)
+    if(DEFINED C_${key})
+      list(JOIN C_${key} "|" joined)
+      list(APPEND defs "-D${key}=${joined}")
+    endif()
+  endforeach()
+  set(test cli.${name})
+  add_test(NAME ${test} COMMAND ${CMAKE_COMMAND} ${defs} -P ${CLI_SCRIPT})
+  set(np 1)
+  if(C_NP)
+    set(np ${C_NP})
+  endif()
+  set_tests_properties(${test} PROPERTIES LABELS "cli;mpi" TIMEOUT 180 PROCESSORS ${np}
+                                          ENVIRONMENT "${NUMACOMP_MPI_TEST_ENV}")
+  if(C_FIXTURES_SETUP)
+    set_tests_properties(${test} PROPERTIES FIXTURES_SETUP "${C_FIXTURES_SETUP}")
+  endif()
+  if(C_FIXTURES_REQUIRED)
+    set_tests_properties(${test} PROPERTIES FIXTURES_REQUIRED "${C_FIXTURES_REQUIRED}")
+  endif()
+  if(C_EXR AND NOT OpenEXR_FOUND)
+    set_tests_properties(${test} PROPERTIES DISABLED TRUE)
+  endif()
+endfunction()
+
+# The mpirun prefix for P ranks, as a list.
+function(cli_mpirun out np)
+  set(${out} ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${np} --oversubscribe --bind-to none
+             ${MPIEXEC_PREFLAGS} ${CLI_EXE} PARENT_SCOPE)
+endfunction()
+
+# --- generated inputs: cli_parts(set ranks width height mode [gen flags]) -----------------------------
+function(cli_parts set ranks width height mode)
+  set(CLI_${set}_RANKS ${ranks} PARENT_SCOPE)
+  set(CLI_${set}_SIZE ${width} ${height} PARENT_SCOPE)
+  cli_case(gen.${set} EXR WORKDIR ${CLI_WORK}/${set}
+           CMD ${CLI_TOOL} gen --dir ${CLI_WORK}/${set} --ranks ${ranks} --width ${width}
+               --height ${height} --mode ${mode} --seed ${ranks}${width} ${ARGN}
+           FIXTURES_SETUP cli_${set})
+endfunction()
+
+cli_parts(p1z 1 23 17 z)
+cli_parts(p1o 1 23 17 over)
+cli_parts(p3z 3 37 29 z)
+cli_parts(p3o 3 37 29 over --with-z)  # over-mode parts that also carry Z: --mode over must ignore it
+cli_parts(p4z 4 41 33 z)
+cli_parts(p4o 4 41 33 over)
+cli_parts(missing 3 16 12 z --missing 2)
+cli_parts(baddisplay 3 16 12 z --bad-display 1)
+
+# --- composite and check: cli_composite(name set mode precision [composite flags]) --------------------
+# `mode` is what the result must be composited in (and what the checker uses); the flags decide how
+# numacomp gets there (explicitly or from the inputs). Over mode's tolerance is 4 P units in the last
+# place, the same pass mark as `numacomp render`'s check (apps/render.cpp explains it).
+function(cli_composite name set mode precision)
+  cmake_parse_arguments(X "" "ORDER" "" ${ARGN})
+  set(np ${CLI_${set}_RANKS})
+  list(GET CLI_${set}_SIZE 0 width)
+  list(GET CLI_${set}_SIZE 1 height)
+  set(dir ${CLI_WORK}/${set})
+  set(work ${CLI_WORK}/out.${name})
+  set(parts)
+  math(EXPR last "${np} - 1")
+  foreach(r RANGE ${last})
+    list(APPEND parts ${dir}/part-${r}.exr)
+  endforeach()
+  set(order_args)
+  set(check_order)
+  if(X_ORDER)
+    set(order_args --order ${X_ORDER})
+    set(check_order --order ${X_ORDER})
+  endif()
+  math(EXPR tol "4 * ${np}")
+  cli_mpirun(mpirun ${np})
+  cli_case(composite.${name} EXR NP ${np} WORKDIR ${work}
+           CMD ${mpirun} composite --input ${dir}/part-{rank}.exr --output ${work}/result.exr
+               --stats ${work}/stats.json --frames 2 --precision ${precision} ${order_args}
+               ${X_UNPARSED_ARGUMENTS}
+           CHECK ${CLI_TOOL} check --result ${work}/result.exr --mode ${mode} --precision ${precision}
+                 ${check_order} --tolerance-ulp ${tol} ${parts}
+           JSON ${work}/stats.json
+           JSON_EXPECT ranks=${np} width=${width} height=${height} mode=${mode}
+                       precision=${precision} frames=2
+           FIXTURES_REQUIRED cli_${set})
+endfunction()
+
+cli_composite(p1.z.auto p1z z rgba32f)
+cli_composite(p1.over.auto p1o over rgba16f)
+cli_composite(p3.z.bswap p3z z rgba32f --strategy bswap)
+cli_composite(p3.z.direct.rgba16f p3z z rgba16f --strategy direct)
+cli_composite(p3.z.radixk3.rgba8 p3z z rgba8 --strategy radixk:3)
+cli_composite(p3.over.order p3o over rgba32f --mode over ORDER 2,0,1)
+cli_composite(p3.over.direct.rgba8 p3o over rgba8 --mode over --strategy direct)
+cli_composite(p4.z.auto p4z z rgba32f)
+cli_composite(p4.z.radixk22.rgba8 p4z z rgba8 --strategy radixk:2,2)
+cli_composite(p4.z.direct.root2 p4z z rgba16f --strategy direct --root 2)
+cli_composite(p4.over.bswap.order p4o over rgba32f --strategy bswap ORDER 3,1,0,2)
+cli_composite(p4.over.radixk4.rgba16f p4o over rgba16f --strategy radixk:4)
+
+# --- bad input: one message from rank 0, exit code 1 on every rank, nothing written ----------------
+function(cli_bad name set message)
+  set(np ${CLI_${set}_RANKS})
+  set(work ${CLI_WORK}/out.bad.${name})
+  cli_mpirun(mpirun ${np})
+  cli_case(bad.${name} EXR NP ${np} WORKDIR ${work}
+           CMD ${mpirun} composite --input ${CLI_WORK}/${set}/part-{rank}.exr
+               --output ${work}/result.exr --stats ${work}/stats.json ${ARGN}
+           EXPECT_RC 1 EXPECT_ONCE "numacomp: error: ${message}"
+           ABSENT ${work}/result.exr ${work}/stats.json
+           FIXTURES_REQUIRED cli_${set})
+endfunction()
+
+cli_bad(missing missing "rank 2: cannot read ${CLI_WORK}/missing/part-2.exr: no such file")
+cli_bad(display baddisplay "the inputs disagree on the display window: ${CLI_WORK}/baddisplay/part-0.exr has 16x12 at (3,-2), ${CLI_WORK}/baddisplay/part-1.exr has 17x12 at (3,-2)")
+cli_bad(mode_z_without_z p4o "--mode z needs a Z channel in every input" --mode z)
+cli_bad(root p3z "rank 0: --root 3 is not a rank of this job (0..2)" --root 3)
+cli_bad(order p3z "rank 0: visibility order [0,1,1] names rank 1 twice" --order 0,1,1)
+cli_bad(strategy p4z "rank 0: radix-k vector [3,2] multiplies to 6 but there are 4 ranks"
+        --strategy radixk:3,2)
+
+cli_mpirun(mpirun3 3)
+cli_case(bad.output_dir EXR NP 3 WORKDIR ${CLI_WORK}/out.bad.output_dir
+         CMD ${mpirun3} composite --input ${CLI_WORK}/p3z/part-{rank}.exr
+             --output ${CLI_WORK}/out.bad.output_dir/no/such/dir/result.exr
+         EXPECT_RC 1 EXPECT_ONCE "does not exist"
+         FIXTURES_REQUIRED cli_p3z)
+
+# --- command-line errors and help: printed once, CLI11's exit code on every rank ----------------------
+cli_case(usage.missing_output NP 3 CMD ${mpirun3} composite --input x.exr
+         EXPECT_RC 106 EXPECT_ONCE "--output is required")
+cli_case(usage.help NP 3 CMD ${mpirun3} --help EXPECT_OUT_ONCE "Subcommands:")
+
+# --- the renderer: its own reference check, and its parts through `numacomp composite` ----------------
+cli_case(render.z NP 3 WORKDIR ${CLI_WORK}/out.render.z
+         CMD ${mpirun3} render --width 96 --height 64 --out ${CLI_WORK}/out.render.z --frames 2
+         EXISTS ${CLI_WORK}/out.render.z/result.png
+         JSON ${CLI_WORK}/out.render.z/stats.json
+         JSON_EXPECT ranks=3 width=96 height=64 mode=z check.passed=ON check.depth_mismatches=0
+                     frames=2)
+cli_mpirun(mpirun4 4)
+cli_case(render.over NP 4 WORKDIR ${CLI_WORK}/out.render.over
+         CMD ${mpirun4} render --width 80 --height 60 --out ${CLI_WORK}/out.render.over --mode over
+             --order 3,1,0,2 --strategy radixk:2,2 --precision rgba16f
+         EXISTS ${CLI_WORK}/out.render.over/result.png
+         JSON ${CLI_WORK}/out.render.over/stats.json
+         JSON_EXPECT ranks=4 mode=over precision=rgba16f check.passed=ON k.0=2 k.1=2 order.0=3)
+
+foreach(mode z over)
+  set(work ${CLI_WORK}/render_parts_${mode})
+  set(order_args)
+  if(mode STREQUAL "over")
+    set(order_args --order 1,2,0)
+  endif()
+  cli_case(render.parts_only.${mode} EXR NP 3 WORKDIR ${work}
+           CMD ${mpirun3} render --parts-only --width 50 --height 40 --out ${work} --mode ${mode}
+               ${order_args}
+           EXISTS ${work}/parts/part-0.exr ${work}/parts/part-2.exr
+           ABSENT ${work}/result.png
+           FIXTURES_SETUP cli_render_parts_${mode})
+  cli_case(render.parts_composite.${mode} EXR NP 3 WORKDIR ${work}/composite
+           CMD ${mpirun3} composite --input ${work}/parts/part-{rank}.exr
+               --output ${work}/composite/result.exr ${order_args}
+           CHECK ${CLI_TOOL} check --result ${work}/composite/result.exr --mode ${mode}
+                 --precision rgba32f ${order_args} --tolerance-ulp 12
+                 ${work}/parts/part-0.exr ${work}/parts/part-1.exr ${work}/parts/part-2.exr
+           FIXTURES_REQUIRED cli_render_parts_${mode})
+endforeach()
+
+# --- the benchmark: every variant measured and reported ---------------------------------------------
+cli_case(bench.z NP 4 WORKDIR ${CLI_WORK}/out.bench.z
+         CMD ${mpirun4} bench --width 64 --height 48 --frames 3 --warmup 1
+             --strategy bswap,direct,radixk:2,2 --precision rgba8,rgba32f
+             --json ${CLI_WORK}/out.bench.z/bench.json
+         EXPECT_OUT_ONCE "radixk:2,2 rgba8"
+         JSON ${CLI_WORK}/out.bench.z/bench.json
+         JSON_EXPECT ranks=4 "#variants=6" variants.0.strategy=bswap variants.0.precision=rgba8
+                     variants.4.strategy=radixk:2,2 variants.4.k.1=2 variants.5.precision=rgba32f
+                     variants.5.frames=3)
+cli_case(bench.over.sparse NP 3 WORKDIR ${CLI_WORK}/out.bench.over
+         CMD ${mpirun3} bench --width 40 --height 30 --frames 2 --warmup 0 --mode over
+             --active 0.3 --strategy auto,direct --json ${CLI_WORK}/out.bench.over/bench.json
+         JSON ${CLI_WORK}/out.bench.over/bench.json
+         JSON_EXPECT ranks=3 mode=over "#variants=2" variants.1.k.0=3)

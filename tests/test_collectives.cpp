@@ -1,0 +1,469 @@
+// Collective compositing under mpirun (registered at P = 1, 2, 3, 4, 5, 8): every strategy valid
+// for P, both modes, every precision, several visibility orders, roots, transports and image
+// sizes, gathered and distributed, against the serial float64 reference.
+//
+// Inputs are a pure function of (seed, rank, pixel) (test_util.hpp), so each rank regenerates every
+// rank's input and computes the reference locally; no communication is involved in checking.
+// Tolerances: z mode is bit-exact (colour bits and depth bits: it only selects fragments). over
+// mode is within test::over_tolerance(P, precision, output format), derived in test_util.hpp:
+//   tol(P, F) = 2 (P - 1) rho_F (1 + P rho_F), rho_rgba8 = 1/510 (half a unit of 1/255, one
+//   rounding per blend; saturation never triggers for valid premultiplied input),
+//   rho_rgba16f = 2^-12 + 3.01 * 2^-24 (half ulp of a value in [0,1] after a float blend),
+//   rho_rgba32f = 3.01 * 2^-24 (three float roundings),
+// because every result pixel is a tree of P - 1 blends, each rounding once to F, whose colour
+// error reaches the result scaled by a transmittance <= 1 and whose alpha error multiplies a back
+// colour <= 1. A different output format adds one rounding of that format.
+#include <gtest/gtest.h>
+#include <mpi.h>
+
+#include <algorithm>
+#include <memory>
+#include <numeric>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "collectives/compositor.hpp"
+#include "runtime/error.hpp"
+#include "runtime/reference.hpp"
+#include "test_util.hpp"
+
+namespace numacomp {
+namespace {
+
+using test::Content;
+using test::ImageSpec;
+
+constexpr ColorFormat kFormats[] = {ColorFormat::rgba8, ColorFormat::rgba16f, ColorFormat::rgba32f};
+constexpr Mode kModes[] = {Mode::z, Mode::over};
+
+MPI_Comm world() {
+  return MPI_COMM_WORLD;
+}
+int rank() {
+  return test::comm_rank(world());
+}
+int ranks() {
+  return test::comm_size(world());
+}
+
+struct Case {
+  std::int64_t width = 1, height = 1;
+  Mode mode = Mode::z;
+  ColorFormat precision = ColorFormat::rgba32f;
+  ColorFormat input = ColorFormat::rgba32f;   // format of every rank's input
+  ColorFormat output = ColorFormat::rgba32f;  // format of the output image
+  bool input_depth = true;                    // inputs carry depth (always in z mode)
+  bool output_depth = false;                  // output carries depth
+  Strategy strategy;
+  std::vector<int> order;  // empty = identity
+  int root = 0;
+  bool gather = true;
+  std::string transport = "mpi";
+  std::function<ImageSpec(int)> spec_of = [](int) { return ImageSpec{}; };
+  bool repeat = true;  // composite twice and require identical bits
+
+  std::string label() const {
+    std::ostringstream s;
+    s << width << "x" << height << " mode " << to_string(mode) << " precision "
+      << to_string(precision) << " input " << to_string(input) << (input_depth ? "+z" : "")
+      << " output " << to_string(output) << (output_depth ? "+z" : "") << " strategy "
+      << strategy.to_string() << " order "
+      << (order.empty() ? "identity(empty)" : test::to_string(order)) << " root " << root
+      << (gather ? " gather" : " distributed") << " transport '" << transport << "' inputs:";
+    for (int r = 0; r < ranks(); ++r) s << " " << spec_of(r).to_string();
+    return s.str();
+  }
+};
+
+CompositeOptions options_of(const Case& c) {
+  CompositeOptions o;
+  o.mode = c.mode;
+  o.precision = c.precision;
+  o.strategy = c.strategy;
+  o.order = c.order;
+  o.root = c.root;
+  o.gather = c.gather;
+  o.transport = c.transport;
+  return o;
+}
+
+std::vector<Image> inputs_of(const Case& c) {
+  const ImageDesc d{c.width, c.height, c.input, c.mode == Mode::z || c.input_depth};
+  return test::make_images(d, ranks(), c.spec_of);
+}
+
+// Bytes the plan moves in one frame before the gather, summed over ranks: fold senders move N
+// pixels each, and round i moves (k_i - 1) N prod_{j>i} k_j pixels (see test_plan.cpp); a pixel is
+// the working colour plus, in z mode, a float depth.
+std::uint64_t plan_bytes(const Plan& p, const CompositeOptions& o) {
+  const std::uint64_t px = bytes_per_pixel(o.precision) + (o.mode == Mode::z ? sizeof(float) : 0);
+  int Pv = 1;
+  for (int k : p.k) Pv *= k;
+  std::uint64_t pixels = static_cast<std::uint64_t>(p.ranks - Pv) * p.pixels;
+  int after = Pv;
+  for (int k : p.k) {
+    after /= k;
+    pixels += static_cast<std::uint64_t>(k - 1) * p.pixels * after;
+  }
+  return pixels * px;
+}
+
+// Bytes this rank sends over pure message passing before the gather.
+std::uint64_t rank_plan_bytes(const Plan& p, int r, const CompositeOptions& o) {
+  const std::uint64_t px = bytes_per_pixel(o.precision) + (o.mode == Mode::z ? sizeof(float) : 0);
+  const RankPlan& rp = p.rank[r];
+  std::uint64_t pixels = rp.fold == RankPlan::Fold::send ? p.pixels : 0;
+  for (const Round& rd : rp.rounds) pixels += rd.input.size() - rd.pieces[rd.position].size();
+  return pixels * px;
+}
+
+constexpr std::uint8_t kSentinel = 0xa5;
+
+// Checks one composite result on this rank. Returns the range that was checked.
+Range check_result(const Case& c, const Compositor& comp, const ImageView& out,
+                   const ReferenceImage& ref) {
+  const std::int64_t N = c.width * c.height;
+  if (c.gather) {
+    if (rank() != c.root) return {};
+    EXPECT_TRUE(test::matches_reference(out, ref, {0, N}, c.mode, c.precision, ranks()));
+    if (c.mode == Mode::over && c.output_depth) {
+      bool inf = true;
+      for (std::int64_t i = 0; i < N; ++i) inf = inf && out.depth()[i] == kEmptyDepth;
+      EXPECT_TRUE(inf) << "over mode writes +infinity into an output depth plane";
+    }
+    return {0, N};
+  }
+  const Range own = comp.owned();
+  EXPECT_EQ(own, comp.plan().rank[rank()].result);
+  EXPECT_TRUE(test::matches_reference(out, ref, own, c.mode, c.precision, ranks()));
+  EXPECT_TRUE(test::all_bytes(out, {0, own.begin}, kSentinel)) << "written outside owned()";
+  EXPECT_TRUE(test::all_bytes(out, {own.end, N}, kSentinel)) << "written outside owned()";
+  return own;
+}
+
+void run_case(const Case& c) {
+  SCOPED_TRACE(c.label());
+  const std::int64_t N = c.width * c.height;
+  const CompositeOptions opts = options_of(c);
+  std::unique_ptr<Compositor> comp;
+  try {
+    comp = std::make_unique<Compositor>(world(), c.width, c.height, opts);
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "Compositor threw: " << e.what();
+    return;  // agreed error: every rank returns here
+  }
+  const int me = rank();
+  EXPECT_EQ(comp->plan().k, resolve_k(c.strategy, ranks()));
+  EXPECT_EQ(comp->options().order, c.order.empty() ? identity_order(ranks()) : c.order);
+  EXPECT_EQ(comp->working_desc(), (ImageDesc{c.width, c.height, c.precision, c.mode == Mode::z}));
+
+  const std::vector<Image> inputs = inputs_of(c);
+  const std::vector<ConstImageView> in_views = test::views(inputs);
+  const ReferenceImage ref = reference_composite(in_views, c.mode, c.order, c.precision);
+  const Image input_copy = inputs[me];
+
+  const bool has_output = !c.gather || me == c.root;
+  const ImageDesc out_desc{c.width, c.height, c.output, c.output_depth};
+  Image out1, out2;
+  if (has_output) {
+    out1 = Image(out_desc);
+    out2 = Image(out_desc);
+    test::fill_bytes(out1.view(), kSentinel);
+    test::fill_bytes(out2.view(), kSentinel);
+  }
+  FrameStats st;
+  try {
+    st = comp->composite(inputs[me], has_output ? out1.view() : ImageView());
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "composite threw: " << e.what();
+    return;
+  }
+  EXPECT_TRUE(test::same_bytes(inputs[me], input_copy, {0, N})) << "the input was modified";
+  Range checked;
+  if (has_output) checked = check_result(c, *comp, out1.view(), ref);
+
+  // Traffic: the plan's formulas, summed over ranks (transport-independent: a memory peer counts
+  // what it reads, a message peer what it sends); per rank under pure message passing.
+  const FrameStats total = reduce_stats(world(), st);
+  if (!c.gather) {
+    EXPECT_EQ(total.bytes_sent, plan_bytes(comp->plan(), opts));
+    if (c.transport == "mpi") {
+      EXPECT_EQ(st.bytes_sent, rank_plan_bytes(comp->plan(), me, opts));
+    }
+  } else {
+    EXPECT_GE(total.bytes_sent, plan_bytes(comp->plan(), opts));
+  }
+  EXPECT_GE(st.composite_ms, 0.0);
+  EXPECT_GE(st.gather_ms, 0.0);
+
+  // Owned ranges of the distributed result tile the image.
+  if (!c.gather) {
+    std::vector<Range> all = test::allgather_ranges(world(), comp->owned());
+    std::erase_if(all, [](const Range& r) { return r.empty(); });
+    std::sort(all.begin(), all.end(),
+              [](const Range& a, const Range& b) { return a.begin < b.begin; });
+    std::int64_t at = 0;
+    for (const Range& r : all) {
+      EXPECT_EQ(r.begin, at) << "owned ranges do not tile the image";
+      at = r.end;
+    }
+    EXPECT_EQ(at, N) << "owned ranges do not cover the image";
+  }
+
+  if (c.repeat) {
+    try {
+      comp->composite(inputs[me], has_output ? out2.view() : ImageView());
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << "second composite threw: " << e.what();
+      return;
+    }
+    if (has_output) {
+      EXPECT_TRUE(test::same_bytes(out1, out2, checked))
+          << "a repeated run of the same strategy gave different bits";
+    }
+  }
+}
+
+std::vector<int> order_variant(int variant, std::uint64_t seed) {
+  switch (variant % 4) {
+    case 0:
+      return {};
+    case 1:
+      return test::random_order(ranks(), seed);
+    case 2:
+      return identity_order(ranks());
+    default: {
+      std::vector<int> o = identity_order(ranks());
+      std::reverse(o.begin(), o.end());
+      return o;
+    }
+  }
+}
+
+const char* const kTransports[] = {"mpi", "shm", ""};
+
+// Every strategy x mode x precision x small size; the other dimensions (order, root, gather,
+// input format, transport, per-rank content) rotate with the case number so that each value
+// meets each other value many times without a full cross product.
+TEST(Collectives, EveryStrategyModeAndPrecision) {
+  const std::pair<int, int> sizes[] = {{1, 1}, {1, 13}, {7, 3}, {64, 48}};
+  int n = 0;
+  for (const Strategy& s : test::strategies_for(ranks()))
+    for (Mode mode : kModes)
+      for (ColorFormat prec : kFormats)
+        for (auto [w, h] : sizes) {
+          Case c;
+          c.width = w;
+          c.height = h;
+          c.mode = mode;
+          c.precision = prec;
+          c.output = prec;
+          c.output_depth = mode == Mode::z && n % 5 != 0;
+          c.input = n % 3 == 0 ? prec : kFormats[(n / 3) % 3];
+          c.input_depth = mode == Mode::z || n % 2 == 0;
+          c.strategy = s;
+          c.order = order_variant(n, 7000 + n);
+          c.root = (n / 2) % 2 ? ranks() - 1 : 0;
+          c.gather = (n / 4) % 2 == 0;
+          c.transport = kTransports[(n / 3) % 3];
+          const int base = n;
+          c.spec_of = [base](int r) {
+            return ImageSpec{test::kAllContents[(r + base) % 5],
+                             static_cast<std::uint64_t>(100 * base + 1), 0.3};
+          };
+          run_case(c);
+          ++n;
+        }
+}
+
+// The 509x503 image for a few cases only, so the suite stays fast.
+TEST(Collectives, LargeImage) {
+  const std::vector<Strategy> strategies = test::strategies_for(ranks());
+  int n = 0;
+  for (Mode mode : kModes)
+    for (ColorFormat prec : kFormats) {
+      Case c;
+      c.width = 509;
+      c.height = 503;
+      c.mode = mode;
+      c.precision = prec;
+      c.output = prec;
+      c.input = ColorFormat::rgba32f;
+      c.output_depth = mode == Mode::z;
+      c.strategy = strategies[(n * 3 + 1) % strategies.size()];
+      c.order = order_variant(n + 1, 9100 + n);
+      c.root = n % 2 ? ranks() - 1 : 0;
+      c.gather = n % 3 != 2;
+      c.transport = kTransports[n % 3];
+      c.repeat = n % 2 == 0;
+      c.spec_of = [n](int r) {
+        const Content kinds[] = {Content::translucent, Content::sparse, Content::ties,
+                                 Content::opaque};
+        return ImageSpec{kinds[(r + n) % 4], static_cast<std::uint64_t>(5000 + n), 0.4};
+      };
+      run_case(c);
+      ++n;
+    }
+}
+
+// Every rank with the same content kind: all empty, all opaque, all sparse, all ties.
+TEST(Collectives, UniformContent) {
+  int n = 0;
+  for (Content kind : test::kAllContents)
+    for (Mode mode : kModes)
+      for (ColorFormat prec : {ColorFormat::rgba8, ColorFormat::rgba32f}) {
+        Case c;
+        c.width = 64;
+        c.height = 48;
+        c.mode = mode;
+        c.precision = prec;
+        c.output = prec;
+        c.output_depth = mode == Mode::z;
+        c.input = prec;
+        c.strategy = n % 2 ? Strategy{Strategy::Kind::bswap, {}} : Strategy{};
+        c.order = order_variant(n, 300 + n);
+        c.gather = n % 3 != 1;
+        c.root = n % 4 == 3 ? ranks() - 1 : 0;
+        c.transport = kTransports[n % 3];
+        c.spec_of = [kind, n](int) {
+          return ImageSpec{kind, static_cast<std::uint64_t>(40 + n), 0.1};
+        };
+        c.repeat = false;
+        run_case(c);
+        ++n;
+      }
+}
+
+// An output format other than the working precision: one conversion at the end.
+TEST(Collectives, OutputFormatDiffersFromPrecision) {
+  struct F {
+    Mode mode;
+    ColorFormat precision, output;
+  };
+  const F cases[] = {{Mode::z, ColorFormat::rgba8, ColorFormat::rgba32f},
+                     {Mode::z, ColorFormat::rgba16f, ColorFormat::rgba32f},
+                     {Mode::z, ColorFormat::rgba32f, ColorFormat::rgba16f},
+                     {Mode::z, ColorFormat::rgba32f, ColorFormat::rgba8},
+                     {Mode::over, ColorFormat::rgba32f, ColorFormat::rgba8},
+                     {Mode::over, ColorFormat::rgba16f, ColorFormat::rgba8},
+                     {Mode::over, ColorFormat::rgba8, ColorFormat::rgba32f},
+                     {Mode::over, ColorFormat::rgba8, ColorFormat::rgba16f}};
+  int n = 0;
+  for (const F& f : cases)
+    for (bool gather : {true, false}) {
+      Case c;
+      c.width = 21;
+      c.height = 5;
+      c.mode = f.mode;
+      c.precision = f.precision;
+      c.output = f.output;
+      c.output_depth = f.mode == Mode::z || n % 4 == 1;  // over mode with a depth plane too
+      c.input = ColorFormat::rgba32f;
+      c.order = order_variant(n + 1, 600 + n);
+      c.gather = gather;
+      c.root = n % 2 ? ranks() - 1 : 0;
+      c.transport = kTransports[n % 3];
+      c.spec_of = [n](int r) {
+        return ImageSpec{r % 2 ? Content::ties : Content::translucent,
+                         static_cast<std::uint64_t>(70 + n)};
+      };
+      run_case(c);
+      ++n;
+    }
+}
+
+// One Compositor, several frames: buffers are reused, and each frame must match its own reference
+// (a full frame followed by an empty one catches stale data).
+TEST(Collectives, FramesReuseTheCompositor) {
+  const Content frames[] = {Content::opaque, Content::empty, Content::sparse, Content::ties};
+  for (Mode mode : kModes)
+    for (bool gather : {true, false})
+      for (const char* transport : {"mpi", "shm"}) {
+        Case c;
+        c.width = 33;
+        c.height = 17;
+        c.mode = mode;
+        c.precision = mode == Mode::z ? ColorFormat::rgba8 : ColorFormat::rgba16f;
+        c.output = c.precision;
+        c.output_depth = mode == Mode::z;
+        c.input = ColorFormat::rgba32f;
+        c.order = test::random_order(ranks(), 4242);
+        c.gather = gather;
+        c.root = ranks() - 1;
+        c.transport = transport;
+        SCOPED_TRACE(c.label());
+        const CompositeOptions opts = options_of(c);
+        std::unique_ptr<Compositor> comp;
+        try {
+          comp = std::make_unique<Compositor>(world(), c.width, c.height, opts);
+        } catch (const std::exception& e) {
+          ADD_FAILURE() << "Compositor threw: " << e.what();
+          continue;
+        }
+        const bool has_output = !gather || rank() == c.root;
+        Image out(ImageDesc{c.width, c.height, c.output, c.output_depth});
+        for (int f = 0; f < 4; ++f) {
+          SCOPED_TRACE("frame " + std::to_string(f));
+          c.spec_of = [&frames, f](int r) {
+            return ImageSpec{r % 3 == 1 ? Content::translucent : frames[f],
+                             static_cast<std::uint64_t>(900 + f), 0.2};
+          };
+          const std::vector<Image> inputs = inputs_of(c);
+          const ReferenceImage ref =
+              reference_composite(test::views(inputs), c.mode, c.order, c.precision);
+          test::fill_bytes(out.view(), kSentinel);
+          FrameStats st;
+          try {
+            st = comp->composite(inputs[rank()], has_output ? out.view() : ImageView());
+          } catch (const std::exception& e) {
+            ADD_FAILURE() << "composite threw: " << e.what();
+            break;
+          }
+          if (has_output) check_result(c, *comp, out.view(), ref);
+          // reduce_stats: max of the timings, sum of the bytes.
+          const FrameStats total = reduce_stats(world(), st);
+          double t[2] = {st.composite_ms, st.gather_ms};
+          MPI_Allreduce(MPI_IN_PLACE, t, 2, MPI_DOUBLE, MPI_MAX, world());
+          unsigned long long b = st.bytes_sent;
+          MPI_Allreduce(MPI_IN_PLACE, &b, 1, MPI_UNSIGNED_LONG_LONG, MPI_SUM, world());
+          EXPECT_EQ(total.composite_ms, t[0]);
+          EXPECT_EQ(total.gather_ms, t[1]);
+          EXPECT_EQ(total.bytes_sent, b);
+          if (!gather) {
+            EXPECT_EQ(total.bytes_sent, plan_bytes(comp->plan(), opts));
+          }
+        }
+      }
+}
+
+// Several compositors alive at once on one communicator (each duplicates it) do not interfere.
+TEST(Collectives, InterleavedCompositors) {
+  Case a, b;
+  a.width = b.width = 16;
+  a.height = b.height = 9;
+  a.mode = Mode::z;
+  b.mode = Mode::over;
+  a.output_depth = true;
+  b.precision = b.output = ColorFormat::rgba8;
+  b.order = test::random_order(ranks(), 31);
+  b.strategy = Strategy{Strategy::Kind::direct, {}};
+  a.spec_of = [](int r) { return ImageSpec{Content::ties, 8}; };
+  b.spec_of = [](int r) { return ImageSpec{Content::translucent, 9}; };
+  Compositor ca(world(), a.width, a.height, options_of(a));
+  Compositor cb(world(), b.width, b.height, options_of(b));
+  for (int f = 0; f < 2; ++f)
+    for (const Case* c : {&a, &b}) {
+      SCOPED_TRACE(c->label());
+      Compositor& comp = c == &a ? ca : cb;
+      const std::vector<Image> inputs = inputs_of(*c);
+      const ReferenceImage ref =
+          reference_composite(test::views(inputs), c->mode, c->order, c->precision);
+      Image out(ImageDesc{c->width, c->height, c->output, c->output_depth});
+      comp.composite(inputs[rank()], rank() == 0 ? out.view() : ImageView());
+      if (rank() == 0) check_result(*c, comp, out.view(), ref);
+    }
+}
+
+}  // namespace
+}  // namespace numacomp

@@ -1,0 +1,298 @@
+// Bad input under mpirun (registered at P = 1, 2, 3, 4): every rank throws a numacomp::Error with
+// the same message (gathered and compared), nobody hangs, the input is never modified, and the
+// output is not written when a frame is rejected. A compositor that rejected a frame still works.
+#include <gtest/gtest.h>
+#include <mpi.h>
+
+#include <algorithm>
+#include <cctype>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "collectives/compositor.hpp"
+#include "runtime/error.hpp"
+#include "runtime/reference.hpp"
+#include "test_util.hpp"
+
+namespace numacomp {
+namespace {
+
+using test::Content;
+using test::ImageSpec;
+
+MPI_Comm world() {
+  return MPI_COMM_WORLD;
+}
+int rank() {
+  return test::comm_rank(world());
+}
+int ranks() {
+  return test::comm_size(world());
+}
+int last() {
+  return ranks() - 1;
+}
+
+std::string lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
+  return s;
+}
+
+// Runs `f` on every rank; it must throw numacomp::Error everywhere, with one message. Returns it.
+std::string expect_same_error(const std::string& what, const std::function<void()>& f) {
+  std::string mine;
+  bool threw_error = false;
+  try {
+    f();
+    mine = "<no exception>";
+  } catch (const Error& e) {
+    threw_error = true;
+    mine = e.what();
+  } catch (const std::exception& e) {
+    mine = std::string("<not a numacomp::Error> ") + e.what();
+  }
+  EXPECT_TRUE(threw_error) << what << ": rank " << rank() << " got " << mine;
+  EXPECT_FALSE(mine.empty()) << what << ": empty message";
+  const std::vector<std::string> all = test::allgather_strings(world(), mine);
+  for (int r = 0; r < ranks(); ++r)
+    EXPECT_EQ(all[r], all[0]) << what << ": rank " << r << " and rank 0 report different errors";
+  return mine;
+}
+
+void expect_mentions(const std::string& msg, const std::string& word) {
+  EXPECT_NE(lower(msg).find(lower(word)), std::string::npos)
+      << "the message should mention '" << word << "': " << msg;
+}
+
+CompositeOptions z_options() {
+  CompositeOptions o;
+  o.mode = Mode::z;
+  o.precision = ColorFormat::rgba32f;
+  return o;
+}
+
+// --- setup errors
+// ------------------------------------------------------------------------------------
+TEST(Errors, MismatchedImageSizeAcrossRanks) {
+  const std::int64_t w = 8 + (ranks() > 1 && rank() == last() ? 1 : 0);
+  const std::int64_t h = ranks() > 1 ? 6 : -6;  // one rank: a negative size is the bad input
+  expect_same_error("image size", [&] { Compositor c(world(), w, h, z_options()); });
+}
+
+TEST(Errors, MismatchedOptionsAcrossRanks) {
+  if (ranks() == 1) GTEST_SKIP() << "needs two ranks to disagree";
+  CompositeOptions o = z_options();
+  if (rank() == last()) o.mode = Mode::over;
+  expect_same_error("mode", [&] { Compositor c(world(), 8, 6, o); });
+  o = z_options();
+  if (rank() == 0) o.precision = ColorFormat::rgba8;
+  expect_same_error("precision", [&] { Compositor c(world(), 8, 6, o); });
+  o = z_options();
+  o.order = identity_order(ranks());
+  if (rank() == last()) std::swap(o.order[0], o.order[1]);  // a valid order, but not rank 0's
+  expect_same_error("order", [&] { Compositor c(world(), 8, 6, o); });
+  o = z_options();
+  if (rank() == 0) o.root = last();
+  expect_same_error("root", [&] { Compositor c(world(), 8, 6, o); });
+  o = z_options();
+  if (rank() == last()) o.strategy = Strategy{Strategy::Kind::direct, {}};
+  if (rank() != last()) o.strategy = Strategy{Strategy::Kind::bswap, {}};
+  if (ranks() > 2) expect_same_error("strategy", [&] { Compositor c(world(), 8, 6, o); });
+}
+
+TEST(Errors, InvalidKVector) {
+  const int P = ranks();
+  CompositeOptions o = z_options();
+  o.strategy = Strategy{Strategy::Kind::radixk, {3, 3}};
+  const std::string msg = expect_same_error("radixk:3,3", [&] { Compositor c(world(), 8, 6, o); });
+  expect_mentions(msg, "9");
+  expect_mentions(msg, std::to_string(P));
+  o.strategy = Strategy{Strategy::Kind::radixk, {1, P}};
+  expect_same_error("k with a 1", [&] { Compositor c(world(), 8, 6, o); });
+  o.strategy = Strategy{Strategy::Kind::radixk, {-P}};
+  expect_same_error("negative k", [&] { Compositor c(world(), 8, 6, o); });
+  // Only one rank asks for an invalid vector: still the same error everywhere.
+  o.strategy = rank() == last() ? Strategy{Strategy::Kind::radixk, {0}} : Strategy{};
+  expect_same_error("one rank's k", [&] { Compositor c(world(), 8, 6, o); });
+}
+
+TEST(Errors, BadOrder) {
+  CompositeOptions o = z_options();
+  o.order = std::vector<int>(static_cast<std::size_t>(ranks()), 0);
+  if (ranks() > 1) {
+    const std::string m = expect_same_error("duplicates", [&] { Compositor c(world(), 8, 6, o); });
+    expect_mentions(m, "order");
+  }
+  o.order = identity_order(ranks() + 1);
+  expect_mentions(expect_same_error("too long", [&] { Compositor c(world(), 8, 6, o); }), "order");
+  o.order = identity_order(ranks());
+  o.order.back() = ranks();  // out of range
+  expect_same_error("out of range", [&] { Compositor c(world(), 8, 6, o); });
+  o.order = rank() == last() ? std::vector<int>{-1} : std::vector<int>{};
+  expect_same_error("one rank's order", [&] { Compositor c(world(), 8, 6, o); });
+}
+
+TEST(Errors, RootOutOfRange) {
+  for (int root : {ranks(), -1, 1000}) {
+    CompositeOptions o = z_options();
+    o.root = root;
+    const std::string m =
+        expect_same_error("root " + std::to_string(root), [&] { Compositor c(world(), 8, 6, o); });
+    expect_mentions(m, "root");
+  }
+  CompositeOptions o = z_options();
+  o.root = rank() == last() ? ranks() : 0;  // bad on one rank only
+  expect_same_error("one rank's root", [&] { Compositor c(world(), 8, 6, o); });
+}
+
+TEST(Errors, UnknownTransport) {
+  CompositeOptions o = z_options();
+  o.transport = "carrier-pigeon";
+  expect_mentions(expect_same_error("transport", [&] { Compositor c(world(), 8, 6, o); }),
+                  "carrier-pigeon");
+}
+
+// --- frame errors --------------------------------------------------------------------------------
+constexpr std::uint8_t kSentinel = 0x5c;
+constexpr std::int64_t W = 6, H = 5;
+
+struct Frame {
+  Image input, input_copy, output;
+  ImageView out_view;
+};
+
+// A valid frame for this rank of a W x H z-mode (or over-mode) composite with the given options.
+Frame good_frame(const CompositeOptions& o, std::uint64_t seed) {
+  Frame f;
+  f.input = test::make_image({W, H, ColorFormat::rgba32f, true}, {Content::ties, seed}, rank());
+  f.input_copy = f.input;
+  if (!o.gather || rank() == o.root) {
+    f.output = Image({W, H, ColorFormat::rgba32f, o.mode == Mode::z});
+    test::fill_bytes(f.output.view(), kSentinel);
+    f.out_view = f.output.view();
+  }
+  return f;
+}
+
+// After a rejected frame: the input is intact, the output untouched, and the compositor still
+// composites a valid frame correctly.
+void expect_intact_and_usable(Compositor& c, const Frame& bad, const CompositeOptions& o) {
+  EXPECT_TRUE(test::same_bytes(bad.input, bad.input_copy, {0, W * H}))
+      << "the input was modified by a rejected frame";
+  if (!bad.out_view.empty()) {
+    EXPECT_TRUE(test::all_bytes(bad.out_view, {0, bad.out_view.desc().pixels()}, kSentinel))
+        << "the output was written by a rejected frame";
+  }
+  Frame f = good_frame(o, 77);
+  std::vector<Image> all;
+  for (int r = 0; r < ranks(); ++r)
+    all.push_back(test::make_image({W, H, ColorFormat::rgba32f, true}, {Content::ties, 77}, r));
+  const ReferenceImage ref = reference_composite(test::views(all), o.mode, o.order, o.precision);
+  try {
+    c.composite(f.input, f.out_view);
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "the compositor failed after a rejected frame: " << e.what();
+    return;
+  }
+  EXPECT_TRUE(test::same_bytes(f.input, f.input_copy, {0, W * H})) << "the input was modified";
+  if (!f.out_view.empty()) {
+    const Range r = o.gather ? Range{0, W * H} : c.owned();
+    EXPECT_TRUE(test::matches_reference(f.out_view, ref, r, o.mode, o.precision, ranks()));
+  }
+}
+
+TEST(Errors, InputOfWrongSizeOnOneRank) {
+  for (bool gather : {true, false}) {
+    CompositeOptions o = z_options();
+    o.gather = gather;
+    o.root = last();
+    Compositor c(world(), W, H, o);
+    Frame f = good_frame(o, 1);
+    if (rank() == last())
+      f.input = test::make_image({W - 1, H, ColorFormat::rgba32f, true}, {Content::ties, 1}, 0);
+    f.input_copy = f.input;
+    const std::string m =
+        expect_same_error("input size", [&] { c.composite(f.input, f.out_view); });
+    expect_mentions(m, std::to_string(W - 1) + "x" + std::to_string(H));
+    expect_intact_and_usable(c, f, o);
+  }
+}
+
+TEST(Errors, MissingDepthInZMode) {
+  CompositeOptions o = z_options();
+  Compositor c(world(), W, H, o);
+  Frame f = good_frame(o, 2);
+  if (rank() == last()) {
+    f.input = test::make_image({W, H, ColorFormat::rgba32f, false}, {Content::ties, 2}, 0);
+    f.input_copy = f.input;
+  }
+  expect_mentions(expect_same_error("missing depth", [&] { c.composite(f.input, f.out_view); }),
+                  "depth");
+  expect_intact_and_usable(c, f, o);
+  // A view that claims depth but has no depth buffer.
+  Frame g = good_frame(o, 3);
+  const ConstImageView lying = rank() == 0
+                                   ? ConstImageView(g.input.desc(), g.input.view().color(), nullptr)
+                                   : ConstImageView(g.input.view());
+  expect_same_error("null depth", [&] { c.composite(lying, g.out_view); });
+  expect_intact_and_usable(c, g, o);
+}
+
+TEST(Errors, OutputOfWrongSizeOnRoot) {
+  for (int root : {0, last()}) {
+    CompositeOptions o = z_options();
+    o.root = root;
+    Compositor c(world(), W, H, o);
+    Frame f = good_frame(o, 4);
+    if (rank() == root) {
+      f.output = Image({W, H + 1, ColorFormat::rgba32f, true});
+      test::fill_bytes(f.output.view(), kSentinel);
+      f.out_view = f.output.view();
+    }
+    expect_same_error("output size", [&] { c.composite(f.input, f.out_view); });
+    expect_intact_and_usable(c, f, o);
+    // No output at all on the root.
+    Frame g = good_frame(o, 5);
+    expect_same_error("no output on root",
+                      [&] { c.composite(g.input, rank() == root ? ImageView() : g.out_view); });
+    expect_intact_and_usable(c, g, o);
+  }
+}
+
+TEST(Errors, OutputOfWrongSizeWhenDistributed) {
+  CompositeOptions o = z_options();
+  o.mode = Mode::over;
+  o.gather = false;
+  o.precision = ColorFormat::rgba16f;
+  Compositor c(world(), W, H, o);
+  Frame f = good_frame(o, 6);
+  if (rank() == last()) {
+    f.output = Image({W * H, 1, ColorFormat::rgba32f, false});  // same pixel count, wrong shape
+    test::fill_bytes(f.output.view(), kSentinel);
+    f.out_view = f.output.view();
+  }
+  expect_same_error("distributed output", [&] { c.composite(f.input, f.out_view); });
+  expect_intact_and_usable(c, f, o);
+}
+
+// Errors at several frames in a row, interleaved with good frames: no state leaks between them.
+TEST(Errors, RepeatedRejectionsNeverHang) {
+  CompositeOptions o = z_options();
+  o.mode = Mode::over;
+  o.order = test::random_order(ranks(), 12);
+  Compositor c(world(), W, H, o);
+  for (int i = 0; i < 3; ++i) {
+    Frame f = good_frame(o, 10 + i);
+    const int bad_rank = i % ranks();
+    if (rank() == bad_rank)
+      f.input = test::make_image({W, H + 2, ColorFormat::rgba8, false}, {Content::opaque, 1}, 0);
+    f.input_copy = f.input;
+    expect_same_error("frame " + std::to_string(i), [&] { c.composite(f.input, f.out_view); });
+    expect_intact_and_usable(c, f, o);
+  }
+}
+
+}  // namespace
+}  // namespace numacomp
