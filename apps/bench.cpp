@@ -44,7 +44,9 @@ struct Variant {
   Image input, output;
   FrameSeries series;
 
-  std::string label() const { return strategy.to_string() + " " + std::string(to_string(precision)); }
+  std::string label() const {
+    return strategy.to_string() + " " + std::string(to_string(precision));
+  }
 };
 
 // Splits a strategy list on commas, keeping a radix-k vector together: "bswap,radixk:2,2,direct"
@@ -87,7 +89,8 @@ std::vector<std::string> split_commas(const std::vector<std::string>& args, cons
 // Every (strategy, precision) pair, strategies outermost, each with its own Compositor and its
 // copies of `image` (and of the root's output) in its precision. Collective: a bad entry gives
 // every rank the same error.
-std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode, const Image& image) {
+std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
+                                   const Image& image) {
   std::vector<Strategy> strategies;
   std::vector<ColorFormat> precisions;
   agree(comm, [&] {
@@ -95,7 +98,8 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
       strategies.push_back(Strategy::parse(s));
       resolve_k(strategies.back(), comm_size(comm));
     }
-    for (const std::string& p : split_commas(opt.precisions, "--precision")) precisions.push_back(parse_color_format(p));
+    for (const std::string& p : split_commas(opt.precisions, "--precision"))
+      precisions.push_back(parse_color_format(p));
   });
   std::vector<Variant> variants;
   for (const Strategy& s : strategies) {
@@ -152,7 +156,9 @@ int run(const Options& opt) {
     if (rank == opt.root && !opt.json.empty()) check_output_path(opt.json, "--json");
   });
   Image input;
-  agree(comm, [&] { input = synthetic_part(opt.width, opt.height, mode, opt.active, rank, ranks, opt.seed); });
+  agree(comm, [&] {
+    input = synthetic_part(opt.width, opt.height, mode, opt.active, rank, ranks, opt.seed);
+  });
   std::vector<Variant> variants = make_variants(comm, opt, mode, input);
   input = Image();  // every variant has its own copy
 
@@ -167,20 +173,23 @@ int run(const Options& opt) {
 
   if (rank != opt.root) return 0;
   const double base = variants.empty() ? 0 : variants[0].series.composite_median();
-  std::printf("numacomp bench: %d ranks, %lldx%lld, %s mode, active %.2f, %d frame(s) after %d warmup, "
-              "transport %s\n",
-              ranks, static_cast<long long>(opt.width), static_cast<long long>(opt.height), opt.mode.c_str(),
-              opt.active, opt.frames, opt.warmup, variants.empty() ? "-" : std::string(variants[0].comp->transport_name()).c_str());
+  std::printf(
+      "numacomp bench: %d ranks, %lldx%lld, %s mode, active %.2f, %d frame(s) after %d warmup, "
+      "transport %s\n",
+      ranks, static_cast<long long>(opt.width), static_cast<long long>(opt.height),
+      opt.mode.c_str(), opt.active, opt.frames, opt.warmup,
+      variants.empty() ? "-" : std::string(variants[0].comp->transport_name()).c_str());
   std::printf("  times are the max over ranks of one frame; median and min over frames\n");
-  std::printf("  %-24s %-10s %21s %21s %13s %7s\n", "variant", "k", "composite ms med/min", "gather ms med/min",
-              "sent/frame", "ratio");
+  std::printf("  %-24s %-10s %21s %21s %13s %7s\n", "variant", "k", "composite ms med/min",
+              "gather ms med/min", "sent/frame", "ratio");
   nlohmann::json jv = nlohmann::json::array();
   for (const Variant& v : variants) {
     const FrameSeries& s = v.series;
     const double ratio = base > 0 ? s.composite_median() / base : 0;
     std::printf("  %-24s %-10s %10.3f %10.3f %10.3f %10.3f %13s %7.2f\n", v.label().c_str(),
-                k_to_string(v.comp->plan().k).c_str(), s.composite_median(), minimum(s.composite_ms),
-                s.gather_median(), minimum(s.gather_ms), format_bytes(s.bytes_per_frame()).c_str(), ratio);
+                k_to_string(v.comp->plan().k).c_str(), s.composite_median(),
+                minimum(s.composite_ms), s.gather_median(), minimum(s.gather_ms),
+                format_bytes(s.bytes_per_frame()).c_str(), ratio);
     nlohmann::json j = stats_json(*v.comp, s, opt.width, opt.height);
     j["composite_ms_min"] = minimum(s.composite_ms);
     j["gather_ms_min"] = minimum(s.gather_ms);
@@ -212,7 +221,9 @@ Command register_bench(CLI::App& app) {
                   "Comma-separated strategies, e.g. bswap,direct,radixk:2,2 (numbers after radixk: "
                   "belong to it)")
       ->capture_default_str();
-  sub->add_option("--mode", opt->mode, "z or over")->check(CLI::IsMember({"z", "over"}))->capture_default_str();
+  sub->add_option("--mode", opt->mode, "z or over")
+      ->check(CLI::IsMember({"z", "over"}))
+      ->capture_default_str();
   sub->add_option("--frames", opt->frames, "Measured frames per variant")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();

@@ -37,7 +37,8 @@ struct Window {
 };
 
 // The mode to composite in, decided identically on every rank from everybody's windows.
-Mode decide_mode(const std::string& requested, const std::vector<Window>& all, const std::string& input) {
+Mode decide_mode(const std::string& requested, const std::vector<Window>& all,
+                 const std::string& input) {
   int without_z = -1, with_z = -1;
   for (std::size_t r = 0; r < all.size(); ++r) {
     if (all[r].has_depth && with_z < 0) with_z = static_cast<int>(r);
@@ -65,8 +66,9 @@ int run(const Options& opt) {
   CompositeOptions co = resolve_composite_flags(comm, opt.flags, {opt.output});
   agree(comm, [&] {
     if (!have_exr())
-      throw Error("numacomp composite reads and writes EXR files, but numacomp was built without "
-                  "OpenEXR");
+      throw Error(
+          "numacomp composite reads and writes EXR files, but numacomp was built without "
+          "OpenEXR");
   });
 
   const std::string path = replace_rank(opt.input, rank);
@@ -79,9 +81,10 @@ int run(const Options& opt) {
   MPI_Allgather(&mine, 5, MPI_INT64_T, all.data(), 5, MPI_INT64_T, comm);
   for (int r = 1; r < ranks; ++r)
     if (!all[static_cast<std::size_t>(r)].same_window(all[0]))
-      throw CollectiveError("the inputs disagree on the display window: " + replace_rank(opt.input, 0) +
-                            " has " + all[0].to_string() + ", " + replace_rank(opt.input, r) +
-                            " has " + all[static_cast<std::size_t>(r)].to_string());
+      throw CollectiveError(
+          "the inputs disagree on the display window: " + replace_rank(opt.input, 0) + " has " +
+          all[0].to_string() + ", " + replace_rank(opt.input, r) + " has " +
+          all[static_cast<std::size_t>(r)].to_string());
   co.mode = decide_mode(opt.flags.mode, all, opt.input);
 
   const std::int64_t width = all[0].width, height = all[0].height;
@@ -95,9 +98,10 @@ int run(const Options& opt) {
   // Float output holds every precision's values exactly (rgba8's v/255 and half both widen
   // exactly); the file stores half for rgba16f.
   Image result;
-  if (rank == co.root) result = Image(ImageDesc{width, height, ColorFormat::rgba32f, co.mode == Mode::z});
-  const FrameSeries series = composite_frames(comp, input, rank == co.root ? result.view() : ImageView{},
-                                              opt.flags.frames);
+  if (rank == co.root)
+    result = Image(ImageDesc{width, height, ColorFormat::rgba32f, co.mode == Mode::z});
+  const FrameSeries series = composite_frames(
+      comp, input, rank == co.root ? result.view() : ImageView{}, opt.flags.frames);
 
   agree(comm, [&] {
     if (rank != co.root) return;
@@ -111,15 +115,18 @@ int run(const Options& opt) {
   });
 
   if (rank == co.root) {
-    std::printf("numacomp composite: %d ranks, %lldx%lld, %s mode, strategy %s k=%s (%s), %s, transport %s\n",
-                ranks, static_cast<long long>(width), static_cast<long long>(height),
-                std::string(to_string(co.mode)).c_str(), co.strategy.to_string().c_str(),
-                k_to_string(comp.plan().k).c_str(), k_description(comp.plan().k, ranks).c_str(),
-                std::string(to_string(co.precision)).c_str(), std::string(comp.transport_name()).c_str());
-    std::printf("  composite %.3f ms, gather %.3f ms (max over ranks, median of %zu frame(s)), "
-                "%llu bytes sent per frame\n",
-                series.composite_median(), series.gather_median(), series.frames(),
-                static_cast<unsigned long long>(series.bytes_per_frame()));
+    std::printf(
+        "numacomp composite: %d ranks, %lldx%lld, %s mode, strategy %s k=%s (%s), %s, transport "
+        "%s\n",
+        ranks, static_cast<long long>(width), static_cast<long long>(height),
+        std::string(to_string(co.mode)).c_str(), co.strategy.to_string().c_str(),
+        k_to_string(comp.plan().k).c_str(), k_description(comp.plan().k, ranks).c_str(),
+        std::string(to_string(co.precision)).c_str(), std::string(comp.transport_name()).c_str());
+    std::printf(
+        "  composite %.3f ms, gather %.3f ms (max over ranks, median of %zu frame(s)), "
+        "%llu bytes sent per frame\n",
+        series.composite_median(), series.gather_median(), series.frames(),
+        static_cast<unsigned long long>(series.bytes_per_frame()));
     std::printf("  wrote %s%s%s\n", opt.output.c_str(), opt.flags.stats.empty() ? "" : ", ",
                 opt.flags.stats.c_str());
     std::fflush(stdout);
@@ -134,12 +141,14 @@ Command register_composite(CLI::App& app) {
   CLI::App* sub = app.add_subcommand(
       "composite",
       "Composite per-rank EXR images (run under mpirun; each rank reads its own file)");
-  sub->add_option("--input,-i", opt->input,
-                  "Input EXR per rank; {rank} is replaced by the rank, e.g. 'parts/part-{rank}.exr'")
+  sub->add_option(
+         "--input,-i", opt->input,
+         "Input EXR per rank; {rank} is replaced by the rank, e.g. 'parts/part-{rank}.exr'")
       ->required();
   sub->add_option("--output,-o", opt->output, "Result EXR, written by the root")->required();
-  add_composite_flags(sub, opt->flags, "z (depth test) or over (ordered blending); default: z when "
-                                       "every input has a Z channel, over when none has");
+  add_composite_flags(sub, opt->flags,
+                      "z (depth test) or over (ordered blending); default: z when "
+                      "every input has a Z channel, over when none has");
   return [opt] { return run(*opt); };
 }
 

@@ -35,10 +35,12 @@ inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::str
                   "auto, bswap (binary swap), direct (direct send) or radixk:K1,K2,... (the k "
                   "factors must multiply to the number of ranks)")
       ->capture_default_str();
-  sub->add_option("--precision", f.precision, "Format composited and sent: rgba8, rgba16f or rgba32f")
+  sub->add_option("--precision", f.precision,
+                  "Format composited and sent: rgba8, rgba16f or rgba32f")
       ->check(CLI::IsMember({"rgba8", "rgba16f", "rgba32f"}))
       ->capture_default_str();
-  sub->add_option("--root", f.root, "Rank that gathers and writes the result")->capture_default_str();
+  sub->add_option("--root", f.root, "Rank that gathers and writes the result")
+      ->capture_default_str();
   sub->add_option("--frames", f.frames,
                   "Composite this many times; times are the median over frames")
       ->check(CLI::PositiveNumber)

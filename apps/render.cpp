@@ -33,7 +33,8 @@ struct Options {
 };
 
 double now_ms() {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now().time_since_epoch())
+  return std::chrono::duration<double, std::milli>(
+             std::chrono::steady_clock::now().time_since_epoch())
       .count();
 }
 
@@ -105,7 +106,8 @@ int run(const Options& opt) {
   MPI_Allreduce(MPI_IN_PLACE, &render_ms, 1, MPI_DOUBLE, MPI_MAX, comm);
 
   if (write_parts) {
-    const std::string part_path = (out / "parts" / ("part-" + std::to_string(rank) + ".exr")).string();
+    const std::string part_path =
+        (out / "parts" / ("part-" + std::to_string(rank) + ".exr")).string();
     agree(comm, [&] { write_exr(part_path, part, false); });
     if (opt.parts_only) {
       if (rank == co.root)
@@ -119,9 +121,10 @@ int run(const Options& opt) {
 
   Compositor comp(comm, opt.width, opt.height, co);
   Image result;
-  if (rank == co.root) result = Image(ImageDesc{opt.width, opt.height, ColorFormat::rgba32f, co.mode == Mode::z});
-  const FrameSeries series = composite_frames(comp, part, rank == co.root ? result.view() : ImageView{},
-                                              opt.flags.frames);
+  if (rank == co.root)
+    result = Image(ImageDesc{opt.width, opt.height, ColorFormat::rgba32f, co.mode == Mode::z});
+  const FrameSeries series =
+      composite_frames(comp, part, rank == co.root ? result.view() : ImageView{}, opt.flags.frames);
 
   ErrorStats err;
   double err_ulp = 0;  // max_abs in units of the precision (compare() uses the output's, float)
@@ -136,8 +139,10 @@ int run(const Options& opt) {
     }
   }
 
-  const std::string exr_path = (out / "result.exr").string(), png_path = (out / "result.png").string();
-  const std::string stats_path = opt.flags.stats.empty() ? (out / "stats.json").string() : opt.flags.stats;
+  const std::string exr_path = (out / "result.exr").string(),
+                    png_path = (out / "result.png").string();
+  const std::string stats_path =
+      opt.flags.stats.empty() ? (out / "stats.json").string() : opt.flags.stats;
   agree(comm, [&] {
     if (rank != co.root) return;
     if (have_exr()) write_exr(exr_path, result, co.precision == ColorFormat::rgba16f);
@@ -146,8 +151,11 @@ int run(const Options& opt) {
     j["scene"] = scene.describe();
     j["render_ms"] = render_ms;
     if (!opt.no_check) {
-      j["check"] = {{"max_abs_error", err.max_abs}, {"max_ulp", err_ulp}, {"rmse", err.rmse},
-                    {"depth_mismatches", err.depth_mismatches}, {"passed", passed}};
+      j["check"] = {{"max_abs_error", err.max_abs},
+                    {"max_ulp", err_ulp},
+                    {"rmse", err.rmse},
+                    {"depth_mismatches", err.depth_mismatches},
+                    {"passed", passed}};
     }
     write_json_atomically(stats_path, j);
   });
@@ -156,20 +164,23 @@ int run(const Options& opt) {
     std::printf("numacomp render: %d ranks, %lldx%lld, %s mode, %s\n", ranks,
                 static_cast<long long>(opt.width), static_cast<long long>(opt.height),
                 std::string(to_string(co.mode)).c_str(), scene.describe().c_str());
-    std::printf("  strategy %s: k=%s (%s), precision %s, transport %s\n",
-                co.strategy.to_string().c_str(), k_to_string(comp.plan().k).c_str(),
-                k_description(comp.plan().k, ranks).c_str(), std::string(to_string(co.precision)).c_str(),
-                std::string(comp.transport_name()).c_str());
-    std::printf("  render %.1f ms, composite %.3f ms, gather %.3f ms (max over ranks; median of %zu frame(s))\n",
-                render_ms, series.composite_median(), series.gather_median(), series.frames());
+    std::printf(
+        "  strategy %s: k=%s (%s), precision %s, transport %s\n", co.strategy.to_string().c_str(),
+        k_to_string(comp.plan().k).c_str(), k_description(comp.plan().k, ranks).c_str(),
+        std::string(to_string(co.precision)).c_str(), std::string(comp.transport_name()).c_str());
+    std::printf(
+        "  render %.1f ms, composite %.3f ms, gather %.3f ms (max over ranks; median of %zu "
+        "frame(s))\n",
+        render_ms, series.composite_median(), series.gather_median(), series.frames());
     std::printf("  bytes sent %llu per frame (all ranks)\n",
                 static_cast<unsigned long long>(series.bytes_per_frame()));
     if (opt.no_check) {
       std::printf("  check against reference_composite: off\n");
     } else {
-      std::printf("  check against reference_composite: max abs error %.3g (%.3g ulp of %s)", err.max_abs,
-                  err_ulp, std::string(to_string(co.precision)).c_str());
-      if (co.mode == Mode::z) std::printf(", %lld depth mismatches", static_cast<long long>(err.depth_mismatches));
+      std::printf("  check against reference_composite: max abs error %.3g (%.3g ulp of %s)",
+                  err.max_abs, err_ulp, std::string(to_string(co.precision)).c_str());
+      if (co.mode == Mode::z)
+        std::printf(", %lld depth mismatches", static_cast<long long>(err.depth_mismatches));
       std::printf(": %s\n", passed ? "ok" : "FAILED");
     }
     std::printf("  wrote %s%s, %s\n", have_exr() ? (exr_path + ", ").c_str() : "", png_path.c_str(),
@@ -180,8 +191,9 @@ int run(const Options& opt) {
   int ok = passed ? 1 : 0;
   MPI_Bcast(&ok, 1, MPI_INT, co.root, comm);
   if (!ok)
-    throw CollectiveError("the composited image differs from reference_composite beyond the "
-                          "tolerance (see the summary above)");
+    throw CollectiveError(
+        "the composited image differs from reference_composite beyond the "
+        "tolerance (see the summary above)");
   return 0;
 }
 
@@ -200,8 +212,10 @@ Command register_render(CLI::App& app) {
                   "Spheres (z mode) or blobs (over mode); 0 = default (40 spheres, 14 blobs)")
       ->capture_default_str();
   sub->add_option("--seed", opt->seed, "Scene seed")->capture_default_str();
-  sub->add_flag("--parts", opt->parts, "Also write each rank's partial image to <out>/parts/part-{rank}.exr");
-  sub->add_flag("--parts-only", opt->parts_only, "Write the partial images and stop (no compositing)");
+  sub->add_flag("--parts", opt->parts,
+                "Also write each rank's partial image to <out>/parts/part-{rank}.exr");
+  sub->add_flag("--parts-only", opt->parts_only,
+                "Write the partial images and stop (no compositing)");
   sub->add_flag("--no-check", opt->no_check, "Skip the comparison with reference_composite");
   add_composite_flags(sub, opt->flags,
                       "z: opaque spheres, depth test; over: translucent volume in depth slabs, one "

@@ -11,11 +11,21 @@ namespace numacomp::apps {
 
 namespace {
 
-Vec3 operator+(Vec3 a, Vec3 b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
-Vec3 operator-(Vec3 a, Vec3 b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
-Vec3 operator*(double s, Vec3 a) { return {s * a.x, s * a.y, s * a.z}; }
-double dot(Vec3 a, Vec3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
-Vec3 normalize(Vec3 a) { return (1.0 / std::sqrt(dot(a, a))) * a; }
+Vec3 operator+(Vec3 a, Vec3 b) {
+  return {a.x + b.x, a.y + b.y, a.z + b.z};
+}
+Vec3 operator-(Vec3 a, Vec3 b) {
+  return {a.x - b.x, a.y - b.y, a.z - b.z};
+}
+Vec3 operator*(double s, Vec3 a) {
+  return {s * a.x, s * a.y, s * a.z};
+}
+double dot(Vec3 a, Vec3 b) {
+  return a.x * b.x + a.y * b.y + a.z * b.z;
+}
+Vec3 normalize(Vec3 a) {
+  return (1.0 / std::sqrt(dot(a, a))) * a;
+}
 
 // splitmix64: a tiny generator whose output is the same on every platform and compiler, which
 // std::uniform_real_distribution does not promise; every rank must build the same scene.
@@ -54,8 +64,10 @@ struct Camera {
   std::int64_t width, height;
   Vec3 ray(std::int64_t x, std::int64_t y) const {
     const double aspect = static_cast<double>(width) / static_cast<double>(height);
-    const double u = ((static_cast<double>(x) + 0.5) / static_cast<double>(width) * 2 - 1) * tan_half * aspect;
-    const double v = (1 - (static_cast<double>(y) + 0.5) / static_cast<double>(height) * 2) * tan_half;
+    const double u =
+        ((static_cast<double>(x) + 0.5) / static_cast<double>(width) * 2 - 1) * tan_half * aspect;
+    const double v =
+        (1 - (static_cast<double>(y) + 0.5) / static_cast<double>(height) * 2) * tan_half;
     return normalize({u, v, -1});
   }
 };
@@ -145,8 +157,8 @@ void render_slab(const Scene& scene, const Camera& cam, int position, int ranks,
         transmittance *= 1 - alpha;
       }
       if (transmittance < 1) {
-        img.set(y * cam.width + x, {static_cast<float>(r), static_cast<float>(g), static_cast<float>(b),
-                                    static_cast<float>(1 - transmittance)});
+        img.set(y * cam.width + x, {static_cast<float>(r), static_cast<float>(g),
+                                    static_cast<float>(b), static_cast<float>(1 - transmittance)});
       }
     }
   }
@@ -190,7 +202,8 @@ Scene make_scene(Mode mode, int objects, std::uint32_t seed) {
 Image render_part(const Scene& scene, std::int64_t width, std::int64_t height, int rank, int ranks,
                   const std::vector<int>& order) {
   if (width <= 0 || height <= 0)
-    throw Error("image size must be positive, got " + std::to_string(width) + "x" + std::to_string(height));
+    throw Error("image size must be positive, got " + std::to_string(width) + "x" +
+                std::to_string(height));
   if (ranks < 1 || rank < 0 || rank >= ranks) throw Error("render_part: rank out of range");
   Image img(ImageDesc{width, height, ColorFormat::rgba32f, scene.mode == Mode::z});
   const Camera cam{.width = width, .height = height};
@@ -199,7 +212,8 @@ Image render_part(const Scene& scene, std::int64_t width, std::int64_t height, i
   } else {
     int position = rank;
     if (!order.empty()) {
-      if (static_cast<int>(order.size()) != ranks) throw Error("render_part: order has the wrong size");
+      if (static_cast<int>(order.size()) != ranks)
+        throw Error("render_part: order has the wrong size");
       position = static_cast<int>(std::find(order.begin(), order.end(), rank) - order.begin());
       if (position == ranks) throw Error("render_part: rank missing from the order");
     }
@@ -211,8 +225,10 @@ Image render_part(const Scene& scene, std::int64_t width, std::int64_t height, i
 Image synthetic_part(std::int64_t width, std::int64_t height, Mode mode, double active, int rank,
                      int ranks, std::uint32_t seed) {
   if (width <= 0 || height <= 0)
-    throw Error("image size must be positive, got " + std::to_string(width) + "x" + std::to_string(height));
-  if (!(active >= 0 && active <= 1)) throw Error("--active must be in [0, 1], got " + std::to_string(active));
+    throw Error("image size must be positive, got " + std::to_string(width) + "x" +
+                std::to_string(height));
+  if (!(active >= 0 && active <= 1))
+    throw Error("--active must be in [0, 1], got " + std::to_string(active));
   if (ranks < 1 || rank < 0 || rank >= ranks) throw Error("synthetic_part: rank out of range");
   Image img(ImageDesc{width, height, ColorFormat::rgba32f, mode == Mode::z});
   const std::int64_t n = width * height;
@@ -220,9 +236,12 @@ Image synthetic_part(std::int64_t width, std::int64_t height, Mode mode, double 
   const std::int64_t start = static_cast<std::int64_t>(rank) * n / ranks;
   for (std::int64_t j = 0; j < count; ++j) {
     const std::int64_t i = (start + j) % n;
-    const auto u = [&](int c) { return hash01(seed, static_cast<std::uint64_t>(rank), static_cast<std::uint64_t>(4 * i + c)); };
+    const auto u = [&](int c) {
+      return hash01(seed, static_cast<std::uint64_t>(rank), static_cast<std::uint64_t>(4 * i + c));
+    };
     const float a = mode == Mode::z ? 1.0f : static_cast<float>(0.25 + 0.75 * u(3));
-    img.set(i, {a * static_cast<float>(u(0)), a * static_cast<float>(u(1)), a * static_cast<float>(u(2)), a});
+    img.set(i, {a * static_cast<float>(u(0)), a * static_cast<float>(u(1)),
+                a * static_cast<float>(u(2)), a});
     if (mode == Mode::z) img.set_depth(i, static_cast<float>(1 + u(3)));
   }
   return img;

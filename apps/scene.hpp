@@ -40,8 +40,8 @@ struct Blob {
 
 struct Scene {
   Mode mode = Mode::z;
-  std::vector<Sphere> spheres;  // z mode
-  std::vector<Blob> blobs;      // over mode
+  std::vector<Sphere> spheres;              // z mode
+  std::vector<Blob> blobs;                  // over mode
   double slab_near = 1.6, slab_far = -1.6;  // world z range of the volume, near the eye first
   std::string describe() const;             // e.g. "40 spheres"
 };

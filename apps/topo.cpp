@@ -215,6 +215,14 @@ std::string traffic_text(const Topology& t, const Traffic& tr) {
   return o.str();
 }
 
+nlohmann::json tiers_json(const Topology& t, const Traffic& tr) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const auto& tier : link_tiers(t, tr)) {
+    out.push_back({{"tier", tier.name}, {"bytes", tier.bytes}, {"cost", tier.cost}});
+  }
+  return out;
+}
+
 nlohmann::json traffic_json(const Topology& t, const Traffic& tr) {
   using nlohmann::json;
   json steps = json::array();
@@ -254,7 +262,7 @@ nlohmann::json traffic_json(const Topology& t, const Traffic& tr) {
           {"switch_bytes", tr.through_kind(t, NodeKind::pcie_switch)},
           {"net_bytes", tr.through_kind(t, NodeKind::net)},
           {"total_bytes", tr.total_bytes()},
-          {"level_bytes", level_bytes(t, tr)},
+          {"tiers", tiers_json(t, tr)},
           {"max_flows", tr.max_flows()}};
 }
 

@@ -1,8 +1,10 @@
 #include "collectives/compositor.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <functional>
 
 #include "runtime/config.hpp"
@@ -14,21 +16,38 @@ namespace numacomp {
 // member is reached one of two ways, chosen per pair by the transport:
 //  - messages: this rank posts receives of its kept piece from the member and sends the member its
 //    piece, then blends the received copies;
-//  - mapped memory: this rank reads its kept piece straight out of the member's working image and
+//  - mapped memory: this rank reads its kept piece straight out of the member's exposed memory and
 //    blends it in the same pass (no copy, no message).
+// Before a piece leaves a rank it is encoded in place (collectives/sparse.hpp): made valid where
+// the rank's valid region left it stale, narrowed to the wire format, and with Encoding::sparse
+// compacted to its active pixels with run words in the runs plane at the piece's offset. With the
+// default options (dense, wire format = working format) encoding does nothing and pieces move
+// exactly as they lie in the working image.
+//
+// Messages. Dense pieces have sizes both sides know: colour and depth messages. Sparse pieces send
+// a 32-byte header first, then only the non-empty parts (runs, colour, depth); the receiver posts
+// the payload receives once the header is in, and a piece with nothing active is the header alone.
+//
 // Memory peers synchronise through progress stages (Transport::publish/await). Within a frame,
-// stage_loaded: input converted; stage_ready: fold blended; stage_round(r): round r blended. A
-// reader of round r waits for the member's previous stage. The ranges are safe without further
-// locking: in round r a rank writes only its kept piece and peers read only their own kept pieces
-// from it, which are disjoint; round r+1 writes inside the round-r kept piece, which no peer read
-// in round r. A barrier ends every frame that used mapped memory, so no rank's next load_input
-// overwrites memory a peer (or the gathering root) is still reading.
+// stage_fold: a fold sender's image is encoded; stage_round(r): the member's round-r pieces are
+// encoded (and its header slots written); stage_gather: its result is encoded for the root. A
+// reader of round r awaits the member's stage_round(r). The ranges are safe without further
+// locking: in round r a rank writes (encodes) only the pieces it gives away and, while blending,
+// only its kept piece; peers read only their own kept pieces from it, which are disjoint from
+// each other and from ours; round r+1 writes inside the round-r kept piece, which no peer read in
+// round r. A barrier ends every frame that used mapped memory, so no rank's next load overwrites
+// memory a peer (or the gathering root) is still reading.
 
 namespace {
 
-// Tags on the compositor's private communicator: rounds use 2r (colour) and 2r+1 (depth).
-constexpr int kFoldTag = 1 << 20;
-constexpr int kGatherTag = (1 << 20) + 2;
+// Tags on the compositor's private communicator: four per exchange (header, runs, colour, depth):
+// the fold 0..3, the gather 4..7, round r 8 + 4r ... (all far below the MPI minimum of 32767).
+constexpr int kFoldTag = 0;
+constexpr int kGatherTag = 4;
+int round_tag(int r) {
+  return 8 + 4 * r;
+}
+enum Part { kHeader = 0, kRuns = 1, kColor = 2, kDepth = 3 };
 
 double now_ms() {
   return std::chrono::duration<double, std::milli>(
@@ -39,14 +58,43 @@ double now_ms() {
 std::span<std::byte> bytes_of(void* p, std::size_t n) {
   return {static_cast<std::byte*>(p), n};
 }
+std::span<const std::byte> cbytes_of(const void* p, std::size_t n) {
+  return {static_cast<const std::byte*>(p), n};
+}
+
+std::size_t up64(std::size_t x) {
+  return (x + 63) / 64 * 64;
+}
 
 // A string every rank must agree on for the compositor to be well defined.
 std::string fingerprint(std::int64_t w, std::int64_t h, const CompositeOptions& o) {
-  std::string s = std::to_string(w) + "x" + std::to_string(h) + " " +
-                  std::string(to_string(o.mode)) + " " + std::string(to_string(o.precision)) + " " +
-                  o.strategy.to_string() + " root " + std::to_string(o.root) +
-                  (o.gather ? " gather" : " distributed") + " transport " + o.transport + " order";
-  for (int r : o.order) s += " " + std::to_string(r);
+  // Appended word by word (GCC 12 warns falsely about chains of literal + temporary string).
+  std::string s;
+  auto add = [&s](std::string_view word) {
+    if (!s.empty()) s += ' ';
+    s += word;
+  };
+  add(std::to_string(w));
+  add(std::to_string(h));
+  add(to_string(o.mode));
+  add(to_string(o.precision));
+  add(o.strategy.to_string());
+  add("root");
+  add(std::to_string(o.root));
+  add(o.gather ? "gather" : "distributed");
+  add("transport");
+  add(o.transport);
+  add(to_string(o.encoding));
+  add("wire");
+  add(o.wire_color ? to_string(*o.wire_color) : "=");
+  add(to_string(o.wire_depth));
+  add("range");
+  add(std::to_string(std::bit_cast<std::uint64_t>(o.depth_near)));
+  add(std::to_string(std::bit_cast<std::uint64_t>(o.depth_far)));
+  add(o.opaque ? "opaque" : "-");
+  add(o.interleave ? "interleave" : "-");
+  add("order");
+  for (int r : o.order) add(std::to_string(r));
   return s;
 }
 
@@ -55,6 +103,25 @@ void convert_color(ColorFormat from, const std::byte* src, ColorFormat to, std::
                    std::int64_t w, std::int64_t h, std::int64_t b, std::int64_t e) {
   convert(ConstImageView(ImageDesc{w, h, from, false}, src, nullptr),
           ImageView(ImageDesc{w, h, to, false}, dst, nullptr), b, e);
+}
+
+void check_options(const CompositeOptions& o) {
+  if (o.wire_color && bytes_per_pixel(*o.wire_color) > bytes_per_pixel(o.precision))
+    throw Error("wire colour format " + std::string(to_string(*o.wire_color)) +
+                " is wider than the compositing precision " +
+                std::string(to_string(o.precision)) + "; it would only add bytes");
+  if (o.opaque && o.mode != Mode::z)
+    throw Error("opaque applies to z mode (colour without alpha, next to depth); mode is " +
+                std::string(to_string(o.mode)));
+  if (o.wire_depth != DepthWire::f32) {
+    if (o.mode == Mode::over)
+      throw Error("wire depth " + std::string(to_string(o.wire_depth)) +
+                  " was asked for, but over mode sends no depth");
+    if (!(std::isfinite(o.depth_near) && std::isfinite(o.depth_far) && o.depth_near < o.depth_far))
+      throw Error("wire depth " + std::string(to_string(o.wire_depth)) +
+                  " quantises a stated depth range: depth_near < depth_far, both finite (got [" +
+                  std::to_string(o.depth_near) + ", " + std::to_string(o.depth_far) + "])");
+  }
 }
 
 }  // namespace
@@ -77,6 +144,7 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
                     " is not a rank of this communicator (0.." + std::to_string(size_ - 1) + ")");
       if (opts_.transport != "auto" && opts_.transport != "mpi" && opts_.transport != "shm")
         throw Error("unknown transport '" + opts_.transport + "' (expected auto, mpi or shm)");
+      check_options(opts_);
       plan_ = make_plan(size_, resolve_k(opts.strategy, size_), opts.order, width * height);
     });
     // Every rank passed its own checks; now make sure they all asked for the same thing.
@@ -87,8 +155,7 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
     if (lo != hi)
       throw CollectiveError(
           "ranks disagree on the compositing setup (image size, mode, precision, strategy, order, "
-          "root, gather or "
-          "transport); this rank has: " +
+          "root, gather, transport, encoding, wire formats, opaque or interleave); this rank has: " +
           fingerprint(width, height, opts_));
     opts_.order = plan_.order;
     transport_ =
@@ -100,14 +167,44 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
   }
   mapped_ = transport_->maps_any_memory();
 
-  // The working image: colour plane, then the depth plane on a cache-line boundary.
-  const ImageDesc wd{width, height, opts.precision, opts.mode == Mode::z};
-  depth_offset_ = (wd.color_bytes() + 63) / 64 * 64;
-  std::byte* mem = transport_->expose(depth_offset_ + wd.depth_bytes());
-  work_ = ImageView(wd, mem, wd.depth ? reinterpret_cast<float*>(mem + depth_offset_) : nullptr);
+  wire_.mode = opts_.mode;
+  wire_.work = opts_.precision;
+  wire_.color = opts_.wire_color.value_or(opts_.precision);
+  wire_.has_color = opts_.mode != Mode::depth;
+  wire_.alpha = !opts_.opaque;
+  wire_.has_depth = opts_.mode != Mode::over;
+  wire_.depth = opts_.wire_depth;
+  codec_ = DepthCodec{opts_.wire_depth, opts_.depth_near, opts_.depth_far};
+  const int parts = static_cast<int>(plan_.virtual_ranks.size());
+  if (opts_.interleave && parts > 1 && height_ > 1) {
+    rows_ = interleaved_rows(height_, parts);
+    row_of_.resize(rows_.size());
+    for (std::size_t v = 0; v < rows_.size(); ++v)
+      row_of_[static_cast<std::size_t>(rows_[v])] = static_cast<std::int64_t>(v);
+  }
+  for (const RankPlan& rp : plan_.rank)
+    for (const Round& rd : rp.rounds) kmax_ = std::max(kmax_, static_cast<int>(rd.group.size()));
 
-  // Receive buffers for message peers, sized once: one per other group member, each as large as
-  // the largest piece this rank keeps in any round; a fold receiver needs a whole image.
+  // The exposed memory: colour plane, depth plane, runs plane, header slots, each on a cache line.
+  const std::int64_t n = width * height;
+  const ImageDesc wd{width, height, opts.precision, opts.mode != Mode::over};
+  const std::size_t color_bytes = wire_.has_color ? wd.color_bytes() : 0;
+  depth_offset_ = up64(color_bytes);
+  runs_offset_ = up64(depth_offset_ + wd.depth_bytes());
+  headers_offset_ =
+      up64(runs_offset_ +
+           (opts_.encoding == Encoding::sparse ? static_cast<std::size_t>(n) * sizeof(Run) : 0));
+  const std::size_t slots = static_cast<std::size_t>(2 + plan_.rounds() * kmax_);
+  std::byte* mem = transport_->expose(headers_offset_ + slots * sizeof(PieceHeader));
+  work_ = ImageView(wd, mem, wd.depth ? reinterpret_cast<float*>(mem + depth_offset_) : nullptr);
+  planes_ = Planes{wire_.has_color ? mem : nullptr, work_.depth(), width};
+  runs_ = reinterpret_cast<Run*>(mem + runs_offset_);
+  headers_ = reinterpret_cast<PieceHeader*>(mem + headers_offset_);
+  in_headers_.resize(static_cast<std::size_t>(size_));
+
+  // Receive buffers for message peers, sized once: one per other group member, each holding any
+  // encoding of the largest piece this rank keeps in any round; a fold receiver needs a whole
+  // image. (The gather receives into the root's own working planes.)
   const RankPlan& me = plan_.rank[static_cast<std::size_t>(rank_)];
   std::size_t members = me.fold == RankPlan::Fold::receive ? 1 : 0;
   std::int64_t largest = me.fold == RankPlan::Fold::receive ? plan_.pixels : 0;
@@ -123,11 +220,8 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
     return false;
   };
   if (!needs_buffers()) members = 0;
-  color_in_.resize(members);
-  depth_in_.resize(opts.mode == Mode::z ? members : 0);
-  for (auto& b : color_in_)
-    b.resize(static_cast<std::size_t>(largest) * bytes_per_pixel(opts.precision));
-  for (auto& b : depth_in_) b.resize(static_cast<std::size_t>(largest));
+  inbox_.resize(members);
+  for (auto& b : inbox_) b.resize(encoded_bound(wire_, largest) + 128);
 }
 
 Compositor::~Compositor() {
@@ -139,14 +233,51 @@ Range Compositor::owned() const {
   return plan_.rank[static_cast<std::size_t>(rank_)].result;
 }
 
-void Compositor::validate_frame(const ConstImageView& input, const ImageView& output) const {
+std::vector<Range> Compositor::owned_pixels() const {
+  const Range x = owned();
+  if (x.empty()) return {};
+  if (rows_.empty()) return {x};
+  std::vector<Range> out;
+  for (std::int64_t at = x.begin; at < x.end;) {
+    const std::int64_t row = at / width_, col = at % width_;
+    const std::int64_t m = std::min(x.end - at, width_ - col);
+    const std::int64_t b = rows_[static_cast<std::size_t>(row)] * width_ + col;
+    out.push_back({b, b + m});
+    at += m;
+  }
+  std::sort(out.begin(), out.end(), [](Range a, Range b) { return a.begin < b.begin; });
+  return out;
+}
+
+Planes Compositor::peer_planes(int peer) const {
+  const std::byte* m = transport_->peer_memory(peer);
+  // Peers only read through these; Planes is shared with the writing kernels, hence the casts.
+  return Planes{wire_.has_color ? const_cast<std::byte*>(m) : nullptr,
+                wire_.has_depth ? reinterpret_cast<float*>(const_cast<std::byte*>(m) + depth_offset_)
+                                : nullptr,
+                width_};
+}
+
+void Compositor::validate_frame(const ConstImageView& input, const ImageView& output,
+                                const Rect& valid) const {
   const ImageDesc& in = input.desc();
-  if (in.width != width_ || in.height != height_)
+  if (!valid.inside(width_, height_))
+    throw Error("valid region " + valid.to_string() + " is not inside the " +
+                std::to_string(width_) + "x" + std::to_string(height_) + " image");
+  const bool full = in.width == width_ && in.height == height_;
+  const bool windowed = in.width == valid.w && in.height == valid.h;
+  if (!full && !windowed)
     throw Error("input image is " + in.to_string() + " but the compositor was set up for " +
-                std::to_string(width_) + "x" + std::to_string(height_));
-  if (in.pixels() > 0 && input.color() == nullptr) throw Error("input colour buffer is null");
-  if (opts_.mode == Mode::z && (!in.depth || (in.pixels() > 0 && input.depth() == nullptr)))
-    throw Error("z mode needs a depth buffer, but the input image has none");
+                std::to_string(width_) + "x" + std::to_string(height_) +
+                (valid == Rect::full(width_, height_)
+                     ? ""
+                     : " (or the valid region's " + std::to_string(valid.w) + "x" +
+                           std::to_string(valid.h) + ")"));
+  if (wire_.has_color && in.pixels() > 0 && input.color() == nullptr)
+    throw Error("input colour buffer is null");
+  if (opts_.mode != Mode::over && (!in.depth || (in.pixels() > 0 && input.depth() == nullptr)))
+    throw Error(std::string(to_string(opts_.mode)) +
+                " mode needs a depth buffer, but the input image has none");
   const bool wants_output = opts_.gather ? rank_ == opts_.root : true;
   if (wants_output) {
     const ImageDesc& out = output.desc();
@@ -154,158 +285,314 @@ void Compositor::validate_frame(const ConstImageView& input, const ImageView& ou
       throw Error("output image is " + out.to_string() + " but the composite is " +
                   std::to_string(width_) + "x" + std::to_string(height_) +
                   (opts_.gather ? " (the root needs a full-size output)" : ""));
-    if (out.pixels() > 0 && output.color() == nullptr) throw Error("output colour buffer is null");
+    if (wire_.has_color && out.pixels() > 0 && output.color() == nullptr)
+      throw Error("output colour buffer is null");
     if (out.depth && out.pixels() > 0 && output.depth() == nullptr)
       throw Error("output depth buffer is null");
+    if (opts_.mode == Mode::depth && !out.depth)
+      throw Error("depth mode composites depth only, but the output image has no depth plane");
   }
 }
 
-void Compositor::load_input(const ConstImageView& input) {
-  convert(input, work_);
-  if (opts_.mode == Mode::z) {
-    // NaN depth means "no fragment": map it to +infinity so the depth test never sees NaN.
-    float* z = work_.depth();
-    for (std::int64_t i = 0, n = work_.desc().pixels(); i < n; ++i)
-      if (std::isnan(z[i])) z[i] = kEmptyDepth;
+std::int64_t Compositor::load_input(const ConstImageView& input, const Rect& valid) {
+  valid_.reset(width_, height_);
+  if (valid.empty()) return 0;
+  const bool full = input.desc().width == width_ && input.desc().height == height_;
+  std::int64_t active = 0;
+  for (std::int64_t y = valid.y; y < valid.y + valid.h; ++y) {
+    const std::int64_t row = row_of_.empty() ? y : row_of_[static_cast<std::size_t>(y)];
+    const std::int64_t src = full ? y * width_ + valid.x : (y - valid.y) * valid.w;
+    active += load_pixels(wire_, codec_, opts_.opaque, input, src, planes_, row * width_ + valid.x,
+                          valid.w);
+    valid_.set_row(row, valid.x, valid.x + valid.w);
   }
+  return active;
 }
+
+// --- piece exchange ---------------------------------------------------------------------------
+
+void Compositor::send_piece(int peer, int tag, const PieceHeader& h, Range x, const WireFormat& w) {
+  const bool sparse = opts_.encoding == Encoding::sparse;
+  if (sparse) transport_->post_send(peer, tag + kHeader, cbytes_of(&h, sizeof h));
+  pixels_sent_ += h.carried();
+  if (sparse && h.carried() == 0) return;  // the header says it all
+  if (h.runs) transport_->post_send(peer, tag + kRuns, cbytes_of(runs_ + x.begin, h.run_bytes()));
+  const PieceView v = piece_at(w, h, planes_, x, runs_ + x.begin);
+  if (w.has_color) transport_->post_send(peer, tag + kColor, cbytes_of(v.color, h.color_bytes(w)));
+  if (w.has_depth) transport_->post_send(peer, tag + kDepth, cbytes_of(v.depth, h.depth_bytes(w)));
+}
+
+void Compositor::post_payload(int peer, int tag, const PieceHeader& h, const WireFormat& w,
+                              std::byte* runs, std::byte* color, std::byte* depth,
+                              std::vector<Transport::Request>& reqs) {
+  if (opts_.encoding == Encoding::sparse && h.carried() == 0) return;
+  if (h.runs) reqs.push_back(transport_->post_recv(peer, tag + kRuns, bytes_of(runs, h.run_bytes())));
+  if (w.has_color)
+    reqs.push_back(transport_->post_recv(peer, tag + kColor, bytes_of(color, h.color_bytes(w))));
+  if (w.has_depth)
+    reqs.push_back(transport_->post_recv(peer, tag + kDepth, bytes_of(depth, h.depth_bytes(w))));
+}
+
+void Compositor::check_header(const PieceHeader& h, Range x, const WireFormat& w, int peer) const {
+  const auto n = static_cast<std::uint64_t>(x.size());
+  if (h.pixels != n || h.active > n || h.runs > n || h.dense > 1 ||
+      (!h.dense && h.run_bytes() + h.active * w.pixel_bytes() > n * w.pixel_bytes()))
+    throw Error("rank " + std::to_string(rank_) + ": corrupt piece header from rank " +
+                std::to_string(peer) + " (pixels " + std::to_string(h.pixels) + ", expected " +
+                std::to_string(n) + ", active " + std::to_string(h.active) + ", runs " +
+                std::to_string(h.runs) + ")");
+}
+
+// Range x of a memory peer's exposed memory, encoded with header slot `slot`, once the peer has
+// reached `stage`.
+PieceView Compositor::peer_piece(int peer, int slot, Range x, const WireFormat& w,
+                                 std::uint64_t stage) {
+  transport_->await(peer, stage);
+  const bool sparse = opts_.encoding == Encoding::sparse;
+  const PieceHeader h = sparse ? peer_headers(peer)[slot] : PieceHeader::dense_of(x.size());
+  if (sparse) check_header(h, x, w, peer);
+  transport_->count_bytes((sparse ? sizeof h : 0) + h.payload_bytes(w));
+  pixels_sent_ += h.carried();
+  return piece_at(w, h, peer_planes(peer), x, peer_runs(peer) + x.begin);
+}
+
+// --- fold and rounds ---------------------------------------------------------------------------
 
 void Compositor::run_fold() {
   const RankPlan& me = plan_.rank[static_cast<std::size_t>(rank_)];
   const std::int64_t n = plan_.pixels;
-  const std::size_t bpp = bytes_per_pixel(opts_.precision);
-  const bool z = opts_.mode == Mode::z;
   if (n == 0 || me.fold == RankPlan::Fold::none) return;
   const bool mapped = transport_->maps_memory(me.fold_peer);
-  const std::size_t color_bytes = static_cast<std::size_t>(n) * bpp,
-                    depth_bytes = z ? static_cast<std::size_t>(n) * 4 : 0;
+  const Range all{0, n};
   if (me.fold == RankPlan::Fold::send) {
-    if (mapped) return;  // the receiver reads our image in place
-    transport_->post_send(me.fold_peer, kFoldTag, bytes_of(work_.color(), color_bytes));
-    if (z) transport_->post_send(me.fold_peer, kFoldTag + 1, bytes_of(work_.depth(), depth_bytes));
+    header_slot(0) = encode_piece(wire_, planes_, valid_, all, runs_, opts_.encoding);
+    if (mapped) {
+      transport_->publish(stage_fold());  // the receiver reads our image in place
+      return;
+    }
+    send_piece(me.fold_peer, kFoldTag, header_slot(0), all, wire_);
     transport_->wait_all();
     return;
   }
-  const std::byte* c;
-  const float* d = nullptr;
+  PieceView v;
   if (mapped) {
-    transport_->await(me.fold_peer, stage_loaded());
-    c = peer_color(me.fold_peer);
-    if (z) d = peer_depth(me.fold_peer);
-    transport_->count_bytes(color_bytes + depth_bytes);
+    v = peer_piece(me.fold_peer, 0, all, wire_, stage_fold());
   } else {
-    const auto rc =
-        transport_->post_recv(me.fold_peer, kFoldTag, bytes_of(color_in_[0].data(), color_bytes));
-    if (z)
-      transport_->wait(transport_->post_recv(me.fold_peer, kFoldTag + 1,
-                                             bytes_of(depth_in_[0].data(), depth_bytes)));
-    transport_->wait(rc);
-    c = color_in_[0].data();
-    if (z) d = depth_in_[0].data();
+    PieceHeader& h = in_headers_[0];
+    if (opts_.encoding == Encoding::sparse) {
+      transport_->wait(transport_->post_recv(me.fold_peer, kFoldTag + kHeader, bytes_of(&h, sizeof h)));
+      check_header(h, all, wire_, me.fold_peer);
+    } else {
+      h = PieceHeader::dense_of(n);
+    }
+    std::byte* buf = inbox_[0].data();
+    const BufferLayout l = BufferLayout::of(h, wire_);
+    std::vector<Transport::Request> reqs;
+    post_payload(me.fold_peer, kFoldTag, h, wire_, buf + l.runs, buf + l.color, buf + l.depth, reqs);
+    for (auto r : reqs) transport_->wait(r);
+    v = PieceView{h, reinterpret_cast<const Run*>(buf + l.runs), buf + l.color, buf + l.depth};
   }
   // The receiver is in front of its fold partner.
-  if (z)
-    blend_z(opts_.precision, work_.color(), work_.depth(), c, d, work_.color(), work_.depth(), n);
-  else
-    blend_over(opts_.precision, work_.color(), c, work_.color(), n);
+  blended_ += static_cast<std::uint64_t>(blend_piece(wire_, v, planes_, valid_, all, false));
   transport_->wait_all();
 }
 
 void Compositor::run_round(int r) {
   const Round& rd = plan_.rank[static_cast<std::size_t>(rank_)].rounds[static_cast<std::size_t>(r)];
-  const std::size_t bpp = bytes_per_pixel(opts_.precision);
-  const bool z = opts_.mode == Mode::z;
   const Range mine = rd.pieces[static_cast<std::size_t>(rd.position)];
-  const std::size_t kept = static_cast<std::size_t>(mine.size());
   const int k = static_cast<int>(rd.group.size());
+  const bool sparse = opts_.encoding == Encoding::sparse;
+  const int tag = round_tag(r);
   auto slot = [&](int m) { return static_cast<std::size_t>(m < rd.position ? m : m - 1); };
   auto peer = [&](int m) { return rd.group[static_cast<std::size_t>(m)]; };
-  const std::uint64_t prev = r == 0 ? stage_ready() : stage_round(r - 1);
+  auto piece = [&](int m) { return rd.pieces[static_cast<std::size_t>(m)]; };
+  auto messages = [&](int m) { return m != rd.position && !transport_->maps_memory(peer(m)); };
 
-  // Message peers: post every receive, then every send, so all transfers are in flight together.
-  std::vector<Transport::Request> rc(static_cast<std::size_t>(k), -1),
-      rz(static_cast<std::size_t>(k), -1);
+  // Encode the pieces the other members keep, in place, and tell memory peers they are ready.
+  for (int m = 0; m < k; ++m)
+    if (m != rd.position)
+      header_slot(round_slot(r, m)) = encode_piece(wire_, planes_, valid_, piece(m),
+                                                   runs_ + piece(m).begin, opts_.encoding);
+  if (mapped_) transport_->publish(stage_round(r));
+
+  // Message peers: post every receive (of headers when sparse), then every send, so all transfers
+  // are in flight together.
+  std::vector<Transport::Request> hreq(static_cast<std::size_t>(k), -1);
+  std::vector<std::vector<Transport::Request>> preq(static_cast<std::size_t>(k));
+  auto post_payload_of = [&](int m) {
+    std::byte* buf = inbox_[slot(m)].data();
+    const PieceHeader& h = in_headers_[static_cast<std::size_t>(m)];
+    const BufferLayout l = BufferLayout::of(h, wire_);
+    post_payload(peer(m), tag, h, wire_, buf + l.runs, buf + l.color, buf + l.depth,
+                 preq[static_cast<std::size_t>(m)]);
+  };
   for (int m = 0; m < k; ++m) {
-    if (m == rd.position || transport_->maps_memory(peer(m))) continue;
-    if (kept > 0) {
-      rc[static_cast<std::size_t>(m)] =
-          transport_->post_recv(peer(m), 2 * r, bytes_of(color_in_[slot(m)].data(), kept * bpp));
-      if (z)
-        rz[static_cast<std::size_t>(m)] = transport_->post_recv(
-            peer(m), 2 * r + 1, bytes_of(depth_in_[slot(m)].data(), kept * sizeof(float)));
+    if (!messages(m)) continue;
+    if (!mine.empty()) {
+      PieceHeader& h = in_headers_[static_cast<std::size_t>(m)];
+      if (sparse) {
+        hreq[static_cast<std::size_t>(m)] =
+            transport_->post_recv(peer(m), tag + kHeader, bytes_of(&h, sizeof h));
+      } else {
+        h = PieceHeader::dense_of(mine.size());
+        post_payload_of(m);
+      }
     }
-    const Range pc = rd.pieces[static_cast<std::size_t>(m)];
-    if (pc.empty()) continue;
-    const std::size_t len = static_cast<std::size_t>(pc.size());
-    transport_->post_send(
-        peer(m), 2 * r,
-        bytes_of(work_.color() + static_cast<std::size_t>(pc.begin) * bpp, len * bpp));
-    if (z)
-      transport_->post_send(peer(m), 2 * r + 1,
-                            bytes_of(work_.depth() + pc.begin, len * sizeof(float)));
+    if (!piece(m).empty()) send_piece(peer(m), tag, header_slot(round_slot(r, m)), piece(m), wire_);
   }
+  if (sparse && !mine.empty())
+    for (int m = 0; m < k; ++m) {
+      if (!messages(m)) continue;
+      transport_->wait(hreq[static_cast<std::size_t>(m)]);
+      check_header(in_headers_[static_cast<std::size_t>(m)], mine, wire_, peer(m));
+      post_payload_of(m);
+    }
 
   // Blend in a fixed order, independent of arrival, so results are reproducible: the members in
   // front of this rank from nearest to farthest (each goes in front of the accumulator), then the
   // members behind it from nearest to farthest (each goes behind). The accumulator is this rank's
   // own piece of its working image.
-  std::byte* acc_c = work_.color() + static_cast<std::size_t>(mine.begin) * bpp;
-  float* acc_z = z ? work_.depth() + mine.begin : nullptr;
-  const std::int64_t n = mine.size();
   auto take = [&](int m) {
-    const std::byte* c;
-    const float* d = nullptr;
-    if (transport_->maps_memory(peer(m))) {
-      transport_->await(peer(m), prev);
-      c = peer_color(peer(m)) + static_cast<std::size_t>(mine.begin) * bpp;
-      if (z) d = peer_depth(peer(m)) + mine.begin;
-      transport_->count_bytes(kept * (bpp + (z ? sizeof(float) : 0)));
+    PieceView v;
+    if (!messages(m)) {
+      v = peer_piece(peer(m), round_slot(r, rd.position), mine, wire_, stage_round(r));
     } else {
-      transport_->wait(rc[static_cast<std::size_t>(m)]);
-      if (z) transport_->wait(rz[static_cast<std::size_t>(m)]);
-      c = color_in_[slot(m)].data();
-      if (z) d = depth_in_[slot(m)].data();
+      for (auto q : preq[static_cast<std::size_t>(m)]) transport_->wait(q);
+      const std::byte* buf = inbox_[slot(m)].data();
+      const PieceHeader& h = in_headers_[static_cast<std::size_t>(m)];
+      const BufferLayout l = BufferLayout::of(h, wire_);
+      v = PieceView{h, reinterpret_cast<const Run*>(buf + l.runs), buf + l.color, buf + l.depth};
     }
-    if (z && m < rd.position)
-      blend_z(opts_.precision, c, d, acc_c, acc_z, acc_c, acc_z, n);
-    else if (z)
-      blend_z(opts_.precision, acc_c, acc_z, c, d, acc_c, acc_z, n);
-    else if (m < rd.position)
-      blend_over(opts_.precision, c, acc_c, acc_c, n);
-    else
-      blend_over(opts_.precision, acc_c, c, acc_c, n);
+    blended_ +=
+        static_cast<std::uint64_t>(blend_piece(wire_, v, planes_, valid_, mine, m < rd.position));
   };
-  if (kept > 0) {
+  if (!mine.empty()) {
     for (int m = rd.position - 1; m >= 0; --m) take(m);
     for (int m = rd.position + 1; m < k; ++m) take(m);
   }
   transport_->wait_all();
-  if (mapped_) transport_->publish(stage_round(r));
+}
+
+// --- the result ---------------------------------------------------------------------------------
+
+// The wire format of results: the rounds' format, without depth when the output takes none (then
+// alpha travels even for opaque scenes, since it can no longer be rebuilt from depth).
+WireFormat Compositor::result_wire(bool with_depth) const {
+  WireFormat g = wire_;
+  if (!with_depth && g.mode != Mode::depth) {
+    g.has_depth = false;
+    g.alpha = true;
+  }
+  return g;
 }
 
 void Compositor::gather(const ImageView& output) {
-  const std::size_t bpp = bytes_per_pixel(opts_.precision);
   // Whether the root wants depth back, and in which colour format, is known only to the root.
   int root_info[2] = {0, 0};
   if (rank_ == opts_.root) {
-    root_info[0] = output.desc().depth && opts_.mode == Mode::z;
+    root_info[0] = output.desc().depth && opts_.mode != Mode::over;
     root_info[1] = static_cast<int>(output.desc().color);
   }
   MPI_Bcast(root_info, 2, MPI_INT, opts_.root, comm_);
   const bool with_depth = root_info[0] != 0;
   const ColorFormat out_fmt = static_cast<ColorFormat>(root_info[1]);
-  const bool direct = out_fmt == opts_.precision;
+  const WireFormat g = result_wire(with_depth);
+  if (opts_.encoding == Encoding::dense && g.identity() && rows_.empty() &&
+      opts_.mode != Mode::depth)
+    return gather_dense(output, with_depth, out_fmt);
 
+  const bool sparse = opts_.encoding == Encoding::sparse;
+  const int gs = gather_slot();
   if (rank_ != opts_.root) {
     const Range x = owned();
-    if (x.empty() || transport_->maps_memory(opts_.root)) return;  // a mapped root reads in place
+    if (x.empty()) return;
+    header_slot(gs) = encode_piece(g, planes_, valid_, x, runs_ + x.begin, opts_.encoding);
+    if (transport_->maps_memory(opts_.root)) {
+      transport_->publish(stage_gather());  // the root reads it in place
+      return;
+    }
+    send_piece(opts_.root, kGatherTag, header_slot(gs), x, g);
+    transport_->wait_all();
+    return;
+  }
+
+  // Root. Message peers' results land in the root's own working planes at their range (which
+  // the root no longer needs, and which no memory peer reads any more: see the top of the file);
+  // memory peers' are read in place. Every piece is then decoded into the output.
+  auto result_of = [&](int r) { return plan_.rank[static_cast<std::size_t>(r)].result; };
+  auto message_peer = [&](int r) {
+    return r != rank_ && !result_of(r).empty() && !transport_->maps_memory(r);
+  };
+  std::vector<Transport::Request> hreq(static_cast<std::size_t>(size_), -1);
+  std::vector<Transport::Request> preq;
+  auto post_payload_of = [&](int r) {
+    const Range x = result_of(r);
+    const PieceHeader& h = in_headers_[static_cast<std::size_t>(r)];
+    const PieceView v = piece_at(g, h, planes_, x, runs_ + x.begin);
+    post_payload(r, kGatherTag, h, g, reinterpret_cast<std::byte*>(runs_ + x.begin),
+                 const_cast<std::byte*>(v.color), const_cast<std::byte*>(v.depth), preq);
+  };
+  for (int r : plan_.virtual_ranks) {
+    if (!message_peer(r)) continue;
+    PieceHeader& h = in_headers_[static_cast<std::size_t>(r)];
+    if (sparse) {
+      hreq[static_cast<std::size_t>(r)] =
+          transport_->post_recv(r, kGatherTag + kHeader, bytes_of(&h, sizeof h));
+    } else {
+      h = PieceHeader::dense_of(result_of(r).size());
+      post_payload_of(r);
+    }
+  }
+  const Range own = owned();
+  if (!own.empty()) {
+    const PieceHeader h = encode_piece(g, planes_, valid_, own, runs_, Encoding::dense);
+    decode_piece(g, codec_, piece_at(g, h, planes_, own, nullptr), own, output, rows_, with_depth);
+  }
+  for (int r : plan_.virtual_ranks) {
+    const Range x = result_of(r);
+    if (r == rank_ || x.empty() || !transport_->maps_memory(r)) continue;
+    decode_piece(g, codec_, peer_piece(r, gs, x, g, stage_gather()), x, output, rows_, with_depth);
+  }
+  if (sparse)
+    for (int r : plan_.virtual_ranks) {
+      if (!message_peer(r)) continue;
+      transport_->wait(hreq[static_cast<std::size_t>(r)]);
+      check_header(in_headers_[static_cast<std::size_t>(r)], result_of(r), g, r);
+      post_payload_of(r);
+    }
+  transport_->wait_all();
+  for (int r : plan_.virtual_ranks) {
+    if (!message_peer(r)) continue;
+    const Range x = result_of(r);
+    decode_piece(g, codec_, piece_at(g, in_headers_[static_cast<std::size_t>(r)], planes_, x,
+                                     runs_ + x.begin),
+                 x, output, rows_, with_depth);
+  }
+  if (output.desc().depth && !with_depth)
+    std::fill_n(output.depth(), output.desc().pixels(), kEmptyDepth);
+}
+
+// The gather of the default options: dense pieces in the working format, received straight into
+// the output when the formats match.
+void Compositor::gather_dense(const ImageView& output, bool with_depth, ColorFormat out_fmt) {
+  const std::size_t bpp = bytes_per_pixel(opts_.precision);
+  const bool direct = out_fmt == opts_.precision;
+  if (rank_ != opts_.root) {
+    const Range x = owned();
+    if (x.empty()) return;
+    valid_.make_valid(wire_, planes_, x);
+    if (transport_->maps_memory(opts_.root)) {
+      transport_->publish(stage_gather());  // a mapped root reads in place
+      return;
+    }
     const std::size_t len = static_cast<std::size_t>(x.size());
     transport_->post_send(
-        opts_.root, kGatherTag,
+        opts_.root, kGatherTag + kColor,
         bytes_of(work_.color() + static_cast<std::size_t>(x.begin) * bpp, len * bpp));
     if (with_depth)
-      transport_->post_send(opts_.root, kGatherTag + 1,
+      transport_->post_send(opts_.root, kGatherTag + kDepth,
                             bytes_of(work_.depth() + x.begin, len * sizeof(float)));
+    pixels_sent_ += len;
     transport_->wait_all();
     return;
   }
@@ -318,10 +605,10 @@ void Compositor::gather(const ImageView& output) {
     const Range x = plan_.rank[static_cast<std::size_t>(r)].result;
     if (r == rank_ || x.empty() || transport_->maps_memory(r)) continue;
     const std::size_t len = static_cast<std::size_t>(x.size());
-    transport_->post_recv(r, kGatherTag,
+    transport_->post_recv(r, kGatherTag + kColor,
                           bytes_of(dst_c + static_cast<std::size_t>(x.begin) * bpp, len * bpp));
     if (with_depth)
-      transport_->post_recv(r, kGatherTag + 1,
+      transport_->post_recv(r, kGatherTag + kDepth,
                             bytes_of(output.depth() + x.begin, len * sizeof(float)));
   }
   auto place = [&](const std::byte* color, const float* depth, Range x) {
@@ -329,14 +616,19 @@ void Compositor::gather(const ImageView& output) {
     if (with_depth) std::copy(depth + x.begin, depth + x.end, output.depth() + x.begin);
   };
   const Range own = owned();
-  if (!own.empty()) place(work_.color(), work_.depth(), own);
+  if (!own.empty()) {
+    valid_.make_valid(wire_, planes_, own);
+    place(work_.color(), work_.depth(), own);
+  }
   for (int r : plan_.virtual_ranks) {
     const Range x = plan_.rank[static_cast<std::size_t>(r)].result;
     if (r == rank_ || x.empty() || !transport_->maps_memory(r)) continue;
-    transport_->await(r, stage_done());
-    place(peer_color(r), with_depth ? peer_depth(r) : nullptr, x);
+    transport_->await(r, stage_gather());
+    const Planes pp = peer_planes(r);
+    place(pp.color, with_depth ? pp.depth : nullptr, x);
     transport_->count_bytes(static_cast<std::uint64_t>(x.size()) *
                             (bpp + (with_depth ? sizeof(float) : 0)));
+    pixels_sent_ += static_cast<std::uint64_t>(x.size());
   }
   transport_->wait_all();
   if (!direct)
@@ -353,25 +645,33 @@ void Compositor::gather(const ImageView& output) {
 void Compositor::write_owned(const ImageView& output) {
   const Range x = owned();
   if (x.empty()) return;
-  convert_color(opts_.precision, work_.color(), output.desc().color, output.color(), width_,
-                height_, x.begin, x.end);
-  if (!output.desc().depth) return;
-  if (opts_.mode == Mode::z)
-    std::copy(work_.depth() + x.begin, work_.depth() + x.end, output.depth() + x.begin);
-  else
-    std::fill(output.depth() + x.begin, output.depth() + x.end, kEmptyDepth);
+  const bool with_depth = output.desc().depth && opts_.mode != Mode::over;
+  const WireFormat g = result_wire(with_depth);
+  // Through the wire format, as a gathered result would be, so both agree bit for bit.
+  const PieceHeader h = encode_piece(g, planes_, valid_, x, runs_, Encoding::dense);
+  decode_piece(g, codec_, piece_at(g, h, planes_, x, nullptr), x, output, rows_, with_depth);
 }
 
 FrameStats Compositor::composite(const ConstImageView& input, const ImageView& output) {
-  agree(comm_, [&] { validate_frame(input, output); });
+  return composite(input, output, Rect::full(width_, height_));
+}
+
+FrameStats Compositor::composite(const ConstImageView& input, const ImageView& output,
+                                 const Rect& valid) {
+  agree(comm_, [&] { validate_frame(input, output, valid); });
   ++frame_;
+  pixels_sent_ = blended_ = 0;
   FrameStats st;
   const std::uint64_t sent0 = transport_->bytes_sent();
   const double t0 = now_ms();
-  load_input(input);
-  if (mapped_) transport_->publish(stage_loaded());
+  // Loading checks the data itself when the options make promises about it; those errors must
+  // reach every rank before any of them waits on a peer.
+  std::int64_t active = 0;
+  if (opts_.opaque || codec_.quantised())
+    agree(comm_, [&] { active = load_input(input, valid); });
+  else
+    active = load_input(input, valid);
   run_fold();
-  if (mapped_) transport_->publish(stage_ready());
   if (plan_.rank[static_cast<std::size_t>(rank_)].fold != RankPlan::Fold::send)
     for (int r = 0; r < plan_.rounds(); ++r) run_round(r);
   const double t1 = now_ms();
@@ -383,6 +683,9 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
   st.composite_ms = t1 - t0;
   st.gather_ms = now_ms() - t1;
   st.bytes_sent = transport_->bytes_sent() - sent0;
+  st.active_pixels = static_cast<std::uint64_t>(active);
+  st.pixels_sent = pixels_sent_;
+  st.blended_pixels = st.max_blended_pixels = blended_;
   return st;
 }
 
@@ -390,11 +693,18 @@ FrameStats reduce_stats(MPI_Comm comm, const FrameStats& local) {
   FrameStats out;
   double t[2] = {local.composite_ms, local.gather_ms};
   MPI_Allreduce(MPI_IN_PLACE, t, 2, MPI_DOUBLE, MPI_MAX, comm);
-  std::uint64_t b = local.bytes_sent;
-  MPI_Allreduce(MPI_IN_PLACE, &b, 1, MPI_UINT64_T, MPI_SUM, comm);
+  std::uint64_t b[4] = {local.bytes_sent, local.active_pixels, local.pixels_sent,
+                        local.blended_pixels};
+  MPI_Allreduce(MPI_IN_PLACE, b, 4, MPI_UINT64_T, MPI_SUM, comm);
+  std::uint64_t mx = local.max_blended_pixels;
+  MPI_Allreduce(MPI_IN_PLACE, &mx, 1, MPI_UINT64_T, MPI_MAX, comm);
   out.composite_ms = t[0];
   out.gather_ms = t[1];
-  out.bytes_sent = b;
+  out.bytes_sent = b[0];
+  out.active_pixels = b[1];
+  out.pixels_sent = b[2];
+  out.blended_pixels = b[3];
+  out.max_blended_pixels = mx;
   return out;
 }
 

@@ -43,6 +43,8 @@ class Router {
     s.down.assign(t_.nodes.size(), {});
     s.nvlink_ab.assign(t_.nvlinks.size(), {});
     s.nvlink_ba.assign(t_.nvlinks.size(), {});
+    s.nvport_out.assign(t_.nodes.size(), {});
+    s.nvport_in.assign(t_.nodes.size(), {});
     s.through.assign(t_.nodes.size(), 0.0);
     return s;
   }
@@ -60,6 +62,10 @@ class Router {
         LinkLoad& l = a == nv->a ? s.nvlink_ab[i] : s.nvlink_ba[i];
         l.bytes += bytes;
         ++l.flows;
+        s.nvport_out[a].bytes += bytes;
+        ++s.nvport_out[a].flows;
+        s.nvport_in[b].bytes += bytes;
+        ++s.nvport_in[b].flows;
       } else {
         const int top = t_.lca(a, b);
         for (int n = a; n != top; n = t_.nodes[n].parent) {
@@ -80,7 +86,7 @@ class Router {
 
   static void finish(TrafficStep& s) {
     int m = 0;
-    for (const auto* v : {&s.up, &s.down, &s.nvlink_ab, &s.nvlink_ba}) {
+    for (const auto* v : {&s.up, &s.down, &s.nvlink_ab, &s.nvlink_ba, &s.nvport_out, &s.nvport_in}) {
       for (const auto& l : *v) m = std::max(m, l.flows);
     }
     s.max_flows = m;
@@ -253,47 +259,59 @@ Traffic simulate_traffic(const Topology& t, const Plan& plan, const TrafficOptio
   return out;
 }
 
-namespace {
-
-std::vector<int> node_depths(const Topology& t, int* max_depth) {
+std::vector<LinkTier> link_tiers(const Topology& t, const Traffic& traffic) {
+  // Tier of the link from n to its parent p: (category of p, depth of p); categories ordered from
+  // the network down, depths from the root down.
+  auto category = [](NodeKind k) {
+    switch (k) {
+      case NodeKind::net: return 0;
+      case NodeKind::host: return 1;
+      case NodeKind::package: return 2;
+      case NodeKind::numa: return 3;
+      case NodeKind::hostbridge: return 4;
+      default: return 5;  // switch (gpu and cpu nodes have no children)
+    }
+  };
   std::vector<int> depth(t.nodes.size(), 0);
-  *max_depth = 0;
+  std::map<std::pair<int, int>, int> index;
   for (const auto& n : t.nodes) {
-    depth[n.id] = n.parent < 0 ? 0 : depth[n.parent] + 1;  // preorder: parents come first
-    *max_depth = std::max(*max_depth, depth[n.id]);
+    if (n.parent < 0) continue;
+    depth[n.id] = depth[n.parent] + 1;  // preorder: parents come first
+    index.emplace(std::pair{category(t.nodes[n.parent].kind), depth[n.parent]}, 0);
   }
-  return depth;
-}
-
-// level[d] accumulates, per step, reduce(bytes of each link direction of level d).
-template <class Reduce>
-std::vector<double> per_level(const Topology& t, const Traffic& traffic, Reduce reduce) {
-  int max_depth = 0;
-  const auto depth = node_depths(t, &max_depth);
-  std::vector<double> out(static_cast<std::size_t>(max_depth) + 1, 0.0);
+  std::vector<LinkTier> out;
+  for (auto& [key, i] : index) {
+    i = static_cast<int>(out.size());
+    LinkTier tier;
+    tier.name = key.first == 5 ? "switch@" + std::to_string(key.second)
+                               : std::string(to_string(static_cast<NodeKind>(key.first)));
+    out.push_back(tier);
+  }
+  const bool nv = !t.nvlinks.empty();
+  if (nv) out.push_back(LinkTier{"nvlink", 0, 0});
+  std::vector<int> tier_of(t.nodes.size(), -1);
+  for (const auto& n : t.nodes) {
+    if (n.parent >= 0) tier_of[n.id] = index.at({category(t.nodes[n.parent].kind), depth[n.parent]});
+  }
   for (const auto& st : traffic.steps) {
-    std::vector<double> step(out.size(), 0.0);
+    std::vector<double> busiest(out.size(), 0.0);
     for (const auto& n : t.nodes) {
       if (n.parent < 0) continue;
-      double& v = step[depth[n.id] - 1];
-      v = reduce(reduce(v, st.up[n.id].bytes), st.down[n.id].bytes);
+      const int i = tier_of[n.id];
+      out[i].bytes += st.up[n.id].bytes + st.down[n.id].bytes;
+      busiest[i] = std::max({busiest[i], st.up[n.id].bytes, st.down[n.id].bytes});
     }
-    for (std::size_t i = 0; i < t.nvlinks.size(); ++i) {
-      step.back() = reduce(reduce(step.back(), st.nvlink_ab[i].bytes), st.nvlink_ba[i].bytes);
+    if (nv) {
+      for (std::size_t i = 0; i < t.nvlinks.size(); ++i) {
+        out.back().bytes += st.nvlink_ab[i].bytes + st.nvlink_ba[i].bytes;
+      }
+      for (const auto& n : t.nodes) {
+        busiest.back() = std::max({busiest.back(), st.nvport_out[n.id].bytes, st.nvport_in[n.id].bytes});
+      }
     }
-    for (std::size_t d = 0; d < out.size(); ++d) out[d] += step[d];
+    for (std::size_t i = 0; i < out.size(); ++i) out[i].cost += busiest[i];
   }
   return out;
-}
-
-}  // namespace
-
-std::vector<double> level_bytes(const Topology& t, const Traffic& traffic) {
-  return per_level(t, traffic, [](double a, double b) { return a + b; });
-}
-
-std::vector<double> level_cost(const Topology& t, const Traffic& traffic) {
-  return per_level(t, traffic, [](double a, double b) { return std::max(a, b); });
 }
 
 // --- locality --------------------------------------------------------------------------------------
@@ -341,7 +359,7 @@ std::vector<int> choose_k_bottom_up(const Topology& t, const std::vector<int>& o
     const Plan plan = make_plan(ranks, k, order, N);
     const Traffic tr = simulate_traffic(t, plan, opts);
     Cost c;
-    c.levels = level_cost(t, tr);
+    for (const auto& tier : link_tiers(t, tr)) c.levels.push_back(tier.cost);
     for (const auto& s : tr.steps) c.contention += s.max_flows;
     c.rounds = static_cast<int>(tr.steps.size());
     c.k = k;

@@ -52,6 +52,10 @@ struct TrafficStep {
   std::vector<LinkLoad> up, down;
   // By index into Topology::nvlinks: ab is from nvlink.a to nvlink.b, ba the reverse.
   std::vector<LinkLoad> nvlink_ab, nvlink_ba;
+  // By node id (GPUs only): all NVLink traffic leaving / entering the GPU. With NVSwitches every
+  // pair is connected but a GPU's links are shared by all its peers, so its ports are what
+  // contends.
+  std::vector<LinkLoad> nvport_out, nvport_in;
   // By node id: bytes of the flows passing through the node (neither starting nor ending there).
   std::vector<double> through;
   int max_flows = 0;  // the most flows sharing one link direction (1: no contention)
@@ -73,17 +77,19 @@ struct Traffic {
 // (or over a direct NVLink between two GPUs).
 Traffic simulate_traffic(const Topology& t, const Plan& plan, const TrafficOptions& opts = {});
 
-// Bytes on the links of each tree level, both directions and all steps summed: level d holds the
-// links from nodes at depth d + 1 to their parents at depth d (level 0: the links into the root).
-// The last entry is NVLink traffic.
-std::vector<double> level_bytes(const Topology& t, const Traffic& traffic);
-
-// The time-like cost choose_k_bottom_up minimises, per level as in level_bytes: the sum over steps
-// of the most bytes on one link of that level in one direction (a step lasts as long as its
-// busiest link, the paper's Eq. 2 with one bandwidth per level). Lexicographically smaller is
-// better, root level first: links nearer the root are shared by more GPUs and slower (the paper's
+// Links grouped by where they lead, most contended first: into the network (NET), a host or a
+// package (the SMP interconnect, SYS), a NUMA node (memory: CPU ranks and host bridges), a host
+// bridge (the paper's IOH), a switch (one tier per switch depth, upper switches first), then the
+// GPUs' NVLink ports. Links nearer the root are shared by more GPUs and slower (the paper's
 // B_h < B_s), and NET links are the slowest of all.
-std::vector<double> level_cost(const Topology& t, const Traffic& traffic);
+struct LinkTier {
+  std::string name;  // "net", "host", "package", "numa", "hostbridge", "switch@<depth>", "nvlink"
+  double bytes = 0;  // both directions, all steps
+  // Sum over steps of the most bytes on one link of the tier in one direction: a step lasts as
+  // long as its busiest link (the paper's Eq. 2 with one bandwidth per tier).
+  double cost = 0;
+};
+std::vector<LinkTier> link_tiers(const Topology& t, const Traffic& traffic);
 
 // --- locality and the bottom-up k-vector -------------------------------------------------------------
 
@@ -91,7 +97,8 @@ std::vector<double> level_cost(const Topology& t, const Traffic& traffic);
 std::vector<int> locality_order(const Topology& t);
 
 // The k-vector for compositing `ranks` (= t.ranks()) ranks in visibility order `order` (empty:
-// identity): the candidate with the smallest level_cost (root level first), then the least
+// identity): the candidate with the smallest link_tiers costs (compared tier by tier, most
+// contended tier first), then the least
 // contention summed over steps, then the fewest steps, then the smallest k lexicographically.
 // Candidates are every ordered factorisation of every P' with P/2 <= P' <= P into factors of at
 // most 16 (P' < P folds), capped to keep large P fast. On a binary tree with the locality order this

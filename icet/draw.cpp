@@ -1,25 +1,28 @@
 // icetCompositeImage and icetDrawFrame: IceT's single-tile frame on one numacomp::Compositor.
 //
 // A frame runs in four steps:
-//   1. local: read the state and arguments, project the geometry bounds, render (draw callback),
-//      and stage this rank's input in the Compositor's working format with IceT's conventions
-//      mapped to numacomp's (below). Nothing here communicates.
+//   1. local: read the state and arguments, project the geometry bounds, render (draw callback)
+//      and stage this rank's input with IceT's conventions mapped to numacomp's (below). Nothing
+//      here communicates.
 //   2. agree: one MPI_Allreduce tells every rank whether any rank failed step 1 (all then raise
 //      the same error and return the null image, nobody blocks in the Compositor) and whether any
 //      rank's Compositor is stale because its options changed (all then rebuild it together).
 //   3. composite: Compositor::composite, the only compositing code.
-//   4. local, on the ranks holding result pixels: turn numacomp's result back into IceT's.
+//   4. local, on the ranks holding result pixels: turn numacomp's result into IceT's.
 //
 // IceT's conventions and their numacomp equivalents:
 //   * Rows. IceT buffers run bottom to top, numacomp images top to bottom. Compositing is per
-//     pixel, so an IceT buffer is handed over as is: numacomp composites the vertically mirrored
-//     image and its result, read in the same order, is IceT's. No flip copy is needed, and a
-//     pixel range left on a rank (ICET_COLLECT_IMAGES off) is directly IceT's valid pixel range.
-//   * Empty pixels. IceT z-buffer mode treats depth >= 1 (the far plane) as no fragment; numacomp
-//     uses +infinity. Staging maps depth >= 1, NaN and pixels outside the valid viewport to
-//     +infinity and gives those pixels the background colour, so where no rank has a fragment
-//     the depth test keeps a background pixel and the result needs no depth to be corrected.
-//     Blend mode composites on transparent black: pixels outside the valid viewport are zero.
+//     pixel, so an IceT buffer is handed over as it is: numacomp composites the vertically
+//     mirrored image, and its result, read in the same order, is IceT's. No flip copy is needed,
+//     a valid pixels viewport (x, y from the bottom) is the numacomp Rect with the same numbers,
+//     and a pixel range left on a rank (ICET_COLLECT_IMAGES off) is IceT's valid pixel range.
+//   * Valid pixels. Pixels outside the valid pixels viewport and the projected bounds are passed
+//     as outside the Compositor's valid region, which never reads them; RGBA colour is passed in
+//     place, without a copy.
+//   * Empty pixels. IceT's z-buffer mode treats depth >= 1 (the far plane) as no fragment;
+//     numacomp uses +infinity, so depth is staged (only inside the valid region) with depth >= 1
+//     and NaN mapped to +infinity. The result's empty pixels (depth +infinity) become IceT's
+//     background colour and depth 1. Blend mode composites on transparent black, as IceT does.
 //   * Background. Blend mode blends the true background under the result at the end when
 //     ICET_CORRECT_COLORED_BACKGROUND is on and the background is not black, as IceT does.
 #include <algorithm>
@@ -212,6 +215,7 @@ struct FrameSetup {
   bool z = true;              // z-buffer mode (else blend)
   bool result_depth = false;  // the result image carries depth
   bool collect = true;        // gather on the display rank (else leave the result distributed)
+  bool fill_background = false;  // z mode: empty result pixels get a non-zero background colour
   CompositeOptions opts;
 };
 
@@ -244,20 +248,27 @@ FrameSetup setup_frame(Context& c) {
   f.collect = c.is_enabled(ICET_COLLECT_IMAGES);
 
   const Schedule s = resolve_schedule(c);
-  f.opts.mode = f.z ? Mode::z : Mode::over;
+  // Depth alone travels for ICET_IMAGE_COLOR_NONE (numacomp's depth mode).
+  f.opts.mode = !f.z ? Mode::over : has_color ? Mode::z : Mode::depth;
   f.opts.precision = c.color_format == ICET_IMAGE_COLOR_RGBA_UBYTE ||
                              c.color_format == ICET_IMAGE_COLOR_NONE
                          ? ColorFormat::rgba8
                          : ColorFormat::rgba32f;
-  // resolve_k is pure: handing the Compositor the resolved vector pins the schedule that
-  // NUMACOMP_ICET_K_VECTOR reports. Folding schedules stay as they are (an explicit vector must
-  // multiply to the rank count).
   f.opts.strategy = s.strategy;
   // Unordered compositing (ICET_ORDERED_COMPOSITE off) uses rank order, rank 0 in front.
   if (c.is_enabled(ICET_ORDERED_COMPOSITE))
     f.opts.order.assign(c.composite_order.begin(), c.composite_order.end());
   else
     f.opts.order = identity_order(c.size);
+  // IceT always sends active pixels only (run-length encoded); numacomp's sparse encoding does
+  // the same and falls back to dense pieces where that is smaller.
+  f.opts.encoding = Encoding::sparse;
+  // IceT's ICET_INTERLACE_IMAGES (on by default) balances sparse images by interleaving them
+  // before compositing; numacomp deals rows round-robin for the same reason. A distributed
+  // result must stay one contiguous range (ICET_VALID_PIXELS_OFFSET/NUM), so not without gather.
+  f.opts.interleave = f.collect && c.is_enabled(ICET_INTERLACE_IMAGES);
+  // RGB_FLOAT colour has no alpha: opaque fragments, whose colour travels as RGB.
+  f.opts.opaque = c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT;
   f.opts.root = f.tile.display_rank;
   f.opts.gather = f.collect;
   return f;
@@ -270,7 +281,8 @@ bool compositor_matches(const Context& c, const FrameSetup& f) {
   return d.width == f.tile.width && d.height == f.tile.height && o.mode == f.opts.mode &&
          o.precision == f.opts.precision && o.strategy.kind == f.opts.strategy.kind &&
          o.strategy.k == f.opts.strategy.k && o.order == f.opts.order && o.root == f.opts.root &&
-         o.gather == f.opts.gather;
+         o.gather == f.opts.gather && o.encoding == f.opts.encoding &&
+         o.interleave == f.opts.interleave && o.opaque == f.opts.opaque;
 }
 
 // Collective over the context's communicator. Every rank passes its local error (code
@@ -292,12 +304,6 @@ bool agree_frame(const Context& c, IceTEnum code, const std::string& message, bo
                                  : "rank " + std::to_string(first) + ": " + text);
 }
 
-// This rank's input, staged in the Compositor's working format.
-struct Staged {
-  const void* color = nullptr;
-  const float* depth = nullptr;
-};
-
 // Source buffers: `stride` pixels per row, tile pixel (x, y) at index y * stride + x.
 struct Source {
   const std::byte* color = nullptr;
@@ -305,61 +311,52 @@ struct Source {
   std::int64_t stride = 0;
 };
 
+// This rank's input for Compositor::composite: the image and its valid region.
+struct Staged {
+  ConstImageView input;
+  Rect valid;
+};
+
+// RGBA colour whose rows are the tile's rows goes to the Compositor in place, as a full-size
+// image; otherwise (RGB colour, or a render buffer wider than the tile) the valid region is
+// copied out as a window. Depth is always staged, and only inside the valid region.
 Staged stage_input(Context& c, const FrameSetup& f, const Source& src, const Viewport& region) {
   const std::int64_t w = f.tile.width, h = f.tile.height;
   const IceTEnum cf = c.color_format;
-  const std::size_t out_bpp = bytes_per_pixel(f.opts.precision);
-  const std::size_t in_bpp = color_pixel_bytes(cf);
-  const bool full = region.x == 0 && region.y == 0 && region.w == w && region.h == h;
-  // Row y has valid pixels [x0, x1) when region.y <= y < region.y + region.h.
-  const std::int64_t x0 = region.x, x1 = region.x + region.w;
-  auto row_valid = [&](std::int64_t y) {
-    return !region.empty() && y >= region.y && y < region.y + region.h;
-  };
+  const bool has_depth = f.opts.mode != Mode::over;
   Staged s;
-  if (cf == ICET_IMAGE_COLOR_NONE) {
-    s.color = c.dummy.data();  // stays zero; only the depth matters
-  } else if (!f.z && full && src.stride == w && cf != ICET_IMAGE_COLOR_RGB_FLOAT) {
-    s.color = src.color;  // blend mode, every pixel valid, same layout: no copy
-  } else {
-    // z mode gives empty pixels the background colour (see the top of this file); blend mode
-    // leaves them transparent black.
-    std::byte empty[16] = {};
-    if (f.z) {
-      if (f.opts.precision == ColorFormat::rgba8)
-        std::memcpy(empty, &c.background_word, 4);
-      else
-        std::memcpy(empty, c.background.data(), 16);
+  if (!region.empty()) s.valid = Rect{region.x, region.y, region.w, region.h};
+  const bool in_place = src.stride == w && cf != ICET_IMAGE_COLOR_RGB_FLOAT;
+  // Destination of tile pixel (x, y): full-size (in place) or windowed.
+  const std::int64_t dw = in_place ? w : region.w;
+  const std::int64_t dx = in_place ? 0 : region.x, dy = in_place ? 0 : region.y;
+  if (has_depth)
+    for (std::int64_t y = region.y; y < region.y + region.h; ++y) {
+      const float* in = src.depth + y * src.stride;
+      float* out = c.in_depth.data() + (y - dy) * dw - dx;
+      for (std::int64_t x = region.x; x < region.x + region.w; ++x)
+        out[x] = in[x] < 1.0f ? in[x] : kEmptyDepth;  // NaN compares false: no fragment
     }
-    const float one = 1.0f;
-    for (std::int64_t y = 0; y < h; ++y) {
-      std::byte* out = c.in_color.data() + static_cast<std::size_t>(y * w) * out_bpp;
-      const std::byte* in = src.color + static_cast<std::size_t>(y * src.stride) * in_bpp;
-      const float* d = f.z ? src.depth + y * src.stride : nullptr;
-      const bool valid = row_valid(y);
-      for (std::int64_t x = 0; x < w; ++x, out += out_bpp, in += in_bpp) {
-        const bool active = valid && x >= x0 && x < x1 && (!f.z || d[x] < 1.0f);  // NaN: false
-        if (!active)
-          std::memcpy(out, empty, out_bpp);
-        else if (cf == ICET_IMAGE_COLOR_RGB_FLOAT) {
-          std::memcpy(out, in, 12);  // IceT's RGB colour is opaque
-          std::memcpy(out + 12, &one, 4);
-        } else
-          std::memcpy(out, in, out_bpp);
+  const void* color = nullptr;
+  if (cf != ICET_IMAGE_COLOR_NONE) {
+    if (in_place) {
+      color = src.color;
+    } else {
+      const std::size_t in_bpp = color_pixel_bytes(cf), out_bpp = bytes_per_pixel(f.opts.precision);
+      const float one = 1.0f;  // IceT's RGB colour is opaque
+      for (std::int64_t y = region.y; y < region.y + region.h; ++y) {
+        const std::byte* in = src.color + static_cast<std::size_t>(y * src.stride + region.x) * in_bpp;
+        std::byte* out = c.in_color.data() + static_cast<std::size_t>((y - dy) * dw) * out_bpp;
+        for (std::int64_t x = 0; x < region.w; ++x, in += in_bpp, out += out_bpp) {
+          std::memcpy(out, in, in_bpp);
+          if (cf == ICET_IMAGE_COLOR_RGB_FLOAT) std::memcpy(out + 12, &one, 4);
+        }
       }
+      color = c.in_color.data();
     }
-    s.color = c.in_color.data();
   }
-  if (f.z) {
-    for (std::int64_t y = 0; y < h; ++y) {
-      float* out = c.in_depth.data() + y * w;
-      const float* d = src.depth + y * src.stride;
-      const bool valid = row_valid(y);
-      for (std::int64_t x = 0; x < w; ++x)
-        out[x] = valid && x >= x0 && x < x1 && d[x] < 1.0f ? d[x] : kEmptyDepth;
-    }
-    s.depth = c.in_depth.data();
-  }
+  const ImageDesc d{in_place ? w : region.w, in_place ? h : region.h, f.opts.precision, has_depth};
+  s.input = ConstImageView(d, color, has_depth ? c.in_depth.data() : nullptr);
   return s;
 }
 
@@ -368,16 +365,14 @@ Staged stage_input(Context& c, const FrameSetup& f, const Source& src, const Vie
 void reserve_buffers(Context& c, const FrameSetup& f, bool render) {
   const std::size_t n = static_cast<std::size_t>(f.pixels);
   const std::size_t work_bpp = bytes_per_pixel(f.opts.precision);
-  c.in_color.resize(c.color_format == ICET_IMAGE_COLOR_NONE ? 0 : n * work_bpp);
-  c.in_depth.resize(f.z ? n : 0);
-  if (c.color_format == ICET_IMAGE_COLOR_NONE && c.dummy.size() != n * work_bpp)
-    c.dummy.assign(n * work_bpp, std::byte{0});
+  const bool windowed = render || c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT;
+  c.in_color.resize(windowed && c.color_format != ICET_IMAGE_COLOR_NONE ? n * work_bpp : 0);
+  c.in_depth.resize(f.opts.mode != Mode::over ? n : 0);
   const bool holds_result = !f.collect || c.rank == f.tile.display_rank;
-  const bool packs = c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT ||
-                     c.color_format == ICET_IMAGE_COLOR_NONE;
-  c.out_rgba.resize(holds_result && packs ? n * work_bpp : 0);
+  c.out_rgba.resize(holds_result && c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT ? n * work_bpp
+                                                                                 : 0);
   c.result_color.resize(holds_result ? n * color_pixel_bytes(c.color_format) : 0);
-  c.result_depth.resize(holds_result && f.result_depth ? n : 0);
+  c.result_depth.resize(holds_result && (f.result_depth || f.fill_background) ? n : 0);
   if (render) {
     const std::size_t pn = static_cast<std::size_t>(c.physical_width) *
                            static_cast<std::size_t>(c.physical_height);
@@ -388,18 +383,31 @@ void reserve_buffers(Context& c, const FrameSetup& f, bool render) {
 
 // Turns numacomp's result over `range` (pixel indices) into IceT's result image.
 void finish_result(Context& c, const FrameSetup& f, Range range) {
-  if (f.z && !c.result_depth.empty())
+  const IceTEnum cf = c.color_format;
+  if (f.z && !c.result_depth.empty()) {
+    // Empty pixels (no fragment anywhere) take the background colour and the far plane.
+    std::byte bg[16] = {};
+    const bool ubyte = cf == ICET_IMAGE_COLOR_RGBA_UBYTE;
+    if (ubyte)
+      std::memcpy(bg, &c.background_word, 4);
+    else
+      std::memcpy(bg, c.background.data(), 16);
+    std::byte* colour = cf == ICET_IMAGE_COLOR_RGB_FLOAT ? c.out_rgba.data() : c.result_color.data();
+    const std::size_t bpp = ubyte ? 4 : 16;
     for (std::int64_t i = range.begin; i < range.end; ++i) {
       float& d = c.result_depth[static_cast<std::size_t>(i)];
-      if (d == kEmptyDepth) d = 1.0f;  // IceT's far plane
+      if (d != kEmptyDepth) continue;
+      d = 1.0f;
+      if (f.fill_background) std::memcpy(colour + static_cast<std::size_t>(i) * bpp, bg, bpp);
     }
+  }
   if (!f.z && f.result_depth)  // IceT warned: blend mode has no meaningful depth
     std::fill(c.result_depth.begin() + range.begin, c.result_depth.begin() + range.end, 1.0f);
-  if (c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT)
+  if (cf == ICET_IMAGE_COLOR_RGB_FLOAT)
     for (std::int64_t i = range.begin; i < range.end; ++i)
       std::memcpy(c.result_color.data() + 12 * i, c.out_rgba.data() + 16 * i, 12);
   if (c.need_background_correction) {
-    if (c.color_format == ICET_IMAGE_COLOR_RGBA_UBYTE) {
+    if (cf == ICET_IMAGE_COLOR_RGBA_UBYTE) {
       Rgba8 bg;
       std::memcpy(&bg, &c.true_background_word, 4);
       auto* px = reinterpret_cast<Rgba8*>(c.result_color.data());
@@ -411,11 +419,11 @@ void finish_result(Context& c, const FrameSetup& f, Range range) {
       for (std::int64_t i = range.begin; i < range.end; ++i) px[i] = over(px[i], bg);
     }
   }
-  c.result.color_format = c.color_format;
+  c.result.color_format = cf;
   c.result.depth_format = f.result_depth ? ICET_IMAGE_DEPTH_FLOAT : ICET_IMAGE_DEPTH_NONE;
   c.result.width = f.tile.width;
   c.result.height = f.tile.height;
-  c.result.color = c.color_format == ICET_IMAGE_COLOR_NONE ? nullptr : c.result_color.data();
+  c.result.color = cf == ICET_IMAGE_COLOR_NONE ? nullptr : c.result_color.data();
   c.result.depth = f.result_depth ? c.result_depth.data() : nullptr;
 }
 
@@ -462,6 +470,12 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
     f = setup_frame(c);
     use_matrices(c, projection, modelview);
     use_background(c, background);
+    if (f.opts.mode == Mode::z) {
+      const std::array<float, 4>& b = c.background;
+      f.fill_background = c.color_format == ICET_IMAGE_COLOR_RGBA_UBYTE
+                              ? c.background_word != 0
+                              : (b[0] != 0 || b[1] != 0 || b[2] != 0 || b[3] != 0);
+    }
     if (!in.pre_rendered) {
       if (c.draw_callback == nullptr)
         fail(ICET_INVALID_OPERATION, "drawing function not set; call icetDrawCallback");
@@ -545,20 +559,19 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
                                            // this catches failures after its agreement
   }
 
-  // 3. Composite.
+  // 3. Composite. The result holder asks for depth when IceT returns it or when empty pixels
+  // need the background colour (numacomp gives them colour 0).
   const bool holds_result = !f.collect || c.rank == f.tile.display_rank;
   ImageView out;
   if (holds_result) {
-    const bool packs = c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT ||
-                       c.color_format == ICET_IMAGE_COLOR_NONE;
-    const bool want_depth = f.z && f.result_depth;
-    out = ImageView(ImageDesc{f.tile.width, f.tile.height, f.opts.precision, want_depth},
-                    packs ? c.out_rgba.data() : c.result_color.data(),
+    const bool want_depth = f.opts.mode != Mode::over && (f.result_depth || f.fill_background);
+    std::byte* colour = c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT ? c.out_rgba.data()
+                        : c.color_format == ICET_IMAGE_COLOR_NONE    ? nullptr
+                                                                     : c.result_color.data();
+    out = ImageView(ImageDesc{f.tile.width, f.tile.height, f.opts.precision, want_depth}, colour,
                     want_depth ? c.result_depth.data() : nullptr);
   }
-  const ImageDesc in_desc{f.tile.width, f.tile.height, f.opts.precision, f.z};
-  const FrameStats st = c.compositor->composite(ConstImageView(in_desc, staged.color, staged.depth),
-                                                out);
+  const FrameStats st = c.compositor->composite(staged.input, out, staged.valid);
 
   // 4. IceT's result.
   IceTImage image = icetImageNull();

@@ -52,7 +52,8 @@ std::string temp_name(const std::string& path) {
 }
 
 // Runs write(tmp) and renames tmp to path; on any failure removes tmp and throws Error naming path.
-void write_atomically(const std::string& path, const std::function<void(const std::string&)>& write) {
+void write_atomically(const std::string& path,
+                      const std::function<void(const std::string&)>& write) {
   if (path.empty()) throw Error("cannot write an image: empty file name");
   const fs::path parent = fs::path(path).parent_path();
   std::error_code ec;
@@ -82,7 +83,9 @@ void check_writable_image(const std::string& path, const ConstImageView& image) 
 
 #if NUMACOMP_HAVE_OPENEXR
 
-bool have_exr() { return true; }
+bool have_exr() {
+  return true;
+}
 
 ExrFile read_exr(const std::string& path) {
   std::error_code ec;
@@ -99,7 +102,8 @@ ExrFile read_exr(const std::string& path) {
     // OpenEXR accepts any window; bound both so a corrupt header cannot ask for terabytes.
     constexpr std::int64_t kMaxPixels = std::int64_t{1} << 30;
     if (width <= 0 || height <= 0 || width * height > kMaxPixels)
-      throw Error("unsupported display window " + std::to_string(width) + "x" + std::to_string(height));
+      throw Error("unsupported display window " + std::to_string(width) + "x" +
+                  std::to_string(height));
     if (dw <= 0 || dh <= 0 || dw * dh > kMaxPixels)
       throw Error("unsupported data window " + std::to_string(dw) + "x" + std::to_string(dh));
 
@@ -123,8 +127,9 @@ ExrFile read_exr(const std::string& path) {
       if (c == 4 && !has_depth) break;
       plane[c].assign(n, 0.0f);
       const double fill = (c == 3 && !has_alpha) ? 1.0 : 0.0;
-      fb.insert(names[c], Imf::Slice::Make(Imf::FLOAT, plane[c].data(), data, sizeof(float),
-                                           sizeof(float) * static_cast<std::size_t>(dw), 1, 1, fill));
+      fb.insert(names[c],
+                Imf::Slice::Make(Imf::FLOAT, plane[c].data(), data, sizeof(float),
+                                 sizeof(float) * static_cast<std::size_t>(dw), 1, 1, fill));
     }
     file.setFrameBuffer(fb);
     file.readPixels(data.min.y, data.max.y);
@@ -204,8 +209,9 @@ void write_exr(const std::string& path, const ConstImageView& image, bool half_c
     if (d.depth) {
       header.channels().insert("Z", Imf::Channel(Imf::FLOAT));
       // OpenEXR's Slice takes a non-const pointer but only reads from it when writing.
-      fb.insert("Z", Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(const_cast<float*>(image.depth())),
-                                sizeof(float), sizeof(float) * static_cast<std::size_t>(d.width)));
+      fb.insert("Z",
+                Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(const_cast<float*>(image.depth())),
+                           sizeof(float), sizeof(float) * static_cast<std::size_t>(d.width)));
     }
     Imf::OutputFile file(tmp.c_str(), header);
     file.setFrameBuffer(fb);
@@ -215,7 +221,9 @@ void write_exr(const std::string& path, const ConstImageView& image, bool half_c
 
 #else  // !NUMACOMP_HAVE_OPENEXR
 
-bool have_exr() { return false; }
+bool have_exr() {
+  return false;
+}
 
 ExrFile read_exr(const std::string& path) {
   throw Error("cannot read " + path + ": numacomp was built without OpenEXR");

@@ -239,8 +239,9 @@ Topology load_machine_xml(const std::string& path) {
   errno = 0;
   if (hwloc_topology_set_xml(h.t, path.c_str()) != 0) {
     const int e = errno;
+    const bool io = e == ENOENT || e == EACCES || e == EISDIR;
     throw Error("cannot read hwloc XML topology '" + path + "': " +
-                (e ? std::strerror(e) : "not a valid hwloc XML file") +
+                (io ? std::string(std::strerror(e)) : std::string("not a valid hwloc XML file")) +
                 " (check it with: lstopo --input " + path + ")");
   }
   return load(h, "'" + path + "'");

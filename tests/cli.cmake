@@ -152,6 +152,12 @@ cli_bad(strategy p4z "rank 0: radix-k vector [3,2] multiplies to 6 but there are
         --strategy radixk:3,2)
 
 cli_mpirun(mpirun3 3)
+if(NOT OpenEXR_FOUND)
+  # What the disabled cases would need, said once on every rank's behalf.
+  cli_case(composite.without_openexr NP 3
+           CMD ${mpirun3} composite --input part-{rank}.exr --output result.exr
+           EXPECT_RC 1 EXPECT_ONCE "numacomp was built without OpenEXR")
+endif()
 cli_case(bad.output_dir EXR NP 3 WORKDIR ${CLI_WORK}/out.bad.output_dir
          CMD ${mpirun3} composite --input ${CLI_WORK}/p3z/part-{rank}.exr
              --output ${CLI_WORK}/out.bad.output_dir/no/such/dir/result.exr

@@ -314,7 +314,7 @@ bool expected_raw(double ref, ColorFormat precision, ColorFormat output, std::ui
     case ColorFormat::rgba8: {
       const double q = ref * 255.0;
       const double n = std::nearbyint(q);
-      if (std::fabs(q - n) > 1e-6 || n < 0 || n > 255) return false;
+      if (std::fabs(q - n) > 1e-4 || n < 0 || n > 255) return false;  // see the slack note below
       if (output == ColorFormat::rgba8) {
         *raw = static_cast<std::uint32_t>(n);
         return true;

@@ -476,6 +476,8 @@ void cuda_blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* 
 void cuda_blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfront,
                         const BlendSource* back, int nback, void* acc_color, float* acc_depth,
                         std::int64_t n, cudaStream_t stream) {
+  if (mode != Mode::z && mode != Mode::over)
+    throw Error("cuda_blend_sources: mode " + std::string(to_string(mode)) + " has no kernel");
   if (n <= 0 || nfront + nback == 0) return;
   // More sources than one kernel's table holds: consecutive launches over the same accumulator
   // apply them in the same order, so the result does not depend on the table size.

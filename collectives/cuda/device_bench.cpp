@@ -114,7 +114,10 @@ std::string fixed(double v, int digits) {
 std::string DeviceBenchResult::to_markdown() const {
   std::ostringstream o;
   std::string ks;
-  for (std::size_t i = 0; i < k.size(); ++i) ks += (i ? "," : "") + std::to_string(k[i]);
+  for (std::size_t i = 0; i < k.size(); ++i) {
+    if (i) ks += ',';
+    ks += std::to_string(k[i]);
+  }
   o << "GPU: " << device_name << " (" << ranks << " ranks on " << devices << " device"
     << (devices == 1 ? "" : "s") << "); image " << image << "; k = [" << ks << "]\n";
   o << "Measured device-to-device copy bandwidth: " << fixed(copy_gbs, 0)

@@ -162,6 +162,7 @@ DeviceEngine::DeviceEngine(MPI_Comm comm, const Plan& plan, const CompositeOptio
   m.pixels = width * height;
   m.opts = opts;
   m.cfg = config;
+  if (m.cfg.transport.empty()) m.cfg.transport = opts.transport.empty() ? "auto" : opts.transport;
   m.plan = plan;
   m.z = opts.mode == Mode::z;
   agree(comm, [&] {
@@ -177,14 +178,24 @@ DeviceEngine::DeviceEngine(MPI_Comm comm, const Plan& plan, const CompositeOptio
     if (opts.root < 0 || opts.root >= m.size)
       throw Error("root " + std::to_string(opts.root) + " is not a rank of this communicator (0.." +
                   std::to_string(m.size - 1) + ")");
-    const std::string& t = config.transport;
+    if (opts.mode != Mode::z && opts.mode != Mode::over)
+      throw Error("the device engine composites in z or over mode, not " +
+                  std::string(to_string(opts.mode)));
+    // The dense path of the CPU engine: what it sends is the working image itself.
+    if (opts.encoding != Encoding::dense) throw Error("the device engine sends dense pieces only");
+    if (opts.wire_color && *opts.wire_color != opts.precision)
+      throw Error("the device engine sends colour at the working precision only");
+    if (opts.wire_depth != DepthWire::f32) throw Error("the device engine sends float depth only");
+    if (opts.opaque || opts.interleave)
+      throw Error("the device engine supports neither opaque colour nor interleaved rows");
+    const std::string& t = m.cfg.transport;
     if (t != "auto" && t != "cuda" && t != "mpi" && t != "shm")
       throw Error("unknown transport '" + t + "' for GPU images (expected auto, cuda, mpi or shm)");
     plan.validate();
     m.bpp = bytes_per_pixel(opts.precision);
     if (!cuda_usable()) throw Error("the device engine needs a usable GPU: " + cuda_unusable_reason());
   });
-  const std::uint64_t h = std::hash<std::string>{}(fingerprint(width, height, plan, opts, config));
+  const std::uint64_t h = std::hash<std::string>{}(fingerprint(width, height, plan, opts, m.cfg));
   std::uint64_t lo = h, hi = h;
   MPI_Allreduce(MPI_IN_PLACE, &lo, 1, MPI_UINT64_T, MPI_MIN, comm);
   MPI_Allreduce(MPI_IN_PLACE, &hi, 1, MPI_UINT64_T, MPI_MAX, comm);
@@ -192,10 +203,10 @@ DeviceEngine::DeviceEngine(MPI_Comm comm, const Plan& plan, const CompositeOptio
     throw CollectiveError(
         "ranks disagree on the device compositing setup (image size, plan, mode, precision, root, "
         "gather or transport); this rank has: " +
-        fingerprint(width, height, plan, opts, config));
+        fingerprint(width, height, plan, opts, m.cfg));
 
-  const bool ipc = config.transport == "auto" || config.transport == "cuda";
-  m.tx = std::make_unique<CudaIpcTransport>(comm, config.virtual_hosts, config.timeout_s, ipc);
+  const bool ipc = m.cfg.transport == "auto" || m.cfg.transport == "cuda";
+  m.tx = std::make_unique<CudaIpcTransport>(comm, m.cfg.virtual_hosts, m.cfg.timeout_s, ipc);
   // One allocation holds colour and depth, so one IPC handle maps both.
   m.depth_offset = align_up(static_cast<std::size_t>(m.pixels) * m.bpp, 256);
   const std::size_t bytes =
@@ -203,7 +214,7 @@ DeviceEngine::DeviceEngine(MPI_Comm comm, const Plan& plan, const CompositeOptio
   m.work = m.tx->expose(bytes);
 
   agree(comm, [&] {
-    if (config.transport == "cuda")
+    if (m.cfg.transport == "cuda")
       for (int p = 0; p < m.size; ++p)
         if (p != m.rank && m.tx->same_host(p) && !m.mapped(p))
           throw Error("transport cuda: rank " + std::to_string(m.rank) +
@@ -212,7 +223,7 @@ DeviceEngine::DeviceEngine(MPI_Comm comm, const Plan& plan, const CompositeOptio
     NUMACOMP_CUDA_CHECK(cudaStreamCreateWithFlags(&m.stream, cudaStreamNonBlocking));
     m.setup_staging();
   });
-  if (config.log_transport) {
+  if (m.cfg.log_transport) {
     const std::string text = m.tx->describe_all();
     if (m.rank == 0)
       std::fprintf(stderr, "numacomp: device transport:\n%s", text.c_str());

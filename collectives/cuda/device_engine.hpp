@@ -31,7 +31,8 @@ struct DeviceEngineConfig {
   // How peers are reached: "auto" (CUDA IPC with every same-host peer whose GPU can reach ours,
   // host-staged MPI for the others), "cuda" (like auto, but an unmappable peer on the same host is
   // an error), "mpi" or "shm" (every peer staged through host memory over MPI point-to-point).
-  std::string transport = "auto";
+  // Empty: CompositeOptions::transport, or auto when that is empty too.
+  std::string transport;
   int virtual_hosts = 0;         // > 1: pretend each host is that many hosts (tests the staged path)
   double timeout_s = 120;        // longest wait for a peer's progress before failing
   bool log_transport = false;    // rank 0 prints every pair's path to stderr at construction
@@ -45,6 +46,9 @@ class DeviceEngine {
   // frees) after the engine. `plan` is the plan for comm's size and width * height pixels (every
   // rank passes the same plan and options; a mismatch or invalid argument throws the same Error on
   // every rank). Uses the calling thread's current CUDA device (see select_device in device.hpp).
+  // Of the options, the device engine implements mode (z or over), precision, root and gather with
+  // the dense encoding (no sparse pieces, wire formats, opaque colour or interleaving: those are
+  // refused with an Error); the plan supplies strategy and order.
   DeviceEngine(MPI_Comm comm, const Plan& plan, const CompositeOptions& opts, std::int64_t width,
                std::int64_t height, const DeviceEngineConfig& config = {});
   ~DeviceEngine();

@@ -134,7 +134,8 @@ int gen(const Args& a) {
   const std::string mode = a.get("--mode", "z");
   const auto seed = static_cast<std::uint64_t>(a.num("--seed", 1));
   const long missing = a.num("--missing", -1), bad = a.num("--bad-display", -1);
-  if (dir.empty() || ranks < 1 || w < 4 || h < 4) throw Error("gen needs --dir, --ranks, --width >= 4, --height >= 4");
+  if (dir.empty() || ranks < 1 || w < 4 || h < 4)
+    throw Error("gen needs --dir, --ranks, --width >= 4, --height >= 4");
   const bool z_mode = mode == "z";
   const bool with_z = z_mode || a.get("--with-z") == "1";
   const Imath::V2i origin(3, -2);  // display windows need not start at (0,0)
@@ -149,7 +150,8 @@ int gen(const Args& a) {
     } else if (r % 3 == 2) {  // over the top-left and bottom-right edges
       data = Imath::Box2i(origin + Imath::V2i(-2, -3), origin + Imath::V2i(w / 2, h + 1));
     }
-    write_part(dir + "/part-" + std::to_string(r) + ".exr", display, data, half_color, with_z, z_mode, seed, r);
+    write_part(dir + "/part-" + std::to_string(r) + ".exr", display, data, half_color, with_z,
+               z_mode, seed, r);
   }
   return 0;
 }
@@ -157,12 +159,15 @@ int gen(const Args& a) {
 int check(const Args& a) {
   const std::string result_path = a.get("--result");
   const numacomp::Mode mode = numacomp::parse_mode(a.get("--mode", "z"));
-  const numacomp::ColorFormat precision = numacomp::parse_color_format(a.get("--precision", "rgba32f"));
+  const numacomp::ColorFormat precision =
+      numacomp::parse_color_format(a.get("--precision", "rgba32f"));
   const double tol_ulp = std::stod(a.get("--tolerance-ulp", "0"));
-  if (result_path.empty() || a.positional.empty()) throw Error("check needs --result and the parts");
+  if (result_path.empty() || a.positional.empty())
+    throw Error("check needs --result and the parts");
   const int ranks = static_cast<int>(a.positional.size());
-  const std::vector<int> order =
-      a.get("--order").empty() ? numacomp::identity_order(ranks) : numacomp::parse_order(a.get("--order"), ranks);
+  const std::vector<int> order = a.get("--order").empty()
+                                     ? numacomp::identity_order(ranks)
+                                     : numacomp::parse_order(a.get("--order"), ranks);
 
   std::vector<numacomp::ExrFile> parts;
   for (const std::string& p : a.positional) parts.push_back(numacomp::read_exr(p));
@@ -186,7 +191,8 @@ int check(const Args& a) {
                  mode == numacomp::Mode::z ? "z" : "over");
     return 1;
   }
-  if (result.data_x != 0 || result.data_y != 0 || result.data_width != rd.width || result.data_height != rd.height) {
+  if (result.data_x != 0 || result.data_y != 0 || result.data_width != rd.width ||
+      result.data_height != rd.height) {
     std::fprintf(stderr, "result's data window is not its display window\n");
     return 1;
   }
@@ -194,11 +200,14 @@ int check(const Args& a) {
   // compare() counts units of the result's format (float here); the pass mark is in units of the
   // precision the ranks composited in.
   const double ulp = e.max_abs / numacomp::unit_in_last_place(precision);
-  std::printf("%d parts, %s, %s: max abs %.3g (%.3g ulp, tolerance %.3g ulp), rmse %.3g, %lld depth mismatches\n",
-              ranks, a.get("--mode", "z").c_str(), a.get("--precision", "rgba32f").c_str(), e.max_abs,
-              ulp, mode == numacomp::Mode::z ? 0.0 : tol_ulp, e.rmse,
-              static_cast<long long>(e.depth_mismatches));
-  const bool ok = mode == numacomp::Mode::z ? (e.max_abs == 0 && e.depth_mismatches == 0) : ulp <= tol_ulp;
+  std::printf(
+      "%d parts, %s, %s: max abs %.3g (%.3g ulp, tolerance %.3g ulp), rmse %.3g, %lld depth "
+      "mismatches\n",
+      ranks, a.get("--mode", "z").c_str(), a.get("--precision", "rgba32f").c_str(), e.max_abs, ulp,
+      mode == numacomp::Mode::z ? 0.0 : tol_ulp, e.rmse,
+      static_cast<long long>(e.depth_mismatches));
+  const bool ok =
+      mode == numacomp::Mode::z ? (e.max_abs == 0 && e.depth_mismatches == 0) : ulp <= tol_ulp;
   if (!ok) std::fprintf(stderr, "FAILED: the result differs from reference_composite\n");
   return ok ? 0 : 1;
 }

@@ -1,0 +1,627 @@
+#include "collectives/sparse.hpp"
+
+#include <Imath/half.h>
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstring>
+
+#include "runtime/error.hpp"
+
+namespace numacomp {
+
+std::string_view to_string(Encoding e) {
+  return e == Encoding::dense ? "dense" : "sparse";
+}
+
+Encoding parse_encoding(std::string_view s) {
+  if (s == "dense") return Encoding::dense;
+  if (s == "sparse") return Encoding::sparse;
+  throw Error("unknown encoding '" + std::string(s) + "' (expected dense or sparse)");
+}
+
+std::string_view to_string(DepthWire d) {
+  switch (d) {
+    case DepthWire::f32:
+      return "f32";
+    case DepthWire::u16:
+      return "u16";
+    case DepthWire::u24:
+      return "u24";
+  }
+  return "invalid";
+}
+
+DepthWire parse_depth_wire(std::string_view s) {
+  if (s == "f32") return DepthWire::f32;
+  if (s == "u16") return DepthWire::u16;
+  if (s == "u24") return DepthWire::u24;
+  throw Error("unknown wire depth format '" + std::string(s) + "' (expected f32, u16 or u24)");
+}
+
+float DepthCodec::encode(float z) const {
+  if (!quantised() || z == kEmptyDepth) return z;
+  // Every operation is monotonic (correctly rounded, positive divisor and factor), so the code is
+  // monotonic in z; floor(u + 0.5) rounds to nearest.
+  const double u = (static_cast<double>(z) - near) / (far - near) * steps();
+  return static_cast<float>(std::floor(u + 0.5));
+}
+
+float DepthCodec::decode(float code) const {
+  if (!quantised() || code == kEmptyDepth) return code;
+  return static_cast<float>(near + static_cast<double>(code) * (far - near) / steps());
+}
+
+namespace {
+
+std::size_t channel_bytes(ColorFormat f) {
+  return bytes_per_pixel(f) / 4;
+}
+
+}  // namespace
+
+std::size_t WireFormat::color_bytes() const {
+  if (!has_color) return 0;
+  return channel_bytes(color) * (alpha ? 4 : 3);
+}
+
+std::size_t WireFormat::depth_bytes() const {
+  if (!has_depth) return 0;
+  switch (depth) {
+    case DepthWire::f32:
+      return 4;
+    case DepthWire::u16:
+      return 2;
+    case DepthWire::u24:
+      return 3;
+  }
+  return 4;
+}
+
+std::size_t encoded_bound(const WireFormat& w, std::int64_t pixels) {
+  return static_cast<std::size_t>(pixels) * w.pixel_bytes() + sizeof(PieceHeader);
+}
+
+BufferLayout BufferLayout::of(const PieceHeader& h, const WireFormat& w) {
+  auto up = [](std::size_t x) { return (x + 63) / 64 * 64; };
+  BufferLayout l;
+  l.runs = 0;
+  l.color = up(h.run_bytes());
+  l.depth = up(l.color + h.color_bytes(w));
+  l.end = l.depth + h.depth_bytes(w);
+  return l;
+}
+
+// --- validity --------------------------------------------------------------------------------
+
+void RowSpans::reset(std::int64_t width, std::int64_t height) {
+  width_ = width;
+  spans_.assign(static_cast<std::size_t>(height), Span{});
+}
+
+void clear_pixels(const WireFormat& w, const Planes& p, std::int64_t b, std::int64_t e) {
+  if (e <= b) return;
+  const std::size_t bpp = bytes_per_pixel(w.work);
+  if (w.has_color && p.color)
+    std::memset(p.color + static_cast<std::size_t>(b) * bpp, 0,
+                static_cast<std::size_t>(e - b) * bpp);
+  if (p.depth) std::fill(p.depth + b, p.depth + e, kEmptyDepth);
+}
+
+void RowSpans::make_valid(const WireFormat& w, const Planes& p, Range r) {
+  if (r.empty() || width_ == 0) return;
+  for (std::int64_t row = r.begin / width_; row * width_ < r.end; ++row) {
+    const std::int64_t base = row * width_;
+    const std::int64_t sb = std::max(r.begin, base) - base, se = std::min(r.end, base + width_) - base;
+    Span& s = spans_[static_cast<std::size_t>(row)];
+    if (s.lo <= sb && se <= s.hi) continue;  // already valid: the common case
+    if (s.hi <= s.lo) {
+      clear_pixels(w, p, base + sb, base + se);
+      s = {sb, se};
+      continue;
+    }
+    const std::int64_t lo = std::min(s.lo, sb), hi = std::max(s.hi, se);
+    clear_pixels(w, p, base + lo, base + s.lo);
+    clear_pixels(w, p, base + s.hi, base + hi);
+    s = {lo, hi};
+  }
+}
+
+// --- pixel helpers ------------------------------------------------------------------------------
+
+namespace {
+
+constexpr std::int64_t kChunk = 256;  // pixels converted at a time through a stack buffer
+
+ConstImageView cview(ColorFormat f, const void* c, std::int64_t n) {
+  return ConstImageView(ImageDesc{n, 1, f, false}, c, nullptr);
+}
+ImageView view(ColorFormat f, void* c, std::int64_t n) {
+  return ImageView(ImageDesc{n, 1, f, false}, c, nullptr);
+}
+
+// The bits of alpha = 1 in each format, and of channel 3 of pixel i.
+std::uint32_t one_bits(ColorFormat f) {
+  switch (f) {
+    case ColorFormat::rgba8:
+      return 255;
+    case ColorFormat::rgba16f:
+      return 0x3c00;  // half 1.0
+    case ColorFormat::rgba32f:
+      return std::bit_cast<std::uint32_t>(1.0f);
+  }
+  return 0;
+}
+
+std::uint32_t alpha_bits(ColorFormat f, const std::byte* px) {
+  std::uint32_t v = 0;
+  const std::size_t cb = channel_bytes(f);
+  std::memcpy(&v, px + 3 * cb, cb);
+  return v;
+}
+
+void set_alpha_bits(ColorFormat f, std::byte* px, std::uint32_t v) {
+  const std::size_t cb = channel_bytes(f);
+  std::memcpy(px + 3 * cb, &v, cb);
+}
+
+// Over mode's activity test on canonical colour: any bit set.
+bool color_nonzero(ColorFormat f, const std::byte* px) {
+  std::uint64_t a = 0, b = 0;
+  switch (f) {
+    case ColorFormat::rgba8: {
+      std::uint32_t v;
+      std::memcpy(&v, px, 4);
+      return v != 0;
+    }
+    case ColorFormat::rgba16f:
+      std::memcpy(&a, px, 8);
+      return a != 0;
+    case ColorFormat::rgba32f:
+      std::memcpy(&a, px, 8);
+      std::memcpy(&b, px + 8, 8);
+      return (a | b) != 0;
+  }
+  return false;
+}
+
+// -0 -> +0 in every channel (float formats); returns whether any channel is non-zero.
+bool canonicalise_color(ColorFormat f, std::byte* px) {
+  switch (f) {
+    case ColorFormat::rgba8:
+      return color_nonzero(f, px);
+    case ColorFormat::rgba16f: {
+      std::uint16_t c[4];
+      std::memcpy(c, px, 8);
+      for (auto& v : c)
+        if (v == 0x8000u) v = 0;
+      std::memcpy(px, c, 8);
+      return (c[0] | c[1] | c[2] | c[3]) != 0;
+    }
+    case ColorFormat::rgba32f: {
+      std::uint32_t c[4];
+      std::memcpy(c, px, 16);
+      for (auto& v : c)
+        if (v == 0x80000000u) v = 0;
+      std::memcpy(px, c, 16);
+      return (c[0] | c[1] | c[2] | c[3]) != 0;
+    }
+  }
+  return false;
+}
+
+// Activity of working pixel i.
+struct Activity {
+  Mode mode;
+  ColorFormat work;
+  const std::byte* color;
+  const float* depth;
+  std::size_t bpp;
+  bool operator()(std::int64_t i) const {
+    if (mode == Mode::over) return color_nonzero(work, color + static_cast<std::size_t>(i) * bpp);
+    return depth[i] < kEmptyDepth;
+  }
+};
+
+// Depth codes on the wire: f32 as is; u16/u24 the integer code, top code for +infinity.
+void put_depth(const WireFormat& w, std::byte* dst, float code) {
+  if (w.depth == DepthWire::f32) {
+    std::memcpy(dst, &code, 4);
+    return;
+  }
+  const std::uint32_t top = w.depth == DepthWire::u16 ? 0xffffu : 0xffffffu;
+  const std::uint32_t v = code == kEmptyDepth ? top : static_cast<std::uint32_t>(code);
+  std::memcpy(dst, &v, w.depth == DepthWire::u16 ? 2 : 3);  // little-endian low bytes
+}
+
+float get_depth(const WireFormat& w, const std::byte* src) {
+  if (w.depth == DepthWire::f32) {
+    float z;
+    std::memcpy(&z, src, 4);
+    return z;
+  }
+  std::uint32_t v = 0;
+  const std::uint32_t top = w.depth == DepthWire::u16 ? 0xffffu : 0xffffffu;
+  std::memcpy(&v, src, w.depth == DepthWire::u16 ? 2 : 3);
+  return v == top ? kEmptyDepth : static_cast<float>(v);
+}
+
+// Working pixels [s, s + n) -> wire slots starting at cdst / ddst. The destination may overlap the
+// source as long as it does not start after it (the in-place compaction): each chunk is read into
+// a stack buffer before its bytes are written, and a wire pixel is never wider than a working one.
+void pack(const WireFormat& w, const Planes& p, std::int64_t s, std::byte* cdst, std::byte* ddst,
+          std::int64_t n) {
+  if (n <= 0) return;
+  const std::size_t bpp = bytes_per_pixel(w.work);
+  if (w.has_color) {
+    const std::byte* src = p.color + static_cast<std::size_t>(s) * bpp;
+    if (w.color == w.work && w.alpha) {
+      std::memmove(cdst, src, static_cast<std::size_t>(n) * bpp);
+    } else {
+      alignas(16) std::byte tmp[kChunk * sizeof(Rgba32f)];
+      const std::size_t vb = bytes_per_pixel(w.color), cb = w.color_bytes();
+      for (std::int64_t k = 0; k < n; k += kChunk) {
+        const std::int64_t m = std::min(kChunk, n - k);
+        convert(cview(w.work, src + static_cast<std::size_t>(k) * bpp, m), view(w.color, tmp, m));
+        std::byte* d = cdst + static_cast<std::size_t>(k) * cb;
+        if (w.alpha)
+          std::memcpy(d, tmp, static_cast<std::size_t>(m) * vb);
+        else
+          for (std::int64_t i = 0; i < m; ++i)
+            std::memcpy(d + static_cast<std::size_t>(i) * cb, tmp + static_cast<std::size_t>(i) * vb,
+                        cb);
+      }
+    }
+  }
+  if (w.has_depth) {
+    if (w.depth == DepthWire::f32) {
+      std::memmove(ddst, p.depth + s, static_cast<std::size_t>(n) * 4);
+    } else {
+      const std::size_t db = w.depth_bytes();
+      for (std::int64_t i = 0; i < n; ++i) {
+        const float code = p.depth[s + i];  // read before the (possibly overlapping) write
+        put_depth(w, ddst + static_cast<std::size_t>(i) * db, code);
+      }
+    }
+  }
+}
+
+// Wire pixels k..k+n of `in` -> colour in format `to` (rgba, alpha restored) and float depth codes.
+// Either output may be null when not wanted.
+void unpack(const WireFormat& w, const PieceView& in, std::int64_t k, std::int64_t n,
+            ColorFormat to, std::byte* cout, float* zout) {
+  float ztmp[kChunk];
+  const std::size_t db = w.depth_bytes();
+  if (w.has_depth && (zout || !w.alpha)) {
+    float* z = zout ? zout : ztmp;
+    if (w.depth == DepthWire::f32)
+      std::memcpy(z, in.depth + static_cast<std::size_t>(k) * 4, static_cast<std::size_t>(n) * 4);
+    else
+      for (std::int64_t i = 0; i < n; ++i)
+        z[i] = get_depth(w, in.depth + static_cast<std::size_t>(k + i) * db);
+    if (!zout) zout = ztmp;
+  }
+  if (!w.has_color || !cout) return;
+  const std::size_t cb = w.color_bytes(), vb = bytes_per_pixel(w.color);
+  const std::byte* src = in.color + static_cast<std::size_t>(k) * cb;
+  alignas(16) std::byte tmp[kChunk * sizeof(Rgba32f)];
+  const std::byte* rgba = src;
+  if (!w.alpha) {
+    // Opaque: alpha is 1 where there is a fragment, 0 where the pixel is empty (dense pieces).
+    const std::uint32_t one = one_bits(w.color);
+    for (std::int64_t i = 0; i < n; ++i) {
+      std::byte* px = tmp + static_cast<std::size_t>(i) * vb;
+      std::memcpy(px, src + static_cast<std::size_t>(i) * cb, cb);
+      set_alpha_bits(w.color, px, zout[i] < kEmptyDepth ? one : 0);
+    }
+    rgba = tmp;
+  }
+  if (w.color == to)
+    std::memcpy(cout, rgba, static_cast<std::size_t>(n) * vb);
+  else
+    convert(cview(w.color, rgba, n), view(to, cout, n));
+}
+
+// Depth mode's kernel: the nearer depth wins, ties to the front operand.
+void blend_depth(const float* zf, const float* zb, float* zout, std::int64_t n) {
+  for (std::int64_t i = 0; i < n; ++i) zout[i] = zf[i] <= zb[i] ? zf[i] : zb[i];
+}
+
+// Blends n pixels (working format colour c, depth z) into the accumulator at working index at.
+void blend_span(const WireFormat& w, const std::byte* c, const float* z, const Planes& acc,
+                std::int64_t at, std::int64_t n, bool incoming_front) {
+  const std::size_t bpp = bytes_per_pixel(w.work);
+  std::byte* ac = acc.color ? acc.color + static_cast<std::size_t>(at) * bpp : nullptr;
+  float* az = acc.depth ? acc.depth + at : nullptr;
+  switch (w.mode) {
+    case Mode::z:
+      if (incoming_front)
+        blend_z(w.work, c, z, ac, az, ac, az, n);
+      else
+        blend_z(w.work, ac, az, c, z, ac, az, n);
+      return;
+    case Mode::over:
+      if (incoming_front)
+        blend_over(w.work, c, ac, ac, n);
+      else
+        blend_over(w.work, ac, c, ac, n);
+      return;
+    case Mode::depth:
+      if (incoming_front)
+        blend_depth(z, az, az, n);
+      else
+        blend_depth(az, z, az, n);
+      return;
+  }
+}
+
+// Blends wire pixels k..k+n of `in` into the accumulator at working index at.
+void blend_wire(const WireFormat& w, const PieceView& in, std::int64_t k, const Planes& acc,
+                std::int64_t at, std::int64_t n, bool incoming_front) {
+  if (w.identity()) {
+    const std::byte* c =
+        w.has_color ? in.color + static_cast<std::size_t>(k) * bytes_per_pixel(w.work) : nullptr;
+    const float* z =
+        w.has_depth ? reinterpret_cast<const float*>(in.depth) + k : nullptr;  // 4-aligned
+    blend_span(w, c, z, acc, at, n, incoming_front);
+    return;
+  }
+  alignas(16) std::byte ctmp[kChunk * sizeof(Rgba32f)];
+  float ztmp[kChunk];
+  for (std::int64_t j = 0; j < n; j += kChunk) {
+    const std::int64_t m = std::min(kChunk, n - j);
+    unpack(w, in, k + j, m, w.work, w.has_color ? ctmp : nullptr, w.has_depth ? ztmp : nullptr);
+    blend_span(w, ctmp, ztmp, acc, at + j, m, incoming_front);
+  }
+}
+
+// Calls f(pos, len, k) for every active stretch of an encoded piece covering range r (k: index
+// of its first pixel among the carried ones) and g(pos, len) for every inactive stretch, in order.
+template <class F, class G>
+void walk(const PieceView& in, Range r, F&& f, G&& g) {
+  if (in.h.dense) {
+    if (!r.empty()) f(r.begin, r.size(), std::int64_t{0});
+    return;
+  }
+  std::int64_t pos = r.begin, k = 0;
+  for (std::uint64_t i = 0; i < in.h.runs; ++i) {
+    Run run;
+    std::memcpy(&run, in.runs + i, sizeof run);
+    if (run.skip) g(pos, std::int64_t{run.skip});
+    pos += run.skip;
+    if (run.count) f(pos, std::int64_t{run.count}, k);
+    pos += run.count;
+    k += run.count;
+  }
+  if (pos < r.end) g(pos, r.end - pos);
+}
+
+}  // namespace
+
+// --- load -------------------------------------------------------------------------------------
+
+std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaque,
+                         const ConstImageView& src, std::int64_t s, const Planes& p,
+                         std::int64_t d, std::int64_t n) {
+  const std::size_t bpp = bytes_per_pixel(w.work);
+  const std::size_t sbpp = bytes_per_pixel(src.desc().color);
+  const std::uint32_t one = one_bits(w.work);
+  alignas(16) std::byte tmp[kChunk * sizeof(Rgba32f)];
+  std::int64_t active = 0;
+  for (std::int64_t k = 0; k < n; k += kChunk) {
+    const std::int64_t m = std::min(kChunk, n - k);
+    std::byte* c = w.has_color ? p.color + static_cast<std::size_t>(d + k) * bpp : nullptr;
+    if (c) {
+      const ConstImageView in =
+          cview(src.desc().color, src.color() + static_cast<std::size_t>(s + k) * sbpp, m);
+      if (w.color == w.work) {
+        convert(in, view(w.work, c, m));
+      } else {  // round to the wire precision once, then widen (exact) to the working format
+        convert(in, view(w.color, tmp, m));
+        convert(cview(w.color, tmp, m), view(w.work, c, m));
+      }
+    }
+    if (w.mode == Mode::over) {
+      for (std::int64_t i = 0; i < m; ++i)
+        active += canonicalise_color(w.work, c + static_cast<std::size_t>(i) * bpp);
+      continue;
+    }
+    float* z = p.depth + d + k;
+    const float* zin = src.depth() ? src.depth() + s + k : nullptr;
+    for (std::int64_t i = 0; i < m; ++i) {
+      float v = zin ? zin[i] : kEmptyDepth;
+      if (std::isnan(v)) v = kEmptyDepth;  // NaN depth means no fragment
+      if (codec.quantised() && v != kEmptyDepth) {
+        if (!(v >= codec.near && v <= codec.far))
+          throw Error("input pixel " + std::to_string(s + k + i) + " has depth " +
+                      std::to_string(v) + ", outside the stated depth range [" +
+                      std::to_string(codec.near) + ", " + std::to_string(codec.far) +
+                      "] that " + std::string(to_string(codec.wire)) + " wire depth quantises");
+        v = codec.encode(v);
+      }
+      z[i] = v;
+      if (!c) {
+        active += v < kEmptyDepth;
+        continue;
+      }
+      std::byte* px = c + static_cast<std::size_t>(i) * bpp;
+      if (v == kEmptyDepth) {
+        std::memset(px, 0, bpp);  // a fragment at +infinity is no fragment
+        continue;
+      }
+      ++active;
+      if (opaque && alpha_bits(w.work, px) != one)
+        throw Error("the scene was declared opaque, but input pixel " + std::to_string(s + k + i) +
+                    " has a fragment with alpha " +
+                    std::to_string(load_pixel(cview(w.work, px, 1), 0).a) + " (it must be 1)");
+    }
+  }
+  return active;
+}
+
+// --- encode -----------------------------------------------------------------------------------
+
+PieceHeader encode_piece(const WireFormat& w, const Planes& p, RowSpans& valid, Range r, Run* runs,
+                         Encoding e) {
+  const std::size_t bpp = bytes_per_pixel(w.work);
+  std::byte* cbase = w.has_color ? p.color + static_cast<std::size_t>(r.begin) * bpp : nullptr;
+  std::byte* dbase = w.has_depth ? reinterpret_cast<std::byte*>(p.depth + r.begin) : nullptr;
+  PieceHeader h = PieceHeader::dense_of(r.size());
+  if (e == Encoding::sparse && !r.empty()) {
+    // Pass 1: run words and the active count, reading only the valid parts of r.
+    const Activity act{w.mode, w.work, p.color, p.depth, bpp};
+    std::uint64_t nruns = 0, active = 0;
+    std::int64_t cursor = r.begin;           // pixels before it are described by words
+    std::int64_t run_at = -1, run_len = 0;   // the active run being collected
+    auto flush = [&] {
+      if (run_len == 0) return;
+      std::int64_t skip = run_at - cursor, len = run_len;
+      for (; skip > kMaxRun; skip -= kMaxRun) runs[nruns++] = {static_cast<std::uint16_t>(kMaxRun), 0};
+      for (; len > kMaxRun; len -= kMaxRun, skip = 0)
+        runs[nruns++] = {static_cast<std::uint16_t>(skip), static_cast<std::uint16_t>(kMaxRun)};
+      runs[nruns++] = {static_cast<std::uint16_t>(skip), static_cast<std::uint16_t>(len)};
+      cursor = run_at + run_len;
+      active += static_cast<std::uint64_t>(run_len);
+      run_len = 0;
+    };
+    valid.for_valid(r, [&](std::int64_t b, std::int64_t end) {
+      for (std::int64_t i = b; i < end;) {
+        if (!act(i)) {
+          ++i;
+          continue;
+        }
+        std::int64_t j = i + 1;
+        while (j < end && act(j)) ++j;
+        if (run_len > 0 && run_at + run_len == i)
+          run_len += j - i;  // continues across a row boundary
+        else {
+          flush();
+          run_at = i;
+          run_len = j - i;
+        }
+        i = j;
+      }
+    });
+    flush();
+    const std::size_t P = w.pixel_bytes();
+    const std::uint64_t n = static_cast<std::uint64_t>(r.size());
+    if (nruns * sizeof(Run) + active * P < n * P) {
+      // Pass 2: compact the active pixels to the start of the piece, in wire format.
+      h = PieceHeader{n, active, nruns, 0};
+      std::int64_t pos = r.begin, k = 0;
+      const std::size_t cb = w.color_bytes(), db = w.depth_bytes();
+      for (std::uint64_t i = 0; i < nruns; ++i) {
+        pos += runs[i].skip;
+        const std::int64_t m = runs[i].count;
+        pack(w, p, pos, cbase ? cbase + static_cast<std::size_t>(k) * cb : nullptr,
+             dbase ? dbase + static_cast<std::size_t>(k) * db : nullptr, m);
+        pos += m;
+        k += m;
+      }
+      return h;
+    }
+  }
+  valid.make_valid(w, p, r);
+  if (!w.identity()) pack(w, p, r.begin, cbase, dbase, r.size());
+  return h;
+}
+
+PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, Range r,
+                   const Run* runs) {
+  PieceView v;
+  v.h = h;
+  v.runs = runs;
+  if (w.has_color) v.color = p.color + static_cast<std::size_t>(r.begin) * bytes_per_pixel(w.work);
+  if (w.has_depth) v.depth = reinterpret_cast<const std::byte*>(p.depth + r.begin);
+  return v;
+}
+
+// --- blend ------------------------------------------------------------------------------------
+
+std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes& acc,
+                         RowSpans& valid, Range r, bool incoming_front) {
+  if (in.h.carried() == 0) return 0;
+  std::int64_t blended = 0;
+  walk(
+      in, r,
+      [&](std::int64_t pos, std::int64_t len, std::int64_t k) {
+        valid.make_valid(w, acc, {pos, pos + len});
+        blend_wire(w, in, k, acc, pos, len, incoming_front);
+        blended += len;
+      },
+      [](std::int64_t, std::int64_t) {});
+  return blended;
+}
+
+// --- decode to an output image -------------------------------------------------------------------
+
+void decode_piece(const WireFormat& w, const DepthCodec& codec, const PieceView& in, Range r,
+                  const ImageView& out, const std::vector<std::int64_t>& rows, bool with_depth) {
+  const ColorFormat of = out.desc().color;
+  const std::size_t obpp = bytes_per_pixel(of);
+  const std::int64_t width = out.desc().width;
+  const bool colour = w.has_color && w.mode != Mode::depth;
+  const bool depth_out = out.depth() != nullptr;
+  const bool real_depth = with_depth && w.has_depth && w.mode != Mode::over;
+  // Visits the output positions of working stretch [pos, pos + len): f(out_index, n, offset).
+  auto mapped = [&](std::int64_t pos, std::int64_t len, auto&& f) {
+    if (rows.empty()) {
+      f(pos, len, std::int64_t{0});
+      return;
+    }
+    for (std::int64_t off = 0; off < len;) {
+      const std::int64_t at = pos + off, row = at / width, col = at % width;
+      const std::int64_t m = std::min(len - off, width - col);
+      f(rows[static_cast<std::size_t>(row)] * width + col, m, off);
+      off += m;
+    }
+  };
+  auto empty = [&](std::int64_t o, std::int64_t m) {
+    if (out.color())
+      std::memset(out.color() + static_cast<std::size_t>(o) * obpp, 0,
+                  static_cast<std::size_t>(m) * obpp);
+    if (depth_out) std::fill_n(out.depth() + o, m, kEmptyDepth);
+  };
+  alignas(16) std::byte ctmp[kChunk * sizeof(Rgba32f)];
+  float ztmp[kChunk];
+  walk(
+      in, r,
+      [&](std::int64_t pos, std::int64_t len, std::int64_t k0) {
+        for (std::int64_t j = 0; j < len; j += kChunk) {
+          const std::int64_t m = std::min(kChunk, len - j);
+          unpack(w, in, k0 + j, m, of, colour ? ctmp : nullptr,
+                 real_depth && depth_out ? ztmp : nullptr);
+          mapped(pos + j, m, [&](std::int64_t o, std::int64_t cnt, std::int64_t off) {
+            if (out.color()) {
+              if (colour)
+                std::memcpy(out.color() + static_cast<std::size_t>(o) * obpp,
+                            ctmp + static_cast<std::size_t>(off) * obpp,
+                            static_cast<std::size_t>(cnt) * obpp);
+              else
+                std::memset(out.color() + static_cast<std::size_t>(o) * obpp, 0,
+                            static_cast<std::size_t>(cnt) * obpp);
+            }
+            if (!depth_out) return;
+            if (real_depth)
+              for (std::int64_t i = 0; i < cnt; ++i) out.depth()[o + i] = codec.decode(ztmp[off + i]);
+            else
+              std::fill_n(out.depth() + o, cnt, kEmptyDepth);
+          });
+        }
+      },
+      [&](std::int64_t pos, std::int64_t len) {
+        mapped(pos, len, [&](std::int64_t o, std::int64_t cnt, std::int64_t) { empty(o, cnt); });
+      });
+}
+
+std::vector<std::int64_t> interleaved_rows(std::int64_t height, int parts) {
+  std::vector<std::int64_t> rows;
+  rows.reserve(static_cast<std::size_t>(height));
+  const std::int64_t k = std::max(parts, 1);
+  for (std::int64_t c = 0; c < k; ++c)
+    for (std::int64_t y = c; y < height; y += k) rows.push_back(y);
+  return rows;
+}
+
+}  // namespace numacomp

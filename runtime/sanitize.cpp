@@ -1,0 +1,225 @@
+#include "runtime/sanitize.hpp"
+
+#include <algorithm>
+#include <bit>
+#include <cfloat>
+#include <cstdio>
+#include <cstring>
+
+#include "runtime/error.hpp"
+
+namespace numacomp {
+
+namespace {
+
+// Pixels per block of the fast scan: small enough that a block with a bad pixel is cheap to
+// classify again, large enough that the per-block branch costs nothing.
+constexpr std::int64_t kBlock = 256;
+
+constexpr std::uint32_t kF32Abs = 0x7fffffffu, kF32Inf = 0x7f800000u;
+constexpr std::uint16_t kF16Abs = 0x7fffu, kF16Inf = 0x7c00u;
+constexpr std::uint16_t kF16Max = 0x7bffu;  // 65504
+
+// The smallest float magnitude that rounds to infinity in binary16 (round to nearest even): the
+// midpoint 65520 between the largest finite half, 65504, and 2^16 (which is not representable)
+// ties to the even neighbour 2^16, i.e. infinity. Everything below 65520 rounds to at most 65504.
+constexpr std::uint32_t kF32HalfOverflow = 0x477ff000u;  // 65520.0f
+static_assert(std::bit_cast<std::uint32_t>(65520.0f) == kF32HalfOverflow);
+
+// A float channel is bad at or above this magnitude (as bits: for non-negative floats the order of
+// the bits is the order of the values, NaNs above infinity).
+std::uint32_t f32_limit(ColorFormat precision) {
+  return precision == ColorFormat::rgba16f ? kF32HalfOverflow : kF32Inf;
+}
+
+enum class Kind { good, overflow, infinite, nan };
+
+Kind kind_f32(std::uint32_t bits, std::uint32_t limit) {
+  const std::uint32_t a = bits & kF32Abs;
+  if (a > kF32Inf) return Kind::nan;
+  if (a == kF32Inf) return Kind::infinite;
+  return a >= limit ? Kind::overflow : Kind::good;
+}
+Kind kind_f16(std::uint16_t bits) {
+  const std::uint16_t a = bits & kF16Abs;
+  if (a > kF16Inf) return Kind::nan;
+  return a == kF16Inf ? Kind::infinite : Kind::good;
+}
+
+void tally(NonFiniteCount& c, Kind k, std::int64_t i, const ConstImageView& v) {
+  if (k == Kind::good) return;
+  ++c.count;
+  if (k == Kind::nan) ++c.nan;
+  if (k == Kind::infinite) ++c.infinite;
+  if (k == Kind::overflow) ++c.overflow;
+  if (c.first < 0) {
+    c.first = i;
+    c.first_value = load_pixel(v, i);
+  }
+}
+
+// The pixel's kind: the worst of its channels (NaN over infinite over overflow).
+Kind pixel_f32(const std::uint32_t* ch, std::uint32_t limit) {
+  Kind k = Kind::good;
+  for (int c = 0; c < 4; ++c) k = std::max(k, kind_f32(ch[c], limit));
+  return k;
+}
+Kind pixel_f16(const std::uint16_t* ch) {
+  Kind k = Kind::good;
+  for (int c = 0; c < 4; ++c) k = std::max(k, kind_f16(ch[c]));
+  return k;
+}
+
+// Calls bad(i, kind) for every bad pixel of [begin, end), scanning block by block.
+template <class F>
+void scan(const ConstImageView& v, ColorFormat precision, std::int64_t begin, std::int64_t end,
+          F&& bad) {
+  switch (v.desc().color) {
+    case ColorFormat::rgba8:
+      return;  // every value of every channel is a valid number in [0, 1]
+    case ColorFormat::rgba32f: {
+      const std::uint32_t limit = f32_limit(precision);
+      const auto* bits = reinterpret_cast<const std::uint32_t*>(v.color());
+      for (std::int64_t b = begin; b < end; b += kBlock) {
+        const std::int64_t e = std::min(end, b + kBlock);
+        const std::uint32_t* p = bits + 4 * b;
+        unsigned any = 0;  // the vectorised part: one compare per channel, no branch
+        for (std::int64_t j = 0, n = 4 * (e - b); j < n; ++j) any |= (p[j] & kF32Abs) >= limit;
+        if (!any) continue;
+        for (std::int64_t i = b; i < e; ++i)
+          if (const Kind k = pixel_f32(bits + 4 * i, limit); k != Kind::good) bad(i, k);
+      }
+      return;
+    }
+    case ColorFormat::rgba16f: {
+      const auto* bits = reinterpret_cast<const std::uint16_t*>(v.color());
+      for (std::int64_t b = begin; b < end; b += kBlock) {
+        const std::int64_t e = std::min(end, b + kBlock);
+        const std::uint16_t* p = bits + 4 * b;
+        unsigned any = 0;
+        for (std::int64_t j = 0, n = 4 * (e - b); j < n; ++j) any |= (p[j] & kF16Abs) >= kF16Inf;
+        if (!any) continue;
+        for (std::int64_t i = b; i < e; ++i)
+          if (const Kind k = pixel_f16(bits + 4 * i); k != Kind::good) bad(i, k);
+      }
+      return;
+    }
+  }
+}
+
+void check_range(const ConstImageView& v, std::int64_t begin, std::int64_t end, const char* who) {
+  if (begin < 0 || end > v.desc().pixels() || begin > end)
+    throw Error(std::string(who) + ": range [" + std::to_string(begin) + ", " +
+                std::to_string(end) + ") is outside the " + v.desc().to_string() + " image");
+  if (end > begin && v.color() == nullptr) throw Error(std::string(who) + ": colour buffer is null");
+}
+
+std::string format_value(float v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%g", static_cast<double>(v));
+  return buf;
+}
+
+}  // namespace
+
+NonFiniteCount& NonFiniteCount::operator+=(const NonFiniteCount& later) {
+  if (first < 0 && later.first >= 0) {
+    first = later.first;
+    first_value = later.first_value;
+  }
+  pixels += later.pixels;
+  count += later.count;
+  nan += later.nan;
+  infinite += later.infinite;
+  overflow += later.overflow;
+  return *this;
+}
+
+std::string NonFiniteCount::describe(std::int64_t width, ColorFormat precision) const {
+  if (ok()) return "input has no NaN or infinite colour/alpha";
+  std::string s = "input has " + std::to_string(count) + " of " + std::to_string(pixels) +
+                  " pixel(s) with NaN or infinite colour/alpha (";
+  std::string parts;
+  auto add = [&](std::int64_t n, const std::string& what) {
+    if (n == 0) return;
+    if (!parts.empty()) parts += ", ";
+    parts += std::to_string(n) + " " + what;
+  };
+  add(nan, "NaN");
+  add(infinite, "infinite");
+  add(overflow, "too large for " + std::string(to_string(precision)) + ", |v| >= 65520");
+  s += parts + "); the first is pixel " + std::to_string(first);
+  if (width > 0)
+    s += " (x " + std::to_string(first % width) + ", y " + std::to_string(first / width) + ")";
+  s += " = (" + format_value(first_value.r) + ", " + format_value(first_value.g) + ", " +
+       format_value(first_value.b) + ", " + format_value(first_value.a) + ")";
+  return s;
+}
+
+NonFiniteCount count_nonfinite(const ConstImageView& input, ColorFormat precision,
+                               std::int64_t begin, std::int64_t end) {
+  check_range(input, begin, end, "count_nonfinite");
+  NonFiniteCount c;
+  c.pixels = end - begin;
+  scan(input, precision, begin, end, [&](std::int64_t i, Kind k) { tally(c, k, i, input); });
+  return c;
+}
+
+std::string_view to_string(Sanitize s) {
+  switch (s) {
+    case Sanitize::off:
+      return "off";
+    case Sanitize::zero:
+      return "zero";
+    case Sanitize::empty:
+      return "empty";
+  }
+  return "invalid";
+}
+
+Sanitize parse_sanitize(std::string_view s) {
+  if (s == "off") return Sanitize::off;
+  if (s == "zero") return Sanitize::zero;
+  if (s == "empty") return Sanitize::empty;
+  throw Error("unknown sanitise policy '" + std::string(s) + "' (expected off, zero or empty)");
+}
+
+NonFiniteCount sanitize(const ImageView& image, ColorFormat precision, Sanitize policy,
+                        std::int64_t begin, std::int64_t end) {
+  check_range(image, begin, end, "sanitize");
+  NonFiniteCount c;
+  c.pixels = end - begin;
+  const ImageDesc& d = image.desc();
+  // The largest finite value of the narrower of the image's format and the working precision.
+  const float f32_max = precision == ColorFormat::rgba16f ? 65504.0f : FLT_MAX;
+  const std::uint32_t f32_limit_bits = f32_limit(precision);
+  scan(image, precision, begin, end, [&](std::int64_t i, Kind k) {
+    tally(c, k, i, image);
+    if (policy == Sanitize::off) return;
+    if (policy == Sanitize::empty) {
+      std::memset(image.color() + static_cast<std::size_t>(i) * bytes_per_pixel(d.color), 0,
+                  bytes_per_pixel(d.color));
+      if (d.depth && image.depth()) image.depth()[i] = kEmptyDepth;
+      return;
+    }
+    if (d.color == ColorFormat::rgba32f) {
+      auto* ch = reinterpret_cast<std::uint32_t*>(image.color()) + 4 * i;
+      for (int j = 0; j < 4; ++j) {
+        const Kind kj = kind_f32(ch[j], f32_limit_bits);
+        if (kj == Kind::nan) ch[j] = 0;
+        if (kj == Kind::infinite || kj == Kind::overflow)
+          ch[j] = (ch[j] & ~kF32Abs) | std::bit_cast<std::uint32_t>(f32_max);
+      }
+    } else {  // rgba16f (rgba8 never has a bad pixel)
+      auto* ch = reinterpret_cast<std::uint16_t*>(image.color()) + 4 * i;
+      for (int j = 0; j < 4; ++j) {
+        const Kind kj = kind_f16(ch[j]);
+        if (kj == Kind::nan) ch[j] = 0;
+        if (kj == Kind::infinite) ch[j] = static_cast<std::uint16_t>((ch[j] & ~kF16Abs) | kF16Max);
+      }
+    }
+  });
+  return c;
+}
+
+}  // namespace numacomp

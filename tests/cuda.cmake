@@ -1,0 +1,34 @@
+# CUDA tests (issue 4). They build wherever nvcc is found (CI: a compile and link check) and, without
+# a usable GPU, every test prints why it skips and exits with 77, which CTest reports as skipped.
+# scripts/gpu-check builds and runs them on a GPU machine.
+if(NOT NUMACOMP_HAVE_CUDA)
+  return()
+endif()
+
+set(NUMACOMP_CUDA_SKIP_CODE 77)
+
+# Kernels against the CPU operators, one process.
+add_executable(test_cuda_kernels test_cuda_kernels.cpp)
+target_compile_options(test_cuda_kernels PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(test_cuda_kernels PRIVATE numacomp test_util GTest::gtest CUDA::cudart)
+numacomp_add_test(cuda_kernels test_cuda_kernels LABELS cuda)
+set_tests_properties(cuda_kernels PROPERTIES SKIP_RETURN_CODE ${NUMACOMP_CUDA_SKIP_CODE})
+
+# The device engine against the CPU Compositor and the reference, several ranks sharing the GPU.
+set(_cuda_ranks 1 2 3 4)
+add_executable(test_cuda_engine test_cuda_engine.cpp test_cuda_mpi_main.cpp)
+target_compile_options(test_cuda_engine PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(test_cuda_engine PRIVATE numacomp test_util GTest::gtest CUDA::cudart)
+numacomp_add_mpi_test(cuda_engine test_cuda_engine RANKS ${_cuda_ranks} LABELS cuda)
+
+# The GPU benchmark driver, small, as a smoke test (scripts/gpu-check runs it at full size).
+add_executable(test_cuda_bench test_cuda_bench.cpp)
+target_compile_options(test_cuda_bench PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(test_cuda_bench PRIVATE numacomp)
+numacomp_add_mpi_test(cuda_bench test_cuda_bench RANKS 4 LABELS cuda
+                      ARGS --width 256 --height 128 --frames 2 --warmup 1)
+
+foreach(p IN LISTS _cuda_ranks)
+  set_tests_properties(cuda_engine.np${p} PROPERTIES SKIP_RETURN_CODE ${NUMACOMP_CUDA_SKIP_CODE})
+endforeach()
+set_tests_properties(cuda_bench.np4 PROPERTIES SKIP_RETURN_CODE ${NUMACOMP_CUDA_SKIP_CODE})

@@ -1,0 +1,26 @@
+# Tests of numacomp's IceT 2.x compatible API (icet/, issue 7): example programs written in C the
+# way IceT applications are, compiled as C against IceT.h and linked with numacomp::icet, each
+# checking the composited tile on the display rank against a serial double reference.
+if(NOT TARGET numacomp_icet)
+  return()
+endif()
+enable_language(C)
+
+add_library(icet_test_util STATIC ${CMAKE_CURRENT_LIST_DIR}/icet/icet_test.c)
+target_link_libraries(icet_test_util PUBLIC numacomp::icet)
+set_target_properties(icet_test_util PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON)
+target_compile_options(icet_test_util PRIVATE -Wall -Wextra)
+
+foreach(example zbuffer_ubyte zbuffer_float blend_float features errors)
+  add_executable(icet_${example} ${CMAKE_CURRENT_LIST_DIR}/icet/${example}.c)
+  set_target_properties(icet_${example} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON)
+  target_compile_options(icet_${example} PRIVATE -Wall -Wextra)
+  target_link_libraries(icet_${example} PRIVATE icet_test_util numacomp::icet m)
+endforeach()
+
+numacomp_add_mpi_test(icet_zbuffer_ubyte icet_zbuffer_ubyte LABELS icet)
+numacomp_add_mpi_test(icet_zbuffer_float icet_zbuffer_float LABELS icet)
+numacomp_add_mpi_test(icet_blend_float_ordered icet_blend_float ARGS ordered LABELS icet)
+numacomp_add_mpi_test(icet_blend_float_unordered icet_blend_float ARGS unordered LABELS icet)
+numacomp_add_mpi_test(icet_features icet_features RANKS 1 3 4 8 LABELS icet)
+numacomp_add_mpi_test(icet_errors icet_errors RANKS 1 3 LABELS icet)

@@ -1,0 +1,206 @@
+/* IceT example: what an IceT application sees when it misuses the API.
+ *
+ * Every misuse must raise IceT's error code (icetGetError), print a diagnostic, leave the state
+ * usable and, for the collective calls, give every rank the same error and a null image without
+ * any rank blocking. Each case is followed by icetGetError() == ICET_NO_ERROR checks where the
+ * call is valid, and the program ends with a correct frame to show the context still works. */
+#include <IceT.h>
+#include <IceTDevState.h>
+#include <IceTMPI.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "icet_test.h"
+
+static IceTInt g_rank, g_size;
+
+/* A collective call must fail on every rank with `code` and return the null image. */
+static void expect_collective_failure(IceTImage image, IceTEnum code, const char *what) {
+  expect_error(code, what);
+  if (!icetImageIsNull(image)) fail_check("%s: returned an image", what);
+}
+
+static void test_tiles(void) {
+  IceTInt n;
+  icetResetTiles();
+  if (icetAddTile(0, 0, 8, 8, 0) != 0) fail_check("the first tile is not tile 0");
+  expect_error(ICET_NO_ERROR, "first icetAddTile");
+  /* A second tile is a multi-tile display, which numacomp does not support. */
+  if (icetAddTile(8, 0, 8, 8, g_size - 1) != -1) fail_check("a second tile was accepted");
+  expect_error(ICET_INVALID_OPERATION, "second icetAddTile");
+  icetGetIntegerv(ICET_NUM_TILES, &n);
+  if (n != 1) fail_check("after the refused tile there are %d tiles", n);
+  icetResetTiles();
+  if (icetAddTile(0, 0, 8, 8, g_size) != -1) fail_check("display rank out of range accepted");
+  expect_error(ICET_INVALID_VALUE, "icetAddTile with an invalid display rank");
+  if (icetAddTile(0, 0, 0, 8, 0) != -1) fail_check("an empty tile was accepted");
+  expect_error(ICET_INVALID_VALUE, "icetAddTile with width 0");
+}
+
+static void test_bad_enums(void) {
+  IceTInt v;
+  IceTEnum e;
+  icetSetColorFormat((IceTEnum)0x1234);
+  expect_error(ICET_INVALID_ENUM, "icetSetColorFormat(0x1234)");
+  icetSetDepthFormat(ICET_IMAGE_COLOR_RGBA_UBYTE);
+  expect_error(ICET_INVALID_ENUM, "icetSetDepthFormat(a colour format)");
+  icetCompositeMode(ICET_STRATEGY_DIRECT);
+  expect_error(ICET_INVALID_ENUM, "icetCompositeMode(a strategy)");
+  icetStrategy(ICET_SINGLE_IMAGE_STRATEGY_BSWAP);
+  expect_error(ICET_INVALID_ENUM, "icetStrategy(a single image strategy)");
+  icetSingleImageStrategy(ICET_STRATEGY_REDUCE);
+  expect_error(ICET_INVALID_ENUM, "icetSingleImageStrategy(a strategy)");
+  icetGetIntegerv((IceTEnum)0x0FFF, &v);
+  expect_error(ICET_INVALID_ENUM, "icetGetIntegerv(0x0FFF)");
+  icetEnable(ICET_RANK);
+  expect_error(ICET_INVALID_VALUE, "icetEnable(ICET_RANK)");
+  icetIsEnabled((IceTEnum)0x9999);
+  expect_error(ICET_INVALID_VALUE, "icetIsEnabled(0x9999)");
+  icetGetEnumv(ICET_COMPOSITE_TIME, &e);
+  expect_error(ICET_BAD_CAST, "icetGetEnumv(ICET_COMPOSITE_TIME)");
+  icetStateSetInteger(ICET_MAGIC_K, 1);
+  expect_error(ICET_INVALID_VALUE, "ICET_MAGIC_K = 1");
+  icetStateSetInteger(ICET_RANK, 3);
+  expect_error(ICET_INVALID_OPERATION, "icetStateSetInteger(ICET_RANK)");
+  /* The state is unchanged by the refused calls. */
+  icetGetEnumv(ICET_COLOR_FORMAT, &e);
+  if (e != ICET_IMAGE_COLOR_RGBA_UBYTE) fail_check("colour format changed to 0x%X", e);
+  icetGetIntegerv(ICET_MAGIC_K, &v);
+  if (v != ICET_MAGIC_K_DEFAULT) fail_check("ICET_MAGIC_K changed to %d", v);
+}
+
+static void test_composite_order(void) {
+  IceTInt *order = malloc(sizeof(IceTInt) * (size_t)g_size);
+  int i;
+  for (i = 0; i < g_size; ++i) order[i] = 0; /* rank 0 listed P times */
+  icetCompositeOrder(order);
+  expect_error(g_size > 1 ? ICET_INVALID_VALUE : ICET_NO_ERROR, "icetCompositeOrder(0, 0, ...)");
+  for (i = 0; i < g_size; ++i) order[i] = g_size - 1 - i;
+  icetCompositeOrder(order);
+  expect_error(ICET_NO_ERROR, "icetCompositeOrder(reversed)");
+  free(order);
+}
+
+static void test_frames(void) {
+  const float bg[4] = {0, 0, 0, 1};
+  TestFrame f = {0, 0, 9, 7, ICET_IMAGE_COLOR_RGBA_UBYTE, 0, 21u, 0};
+  Partial part;
+  IceTImage image;
+  make_partial(&f, g_rank, &part);
+  icetResetTiles();
+  icetAddTile(0, 0, f.width, f.height, 0);
+
+  /* No strategy chosen yet (IceT has no default). */
+  image = icetCompositeImage(part.color, part.depth, NULL, NULL, NULL, bg);
+  expect_collective_failure(image, ICET_INVALID_ENUM, "composite without a strategy");
+  icetStrategy(ICET_STRATEGY_REDUCE);
+
+  /* One rank forgets its colour buffer: every rank fails, none blocks. */
+  image = icetCompositeImage(g_rank == g_size - 1 ? NULL : part.color, part.depth, NULL, NULL,
+                             NULL, bg);
+  expect_collective_failure(image, ICET_INVALID_VALUE, "NULL colour buffer on the last rank");
+
+  /* The ranks disagree on the tile size: the Compositor's agreement refuses it on all ranks. */
+  icetResetTiles();
+  icetAddTile(0, 0, g_rank == 0 && g_size > 1 ? f.width - 1 : f.width, f.height, 0);
+  image = icetCompositeImage(part.color, part.depth, NULL, NULL, NULL, bg);
+  expect_collective_failure(image, g_size > 1 ? ICET_INVALID_VALUE : ICET_NO_ERROR,
+                            "tile sizes that differ between ranks");
+  if (g_size == 1 && icetImageIsNull(image)) fail_check("one rank: no image");
+  icetResetTiles();
+  icetAddTile(0, 0, f.width, f.height, 0);
+
+  /* z-buffer compositing without depth, blending without alpha, drawing without a callback. */
+  icetSetDepthFormat(ICET_IMAGE_DEPTH_NONE);
+  image = icetCompositeImage(part.color, NULL, NULL, NULL, NULL, bg);
+  expect_collective_failure(image, ICET_INVALID_OPERATION, "z-buffer mode without depth");
+  icetSetColorFormat(ICET_IMAGE_COLOR_RGB_FLOAT);
+  icetCompositeMode(ICET_COMPOSITE_MODE_BLEND);
+  image = icetCompositeImage(part.color, NULL, NULL, NULL, NULL, bg);
+  expect_collective_failure(image, ICET_INVALID_OPERATION, "blending RGB colour");
+  icetSetColorFormat(ICET_IMAGE_COLOR_RGBA_UBYTE);
+  icetSetDepthFormat(ICET_IMAGE_DEPTH_FLOAT);
+  icetCompositeMode(ICET_COMPOSITE_MODE_Z_BUFFER);
+  image = icetDrawFrame(NULL, NULL, bg);
+  expect_collective_failure(image, ICET_INVALID_OPERATION, "icetDrawFrame without a callback");
+
+  /* Blending with a depth format set works, with IceT's warning that depth is ignored. */
+  icetCompositeMode(ICET_COMPOSITE_MODE_BLEND);
+  image = icetCompositeImage(part.color, NULL, NULL, NULL, NULL, bg);
+  expect_error(ICET_INVALID_VALUE, "blend with ICET_IMAGE_DEPTH_FLOAT (a warning)");
+  if (g_rank == 0 && icetImageIsNull(image)) fail_check("blend with depth format: no image");
+  icetCompositeMode(ICET_COMPOSITE_MODE_Z_BUFFER);
+
+  /* Accessors of the wrong type fail without crashing. */
+  image = icetCompositeImage(part.color, part.depth, NULL, NULL, NULL, bg);
+  expect_error(ICET_NO_ERROR, "a correct frame after the errors");
+  if (g_rank == 0) {
+    const long n = (long)f.width * f.height;
+    double *rgba = malloc(sizeof(double) * 4 * (size_t)n);
+    double *depth = malloc(sizeof(double) * (size_t)n);
+    IceTFloat dummy[4];
+    if (icetImageGetColorf(image) != NULL) fail_check("float colour of a ubyte image");
+    expect_error(ICET_INVALID_OPERATION, "icetImageGetColorf on a ubyte image");
+    if (icetImageGetDepthf(image) != NULL) fail_check("depth with ICET_COMPOSITE_ONE_BUFFER");
+    expect_error(ICET_INVALID_OPERATION, "icetImageGetDepthf without depth");
+    icetImageCopyColorf(image, dummy, ICET_IMAGE_COLOR_RGBA_UBYTE);
+    expect_error(ICET_INVALID_ENUM, "icetImageCopyColorf to ubyte");
+    reference_composite(&f, g_size, NULL, NULL, bg, 0, rgba, depth);
+    compare_with_reference(image, &f, rgba, depth, 0, n, 1e-12, -1.0, "frame after errors");
+    free(rgba);
+    free(depth);
+  }
+  if (icetImageGetColorub(icetImageNull()) != NULL) fail_check("colour of the null image");
+  expect_error(ICET_INVALID_OPERATION, "icetImageGetColorub(null image)");
+  if (icetImageGetWidth(icetImageNull()) != 0) fail_check("the null image has a width");
+  free_partial(&part);
+}
+
+static void test_no_context(void) {
+  IceTContext saved = icetGetContext();
+  IceTInt v = -7;
+  IceTCommunicator custom;
+  icetSetContext(NULL);
+  icetGetIntegerv(ICET_RANK, &v);
+  expect_error(ICET_INVALID_OPERATION, "icetGetIntegerv with no context");
+  if (v != -7) fail_check("icetGetIntegerv wrote without a context");
+  if (icetCompositeImage(NULL, NULL, NULL, NULL, NULL, NULL).opaque_internals != NULL)
+    fail_check("icetCompositeImage without a context returned an image");
+  expect_error(ICET_INVALID_OPERATION, "icetCompositeImage with no context");
+  /* A communicator that is not numacomp's MPI one cannot make a context. */
+  custom = calloc(1, sizeof(*custom));
+  if (icetCreateContext(custom) != NULL) fail_check("a foreign communicator made a context");
+  expect_error(ICET_INVALID_VALUE, "icetCreateContext(foreign communicator)");
+  free(custom);
+  if (icetCreateMPICommunicator(MPI_COMM_NULL) != ICET_COMM_NULL)
+    fail_check("MPI_COMM_NULL made a communicator");
+  icetSetContext(saved);
+  expect_error(ICET_NO_ERROR, "icetSetContext(saved)");
+}
+
+int main(int argc, char **argv) {
+  IceTCommunicator comm;
+  IceTContext context;
+  int total;
+  MPI_Init(&argc, &argv);
+  comm = icetCreateMPICommunicator(MPI_COMM_WORLD);
+  context = icetCreateContext(comm);
+  icetGetIntegerv(ICET_RANK, &g_rank);
+  icetGetIntegerv(ICET_NUM_PROCESSES, &g_size);
+  /* Errors only, from rank 0: the cases below raise many on purpose. */
+  icetDiagnostics(ICET_DIAG_ERRORS | ICET_DIAG_ROOT_NODE);
+  expect_error(ICET_NO_ERROR, "a new context");
+
+  test_tiles();
+  test_bad_enums();
+  test_composite_order();
+  test_frames();
+  test_no_context();
+
+  icetDestroyContext(context);
+  icetDestroyMPICommunicator(comm);
+  total = finish_test("icet_errors");
+  MPI_Finalize();
+  return total ? 1 : 0;
+}

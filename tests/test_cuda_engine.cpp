@@ -1,0 +1,390 @@
+// The device engine under mpirun (registered at P = 1, 2, 3, 4; on a one-GPU machine every rank
+// shares the GPU, which is how CUDA IPC is tested there): every strategy valid for P, both modes,
+// every precision, several sizes, orders, roots, input and output formats, outputs in host and in
+// device memory, gathered and distributed, over CUDA IPC, over host staging ("mpi") and mixed
+// (two virtual hosts), with read-and-blend and with copy-then-blend. Each result must equal the
+// CPU Compositor's bit for bit (the device engine runs the same plan with the same roundings in
+// the same order) and match the serial float64 reference (z mode exactly, over mode within
+// test::over_tolerance, derived in test_util.hpp). Without a usable GPU every test skips.
+#include <cuda_runtime_api.h>
+#include <gtest/gtest.h>
+#include <mpi.h>
+
+#include <memory>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "collectives/compositor.hpp"
+#include "collectives/cuda/device.hpp"
+#include "collectives/cuda/device_bench.hpp"
+#include "collectives/cuda/device_engine.hpp"
+#include "runtime/error.hpp"
+#include "runtime/reference.hpp"
+#include "test_util.hpp"
+
+namespace numacomp {
+namespace {
+
+using test::Content;
+using test::ImageSpec;
+
+constexpr ColorFormat kFormats[] = {ColorFormat::rgba8, ColorFormat::rgba16f,
+                                    ColorFormat::rgba32f};
+constexpr Mode kModes[] = {Mode::z, Mode::over};
+constexpr std::uint8_t kSentinel = 0xa5;
+
+MPI_Comm world() {
+  return MPI_COMM_WORLD;
+}
+int rank() {
+  return test::comm_rank(world());
+}
+int ranks() {
+  return test::comm_size(world());
+}
+
+// Every rank sees the same GPU state (one machine), so a skip happens on all ranks alike and no
+// collective is left half-entered.
+#define SKIP_WITHOUT_GPU() \
+  if (!cuda_usable()) GTEST_SKIP() << "no usable GPU: " << cuda_unusable_reason()
+
+struct Case {
+  std::int64_t width = 61, height = 47;
+  Mode mode = Mode::z;
+  ColorFormat precision = ColorFormat::rgba32f;
+  ColorFormat input = ColorFormat::rgba32f;
+  ColorFormat output = ColorFormat::rgba32f;
+  bool output_depth = true;
+  bool output_on_device = true;
+  Strategy strategy;
+  std::vector<int> order;
+  int root = 0;
+  bool gather = true;
+  std::string transport = "auto";
+  int virtual_hosts = 0;
+  bool copy_then_blend = false;
+  Content content = Content::translucent;
+  std::uint64_t seed = 1;
+  int frames = 2;
+
+  std::string label() const {
+    std::ostringstream s;
+    s << width << "x" << height << " mode " << to_string(mode) << " precision "
+      << to_string(precision) << " input " << to_string(input) << " output " << to_string(output)
+      << (output_depth ? "+z" : "") << (output_on_device ? " (device)" : " (host)")
+      << " strategy " << strategy.to_string() << " order "
+      << (order.empty() ? "identity" : test::to_string(order)) << " root " << root
+      << (gather ? " gather" : " distributed") << " transport " << transport << " hosts "
+      << virtual_hosts << (copy_then_blend ? " copy-then-blend" : " read-and-blend") << " content "
+      << test::to_string(content) << " seed " << seed;
+    return s.str();
+  }
+};
+
+CompositeOptions options_of(const Case& c) {
+  CompositeOptions o;
+  o.mode = c.mode;
+  o.precision = c.precision;
+  o.strategy = c.strategy;
+  o.order = c.order;
+  o.root = c.root;
+  o.gather = c.gather;
+  o.transport = "mpi";  // the CPU reference engine; the device engine takes its own transport
+  return o;
+}
+
+DeviceEngineConfig config_of(const Case& c) {
+  DeviceEngineConfig cfg;
+  cfg.transport = c.transport;
+  cfg.virtual_hosts = c.virtual_hosts;
+  cfg.timeout_s = 60;
+  cfg.copy_then_blend = c.copy_then_blend;
+  return cfg;
+}
+
+// Pixels moved between ranks before the gather by the plan (as in test_collectives.cpp).
+std::uint64_t plan_bytes(const Plan& p, const CompositeOptions& o) {
+  const std::uint64_t px = bytes_per_pixel(o.precision) + (o.mode == Mode::z ? sizeof(float) : 0);
+  int pv = 1;
+  for (int k : p.k) pv *= k;
+  std::uint64_t pixels = static_cast<std::uint64_t>(p.ranks - pv) * p.pixels;
+  int after = pv;
+  for (int k : p.k) {
+    after /= k;
+    pixels += static_cast<std::uint64_t>(k - 1) * p.pixels * after;
+  }
+  return pixels * px;
+}
+
+// An image of `desc` whose every byte is the sentinel, on the host or the device.
+struct Output {
+  Image host;
+  DeviceImage device;
+  bool on_device = false;
+  Output() = default;
+  Output(const ImageDesc& d, bool dev) : host(d), on_device(dev) {
+    test::fill_bytes(host.view(), kSentinel);
+    if (dev) {
+      device = DeviceImage(d);
+      device.upload(host);
+    }
+  }
+  ImageView view() { return on_device ? device.view() : host.view(); }
+  const Image& result() {
+    if (on_device) device.download(host.view());
+    return host;
+  }
+};
+
+void run_case(const Case& c) {
+  SCOPED_TRACE(c.label());
+  const int me = rank(), P = ranks();
+  const std::int64_t N = c.width * c.height;
+  const CompositeOptions opts = options_of(c);
+  std::unique_ptr<Compositor> cpu;
+  try {
+    cpu = std::make_unique<Compositor>(world(), c.width, c.height, opts);
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "Compositor threw: " << e.what();
+    return;
+  }
+  MPI_Comm dc;
+  MPI_Comm_dup(world(), &dc);
+  std::unique_ptr<DeviceEngine> gpu;
+  try {
+    gpu = std::make_unique<DeviceEngine>(dc, cpu->plan(), opts, c.width, c.height, config_of(c));
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "DeviceEngine threw: " << e.what();
+    MPI_Comm_free(&dc);
+    return;
+  }
+  EXPECT_EQ(gpu->owned(), cpu->owned());
+  EXPECT_EQ(gpu->working_desc(), (ImageDesc{c.width, c.height, c.precision, c.mode == Mode::z}));
+
+  const bool has_output = !c.gather || me == c.root;
+  const ImageDesc in_desc{c.width, c.height, c.input, c.mode == Mode::z};
+  const ImageDesc out_desc{c.width, c.height, c.output, c.output_depth};
+  for (int f = 0; f < c.frames; ++f) {
+    SCOPED_TRACE("frame " + std::to_string(f));
+    // Each frame a new input, so stale pieces from the previous frame would show.
+    const std::vector<Image> inputs = test::make_images(in_desc, P, [&](int r) {
+      ImageSpec s{c.content, c.seed * 7919 + static_cast<std::uint64_t>(f) * 104729 + 1, 0.25};
+      // Mix contents across ranks in some frames, empty and opaque images included.
+      if (f % 2 == 1) s.content = test::kAllContents[static_cast<std::size_t>(r + f) % 5];
+      return s;
+    });
+    const ReferenceImage ref =
+        reference_composite(test::views(inputs), c.mode, c.order, c.precision);
+    DeviceImage din(in_desc);
+    din.upload(inputs[static_cast<std::size_t>(me)]);
+
+    Output want = has_output ? Output(out_desc, false) : Output();
+    Output got = has_output ? Output(out_desc, c.output_on_device) : Output();
+    FrameStats cs, gs;
+    try {
+      cs = cpu->composite(inputs[static_cast<std::size_t>(me)],
+                          has_output ? want.view() : ImageView());
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << "Compositor::composite threw: " << e.what();
+      break;
+    }
+    try {
+      gs = gpu->composite(din, has_output ? got.view() : ImageView());
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << "DeviceEngine::composite threw: " << e.what();
+      break;
+    }
+    if (has_output) {
+      const Image& g = got.result();
+      EXPECT_TRUE(test::same_bytes(g.view(), want.host.view(), {0, N}))
+          << "device result differs from the CPU Compositor's";
+      const Range range = c.gather ? Range{0, N} : gpu->owned();
+      EXPECT_TRUE(test::matches_reference(g.view(), ref, range, c.mode, c.precision, P));
+      if (!c.gather) {
+        EXPECT_TRUE(test::all_bytes(g.view(), {0, range.begin}, kSentinel))
+            << "written outside owned()";
+        EXPECT_TRUE(test::all_bytes(g.view(), {range.end, N}, kSentinel))
+            << "written outside owned()";
+      }
+    }
+    Image back(in_desc);
+    din.download(back.view());
+    EXPECT_TRUE(test::same_bytes(back.view(), inputs[static_cast<std::size_t>(me)].view(), {0, N}))
+        << "the input was modified";
+    // Traffic: a mapped peer counts what it reads, a staged one what it sends; either way the
+    // sum over ranks is what the plan moves (the CPU engine's count), plus the gather.
+    const FrameStats gt = reduce_stats(world(), gs), ct = reduce_stats(world(), cs);
+    if (!c.gather) {
+      EXPECT_EQ(gt.bytes_sent, plan_bytes(cpu->plan(), opts));
+      EXPECT_EQ(gt.bytes_sent, ct.bytes_sent);
+    } else {
+      EXPECT_GE(gt.bytes_sent, plan_bytes(cpu->plan(), opts));
+    }
+    EXPECT_GE(gs.composite_ms, 0.0);
+    EXPECT_GE(gs.gather_ms, 0.0);
+  }
+  gpu.reset();
+  MPI_Comm_free(&dc);
+}
+
+TEST(DeviceEngine, EveryStrategyModeAndFormat) {
+  SKIP_WITHOUT_GPU();
+  std::uint64_t seed = 1;
+  for (const Strategy& s : test::strategies_for(ranks()))
+    for (const Mode mode : kModes)
+      for (const ColorFormat f : kFormats) {
+        Case c;
+        c.strategy = s;
+        c.mode = mode;
+        c.precision = c.input = c.output = f;
+        c.output_depth = mode == Mode::z;
+        c.content = test::kAllContents[seed % 5];
+        c.seed = seed++;
+        run_case(c);
+      }
+}
+
+TEST(DeviceEngine, SizesOrdersRootsAndDistributed) {
+  SKIP_WITHOUT_GPU();
+  const int P = ranks();
+  std::uint64_t seed = 100;
+  const std::pair<std::int64_t, std::int64_t> sizes[] = {{1, 1}, {7, 3}, {2, 1}, {509, 503}};
+  for (const auto& [w, h] : sizes)
+    for (const Mode mode : kModes) {
+      Case c;
+      c.width = w;
+      c.height = h;
+      c.mode = mode;
+      c.precision = c.input = c.output = ColorFormat::rgba16f;
+      c.order = test::random_order(P, seed);
+      c.root = static_cast<int>(seed % static_cast<std::uint64_t>(P));
+      c.gather = seed % 2 == 0;
+      c.seed = seed++;
+      c.frames = w * h > 100000 ? 1 : 2;
+      run_case(c);
+    }
+}
+
+TEST(DeviceEngine, FormatConversionsAndOutputs) {
+  SKIP_WITHOUT_GPU();
+  std::uint64_t seed = 200;
+  for (const ColorFormat in : kFormats)
+    for (const ColorFormat out : kFormats)
+      for (const Mode mode : kModes) {
+        Case c;
+        c.mode = mode;
+        c.input = in;
+        c.output = out;
+        c.precision = kFormats[seed % 3];
+        c.output_depth = seed % 3 != 0;  // over mode with depth: +infinity must be written
+        c.output_on_device = seed % 2 == 0;
+        c.gather = seed % 4 != 1;
+        c.root = ranks() - 1;
+        c.content = Content::sparse;
+        c.seed = seed++;
+        run_case(c);
+      }
+}
+
+// The same results over every path between ranks: all staged through host memory, half the ranks
+// on another (virtual) host, copy-then-blend, and CUDA IPC required.
+TEST(DeviceEngine, TransportsAgree) {
+  SKIP_WITHOUT_GPU();
+  const int P = ranks();
+  std::uint64_t seed = 300;
+  struct Path {
+    const char* transport;
+    int hosts;
+    bool copy;
+  };
+  const Path paths[] = {{"mpi", 0, false}, {"auto", 2, false}, {"auto", 0, true},
+                        {"cuda", 0, false}, {"auto", 2, true}};
+  for (const Path& p : paths)
+    for (const Mode mode : kModes)
+      for (const Strategy& s : {Strategy::parse("auto"), Strategy::parse("direct")}) {
+        Case c;
+        c.transport = p.transport;
+        c.virtual_hosts = p.hosts;
+        c.copy_then_blend = p.copy;
+        c.mode = mode;
+        c.strategy = s;
+        c.precision = c.input = c.output = ColorFormat::rgba8;
+        c.output_on_device = seed % 2 == 0;
+        c.gather = seed % 3 != 0;
+        c.order = test::random_order(P, seed);
+        c.root = static_cast<int>((seed / 2) % static_cast<std::uint64_t>(P));
+        c.content = test::kAllContents[seed % 5];
+        c.seed = seed++;
+        c.frames = 3;
+        run_case(c);
+      }
+}
+
+TEST(DeviceEngine, BadArgumentsThrowOnEveryRank) {
+  SKIP_WITHOUT_GPU();
+  const int P = ranks();
+  MPI_Comm dc;
+  MPI_Comm_dup(world(), &dc);
+  CompositeOptions o;
+  o.mode = Mode::z;
+  o.precision = ColorFormat::rgba8;
+  const Plan plan = make_plan(P, resolve_k(o.strategy, P), {}, 16 * 8);
+  // A plan for another image size.
+  EXPECT_THROW(DeviceEngine(dc, plan, o, 16, 9), CollectiveError);
+  // Options the device engine does not implement.
+  CompositeOptions sparse = o;
+  sparse.encoding = Encoding::sparse;
+  EXPECT_THROW(DeviceEngine(dc, plan, sparse, 16, 8), CollectiveError);
+  DeviceEngineConfig bad;
+  bad.transport = "carrier-pigeon";
+  EXPECT_THROW(DeviceEngine(dc, plan, o, 16, 8, bad), CollectiveError);
+  // Ranks that disagree.
+  CompositeOptions odd = o;
+  if (rank() == P - 1 && P > 1) odd.precision = ColorFormat::rgba16f;
+  if (P > 1) {
+    EXPECT_THROW(DeviceEngine(dc, plan, odd, 16, 8), CollectiveError);
+  }
+  {
+    DeviceEngine e(dc, plan, o, 16, 8);
+    // A host input is refused (on every rank, even if only one rank passes it).
+    Image host(ImageDesc{16, 8, ColorFormat::rgba8, true});
+    DeviceImage dev(host.desc());
+    Image out(ImageDesc{16, 8, ColorFormat::rgba8, true});
+    const ConstImageView in = rank() == 0 ? ConstImageView(host) : ConstImageView(dev);
+    EXPECT_THROW(e.composite(in, rank() == 0 ? out.view() : ImageView()), CollectiveError);
+    // z mode without depth.
+    DeviceImage nodepth(ImageDesc{16, 8, ColorFormat::rgba8, false});
+    EXPECT_THROW(e.composite(nodepth, rank() == 0 ? out.view() : ImageView()), CollectiveError);
+    // The engine still works after refusing bad frames.
+    EXPECT_NO_THROW(e.composite(dev, rank() == 0 ? out.view() : ImageView()));
+    const std::string paths = e.describe_paths();
+    if (rank() == 0 && P > 1) {
+      EXPECT_NE(paths.find("cuda-ipc"), std::string::npos) << paths;
+    }
+  }
+  MPI_Comm_free(&dc);
+}
+
+// The benchmark behind `numacomp bench --device gpu`, small: every path must give the CPU result.
+TEST(DeviceBench, SmallRunIsIdenticalToCpu) {
+  SKIP_WITHOUT_GPU();
+  DeviceBenchOptions o;
+  o.width = 160;
+  o.height = 96;
+  o.frames = 2;
+  o.warmup = 1;
+  o.active = 0.5;
+  const DeviceBenchResult r = run_device_bench(world(), o);
+  EXPECT_EQ(r.ranks, ranks());
+  EXPECT_EQ(r.rows.size(), 4u);
+  for (const DeviceBenchRow& row : r.rows) {
+    EXPECT_TRUE(row.verified && row.identical) << row.path;
+    EXPECT_GT(row.median_ms, 0.0) << row.path;
+  }
+  EXPECT_GT(r.copy_gbs, 0.0);
+  if (rank() == 0) std::printf("%s", r.to_markdown().c_str());
+}
+
+}  // namespace
+}  // namespace numacomp

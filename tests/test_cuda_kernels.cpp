@@ -1,0 +1,437 @@
+// The CUDA kernels against the CPU operators of runtime/operators.hpp, in one process: every
+// format, both modes, bit for bit. rgba8 over is checked exhaustively over every (front colour,
+// front alpha, back value) triple; the float formats on random bit patterns (finite values of every
+// magnitude, denormals, signed zeros, out-of-range premultiplied colour) and on valid premultiplied
+// pixels. With no usable GPU every test skips with the reason and the program exits with 77, which
+// CTest reports as skipped (SKIP_RETURN_CODE in tests/cuda.cmake).
+#include <cuda_runtime_api.h>
+#include <gtest/gtest.h>
+
+#include <Imath/half.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <vector>
+
+#include "collectives/cuda/blend_kernels.hpp"
+#include "collectives/cuda/device.hpp"
+#include "runtime/error.hpp"
+#include "runtime/image.hpp"
+#include "runtime/operators.hpp"
+#include "test_util.hpp"
+
+namespace numacomp {
+namespace {
+
+constexpr int kSkipCode = 77;
+
+#define SKIP_WITHOUT_GPU() \
+  if (!cuda_usable()) GTEST_SKIP() << "no usable GPU: " << cuda_unusable_reason()
+
+void ok(cudaError_t e) {
+  ASSERT_EQ(e, cudaSuccess) << cudaGetErrorString(e);
+}
+
+// A device copy of a host byte vector, freed on scope exit.
+class Dev {
+ public:
+  explicit Dev(std::size_t bytes) : n_(bytes) {
+    if (cudaMalloc(&p_, bytes ? bytes : 1) != cudaSuccess) throw std::runtime_error("cudaMalloc");
+  }
+  template <class T>
+  explicit Dev(const std::vector<T>& v) : Dev(v.size() * sizeof(T)) {
+    put(v);
+  }
+  ~Dev() { cudaFree(p_); }
+  Dev(const Dev&) = delete;
+  template <class T>
+  void put(const std::vector<T>& v) {
+    if (cudaMemcpy(p_, v.data(), v.size() * sizeof(T), cudaMemcpyHostToDevice) != cudaSuccess)
+      throw std::runtime_error("cudaMemcpy");
+  }
+  template <class T>
+  std::vector<T> get(std::size_t count) const {
+    std::vector<T> v(count);
+    if (cudaDeviceSynchronize() != cudaSuccess ||
+        cudaMemcpy(v.data(), p_, count * sizeof(T), cudaMemcpyDeviceToHost) != cudaSuccess)
+      throw std::runtime_error("cudaMemcpy");
+    return v;
+  }
+  std::byte* bytes() const { return static_cast<std::byte*>(p_); }
+  float* floats() const { return static_cast<float*>(p_); }
+
+ private:
+  void* p_ = nullptr;
+  std::size_t n_;
+};
+
+bool is_nan_bits(ColorFormat f, const std::byte* p) {
+  if (f == ColorFormat::rgba32f) {
+    float v;
+    std::memcpy(&v, p, 4);
+    return std::isnan(v);
+  }
+  if (f == ColorFormat::rgba16f) {
+    std::uint16_t h;
+    std::memcpy(&h, p, 2);
+    return (h & 0x7c00) == 0x7c00 && (h & 0x3ff) != 0;
+  }
+  return false;
+}
+
+// Channel-wise equality of two colour arrays: identical bits, or both NaN (NaN payloads of
+// arithmetic are platform-defined; see blend_kernels.hpp). Returns the number of differing
+// pixels and describes the first.
+std::int64_t count_diffs(ColorFormat f, const std::vector<std::byte>& got,
+                         const std::vector<std::byte>& want, std::int64_t n, std::string* first) {
+  const std::size_t bpp = bytes_per_pixel(f), cb = bpp / 4;
+  std::int64_t bad = 0;
+  for (std::int64_t i = 0; i < n; ++i) {
+    bool same = true;
+    for (int c = 0; c < 4; ++c) {
+      const std::byte* g = got.data() + static_cast<std::size_t>(i) * bpp + c * cb;
+      const std::byte* w = want.data() + static_cast<std::size_t>(i) * bpp + c * cb;
+      if (std::memcmp(g, w, cb) != 0 && !(is_nan_bits(f, g) && is_nan_bits(f, w))) same = false;
+    }
+    if (!same && bad++ == 0 && first) {
+      char buf[160];
+      std::snprintf(buf, sizeof buf, "pixel %lld: ", static_cast<long long>(i));
+      *first = buf;
+      for (std::size_t b = 0; b < bpp; ++b) {
+        std::snprintf(buf, sizeof buf, "%02x", static_cast<unsigned>(got[i * bpp + b]));
+        *first += buf;
+      }
+      *first += " (gpu) vs ";
+      for (std::size_t b = 0; b < bpp; ++b) {
+        std::snprintf(buf, sizeof buf, "%02x", static_cast<unsigned>(want[i * bpp + b]));
+        *first += buf;
+      }
+      *first += " (cpu)";
+    }
+  }
+  return bad;
+}
+
+// Random colour bytes of n pixels. `valid`: premultiplied pixels with channels in [0,1] (as the
+// renderers produce). Otherwise arbitrary finite bit patterns: every exponent, denormals, signed
+// zeros, colour larger than alpha, values far outside [0,1].
+std::vector<std::byte> random_colors(ColorFormat f, std::int64_t n, std::uint64_t seed,
+                                     bool valid) {
+  test::Rng rng(seed);
+  const std::size_t bpp = bytes_per_pixel(f);
+  std::vector<std::byte> out(static_cast<std::size_t>(n) * bpp);
+  for (std::int64_t i = 0; i < n; ++i) {
+    std::byte* p = out.data() + static_cast<std::size_t>(i) * bpp;
+    if (valid) {
+      const double a = rng.uniform();
+      const double c[4] = {a * rng.uniform(), a * rng.uniform(), a * rng.uniform(), a};
+      // Special alphas often: 0 (empty) and 1 (opaque).
+      const int kind = rng.below(8);
+      double cc[4] = {c[0], c[1], c[2], c[3]};
+      if (kind == 0) cc[0] = cc[1] = cc[2] = cc[3] = 0;
+      if (kind == 1) cc[3] = 1;
+      for (int ch = 0; ch < 4; ++ch) {
+        if (f == ColorFormat::rgba8) {
+          reinterpret_cast<std::uint8_t*>(p)[ch] =
+              static_cast<std::uint8_t>(std::lround(cc[ch] * 255.0));
+        } else if (f == ColorFormat::rgba16f) {
+          const std::uint16_t h = Imath::half(static_cast<float>(cc[ch])).bits();
+          std::memcpy(p + 2 * ch, &h, 2);
+        } else {
+          const float v = static_cast<float>(cc[ch]);
+          std::memcpy(p + 4 * ch, &v, 4);
+        }
+      }
+    } else {
+      for (int ch = 0; ch < 4; ++ch) {
+        if (f == ColorFormat::rgba8) {
+          reinterpret_cast<std::uint8_t*>(p)[ch] = rng.byte();
+        } else if (f == ColorFormat::rgba16f) {
+          std::uint16_t h;
+          do h = static_cast<std::uint16_t>(rng.next() >> 48);
+          while ((h & 0x7c00) == 0x7c00);  // finite
+          std::memcpy(p + 2 * ch, &h, 2);
+        } else {
+          std::uint32_t u;
+          do u = static_cast<std::uint32_t>(rng.next() >> 32);
+          while ((u & 0x7f800000u) == 0x7f800000u);
+          // Half of the values near [0,1], where blending happens in practice.
+          if (rng.below(2)) u = (u & 0x807fffffu) | ((118u + static_cast<unsigned>(rng.below(10))) << 23);
+          std::memcpy(p + 4 * ch, &u, 4);
+        }
+      }
+    }
+  }
+  return out;
+}
+
+// Depths with many exact ties, signed zeros, infinities and neighbouring values.
+std::vector<float> random_depths(std::int64_t n, std::uint64_t seed) {
+  test::Rng rng(seed);
+  const float pool[] = {0.0f, -0.0f, 0.25f, std::nextafter(0.25f, 1.0f), 0.5f,
+                        kEmptyDepth, 1e-40f, -1.0f};
+  std::vector<float> z(static_cast<std::size_t>(n));
+  for (auto& v : z)
+    v = rng.below(2) ? pool[rng.below(8)] : static_cast<float>(rng.uniform());
+  return z;
+}
+
+constexpr ColorFormat kFormats[] = {ColorFormat::rgba8, ColorFormat::rgba16f,
+                                    ColorFormat::rgba32f};
+
+TEST(CudaKernels, ProbeReportsUsable) {
+  SKIP_WITHOUT_GPU();
+  EXPECT_TRUE(cuda_unusable_reason().empty());
+  float* p = nullptr;
+  ok(cudaMalloc(reinterpret_cast<void**>(&p), 16));
+  EXPECT_EQ(memory_space(p), MemorySpace::device);
+  float h = 0;
+  EXPECT_EQ(memory_space(&h), MemorySpace::host);
+  cudaFree(p);
+}
+
+// Every (front colour, front alpha, back value) triple of rgba8 over: 2^24 pixels, one launch.
+TEST(CudaKernels, Rgba8OverExhaustive) {
+  SKIP_WITHOUT_GPU();
+  const std::int64_t n = 1 << 24;
+  std::vector<Rgba8> f(n), b(n), want(n);
+  for (std::int64_t i = 0; i < n; ++i) {
+    const auto fa = static_cast<std::uint8_t>(i >> 16), fc = static_cast<std::uint8_t>(i >> 8),
+               bv = static_cast<std::uint8_t>(i);
+    // r, g, b exercise the colour value against every alpha (including colour > alpha, which
+    // saturates); the alpha channel blends alpha over alpha.
+    f[i] = {fc, static_cast<std::uint8_t>(255 - fc), static_cast<std::uint8_t>(fc ^ 0x5a), fa};
+    b[i] = {bv, static_cast<std::uint8_t>(255 - bv), static_cast<std::uint8_t>(bv ^ 0xa5),
+            static_cast<std::uint8_t>(bv * 7)};
+    want[i] = over(f[i], b[i]);
+  }
+  Dev df(f), db(b), dout(n * sizeof(Rgba8));
+  cuda_blend_over(ColorFormat::rgba8, df.bytes(), db.bytes(), dout.bytes(), n, nullptr);
+  const std::vector<Rgba8> got = dout.get<Rgba8>(n);
+  std::int64_t bad = 0, first = -1;
+  for (std::int64_t i = 0; i < n; ++i)
+    if (std::memcmp(&got[i], &want[i], 4) != 0 && bad++ == 0) first = i;
+  EXPECT_EQ(bad, 0) << "first mismatch at front alpha " << (first >> 16) << ", front colour "
+                    << ((first >> 8) & 255) << ", back " << (first & 255);
+}
+
+class PerFormat : public testing::TestWithParam<ColorFormat> {};
+
+TEST_P(PerFormat, OverMatchesCpu) {
+  SKIP_WITHOUT_GPU();
+  const ColorFormat f = GetParam();
+  const std::int64_t n = 200003;  // not a multiple of the tile
+  for (const bool valid : {true, false}) {
+    const auto fr = random_colors(f, n, 11 + valid, valid), bk = random_colors(f, n, 23 + valid, valid);
+    std::vector<std::byte> want(fr.size());
+    blend_over(f, fr.data(), bk.data(), want.data(), n);
+    Dev df(fr), db(bk), dout(fr.size());
+    cuda_blend_over(f, df.bytes(), db.bytes(), dout.bytes(), n, nullptr);
+    std::string first;
+    EXPECT_EQ(count_diffs(f, dout.get<std::byte>(fr.size()), want, n, &first), 0)
+        << to_string(f) << (valid ? " valid pixels: " : " random bits: ") << first;
+    // In place (out aliases the back input), as the engine uses it.
+    cuda_blend_over(f, df.bytes(), db.bytes(), db.bytes(), n, nullptr);
+    EXPECT_EQ(count_diffs(f, db.get<std::byte>(fr.size()), want, n, &first), 0)
+        << "in place: " << first;
+  }
+}
+
+TEST_P(PerFormat, DepthTestMatchesCpu) {
+  SKIP_WITHOUT_GPU();
+  const ColorFormat f = GetParam();
+  const std::int64_t n = 150001;
+  const auto cf = random_colors(f, n, 5, false), cb = random_colors(f, n, 6, false);
+  const auto zf = random_depths(n, 7), zb = random_depths(n, 8);
+  std::vector<std::byte> want(cf.size());
+  std::vector<float> wz(static_cast<std::size_t>(n));
+  blend_z(f, cf.data(), zf.data(), cb.data(), zb.data(), want.data(), wz.data(), n);
+  Dev dcf(cf), dcb(cb), dzf(zf), dzb(zb), dco(cf.size()), dzo(zf.size() * 4);
+  cuda_blend_z(f, dcf.bytes(), dzf.floats(), dcb.bytes(), dzb.floats(), dco.bytes(), dzo.floats(),
+               n, nullptr);
+  std::string first;
+  EXPECT_EQ(count_diffs(f, dco.get<std::byte>(cf.size()), want, n, &first), 0) << first;
+  const auto gz = dzo.get<float>(zf.size());
+  EXPECT_EQ(std::memcmp(gz.data(), wz.data(), wz.size() * 4), 0);
+}
+
+// The fused round kernel equals the CPU engine's sequence of pairwise blends: front members
+// nearest first (each in front of the accumulator), then back members nearest first. 20 sources
+// exceed one launch's table, so the chunked path is covered too.
+TEST_P(PerFormat, FusedSourcesMatchPairwiseSequence) {
+  SKIP_WITHOUT_GPU();
+  const ColorFormat f = GetParam();
+  const std::size_t bpp = bytes_per_pixel(f);
+  const std::int64_t n = 40961;
+  for (const Mode mode : {Mode::z, Mode::over}) {
+    for (const auto& [nf, nb] : {std::pair{0, 1}, {1, 0}, {1, 1}, {3, 4}, {7, 0}, {0, 9}, {9, 11}}) {
+      const std::uint64_t seed = 1000 * nf + 10 * nb + (mode == Mode::z);
+      auto acc = random_colors(f, n, seed, true);
+      auto accz = random_depths(n, seed + 1);
+      std::vector<std::vector<std::byte>> srcs;
+      std::vector<std::vector<float>> srcz;
+      for (int j = 0; j < nf + nb; ++j) {
+        srcs.push_back(random_colors(f, n, seed + 10 + j, true));
+        srcz.push_back(random_depths(n, seed + 50 + j));
+      }
+      Dev dacc(acc), daccz(accz);
+      std::vector<std::unique_ptr<Dev>> dc, dz;
+      std::vector<BlendSource> front, back;
+      for (int j = 0; j < nf + nb; ++j) {
+        dc.push_back(std::make_unique<Dev>(srcs[j]));
+        dz.push_back(std::make_unique<Dev>(srcz[j]));
+        const BlendSource s{dc.back()->bytes(), mode == Mode::z ? dz.back()->floats() : nullptr};
+        (j < nf ? front : back).push_back(s);
+      }
+      cuda_blend_sources(f, mode, front.data(), nf, back.data(), nb, dacc.bytes(),
+                         mode == Mode::z ? daccz.floats() : nullptr, n, nullptr);
+      for (int j = 0; j < nf + nb; ++j) {
+        const bool is_front = j < nf;
+        if (mode == Mode::z) {
+          if (is_front)
+            blend_z(f, srcs[j].data(), srcz[j].data(), acc.data(), accz.data(), acc.data(),
+                    accz.data(), n);
+          else
+            blend_z(f, acc.data(), accz.data(), srcs[j].data(), srcz[j].data(), acc.data(),
+                    accz.data(), n);
+        } else if (is_front) {
+          blend_over(f, srcs[j].data(), acc.data(), acc.data(), n);
+        } else {
+          blend_over(f, acc.data(), srcs[j].data(), acc.data(), n);
+        }
+      }
+      std::string first;
+      EXPECT_EQ(count_diffs(f, dacc.get<std::byte>(acc.size()), acc, n, &first), 0)
+          << to_string(f) << " " << to_string(mode) << " front " << nf << " back " << nb << ": "
+          << first;
+      if (mode == Mode::z) {
+        const auto gz = daccz.get<float>(accz.size());
+        EXPECT_EQ(std::memcmp(gz.data(), accz.data(), accz.size() * 4), 0);
+      }
+      (void)bpp;
+    }
+  }
+}
+
+// Pointers with only the alignment C++ guarantees for the pixel type take the element-wise path
+// and give the same result.
+TEST_P(PerFormat, UnalignedPointers) {
+  SKIP_WITHOUT_GPU();
+  const ColorFormat f = GetParam();
+  const std::size_t bpp = bytes_per_pixel(f);
+  const std::size_t shift = f == ColorFormat::rgba8 ? 1 : f == ColorFormat::rgba16f ? 2 : 4;
+  const std::int64_t n = 9999;
+  const auto fr = random_colors(f, n, 91, true), bk = random_colors(f, n, 92, true);
+  std::vector<std::byte> want(fr.size());
+  blend_over(f, fr.data(), bk.data(), want.data(), n);
+  std::vector<std::byte> fs(fr.size() + shift), bs(bk.size() + shift);
+  std::memcpy(fs.data() + shift, fr.data(), fr.size());
+  std::memcpy(bs.data() + shift, bk.data(), bk.size());
+  Dev df(fs), db(bs), dout(fr.size() + shift);
+  cuda_blend_over(f, df.bytes() + shift, db.bytes() + shift, dout.bytes() + shift, n, nullptr);
+  auto got = dout.get<std::byte>(fr.size() + shift);
+  got.erase(got.begin(), got.begin() + static_cast<std::ptrdiff_t>(shift));
+  std::string first;
+  EXPECT_EQ(count_diffs(f, got, want, n, &first), 0) << first;
+  // The fused kernel too, in z mode (colour moved as raw words).
+  const auto zf = random_depths(n, 93), zb = random_depths(n, 94);
+  std::vector<std::byte> wc(bk.size());
+  std::vector<float> wz = zb;
+  blend_z(f, fr.data(), zf.data(), bk.data(), zb.data(), wc.data(), wz.data(), n);
+  Dev dzf(zf), dzb(zb);
+  db.put(bs);
+  const BlendSource s{df.bytes() + shift, dzf.floats()};
+  cuda_blend_sources(f, Mode::z, &s, 1, nullptr, 0, db.bytes() + shift, dzb.floats(), n, nullptr);
+  got = db.get<std::byte>(bk.size() + shift);
+  got.erase(got.begin(), got.begin() + static_cast<std::ptrdiff_t>(shift));
+  EXPECT_EQ(count_diffs(f, got, wc, n, &first), 0) << "fused, z mode: " << first;
+  (void)bpp;
+}
+
+INSTANTIATE_TEST_SUITE_P(AllFormats, PerFormat, testing::ValuesIn(kFormats),
+                         [](const testing::TestParamInfo<ColorFormat>& i) {
+                           return std::string(to_string(i.param));
+                         });
+
+// cuda_convert_color against numacomp::convert for every pair of formats, on values inside and
+// outside [0,1], NaN, infinities and denormals.
+TEST(CudaKernels, ConvertMatchesCpu) {
+  SKIP_WITHOUT_GPU();
+  const std::int64_t n = 65537;
+  for (const ColorFormat from : kFormats) {
+    auto bytes = random_colors(from, n, 300 + static_cast<int>(from), false);
+    if (from != ColorFormat::rgba8) {
+      // Add the special values the random finite patterns do not have.
+      const float specials[] = {std::nanf(""), -std::nanf(""), kEmptyDepth, -kEmptyDepth, 1.0f,
+                                0.0f, -0.0f, 1e-45f, 65504.0f, 65520.0f, 0.99999994f, 0.5f / 255};
+      for (std::size_t s = 0; s < std::size(specials); ++s) {
+        if (from == ColorFormat::rgba32f) {
+          std::memcpy(bytes.data() + 4 * s, &specials[s], 4);
+        } else {
+          const std::uint16_t h = Imath::half(specials[s]).bits();
+          std::memcpy(bytes.data() + 2 * s, &h, 2);
+        }
+      }
+    }
+    const ImageDesc sd{n, 1, from, false};
+    Dev dsrc(bytes);
+    for (const ColorFormat to : kFormats) {
+      Image want(ImageDesc{n, 1, to, false});
+      convert(ConstImageView(sd, bytes.data(), nullptr), want.view());
+      const std::size_t ob = want.desc().color_bytes();
+      Dev dst(ob);
+      cuda_convert_color(from, dsrc.bytes(), to, dst.bytes(), n, nullptr);
+      std::vector<std::byte> w(want.view().color(), want.view().color() + ob);
+      std::string first;
+      EXPECT_EQ(count_diffs(to, dst.get<std::byte>(ob), w, n, &first), 0)
+          << to_string(from) << " -> " << to_string(to) << ": " << first;
+    }
+  }
+}
+
+TEST(CudaKernels, DepthCopyAndFill) {
+  SKIP_WITHOUT_GPU();
+  std::vector<float> z = random_depths(5000, 77);
+  z[3] = std::nanf("");
+  z[4] = -std::nanf("");
+  Dev d(z), o(z.size() * 4);
+  cuda_copy_depth(d.floats(), o.floats(), static_cast<std::int64_t>(z.size()), nullptr);
+  const auto got = o.get<float>(z.size());
+  for (std::size_t i = 0; i < z.size(); ++i) {
+    const float want = std::isnan(z[i]) ? kEmptyDepth : z[i];
+    ASSERT_EQ(std::memcmp(&got[i], &want, 4), 0) << "pixel " << i;
+  }
+  cuda_fill_depth(o.floats(), kEmptyDepth, 4999, nullptr);
+  const auto filled = o.get<float>(z.size());
+  for (std::size_t i = 0; i < 4999; ++i) ASSERT_EQ(filled[i], kEmptyDepth);
+  EXPECT_EQ(std::memcmp(&filled[4999], &got[4999], 4), 0) << "wrote past n";
+}
+
+TEST(CudaKernels, DeviceImageRoundTrip) {
+  SKIP_WITHOUT_GPU();
+  const ImageDesc d{37, 11, ColorFormat::rgba16f, true};
+  const Image src = test::make_image(d, test::ImageSpec{test::Content::sparse, 5}, 0);
+  DeviceImage dev(d);
+  Image back(d);
+  dev.download(back.view());
+  EXPECT_TRUE(test::same_bytes(back.view(), Image(d).view(), {0, d.pixels()})) << "new = empty";
+  dev.upload(src);
+  dev.download(back.view());
+  EXPECT_TRUE(test::same_bytes(back.view(), src.view(), {0, d.pixels()}));
+  EXPECT_THROW(dev.upload(Image(ImageDesc{36, 11, ColorFormat::rgba16f, true})), Error);
+}
+
+}  // namespace
+}  // namespace numacomp
+
+int main(int argc, char** argv) {
+  testing::InitGoogleTest(&argc, argv);
+  const int rc = RUN_ALL_TESTS();
+  if (rc == 0 && !numacomp::cuda_usable()) {
+    std::printf("SKIPPED: no usable GPU (%s); the CUDA kernel tests need one\n",
+                numacomp::cuda_unusable_reason().c_str());
+    return numacomp::kSkipCode;
+  }
+  return rc;
+}
