@@ -141,6 +141,41 @@ std::string format_bytes(std::uint64_t b) {
   return buf;
 }
 
+// Prints the table and writes the JSON file (root only).
+void report(const Options& opt, const std::vector<Variant>& variants, int ranks) {
+  const double base = variants.empty() ? 0 : variants[0].series.composite_median();
+  std::printf(
+      "numacomp bench: %d ranks, %lldx%lld, %s mode, active %.2f, %d frame(s) after %d warmup, "
+      "transport %s\n",
+      ranks, static_cast<long long>(opt.width), static_cast<long long>(opt.height),
+      opt.mode.c_str(), opt.active, opt.frames, opt.warmup,
+      variants.empty() ? "-" : std::string(variants[0].comp->transport_name()).c_str());
+  std::printf("  times are the max over ranks of one frame; median and min over frames\n");
+  std::printf("  %-24s %-10s %21s %21s %13s %7s\n", "variant", "k", "composite ms med/min",
+              "gather ms med/min", "sent/frame", "ratio");
+  nlohmann::json jv = nlohmann::json::array();
+  for (const Variant& v : variants) {
+    const FrameSeries& s = v.series;
+    const double ratio = base > 0 ? s.composite_median() / base : 0;
+    std::printf("  %-24s %-10s %10.3f %10.3f %10.3f %10.3f %13s %7.2f\n", v.label().c_str(),
+                k_to_string(v.comp->plan().k).c_str(), s.composite_median(),
+                minimum(s.composite_ms), s.gather_median(), minimum(s.gather_ms),
+                format_bytes(s.bytes_per_frame()).c_str(), ratio);
+    nlohmann::json j = stats_json(*v.comp, s, opt.width, opt.height);
+    j["composite_ms_min"] = minimum(s.composite_ms);
+    j["gather_ms_min"] = minimum(s.gather_ms);
+    j["ratio"] = ratio;
+    jv.push_back(j);
+  }
+  std::fflush(stdout);
+  if (!opt.json.empty()) {
+    nlohmann::json j{{"ranks", ranks},       {"width", opt.width},   {"height", opt.height},
+                     {"mode", opt.mode},     {"active", opt.active}, {"frames", opt.frames},
+                     {"warmup", opt.warmup}, {"seed", opt.seed},     {"variants", jv}};
+    write_json_atomically(opt.json, j);
+  }
+}
+
 int run(const Options& opt) {
   MPI_Comm comm = MPI_COMM_WORLD;
   const int rank = comm_rank(comm), ranks = comm_size(comm);
@@ -171,39 +206,10 @@ int run(const Options& opt) {
     }
   }
 
-  if (rank != opt.root) return 0;
-  const double base = variants.empty() ? 0 : variants[0].series.composite_median();
-  std::printf(
-      "numacomp bench: %d ranks, %lldx%lld, %s mode, active %.2f, %d frame(s) after %d warmup, "
-      "transport %s\n",
-      ranks, static_cast<long long>(opt.width), static_cast<long long>(opt.height),
-      opt.mode.c_str(), opt.active, opt.frames, opt.warmup,
-      variants.empty() ? "-" : std::string(variants[0].comp->transport_name()).c_str());
-  std::printf("  times are the max over ranks of one frame; median and min over frames\n");
-  std::printf("  %-24s %-10s %21s %21s %13s %7s\n", "variant", "k", "composite ms med/min",
-              "gather ms med/min", "sent/frame", "ratio");
-  nlohmann::json jv = nlohmann::json::array();
-  for (const Variant& v : variants) {
-    const FrameSeries& s = v.series;
-    const double ratio = base > 0 ? s.composite_median() / base : 0;
-    std::printf("  %-24s %-10s %10.3f %10.3f %10.3f %10.3f %13s %7.2f\n", v.label().c_str(),
-                k_to_string(v.comp->plan().k).c_str(), s.composite_median(),
-                minimum(s.composite_ms), s.gather_median(), minimum(s.gather_ms),
-                format_bytes(s.bytes_per_frame()).c_str(), ratio);
-    nlohmann::json j = stats_json(*v.comp, s, opt.width, opt.height);
-    j["composite_ms_min"] = minimum(s.composite_ms);
-    j["gather_ms_min"] = minimum(s.gather_ms);
-    j["ratio"] = ratio;
-    jv.push_back(j);
-  }
-  std::fflush(stdout);
-  if (!opt.json.empty()) {
-    nlohmann::json j{{"ranks", ranks},       {"width", opt.width},   {"height", opt.height},
-                     {"mode", opt.mode},     {"active", opt.active}, {"frames", opt.frames},
-                     {"warmup", opt.warmup}, {"seed", opt.seed},     {"variants", jv}};
-    // Only the root writes; a failure here cannot leave other ranks waiting (they are done).
-    write_json_atomically(opt.json, j);
-  }
+  // The root reports; agreed, so a failure to write the JSON file ends every rank the same way.
+  agree(comm, [&] {
+    if (rank == opt.root) report(opt, variants, ranks);
+  });
   return 0;
 }
 

@@ -36,6 +36,8 @@ struct Window {
   }
 };
 
+static_assert(sizeof(Window) == 5 * sizeof(std::int64_t), "Window travels as 5 MPI_INT64_T");
+
 // The mode to composite in, decided identically on every rank from everybody's windows.
 Mode decide_mode(const std::string& requested, const std::vector<Window>& all,
                  const std::string& input) {

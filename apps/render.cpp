@@ -201,6 +201,9 @@ int run(const Options& opt) {
 
 Command register_render(CLI::App& app) {
   auto opt = std::make_shared<Options>();
+  // A few frames by default, so the times shown are not just the first frame's (which pays for
+  // first-touch page faults in the transport's buffers).
+  opt->flags.frames = 5;
   CLI::App* sub = app.add_subcommand(
       "render",
       "Sort-last demo: each rank renders its share of a scene, the ranks composite, the root "

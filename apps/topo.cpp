@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <memory>
 #include <sstream>
 #include <string>
@@ -100,14 +101,22 @@ std::vector<double> parse_active(const std::string& s, int ranks) {
 std::string node_name(const Topology& t, int id) {
   const TopoNode& n = t.node(id);
   switch (n.kind) {
-    case NodeKind::net: return "network";
-    case NodeKind::host: return "host " + n.name;
-    case NodeKind::package: return "package P#" + std::to_string(n.os_index);
-    case NodeKind::numa: return "NUMA P#" + std::to_string(n.os_index);
-    case NodeKind::hostbridge: return "hostbridge " + n.busid;
-    case NodeKind::pcie_switch: return "switch " + n.busid;
-    case NodeKind::gpu: return "GPU " + n.busid;
-    case NodeKind::cpu: return "CPU rank " + std::to_string(n.os_index);
+    case NodeKind::net:
+      return "network";
+    case NodeKind::host:
+      return "host " + n.name;
+    case NodeKind::package:
+      return "package P#" + std::to_string(n.os_index);
+    case NodeKind::numa:
+      return "NUMA P#" + std::to_string(n.os_index);
+    case NodeKind::hostbridge:
+      return "hostbridge " + n.busid;
+    case NodeKind::pcie_switch:
+      return "switch " + n.busid;
+    case NodeKind::gpu:
+      return "GPU " + n.busid;
+    case NodeKind::cpu:
+      return "CPU rank " + std::to_string(n.os_index);
   }
   return "?";
 }
@@ -124,6 +133,17 @@ std::vector<int> interior_nodes(const Topology& t) {
 std::string path_matrix_text(const Topology& t) {
   const int P = t.ranks();
   std::ostringstream s;
+  if (P > 32) {
+    // Too wide to read: count the pairs of each class instead (--json has the matrix).
+    std::map<std::string, long long> count;
+    for (int a = 0; a < P; ++a) {
+      for (int b = a + 1; b < P; ++b) ++count[t.path_class(a, b).to_string()];
+    }
+    s << "rank pairs by class:";
+    for (const auto& [c, n] : count) s << "  " << c << " " << n;
+    s << "\n";
+    return s.str();
+  }
   s << "       ";
   for (int b = 0; b < P; ++b) {
     char buf[16];
@@ -156,7 +176,8 @@ std::string rounds_text(const Topology& t, const Schedule& s) {
     o << "fold:";
     for (int r = 0; r < p.ranks; ++r) {
       if (p.rank[r].fold == RankPlan::Fold::send) {
-        o << "  " << r << "->" << p.rank[r].fold_peer << " (" << t.path_class(r, p.rank[r].fold_peer).to_string() << ")";
+        o << "  " << r << "->" << p.rank[r].fold_peer << " ("
+          << t.path_class(r, p.rank[r].fold_peer).to_string() << ")";
       }
     }
     o << '\n';
@@ -165,7 +186,8 @@ std::string rounds_text(const Topology& t, const Schedule& s) {
     const auto& ri = s.rounds[i];
     o << "round " << i + 1 << " (k=" << p.k[i] << ", worst " << ri.worst.to_string() << "):";
     for (const auto& g : ri.groups) {
-      o << "  [" << join(g.ranks, " ") << "] " << g.worst.to_string() << " under " << node_name(t, g.lca);
+      o << "  [" << join(g.ranks, " ") << "] " << g.worst.to_string() << " under "
+        << node_name(t, g.lca);
     }
     o << '\n';
   }
@@ -234,26 +256,41 @@ nlohmann::json traffic_json(const Topology& t, const Traffic& tr) {
     for (const auto& n : t.nodes) {
       const auto &u = st.up[n.id], &d = st.down[n.id];
       if (u.flows || d.flows) {
-        links.push_back({{"node", n.id}, {"name", node_name(t, n.id)}, {"up_bytes", u.bytes},
-                         {"up_flows", u.flows}, {"down_bytes", d.bytes}, {"down_flows", d.flows}});
+        links.push_back({{"node", n.id},
+                         {"name", node_name(t, n.id)},
+                         {"up_bytes", u.bytes},
+                         {"up_flows", u.flows},
+                         {"down_bytes", d.bytes},
+                         {"down_flows", d.flows}});
       }
       if (st.through[n.id] > 0) {
-        through.push_back({{"node", n.id}, {"name", node_name(t, n.id)}, {"bytes", st.through[n.id]}});
+        through.push_back(
+            {{"node", n.id}, {"name", node_name(t, n.id)}, {"bytes", st.through[n.id]}});
       }
     }
     for (std::size_t i = 0; i < t.nvlinks.size(); ++i) {
       const auto &ab = st.nvlink_ab[i], &ba = st.nvlink_ba[i];
       if (ab.flows || ba.flows) {
-        nvl.push_back({{"a", t.nvlinks[i].a}, {"b", t.nvlinks[i].b}, {"ab_bytes", ab.bytes},
-                       {"ab_flows", ab.flows}, {"ba_bytes", ba.bytes}, {"ba_flows", ba.flows}});
+        nvl.push_back({{"a", t.nvlinks[i].a},
+                       {"b", t.nvlinks[i].b},
+                       {"ab_bytes", ab.bytes},
+                       {"ab_flows", ab.flows},
+                       {"ba_bytes", ba.bytes},
+                       {"ba_flows", ba.flows}});
       }
     }
-    steps.push_back({{"name", st.name}, {"max_flows", st.max_flows}, {"flows", flows},
-                     {"links", links}, {"nvlinks", nvl}, {"through", through}});
+    steps.push_back({{"name", st.name},
+                     {"max_flows", st.max_flows},
+                     {"flows", flows},
+                     {"links", links},
+                     {"nvlinks", nvl},
+                     {"through", through}});
   }
   json totals = json::array();
   for (int n : interior_nodes(t)) {
-    totals.push_back({{"node", n}, {"name", node_name(t, n)}, {"kind", std::string(to_string(t.node(n).kind))},
+    totals.push_back({{"node", n},
+                      {"name", node_name(t, n)},
+                      {"kind", std::string(to_string(t.node(n).kind))},
                       {"bytes", tr.through(n)}});
   }
   return {{"steps", steps},
@@ -290,7 +327,10 @@ nlohmann::json topology_json(const Topology& t) {
     for (int b = 0; b < t.ranks(); ++b) row.push_back(t.path_class(a, b).to_string());
     classes.push_back(std::move(row));
   }
-  return {{"nodes", nodes}, {"nvlinks", nv}, {"rank_node", t.rank_node}, {"path_classes", classes},
+  return {{"nodes", nodes},
+          {"nvlinks", nv},
+          {"rank_node", t.rank_node},
+          {"path_classes", classes},
           {"text", t.to_text()}};
 }
 
@@ -348,7 +388,8 @@ int run_topo(const TopoFlags& f) {
     req.strategy = Strategy::parse(f.strategy);
     req.ordered = mode == Mode::over;
     if (!f.order.empty()) {
-      if (!req.ordered) throw Error("--order is for --mode over (z mode composites in locality order)");
+      if (!req.ordered)
+        throw Error("--order is for --mode over (z mode composites in locality order)");
       req.visibility_order = parse_order(f.order, P);
     }
     req.pixels = f.width * f.height;
@@ -366,30 +407,36 @@ int run_topo(const TopoFlags& f) {
 
   const int hosts = static_cast<int>(topo.hosts().size());
   if (f.json) {
-    nlohmann::json j = {
-        {"source", source},
-        {"ranks", topo.ranks()},
-        {"hosts", hosts},
-        {"topology", topology_json(topo)},
-        {"schedule",
-         {{"mode", f.mode},
-          {"strategy", f.strategy},
-          {"k", sched.k},
-          {"order", sched.order},
-          {"locality_order", sched.locality},
-          {"explanation", sched.explanation},
-          {"plan", sched.plan.to_text()}}},
-        {"image", {{"width", f.width}, {"height", f.height}, {"pixels", f.width * f.height},
-                   {"bytes_per_pixel", bpp}}},
-        {"traffic", traffic_json(topo, sched.traffic)}};
+    nlohmann::json j = {{"source", source},
+                        {"ranks", topo.ranks()},
+                        {"hosts", hosts},
+                        {"topology", topology_json(topo)},
+                        {"schedule",
+                         {{"mode", f.mode},
+                          {"strategy", f.strategy},
+                          {"k", sched.k},
+                          {"order", sched.order},
+                          {"locality_order", sched.locality},
+                          {"explanation", sched.explanation},
+                          {"plan", sched.plan.to_text()}}},
+                        {"image",
+                         {{"width", f.width},
+                          {"height", f.height},
+                          {"pixels", f.width * f.height},
+                          {"bytes_per_pixel", bpp}}},
+                        {"traffic", traffic_json(topo, sched.traffic)}};
     nlohmann::json rounds = nlohmann::json::array();
     for (std::size_t i = 0; i < sched.rounds.size(); ++i) {
       nlohmann::json groups = nlohmann::json::array();
       for (const auto& g : sched.rounds[i].groups) {
-        groups.push_back({{"ranks", g.ranks}, {"lca", g.lca}, {"lca_name", node_name(topo, g.lca)},
+        groups.push_back({{"ranks", g.ranks},
+                          {"lca", g.lca},
+                          {"lca_name", node_name(topo, g.lca)},
                           {"class", g.worst.to_string()}});
       }
-      rounds.push_back({{"round", i + 1}, {"k", sched.k[i]}, {"worst", sched.rounds[i].worst.to_string()},
+      rounds.push_back({{"round", i + 1},
+                        {"k", sched.k[i]},
+                        {"worst", sched.rounds[i].worst.to_string()},
                         {"groups", groups}});
     }
     j["schedule"]["rounds"] = rounds;
@@ -402,12 +449,13 @@ int run_topo(const TopoFlags& f) {
     return 0;
   }
 
-  std::cout << "Topology of " << source << ": " << topo.ranks() << " rank" << (topo.ranks() == 1 ? "" : "s")
-            << " on " << hosts << " host" << (hosts == 1 ? "" : "s") << ", " << topo.gpus().size()
-            << " GPU" << (topo.gpus().size() == 1 ? "" : "s") << "\n\n"
+  std::cout << "Topology of " << source << ": " << topo.ranks() << " rank"
+            << (topo.ranks() == 1 ? "" : "s") << " on " << hosts << " host"
+            << (hosts == 1 ? "" : "s") << ", " << topo.gpus().size() << " GPU"
+            << (topo.gpus().size() == 1 ? "" : "s") << "\n\n"
             << topo.tree_text() << "\nPath classes between ranks\n"
-            << path_matrix_text(topo) << "\nSchedule for " << f.width << "x" << f.height << " pixels, "
-            << bpp << " bytes per pixel, strategy " << f.strategy << "\n"
+            << path_matrix_text(topo) << "\nSchedule for " << f.width << "x" << f.height
+            << " pixels, " << bpp << " bytes per pixel, strategy " << f.strategy << "\n"
             << sched.explanation << "\n\n"
             << rounds_text(topo, sched) << "\nSimulated traffic\n"
             << traffic_text(topo, sched.traffic);
@@ -437,7 +485,8 @@ Command register_topo(CLI::App& app) {
                   "Split the ranks into this many hosts (default: NUMACOMP_VIRTUAL_HOSTS)");
   cmd->add_option("--strategy", f->strategy, "auto, bswap, direct or radixk:K1,K2,...")
       ->capture_default_str();
-  cmd->add_option("--mode", f->mode, "z (order free: locality order) or over (visibility order kept)")
+  cmd->add_option("--mode", f->mode,
+                  "z (order free: locality order) or over (visibility order kept)")
       ->check(CLI::IsMember({"z", "over"}))
       ->capture_default_str();
   cmd->add_option("--order", f->order, "Visibility order for --mode over, e.g. 3,1,0,2");
@@ -446,14 +495,16 @@ Command register_topo(CLI::App& app) {
   cmd->add_option("--precision", f->precision, "rgba8, rgba16f or rgba32f (bytes per pixel)")
       ->check(CLI::IsMember({"rgba8", "rgba16f", "rgba32f"}))
       ->capture_default_str();
-  cmd->add_option("--bytes-per-pixel", f->bytes_per_pixel,
-                  "Override the bytes each pixel costs (default: colour, plus 4 for depth in z mode)");
+  cmd->add_option(
+      "--bytes-per-pixel", f->bytes_per_pixel,
+      "Override the bytes each pixel costs (default: colour, plus 4 for depth in z mode)");
   cmd->add_option("--active", f->active,
                   "Fraction of active pixels, one for all ranks or one per rank (0.3 or "
                   "0.5,0.2,...); default 1");
   cmd->add_flag("--gather", f->gather, "Include gathering the result on rank 0");
   cmd->add_flag("--json", f->json, "Print everything as JSON");
-  cmd->add_option("--save", f->save, "Write the topology (ranks placed) as numacomp text to this file");
+  cmd->add_option("--save", f->save,
+                  "Write the topology (ranks placed) as numacomp text to this file");
   return [f] { return run_topo(*f); };
 }
 

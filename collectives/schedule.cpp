@@ -86,7 +86,8 @@ class Router {
 
   static void finish(TrafficStep& s) {
     int m = 0;
-    for (const auto* v : {&s.up, &s.down, &s.nvlink_ab, &s.nvlink_ba, &s.nvport_out, &s.nvport_in}) {
+    for (const auto* v :
+         {&s.up, &s.down, &s.nvlink_ab, &s.nvlink_ba, &s.nvport_out, &s.nvport_in}) {
       for (const auto& l : *v) m = std::max(m, l.flows);
     }
     s.max_flows = m;
@@ -96,9 +97,13 @@ class Router {
   const Topology& t_;
 };
 
-double combine(double a, double b) { return 1.0 - (1.0 - a) * (1.0 - b); }
+double combine(double a, double b) {
+  return 1.0 - (1.0 - a) * (1.0 - b);
+}
 
-int class_rank(const PathClass& c) { return static_cast<int>(c.kind); }
+int class_rank(const PathClass& c) {
+  return static_cast<int>(c.kind);
+}
 
 // Every ordered factorisation of n into factors 2..max_factor, binary-swap-like (small factors
 // first) first.
@@ -135,14 +140,15 @@ struct Cost {
 void check_ranks(const Topology& t, int ranks) {
   if (ranks < 1) throw Error("need at least one rank, got " + std::to_string(ranks));
   if (t.ranks() != ranks) {
-    throw Error("the topology places " + std::to_string(t.ranks()) + " ranks but the schedule is for " +
-                std::to_string(ranks));
+    throw Error("the topology places " + std::to_string(t.ranks()) +
+                " ranks but the schedule is for " + std::to_string(ranks));
   }
 }
 
 }  // namespace
 
-// --- Traffic ----------------------------------------------------------------------------------------
+// --- Traffic
+// ----------------------------------------------------------------------------------------
 
 double Traffic::through(int node) const {
   double s = 0;
@@ -264,12 +270,18 @@ std::vector<LinkTier> link_tiers(const Topology& t, const Traffic& traffic) {
   // the network down, depths from the root down.
   auto category = [](NodeKind k) {
     switch (k) {
-      case NodeKind::net: return 0;
-      case NodeKind::host: return 1;
-      case NodeKind::package: return 2;
-      case NodeKind::numa: return 3;
-      case NodeKind::hostbridge: return 4;
-      default: return 5;  // switch (gpu and cpu nodes have no children)
+      case NodeKind::net:
+        return 0;
+      case NodeKind::host:
+        return 1;
+      case NodeKind::package:
+        return 2;
+      case NodeKind::numa:
+        return 3;
+      case NodeKind::hostbridge:
+        return 4;
+      default:
+        return 5;  // switch (gpu and cpu nodes have no children)
     }
   };
   std::vector<int> depth(t.nodes.size(), 0);
@@ -291,7 +303,8 @@ std::vector<LinkTier> link_tiers(const Topology& t, const Traffic& traffic) {
   if (nv) out.push_back(LinkTier{"nvlink", 0, 0});
   std::vector<int> tier_of(t.nodes.size(), -1);
   for (const auto& n : t.nodes) {
-    if (n.parent >= 0) tier_of[n.id] = index.at({category(t.nodes[n.parent].kind), depth[n.parent]});
+    if (n.parent >= 0)
+      tier_of[n.id] = index.at({category(t.nodes[n.parent].kind), depth[n.parent]});
   }
   for (const auto& st : traffic.steps) {
     std::vector<double> busiest(out.size(), 0.0);
@@ -306,7 +319,8 @@ std::vector<LinkTier> link_tiers(const Topology& t, const Traffic& traffic) {
         out.back().bytes += st.nvlink_ab[i].bytes + st.nvlink_ba[i].bytes;
       }
       for (const auto& n : t.nodes) {
-        busiest.back() = std::max({busiest.back(), st.nvport_out[n.id].bytes, st.nvport_in[n.id].bytes});
+        busiest.back() =
+            std::max({busiest.back(), st.nvport_out[n.id].bytes, st.nvport_in[n.id].bytes});
       }
     }
     for (std::size_t i = 0; i < out.size(); ++i) out[i].cost += busiest[i];
@@ -314,7 +328,8 @@ std::vector<LinkTier> link_tiers(const Topology& t, const Traffic& traffic) {
   return out;
 }
 
-// --- locality --------------------------------------------------------------------------------------
+// --- locality
+// --------------------------------------------------------------------------------------
 
 std::vector<int> locality_order(const Topology& t) {
   std::vector<int> order(t.ranks());
@@ -325,7 +340,8 @@ std::vector<int> locality_order(const Topology& t) {
   return order;
 }
 
-std::vector<int> choose_k_bottom_up(const Topology& t, const std::vector<int>& order_in, int ranks) {
+std::vector<int> choose_k_bottom_up(const Topology& t, const std::vector<int>& order_in,
+                                    int ranks) {
   check_ranks(t, ranks);
   if (ranks == 1) return {};
   const std::vector<int> order = order_in.empty() ? identity_order(ranks) : order_in;
@@ -390,7 +406,8 @@ std::vector<RoundInfo> analyze_groups(const Topology& t, const Plan& plan) {
         for (std::size_t b = a + 1; b < g.size(); ++b) {
           const PathClass c = t.path_class(g[a], g[b]);
           if (class_rank(c) > class_rank(gi.worst) ||
-              (c.kind == gi.worst.kind && c.kind == PathClass::nvlink && c.nvlinks < gi.worst.nvlinks)) {
+              (c.kind == gi.worst.kind && c.kind == PathClass::nvlink &&
+               c.nvlinks < gi.worst.nvlinks)) {
             gi.worst = c;
           }
         }
@@ -405,7 +422,8 @@ std::vector<RoundInfo> analyze_groups(const Topology& t, const Plan& plan) {
   return out;
 }
 
-// --- schedule ------------------------------------------------------------------------------------------
+// --- schedule
+// ------------------------------------------------------------------------------------------
 
 Schedule make_schedule(const Topology& t, const ScheduleRequest& req) {
   const int P = t.ranks();
@@ -426,12 +444,13 @@ Schedule make_schedule(const Topology& t, const ScheduleRequest& req) {
   s.rounds = analyze_groups(t, s.plan);
 
   std::ostringstream why;
-  why << (req.ordered ? "Ordered blending: ranks composite in visibility order [" + join(s.order) + "]"
-                      : "Depth compositing: ranks composite in locality order [" + join(s.order) +
-                            "] (the leaves of the tree, left to right)");
+  why << (req.ordered
+              ? "Ordered blending: ranks composite in visibility order [" + join(s.order) + "]"
+              : "Depth compositing: ranks composite in locality order [" + join(s.order) +
+                    "] (the leaves of the tree, left to right)");
   why << "; k = [" << join(s.k) << "] "
-      << (automatic ? "chosen bottom-up (fewest bytes on the links nearest the root, then least "
-                      "contention)"
+      << (automatic ? "chosen bottom-up (least time on the busiest link of each tier, from the "
+                      "network and the host bridges down to the switches, then least contention)"
                     : "from --strategy " + req.strategy.to_string())
       << ".";
   if (req.ordered && s.order != s.locality) {
@@ -446,7 +465,8 @@ Schedule make_schedule(const Topology& t, const ScheduleRequest& req) {
     why << " The visibility order differs from the locality order [" << join(s.locality)
         << "]; it is kept because over-blending needs contiguous runs of it. Cost: "
         << human_bytes(ioh) << " through host bridges (IOH) instead of " << human_bytes(ioh_l);
-    if (net > 0 || net_l > 0) why << ", " << human_bytes(net) << " across hosts instead of " << human_bytes(net_l);
+    if (net > 0 || net_l > 0)
+      why << ", " << human_bytes(net) << " across hosts instead of " << human_bytes(net_l);
     why << " in locality order.";
   }
   s.explanation = why.str();

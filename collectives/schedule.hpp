@@ -19,7 +19,8 @@
 
 namespace numacomp {
 
-// --- the link-traffic simulator ---------------------------------------------------------------------
+// --- the link-traffic simulator
+// ---------------------------------------------------------------------
 
 struct TrafficOptions {
   int bytes_per_pixel = 16;  // what travels per pixel (rgba32f: 16, plus 4 with depth)
@@ -45,7 +46,7 @@ struct Flow {
 };
 
 struct TrafficStep {
-  std::string name;        // "fold", "round 1", ..., "gather"
+  std::string name;  // "fold", "round 1", ..., "gather"
   std::vector<Flow> flows;
   // By node id: up[n] is the link from node n to its parent, towards the parent; down[n] the
   // same link away from it. The root's entries stay zero.
@@ -64,12 +65,12 @@ struct TrafficStep {
 struct Traffic {
   std::vector<TrafficStep> steps;
 
-  double through(int node) const;              // summed over steps
+  double through(int node) const;                               // summed over steps
   double through_kind(const Topology& t, NodeKind kind) const;  // over all nodes of that kind
-  double up(int node) const;                   // over steps
+  double up(int node) const;                                    // over steps
   double down(int node) const;
-  double total_bytes() const;                  // sum of all flows
-  int max_flows() const;                       // over steps
+  double total_bytes() const;  // sum of all flows
+  int max_flows() const;       // over steps
 };
 
 // Simulates `plan` on `t` (plan.ranks must equal t.ranks()): every message of the fold, of every
@@ -91,7 +92,8 @@ struct LinkTier {
 };
 std::vector<LinkTier> link_tiers(const Topology& t, const Traffic& traffic);
 
-// --- locality and the bottom-up k-vector -------------------------------------------------------------
+// --- locality and the bottom-up k-vector
+// -------------------------------------------------------------
 
 // The ranks as the leaves of the tree left to right; ranks sharing a leaf (a GPU) by rank.
 std::vector<int> locality_order(const Topology& t);
@@ -101,9 +103,9 @@ std::vector<int> locality_order(const Topology& t);
 // contended tier first), then the least
 // contention summed over steps, then the fewest steps, then the smallest k lexicographically.
 // Candidates are every ordered factorisation of every P' with P/2 <= P' <= P into factors of at
-// most 16 (P' < P folds), capped to keep large P fast. On a binary tree with the locality order this
-// is binary swap, as the seed paper's Theorem 1 predicts; on uneven trees and with GPU-less ranks it
-// is whatever moves the fewest bytes near the root.
+// most 16 (P' < P folds), capped to keep large P fast. On a binary tree with the locality order
+// this is binary swap, as the seed paper's Theorem 1 predicts; on uneven trees and with GPU-less
+// ranks it is whatever moves the fewest bytes near the root.
 std::vector<int> choose_k_bottom_up(const Topology& t, const std::vector<int>& order, int ranks);
 
 // How each round's groups sit in the tree.
@@ -121,15 +123,15 @@ std::vector<RoundInfo> analyze_groups(const Topology& t, const Plan& plan);
 // --- the schedule the apps show and use ----------------------------------------------------------
 
 struct ScheduleRequest {
-  Strategy strategy;               // auto: choose_k_bottom_up; otherwise resolve_k
-  bool ordered = false;            // over mode: the visibility order must be kept
+  Strategy strategy;                  // auto: choose_k_bottom_up; otherwise resolve_k
+  bool ordered = false;               // over mode: the visibility order must be kept
   std::vector<int> visibility_order;  // ordered mode; empty = 0, 1, ..., P-1
   std::int64_t pixels = 0;
   TrafficOptions traffic;
 };
 
 struct Schedule {
-  std::vector<int> order;     // rank order the plan uses
+  std::vector<int> order;  // rank order the plan uses
   std::vector<int> k;
   Plan plan;
   Traffic traffic;

@@ -53,9 +53,21 @@ else()
   message(STATUS "numacomp: no MPI pkg-config module; numacomp-icet.pc expects the mpicc wrapper")
 endif()
 list(JOIN NUMACOMP_ICET_PC_REQUIRES " " NUMACOMP_ICET_PC_REQUIRES)
+# The CUDA runtime, when numacomp was built with its GPU paths (cmake/cuda.cmake links it).
+set(NUMACOMP_ICET_PC_LIBS "")
+if(NUMACOMP_HAVE_CUDA)
+  set(NUMACOMP_ICET_PC_LIBS
+      "-L${CUDAToolkit_LIBRARY_DIR} -Wl,-rpath,${CUDAToolkit_LIBRARY_DIR} -lcudart")
+endif()
+# Relocatable: the prefix is found from the .pc file's own directory, so an installation moved
+# or installed with `cmake --install --prefix` elsewhere still works.
 if(IS_ABSOLUTE "${CMAKE_INSTALL_LIBDIR}")
+  set(NUMACOMP_ICET_PC_PREFIX "${CMAKE_INSTALL_PREFIX}")
   set(NUMACOMP_ICET_PC_LIBDIR "${CMAKE_INSTALL_LIBDIR}")
 else()
+  set(NUMACOMP_ICET_PC_PREFIX "\${pcfiledir}")
+  string(REGEX REPLACE "[^/]+" ".." up "${CMAKE_INSTALL_LIBDIR}/pkgconfig")
+  string(APPEND NUMACOMP_ICET_PC_PREFIX "/${up}")
   set(NUMACOMP_ICET_PC_LIBDIR "\${prefix}/${CMAKE_INSTALL_LIBDIR}")
 endif()
 if(IS_ABSOLUTE "${CMAKE_INSTALL_INCLUDEDIR}")

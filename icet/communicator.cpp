@@ -14,15 +14,17 @@ namespace numacomp::icet {
 
 namespace {
 
-constexpr std::uint32_t kCommMagic = 0x4E434D50;     // "NCMP"
-constexpr IceTEnum kRequestMagic = 0x4E435251;       // "NCRQ"
+constexpr std::uint32_t kCommMagic = 0x4E434D50;  // "NCMP"
+constexpr IceTEnum kRequestMagic = 0x4E435251;    // "NCRQ"
 
 struct CommData {
   std::uint32_t magic = kCommMagic;
   MPI_Comm comm = MPI_COMM_NULL;
 };
 
-MPI_Comm mpi(IceTCommunicator self) { return static_cast<CommData*>(self->data)->comm; }
+MPI_Comm mpi(IceTCommunicator self) {
+  return static_cast<CommData*>(self->data)->comm;
+}
 
 MPI_Datatype mpi_type(IceTEnum t) {
   switch (t) {
@@ -70,7 +72,9 @@ IceTCommunicator subset(IceTCommunicator self, int count, const IceTInt32* ranks
   return sub == MPI_COMM_NULL ? ICET_COMM_NULL : wrap(sub);
 }
 
-void barrier(IceTCommunicator self) { MPI_Barrier(mpi(self)); }
+void barrier(IceTCommunicator self) {
+  MPI_Barrier(mpi(self));
+}
 
 void send(IceTCommunicator self, const void* buf, int count, IceTEnum type, int dest, int tag) {
   MPI_Send(buf, count, mpi_type(type), dest, tag, mpi(self));
@@ -87,28 +91,26 @@ void sendrecv(IceTCommunicator self, const void* sendbuf, int sendcount, IceTEnu
                mpi_type(recvtype), src, recvtag, mpi(self), MPI_STATUS_IGNORE);
 }
 
-void gather(IceTCommunicator self, const void* sendbuf, int sendcount, IceTEnum type,
-            void* recvbuf, int root) {
+void gather(IceTCommunicator self, const void* sendbuf, int sendcount, IceTEnum type, void* recvbuf,
+            int root) {
   MPI_Gather(sendbuf, sendcount, mpi_type(type), recvbuf, sendcount, mpi_type(type), root,
              mpi(self));
 }
 
 void gatherv(IceTCommunicator self, const void* sendbuf, int sendcount, IceTEnum type,
              void* recvbuf, const int* recvcounts, const int* recvoffsets, int root) {
-  MPI_Gatherv(sendbuf, sendcount, mpi_type(type), recvbuf, recvcounts, recvoffsets,
-              mpi_type(type), root, mpi(self));
+  MPI_Gatherv(sendbuf, sendcount, mpi_type(type), recvbuf, recvcounts, recvoffsets, mpi_type(type),
+              root, mpi(self));
 }
 
 void allgather(IceTCommunicator self, const void* sendbuf, int sendcount, IceTEnum type,
                void* recvbuf) {
-  MPI_Allgather(sendbuf, sendcount, mpi_type(type), recvbuf, sendcount, mpi_type(type),
-                mpi(self));
+  MPI_Allgather(sendbuf, sendcount, mpi_type(type), recvbuf, sendcount, mpi_type(type), mpi(self));
 }
 
 void alltoall(IceTCommunicator self, const void* sendbuf, int sendcount, IceTEnum type,
               void* recvbuf) {
-  MPI_Alltoall(sendbuf, sendcount, mpi_type(type), recvbuf, sendcount, mpi_type(type),
-               mpi(self));
+  MPI_Alltoall(sendbuf, sendcount, mpi_type(type), recvbuf, sendcount, mpi_type(type), mpi(self));
 }
 
 IceTCommRequest make_request() {
@@ -118,7 +120,9 @@ IceTCommRequest make_request() {
   return r;
 }
 
-MPI_Request* mpi_request(IceTCommRequest r) { return static_cast<MPI_Request*>(r->internals); }
+MPI_Request* mpi_request(IceTCommRequest r) {
+  return static_cast<MPI_Request*>(r->internals);
+}
 
 void free_request(IceTCommRequest r) {
   delete mpi_request(r);
@@ -154,7 +158,8 @@ void wait(IceTCommunicator, IceTCommRequest* request) {
 int waitany(IceTCommunicator, int count, IceTCommRequest* requests) {
   std::vector<MPI_Request> reqs(static_cast<std::size_t>(count), MPI_REQUEST_NULL);
   for (int i = 0; i < count; ++i)
-    if (requests[i] != ICET_COMM_REQUEST_NULL) reqs[static_cast<std::size_t>(i)] = *mpi_request(requests[i]);
+    if (requests[i] != ICET_COMM_REQUEST_NULL)
+      reqs[static_cast<std::size_t>(i)] = *mpi_request(requests[i]);
   int index = MPI_UNDEFINED;
   MPI_Waitany(count, reqs.data(), &index, MPI_STATUS_IGNORE);
   if (index == MPI_UNDEFINED) {
@@ -206,7 +211,8 @@ IceTCommunicator wrap(MPI_Comm dup) {
 }  // namespace
 
 MPI_Comm mpi_comm_of(IceTCommunicator comm) {
-  if (comm == ICET_COMM_NULL || comm->Destroy != destroy || comm->data == nullptr) return MPI_COMM_NULL;
+  if (comm == ICET_COMM_NULL || comm->Destroy != destroy || comm->data == nullptr)
+    return MPI_COMM_NULL;
   const auto* d = static_cast<const CommData*>(comm->data);
   return d->magic == kCommMagic ? d->comm : MPI_COMM_NULL;
 }

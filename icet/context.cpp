@@ -103,16 +103,30 @@ struct StateValue {
   std::vector<IceTVoid*> p;
 };
 
-StateValue ints(std::vector<std::int64_t> v) { return {ICET_INT, std::move(v), {}, {}}; }
-StateValue one_int(std::int64_t v) { return ints({v}); }
-StateValue enum_value(IceTEnum v) { return one_int(static_cast<IceTInt>(v)); }
-StateValue booleans(std::vector<std::int64_t> v) { return {ICET_BOOLEAN, std::move(v), {}, {}}; }
-StateValue one_bool(bool v) { return booleans({v ? 1 : 0}); }
-StateValue doubles(std::vector<double> v) { return {ICET_DOUBLE, {}, std::move(v), {}}; }
+StateValue ints(std::vector<std::int64_t> v) {
+  return {ICET_INT, std::move(v), {}, {}};
+}
+StateValue one_int(std::int64_t v) {
+  return ints({v});
+}
+StateValue enum_value(IceTEnum v) {
+  return one_int(static_cast<IceTInt>(v));
+}
+StateValue booleans(std::vector<std::int64_t> v) {
+  return {ICET_BOOLEAN, std::move(v), {}, {}};
+}
+StateValue one_bool(bool v) {
+  return booleans({v ? 1 : 0});
+}
+StateValue doubles(std::vector<double> v) {
+  return {ICET_DOUBLE, {}, std::move(v), {}};
+}
 StateValue floats(const std::array<float, 4>& v) {
   return {ICET_FLOAT, {}, std::vector<double>(v.begin(), v.end()), {}};
 }
-StateValue one_pointer(IceTVoid* v) { return {ICET_POINTER, {}, {}, {v}}; }
+StateValue one_pointer(IceTVoid* v) {
+  return {ICET_POINTER, {}, {}, {v}};
+}
 template <class T>
 StateValue int_list(const T& v) {
   return ints(std::vector<std::int64_t>(v.begin(), v.end()));
@@ -262,15 +276,16 @@ IceTInt to_int(std::int64_t v) {
 }
 IceTInt to_int(double v) {
   if (std::isnan(v)) return 0;
-  return static_cast<IceTInt>(std::clamp(v, static_cast<double>(INT32_MIN),
-                                         static_cast<double>(INT32_MAX)));
+  return static_cast<IceTInt>(
+      std::clamp(v, static_cast<double>(INT32_MIN), static_cast<double>(INT32_MAX)));
 }
 
 template <class T, class F>
 void copy_out(IceTEnum pname, T* params, F convert) {
   Context& c = require_current();
   const StateValue v = lookup(c, pname);
-  if (params == nullptr) fail(ICET_INVALID_VALUE, "null pointer passed to icetGet* for " + hex(pname));
+  if (params == nullptr)
+    fail(ICET_INVALID_VALUE, "null pointer passed to icetGet* for " + hex(pname));
   if (v.type == ICET_POINTER) fail(ICET_BAD_CAST, "could not cast value for " + hex(pname));
   if (v.type == ICET_INT || v.type == ICET_BOOLEAN)
     for (std::size_t i = 0; i < v.i.size(); ++i) params[i] = convert(v.i[i]);
@@ -282,7 +297,8 @@ template <class T>
 void copy_out_enum(IceTEnum pname, T* params) {
   Context& c = require_current();
   const StateValue v = lookup(c, pname);
-  if (params == nullptr) fail(ICET_INVALID_VALUE, "null pointer passed to icetGet* for " + hex(pname));
+  if (params == nullptr)
+    fail(ICET_INVALID_VALUE, "null pointer passed to icetGet* for " + hex(pname));
   if (v.type != ICET_INT && v.type != ICET_BOOLEAN)
     fail(ICET_BAD_CAST, "floating point values cannot be enumerations (" + hex(pname) + ")");
   for (std::size_t i = 0; i < v.i.size(); ++i)
@@ -303,8 +319,9 @@ void raise(IceTEnum code, IceTBitField level, const std::string& message) noexce
   }
   const Context* c = g_current;
   if (c == nullptr) {
-    std::fprintf(stderr, "ICET:%s: %s (no IceT context is current)\n",
-                 level == ICET_DIAG_ERRORS ? "ERROR" : "WARNING", message.c_str());
+    // No context, so no diagnostic level: errors and warnings go to standard error.
+    std::fprintf(stderr, "ICET:%s: %s\n", level == ICET_DIAG_ERRORS ? "ERROR" : "WARNING",
+                 message.c_str());
     return;
   }
   if ((c->diag_level & level) != level) return;
@@ -348,7 +365,9 @@ void raise_current_exception() noexcept {
   }
 }
 
-Context* current() noexcept { return g_current; }
+Context* current() noexcept {
+  return g_current;
+}
 
 Context& require_current() {
   if (g_current == nullptr)
@@ -418,8 +437,7 @@ using namespace numacomp::icet;
 extern "C" {
 
 IceTDouble icetWallTime(void) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
-      .count();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
 IceTContext icetCreateContext(IceTCommunicator comm) {
@@ -454,7 +472,9 @@ void icetDestroyContext(IceTContext context) {
   });
 }
 
-IceTContext icetGetContext(void) { return reinterpret_cast<IceTContext>(g_current); }
+IceTContext icetGetContext(void) {
+  return reinterpret_cast<IceTContext>(g_current);
+}
 
 void icetSetContext(IceTContext context) {
   guarded_void([&] {
@@ -469,8 +489,7 @@ void icetCopyState(IceTContext dest, const IceTContext src) {
   guarded_void([&] {
     auto* d = reinterpret_cast<Context*>(dest);
     const auto* s = reinterpret_cast<const Context*>(src);
-    if (d == nullptr || s == nullptr || d->magic != Context::kMagic ||
-        s->magic != Context::kMagic)
+    if (d == nullptr || s == nullptr || d->magic != Context::kMagic || s->magic != Context::kMagic)
       fail(ICET_INVALID_VALUE, "icetCopyState: not a valid IceT context");
     if (d->size != s->size)
       fail(ICET_INVALID_VALUE, "icetCopyState: the contexts have different process counts");
@@ -523,9 +542,9 @@ int icetAddTile(IceTInt x, IceTInt y, IceTSizeType width, IceTSizeType height, i
                ") is already defined; multi-tile displays are not supported "
                "(call icetResetTiles to replace the tile)");
     if (display_rank < 0 || display_rank >= c.size)
-      fail(ICET_INVALID_VALUE, "icetAddTile: invalid display rank " +
-                                   std::to_string(display_rank) + " for tile 0 (there are " +
-                                   std::to_string(c.size) + " processes)");
+      fail(ICET_INVALID_VALUE, "icetAddTile: invalid display rank " + std::to_string(display_rank) +
+                                   " for tile 0 (there are " + std::to_string(c.size) +
+                                   " processes)");
     if (width <= 0 || height <= 0)
       fail(ICET_INVALID_VALUE, "icetAddTile: the tile must be at least 1x1, not " +
                                    std::to_string(width) + "x" + std::to_string(height));
@@ -545,10 +564,9 @@ void icetPhysicalRenderSize(IceTInt width, IceTInt height) {
     c.physical_height = height;
     if (c.tile && (width < c.tile->width || height < c.tile->height))
       raise_warning(ICET_INVALID_VALUE,
-                    "physical render size " + std::to_string(width) + "x" +
-                        std::to_string(height) + " is not large enough to render the " +
-                        std::to_string(c.tile->width) + "x" + std::to_string(c.tile->height) +
-                        " tile");
+                    "physical render size " + std::to_string(width) + "x" + std::to_string(height) +
+                        " is not large enough to render the " + std::to_string(c.tile->width) +
+                        "x" + std::to_string(c.tile->height) + " tile");
   });
 }
 
@@ -598,10 +616,9 @@ void icetCompositeOrder(const IceTInt* process_ranks) {
     for (int i = 0; i < c.size; ++i) {
       const IceTInt r = process_ranks[i];
       if (r < 0 || r >= c.size || seen[static_cast<std::size_t>(r)]++)
-        fail(ICET_INVALID_VALUE,
-             "invalid composite order: entry " + std::to_string(i) + " is " + std::to_string(r) +
-                 "; the order must list every rank 0.." + std::to_string(c.size - 1) +
-                 " exactly once");
+        fail(ICET_INVALID_VALUE, "invalid composite order: entry " + std::to_string(i) + " is " +
+                                     std::to_string(r) + "; the order must list every rank 0.." +
+                                     std::to_string(c.size - 1) + " exactly once");
     }
     c.composite_order.assign(process_ranks, process_ranks + c.size);
   });
@@ -718,8 +735,8 @@ void icetBoundingVertices(IceTInt size, IceTEnum type, IceTSizeType stride, IceT
       return;
     }
     if (size < 1 || size > 4)
-      fail(ICET_INVALID_VALUE, "icetBoundingVertices: size must be 1 to 4, not " +
-                                   std::to_string(size));
+      fail(ICET_INVALID_VALUE,
+           "icetBoundingVertices: size must be 1 to 4, not " + std::to_string(size));
     std::size_t width = 0;
     switch (type) {
       case ICET_SHORT:
@@ -791,15 +808,11 @@ void icetBoundingBoxf(IceTFloat x_min, IceTFloat x_max, IceTFloat y_min, IceTFlo
 }
 
 void icetGetDoublev(IceTEnum pname, IceTDouble* params) {
-  guarded_void([&] {
-    copy_out(pname, params, [](auto v) { return static_cast<IceTDouble>(v); });
-  });
+  guarded_void([&] { copy_out(pname, params, [](auto v) { return static_cast<IceTDouble>(v); }); });
 }
 
 void icetGetFloatv(IceTEnum pname, IceTFloat* params) {
-  guarded_void([&] {
-    copy_out(pname, params, [](auto v) { return static_cast<IceTFloat>(v); });
-  });
+  guarded_void([&] { copy_out(pname, params, [](auto v) { return static_cast<IceTFloat>(v); }); });
 }
 
 void icetGetIntegerv(IceTEnum pname, IceTInt* params) {
@@ -856,7 +869,9 @@ IceTBoolean icetIsEnabled(IceTEnum pname) {
   });
 }
 
-void icetStateSetInteger(IceTEnum pname, IceTInt value) { icetStateSetIntegerv(pname, 1, &value); }
+void icetStateSetInteger(IceTEnum pname, IceTInt value) {
+  icetStateSetIntegerv(pname, 1, &value);
+}
 
 void icetStateSetIntegerv(IceTEnum pname, IceTSizeType num_entries, const IceTInt* data) {
   guarded_void([&] {
@@ -865,8 +880,7 @@ void icetStateSetIntegerv(IceTEnum pname, IceTSizeType num_entries, const IceTIn
       fail(ICET_INVALID_VALUE, "icetStateSetIntegerv: " + hex(pname) + " takes one value");
     if (pname == ICET_MAGIC_K) {
       if (data[0] < 2)
-        fail(ICET_INVALID_VALUE,
-             "ICET_MAGIC_K must be at least 2, not " + std::to_string(data[0]));
+        fail(ICET_INVALID_VALUE, "ICET_MAGIC_K must be at least 2, not " + std::to_string(data[0]));
       c.magic_k = data[0];
     } else if (pname == ICET_MAX_IMAGE_SPLIT) {
       if (data[0] < 1)

@@ -21,9 +21,10 @@
 
 namespace numacomp::icet {
 
-// --- errors ---------------------------------------------------------------------------------------
-// Inside the layer errors are exceptions (STYLE.md lesson 8); guarded() at every C entry point
-// turns them into IceT's error code and a diagnostic, so no exception crosses the C boundary.
+// --- errors
+// --------------------------------------------------------------------------------------- Inside
+// the layer errors are exceptions (STYLE.md lesson 8); guarded() at every C entry point turns them
+// into IceT's error code and a diagnostic, so no exception crosses the C boundary.
 class IcetError : public std::runtime_error {
  public:
   IcetError(IceTEnum code, const std::string& what) : std::runtime_error(what), code_(code) {}
@@ -70,12 +71,14 @@ void guarded_void(F&& f) noexcept {
   }
 }
 
-// --- communicators ----------------------------------------------------------------------------------
-// The MPI communicator of an IceTCommunicator made by icetCreateMPICommunicator, or MPI_COMM_NULL.
+// --- communicators
+// ---------------------------------------------------------------------------------- The MPI
+// communicator of an IceTCommunicator made by icetCreateMPICommunicator, or MPI_COMM_NULL.
 MPI_Comm mpi_comm_of(IceTCommunicator comm);
 
-// --- images -----------------------------------------------------------------------------------------
-// What an IceTImage's opaque_internals points to. Buffers belong to the context.
+// --- images
+// ----------------------------------------------------------------------------------------- What an
+// IceTImage's opaque_internals points to. Buffers belong to the context.
 struct ImageRecord {
   static constexpr std::uint32_t kMagic = 0x4E434954;  // "NCIT"
   std::uint32_t magic = kMagic;
@@ -89,7 +92,8 @@ struct ImageRecord {
 std::size_t color_pixel_bytes(IceTEnum color_format);  // 16, 4, 12 or 0
 IceTImage make_image(ImageRecord* record);
 
-// --- the context ------------------------------------------------------------------------------------
+// --- the context
+// ------------------------------------------------------------------------------------
 struct Tile {
   IceTInt x = 0, y = 0, width = 0, height = 0;
   int display_rank = 0;
@@ -163,8 +167,9 @@ struct Context {
 Context* current() noexcept;
 Context& require_current();  // throws ICET_INVALID_OPERATION when no context is current
 
-// --- strategies ---------------------------------------------------------------------------------------
-// The numacomp schedule an IceT (strategy, single-image strategy, ICET_MAGIC_K) state maps to at
+// --- strategies
+// --------------------------------------------------------------------------------------- The
+// numacomp schedule an IceT (strategy, single-image strategy, ICET_MAGIC_K) state maps to at
 // `ranks` ranks; docs/ICET.md explains each mapping. Throws for an undefined strategy.
 struct Schedule {
   Strategy strategy;

@@ -212,9 +212,9 @@ Viewport contributed_region(Context& c, const Tile& t, const IceTInt* valid_pixe
 struct FrameSetup {
   Tile tile;
   std::int64_t pixels = 0;
-  bool z = true;              // z-buffer mode (else blend)
-  bool result_depth = false;  // the result image carries depth
-  bool collect = true;        // gather on the display rank (else leave the result distributed)
+  bool z = true;                 // z-buffer mode (else blend)
+  bool result_depth = false;     // the result image carries depth
+  bool collect = true;           // gather on the display rank (else leave the result distributed)
   bool fill_background = false;  // z mode: empty result pixels get a non-zero background colour
   CompositeOptions opts;
 };
@@ -229,8 +229,9 @@ FrameSetup setup_frame(Context& c) {
   const bool has_color = c.color_format != ICET_IMAGE_COLOR_NONE;
   const bool has_depth = c.depth_format == ICET_IMAGE_DEPTH_FLOAT;
   if (!has_color && !has_depth)
-    fail(ICET_INVALID_OPERATION, "both the color and the depth format are NONE: nothing to "
-                                 "composite");
+    fail(ICET_INVALID_OPERATION,
+         "both the color and the depth format are NONE: nothing to "
+         "composite");
   if (f.z && !has_depth)
     fail(ICET_INVALID_OPERATION,
          "cannot use the z-buffer composite mode with no depth buffer (depth format NONE)");
@@ -250,10 +251,10 @@ FrameSetup setup_frame(Context& c) {
   const Schedule s = resolve_schedule(c);
   // Depth alone travels for ICET_IMAGE_COLOR_NONE (numacomp's depth mode).
   f.opts.mode = !f.z ? Mode::over : has_color ? Mode::z : Mode::depth;
-  f.opts.precision = c.color_format == ICET_IMAGE_COLOR_RGBA_UBYTE ||
-                             c.color_format == ICET_IMAGE_COLOR_NONE
-                         ? ColorFormat::rgba8
-                         : ColorFormat::rgba32f;
+  f.opts.precision =
+      c.color_format == ICET_IMAGE_COLOR_RGBA_UBYTE || c.color_format == ICET_IMAGE_COLOR_NONE
+          ? ColorFormat::rgba8
+          : ColorFormat::rgba32f;
   f.opts.strategy = s.strategy;
   // Unordered compositing (ICET_ORDERED_COMPOSITE off) uses rank order, rank 0 in front.
   if (c.is_enabled(ICET_ORDERED_COMPOSITE))
@@ -345,7 +346,8 @@ Staged stage_input(Context& c, const FrameSetup& f, const Source& src, const Vie
       const std::size_t in_bpp = color_pixel_bytes(cf), out_bpp = bytes_per_pixel(f.opts.precision);
       const float one = 1.0f;  // IceT's RGB colour is opaque
       for (std::int64_t y = region.y; y < region.y + region.h; ++y) {
-        const std::byte* in = src.color + static_cast<std::size_t>(y * src.stride + region.x) * in_bpp;
+        const std::byte* in =
+            src.color + static_cast<std::size_t>(y * src.stride + region.x) * in_bpp;
         std::byte* out = c.in_color.data() + static_cast<std::size_t>((y - dy) * dw) * out_bpp;
         for (std::int64_t x = 0; x < region.w; ++x, in += in_bpp, out += out_bpp) {
           std::memcpy(out, in, in_bpp);
@@ -374,8 +376,8 @@ void reserve_buffers(Context& c, const FrameSetup& f, bool render) {
   c.result_color.resize(holds_result ? n * color_pixel_bytes(c.color_format) : 0);
   c.result_depth.resize(holds_result && (f.result_depth || f.fill_background) ? n : 0);
   if (render) {
-    const std::size_t pn = static_cast<std::size_t>(c.physical_width) *
-                           static_cast<std::size_t>(c.physical_height);
+    const std::size_t pn =
+        static_cast<std::size_t>(c.physical_width) * static_cast<std::size_t>(c.physical_height);
     c.render_color.resize(pn * color_pixel_bytes(c.color_format));
     c.render_depth.resize(c.depth_format == ICET_IMAGE_DEPTH_FLOAT ? pn : 0);
   }
@@ -392,7 +394,8 @@ void finish_result(Context& c, const FrameSetup& f, Range range) {
       std::memcpy(bg, &c.background_word, 4);
     else
       std::memcpy(bg, c.background.data(), 16);
-    std::byte* colour = cf == ICET_IMAGE_COLOR_RGB_FLOAT ? c.out_rgba.data() : c.result_color.data();
+    std::byte* colour =
+        cf == ICET_IMAGE_COLOR_RGB_FLOAT ? c.out_rgba.data() : c.result_color.data();
     const std::size_t bpp = ubyte ? 4 : 16;
     for (std::int64_t i = range.begin; i < range.end; ++i) {
       float& d = c.result_depth[static_cast<std::size_t>(i)];
@@ -451,8 +454,9 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
                      const IceTDouble* modelview, const IceTFloat* background) {
   Context& c = require_current();
   if (c.is_drawing)
-    fail(ICET_INVALID_OPERATION, "recursive frame draw detected (icetDrawFrame or "
-                                 "icetCompositeImage called from a draw callback)");
+    fail(ICET_INVALID_OPERATION,
+         "recursive frame draw detected (icetDrawFrame or "
+         "icetCompositeImage called from a draw callback)");
   const auto t0 = Clock::now();
   DrawingScope drawing(c);
   c.timing = Timing{};
@@ -480,15 +484,15 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
       if (c.draw_callback == nullptr)
         fail(ICET_INVALID_OPERATION, "drawing function not set; call icetDrawCallback");
       if (c.physical_width < f.tile.width || c.physical_height < f.tile.height)
-        fail(ICET_INVALID_VALUE, "physical render size " + std::to_string(c.physical_width) +
-                                     "x" + std::to_string(c.physical_height) +
-                                     " is smaller than the tile (" +
-                                     std::to_string(f.tile.width) + "x" +
-                                     std::to_string(f.tile.height) + ")");
+        fail(ICET_INVALID_VALUE, "physical render size " + std::to_string(c.physical_width) + "x" +
+                                     std::to_string(c.physical_height) +
+                                     " is smaller than the tile (" + std::to_string(f.tile.width) +
+                                     "x" + std::to_string(f.tile.height) + ")");
     } else {
       if (c.color_format != ICET_IMAGE_COLOR_NONE && in.color == nullptr)
-        fail(ICET_INVALID_VALUE, "icetCompositeImage: color_buffer is NULL but the color "
-                                 "format is not ICET_IMAGE_COLOR_NONE");
+        fail(ICET_INVALID_VALUE,
+             "icetCompositeImage: color_buffer is NULL but the color "
+             "format is not ICET_IMAGE_COLOR_NONE");
       if (f.z && in.depth == nullptr)
         fail(ICET_INVALID_VALUE,
              "icetCompositeImage: depth_buffer is NULL but z-buffer compositing needs it");
@@ -521,13 +525,12 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
         fit[13] = sy - 1;
         fit[15] = 1;
         const Matrix tile_projection = multiply(fit, c.projection);
-        const IceTInt readback[4] = {static_cast<IceTInt>(region.x),
-                                     static_cast<IceTInt>(region.y),
+        const IceTInt readback[4] = {static_cast<IceTInt>(region.x), static_cast<IceTInt>(region.y),
                                      static_cast<IceTInt>(region.w),
                                      static_cast<IceTInt>(region.h)};
         const auto tr = Clock::now();
-        c.draw_callback(tile_projection.data(), c.modelview.data(), c.background.data(),
-                        readback, make_image(&c.render));
+        c.draw_callback(tile_projection.data(), c.modelview.data(), c.background.data(), readback,
+                        make_image(&c.render));
         c.timing.render = seconds_since(tr);
       }
       src = {c.render_color.data(), c.render_depth.empty() ? nullptr : c.render_depth.data(),
@@ -549,8 +552,8 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
     IceTEnum err_code = ICET_NO_ERROR;
     try {
       c.compositor = std::make_unique<Compositor>(c.mpi, f.tile.width, f.tile.height, f.opts);
-      debug("numacomp schedule " + f.opts.strategy.to_string() + " for " +
-            std::to_string(c.size) + " processes");
+      debug("numacomp schedule " + f.opts.strategy.to_string() + " for " + std::to_string(c.size) +
+            " processes");
     } catch (const std::exception& e) {
       err = e.what();
       err_code = code_of(e);

@@ -35,7 +35,9 @@ const ImageRecord* record_of(const IceTImage image) {
   return r;
 }
 
-IceTSizeType pixels(const ImageRecord* r) { return r ? r->width * r->height : 0; }
+IceTSizeType pixels(const ImageRecord* r) {
+  return r ? r->width * r->height : 0;
+}
 
 const std::byte* color_of(const IceTImage image, IceTEnum wanted, const char* what) {
   const ImageRecord* r = record_of(image);
@@ -62,7 +64,9 @@ using namespace numacomp::icet;
 
 extern "C" {
 
-IceTImage icetImageNull(void) { return make_image(nullptr); }
+IceTImage icetImageNull(void) {
+  return make_image(nullptr);
+}
 
 IceTBoolean icetImageIsNull(const IceTImage image) {
   return image.opaque_internals == nullptr ? ICET_TRUE : ICET_FALSE;
@@ -113,8 +117,7 @@ IceTUByte* icetImageGetColorub(IceTImage image) {
 
 const IceTUInt* icetImageGetColorcui(const IceTImage image) {
   return guarded<const IceTUInt*>(nullptr, [&] {
-    return reinterpret_cast<const IceTUInt*>(
-        color_of(image, ICET_IMAGE_COLOR_RGBA_UBYTE, "ubyte"));
+    return reinterpret_cast<const IceTUInt*>(color_of(image, ICET_IMAGE_COLOR_RGBA_UBYTE, "ubyte"));
   });
 }
 
@@ -144,8 +147,9 @@ IceTFloat* icetImageGetDepthf(IceTImage image) {
 void icetImageCopyColorub(const IceTImage image, IceTUByte* color_buffer, IceTEnum color_format) {
   guarded_void([&] {
     if (color_format != ICET_IMAGE_COLOR_RGBA_UBYTE)
-      fail(ICET_INVALID_ENUM, "icetImageCopyColorub: the output format must be "
-                              "ICET_IMAGE_COLOR_RGBA_UBYTE");
+      fail(ICET_INVALID_ENUM,
+           "icetImageCopyColorub: the output format must be "
+           "ICET_IMAGE_COLOR_RGBA_UBYTE");
     const ImageRecord* r = record_of(image);
     if (r == nullptr || r->color_format == ICET_IMAGE_COLOR_NONE)
       fail(ICET_INVALID_OPERATION, "input image has no color data");
@@ -173,8 +177,9 @@ void icetImageCopyColorub(const IceTImage image, IceTUByte* color_buffer, IceTEn
 void icetImageCopyColorf(const IceTImage image, IceTFloat* color_buffer, IceTEnum color_format) {
   guarded_void([&] {
     if (color_format != ICET_IMAGE_COLOR_RGBA_FLOAT && color_format != ICET_IMAGE_COLOR_RGB_FLOAT)
-      fail(ICET_INVALID_ENUM, "icetImageCopyColorf: the output format must be "
-                              "ICET_IMAGE_COLOR_RGBA_FLOAT or ICET_IMAGE_COLOR_RGB_FLOAT");
+      fail(ICET_INVALID_ENUM,
+           "icetImageCopyColorf: the output format must be "
+           "ICET_IMAGE_COLOR_RGBA_FLOAT or ICET_IMAGE_COLOR_RGB_FLOAT");
     const ImageRecord* r = record_of(image);
     if (r == nullptr || r->color_format == ICET_IMAGE_COLOR_NONE)
       fail(ICET_INVALID_OPERATION, "input image has no color data");
@@ -200,8 +205,9 @@ void icetImageCopyColorf(const IceTImage image, IceTFloat* color_buffer, IceTEnu
 void icetImageCopyDepthf(const IceTImage image, IceTFloat* depth_buffer, IceTEnum depth_format) {
   guarded_void([&] {
     if (depth_format != ICET_IMAGE_DEPTH_FLOAT)
-      fail(ICET_INVALID_ENUM, "icetImageCopyDepthf: the output format must be "
-                              "ICET_IMAGE_DEPTH_FLOAT");
+      fail(ICET_INVALID_ENUM,
+           "icetImageCopyDepthf: the output format must be "
+           "ICET_IMAGE_DEPTH_FLOAT");
     const ImageRecord* r = record_of(image);
     if (r == nullptr || r->depth_format == ICET_IMAGE_DEPTH_NONE)
       fail(ICET_INVALID_OPERATION, "input image has no depth data");

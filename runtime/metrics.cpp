@@ -17,13 +17,16 @@ void ErrorSums::add(const ConstImageView& out, const ReferenceImage& ref) {
     const Rgba32f c = load_pixel(out, i);
     const float v[4] = {c.r, c.g, c.b, c.a};
     const auto& r = ref.color[static_cast<std::size_t>(i)];
+    bool differs = false;
     for (int ch = 0; ch < 4; ++ch) {
       const double e = static_cast<double>(v[ch]) - r[static_cast<std::size_t>(ch)];
+      differs = differs || e != 0;
       max_abs = std::max(max_abs, std::abs(e));
       sum2 += e * e;
       sum += e;
       peak = std::max(peak, std::abs(r[static_cast<std::size_t>(ch)]));
     }
+    pixels_differ += differs;
     if (!ref.depth.empty()) {
       const double z = out.desc().depth ? static_cast<double>(out.depth()[i])
                                         : std::numeric_limits<double>::infinity();
@@ -40,6 +43,7 @@ ErrorSums& ErrorSums::operator+=(const ErrorSums& o) {
   peak = std::max(peak, o.peak);
   channels += o.channels;
   depth_mismatches += o.depth_mismatches;
+  pixels_differ += o.pixels_differ;
   return *this;
 }
 

@@ -19,6 +19,7 @@ struct ErrorSums {
   double peak = 1;     // max(1, max |ref|), PSNR's peak
   std::int64_t channels = 0;
   std::int64_t depth_mismatches = 0;
+  std::int64_t pixels_differ = 0;  // pixels with any colour channel != reference (z: wrong winner)
 
   // Adds every pixel of `out` against `ref` (same size): colour channels, and depth when the
   // reference has depth (an output without depth counts as +infinity), exactly as compare() does.

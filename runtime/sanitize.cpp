@@ -165,6 +165,40 @@ NonFiniteCount count_nonfinite(const ConstImageView& input, ColorFormat precisio
   return c;
 }
 
+namespace {
+
+// Calls f(begin, end) for the input ranges a compositor with valid region `valid` reads.
+template <class F>
+void for_valid_rows(const ImageDesc& d, const Rect& valid, const char* who, F&& f) {
+  if (valid.empty()) return;
+  if (d.width == valid.w && d.height == valid.h) return f(std::int64_t{0}, d.pixels());
+  if (!valid.inside(d.width, d.height))
+    throw Error(std::string(who) + ": valid region " + valid.to_string() +
+                " is neither the size of the " + d.to_string() + " input nor inside it");
+  for (std::int64_t y = valid.y; y < valid.y + valid.h; ++y)
+    f(y * d.width + valid.x, y * d.width + valid.x + valid.w);
+}
+
+}  // namespace
+
+NonFiniteCount count_nonfinite(const ConstImageView& input, ColorFormat precision,
+                               const Rect& valid) {
+  NonFiniteCount c;
+  for_valid_rows(input.desc(), valid, "count_nonfinite", [&](std::int64_t b, std::int64_t e) {
+    c += count_nonfinite(input, precision, b, e);
+  });
+  return c;
+}
+
+NonFiniteCount sanitize(const ImageView& image, ColorFormat precision, Sanitize policy,
+                        const Rect& valid) {
+  NonFiniteCount c;
+  for_valid_rows(image.desc(), valid, "sanitize", [&](std::int64_t b, std::int64_t e) {
+    c += sanitize(image, precision, policy, b, e);
+  });
+  return c;
+}
+
 std::string_view to_string(Sanitize s) {
   switch (s) {
     case Sanitize::off:

@@ -40,6 +40,7 @@
 #include <string_view>
 
 #include "runtime/image.hpp"
+#include "runtime/region.hpp"
 
 namespace numacomp {
 
@@ -69,6 +70,11 @@ NonFiniteCount count_nonfinite(const ConstImageView& input, ColorFormat precisio
 inline NonFiniteCount count_nonfinite(const ConstImageView& input, ColorFormat precision) {
   return count_nonfinite(input, precision, 0, input.desc().pixels());
 }
+// The pixels a compositor reads from `input` with valid region `valid` of its image: all of a
+// windowed input (exactly valid.w x valid.h), the rectangle's rows of a full-size one. Indices
+// (first) are the input's own. Throws Error when the input is neither.
+NonFiniteCount count_nonfinite(const ConstImageView& input, ColorFormat precision,
+                               const Rect& valid);
 
 // What sanitising does with a bad pixel.
 enum class Sanitize : std::uint8_t {
@@ -90,5 +96,8 @@ NonFiniteCount sanitize(const ImageView& image, ColorFormat precision, Sanitize 
 inline NonFiniteCount sanitize(const ImageView& image, ColorFormat precision, Sanitize policy) {
   return sanitize(image, precision, policy, 0, image.desc().pixels());
 }
+// The pixels of the valid region, as for count_nonfinite above.
+NonFiniteCount sanitize(const ImageView& image, ColorFormat precision, Sanitize policy,
+                        const Rect& valid);
 
 }  // namespace numacomp

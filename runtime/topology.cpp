@@ -15,8 +15,8 @@ namespace numacomp {
 
 namespace {
 
-constexpr std::string_view kKindNames[] = {"net", "host",   "package", "numa",
-                                           "hostbridge", "switch", "gpu", "cpu"};
+constexpr std::string_view kKindNames[] = {"net",        "host",   "package", "numa",
+                                           "hostbridge", "switch", "gpu",     "cpu"};
 
 // Values in the text form are single tokens: escape what would split them.
 std::string escape(std::string_view s) {
@@ -66,8 +66,8 @@ T parse_number(std::string_view s, int line, std::string_view what) {
   T v{};
   auto r = std::from_chars(s.data(), s.data() + s.size(), v);
   if (r.ec != std::errc() || r.ptr != s.data() + s.size()) {
-    throw Error("topology text line " + std::to_string(line) + ": bad " + std::string(what) +
-                " '" + std::string(s) + "'");
+    throw Error("topology text line " + std::to_string(line) + ": bad " + std::string(what) + " '" +
+                std::string(s) + "'");
   }
   return v;
 }
@@ -88,14 +88,30 @@ std::vector<std::string_view> split_ws(std::string_view line) {
 std::string node_label(const TopoNode& n) {
   std::string s;
   switch (n.kind) {
-    case NodeKind::net: s = "Network " + n.name; break;
-    case NodeKind::host: s = "Host " + n.name; break;
-    case NodeKind::package: s = "Package P#" + std::to_string(n.os_index); break;
-    case NodeKind::numa: s = "NUMANode P#" + std::to_string(n.os_index); break;
-    case NodeKind::hostbridge: s = "HostBridge " + n.busid; break;
-    case NodeKind::pcie_switch: s = "PCIeSwitch " + n.busid; break;
-    case NodeKind::gpu: s = "GPU " + n.busid + (n.name.empty() ? "" : " \"" + n.name + "\""); break;
-    case NodeKind::cpu: s = "CPU"; break;
+    case NodeKind::net:
+      s = "Network " + n.name;
+      break;
+    case NodeKind::host:
+      s = "Host " + n.name;
+      break;
+    case NodeKind::package:
+      s = "Package P#" + std::to_string(n.os_index);
+      break;
+    case NodeKind::numa:
+      s = "NUMANode P#" + std::to_string(n.os_index);
+      break;
+    case NodeKind::hostbridge:
+      s = "HostBridge " + n.busid;
+      break;
+    case NodeKind::pcie_switch:
+      s = "PCIeSwitch " + n.busid;
+      break;
+    case NodeKind::gpu:
+      s = "GPU " + n.busid + (n.name.empty() ? "" : " \"" + n.name + "\"");
+      break;
+    case NodeKind::cpu:
+      s = "CPU rank " + std::to_string(n.os_index);
+      break;
   }
   if (n.link_gbs > 0) s += " (link " + fmt_double(n.link_gbs) + " GB/s)";
   return s;
@@ -103,7 +119,9 @@ std::string node_label(const TopoNode& n) {
 
 }  // namespace
 
-std::string_view to_string(NodeKind k) { return kKindNames[static_cast<int>(k)]; }
+std::string_view to_string(NodeKind k) {
+  return kKindNames[static_cast<int>(k)];
+}
 
 NodeKind parse_node_kind(std::string_view s) {
   for (int i = 0; i < static_cast<int>(std::size(kKindNames)); ++i) {
@@ -114,14 +132,22 @@ NodeKind parse_node_kind(std::string_view s) {
 
 std::string PathClass::to_string() const {
   switch (kind) {
-    case self: return "X";
-    case nvlink: return "NV" + std::to_string(nvlinks);
-    case pix: return "PIX";
-    case pxb: return "PXB";
-    case phb: return "PHB";
-    case node: return "NODE";
-    case sys: return "SYS";
-    case net: return "NET";
+    case self:
+      return "X";
+    case nvlink:
+      return "NV" + std::to_string(nvlinks);
+    case pix:
+      return "PIX";
+    case pxb:
+      return "PXB";
+    case phb:
+      return "PHB";
+    case node:
+      return "NODE";
+    case sys:
+      return "SYS";
+    case net:
+      return "NET";
   }
   return "?";
 }
@@ -221,8 +247,10 @@ PathClass Topology::node_path_class(int a, int b) const {
   switch (k) {
     case NodeKind::pcie_switch:
       return {nodes[a].parent == l && nodes[b].parent == l ? PathClass::pix : PathClass::pxb, 0};
-    case NodeKind::hostbridge: return {PathClass::phb, 0};
-    case NodeKind::numa: return {PathClass::node, 0};
+    case NodeKind::hostbridge:
+      return {PathClass::phb, 0};
+    case NodeKind::numa:
+      return {PathClass::node, 0};
     default: {
       const int pa = ancestor(a, NodeKind::package), pb = ancestor(b, NodeKind::package);
       const int na = ancestor(a, NodeKind::numa), nb = ancestor(b, NodeKind::numa);
@@ -237,7 +265,8 @@ PathClass Topology::path_class(int rank_a, int rank_b) const {
   return node_path_class(rank_node.at(rank_a), rank_node.at(rank_b));
 }
 
-// --- structure ------------------------------------------------------------------------------------
+// --- structure
+// ------------------------------------------------------------------------------------
 
 void Topology::normalize() {
   const int n = static_cast<int>(nodes.size());
@@ -247,8 +276,9 @@ void Topology::normalize() {
   for (int i = 0; i < n; ++i) {
     const int p = nodes[i].parent;
     if (p < 0) {
-      if (root >= 0) throw Error("topology: two roots (nodes " + std::to_string(root) + " and " +
-                                 std::to_string(i) + ")");
+      if (root >= 0)
+        throw Error("topology: two roots (nodes " + std::to_string(root) + " and " +
+                    std::to_string(i) + ")");
       root = i;
     } else if (p >= n || p == i) {
       throw Error("topology: node " + std::to_string(i) + " has invalid parent " +
@@ -282,7 +312,8 @@ void Topology::normalize() {
   for (int i = 1; i < n; ++i) out[out[i].parent].children.push_back(i);
   nodes = std::move(out);
   for (int& r : rank_node) {
-    if (r < 0 || r >= n) throw Error("topology: a rank is placed on missing node " + std::to_string(r));
+    if (r < 0 || r >= n)
+      throw Error("topology: a rank is placed on missing node " + std::to_string(r));
     r = remap[r];
   }
   for (auto& l : nvlinks) {
@@ -290,8 +321,9 @@ void Topology::normalize() {
     l.b = remap.at(l.b);
     if (l.a > l.b) std::swap(l.a, l.b);
   }
-  std::sort(nvlinks.begin(), nvlinks.end(),
-            [](const NvLink& x, const NvLink& y) { return std::pair{x.a, x.b} < std::pair{y.a, y.b}; });
+  std::sort(nvlinks.begin(), nvlinks.end(), [](const NvLink& x, const NvLink& y) {
+    return std::pair{x.a, x.b} < std::pair{y.a, y.b};
+  });
 }
 
 void Topology::validate() const {
@@ -301,7 +333,8 @@ void Topology::validate() const {
   if (nodes[0].parent != -1) fail("node 0 is not the root");
   for (int i = 0; i < n; ++i) {
     const auto& v = nodes[i];
-    const std::string at = "node " + std::to_string(i) + " (" + std::string(to_string(v.kind)) + ")";
+    const std::string at =
+        "node " + std::to_string(i) + " (" + std::string(to_string(v.kind)) + ")";
     if (v.id != i) fail(at + " has id " + std::to_string(v.id));
     if (i > 0 && (v.parent < 0 || v.parent >= i)) {
       fail(at + ": parent " + std::to_string(v.parent) + " is not an earlier node");
@@ -329,19 +362,25 @@ void Topology::validate() const {
   std::vector<int> cpu_owner(n, -1);
   for (int r = 0; r < ranks(); ++r) {
     const int v = rank_node[r];
-    if (v < 0 || v >= n) fail("rank " + std::to_string(r) + " is on missing node " + std::to_string(v));
+    if (v < 0 || v >= n)
+      fail("rank " + std::to_string(r) + " is on missing node " + std::to_string(v));
     const auto k = nodes[v].kind;
     if (k != NodeKind::gpu && k != NodeKind::cpu) {
       fail("rank " + std::to_string(r) + " is on a " + std::string(to_string(k)) + " node");
     }
     if (k == NodeKind::cpu) {
-      if (cpu_owner[v] >= 0) fail("ranks " + std::to_string(cpu_owner[v]) + " and " + std::to_string(r) + " share cpu node " + std::to_string(v));
-      if (nodes[v].os_index != r) fail("cpu node " + std::to_string(v) + " names rank " + std::to_string(nodes[v].os_index) + " but rank " + std::to_string(r) + " is on it");
+      if (cpu_owner[v] >= 0)
+        fail("ranks " + std::to_string(cpu_owner[v]) + " and " + std::to_string(r) +
+             " share cpu node " + std::to_string(v));
+      if (nodes[v].os_index != r)
+        fail("cpu node " + std::to_string(v) + " names rank " + std::to_string(nodes[v].os_index) +
+             " but rank " + std::to_string(r) + " is on it");
       cpu_owner[v] = r;
     }
   }
   for (int i = 0; i < n; ++i) {
-    if (nodes[i].kind == NodeKind::cpu && cpu_owner[i] < 0) fail("cpu node " + std::to_string(i) + " has no rank");
+    if (nodes[i].kind == NodeKind::cpu && cpu_owner[i] < 0)
+      fail("cpu node " + std::to_string(i) + " has no rank");
   }
   for (std::size_t i = 0; i < nvlinks.size(); ++i) {
     const auto& l = nvlinks[i];
@@ -352,12 +391,14 @@ void Topology::validate() const {
     if (i > 0 && std::pair{nvlinks[i - 1].a, nvlinks[i - 1].b} >= std::pair{l.a, l.b}) {
       fail("nvlinks not sorted or duplicated");
     }
-    if (!(l.bandwidth_mbs > 0) || l.links < 1) fail("nvlink " + std::to_string(i) + " has no bandwidth");
+    if (!(l.bandwidth_mbs > 0) || l.links < 1)
+      fail("nvlink " + std::to_string(i) + " has no bandwidth");
   }
 }
 
 bool Topology::operator==(const Topology& o) const {
-  if (nodes.size() != o.nodes.size() || rank_node != o.rank_node || !(nvlinks == o.nvlinks)) return false;
+  if (nodes.size() != o.nodes.size() || rank_node != o.rank_node || !(nvlinks == o.nvlinks))
+    return false;
   for (std::size_t i = 0; i < nodes.size(); ++i) {
     const auto &a = nodes[i], &b = o.nodes[i];
     if (a.id != b.id || a.kind != b.kind || a.parent != b.parent || a.children != b.children ||
@@ -382,8 +423,10 @@ std::string Topology::to_text() const {
   s << "numacomp-topology 1\n";
   for (const auto& n : nodes) {
     s << "node " << n.id << ' ' << to_string(n.kind) << ' ';
-    if (n.parent < 0) s << '-';
-    else s << n.parent;
+    if (n.parent < 0)
+      s << '-';
+    else
+      s << n.parent;
     if (!n.name.empty()) s << " name=" << escape(n.name);
     if (!n.busid.empty()) s << " bus=" << escape(n.busid);
     if (n.os_index >= 0) s << " os=" << n.os_index;
@@ -391,7 +434,8 @@ std::string Topology::to_text() const {
     s << '\n';
   }
   for (const auto& l : nvlinks) {
-    s << "nvlink " << l.a << ' ' << l.b << ' ' << fmt_double(l.bandwidth_mbs) << ' ' << l.links << '\n';
+    s << "nvlink " << l.a << ' ' << l.b << ' ' << fmt_double(l.bandwidth_mbs) << ' ' << l.links
+      << '\n';
   }
   for (int r = 0; r < ranks(); ++r) s << "rank " << r << ' ' << rank_node[r] << '\n';
   s << "end\n";
@@ -434,13 +478,19 @@ Topology Topology::from_text(std::string_view text) {
       n.parent = tok[3] == "-" ? -1 : parse_number<int>(tok[3], line_no, "parent");
       for (std::size_t i = 4; i < tok.size(); ++i) {
         auto eq = tok[i].find('=');
-        if (eq == std::string_view::npos) bad("expected key=value, got '" + std::string(tok[i]) + "'");
+        if (eq == std::string_view::npos)
+          bad("expected key=value, got '" + std::string(tok[i]) + "'");
         auto key = tok[i].substr(0, eq), val = tok[i].substr(eq + 1);
-        if (key == "name") n.name = unescape(val, line_no);
-        else if (key == "bus") n.busid = unescape(val, line_no);
-        else if (key == "os") n.os_index = parse_number<int>(val, line_no, "os index");
-        else if (key == "link") n.link_gbs = parse_number<double>(val, line_no, "link bandwidth");
-        else bad("unknown key '" + std::string(key) + "'");
+        if (key == "name")
+          n.name = unescape(val, line_no);
+        else if (key == "bus")
+          n.busid = unescape(val, line_no);
+        else if (key == "os")
+          n.os_index = parse_number<int>(val, line_no, "os index");
+        else if (key == "link")
+          n.link_gbs = parse_number<double>(val, line_no, "link bandwidth");
+        else
+          bad("unknown key '" + std::string(key) + "'");
       }
       t.nodes.push_back(std::move(n));
     } else if (tok[0] == "nvlink") {
@@ -484,7 +534,7 @@ std::string Topology::tree_text() const {
   std::ostringstream s;
   for (const auto& n : nodes) {
     s << std::string(2 * depth(n.id), ' ') << node_label(n);
-    if (!on[n.id].empty()) {
+    if (!on[n.id].empty() && n.kind != NodeKind::cpu) {
       s << (on[n.id].size() == 1 ? "  rank " : "  ranks ");
       for (std::size_t i = 0; i < on[n.id].size(); ++i) s << (i ? "," : "") << on[n.id][i];
     }
@@ -510,7 +560,8 @@ std::string normalize_busid(std::string_view busid) {
   if (n != 4) {
     dom = 0;
     n = std::sscanf(s.c_str(), "%x:%x.%x%c", &bus, &dev, &fn, &tail);
-    if (n != 3) throw Error("'" + std::string(busid) + "' is not a PCI bus id (expected dddd:bb:dd.f)");
+    if (n != 3)
+      throw Error("'" + std::string(busid) + "' is not a PCI bus id (expected dddd:bb:dd.f)");
   }
   if (dom > 0xffffffffu || bus > 0xff || dev > 0x1f || fn > 7) {
     throw Error("'" + std::string(busid) + "' is not a PCI bus id (field out of range)");
@@ -523,7 +574,8 @@ std::string normalize_busid(std::string_view busid) {
 Topology place_ranks(const std::vector<Topology>& machines, const std::vector<int>& host_of_rank,
                      const std::vector<RankLocation>& where) {
   if (machines.empty()) throw Error("place_ranks: no machines");
-  if (host_of_rank.size() != where.size()) throw Error("place_ranks: one host and location per rank");
+  if (host_of_rank.size() != where.size())
+    throw Error("place_ranks: one host and location per rank");
   Topology t;
   const bool multi = machines.size() > 1;
   if (multi) t.nodes.push_back(TopoNode{0, NodeKind::net, -1, {}, "network", "", -1, 0});
@@ -564,9 +616,9 @@ Topology place_ranks(const std::vector<Topology>& machines, const std::vector<in
         if (n.kind == NodeKind::gpu && n.busid == bus) found = n.id + off;
       }
       if (found < 0) {
-        throw Error("rank " + std::to_string(r) + ": GPU " + bus + " is not an NVIDIA GPU on host " +
-                    m.nodes[0].name + " (its topology lists " + std::to_string(m.gpus().size()) +
-                    " GPUs)");
+        throw Error("rank " + std::to_string(r) + ": GPU " + bus +
+                    " is not an NVIDIA GPU on host " + m.nodes[0].name + " (its topology lists " +
+                    std::to_string(m.gpus().size()) + " GPUs)");
       }
       t.rank_node[r] = found;
       continue;
@@ -575,11 +627,21 @@ Topology place_ranks(const std::vector<Topology>& machines, const std::vector<in
     int pkg = -1, numa = -1;
     for (const auto& n : m.nodes) {
       if (n.kind == NodeKind::numa && n.os_index == w.numa && w.numa >= 0) numa = n.id + off;
-      if (n.kind == NodeKind::package && n.os_index == w.package && w.package >= 0) pkg = n.id + off;
+      if (n.kind == NodeKind::package && n.os_index == w.package && w.package >= 0)
+        pkg = n.id + off;
     }
-    if (numa >= 0) parent = numa;
-    else if (pkg >= 0) parent = pkg;
-    TopoNode c{static_cast<int>(t.nodes.size()), NodeKind::cpu, parent, {}, "", "", static_cast<int>(r), 0};
+    if (numa >= 0)
+      parent = numa;
+    else if (pkg >= 0)
+      parent = pkg;
+    TopoNode c{static_cast<int>(t.nodes.size()),
+               NodeKind::cpu,
+               parent,
+               {},
+               "",
+               "",
+               static_cast<int>(r),
+               0};
     t.rank_node[r] = c.id;
     t.nodes.push_back(std::move(c));
   }
@@ -603,15 +665,19 @@ std::vector<RankLocation> default_locations(const Topology& machine, int count) 
       continue;
     }
     const std::size_t j = static_cast<std::size_t>(i) - gpus.size();
-    if (!numas.empty()) where[i].numa = numas[j % numas.size()];
-    else if (!packages.empty()) where[i].package = packages[j % packages.size()];
+    if (!numas.empty())
+      where[i].numa = numas[j % numas.size()];
+    else if (!packages.empty())
+      where[i].package = packages[j % packages.size()];
   }
   return where;
 }
 
 Topology plan_placement(const Topology& machine, int ranks, int hosts) {
-  if (ranks < 1) throw Error("plan_placement: need at least one rank, got " + std::to_string(ranks));
-  if (hosts < 1) throw Error("plan_placement: need at least one host, got " + std::to_string(hosts));
+  if (ranks < 1)
+    throw Error("plan_placement: need at least one rank, got " + std::to_string(ranks));
+  if (hosts < 1)
+    throw Error("plan_placement: need at least one host, got " + std::to_string(hosts));
   hosts = std::min(hosts, ranks);
   if (machine.nodes.empty() || machine.nodes[0].kind != NodeKind::host || machine.ranks() != 0) {
     throw Error("plan_placement: expects a machine graph (a host at the root, no ranks)");

@@ -35,9 +35,9 @@ struct TopoNode {
   int parent = -1;            // -1 only for the root (node 0)
   std::vector<int> children;  // left to right; rebuilt from `parent` by Topology::normalize
   std::string name;           // host name, "Package#0", "NUMANode#1", the model of a GPU, ...
-  std::string busid;          // PCI: "0000:03:00.0" (switch: its upstream port); hostbridge "0000:[00-08]"
-  int os_index = -1;          // package and numa: the OS index; cpu: the rank it stands for
-  double link_gbs = 0;        // bandwidth of the link to the parent in GB/s per direction; 0 = unknown
+  std::string busid;  // PCI: "0000:03:00.0" (switch: its upstream port); hostbridge "0000:[00-08]"
+  int os_index = -1;  // package and numa: the OS index; cpu: the rank it stands for
+  double link_gbs = 0;  // bandwidth of the link to the parent in GB/s per direction; 0 = unknown
 };
 
 // An NVLink connection between two GPU nodes (a < b). With NVSwitches every pair is connected.
@@ -61,22 +61,22 @@ struct PathClass {
 
 class Topology {
  public:
-  std::vector<TopoNode> nodes;     // nodes[i].id == i, depth-first preorder, node 0 is the root
-  std::vector<NvLink> nvlinks;     // sorted by (a, b)
-  std::vector<int> rank_node;      // rank -> the gpu or cpu node it runs on
+  std::vector<TopoNode> nodes;  // nodes[i].id == i, depth-first preorder, node 0 is the root
+  std::vector<NvLink> nvlinks;  // sorted by (a, b)
+  std::vector<int> rank_node;   // rank -> the gpu or cpu node it runs on
 
   int ranks() const { return static_cast<int>(rank_node.size()); }
   const TopoNode& node(int id) const;
-  int depth(int id) const;                     // root = 0
-  int ancestor(int id, NodeKind kind) const;   // nearest ancestor-or-self of that kind, -1 if none
-  int lca(int a, int b) const;                 // lowest common ancestor of two nodes
-  bool is_ancestor(int a, int b) const;        // a is b or an ancestor of b
+  int depth(int id) const;                    // root = 0
+  int ancestor(int id, NodeKind kind) const;  // nearest ancestor-or-self of that kind, -1 if none
+  int lca(int a, int b) const;                // lowest common ancestor of two nodes
+  bool is_ancestor(int a, int b) const;       // a is b or an ancestor of b
   // Tree path from node a to node b: a, ..., lca, ..., b.
   std::vector<int> path(int a, int b) const;
   const NvLink* nvlink(int gpu_a, int gpu_b) const;  // nullptr if not connected
-  std::vector<int> hosts() const;              // the host nodes, left to right
+  std::vector<int> hosts() const;                    // the host nodes, left to right
   int host_of_rank(int rank) const { return ancestor(rank_node.at(rank), NodeKind::host); }
-  std::vector<int> gpus() const;               // gpu nodes, left to right
+  std::vector<int> gpus() const;  // gpu nodes, left to right
 
   PathClass path_class(int rank_a, int rank_b) const;
   PathClass node_path_class(int node_a, int node_b) const;
@@ -108,9 +108,9 @@ class Topology {
 // bridge, depth 1 is a root port (folded into its host bridge), even depths are switch upstream
 // ports (one switch node each) and odd depths >= 3 are downstream ports (folded into their
 // switch). So GPUs behind one switch are siblings (PIX), as in `nvidia-smi topo -m`.
-Topology load_machine_hwloc();                              // this machine
-Topology load_machine_xml(const std::string& path);        // an hwloc XML file
-Topology load_machine_xml_text(std::string_view xml);      // an hwloc XML document in memory
+Topology load_machine_hwloc();                         // this machine
+Topology load_machine_xml(const std::string& path);    // an hwloc XML file
+Topology load_machine_xml_text(std::string_view xml);  // an hwloc XML document in memory
 
 // Where a rank runs, as it sees itself.
 struct RankLocation {
@@ -135,7 +135,8 @@ Topology plan_placement(const Topology& machine, int ranks, int hosts = 1);
 // The locations plan_placement gives the first `count` ranks of one host of `machine`.
 std::vector<RankLocation> default_locations(const Topology& machine, int count);
 
-// --- discovery --------------------------------------------------------------------------------------
+// --- discovery
+// --------------------------------------------------------------------------------------
 
 // What discovery needs to know beyond the communicator. The environment is read once, by
 // numacomp::Config (NUMACOMP_TOPOLOGY, NUMACOMP_VIRTUAL_HOSTS); flags override the fields after.

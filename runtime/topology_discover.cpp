@@ -66,7 +66,8 @@ std::vector<std::string> allgather_strings(MPI_Comm comm, const std::string& min
   }
   if (total > (1ll << 30)) throw Error("topology discovery: gathered descriptions too large");
   std::string all(static_cast<std::size_t>(total), '\0');
-  MPI_Allgatherv(mine.data(), len, MPI_CHAR, all.data(), lens.data(), displs.data(), MPI_CHAR, comm);
+  MPI_Allgatherv(mine.data(), len, MPI_CHAR, all.data(), lens.data(), displs.data(), MPI_CHAR,
+                 comm);
   std::vector<std::string> out(size);
   for (int i = 0; i < size; ++i) out[i] = all.substr(displs[i], lens[i]);
   return out;
@@ -122,8 +123,7 @@ TopologyConfig TopologyConfig::from(const Config& c) {
 std::string TopologyConfig::to_string() const {
   std::ostringstream s;
   s << "topology=" << (xml_file.empty() ? "(this machine)" : xml_file)
-    << " virtual_hosts=" << virtual_hosts
-    << " gpu=" << (gpu_busid.empty() ? "(auto)" : gpu_busid);
+    << " virtual_hosts=" << virtual_hosts << " gpu=" << (gpu_busid.empty() ? "(auto)" : gpu_busid);
   return s.str();
 }
 
@@ -137,7 +137,8 @@ std::vector<std::string> cuda_device_busids() {
   }
   for (int i = 0; i < n; ++i) {
     char buf[64] = {0};
-    if (cudaDeviceGetPCIBusId(buf, sizeof buf, i) == cudaSuccess) out.push_back(normalize_busid(buf));
+    if (cudaDeviceGetPCIBusId(buf, sizeof buf, i) == cudaSuccess)
+      out.push_back(normalize_busid(buf));
   }
 #endif
   return out;
@@ -207,7 +208,8 @@ Topology discover_topology(MPI_Comm comm, const TopologyConfig& config) {
       // Contiguous blocks of ranks pretend to be hosts (for exercising NET paths on one machine);
       // each is a copy of the real machine of its first rank.
       const int v = std::min(config.virtual_hosts, size);
-      for (int r = 0; r < size; ++r) host_of[r] = static_cast<int>(static_cast<long long>(r) * v / size);
+      for (int r = 0; r < size; ++r)
+        host_of[r] = static_cast<int>(static_cast<long long>(r) * v / size);
       for (int i = 0; i < v; ++i) {
         int first = 0;
         while (host_of[first] != i) ++first;
@@ -225,8 +227,10 @@ Topology discover_topology(MPI_Comm comm, const TopologyConfig& config) {
     for (std::size_t i = 0; i < machine_of_host.size(); ++i) {
       Topology m = Topology::from_text(reports[machine_of_host[i]].machine_text);
       // An XML machine keeps the name it has in the file.
-      if (config.xml_file.empty()) m.nodes[0].name = host_name[i];
-      else if (machine_of_host.size() > 1) m.nodes[0].name += "/" + std::to_string(i);
+      if (config.xml_file.empty())
+        m.nodes[0].name = host_name[i];
+      else if (machine_of_host.size() > 1)
+        m.nodes[0].name += "/" + std::to_string(i);
       machines.push_back(std::move(m));
     }
     if (!config.xml_file.empty()) {
@@ -234,7 +238,8 @@ Topology discover_topology(MPI_Comm comm, const TopologyConfig& config) {
       std::vector<std::vector<RankLocation>> per_host(machines.size());
       std::vector<int> count(machines.size(), 0), next(machines.size(), 0);
       for (int r = 0; r < size; ++r) ++count[host_of[r]];
-      for (std::size_t i = 0; i < machines.size(); ++i) per_host[i] = default_locations(machines[i], count[i]);
+      for (std::size_t i = 0; i < machines.size(); ++i)
+        per_host[i] = default_locations(machines[i], count[i]);
       std::vector<RankLocation> where(size);
       for (int r = 0; r < size; ++r) where[r] = per_host[host_of[r]][next[host_of[r]]++];
       result = place_ranks(machines, host_of, where);

@@ -19,9 +19,11 @@ struct Hwloc {
   hwloc_topology_t t = nullptr;
   Hwloc() {
     if (hwloc_topology_init(&t) != 0) throw Error("hwloc_topology_init failed");
-    // hwloc drops every I/O object by default; keep bridges and devices that matter (GPUs, NICs,
-    // disks) and the bridges leading to them.
-    hwloc_topology_set_io_types_filter(t, HWLOC_TYPE_FILTER_KEEP_IMPORTANT);
+    // hwloc drops every I/O object by default. Keep them all: NVSwitches (PCI devices of a class
+    // hwloc does not deem important) and Misc objects can be ends of the NVLink matrix, and
+    // everything leading to no GPU is pruned afterwards anyway.
+    hwloc_topology_set_io_types_filter(t, HWLOC_TYPE_FILTER_KEEP_ALL);
+    hwloc_topology_set_type_filter(t, HWLOC_OBJ_MISC, HWLOC_TYPE_FILTER_KEEP_ALL);
   }
   ~Hwloc() {
     if (t) hwloc_topology_destroy(t);
@@ -40,8 +42,8 @@ bool is_gpu(hwloc_obj_t o) {
 
 std::string busid_of(const hwloc_obj_attr_u::hwloc_pcidev_attr_s& p) {
   char buf[32];
-  std::snprintf(buf, sizeof buf, "%04x:%02x:%02x.%x", static_cast<unsigned>(p.domain), p.bus,
-                p.dev, p.func);
+  std::snprintf(buf, sizeof buf, "%04x:%02x:%02x.%x", static_cast<unsigned>(p.domain), p.bus, p.dev,
+                p.func);
   return buf;
 }
 
@@ -135,7 +137,9 @@ class Converter {
     }
   }
 
-  static double positive(float v) { return std::isfinite(v) && v > 0 ? static_cast<double>(v) : 0.0; }
+  static double positive(float v) {
+    return std::isfinite(v) && v > 0 ? static_cast<double>(v) : 0.0;
+  }
 
   // The GPU graph node an object of the NVLink matrix stands for: a GPU PCI device, or an OS
   // device (NVML's "nvml0") below one. -1 for anything else (NVSwitch ports, POWER NVLink ports).
@@ -152,7 +156,8 @@ class Converter {
   // types): a GPU pair then gets, through every switch, the smaller of its two bandwidths to it.
   void read_nvlinks() {
     unsigned nr = 0;
-    if (hwloc_distances_get_by_name(topo_, "NVLinkBandwidth", &nr, nullptr, 0) != 0 || nr == 0) return;
+    if (hwloc_distances_get_by_name(topo_, "NVLinkBandwidth", &nr, nullptr, 0) != 0 || nr == 0)
+      return;
     std::vector<hwloc_distances_s*> d(nr);
     if (hwloc_distances_get_by_name(topo_, "NVLinkBandwidth", &nr, d.data(), 0) != 0) return;
     std::map<std::pair<int, int>, double> bw;
@@ -188,7 +193,8 @@ class Converter {
     // Parents were added before their children, so one backwards pass sees every child first.
     for (int i = n - 1; i >= 0; --i) {
       const auto k = t_.nodes[i].kind;
-      if (k == NodeKind::gpu || k == NodeKind::host || k == NodeKind::package || k == NodeKind::numa) {
+      if (k == NodeKind::gpu || k == NodeKind::host || k == NodeKind::package ||
+          k == NodeKind::numa) {
         keep[i] = 1;
       }
       if (keep[i] && k == NodeKind::gpu) {
@@ -218,9 +224,14 @@ class Converter {
   std::map<std::string, int> gpu_by_bus_;
 };
 
-Topology load(Hwloc& h, const std::string& source) {
+Topology load(Hwloc& h, const std::string& source, bool xml) {
+  errno = 0;
   if (hwloc_topology_load(h.t) != 0) {
-    throw Error("hwloc could not load the topology of " + source + ": " + std::strerror(errno));
+    // XML content errors surface here (hwloc_topology_set_xml only opens the file).
+    throw Error("hwloc could not load the topology of " + source + ": " +
+                (xml ? std::string("not a valid hwloc XML topology (HWLOC_XML_VERBOSE=1 lstopo "
+                                   "--input FILE says why)")
+                     : std::string(std::strerror(errno))));
   }
   return Converter(h.t).run();
 }
@@ -229,7 +240,7 @@ Topology load(Hwloc& h, const std::string& source) {
 
 Topology load_machine_hwloc() {
   Hwloc h;
-  return load(h, "this machine");
+  return load(h, "this machine", false);
 }
 
 Topology load_machine_xml(const std::string& path) {
@@ -244,7 +255,7 @@ Topology load_machine_xml(const std::string& path) {
                 (io ? std::string(std::strerror(e)) : std::string("not a valid hwloc XML file")) +
                 " (check it with: lstopo --input " + path + ")");
   }
-  return load(h, "'" + path + "'");
+  return load(h, "'" + path + "'", true);
 }
 
 Topology load_machine_xml_text(std::string_view xml) {
@@ -254,7 +265,7 @@ Topology load_machine_xml_text(std::string_view xml) {
   if (hwloc_topology_set_xmlbuffer(h.t, buf.c_str(), static_cast<int>(buf.size()) + 1) != 0) {
     throw Error("cannot read hwloc XML topology from memory: not a valid hwloc XML document");
   }
-  return load(h, "an XML document");
+  return load(h, "an XML document", true);
 }
 
 }  // namespace numacomp

@@ -24,3 +24,17 @@ numacomp_add_mpi_test(icet_blend_float_ordered icet_blend_float ARGS ordered LAB
 numacomp_add_mpi_test(icet_blend_float_unordered icet_blend_float ARGS unordered LABELS icet)
 numacomp_add_mpi_test(icet_features icet_features RANKS 1 3 4 8 LABELS icet)
 numacomp_add_mpi_test(icet_errors icet_errors RANKS 1 3 LABELS icet)
+
+# Installs numacomp into the build tree and builds tests/icet/consumer/hello_icet.c against it,
+# with CMake (find_package(numacomp), numacomp::icet) and with pkg-config (numacomp-icet), as
+# docs/ICET.md describes; runs both.
+get_filename_component(_icet_mpi_bin ${MPIEXEC_EXECUTABLE} DIRECTORY)
+find_program(NUMACOMP_MPICC NAMES mpicc HINTS ${_icet_mpi_bin})
+add_test(NAME icet_install
+         COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR}
+                 -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/icet_install
+                 -DSOURCE_DIR=${CMAKE_CURRENT_LIST_DIR}/icet/consumer
+                 -DMPIEXEC=${MPIEXEC_EXECUTABLE} -DMPICC=${NUMACOMP_MPICC}
+                 -P ${CMAKE_CURRENT_LIST_DIR}/icet/install_test.cmake)
+set_tests_properties(icet_install PROPERTIES LABELS "icet;install" TIMEOUT ${NUMACOMP_TEST_TIMEOUT}
+                     ENVIRONMENT "${NUMACOMP_MPI_TEST_ENV}" PROCESSORS 2)

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <numeric>
 #include <string>
@@ -27,7 +28,8 @@ const std::vector<std::string> kMachines = {"ud9", "esc4000", "two-socket-8gpu",
 const Topology& machine(const std::string& name) {
   static std::map<std::string, Topology> cache;
   auto it = cache.find(name);
-  if (it == cache.end()) it = cache.emplace(name, load_machine_xml(kDir + "/" + name + ".xml")).first;
+  if (it == cache.end())
+    it = cache.emplace(name, load_machine_xml(kDir + "/" + name + ".xml")).first;
   return it->second;
 }
 
@@ -36,7 +38,9 @@ int count_kind(const Topology& t, NodeKind k) {
                                         [&](const TopoNode& n) { return n.kind == k; }));
 }
 
-std::string cls(const Topology& t, int a, int b) { return t.path_class(a, b).to_string(); }
+std::string cls(const Topology& t, int a, int b) {
+  return t.path_class(a, b).to_string();
+}
 
 // The only host bridge of a one-IOH machine: the paper's root A.
 int the_hostbridge(const Topology& t) {
@@ -128,8 +132,62 @@ TEST(TopologyXml, NvSwitchBoxReadsTheNvlinkMatrix) {
   const Topology t10 = plan_placement(m, 10);
   EXPECT_EQ(t10.node(t10.rank_node[8]).kind, NodeKind::cpu);
   EXPECT_EQ(t10.node(t10.node(t10.rank_node[9]).parent).os_index, 1);
-  EXPECT_EQ(cls(t10, 8, 9), "SYS");  // NUMA 0 and NUMA 1 of one package
+  EXPECT_EQ(cls(t10, 8, 9), "SYS");   // NUMA 0 and NUMA 1 of one package
   EXPECT_EQ(cls(t10, 0, 8), "NODE");  // GPU 0 sits on NUMA 0
+}
+
+// UD9's XML with an NVLink matrix added: the GPU PCI devices have gp indexes 20, 22, 26, 28.
+std::string ud9_with(const std::string& distances, const std::string& misc = "") {
+  std::ifstream in(kDir + "/ud9.xml");
+  std::string xml((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (!misc.empty()) {
+    const auto machine_end = xml.rfind("  </object>\n</topology>");
+    xml.insert(machine_end, misc);
+  }
+  xml.insert(xml.rfind("</topology>"), distances);
+  return xml;
+}
+
+// hwloc's XML wants the character count of each value list.
+std::string values(const std::string& tag, const std::string& content) {
+  return "    <" + tag + " length=\"" + std::to_string(content.size()) + "\">" + content + "</" +
+         tag + ">\n";
+}
+
+TEST(TopologyXml, NvlinkMatrixOverPciDevices) {
+  // NVLink bridges on pairs (0,1) with 2 links and (2,3) with 4 links.
+  const std::string d =
+      "  <distances2 type=\"PCIDev\" nbobjs=\"4\" kind=\"9\" name=\"NVLinkBandwidth\" "
+      "indexing=\"gp\">\n" +
+      values("indexes", "20 22 26 28 ") +
+      values("u64values", "0 50000 0 0 50000 0 0 0 0 0 0 100000 0 0 100000 0 ") +
+      "  </distances2>\n";
+  const Topology t = plan_placement(load_machine_xml_text(ud9_with(d)), 4);
+  EXPECT_EQ(cls(t, 0, 1), "NV2");
+  EXPECT_EQ(cls(t, 2, 3), "NV4");
+  EXPECT_EQ(cls(t, 0, 2), "PHB");
+  // Binary swap's first round then travels over NVLink, the second through the IOH.
+  const Traffic tr = run(t, {2, 2}, locality_order(t), 1024);
+  for (const auto& f : tr.steps[0].flows) EXPECT_TRUE(f.nvlink);
+  for (const auto& f : tr.steps[1].flows) EXPECT_FALSE(f.nvlink);
+}
+
+TEST(TopologyXml, NvlinkMatrixThroughAnNvSwitch) {
+  // GPUs 0..2 reach an NVSwitch with 6 links each (150000 MB/s); GPU 3 has no NVLink. hwloc puts
+  // such switches into the matrix next to the GPUs (types differ: distances2hetero).
+  const std::string misc =
+      "    <object type=\"Misc\" subtype=\"NVSwitch\" name=\"NVSwitch0\" gp_index=\"900\"/>\n";
+  const std::string d =
+      "  <distances2hetero nbobjs=\"4\" kind=\"25\" name=\"NVLinkBandwidth\">\n" +
+      values("indexes", "PCIDev:20 PCIDev:22 PCIDev:26 Misc:900 ") +
+      values("u64values", "0 0 0 150000 0 0 0 150000 0 0 0 150000 150000 150000 150000 0 ") +
+      "  </distances2hetero>\n";
+  const Topology t = plan_placement(load_machine_xml_text(ud9_with(d, misc)), 4);
+  EXPECT_EQ(cls(t, 0, 1), "NV6");
+  EXPECT_EQ(cls(t, 0, 2), "NV6");
+  EXPECT_EQ(cls(t, 1, 2), "NV6");
+  EXPECT_EQ(cls(t, 0, 3), "PHB");
+  EXPECT_EQ(t.nvlinks.size(), 3u);
 }
 
 TEST(TopologyXml, EmptyLeavesTree) {
@@ -199,7 +257,8 @@ TEST(TopologyText, BadTextIsAnError) {
   std::string bad_kind = good;
   bad_kind.replace(bad_kind.find(" host "), 6, " moon ");
   EXPECT_THROW(Topology::from_text(bad_kind), Error);
-  EXPECT_THROW(Topology::from_text("numacomp-topology 1\nnode 0 host -\nnode 1 gpu 5\nend\n"), Error);
+  EXPECT_THROW(Topology::from_text("numacomp-topology 1\nnode 0 host -\nnode 1 gpu 5\nend\n"),
+               Error);
   // A rank on an interior node.
   EXPECT_THROW(Topology::from_text("numacomp-topology 1\nnode 0 host -\nrank 0 0\nend\n"), Error);
 }
@@ -424,12 +483,14 @@ TEST(Schedule, EveryMachineGivesValidPlans) {
             req.ordered = ordered;
             if (ordered) {
               req.visibility_order = identity_order(P);
-              for (int j = P - 1; j > 0; --j) std::swap(req.visibility_order[j], req.visibility_order[rng.below(j + 1)]);
+              for (int j = P - 1; j > 0; --j)
+                std::swap(req.visibility_order[j], req.visibility_order[rng.below(j + 1)]);
             }
             req.pixels = 37 * 29;
             req.traffic.bytes_per_pixel = 20;
-            const std::string what = name + " P=" + std::to_string(P) + " hosts=" +
-                                     std::to_string(hosts) + " " + strategy + (ordered ? " over" : " z");
+            const std::string what = name + " P=" + std::to_string(P) +
+                                     " hosts=" + std::to_string(hosts) + " " + strategy +
+                                     (ordered ? " over" : " z");
             Schedule s;
             ASSERT_NO_THROW(s = make_schedule(t, req)) << what;
             EXPECT_NO_THROW(s.plan.validate()) << what;
@@ -444,7 +505,8 @@ TEST(Schedule, EveryMachineGivesValidPlans) {
             double expect = 0;
             for (const auto& rp : s.plan.rank) {
               if (rp.fold == RankPlan::Fold::send) expect += s.plan.pixels;
-              for (const auto& rd : rp.rounds) expect += rd.input.size() - rd.pieces[rd.position].size();
+              for (const auto& rd : rp.rounds)
+                expect += rd.input.size() - rd.pieces[rd.position].size();
             }
             EXPECT_EQ(s.traffic.total_bytes(), expect * 20) << what;
           }
@@ -483,7 +545,8 @@ TEST(Schedule, RoundsClimbTheTreeAndNetComesLast) {
         ScheduleRequest req;
         req.pixels = 1 << 16;
         const Schedule s = make_schedule(t, req);
-        const std::string what = name + " P=" + std::to_string(P) + " hosts=" + std::to_string(hosts);
+        const std::string what =
+            name + " P=" + std::to_string(P) + " hosts=" + std::to_string(hosts);
         bool net = false;
         for (const auto& r : s.rounds) {
           if (net) {
@@ -507,7 +570,8 @@ TEST(Schedule, RoundsClimbTheTreeAndNetComesLast) {
           for (const auto& g : s.rounds[i].groups) {
             for (int m : g.ranks) {
               if (span[m] >= 0) {
-                EXPECT_TRUE(t.is_ancestor(g.lca, span[m])) << what << " round " << i + 1 << " rank " << m;
+                EXPECT_TRUE(t.is_ancestor(g.lca, span[m]))
+                    << what << " round " << i + 1 << " rank " << m;
               }
               span[m] = g.lca;
             }

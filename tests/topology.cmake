@@ -31,7 +31,18 @@ set_tests_properties(topo.cli.json PROPERTIES LABELS "cli" TIMEOUT 60 ENVIRONMEN
 add_test(NAME topo.cli.bad_xml
          COMMAND numacomp_cli topo --topology ${CMAKE_CURRENT_LIST_DIR}/test_topology.cpp)
 set_tests_properties(topo.cli.bad_xml PROPERTIES LABELS "cli" TIMEOUT 60 ENVIRONMENT "${_topo_env}"
-  PASS_REGULAR_EXPRESSION "numacomp: error: .*is not a valid hwloc XML file|numacomp: error: .*not a valid hwloc XML file")
+  PASS_REGULAR_EXPRESSION "numacomp: error: .*not a valid hwloc XML file")
+# --save writes the placed topology as text; --topology replays it exactly.
+add_test(NAME topo.cli.save
+         COMMAND numacomp_cli topo --topology ${NUMACOMP_TOPOLOGIES_DIR}/two-socket-8gpu.xml
+                 --ranks 6 --virtual-hosts 2 --save ${CMAKE_CURRENT_BINARY_DIR}/topo-saved.txt)
+set_tests_properties(topo.cli.save PROPERTIES LABELS "cli" TIMEOUT 60 ENVIRONMENT "${_topo_env}"
+                     FIXTURES_SETUP topo_saved)
+add_test(NAME topo.cli.replay
+         COMMAND numacomp_cli topo --topology ${CMAKE_CURRENT_BINARY_DIR}/topo-saved.txt)
+set_tests_properties(topo.cli.replay PROPERTIES LABELS "cli" TIMEOUT 60 ENVIRONMENT "${_topo_env}"
+  FIXTURES_REQUIRED topo_saved
+  PASS_REGULAR_EXPRESSION "6 ranks on 2 hosts.*r0 +X +PIX +NODE +NET +NET +NET")
 numacomp_add_mpi_test(topo.cli.virtual_hosts numacomp_cli ARGS topo RANKS 4
                       ENVIRONMENT NUMACOMP_VIRTUAL_HOSTS=2)
 set_tests_properties(topo.cli.virtual_hosts.np4 PROPERTIES

@@ -34,7 +34,7 @@ typedef void IceTVoid;
 typedef IceTInt32 IceTSizeType;
 
 struct IceTContextStruct;
-typedef struct IceTContextStruct *IceTContext;
+typedef struct IceTContextStruct* IceTContext;
 
 /* --- communicators ------------------------------------------------------------------------- */
 /* The function table of IceT 2.1. numacomp composites over MPI, so a context can only be made
@@ -44,45 +44,45 @@ struct IceTCommunicatorStruct;
 
 typedef struct IceTCommRequestStruct {
   IceTEnum magic_number;
-  IceTVoid *internals;
-} *IceTCommRequest;
+  IceTVoid* internals;
+} * IceTCommRequest;
 #define ICET_COMM_REQUEST_NULL ((IceTCommRequest)NULL)
 
 struct IceTCommunicatorStruct {
-  struct IceTCommunicatorStruct *(*Duplicate)(struct IceTCommunicatorStruct *self);
-  void (*Destroy)(struct IceTCommunicatorStruct *self);
-  struct IceTCommunicatorStruct *(*Subset)(struct IceTCommunicatorStruct *self, int count,
-                                           const IceTInt32 *ranks);
-  void (*Barrier)(struct IceTCommunicatorStruct *self);
-  void (*Send)(struct IceTCommunicatorStruct *self, const void *buf, int count,
-               IceTEnum datatype, int dest, int tag);
-  void (*Recv)(struct IceTCommunicatorStruct *self, void *buf, int count, IceTEnum datatype,
+  struct IceTCommunicatorStruct* (*Duplicate)(struct IceTCommunicatorStruct* self);
+  void (*Destroy)(struct IceTCommunicatorStruct* self);
+  struct IceTCommunicatorStruct* (*Subset)(struct IceTCommunicatorStruct* self, int count,
+                                           const IceTInt32* ranks);
+  void (*Barrier)(struct IceTCommunicatorStruct* self);
+  void (*Send)(struct IceTCommunicatorStruct* self, const void* buf, int count, IceTEnum datatype,
+               int dest, int tag);
+  void (*Recv)(struct IceTCommunicatorStruct* self, void* buf, int count, IceTEnum datatype,
                int src, int tag);
-  void (*Sendrecv)(struct IceTCommunicatorStruct *self, const void *sendbuf, int sendcount,
-                   IceTEnum sendtype, int dest, int sendtag, void *recvbuf, int recvcount,
+  void (*Sendrecv)(struct IceTCommunicatorStruct* self, const void* sendbuf, int sendcount,
+                   IceTEnum sendtype, int dest, int sendtag, void* recvbuf, int recvcount,
                    IceTEnum recvtype, int src, int recvtag);
-  void (*Gather)(struct IceTCommunicatorStruct *self, const void *sendbuf, int sendcount,
-                 IceTEnum datatype, void *recvbuf, int root);
-  void (*Gatherv)(struct IceTCommunicatorStruct *self, const void *sendbuf, int sendcount,
-                  IceTEnum datatype, void *recvbuf, const int *recvcounts,
-                  const int *recvoffsets, int root);
-  void (*Allgather)(struct IceTCommunicatorStruct *self, const void *sendbuf, int sendcount,
-                    IceTEnum datatype, void *recvbuf);
-  void (*Alltoall)(struct IceTCommunicatorStruct *self, const void *sendbuf, int sendcount,
-                   IceTEnum datatype, void *recvbuf);
-  IceTCommRequest (*Isend)(struct IceTCommunicatorStruct *self, const void *buf, int count,
+  void (*Gather)(struct IceTCommunicatorStruct* self, const void* sendbuf, int sendcount,
+                 IceTEnum datatype, void* recvbuf, int root);
+  void (*Gatherv)(struct IceTCommunicatorStruct* self, const void* sendbuf, int sendcount,
+                  IceTEnum datatype, void* recvbuf, const int* recvcounts, const int* recvoffsets,
+                  int root);
+  void (*Allgather)(struct IceTCommunicatorStruct* self, const void* sendbuf, int sendcount,
+                    IceTEnum datatype, void* recvbuf);
+  void (*Alltoall)(struct IceTCommunicatorStruct* self, const void* sendbuf, int sendcount,
+                   IceTEnum datatype, void* recvbuf);
+  IceTCommRequest (*Isend)(struct IceTCommunicatorStruct* self, const void* buf, int count,
                            IceTEnum datatype, int dest, int tag);
-  IceTCommRequest (*Irecv)(struct IceTCommunicatorStruct *self, void *buf, int count,
+  IceTCommRequest (*Irecv)(struct IceTCommunicatorStruct* self, void* buf, int count,
                            IceTEnum datatype, int src, int tag);
-  void (*Wait)(struct IceTCommunicatorStruct *self, IceTCommRequest *request);
-  int (*Waitany)(struct IceTCommunicatorStruct *self, int count,
-                 IceTCommRequest *array_of_requests);
-  int (*Comm_size)(struct IceTCommunicatorStruct *self);
-  int (*Comm_rank)(struct IceTCommunicatorStruct *self);
-  void *data;
+  void (*Wait)(struct IceTCommunicatorStruct* self, IceTCommRequest* request);
+  int (*Waitany)(struct IceTCommunicatorStruct* self, int count,
+                 IceTCommRequest* array_of_requests);
+  int (*Comm_size)(struct IceTCommunicatorStruct* self);
+  int (*Comm_rank)(struct IceTCommunicatorStruct* self);
+  void* data;
 };
 
-typedef struct IceTCommunicatorStruct *IceTCommunicator;
+typedef struct IceTCommunicatorStruct* IceTCommunicator;
 #define ICET_COMM_NULL ((IceTCommunicator)NULL)
 
 /* --- contexts ------------------------------------------------------------------------------ */
@@ -113,7 +113,7 @@ ICET_EXPORT void icetCopyState(IceTContext dest, const IceTContext src);
 
 /* --- geometry bounds ----------------------------------------------------------------------- */
 ICET_EXPORT void icetBoundingVertices(IceTInt size, IceTEnum type, IceTSizeType stride,
-                                      IceTSizeType count, const IceTVoid *pointer);
+                                      IceTSizeType count, const IceTVoid* pointer);
 ICET_EXPORT void icetBoundingBoxd(IceTDouble x_min, IceTDouble x_max, IceTDouble y_min,
                                   IceTDouble y_max, IceTDouble z_min, IceTDouble z_max);
 ICET_EXPORT void icetBoundingBoxf(IceTFloat x_min, IceTFloat x_max, IceTFloat y_min,
@@ -127,7 +127,7 @@ ICET_EXPORT void icetPhysicalRenderSize(IceTInt width, IceTInt height);
 
 /* --- images -------------------------------------------------------------------------------- */
 typedef struct {
-  IceTVoid *opaque_internals;
+  IceTVoid* opaque_internals;
 } IceTImage;
 
 #define ICET_IMAGE_COLOR_RGBA_UBYTE (IceTEnum)0xC001
@@ -148,19 +148,19 @@ ICET_EXPORT IceTEnum icetImageGetDepthFormat(const IceTImage image);
 ICET_EXPORT IceTSizeType icetImageGetWidth(const IceTImage image);
 ICET_EXPORT IceTSizeType icetImageGetHeight(const IceTImage image);
 ICET_EXPORT IceTSizeType icetImageGetNumPixels(const IceTImage image);
-ICET_EXPORT IceTUByte *icetImageGetColorub(IceTImage image);
-ICET_EXPORT IceTUInt *icetImageGetColorui(IceTImage image);
-ICET_EXPORT IceTFloat *icetImageGetColorf(IceTImage image);
-ICET_EXPORT IceTFloat *icetImageGetDepthf(IceTImage image);
-ICET_EXPORT const IceTUByte *icetImageGetColorcub(const IceTImage image);
-ICET_EXPORT const IceTUInt *icetImageGetColorcui(const IceTImage image);
-ICET_EXPORT const IceTFloat *icetImageGetColorcf(const IceTImage image);
-ICET_EXPORT const IceTFloat *icetImageGetDepthcf(const IceTImage image);
-ICET_EXPORT void icetImageCopyColorub(const IceTImage image, IceTUByte *color_buffer,
+ICET_EXPORT IceTUByte* icetImageGetColorub(IceTImage image);
+ICET_EXPORT IceTUInt* icetImageGetColorui(IceTImage image);
+ICET_EXPORT IceTFloat* icetImageGetColorf(IceTImage image);
+ICET_EXPORT IceTFloat* icetImageGetDepthf(IceTImage image);
+ICET_EXPORT const IceTUByte* icetImageGetColorcub(const IceTImage image);
+ICET_EXPORT const IceTUInt* icetImageGetColorcui(const IceTImage image);
+ICET_EXPORT const IceTFloat* icetImageGetColorcf(const IceTImage image);
+ICET_EXPORT const IceTFloat* icetImageGetDepthcf(const IceTImage image);
+ICET_EXPORT void icetImageCopyColorub(const IceTImage image, IceTUByte* color_buffer,
                                       IceTEnum color_format);
-ICET_EXPORT void icetImageCopyColorf(const IceTImage image, IceTFloat *color_buffer,
+ICET_EXPORT void icetImageCopyColorf(const IceTImage image, IceTFloat* color_buffer,
                                      IceTEnum color_format);
-ICET_EXPORT void icetImageCopyDepthf(const IceTImage image, IceTFloat *depth_buffer,
+ICET_EXPORT void icetImageCopyDepthf(const IceTImage image, IceTFloat* depth_buffer,
                                      IceTEnum depth_format);
 
 /* --- strategies ---------------------------------------------------------------------------- */
@@ -171,7 +171,7 @@ ICET_EXPORT void icetImageCopyDepthf(const IceTImage image, IceTFloat *depth_buf
 #define ICET_STRATEGY_VTREE (IceTEnum)0x6005
 
 ICET_EXPORT void icetStrategy(IceTEnum strategy);
-ICET_EXPORT const char *icetGetStrategyName(void);
+ICET_EXPORT const char* icetGetStrategyName(void);
 
 #define ICET_SINGLE_IMAGE_STRATEGY_AUTOMATIC (IceTEnum)0x7001
 #define ICET_SINGLE_IMAGE_STRATEGY_BSWAP (IceTEnum)0x7002
@@ -181,7 +181,7 @@ ICET_EXPORT const char *icetGetStrategyName(void);
 #define ICET_SINGLE_IMAGE_STRATEGY_BSWAP_FOLDING (IceTEnum)0x7006
 
 ICET_EXPORT void icetSingleImageStrategy(IceTEnum strategy);
-ICET_EXPORT const char *icetGetSingleImageStrategyName(void);
+ICET_EXPORT const char* icetGetSingleImageStrategyName(void);
 
 /* --- composite mode and order -------------------------------------------------------------- */
 #define ICET_COMPOSITE_MODE_Z_BUFFER (IceTEnum)0x0301
@@ -189,32 +189,31 @@ ICET_EXPORT const char *icetGetSingleImageStrategyName(void);
 ICET_EXPORT void icetCompositeMode(IceTEnum mode);
 
 /* process_ranks[i] is the rank at position i, front (nearest the viewer) first. */
-ICET_EXPORT void icetCompositeOrder(const IceTInt *process_ranks);
+ICET_EXPORT void icetCompositeOrder(const IceTInt* process_ranks);
 
 /* numacomp: only the trivial group (each rank alone) is supported. */
-ICET_EXPORT void icetDataReplicationGroup(IceTInt size, const IceTInt *processes);
+ICET_EXPORT void icetDataReplicationGroup(IceTInt size, const IceTInt* processes);
 ICET_EXPORT void icetDataReplicationGroupColor(IceTInt color);
 
 /* --- drawing ------------------------------------------------------------------------------- */
-typedef void (*IceTDrawCallbackType)(const IceTDouble *projection_matrix,
-                                     const IceTDouble *modelview_matrix,
-                                     const IceTFloat *background_color,
-                                     const IceTInt *readback_viewport, IceTImage result);
+typedef void (*IceTDrawCallbackType)(const IceTDouble* projection_matrix,
+                                     const IceTDouble* modelview_matrix,
+                                     const IceTFloat* background_color,
+                                     const IceTInt* readback_viewport, IceTImage result);
 
 ICET_EXPORT void icetDrawCallback(IceTDrawCallbackType callback);
 
 /* Both are collective: every rank of the context's communicator must call them. The returned
  * image belongs to the context and stays valid until the next frame. */
-ICET_EXPORT IceTImage icetDrawFrame(const IceTDouble *projection_matrix,
-                                    const IceTDouble *modelview_matrix,
-                                    const IceTFloat *background_color);
+ICET_EXPORT IceTImage icetDrawFrame(const IceTDouble* projection_matrix,
+                                    const IceTDouble* modelview_matrix,
+                                    const IceTFloat* background_color);
 
-ICET_EXPORT IceTImage icetCompositeImage(const IceTVoid *color_buffer,
-                                         const IceTVoid *depth_buffer,
-                                         const IceTInt *valid_pixels_viewport,
-                                         const IceTDouble *projection_matrix,
-                                         const IceTDouble *modelview_matrix,
-                                         const IceTFloat *background_color);
+ICET_EXPORT IceTImage icetCompositeImage(const IceTVoid* color_buffer, const IceTVoid* depth_buffer,
+                                         const IceTInt* valid_pixels_viewport,
+                                         const IceTDouble* projection_matrix,
+                                         const IceTDouble* modelview_matrix,
+                                         const IceTFloat* background_color);
 
 /* --- diagnostics --------------------------------------------------------------------------- */
 #define ICET_DIAG_OFF (IceTEnum)0x0000
@@ -337,15 +336,15 @@ ICET_EXPORT void icetDiagnostics(IceTBitField mask);
 
 /* The numacomp schedule the current strategy state maps to, e.g. "radixk:4,2" or "bswap"
  * (numacomp's Strategy spelling with the k-vector resolved). Owned by the context. */
-ICET_EXPORT const char *numacompIcetGetScheduleName(void);
+ICET_EXPORT const char* numacompIcetGetScheduleName(void);
 
-ICET_EXPORT void icetGetDoublev(IceTEnum pname, IceTDouble *params);
-ICET_EXPORT void icetGetFloatv(IceTEnum pname, IceTFloat *params);
-ICET_EXPORT void icetGetIntegerv(IceTEnum pname, IceTInt *params);
-ICET_EXPORT void icetGetBooleanv(IceTEnum pname, IceTBoolean *params);
-ICET_EXPORT void icetGetEnumv(IceTEnum pname, IceTEnum *params);
-ICET_EXPORT void icetGetBitFieldv(IceTEnum pname, IceTBitField *bitfield);
-ICET_EXPORT void icetGetPointerv(IceTEnum pname, IceTVoid **params);
+ICET_EXPORT void icetGetDoublev(IceTEnum pname, IceTDouble* params);
+ICET_EXPORT void icetGetFloatv(IceTEnum pname, IceTFloat* params);
+ICET_EXPORT void icetGetIntegerv(IceTEnum pname, IceTInt* params);
+ICET_EXPORT void icetGetBooleanv(IceTEnum pname, IceTBoolean* params);
+ICET_EXPORT void icetGetEnumv(IceTEnum pname, IceTEnum* params);
+ICET_EXPORT void icetGetBitFieldv(IceTEnum pname, IceTBitField* bitfield);
+ICET_EXPORT void icetGetPointerv(IceTEnum pname, IceTVoid** params);
 
 ICET_EXPORT void icetEnable(IceTEnum pname);
 ICET_EXPORT void icetDisable(IceTEnum pname);

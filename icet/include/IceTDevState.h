@@ -14,7 +14,7 @@ extern "C" {
 
 ICET_EXPORT void icetStateSetInteger(IceTEnum pname, IceTInt value);
 ICET_EXPORT void icetStateSetIntegerv(IceTEnum pname, IceTSizeType num_entries,
-                                      const IceTInt *data);
+                                      const IceTInt* data);
 
 #ifdef __cplusplus
 }

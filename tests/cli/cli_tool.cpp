@@ -59,9 +59,9 @@ Args parse(int argc, char** argv, int first) {
   for (int i = first; i < argc; ++i) {
     const std::string s = argv[i];
     if (s == "--with-z") {
-      a.opts[s] = "1";
+      a.opts.insert_or_assign(s, std::string(1, '1'));  // a flag without a value
     } else if (s.rfind("--", 0) == 0) {
-      if (i + 1 >= argc) throw Error("option " + s + " needs a value");
+      if (i + 1 >= argc) throw Error(s + ": option needs a value");
       a.opts[s] = argv[++i];
     } else {
       a.positional.push_back(s);

@@ -23,13 +23,13 @@
 
 #include "icet_test.h"
 
-int main(int argc, char **argv) {
+int main(int argc, char** argv) {
   static const int tiles[3][4] = {{3, 5, 37, 23}, {0, 0, 1, 1}, {0, 0, 16, 9}};
   const IceTFloat background[4] = {0.1f, 0.3f, 0.5f, 1.0f};
   IceTCommunicator comm;
   IceTContext context;
   IceTInt rank, num_proc;
-  IceTInt *order;
+  IceTInt* order;
   int ordered, frame = 0, t, s, si, total;
 
   MPI_Init(&argc, &argv);
@@ -53,8 +53,14 @@ int main(int argc, char **argv) {
       const int uses_si =
           kStrategies[s] == ICET_STRATEGY_SEQUENTIAL || kStrategies[s] == ICET_STRATEGY_REDUCE;
       for (si = 0; si < (uses_si ? NUM_SINGLE_IMAGE_STRATEGIES : 1); ++si, ++frame) {
-        TestFrame f = {tiles[t][0], tiles[t][1], tiles[t][2], tiles[t][3],
-                       ICET_IMAGE_COLOR_RGBA_FLOAT, 1, 3000u + (unsigned)frame, 0};
+        TestFrame f = {tiles[t][0],
+                       tiles[t][1],
+                       tiles[t][2],
+                       tiles[t][3],
+                       ICET_IMAGE_COLOR_RGBA_FLOAT,
+                       1,
+                       3000u + (unsigned)frame,
+                       0};
         const int display = (frame * 3) % num_proc;
         const int correct = frame % 2;
         char what[160];
@@ -79,14 +85,14 @@ int main(int argc, char **argv) {
                  ordered ? "ordered" : "unordered", correct ? ", background corrected" : "");
 
         make_partial(&f, rank, &part);
-        image = icetCompositeImage(part.color, NULL, part.has_valid ? part.valid : NULL, NULL,
-                                   NULL, background);
+        image = icetCompositeImage(part.color, NULL, part.has_valid ? part.valid : NULL, NULL, NULL,
+                                   background);
         expect_error(ICET_NO_ERROR, what);
 
         if (rank == display) {
           const long n = (long)f.width * f.height;
-          double *rgba = malloc(sizeof(double) * 4 * (size_t)n);
-          double *depth = malloc(sizeof(double) * (size_t)n);
+          double* rgba = malloc(sizeof(double) * 4 * (size_t)n);
+          double* depth = malloc(sizeof(double) * (size_t)n);
           reference_composite(&f, num_proc, ordered ? order : NULL, NULL, background, correct, rgba,
                               depth);
           compare_with_reference(image, &f, rgba, depth, 0, n, 1e-5, -1.0, what);

@@ -16,7 +16,7 @@
 static IceTInt g_rank, g_size;
 
 /* A collective call must fail on every rank with `code` and return the null image. */
-static void expect_collective_failure(IceTImage image, IceTEnum code, const char *what) {
+static void expect_collective_failure(IceTImage image, IceTEnum code, const char* what) {
   expect_error(code, what);
   if (!icetImageIsNull(image)) fail_check("%s: returned an image", what);
 }
@@ -71,7 +71,7 @@ static void test_bad_enums(void) {
 }
 
 static void test_composite_order(void) {
-  IceTInt *order = malloc(sizeof(IceTInt) * (size_t)g_size);
+  IceTInt* order = malloc(sizeof(IceTInt) * (size_t)g_size);
   int i;
   for (i = 0; i < g_size; ++i) order[i] = 0; /* rank 0 listed P times */
   icetCompositeOrder(order);
@@ -97,17 +97,19 @@ static void test_frames(void) {
   icetStrategy(ICET_STRATEGY_REDUCE);
 
   /* One rank forgets its colour buffer: every rank fails, none blocks. */
-  image = icetCompositeImage(g_rank == g_size - 1 ? NULL : part.color, part.depth, NULL, NULL,
-                             NULL, bg);
+  image = icetCompositeImage(g_rank == g_size - 1 ? NULL : part.color, part.depth, NULL, NULL, NULL,
+                             bg);
   expect_collective_failure(image, ICET_INVALID_VALUE, "NULL colour buffer on the last rank");
 
   /* The ranks disagree on the tile size: the Compositor's agreement refuses it on all ranks. */
   icetResetTiles();
   icetAddTile(0, 0, g_rank == 0 && g_size > 1 ? f.width - 1 : f.width, f.height, 0);
-  image = icetCompositeImage(part.color, part.depth, NULL, NULL, NULL, bg);
-  expect_collective_failure(image, g_size > 1 ? ICET_INVALID_VALUE : ICET_NO_ERROR,
-                            "tile sizes that differ between ranks");
-  if (g_size == 1 && icetImageIsNull(image)) fail_check("one rank: no image");
+  image = icetCompositeImage(part.color, part.depth, part.has_valid ? part.valid : NULL, NULL, NULL,
+                             bg);
+  if (g_size > 1)
+    expect_collective_failure(image, ICET_INVALID_VALUE, "tile sizes that differ between ranks");
+  else
+    expect_error(ICET_NO_ERROR, "one rank, one tile size");
   icetResetTiles();
   icetAddTile(0, 0, f.width, f.height, 0);
 
@@ -133,12 +135,13 @@ static void test_frames(void) {
   icetCompositeMode(ICET_COMPOSITE_MODE_Z_BUFFER);
 
   /* Accessors of the wrong type fail without crashing. */
-  image = icetCompositeImage(part.color, part.depth, NULL, NULL, NULL, bg);
+  image = icetCompositeImage(part.color, part.depth, part.has_valid ? part.valid : NULL, NULL, NULL,
+                             bg);
   expect_error(ICET_NO_ERROR, "a correct frame after the errors");
   if (g_rank == 0) {
     const long n = (long)f.width * f.height;
-    double *rgba = malloc(sizeof(double) * 4 * (size_t)n);
-    double *depth = malloc(sizeof(double) * (size_t)n);
+    double* rgba = malloc(sizeof(double) * 4 * (size_t)n);
+    double* depth = malloc(sizeof(double) * (size_t)n);
     IceTFloat dummy[4];
     if (icetImageGetColorf(image) != NULL) fail_check("float colour of a ubyte image");
     expect_error(ICET_INVALID_OPERATION, "icetImageGetColorf on a ubyte image");
@@ -179,7 +182,7 @@ static void test_no_context(void) {
   expect_error(ICET_NO_ERROR, "icetSetContext(saved)");
 }
 
-int main(int argc, char **argv) {
+int main(int argc, char** argv) {
   IceTCommunicator comm;
   IceTContext context;
   int total;

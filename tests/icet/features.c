@@ -25,13 +25,15 @@
 
 static IceTInt g_rank, g_size;
 
-static double *alloc_d(long n) { return malloc(sizeof(double) * (size_t)(n > 0 ? n : 1)); }
+static double* alloc_d(long n) {
+  return malloc(sizeof(double) * (size_t)(n > 0 ? n : 1));
+}
 
 /* Composites f's partial images with the current state and checks the result on the display rank
  * (the tile's display rank must be `display`). */
-static void composite_and_check(const TestFrame *f, int display, const IceTInt *order,
-                                const float bg[4], int correct, double color_tol,
-                                double depth_tol, const char *what) {
+static void composite_and_check(const TestFrame* f, int display, const IceTInt* order,
+                                const float bg[4], int correct, double color_tol, double depth_tol,
+                                const char* what) {
   Partial part;
   IceTImage image;
   const int use_depth = !f->blend;
@@ -81,7 +83,7 @@ static void test_rgb_float(void) {
 static void test_blend_ubyte(void) {
   const float bg[4] = {0.2f, 0.4f, 0.6f, 1.0f};
   TestFrame f = {0, 0, 31, 19, ICET_IMAGE_COLOR_RGBA_UBYTE, 1, 13u, 0};
-  IceTInt *order = malloc(sizeof(IceTInt) * (size_t)g_size);
+  IceTInt* order = malloc(sizeof(IceTInt) * (size_t)g_size);
   const int display = g_size / 2;
   icetSetColorFormat(ICET_IMAGE_COLOR_RGBA_UBYTE);
   icetSetDepthFormat(ICET_IMAGE_DEPTH_NONE);
@@ -94,8 +96,7 @@ static void test_blend_ubyte(void) {
   icetEnable(ICET_CORRECT_COLORED_BACKGROUND);
   icetResetTiles();
   icetAddTile(0, 0, f.width, f.height, display);
-  composite_and_check(&f, display, order, bg, 1, g_size * 0.5 / 255.0 + 1e-9, -1.0,
-                      "blend_ubyte");
+  composite_and_check(&f, display, order, bg, 1, g_size * 0.5 / 255.0 + 1e-9, -1.0, "blend_ubyte");
   icetDisable(ICET_CORRECT_COLORED_BACKGROUND);
   icetDisable(ICET_ORDERED_COMPOSITE);
   free(order);
@@ -114,7 +115,7 @@ static void test_distributed(void) {
   icetAddTile(0, 0, f.width, f.height, 0);
   for (s = 0; s < NUM_STRATEGIES; ++s) {
     IceTInt tile, offset, num;
-    IceTInt *all = malloc(sizeof(IceTInt) * 2 * (size_t)g_size);
+    IceTInt* all = malloc(sizeof(IceTInt) * 2 * (size_t)g_size);
     IceTInt mine[2];
     Partial part;
     IceTImage image;
@@ -156,18 +157,19 @@ static void test_distributed(void) {
   icetEnable(ICET_COLLECT_IMAGES);
 }
 
-/* --- draw callback ------------------------------------------------------------------------------ */
+/* --- draw callback ------------------------------------------------------------------------------
+ */
 static TestFrame g_draw_frame;
 static int g_calls;
 static IceTInt g_expected_readback[4];
 
-static void draw(const IceTDouble *projection, const IceTDouble *modelview,
-                 const IceTFloat *background, const IceTInt *readback, IceTImage result) {
-  const TestFrame *f = &g_draw_frame;
+static void draw(const IceTDouble* projection, const IceTDouble* modelview,
+                 const IceTFloat* background, const IceTInt* readback, IceTImage result) {
+  const TestFrame* f = &g_draw_frame;
   const int pw = (int)icetImageGetWidth(result), ph = (int)icetImageGetHeight(result);
   IceTBoolean drawing = 0;
-  IceTUByte *color = icetImageGetColorub(result);
-  IceTFloat *depth = icetImageGetDepthf(result);
+  IceTUByte* color = icetImageGetColorub(result);
+  IceTFloat* depth = icetImageGetDepthf(result);
   Partial part;
   int x, y;
   ++g_calls;
@@ -194,7 +196,7 @@ static void draw(const IceTDouble *projection, const IceTDouble *modelview,
   for (y = readback[1]; y < readback[1] + readback[3]; ++y)
     for (x = readback[0]; x < readback[0] + readback[2]; ++x) {
       const long src = (long)y * f->width + x, dst = (long)y * pw + x;
-      memcpy(color + 4 * dst, (unsigned char *)part.color + 4 * src, 4);
+      memcpy(color + 4 * dst, (unsigned char*)part.color + 4 * src, 4);
       depth[dst] = part.depth[src];
     }
   free_partial(&part);
@@ -227,7 +229,7 @@ static void test_draw_callback(void) {
   const IceTDouble identity[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
   const float bg[4] = {0.1f, 0.2f, 0.3f, 1.0f};
   TestFrame f = {4, 2, 32, 16, ICET_IMAGE_COLOR_RGBA_UBYTE, 0, 15u, 1};
-  IceTInt *boxes = malloc(sizeof(IceTInt) * 4 * (size_t)g_size);
+  IceTInt* boxes = malloc(sizeof(IceTInt) * 4 * (size_t)g_size);
   double ndc[4];
   int r, pass;
   g_draw_frame = f;
@@ -337,7 +339,8 @@ static void test_state(void) {
   if (g_size == 8) {
     icetStateSetInteger(ICET_MAGIC_K, 4);
     icetGetIntegerv(NUMACOMP_ICET_K_VECTOR, k);
-    if (k[0] != 4 || k[1] != 2) fail_check("8 ranks, ICET_MAGIC_K 4: k = %d,%d not 4,2", k[0], k[1]);
+    if (k[0] != 4 || k[1] != 2)
+      fail_check("8 ranks, ICET_MAGIC_K 4: k = %d,%d not 4,2", k[0], k[1]);
   }
   icetSingleImageStrategy(ICET_SINGLE_IMAGE_STRATEGY_BSWAP);
   icetGetIntegerv(NUMACOMP_ICET_NUM_ROUNDS, &rounds);
@@ -392,14 +395,14 @@ static void test_image_copies_and_contexts(void) {
   icetResetTiles();
   icetAddTile(0, 0, f.width, f.height, 0);
   make_partial(&f, g_rank, &part);
-  image = icetCompositeImage(part.color, part.depth, part.has_valid ? part.valid : NULL, NULL,
-                             NULL, bg);
+  image = icetCompositeImage(part.color, part.depth, part.has_valid ? part.valid : NULL, NULL, NULL,
+                             bg);
   expect_error(ICET_NO_ERROR, "copies frame");
   if (g_rank == 0) {
     IceTFloat fl[4 * 15], d[15];
     IceTUByte ub[4 * 15];
-    const IceTUByte *c8 = icetImageGetColorcub(image);
-    const IceTFloat *dd = icetImageGetDepthcf(image);
+    const IceTUByte* c8 = icetImageGetColorcub(image);
+    const IceTFloat* dd = icetImageGetDepthcf(image);
     int i;
     icetImageCopyColorf(image, fl, ICET_IMAGE_COLOR_RGBA_FLOAT);
     icetImageCopyColorub(image, ub, ICET_IMAGE_COLOR_RGBA_UBYTE);
@@ -433,7 +436,7 @@ static void test_image_copies_and_contexts(void) {
   icetSetContext(first);
 }
 
-int main(int argc, char **argv) {
+int main(int argc, char** argv) {
   IceTCommunicator comm;
   IceTContext context;
   int total;

@@ -15,7 +15,7 @@ static int my_rank(void) {
   return r;
 }
 
-void fail_check(const char *fmt, ...) {
+void fail_check(const char* fmt, ...) {
   va_list ap;
   char msg[512];
   va_start(ap, fmt);
@@ -26,9 +26,11 @@ void fail_check(const char *fmt, ...) {
   ++g_failures;
 }
 
-int failures(void) { return g_failures; }
+int failures(void) {
+  return g_failures;
+}
 
-int finish_test(const char *name) {
+int finish_test(const char* name) {
   int total = 0;
   MPI_Allreduce(&g_failures, &total, 1, MPI_INT, MPI_SUM, MPI_COMM_WORLD);
   if (my_rank() == 0) {
@@ -40,7 +42,7 @@ int finish_test(const char *name) {
   return total;
 }
 
-void expect_error(IceTEnum expected, const char *what) {
+void expect_error(IceTEnum expected, const char* what) {
   const IceTEnum got = icetGetError();
   if (got != expected) fail_check("%s: icetGetError() is 0x%X, expected 0x%X", what, got, expected);
 }
@@ -71,7 +73,7 @@ static size_t color_bytes(IceTEnum f) {
 
 /* Rank r's valid pixels: every third rank has the whole buffer, the others a sub-rectangle that
  * may be empty on tiny tiles. */
-static void valid_viewport(const TestFrame *f, int rank, Partial *p) {
+static void valid_viewport(const TestFrame* f, int rank, Partial* p) {
   unsigned h = hash3(f->seed, (unsigned)rank, 0xFFFFFFFFu);
   int x0, y0, x1, y1;
   p->has_valid = !f->full_valid && rank % 3 != 2;
@@ -105,7 +107,7 @@ typedef struct {
   float cf[4];
 } Fragment;
 
-static Fragment fragment(const TestFrame *f, int rank, long i) {
+static Fragment fragment(const TestFrame* f, int rank, long i) {
   Fragment fr;
   const unsigned h = hash3(f->seed, (unsigned)rank, (unsigned)i);
   const unsigned h2 = hash3(f->seed ^ 0x5bd1e995u, (unsigned)rank, (unsigned)i);
@@ -130,7 +132,7 @@ static Fragment fragment(const TestFrame *f, int rank, long i) {
   return fr;
 }
 
-void make_partial(const TestFrame *f, int rank, Partial *p) {
+void make_partial(const TestFrame* f, int rank, Partial* p) {
   const long n = (long)f->width * f->height;
   const size_t bpp = color_bytes(f->color_format);
   long i;
@@ -140,8 +142,8 @@ void make_partial(const TestFrame *f, int rank, Partial *p) {
   for (i = 0; i < n; ++i) {
     const int x = (int)(i % f->width), y = (int)(i / f->width);
     const Fragment fr = fragment(f, rank, i);
-    unsigned char *c8 = p->color ? (unsigned char *)p->color + (size_t)i * bpp : NULL;
-    float *cf = (float *)c8;
+    unsigned char* c8 = p->color ? (unsigned char*)p->color + (size_t)i * bpp : NULL;
+    float* cf = (float*)c8;
     int ch;
     if (!inside(p->valid, x, y)) {
       /* Garbage outside the valid viewport: a depth that would win and a bright colour. */
@@ -171,18 +173,17 @@ void make_partial(const TestFrame *f, int rank, Partial *p) {
   }
 }
 
-void free_partial(Partial *p) {
+void free_partial(Partial* p) {
   free(p->color);
   free(p->depth);
   p->color = NULL;
   p->depth = NULL;
 }
 
-void reference_composite(const TestFrame *f, int ranks, const IceTInt *order,
-                         const IceTInt *valid, const float bg[4], int correct_background,
-                         double *rgba, double *depth) {
+void reference_composite(const TestFrame* f, int ranks, const IceTInt* order, const IceTInt* valid,
+                         const float bg[4], int correct_background, double* rgba, double* depth) {
   const long n = (long)f->width * f->height;
-  Partial *parts = calloc((size_t)ranks, sizeof(Partial));
+  Partial* parts = calloc((size_t)ranks, sizeof(Partial));
   double bgd[4];
   unsigned char word[4];
   int r, ch;
@@ -228,13 +229,13 @@ void reference_composite(const TestFrame *f, int ranks, const IceTInt *order,
   free(parts);
 }
 
-long compare_with_reference(IceTImage image, const TestFrame *f, const double *rgba,
-                            const double *depth, long begin, long end, double color_tol,
-                            double depth_tol, const char *what) {
+long compare_with_reference(IceTImage image, const TestFrame* f, const double* rgba,
+                            const double* depth, long begin, long end, double color_tol,
+                            double depth_tol, const char* what) {
   const IceTEnum cf = icetImageGetColorFormat(image);
-  const IceTUByte *c8 = NULL;
-  const IceTFloat *cfl = NULL;
-  const IceTFloat *d = NULL;
+  const IceTUByte* c8 = NULL;
+  const IceTFloat* cfl = NULL;
+  const IceTFloat* d = NULL;
   const int channels = cf == ICET_IMAGE_COLOR_RGB_FLOAT ? 3 : 4;
   long bad = 0, i;
   if (icetImageIsNull(image)) {
@@ -272,11 +273,11 @@ long compare_with_reference(IceTImage image, const TestFrame *f, const double *r
     if (d && fabs(d[i] - depth[i]) > depth_tol) wrong = 1;
     if (wrong) {
       if (bad < 3)
-        fail_check("%s: pixel (%ld, %ld) is (%.9g %.9g %.9g %.9g) depth %.9g, reference "
-                   "(%.9g %.9g %.9g %.9g) depth %.9g, tolerance %g",
-                   what, i % f->width, i / f->width, got[0], got[1], got[2], got[3],
-                   d ? d[i] : -1.0, rgba[4 * i], rgba[4 * i + 1], rgba[4 * i + 2],
-                   rgba[4 * i + 3], depth[i], color_tol);
+        fail_check(
+            "%s: pixel (%ld, %ld) is (%.9g %.9g %.9g %.9g) depth %.9g, reference "
+            "(%.9g %.9g %.9g %.9g) depth %.9g, tolerance %g",
+            what, i % f->width, i / f->width, got[0], got[1], got[2], got[3], d ? d[i] : -1.0,
+            rgba[4 * i], rgba[4 * i + 1], rgba[4 * i + 2], rgba[4 * i + 3], depth[i], color_tol);
       ++bad;
     }
   }
@@ -284,7 +285,7 @@ long compare_with_reference(IceTImage image, const TestFrame *f, const double *r
   return bad;
 }
 
-void shuffled_order(int n, unsigned seed, IceTInt *order) {
+void shuffled_order(int n, unsigned seed, IceTInt* order) {
   int i;
   for (i = 0; i < n; ++i) order[i] = i;
   for (i = n - 1; i > 0; --i) {

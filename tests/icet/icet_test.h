@@ -15,10 +15,10 @@
 
 /* What every rank composites in one frame. */
 typedef struct {
-  IceTInt tile_x, tile_y;  /* the tile's position in the display */
-  int width, height;       /* the tile, and so every buffer */
-  IceTEnum color_format;   /* ICET_IMAGE_COLOR_* */
-  int blend;               /* 0: z-buffer, 1: blend */
+  IceTInt tile_x, tile_y; /* the tile's position in the display */
+  int width, height;      /* the tile, and so every buffer */
+  IceTEnum color_format;  /* ICET_IMAGE_COLOR_* */
+  int blend;              /* 0: z-buffer, 1: blend */
   unsigned seed;
   int full_valid; /* every rank's whole buffer is valid (no valid pixels viewport) */
 } TestFrame;
@@ -26,14 +26,14 @@ typedef struct {
 /* One rank's pre-rendered input, as its renderer would have left it. Pixels outside `valid` (when
  * has_valid) hold garbage that must not reach the result. */
 typedef struct {
-  void *color; /* NULL for ICET_IMAGE_COLOR_NONE */
-  float *depth;
+  void* color; /* NULL for ICET_IMAGE_COLOR_NONE */
+  float* depth;
   IceTInt valid[4];
   int has_valid;
 } Partial;
 
-void make_partial(const TestFrame *f, int rank, Partial *p);
-void free_partial(Partial *p);
+void make_partial(const TestFrame* f, int rank, Partial* p);
+void free_partial(Partial* p);
 
 /* The reference composite of the partial images of ranks 0..ranks-1 in visibility order `order`
  * (front first; NULL means rank order), in double. `valid` (NULL: each rank's valid viewport of
@@ -43,29 +43,28 @@ void free_partial(Partial *p);
  * z-buffer mode fills pixels without a fragment with the background colour (for ubyte the
  * truncated byte IceT packs); blend mode composites on black and, when correct_background is set
  * and the background is not black, blends the background under the result. */
-void reference_composite(const TestFrame *f, int ranks, const IceTInt *order,
-                         const IceTInt *valid, const float bg[4], int correct_background,
-                         double *rgba, double *depth);
+void reference_composite(const TestFrame* f, int ranks, const IceTInt* order, const IceTInt* valid,
+                         const float bg[4], int correct_background, double* rgba, double* depth);
 
 /* Compares pixels [begin, end) of `image` with the reference. color_tol and depth_tol are the
  * largest accepted absolute differences (in [0, 1] units); pass a negative depth_tol to skip
  * depth. Prints the first mismatches and returns how many pixels differ. */
-long compare_with_reference(IceTImage image, const TestFrame *f, const double *rgba,
-                            const double *depth, long begin, long end, double color_tol,
-                            double depth_tol, const char *what);
+long compare_with_reference(IceTImage image, const TestFrame* f, const double* rgba,
+                            const double* depth, long begin, long end, double color_tol,
+                            double depth_tol, const char* what);
 
 /* Deterministic permutation of 0..n-1 (the same on every rank for the same seed). */
-void shuffled_order(int n, unsigned seed, IceTInt *order);
+void shuffled_order(int n, unsigned seed, IceTInt* order);
 
 /* Records a failure (printed with the rank) and counts it; the programs exit with the sum of the
  * failures over all ranks. */
-void fail_check(const char *fmt, ...);
+void fail_check(const char* fmt, ...);
 int failures(void);
 /* Collective: every rank returns the total number of failures, and rank 0 prints a summary. */
-int finish_test(const char *name);
+int finish_test(const char* name);
 
 /* Checks icetGetError() returns `expected`; `what` names the call. */
-void expect_error(IceTEnum expected, const char *what);
+void expect_error(IceTEnum expected, const char* what);
 
 /* Every IceT 2.x strategy, and every single-image strategy (used by SEQUENTIAL and REDUCE). */
 static const IceTEnum kStrategies[] = {ICET_STRATEGY_DIRECT, ICET_STRATEGY_SEQUENTIAL,
@@ -79,4 +78,3 @@ static const IceTEnum kSingleImageStrategies[] = {
 #define NUM_SINGLE_IMAGE_STRATEGIES 6
 
 #endif
-

@@ -13,13 +13,13 @@
 
 #include "icet_test.h"
 
-int main(int argc, char **argv) {
+int main(int argc, char** argv) {
   static const int tiles[3][4] = {{3, 5, 37, 23}, {0, 0, 1, 1}, {0, 0, 16, 9}};
   const IceTFloat background[4] = {0.25f, 0.5f, 0.75f, 0.5f};
   IceTCommunicator comm;
   IceTContext context;
   IceTInt rank, num_proc;
-  IceTInt *order;
+  IceTInt* order;
   int frame = 0, t, s, si, total;
 
   MPI_Init(&argc, &argv);
@@ -38,8 +38,14 @@ int main(int argc, char **argv) {
       const int uses_si =
           kStrategies[s] == ICET_STRATEGY_SEQUENTIAL || kStrategies[s] == ICET_STRATEGY_REDUCE;
       for (si = 0; si < (uses_si ? NUM_SINGLE_IMAGE_STRATEGIES : 1); ++si, ++frame) {
-        TestFrame f = {tiles[t][0], tiles[t][1], tiles[t][2], tiles[t][3],
-                       ICET_IMAGE_COLOR_RGBA_FLOAT, 0, 2000u + (unsigned)frame, 0};
+        TestFrame f = {tiles[t][0],
+                       tiles[t][1],
+                       tiles[t][2],
+                       tiles[t][3],
+                       ICET_IMAGE_COLOR_RGBA_FLOAT,
+                       0,
+                       2000u + (unsigned)frame,
+                       0};
         const int display = (num_proc - 1 + frame) % num_proc;
         const int with_depth = frame % 2;
         char what[160];
@@ -65,18 +71,17 @@ int main(int argc, char **argv) {
                  with_depth ? " ordered, with depth" : "");
 
         make_partial(&f, rank, &part);
-        image = icetCompositeImage(part.color, part.depth, part.has_valid ? part.valid : NULL,
-                                   NULL, NULL, background);
+        image = icetCompositeImage(part.color, part.depth, part.has_valid ? part.valid : NULL, NULL,
+                                   NULL, background);
         expect_error(ICET_NO_ERROR, what);
 
         if (rank == display) {
           const long n = (long)f.width * f.height;
-          double *rgba = malloc(sizeof(double) * 4 * (size_t)n);
-          double *depth = malloc(sizeof(double) * (size_t)n);
+          double* rgba = malloc(sizeof(double) * 4 * (size_t)n);
+          double* depth = malloc(sizeof(double) * (size_t)n);
           reference_composite(&f, num_proc, with_depth ? order : NULL, NULL, background, 0, rgba,
                               depth);
-          compare_with_reference(image, &f, rgba, depth, 0, n, 0.0, with_depth ? 0.0 : -1.0,
-                                 what);
+          compare_with_reference(image, &f, rgba, depth, 0, n, 0.0, with_depth ? 0.0 : -1.0, what);
           free(rgba);
           free(depth);
         } else if (!icetImageIsNull(image)) {

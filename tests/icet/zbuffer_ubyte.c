@@ -16,7 +16,7 @@
 
 #include "icet_test.h"
 
-int main(int argc, char **argv) {
+int main(int argc, char** argv) {
   static const int tiles[3][4] = {{3, 5, 37, 23}, {0, 0, 1, 1}, {0, 0, 16, 9}};
   const IceTFloat background[4] = {0.2f, 0.4f, 0.6f, 1.0f};
   IceTCommunicator comm;
@@ -40,8 +40,14 @@ int main(int argc, char **argv) {
       const int uses_si =
           kStrategies[s] == ICET_STRATEGY_SEQUENTIAL || kStrategies[s] == ICET_STRATEGY_REDUCE;
       for (si = 0; si < (uses_si ? NUM_SINGLE_IMAGE_STRATEGIES : 1); ++si, ++frame) {
-        TestFrame f = {tiles[t][0], tiles[t][1], tiles[t][2], tiles[t][3],
-                       ICET_IMAGE_COLOR_RGBA_UBYTE, 0, 1000u + (unsigned)frame, 0};
+        TestFrame f = {tiles[t][0],
+                       tiles[t][1],
+                       tiles[t][2],
+                       tiles[t][3],
+                       ICET_IMAGE_COLOR_RGBA_UBYTE,
+                       0,
+                       1000u + (unsigned)frame,
+                       0};
         const int display = frame % num_proc;
         char what[128];
         Partial part;
@@ -56,14 +62,14 @@ int main(int argc, char **argv) {
                  icetGetSingleImageStrategyName(), f.width, f.height, display);
 
         make_partial(&f, rank, &part);
-        image = icetCompositeImage(part.color, part.depth, part.has_valid ? part.valid : NULL,
-                                   NULL, NULL, background);
+        image = icetCompositeImage(part.color, part.depth, part.has_valid ? part.valid : NULL, NULL,
+                                   NULL, background);
         expect_error(ICET_NO_ERROR, what);
 
         if (rank == display) {
           const long n = (long)f.width * f.height;
-          double *rgba = malloc(sizeof(double) * 4 * (size_t)n);
-          double *depth = malloc(sizeof(double) * (size_t)n);
+          double* rgba = malloc(sizeof(double) * 4 * (size_t)n);
+          double* depth = malloc(sizeof(double) * (size_t)n);
           reference_composite(&f, num_proc, NULL, NULL, background, 0, rgba, depth);
           /* Exact: 8-bit values compared after the same /255 on both sides. */
           compare_with_reference(image, &f, rgba, depth, 0, n, 1e-12, -1.0, what);

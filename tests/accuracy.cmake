@@ -1,0 +1,68 @@
+# Accuracy and numerical stability (issue 6, docs/ACCURACY.md), included by tests/CMakeLists.txt:
+#  - accuracy.units: sanitising checks, mergeable error metrics, the bench's scenes, variants and
+#    plot, and the operators at the extremes, in one process;
+#  - accuracy.extremes.npP: the engine at the extremes (alpha/colour 0 and 1, HDR, denormals,
+#    out-of-range premultiplied colour, infinite and NaN depth, ties, 1x1 / 1xN / Nx1) on every
+#    strategy, against the float64 reference with derived bounds, and determinism across
+#    strategies, transports and rank counts;
+#  - accuracy.layers.np64: 64 oversubscribed ranks of thin layers (alpha 1/255 and 1e-4), the
+#    accumulated opacity within the derived bound per format, and 8-bit drift;
+#  - accuracy.bench.npP: `numacomp bench --accuracy` end to end (table, JSON, PNG plot);
+#  - accuracy.nan.npP: NaN / infinite colour is an error on every rank, or sanitised on request
+#    (built only once CompositeOptions has the `sanitize` field, i.e. the engine calls
+#    runtime/sanitize.hpp; see docs/ACCURACY.md).
+
+# The library and command pieces of this part. The root CMakeLists.txt may already list them
+# (then nothing is added twice).
+get_target_property(_acc_lib_sources numacomp SOURCES)
+if(NOT _acc_lib_sources MATCHES "runtime/sanitize.cpp")
+  target_sources(numacomp PRIVATE ${PROJECT_SOURCE_DIR}/runtime/sanitize.cpp
+                                  ${PROJECT_SOURCE_DIR}/runtime/metrics.cpp)
+endif()
+if(NOT TARGET numacomp_accuracy)
+  # `numacomp bench --accuracy` as a library, so the command and the tests share one build of it.
+  add_library(numacomp_accuracy STATIC ${PROJECT_SOURCE_DIR}/apps/accuracy.cpp
+                                       ${PROJECT_SOURCE_DIR}/apps/accuracy_plot.cpp
+                                       ${PROJECT_SOURCE_DIR}/apps/accuracy_scenes.cpp)
+  target_compile_options(numacomp_accuracy PRIVATE ${NUMACOMP_CXX_FLAGS})
+  target_include_directories(numacomp_accuracy PUBLIC ${NUMACOMP_INC_CLI_CLI_hpp}
+                                                      ${NUMACOMP_INC_nlohmann_json_hpp})
+  target_link_libraries(numacomp_accuracy PUBLIC numacomp numacomp_io)
+  target_link_libraries(numacomp_cli PRIVATE numacomp_accuracy)
+endif()
+
+add_executable(test_accuracy_units test_accuracy_units.cpp)
+target_compile_options(test_accuracy_units PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(test_accuracy_units PRIVATE numacomp_accuracy test_util GTest::gtest_main)
+numacomp_add_test(accuracy.units test_accuracy_units LABELS accuracy)
+
+add_executable(test_accuracy_extremes test_accuracy_extremes.cpp)
+target_compile_options(test_accuracy_extremes PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(test_accuracy_extremes PRIVATE numacomp test_util numacomp_test_main)
+numacomp_add_mpi_test(accuracy.extremes test_accuracy_extremes RANKS 1 2 3 4 5 8 LABELS accuracy)
+
+# 64 ranks on this 2-core machine: shared-memory BTL only (no TCP setup between 64 processes).
+add_executable(test_accuracy_layers test_accuracy_layers.cpp)
+target_compile_options(test_accuracy_layers PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(test_accuracy_layers PRIVATE numacomp test_util numacomp_test_main)
+numacomp_add_mpi_test(accuracy.layers test_accuracy_layers RANKS 64 LABELS accuracy
+                      ENVIRONMENT OMPI_MCA_btl=self,vader)
+
+add_executable(test_accuracy_bench test_accuracy_bench.cpp)
+target_compile_options(test_accuracy_bench PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(test_accuracy_bench PRIVATE numacomp_accuracy test_util numacomp_test_main)
+numacomp_add_mpi_test(accuracy.bench test_accuracy_bench RANKS 1 3 4 LABELS accuracy)
+
+# A standalone driver of the accuracy bench (the same options as `numacomp bench --accuracy`),
+# for measurements before the flag is wired and for the runs in docs/ACCURACY.md.
+add_executable(accuracy_bench test_accuracy_driver.cpp)
+target_compile_options(accuracy_bench PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(accuracy_bench PRIVATE numacomp_accuracy)
+
+file(READ ${PROJECT_SOURCE_DIR}/collectives/compositor.hpp _acc_compositor_hpp)
+if(_acc_compositor_hpp MATCHES "Sanitize sanitize")
+  add_executable(test_accuracy_nan test_accuracy_nan.cpp)
+  target_compile_options(test_accuracy_nan PRIVATE ${NUMACOMP_CXX_FLAGS})
+  target_link_libraries(test_accuracy_nan PRIVATE numacomp test_util numacomp_test_main)
+  numacomp_add_mpi_test(accuracy.nan test_accuracy_nan RANKS 1 2 3 4 LABELS accuracy)
+endif()
