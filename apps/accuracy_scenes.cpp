@@ -61,7 +61,7 @@ std::array<VolumeBlob, kBlobs> volume_blobs(std::uint32_t seed) {
     v.cx = rng.in(-0.6, 0.6);
     v.cy = rng.in(-0.6, 0.6);
     v.cz = rng.in(0.2, 0.8);
-    v.sxy = rng.in(0.15, 0.35);
+    v.sxy = rng.in(0.1, 0.25);
     v.sz = rng.in(0.12, 0.25);
     // Peak optical depth through the centre, tau = density * sz * sqrt(2 pi), in [0.5, 2.5].
     v.density = rng.in(0.5, 2.5) / (v.sz * std::sqrt(2.0 * M_PI));

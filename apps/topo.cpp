@@ -408,6 +408,7 @@ int run_topo(const TopoFlags& f) {
   const int hosts = static_cast<int>(topo.hosts().size());
   if (f.json) {
     nlohmann::json j = {{"source", source},
+                        {"config", cfg.to_string()},
                         {"ranks", topo.ranks()},
                         {"hosts", hosts},
                         {"topology", topology_json(topo)},
@@ -449,10 +450,13 @@ int run_topo(const TopoFlags& f) {
     return 0;
   }
 
+  int gpu_ranks = 0;
+  for (int r = 0; r < topo.ranks(); ++r)
+    gpu_ranks += topo.node(topo.rank_node[r]).kind == NodeKind::gpu;
   std::cout << "Topology of " << source << ": " << topo.ranks() << " rank"
             << (topo.ranks() == 1 ? "" : "s") << " on " << hosts << " host"
-            << (hosts == 1 ? "" : "s") << ", " << topo.gpus().size() << " GPU"
-            << (topo.gpus().size() == 1 ? "" : "s") << "\n\n"
+            << (hosts == 1 ? "" : "s") << ", " << gpu_ranks << " of them on GPUs ("
+            << cfg.to_string() << ")\n\n"
             << topo.tree_text() << "\nPath classes between ranks\n"
             << path_matrix_text(topo) << "\nSchedule for " << f.width << "x" << f.height
             << " pixels, " << bpp << " bytes per pixel, strategy " << f.strategy << "\n"

@@ -5,7 +5,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
-#include <functional>
 
 #include "runtime/config.hpp"
 #include "runtime/error.hpp"
@@ -148,15 +147,10 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
       plan_ = make_plan(size_, resolve_k(opts.strategy, size_), opts.order, width * height);
     });
     // Every rank passed its own checks; now make sure they all asked for the same thing.
-    const std::uint64_t h = std::hash<std::string>{}(fingerprint(width, height, opts_));
-    std::uint64_t lo = h, hi = h;
-    MPI_Allreduce(MPI_IN_PLACE, &lo, 1, MPI_UINT64_T, MPI_MIN, comm_);
-    MPI_Allreduce(MPI_IN_PLACE, &hi, 1, MPI_UINT64_T, MPI_MAX, comm_);
-    if (lo != hi)
-      throw CollectiveError(
-          "ranks disagree on the compositing setup (image size, mode, precision, strategy, order, "
-          "root, gather, transport, encoding, wire formats, opaque or interleave); this rank has: " +
-          fingerprint(width, height, opts_));
+    agree_on_value(comm_,
+                   "the compositing setup (image size, mode, precision, strategy, root, gather, "
+                   "transport, encoding, wire formats, opaque, interleave, order)",
+                   fingerprint(width, height, opts_));
     opts_.order = plan_.order;
     transport_ =
         make_transport(comm_, opts_.transport, env.virtual_hosts, env.timeout_s, env.log_transport);
@@ -193,12 +187,12 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
   runs_offset_ = up64(depth_offset_ + wd.depth_bytes());
   headers_offset_ =
       up64(runs_offset_ +
-           (opts_.encoding == Encoding::sparse ? static_cast<std::size_t>(n) * sizeof(Run) : 0));
+           (opts_.encoding == Encoding::sparse ? static_cast<std::size_t>(n) * sizeof(RunWord) : 0));
   const std::size_t slots = static_cast<std::size_t>(2 + plan_.rounds() * kmax_);
   std::byte* mem = transport_->expose(headers_offset_ + slots * sizeof(PieceHeader));
   work_ = ImageView(wd, mem, wd.depth ? reinterpret_cast<float*>(mem + depth_offset_) : nullptr);
   planes_ = Planes{wire_.has_color ? mem : nullptr, work_.depth(), width};
-  runs_ = reinterpret_cast<Run*>(mem + runs_offset_);
+  runs_ = reinterpret_cast<RunWord*>(mem + runs_offset_);
   headers_ = reinterpret_cast<PieceHeader*>(mem + headers_offset_);
   in_headers_.resize(static_cast<std::size_t>(size_));
 
@@ -390,7 +384,7 @@ void Compositor::run_fold() {
     std::vector<Transport::Request> reqs;
     post_payload(me.fold_peer, kFoldTag, h, wire_, buf + l.runs, buf + l.color, buf + l.depth, reqs);
     for (auto r : reqs) transport_->wait(r);
-    v = PieceView{h, reinterpret_cast<const Run*>(buf + l.runs), buf + l.color, buf + l.depth};
+    v = PieceView{h, reinterpret_cast<const RunWord*>(buf + l.runs), buf + l.color, buf + l.depth};
   }
   // The receiver is in front of its fold partner.
   blended_ += static_cast<std::uint64_t>(blend_piece(wire_, v, planes_, valid_, all, false));
@@ -461,7 +455,7 @@ void Compositor::run_round(int r) {
       const std::byte* buf = inbox_[slot(m)].data();
       const PieceHeader& h = in_headers_[static_cast<std::size_t>(m)];
       const BufferLayout l = BufferLayout::of(h, wire_);
-      v = PieceView{h, reinterpret_cast<const Run*>(buf + l.runs), buf + l.color, buf + l.depth};
+      v = PieceView{h, reinterpret_cast<const RunWord*>(buf + l.runs), buf + l.color, buf + l.depth};
     }
     blended_ +=
         static_cast<std::uint64_t>(blend_piece(wire_, v, planes_, valid_, mine, m < rd.position));

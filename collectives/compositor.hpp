@@ -126,8 +126,8 @@ class Compositor {
 
   // A peer's exposed memory, same layout as ours.
   Planes peer_planes(int peer) const;
-  const Run* peer_runs(int peer) const {
-    return reinterpret_cast<const Run*>(transport_->peer_memory(peer) + runs_offset_);
+  const RunWord* peer_runs(int peer) const {
+    return reinterpret_cast<const RunWord*>(transport_->peer_memory(peer) + runs_offset_);
   }
   const PieceHeader* peer_headers(int peer) const {
     return reinterpret_cast<const PieceHeader*>(transport_->peer_memory(peer) + headers_offset_);
@@ -148,7 +148,7 @@ class Compositor {
   // (each on a cache line): colour plane, depth plane, runs plane (sparse), piece headers.
   ImageView work_;
   Planes planes_;
-  Run* runs_ = nullptr;
+  RunWord* runs_ = nullptr;
   PieceHeader* headers_ = nullptr;
   std::size_t depth_offset_ = 0, runs_offset_ = 0, headers_offset_ = 0;
   int kmax_ = 1;                  // largest group

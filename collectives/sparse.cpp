@@ -386,7 +386,7 @@ void walk(const PieceView& in, Range r, F&& f, G&& g) {
   }
   std::int64_t pos = r.begin, k = 0;
   for (std::uint64_t i = 0; i < in.h.runs; ++i) {
-    Run run;
+    RunWord run;
     std::memcpy(&run, in.runs + i, sizeof run);
     if (run.skip) g(pos, std::int64_t{run.skip});
     pos += run.skip;
@@ -462,7 +462,7 @@ std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaq
 
 // --- encode -----------------------------------------------------------------------------------
 
-PieceHeader encode_piece(const WireFormat& w, const Planes& p, RowSpans& valid, Range r, Run* runs,
+PieceHeader encode_piece(const WireFormat& w, const Planes& p, RowSpans& valid, Range r, RunWord* runs,
                          Encoding e) {
   const std::size_t bpp = bytes_per_pixel(w.work);
   std::byte* cbase = w.has_color ? p.color + static_cast<std::size_t>(r.begin) * bpp : nullptr;
@@ -506,7 +506,7 @@ PieceHeader encode_piece(const WireFormat& w, const Planes& p, RowSpans& valid, 
     flush();
     const std::size_t P = w.pixel_bytes();
     const std::uint64_t n = static_cast<std::uint64_t>(r.size());
-    if (nruns * sizeof(Run) + active * P < n * P) {
+    if (nruns * sizeof(RunWord) + active * P < n * P) {
       // Pass 2: compact the active pixels to the start of the piece, in wire format.
       h = PieceHeader{n, active, nruns, 0};
       std::int64_t pos = r.begin, k = 0;
@@ -528,7 +528,7 @@ PieceHeader encode_piece(const WireFormat& w, const Planes& p, RowSpans& valid, 
 }
 
 PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, Range r,
-                   const Run* runs) {
+                   const RunWord* runs) {
   PieceView v;
   v.h = h;
   v.runs = runs;

@@ -4,7 +4,7 @@
 //
 // Encoding. A piece (a contiguous range of the working image) travels either dense (every pixel,
 // in the wire format) or as run words plus its active pixels only:
-//   runs:   Run{skip, count} words: skip inactive pixels, then `count` active ones (16 bits each,
+//   runs:   RunWord{skip, count} words: skip inactive pixels, then `count` active ones (16 bits each,
 //           so a longer gap or run takes several words; trailing inactive pixels need no word);
 //   colour: the active pixels' colour, packed, in the wire colour format;
 //   depth:  the active pixels' depth, packed, in the wire depth format.
@@ -93,7 +93,7 @@ struct WireFormat {
   }
 };
 
-struct Run {
+struct RunWord {
   std::uint16_t skip, count;
 };
 inline constexpr std::int64_t kMaxRun = 65535;
@@ -106,7 +106,7 @@ struct PieceHeader {
   std::uint64_t dense = 0;   // 1: every pixel travels, no run words
 
   std::uint64_t carried() const { return dense ? pixels : active; }
-  std::size_t run_bytes() const { return static_cast<std::size_t>(runs) * sizeof(Run); }
+  std::size_t run_bytes() const { return static_cast<std::size_t>(runs) * sizeof(RunWord); }
   std::size_t color_bytes(const WireFormat& w) const {
     return static_cast<std::size_t>(carried()) * w.color_bytes();
   }
@@ -129,7 +129,7 @@ std::size_t encoded_bound(const WireFormat& w, std::int64_t pixels);
 // Where an encoded piece lies (in a sender's working planes, or a receive buffer).
 struct PieceView {
   PieceHeader h;
-  const Run* runs = nullptr;
+  const RunWord* runs = nullptr;
   const std::byte* color = nullptr;
   const std::byte* depth = nullptr;
 };
@@ -198,11 +198,11 @@ std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaq
 // Encoding::sparse the smaller of runs and dense, with Encoding::dense always dense. `runs` is the
 // runs plane at r.begin (room for r.size() words). Dense pieces are made valid first, so stale
 // memory never travels. Returns the header; the piece then lies at piece_at(...).
-PieceHeader encode_piece(const WireFormat& w, const Planes& p, RowSpans& valid, Range r, Run* runs,
+PieceHeader encode_piece(const WireFormat& w, const Planes& p, RowSpans& valid, Range r, RunWord* runs,
                          Encoding e);
 // The encoded piece r of planes `p` (whose runs plane at r.begin is `runs`).
 PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, Range r,
-                   const Run* runs);
+                   const RunWord* runs);
 
 // Blends an encoded piece into the working planes' range r (the accumulator), as the front
 // operand when `incoming_front`, else as the back one. Only active pixels are touched; stale parts

@@ -674,8 +674,9 @@ const char* icetGetStrategyName(void) {
         return "Reduce";
       case ICET_STRATEGY_VTREE:
         return "Virtual Tree";
-      default:
-        fail(ICET_INVALID_ENUM, "no strategy set; use icetStrategy to set the strategy");
+      default:  // as newer IceT: an error, and a printable name rather than NULL
+        raise_error(ICET_INVALID_ENUM, "no strategy set; use icetStrategy to set the strategy");
+        return "<Not Set>";
     }
   });
 }

@@ -230,8 +230,7 @@ FrameSetup setup_frame(Context& c) {
   const bool has_depth = c.depth_format == ICET_IMAGE_DEPTH_FLOAT;
   if (!has_color && !has_depth)
     fail(ICET_INVALID_OPERATION,
-         "both the color and the depth format are NONE: nothing to "
-         "composite");
+         "both the color and the depth format are NONE: nothing to composite");
   if (f.z && !has_depth)
     fail(ICET_INVALID_OPERATION,
          "cannot use the z-buffer composite mode with no depth buffer (depth format NONE)");
@@ -300,9 +299,7 @@ bool agree_frame(const Context& c, IceTEnum code, const std::string& message, bo
   MPI_Bcast(header, 2, MPI_UNSIGNED, first, c.mpi);
   std::string text = c.rank == first ? message : std::string(header[1], ' ');
   MPI_Bcast(text.data(), static_cast<int>(header[1]), MPI_CHAR, first, c.mpi);
-  throw IcetError(header[0], c.rank == first || c.size == 1
-                                 ? text
-                                 : "rank " + std::to_string(first) + ": " + text);
+  throw IcetError(header[0], c.size == 1 ? text : "rank " + std::to_string(first) + ": " + text);
 }
 
 // Source buffers: `stride` pixels per row, tile pixel (x, y) at index y * stride + x.
@@ -387,22 +384,27 @@ void reserve_buffers(Context& c, const FrameSetup& f, bool render) {
 void finish_result(Context& c, const FrameSetup& f, Range range) {
   const IceTEnum cf = c.color_format;
   if (f.z && !c.result_depth.empty()) {
-    // Empty pixels (no fragment anywhere) take the background colour and the far plane.
-    std::byte bg[16] = {};
-    const bool ubyte = cf == ICET_IMAGE_COLOR_RGBA_UBYTE;
-    if (ubyte)
-      std::memcpy(bg, &c.background_word, 4);
-    else
-      std::memcpy(bg, c.background.data(), 16);
-    std::byte* colour =
-        cf == ICET_IMAGE_COLOR_RGB_FLOAT ? c.out_rgba.data() : c.result_color.data();
-    const std::size_t bpp = ubyte ? 4 : 16;
-    for (std::int64_t i = range.begin; i < range.end; ++i) {
-      float& d = c.result_depth[static_cast<std::size_t>(i)];
-      if (d != kEmptyDepth) continue;
-      d = 1.0f;
-      if (f.fill_background) std::memcpy(colour + static_cast<std::size_t>(i) * bpp, bg, bpp);
+    // Empty pixels (no fragment anywhere) take the far plane and the background colour. Masks,
+    // not branches: which pixels are empty is data, and mispredicted branches cost more than the
+    // stores. Active depths are below 1 (staging kept only those), so min(z, 1) maps exactly the
+    // empty +infinity to the far plane.
+    float* __restrict z = c.result_depth.data();
+    const std::int64_t b = range.begin, e = range.end;
+    if (f.fill_background) {
+      const bool ubyte = cf == ICET_IMAGE_COLOR_RGBA_UBYTE;
+      std::uint32_t bg[4];
+      std::memcpy(bg, ubyte ? static_cast<const void*>(&c.background_word) : c.background.data(),
+                  ubyte ? 4 : 16);
+      // Colour as 32-bit words: one per pixel (RGBA8) or four (RGBA32F).
+      const int words = ubyte ? 1 : 4;
+      auto* __restrict px = reinterpret_cast<std::uint32_t*>(
+          cf == ICET_IMAGE_COLOR_RGB_FLOAT ? c.out_rgba.data() : c.result_color.data());
+      for (std::int64_t i = b; i < e; ++i) {
+        const std::uint32_t m = 0u - static_cast<std::uint32_t>(z[i] == kEmptyDepth);
+        for (int w = 0; w < words; ++w) px[words * i + w] = (px[words * i + w] & ~m) | (bg[w] & m);
+      }
     }
+    for (std::int64_t i = b; i < e; ++i) z[i] = std::min(z[i], 1.0f);
   }
   if (!f.z && f.result_depth)  // IceT warned: blend mode has no meaningful depth
     std::fill(c.result_depth.begin() + range.begin, c.result_depth.begin() + range.end, 1.0f);

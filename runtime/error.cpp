@@ -24,4 +24,31 @@ void agree_on_error(MPI_Comm comm, const std::string& local_error) {
   throw CollectiveError(msg);
 }
 
+namespace {
+
+std::string bcast_string(MPI_Comm comm, const std::string& s, int root) {
+  int rank = 0;
+  MPI_Comm_rank(comm, &rank);
+  int len = rank == root ? static_cast<int>(s.size()) : 0;
+  MPI_Bcast(&len, 1, MPI_INT, root, comm);
+  std::string out = rank == root ? s : std::string(static_cast<std::size_t>(len), '\0');
+  MPI_Bcast(out.data(), len, MPI_CHAR, root, comm);
+  return out;
+}
+
+}  // namespace
+
+void agree_on_value(MPI_Comm comm, const std::string& what, const std::string& value) {
+  int rank = 0, size = 1;
+  MPI_Comm_rank(comm, &rank);
+  MPI_Comm_size(comm, &size);
+  const std::string first = bcast_string(comm, value, 0);
+  int differing = value == first ? size : rank;
+  MPI_Allreduce(MPI_IN_PLACE, &differing, 1, MPI_INT, MPI_MIN, comm);
+  if (differing == size) return;
+  const std::string other = bcast_string(comm, value, differing);
+  throw CollectiveError("ranks disagree on " + what + ": rank 0 has '" + first + "', rank " +
+                        std::to_string(differing) + " has '" + other + "'");
+}
+
 }  // namespace numacomp

@@ -27,6 +27,12 @@ class CollectiveError : public Error {
 // and how many ranks failed. Costs one MPI_Allreduce when nobody failed.
 void agree_on_error(MPI_Comm comm, const std::string& local_error);
 
+// Collective over `comm`: every rank passes its own `value` of something all ranks must agree on
+// (e.g. a description of their options). If any differs from rank 0's, every rank throws the same
+// CollectiveError: "ranks disagree on <what>: rank 0 has '<v0>', rank R has '<vR>'" for the lowest
+// such R. Costs one MPI_Bcast and one MPI_Allreduce when they agree.
+void agree_on_value(MPI_Comm comm, const std::string& what, const std::string& value);
+
 // Runs `check` (which may throw numacomp::Error or std::exception) and agrees on the outcome.
 template <class F>
 void agree(MPI_Comm comm, F&& check) {

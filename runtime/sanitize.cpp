@@ -19,6 +19,7 @@ constexpr std::int64_t kBlock = 256;
 constexpr std::uint32_t kF32Abs = 0x7fffffffu, kF32Inf = 0x7f800000u;
 constexpr std::uint16_t kF16Abs = 0x7fffu, kF16Inf = 0x7c00u;
 constexpr std::uint16_t kF16Max = 0x7bffu;  // 65504
+constexpr std::uint16_t kF16One = 0x3c00u, kF16Zero = 0;
 
 // The smallest float magnitude that rounds to infinity in binary16 (round to nearest even): the
 // midpoint 65520 between the largest finite half, 65504, and 2^16 (which is not representable)
@@ -240,16 +241,21 @@ NonFiniteCount sanitize(const ImageView& image, ColorFormat precision, Sanitize 
       auto* ch = reinterpret_cast<std::uint32_t*>(image.color()) + 4 * i;
       for (int j = 0; j < 4; ++j) {
         const Kind kj = kind_f32(ch[j], f32_limit_bits);
+        const bool negative = (ch[j] & ~kF32Abs) != 0;
         if (kj == Kind::nan) ch[j] = 0;
         if (kj == Kind::infinite || kj == Kind::overflow)
-          ch[j] = (ch[j] & ~kF32Abs) | std::bit_cast<std::uint32_t>(f32_max);
+          ch[j] = j == 3 ? std::bit_cast<std::uint32_t>(negative ? 0.0f : 1.0f)
+                         : (ch[j] & ~kF32Abs) | std::bit_cast<std::uint32_t>(f32_max);
       }
     } else {  // rgba16f (rgba8 never has a bad pixel)
       auto* ch = reinterpret_cast<std::uint16_t*>(image.color()) + 4 * i;
       for (int j = 0; j < 4; ++j) {
         const Kind kj = kind_f16(ch[j]);
+        const bool negative = (ch[j] & ~kF16Abs) != 0;
         if (kj == Kind::nan) ch[j] = 0;
-        if (kj == Kind::infinite) ch[j] = static_cast<std::uint16_t>((ch[j] & ~kF16Abs) | kF16Max);
+        if (kj == Kind::infinite)
+          ch[j] = j == 3 ? (negative ? kF16Zero : kF16One)
+                         : static_cast<std::uint16_t>((ch[j] & ~kF16Abs) | kF16Max);
       }
     }
   });

@@ -79,9 +79,11 @@ NonFiniteCount count_nonfinite(const ConstImageView& input, ColorFormat precisio
 // What sanitising does with a bad pixel.
 enum class Sanitize : std::uint8_t {
   off,    // nothing: a bad input is an error (the engine's default)
-  zero,   // per channel: NaN becomes 0; +-infinity and overflow become the largest finite value of
-          // the narrower of the image's format and `precision`, with the sign kept (65504 for
-          // rgba16f, FLT_MAX for rgba32f), so the pixel's good channels survive
+  zero,   // per channel, so the pixel's good channels survive: NaN becomes 0; an infinite or
+          // overflowing colour the largest finite value of the narrower of the image's format and
+          // `precision`, sign kept (65504 for rgba16f, FLT_MAX for rgba32f); an infinite or
+          // overflowing alpha 1 (positive) or 0 (negative), since a transmittance 1 - alpha of
+          // -FLT_MAX would overflow the next blend
   empty,  // the whole pixel becomes empty: colour and alpha 0, depth +infinity (if there is depth)
 };
 std::string_view to_string(Sanitize s);

@@ -9,6 +9,7 @@
 #include <mpi.h>
 
 #include <cstdio>
+#include <string>
 
 namespace {
 
@@ -16,18 +17,24 @@ class RankFailurePrinter : public testing::EmptyTestEventListener {
  public:
   explicit RankFailurePrinter(int rank) : rank_(rank) {}
 
+  // The test's name is remembered here: UnitTest::current_test_info() takes the lock that
+  // gtest already holds while it reports a part result, so calling it below would deadlock.
+  void OnTestStart(const testing::TestInfo& info) override {
+    test_ = std::string(info.test_suite_name()) + "." + info.name();
+  }
+  void OnTestEnd(const testing::TestInfo&) override { test_.clear(); }
+
   void OnTestPartResult(const testing::TestPartResult& r) override {
     if (!r.failed()) return;
-    const testing::TestInfo* info = testing::UnitTest::GetInstance()->current_test_info();
-    std::fprintf(stderr, "[rank %d] %s:%d: %s%s%s\n%s\n", rank_,
+    std::fprintf(stderr, "[rank %d] %s:%d: %s\n%s\n", rank_,
                  r.file_name() ? r.file_name() : "unknown file", r.line_number(),
-                 info ? info->test_suite_name() : "", info ? "." : "", info ? info->name() : "",
-                 r.message());
+                 test_.empty() ? "(outside a test)" : test_.c_str(), r.message());
     std::fflush(stderr);
   }
 
  private:
   int rank_;
+  std::string test_;
 };
 
 }  // namespace

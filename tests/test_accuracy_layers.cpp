@@ -83,7 +83,8 @@ Image thin_layer(std::int64_t w, std::int64_t h, float a, int r) {
   Image img(ImageDesc{w, h, ColorFormat::rgba32f, false});
   for (std::int64_t i = 0; i < w * h; ++i) {
     Rng rng(test::hash_of(101, static_cast<std::uint64_t>(r) + 1, static_cast<std::uint64_t>(i)));
-    img.set(i, {a * static_cast<float>(rng.uniform()), a, a * static_cast<float>(rng.uniform()), a});
+    img.set(i,
+            {a * static_cast<float>(rng.uniform()), a, a * static_cast<float>(rng.uniform()), a});
   }
   return img;
 }
@@ -202,7 +203,9 @@ TEST(Layers, Rgba8HasNoSystematicDriftOnGenericInputs) {
     std::printf("rgba8 drift, %s, %lld channels: mean %+.3f units (truncating rule: %+.3f)\n",
                 s.to_string().c_str(), static_cast<long long>(n), mean, mean_trunc);
     EXPECT_LE(std::abs(mean), 0.5) << s.to_string();
-    if (P >= 8) EXPECT_GT(std::abs(mean_trunc), 0.5) << "the test cannot tell a biased rule";
+    if (P >= 8) {
+      EXPECT_GT(std::abs(mean_trunc), 0.5) << "the test cannot tell a biased rule";
+    }
   }
 }
 

@@ -7,8 +7,8 @@
 #include <Imath/half.h>
 
 #include <bit>
-#include <chrono>
 #include <cfloat>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -69,13 +69,13 @@ TEST(CountNonfinite, CleanImagesOfEveryFormatAreOk) {
 TEST(CountNonfinite, FloatNanInfinityAndHalfOverflow) {
   // 600 pixels: more than two scan blocks (256), bad pixels at block edges and the very end.
   Image img = filled(600, 1, ColorFormat::rgba32f, {0.25f, 0.25f, 0.25f, 0.5f});
-  set_raw_float(img, 255, 3, kNaN);                                   // NaN alpha, end of block 0
-  set_raw_float(img, 256, 0, kInf);                                   // +inf colour, next block
-  set_raw_float(img, 256, 1, kNaN);                                   // ... and NaN: counts as NaN
-  set_raw_float(img, 300, 2, -kInf);                                  // -inf
-  set_raw_float(img, 400, 0, 65520.0f);                               // rounds to inf in half
-  set_raw_float(img, 401, 0, -65520.0f);                              // and its negative
-  set_raw_float(img, 402, 0, std::nextafter(65520.0f, 0.0f));         // largest that does not
+  set_raw_float(img, 255, 3, kNaN);                            // NaN alpha, end of block 0
+  set_raw_float(img, 256, 0, kInf);                            // +inf colour, next block
+  set_raw_float(img, 256, 1, kNaN);                            // ... and NaN: counts as NaN
+  set_raw_float(img, 300, 2, -kInf);                           // -inf
+  set_raw_float(img, 400, 0, 65520.0f);                        // rounds to inf in half
+  set_raw_float(img, 401, 0, -65520.0f);                       // and its negative
+  set_raw_float(img, 402, 0, std::nextafter(65520.0f, 0.0f));  // largest that does not
   set_raw_float(img, 599, 1, -std::numeric_limits<float>::signaling_NaN());
   // The boundary is Imath's rounding: 65520 is the first float that becomes half infinity.
   ASSERT_TRUE(std::isinf(static_cast<float>(Imath::half(65520.0f))));
@@ -124,10 +124,10 @@ TEST(CountNonfinite, HalfInputs) {
 TEST(CountNonfinite, ValidRegion) {
   // Full-size input with a valid rectangle: bad pixels outside it are never read, so not counted.
   Image img = filled(8, 6, ColorFormat::rgba32f, {0, 0, 0, 0});
-  set_raw_float(img, 0, 0, kNaN);           // (0, 0): outside
-  set_raw_float(img, 2 * 8 + 3, 3, kNaN);   // (3, 2): inside
-  set_raw_float(img, 4 * 8 + 5, 1, kInf);   // (5, 4): inside
-  set_raw_float(img, 4 * 8 + 6, 1, kInf);   // (6, 4): outside (x 6 >= 2 + 4)
+  set_raw_float(img, 0, 0, kNaN);          // (0, 0): outside
+  set_raw_float(img, 2 * 8 + 3, 3, kNaN);  // (3, 2): inside
+  set_raw_float(img, 4 * 8 + 5, 1, kInf);  // (5, 4): inside
+  set_raw_float(img, 4 * 8 + 6, 1, kInf);  // (6, 4): outside (x 6 >= 2 + 4)
   const Rect valid{2, 1, 4, 4};
   const NonFiniteCount c = count_nonfinite(img.view(), ColorFormat::rgba32f, valid);
   EXPECT_EQ(c.pixels, 16);
@@ -192,9 +192,20 @@ TEST(Sanitize, ZeroKeepsGoodChannelsAndClampsInfinityToTheFormat) {
   EXPECT_EQ(p3.r, 65504.0f);
   EXPECT_TRUE(count_nonfinite(img.view(), ColorFormat::rgba16f).ok());
 
-  Image f = filled(1, 1, ColorFormat::rgba32f, {kInf, 0, 0, 1});
+  // Alpha is a coverage, not a colour: infinite alpha becomes 1 (negative: 0), keeping the next
+  // blend's transmittance 1 - alpha finite.
+  Image f = filled(2, 1, ColorFormat::rgba32f, {kInf, 0, 0, kInf});
+  set_raw_float(f, 1, 3, -kInf);
   sanitize(f.view(), ColorFormat::rgba32f, Sanitize::zero);
   EXPECT_EQ(f.get(0).r, FLT_MAX);
+  EXPECT_EQ(f.get(0).a, 1.0f);
+  EXPECT_EQ(f.get(1).a, 0.0f);
+  Image hf = filled(1, 1, ColorFormat::rgba16f, {0, 0, 0, 0});
+  set_raw_half(hf, 0, 3, 0x7c00);
+  set_raw_half(hf, 0, 0, 0xfc00);
+  sanitize(hf.view(), ColorFormat::rgba16f, Sanitize::zero);
+  EXPECT_EQ(hf.get(0).a, 1.0f);
+  EXPECT_EQ(hf.get(0).r, -65504.0f);
 }
 
 TEST(Sanitize, EmptyClearsThePixelAndItsDepth) {
@@ -232,9 +243,9 @@ TEST(Extremes, OutOfRangePremultipliedRule) {
   // rgba8: colour > alpha saturates at 255 per channel (f + round((255 - fa) b / 255), then min).
   const Rgba8 f{200, 10, 0, 100}, b{200, 200, 255, 255};
   const Rgba8 o = over(f, b);
-  EXPECT_EQ(o.r, 255);                                  // 200 + round(155 * 200 / 255) = 322
-  EXPECT_EQ(o.g, 10 + div255_round(155u * 200u));       // in range: the plain rule
-  EXPECT_EQ(o.a, 255);                                  // 100 + 155 = 255
+  EXPECT_EQ(o.r, 255);                             // 200 + round(155 * 200 / 255) = 322
+  EXPECT_EQ(o.g, 10 + div255_round(155u * 200u));  // in range: the plain rule
+  EXPECT_EQ(o.a, 255);                             // 100 + 155 = 255
   // Conversion to rgba8 clamps each channel on its own: colour > alpha stays colour > alpha.
   Image fi = filled(1, 1, ColorFormat::rgba32f, {0.8f, 1.5f, -0.25f, 0.5f});
   Image q(ImageDesc{1, 1, ColorFormat::rgba8, false});
@@ -280,7 +291,8 @@ TEST(Metrics, WholeImageEqualsCompareAndBandsMerge) {
   });
   for (ColorFormat f : {ColorFormat::rgba8, ColorFormat::rgba16f, ColorFormat::rgba32f}) {
     for (Mode m : {Mode::z, Mode::over}) {
-      const ReferenceImage ref = reference_composite(test::views(inputs), m, {}, ColorFormat::rgba32f);
+      const ReferenceImage ref =
+          reference_composite(test::views(inputs), m, {}, ColorFormat::rgba32f);
       // A result in format f: the reference rounded (so errors of every size appear).
       Image out(ImageDesc{d.width, d.height, f, m == Mode::z});
       for (std::int64_t i = 0; i < d.pixels(); ++i) {
@@ -318,15 +330,17 @@ TEST(Metrics, WholeImageEqualsCompareAndBandsMerge) {
       EXPECT_NEAR(mg.mean_ulp, want.mean_ulp, 1e-9 * (1 + std::abs(want.mean_ulp)));
       EXPECT_EQ(mg.depth_mismatches, want.depth_mismatches);
       EXPECT_EQ(merged.pixels_differ, whole.pixels_differ);
-      if (m == Mode::z) EXPECT_GT(mg.depth_mismatches, 0);  // the 7.0 depths
+      if (m == Mode::z) {
+        EXPECT_GT(mg.depth_mismatches, 0);  // the 7.0 depths
+      }
     }
   }
 }
 
 TEST(Metrics, ExactResultHasInfinitePsnrAndRowBandChecksRange) {
   Image img = filled(4, 3, ColorFormat::rgba32f, {0.5f, 0.25f, 0, 0.5f});
-  const ReferenceImage ref = reference_composite(std::vector<ConstImageView>{img.view()}, Mode::over,
-                                                 {}, ColorFormat::rgba32f);
+  const ReferenceImage ref = reference_composite(std::vector<ConstImageView>{img.view()},
+                                                 Mode::over, {}, ColorFormat::rgba32f);
   ErrorSums s;
   s.add(img.view(), ref);
   EXPECT_TRUE(std::isinf(s.stats(ColorFormat::rgba32f).psnr));
@@ -362,7 +376,9 @@ TEST(AccuracyScenes, BandsEqualTheWholePartAndArePremultiplied) {
         }
       }
       // The volume's point: many pixels whose alpha is a few rgba8 units or less.
-      if (sc == AccuracyScene::volume) EXPECT_GT(thin, whole.desc().pixels() / 4);
+      if (sc == AccuracyScene::volume) {
+        EXPECT_GT(thin, whole.desc().pixels() / 4);
+      }
     }
   }
   EXPECT_EQ(apps::scene_mode(AccuracyScene::mesh), Mode::z);
@@ -374,7 +390,8 @@ TEST(AccuracyVariants, ParseAndLabelRoundTrip) {
   for (const Mode m : {Mode::over, Mode::z})
     for (const apps::AccuracyVariant& v : apps::default_accuracy_variants(m))
       EXPECT_EQ(apps::parse_accuracy_variant(v.label()), v) << v.label();
-  const apps::AccuracyVariant v = apps::parse_accuracy_variant("rgba32f/wire=rgba8/depth=u16/sparse");
+  const apps::AccuracyVariant v =
+      apps::parse_accuracy_variant("rgba32f/wire=rgba8/depth=u16/sparse");
   EXPECT_EQ(v.precision, ColorFormat::rgba32f);
   EXPECT_EQ(v.narrowest(), ColorFormat::rgba8);
   EXPECT_EQ(v.depth, DepthWire::u16);
@@ -387,9 +404,9 @@ TEST(AccuracyVariants, ParseAndLabelRoundTrip) {
 }
 
 TEST(AccuracyPlot, MarkersLegendAndText) {
-  std::vector<apps::PlotPoint> pts = {
-      {"random rgba8", 2.0, 1e-3, 0, 0}, {"volume rgba32f", 4.0, 1e-7, 2, 1},
-      {"mesh rgba32f", 1.0, 0.0, 2, 2}};
+  std::vector<apps::PlotPoint> pts = {{"random rgba8", 2.0, 1e-3, 0, 0},
+                                      {"volume rgba32f", 4.0, 1e-7, 2, 1},
+                                      {"mesh rgba32f", 1.0, 0.0, 2, 2}};
   const Image img = apps::draw_error_plot(pts, {"title", "time", "error", "a note"}, 640, 400);
   ASSERT_EQ(img.desc().width, 640);
   // Every palette colour used appears (markers and legend), and text was drawn in black.

@@ -17,6 +17,7 @@
 #include <mpi.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <memory>
 #include <numeric>
 #include <sstream>
@@ -120,6 +121,39 @@ std::uint64_t rank_plan_bytes(const Plan& p, int r, const CompositeOptions& o) {
 
 constexpr std::uint8_t kSentinel = 0xa5;
 
+// The largest over-mode error seen per working precision, and the bound it was checked against,
+// printed once at the end (how tight the derived tolerance is).
+struct Observed {
+  double max_abs[3] = {0, 0, 0};
+  double tol[3] = {0, 0, 0};
+};
+Observed observed;
+
+class ReportObserved : public testing::Environment {
+ public:
+  void TearDown() override {
+    double v[6];
+    for (int f = 0; f < 3; ++f) v[f] = observed.max_abs[f], v[3 + f] = observed.tol[f];
+    MPI_Allreduce(MPI_IN_PLACE, v, 6, MPI_DOUBLE, MPI_MAX, world());
+    if (rank() != 0) return;
+    for (int f = 0; f < 3; ++f)
+      if (v[3 + f] > 0)
+        std::printf("over mode at P=%d, %s: max |error| %.3g, bound %.3g (%.0f%% of it)\n", ranks(),
+                    std::string(to_string(kFormats[f])).c_str(), v[f], v[3 + f],
+                    100.0 * v[f] / v[3 + f]);
+  }
+};
+testing::Environment* const report_observed = testing::AddGlobalTestEnvironment(new ReportObserved);
+
+void observe(const Case& c, const ConstImageView& out, const ReferenceImage& ref, Range r) {
+  if (c.mode != Mode::over || c.output != c.precision) return;
+  const int f = static_cast<int>(c.precision);
+  const double tol = test::over_tolerance(ranks(), c.precision);
+  const test::Comparison cmp = test::compare_within(out, ref, r, tol);
+  observed.max_abs[f] = std::max(observed.max_abs[f], cmp.max_abs);
+  observed.tol[f] = tol;
+}
+
 // Checks one composite result on this rank. Returns the range that was checked.
 Range check_result(const Case& c, const Compositor& comp, const ImageView& out,
                    const ReferenceImage& ref) {
@@ -127,6 +161,7 @@ Range check_result(const Case& c, const Compositor& comp, const ImageView& out,
   if (c.gather) {
     if (rank() != c.root) return {};
     EXPECT_TRUE(test::matches_reference(out, ref, {0, N}, c.mode, c.precision, ranks()));
+    observe(c, out, ref, {0, N});
     if (c.mode == Mode::over && c.output_depth) {
       bool inf = true;
       for (std::int64_t i = 0; i < N; ++i) inf = inf && out.depth()[i] == kEmptyDepth;
@@ -137,6 +172,7 @@ Range check_result(const Case& c, const Compositor& comp, const ImageView& out,
   const Range own = comp.owned();
   EXPECT_EQ(own, comp.plan().rank[rank()].result);
   EXPECT_TRUE(test::matches_reference(out, ref, own, c.mode, c.precision, ranks()));
+  observe(c, out, ref, own);
   EXPECT_TRUE(test::all_bytes(out, {0, own.begin}, kSentinel)) << "written outside owned()";
   EXPECT_TRUE(test::all_bytes(out, {own.end, N}, kSentinel)) << "written outside owned()";
   return own;

@@ -33,17 +33,28 @@ int main(int argc, char** argv) {
         if (i + 1 >= argc) throw numacomp::Error("option " + a + " needs a value");
         return argv[++i];
       };
-      if (a == "--width") o.width = std::stoll(value());
-      else if (a == "--height") o.height = std::stoll(value());
-      else if (a == "--precision") o.precision = numacomp::parse_color_format(value());
-      else if (a == "--mode") o.mode = numacomp::parse_mode(value());
-      else if (a == "--strategy") o.strategy = numacomp::Strategy::parse(value());
-      else if (a == "--frames") o.frames = std::stoi(value());
-      else if (a == "--warmup") o.warmup = std::stoi(value());
-      else if (a == "--active") o.active = std::stod(value());
-      else if (a == "--markdown") markdown = value();
-      else if (a == "--quick") o.copy_then_blend = o.staged_mpi = false;
-      else throw numacomp::Error("unknown option " + a);
+      if (a == "--width")
+        o.width = std::stoll(value());
+      else if (a == "--height")
+        o.height = std::stoll(value());
+      else if (a == "--precision")
+        o.precision = numacomp::parse_color_format(value());
+      else if (a == "--mode")
+        o.mode = numacomp::parse_mode(value());
+      else if (a == "--strategy")
+        o.strategy = numacomp::Strategy::parse(value());
+      else if (a == "--frames")
+        o.frames = std::stoi(value());
+      else if (a == "--warmup")
+        o.warmup = std::stoi(value());
+      else if (a == "--active")
+        o.active = std::stod(value());
+      else if (a == "--markdown")
+        markdown = value();
+      else if (a == "--quick")
+        o.copy_then_blend = o.staged_mpi = false;
+      else
+        throw numacomp::Error("unknown option " + a);
     }
     if (numacomp::select_device(MPI_COMM_WORLD) < 0 || !numacomp::cuda_usable()) {
       if (rank == 0)

@@ -29,8 +29,7 @@ namespace {
 using test::Content;
 using test::ImageSpec;
 
-constexpr ColorFormat kFormats[] = {ColorFormat::rgba8, ColorFormat::rgba16f,
-                                    ColorFormat::rgba32f};
+constexpr ColorFormat kFormats[] = {ColorFormat::rgba8, ColorFormat::rgba16f, ColorFormat::rgba32f};
 constexpr Mode kModes[] = {Mode::z, Mode::over};
 constexpr std::uint8_t kSentinel = 0xa5;
 
@@ -72,12 +71,11 @@ struct Case {
     std::ostringstream s;
     s << width << "x" << height << " mode " << to_string(mode) << " precision "
       << to_string(precision) << " input " << to_string(input) << " output " << to_string(output)
-      << (output_depth ? "+z" : "") << (output_on_device ? " (device)" : " (host)")
-      << " strategy " << strategy.to_string() << " order "
-      << (order.empty() ? "identity" : test::to_string(order)) << " root " << root
-      << (gather ? " gather" : " distributed") << " transport " << transport << " hosts "
-      << virtual_hosts << (copy_then_blend ? " copy-then-blend" : " read-and-blend") << " content "
-      << test::to_string(content) << " seed " << seed;
+      << (output_depth ? "+z" : "") << (output_on_device ? " (device)" : " (host)") << " strategy "
+      << strategy.to_string() << " order " << (order.empty() ? "identity" : test::to_string(order))
+      << " root " << root << (gather ? " gather" : " distributed") << " transport " << transport
+      << " hosts " << virtual_hosts << (copy_then_blend ? " copy-then-blend" : " read-and-blend")
+      << " content " << test::to_string(content) << " seed " << seed;
     return s.str();
   }
 };
@@ -298,8 +296,11 @@ TEST(DeviceEngine, TransportsAgree) {
     int hosts;
     bool copy;
   };
-  const Path paths[] = {{"mpi", 0, false}, {"auto", 2, false}, {"auto", 0, true},
-                        {"cuda", 0, false}, {"auto", 2, true}};
+  const Path paths[] = {{"mpi", 0, false},
+                        {"auto", 2, false},
+                        {"auto", 0, true},
+                        {"cuda", 0, false},
+                        {"auto", 2, true}};
   for (const Path& p : paths)
     for (const Mode mode : kModes)
       for (const Strategy& s : {Strategy::parse("auto"), Strategy::parse("direct")}) {

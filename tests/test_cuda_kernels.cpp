@@ -157,7 +157,8 @@ std::vector<std::byte> random_colors(ColorFormat f, std::int64_t n, std::uint64_
           do u = static_cast<std::uint32_t>(rng.next() >> 32);
           while ((u & 0x7f800000u) == 0x7f800000u);
           // Half of the values near [0,1], where blending happens in practice.
-          if (rng.below(2)) u = (u & 0x807fffffu) | ((118u + static_cast<unsigned>(rng.below(10))) << 23);
+          if (rng.below(2))
+            u = (u & 0x807fffffu) | ((118u + static_cast<unsigned>(rng.below(10))) << 23);
           std::memcpy(p + 4 * ch, &u, 4);
         }
       }
@@ -169,16 +170,14 @@ std::vector<std::byte> random_colors(ColorFormat f, std::int64_t n, std::uint64_
 // Depths with many exact ties, signed zeros, infinities and neighbouring values.
 std::vector<float> random_depths(std::int64_t n, std::uint64_t seed) {
   test::Rng rng(seed);
-  const float pool[] = {0.0f, -0.0f, 0.25f, std::nextafter(0.25f, 1.0f), 0.5f,
-                        kEmptyDepth, 1e-40f, -1.0f};
+  const float pool[] = {0.0f, -0.0f,       0.25f,  std::nextafter(0.25f, 1.0f),
+                        0.5f, kEmptyDepth, 1e-40f, -1.0f};
   std::vector<float> z(static_cast<std::size_t>(n));
-  for (auto& v : z)
-    v = rng.below(2) ? pool[rng.below(8)] : static_cast<float>(rng.uniform());
+  for (auto& v : z) v = rng.below(2) ? pool[rng.below(8)] : static_cast<float>(rng.uniform());
   return z;
 }
 
-constexpr ColorFormat kFormats[] = {ColorFormat::rgba8, ColorFormat::rgba16f,
-                                    ColorFormat::rgba32f};
+constexpr ColorFormat kFormats[] = {ColorFormat::rgba8, ColorFormat::rgba16f, ColorFormat::rgba32f};
 
 TEST(CudaKernels, ProbeReportsUsable) {
   SKIP_WITHOUT_GPU();
@@ -223,7 +222,8 @@ TEST_P(PerFormat, OverMatchesCpu) {
   const ColorFormat f = GetParam();
   const std::int64_t n = 200003;  // not a multiple of the tile
   for (const bool valid : {true, false}) {
-    const auto fr = random_colors(f, n, 11 + valid, valid), bk = random_colors(f, n, 23 + valid, valid);
+    const auto fr = random_colors(f, n, 11 + valid, valid),
+               bk = random_colors(f, n, 23 + valid, valid);
     std::vector<std::byte> want(fr.size());
     blend_over(f, fr.data(), bk.data(), want.data(), n);
     Dev df(fr), db(bk), dout(fr.size());
@@ -265,7 +265,8 @@ TEST_P(PerFormat, FusedSourcesMatchPairwiseSequence) {
   const std::size_t bpp = bytes_per_pixel(f);
   const std::int64_t n = 40961;
   for (const Mode mode : {Mode::z, Mode::over}) {
-    for (const auto& [nf, nb] : {std::pair{0, 1}, {1, 0}, {1, 1}, {3, 4}, {7, 0}, {0, 9}, {9, 11}}) {
+    for (const auto& [nf, nb] :
+         {std::pair{0, 1}, {1, 0}, {1, 1}, {3, 4}, {7, 0}, {0, 9}, {9, 11}}) {
       const std::uint64_t seed = 1000 * nf + 10 * nb + (mode == Mode::z);
       auto acc = random_colors(f, n, seed, true);
       auto accz = random_depths(n, seed + 1);
@@ -363,8 +364,9 @@ TEST(CudaKernels, ConvertMatchesCpu) {
     auto bytes = random_colors(from, n, 300 + static_cast<int>(from), false);
     if (from != ColorFormat::rgba8) {
       // Add the special values the random finite patterns do not have.
-      const float specials[] = {std::nanf(""), -std::nanf(""), kEmptyDepth, -kEmptyDepth, 1.0f,
-                                0.0f, -0.0f, 1e-45f, 65504.0f, 65520.0f, 0.99999994f, 0.5f / 255};
+      const float specials[] = {std::nanf(""), -std::nanf(""), kEmptyDepth, -kEmptyDepth,
+                                1.0f,          0.0f,           -0.0f,       1e-45f,
+                                65504.0f,      65520.0f,       0.99999994f, 0.5f / 255};
       for (std::size_t s = 0; s < std::size(specials); ++s) {
         if (from == ColorFormat::rgba32f) {
           std::memcpy(bytes.data() + 4 * s, &specials[s], 4);

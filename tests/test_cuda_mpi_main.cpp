@@ -43,8 +43,7 @@ int main(int argc, char** argv) {
   MPI_Comm_size(MPI_COMM_WORLD, &size);
   const int device = numacomp::select_device(MPI_COMM_WORLD);
   const bool usable = device >= 0 && numacomp::cuda_usable();
-  if (usable && size > 1)
-    std::fprintf(stderr, "[rank %d] using CUDA device %d\n", rank, device);
+  if (usable && size > 1) std::fprintf(stderr, "[rank %d] using CUDA device %d\n", rank, device);
 
   testing::TestEventListeners& listeners = testing::UnitTest::GetInstance()->listeners();
   if (rank != 0) delete listeners.Release(listeners.default_result_printer());

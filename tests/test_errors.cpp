@@ -179,7 +179,7 @@ Frame good_frame(const CompositeOptions& o, std::uint64_t seed) {
 // After a rejected frame: the input is intact, the output untouched, and the compositor still
 // composites a valid frame correctly.
 void expect_intact_and_usable(Compositor& c, const Frame& bad, const CompositeOptions& o) {
-  EXPECT_TRUE(test::same_bytes(bad.input, bad.input_copy, {0, W * H}))
+  EXPECT_TRUE(test::same_bytes(bad.input, bad.input_copy, {0, bad.input.desc().pixels()}))
       << "the input was modified by a rejected frame";
   if (!bad.out_view.empty()) {
     EXPECT_TRUE(test::all_bytes(bad.out_view, {0, bad.out_view.desc().pixels()}, kSentinel))

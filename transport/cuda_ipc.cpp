@@ -126,8 +126,7 @@ CudaIpcTransport::~CudaIpcTransport() {
   MPI_Comm_free(&host_);
 }
 
-Transport::Request CudaIpcTransport::post_send(int peer, int tag,
-                                               std::span<const std::byte> data) {
+Transport::Request CudaIpcTransport::post_send(int peer, int tag, std::span<const std::byte> data) {
   bytes_sent_ += data.size();
   return mpi_->post_send(peer, tag, data);
 }
@@ -220,8 +219,7 @@ std::byte* CudaIpcTransport::expose(std::size_t bytes) {
       how = "peer access, device " + std::to_string(device) + " -> " + std::to_string(peer_dev);
     }
     void* p = nullptr;
-    const cudaError_t rc =
-        cudaIpcOpenMemHandle(&p, e.handle, cudaIpcMemLazyEnablePeerAccess);
+    const cudaError_t rc = cudaIpcOpenMemHandle(&p, e.handle, cudaIpcMemLazyEnablePeerAccess);
     if (rc != cudaSuccess) {
       cudaGetLastError();
       w = std::string("staged via host memory (cudaIpcOpenMemHandle failed: ") +
@@ -304,8 +302,8 @@ std::string CudaIpcTransport::describe_all() const {
   const int me = rank(), n = size();
   for (int p = 0; p < n; ++p)
     if (p != me)
-      mine += "rank " + std::to_string(me) + " -> rank " + std::to_string(p) + ": " + path(p) +
-              "\n";
+      mine +=
+          "rank " + std::to_string(me) + " -> rank " + std::to_string(p) + ": " + path(p) + "\n";
   int len = static_cast<int>(mine.size());
   std::vector<int> lens(static_cast<std::size_t>(n)), offs(static_cast<std::size_t>(n));
   MPI_Gather(&len, 1, MPI_INT, lens.data(), 1, MPI_INT, 0, comm_);
@@ -315,8 +313,7 @@ std::string CudaIpcTransport::describe_all() const {
     for (int i = 0; i < n; ++i) offs[static_cast<std::size_t>(i)] = total, total += lens[i];
     out.resize(static_cast<std::size_t>(total));
   }
-  MPI_Gatherv(mine.data(), len, MPI_CHAR, out.data(), lens.data(), offs.data(), MPI_CHAR, 0,
-              comm_);
+  MPI_Gatherv(mine.data(), len, MPI_CHAR, out.data(), lens.data(), offs.data(), MPI_CHAR, 0, comm_);
   return out;
 }
 

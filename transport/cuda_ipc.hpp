@@ -64,7 +64,7 @@ class CudaIpcTransport final : public Transport {
 
  private:
   struct Peer {
-    int host_rank = -1;               // rank on this (virtual) host, -1 for other hosts
+    int host_rank = -1;                 // rank on this (virtual) host, -1 for other hosts
     const std::byte* mapped = nullptr;  // opened IPC mapping, when maps_memory
     std::string path;
   };

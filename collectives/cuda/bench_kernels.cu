@@ -27,7 +27,8 @@ __global__ void synthetic_kernel(float4* color, float* depth, std::int64_t n, st
   const std::int64_t stride = static_cast<std::int64_t>(gridDim.x) * blockDim.x;
   for (std::int64_t i = static_cast<std::int64_t>(blockIdx.x) * blockDim.x + threadIdx.x; i < n;
        i += stride) {
-    const std::uint32_t h0 = mix(static_cast<std::uint32_t>(i) ^ mix(seed ^ static_cast<std::uint32_t>(i >> 32)));
+    const std::uint32_t h0 =
+        mix(static_cast<std::uint32_t>(i) ^ mix(seed ^ static_cast<std::uint32_t>(i >> 32)));
     if ((h0 & 0xffffffu) >= active24) {
       color[i] = make_float4(0, 0, 0, 0);
       if (depth) depth[i] = __int_as_float(0x7f800000);

@@ -14,7 +14,8 @@ namespace numacomp {
 
 namespace {
 
-// --- per-channel operators ------------------------------------------------------------------------
+// --- per-channel operators
+// ------------------------------------------------------------------------
 
 // div255_round and over8 of runtime/operators.hpp, integer arithmetic, so identical.
 __device__ __forceinline__ std::uint32_t d_div255_round(std::uint32_t t) {
@@ -50,8 +51,8 @@ __device__ __forceinline__ std::uint16_t d_f2h(float f) {
 // --- pixel formats: load, store, over ------------------------------------------------------------
 //
 // Fmt<P>::Word is the unit a thread moves per pixel. With Vec (every pointer naturally aligned for
-// the word) it is one 4-, 8- or 16-byte access; otherwise the pixel struct's own members, which need
-// only the alignment C++ guarantees for the pixel type.
+// the word) it is one 4-, 8- or 16-byte access; otherwise the pixel struct's own members, which
+// need only the alignment C++ guarantees for the pixel type.
 
 template <class P>
 struct Fmt;
@@ -75,9 +76,9 @@ struct Fmt<Rgba8> {
     if constexpr (Vec) {
       static_cast<Word*>(base)[i] = w;
     } else {
-      static_cast<Rgba8*>(base)[i] = {static_cast<std::uint8_t>(w), static_cast<std::uint8_t>(w >> 8),
-                                      static_cast<std::uint8_t>(w >> 16),
-                                      static_cast<std::uint8_t>(w >> 24)};
+      static_cast<Rgba8*>(base)[i] = {
+          static_cast<std::uint8_t>(w), static_cast<std::uint8_t>(w >> 8),
+          static_cast<std::uint8_t>(w >> 16), static_cast<std::uint8_t>(w >> 24)};
     }
   }
   __device__ static Word over(Word f, Word b) {
@@ -90,7 +91,9 @@ struct Fmt<Rgba8> {
   }
   // over(f, b) == f whenever f is opaque: over8(f, 255, b) = f + round(0 * b / 255) = f. Lets the
   // engine skip reading b. Only claimed for rgba8, where it is exact for every b.
-  __device__ static bool opaque(Word f) { return (f >> 24) == 255u; }
+  __device__ static bool opaque(Word f) {
+    return (f >> 24) == 255u;
+  }
   __device__ static float4 to_float(Word w) {
     return make_float4(__fdiv_rn(static_cast<float>(w & 0xffu), 255.0f),
                        __fdiv_rn(static_cast<float>((w >> 8) & 0xffu), 255.0f),
@@ -133,8 +136,9 @@ struct Fmt<Rgba16f> {
     }
   }
   __device__ static float4 to_float(Word w) {
-    return make_float4(d_h2f(static_cast<std::uint16_t>(w.x)), d_h2f(static_cast<std::uint16_t>(w.x >> 16)),
-                       d_h2f(static_cast<std::uint16_t>(w.y)), d_h2f(static_cast<std::uint16_t>(w.y >> 16)));
+    return make_float4(
+        d_h2f(static_cast<std::uint16_t>(w.x)), d_h2f(static_cast<std::uint16_t>(w.x >> 16)),
+        d_h2f(static_cast<std::uint16_t>(w.y)), d_h2f(static_cast<std::uint16_t>(w.y >> 16)));
   }
   __device__ static Word from_float(float4 c) {
     return make_uint2(d_f2h(c.x) | (std::uint32_t{d_f2h(c.y)} << 16),
@@ -181,7 +185,8 @@ struct Fmt<Rgba32f> {
   __device__ static bool opaque(Word) { return false; }
 };
 
-// --- launch geometry --------------------------------------------------------------------------------
+// --- launch geometry
+// --------------------------------------------------------------------------------
 //
 // A block of 256 threads handles a tile of 1024 consecutive pixels, each thread 4 pixels 256 apart:
 // every access of a warp is coalesced and each thread has 4 independent loads per input in flight.
@@ -204,7 +209,8 @@ bool aligned(const void* p, std::size_t a) {
   return reinterpret_cast<std::uintptr_t>(p) % a == 0;
 }
 
-// --- the fused round kernel -------------------------------------------------------------------------
+// --- the fused round kernel
+// -------------------------------------------------------------------------
 
 constexpr int kMaxSources = 16;
 struct SourceTable {
@@ -315,7 +321,8 @@ void launch_table(ColorFormat fmt, Mode mode, const SourceTable& t, void* acc_c,
   throw Error("cuda blend: invalid colour format");
 }
 
-// --- pairwise blends (out may differ from both inputs) --------------------------------------------
+// --- pairwise blends (out may differ from both inputs)
+// --------------------------------------------
 
 template <class P, bool Z, bool Vec>
 __global__ void __launch_bounds__(kThreads)
@@ -363,8 +370,8 @@ __global__ void __launch_bounds__(kThreads)
 }
 
 template <class P>
-void launch_pair(bool z, const void* cf, const float* zf, const void* cb, const float* zb,
-                 void* co, float* zo, std::int64_t n, cudaStream_t stream) {
+void launch_pair(bool z, const void* cf, const float* zf, const void* cb, const float* zb, void* co,
+                 float* zo, std::int64_t n, cudaStream_t stream) {
   const std::size_t a = Fmt<P>::kAlign;
   const bool vec = aligned(cf, a) && aligned(cb, a) && aligned(co, a);
   const unsigned g = grid_for(n);
@@ -395,7 +402,8 @@ void launch_pair_fmt(ColorFormat fmt, bool z, const void* cf, const float* zf, c
   throw Error("cuda blend: invalid colour format");
 }
 
-// --- conversions -------------------------------------------------------------------------------------
+// --- conversions
+// -------------------------------------------------------------------------------------
 
 template <class From, class To, bool Vec>
 __global__ void __launch_bounds__(kThreads)
@@ -467,8 +475,8 @@ void cuda_blend_over(ColorFormat fmt, const void* front, const void* back, void*
   launch_pair_fmt(fmt, false, front, nullptr, back, nullptr, out, nullptr, n, stream);
 }
 
-void cuda_blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb,
-                  const float* zb, void* cout, float* zout, std::int64_t n, cudaStream_t stream) {
+void cuda_blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, const float* zb,
+                  void* cout, float* zout, std::int64_t n, cudaStream_t stream) {
   if (n <= 0) return;
   launch_pair_fmt(fmt, true, cf, zf, cb, zb, cout, zout, n, stream);
 }
@@ -506,8 +514,8 @@ void cuda_convert_color(ColorFormat from, const void* src, ColorFormat to, void*
   if (n <= 0) return;
   if (from == to) {
     if (src != dst)
-      NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(dst, src, static_cast<std::size_t>(n) * bytes_per_pixel(to),
-                                          cudaMemcpyDefault, stream));
+      NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(
+          dst, src, static_cast<std::size_t>(n) * bytes_per_pixel(to), cudaMemcpyDefault, stream));
     return;
   }
   switch (from) {

@@ -33,8 +33,8 @@ void cuda_blend_over(ColorFormat fmt, const void* front, const void* back, void*
                      std::int64_t n, cudaStream_t stream);
 
 // Depth test, as blend_z: the front fragment wins when zf <= zb. Depth must be NaN-free.
-void cuda_blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb,
-                  const float* zb, void* cout, float* zout, std::int64_t n, cudaStream_t stream);
+void cuda_blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, const float* zb,
+                  void* cout, float* zout, std::int64_t n, cudaStream_t stream);
 
 // One fused pass of a compositing round over an accumulator (acc_depth only in z mode):
 //   for j in 0..nfront-1: acc = front[j] OP acc   (front[0] is the member nearest to acc)

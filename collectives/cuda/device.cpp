@@ -104,7 +104,7 @@ MemorySpace memory_space(const void* p) {
     return MemorySpace::host;
   }
   return a.type == cudaMemoryTypeDevice || a.type == cudaMemoryTypeManaged ? MemorySpace::device
-                                                                            : MemorySpace::host;
+                                                                           : MemorySpace::host;
 }
 
 DeviceImage::DeviceImage(const ImageDesc& desc) : desc_(desc) {
@@ -126,7 +126,8 @@ DeviceImage::~DeviceImage() {
 }
 
 DeviceImage::DeviceImage(DeviceImage&& o) noexcept
-    : desc_(o.desc_), color_(std::exchange(o.color_, nullptr)),
+    : desc_(o.desc_),
+      color_(std::exchange(o.color_, nullptr)),
       depth_(std::exchange(o.depth_, nullptr)) {}
 
 DeviceImage& DeviceImage::operator=(DeviceImage&& o) noexcept {
@@ -158,20 +159,20 @@ void DeviceImage::upload(const ConstImageView& host) {
   if (!(host.desc() == desc_))
     throw Error("DeviceImage::upload: host image is " + host.desc().to_string() +
                 " but the device image is " + desc_.to_string());
-  if (color_) NUMACOMP_CUDA_CHECK(cudaMemcpy(color_, host.color(), desc_.color_bytes(),
-                                             cudaMemcpyDefault));
-  if (depth_) NUMACOMP_CUDA_CHECK(cudaMemcpy(depth_, host.depth(), desc_.depth_bytes(),
-                                             cudaMemcpyDefault));
+  if (color_)
+    NUMACOMP_CUDA_CHECK(cudaMemcpy(color_, host.color(), desc_.color_bytes(), cudaMemcpyDefault));
+  if (depth_)
+    NUMACOMP_CUDA_CHECK(cudaMemcpy(depth_, host.depth(), desc_.depth_bytes(), cudaMemcpyDefault));
 }
 
 void DeviceImage::download(const ImageView& host) const {
   if (!(host.desc() == desc_))
     throw Error("DeviceImage::download: host image is " + host.desc().to_string() +
                 " but the device image is " + desc_.to_string());
-  if (color_) NUMACOMP_CUDA_CHECK(cudaMemcpy(host.color(), color_, desc_.color_bytes(),
-                                             cudaMemcpyDefault));
-  if (depth_) NUMACOMP_CUDA_CHECK(cudaMemcpy(host.depth(), depth_, desc_.depth_bytes(),
-                                             cudaMemcpyDefault));
+  if (color_)
+    NUMACOMP_CUDA_CHECK(cudaMemcpy(host.color(), color_, desc_.color_bytes(), cudaMemcpyDefault));
+  if (depth_)
+    NUMACOMP_CUDA_CHECK(cudaMemcpy(host.depth(), depth_, desc_.depth_bytes(), cudaMemcpyDefault));
 }
 
 }  // namespace numacomp

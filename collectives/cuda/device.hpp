@@ -47,9 +47,9 @@ class DeviceImage {
   ConstImageView view() const { return ConstImageView(desc_, color_, depth_); }
   operator ConstImageView() const { return view(); }
 
-  void clear();                               // every pixel empty
-  void upload(const ConstImageView& host);    // host image of the same description
-  void download(const ImageView& host) const; // into a host image of the same description
+  void clear();                                // every pixel empty
+  void upload(const ConstImageView& host);     // host image of the same description
+  void download(const ImageView& host) const;  // into a host image of the same description
 
  private:
   void release() noexcept;

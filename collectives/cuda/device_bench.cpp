@@ -52,7 +52,8 @@ double measure_copy_gbs() {
     NUMACOMP_CUDA_CHECK(cudaMemset(a, 1, bytes));
     NUMACOMP_CUDA_CHECK(cudaEventCreate(&e0));
     NUMACOMP_CUDA_CHECK(cudaEventCreate(&e1));
-    for (int i = 0; i < 3; ++i) NUMACOMP_CUDA_CHECK(cudaMemcpy(b, a, bytes, cudaMemcpyDeviceToDevice));
+    for (int i = 0; i < 3; ++i)
+      NUMACOMP_CUDA_CHECK(cudaMemcpy(b, a, bytes, cudaMemcpyDeviceToDevice));
     std::vector<double> ms;
     for (int i = 0; i < 10; ++i) {
       NUMACOMP_CUDA_CHECK(cudaEventRecord(e0));
@@ -183,8 +184,9 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
   DeviceImage input(in_desc);
   {
     DeviceImage f(ImageDesc{o.width, o.height, ColorFormat::rgba32f, false});
-    cuda_synthetic_image(reinterpret_cast<float*>(f.view().color()), z ? input.view().depth() : nullptr,
-                         n, 0x9e3779b9u * static_cast<std::uint32_t>(rank + 1), o.active, nullptr);
+    cuda_synthetic_image(reinterpret_cast<float*>(f.view().color()),
+                         z ? input.view().depth() : nullptr, n,
+                         0x9e3779b9u * static_cast<std::uint32_t>(rank + 1), o.active, nullptr);
     cuda_convert_color(ColorFormat::rgba32f, f.view().color(), o.precision, input.view().color(), n,
                        nullptr);
     NUMACOMP_CUDA_CHECK(cudaDeviceSynchronize());
@@ -208,11 +210,17 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     Image host_in(in_desc);
     const ImageView hv = host_in.view();
     // Pin the host image so the staged path's copies run at full PCIe speed.
-    NUMACOMP_CUDA_CHECK(cudaHostRegister(hv.color(), in_desc.color_bytes(), cudaHostRegisterDefault));
-    if (z) NUMACOMP_CUDA_CHECK(cudaHostRegister(hv.depth(), in_desc.depth_bytes(), cudaHostRegisterDefault));
+    NUMACOMP_CUDA_CHECK(
+        cudaHostRegister(hv.color(), in_desc.color_bytes(), cudaHostRegisterDefault));
+    if (z)
+      NUMACOMP_CUDA_CHECK(
+          cudaHostRegister(hv.depth(), in_desc.depth_bytes(), cudaHostRegisterDefault));
     if (rank == 0) {
-      NUMACOMP_CUDA_CHECK(cudaHostRegister(cpu_out.view().color(), out_desc.color_bytes(), cudaHostRegisterDefault));
-      if (z) NUMACOMP_CUDA_CHECK(cudaHostRegister(cpu_out.view().depth(), out_desc.depth_bytes(), cudaHostRegisterDefault));
+      NUMACOMP_CUDA_CHECK(cudaHostRegister(cpu_out.view().color(), out_desc.color_bytes(),
+                                           cudaHostRegisterDefault));
+      if (z)
+        NUMACOMP_CUDA_CHECK(cudaHostRegister(cpu_out.view().depth(), out_desc.depth_bytes(),
+                                             cudaHostRegisterDefault));
     }
     Compositor cpu(comm, o.width, o.height, co);
     const ImageView cv = rank == 0 ? cpu_out.view() : ImageView();
@@ -267,7 +275,8 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
         const FrameStats st = engine.composite(input, out_view);
         const double dt = max_over(ec, now_ms() - t0);
         const FrameStats rs = reduce_stats(ec, st);
-        if (f >= o.warmup) t.push_back(dt), tc.push_back(rs.composite_ms), tg.push_back(rs.gather_ms);
+        if (f >= o.warmup)
+          t.push_back(dt), tc.push_back(rs.composite_ms), tg.push_back(rs.gather_ms);
         row.bytes_sent = rs.bytes_sent;
       }
       row.median_ms = median(t);

@@ -38,15 +38,15 @@ struct DeviceBenchOptions {
 
 struct DeviceBenchRow {
   std::string path;
-  double median_ms = 0;       // per frame: max over ranks of the composite() call; median over frames
+  double median_ms = 0;  // per frame: max over ranks of the composite() call; median over frames
   double min_ms = 0;
-  double composite_ms = 0;    // the engine's own split (median of the max over ranks)
+  double composite_ms = 0;  // the engine's own split (median of the max over ranks)
   double gather_ms = 0;
   std::uint64_t bytes_sent = 0;  // between ranks, sum over ranks, one frame
-  double bytes_moved = 0;     // device-memory traffic of one frame, summed over ranks (model; 0: n/a)
-  double bound_ms = 0;        // bytes_moved / copy bandwidth
-  bool verified = false;      // compared with the CPU Compositor's result
-  bool identical = false;     // ... and equal, bit for bit
+  double bytes_moved = 0;  // device-memory traffic of one frame, summed over ranks (model; 0: n/a)
+  double bound_ms = 0;     // bytes_moved / copy bandwidth
+  bool verified = false;   // compared with the CPU Compositor's result
+  bool identical = false;  // ... and equal, bit for bit
 };
 
 struct DeviceBenchResult {

@@ -78,8 +78,8 @@ std::span<std::byte> bytes_of(void* p, std::size_t n) {
   return {static_cast<std::byte*>(p), n};
 }
 
-std::string fingerprint(std::int64_t w, std::int64_t h, const Plan& plan,
-                        const CompositeOptions& o, const DeviceEngineConfig& c) {
+std::string fingerprint(std::int64_t w, std::int64_t h, const Plan& plan, const CompositeOptions& o,
+                        const DeviceEngineConfig& c) {
   return std::to_string(w) + "x" + std::to_string(h) + " " + std::string(to_string(o.mode)) + " " +
          std::string(to_string(o.precision)) + " root " + std::to_string(o.root) +
          (o.gather ? " gather" : " distributed") + " transport " + c.transport + " hosts " +
@@ -105,9 +105,9 @@ struct DeviceEngine::Impl {
   std::uint64_t frame = 0;
 
   // Staging, allocated at construction only where the plan needs it.
-  std::vector<DeviceMem> dev_slot;    // per group member: its piece on this device
-  std::vector<PinnedMem> host_slot;   // per group member: its piece received over MPI
-  PinnedMem host_image;               // a full working image in host memory: sends, gather
+  std::vector<DeviceMem> dev_slot;   // per group member: its piece on this device
+  std::vector<PinnedMem> host_slot;  // per group member: its piece received over MPI
+  PinnedMem host_image;              // a full working image in host memory: sends, gather
   std::size_t slot_pixels = 0;
   DeviceMem out_stage;  // full-size image of the output format, for converting to host outputs
   ColorFormat out_stage_format = ColorFormat::rgba8;
@@ -129,8 +129,7 @@ struct DeviceEngine::Impl {
     return host_image.get() + static_cast<std::size_t>(at) * bpp;
   }
   float* host_z(std::int64_t at) const {
-    return reinterpret_cast<float*>(host_image.get() + static_cast<std::size_t>(pixels) * bpp) +
-           at;
+    return reinterpret_cast<float*>(host_image.get() + static_cast<std::size_t>(pixels) * bpp) + at;
   }
   float* slot_z(std::byte* slot) const {
     return reinterpret_cast<float*>(slot + align_up(slot_pixels * bpp, 256));
@@ -170,8 +169,8 @@ DeviceEngine::DeviceEngine(MPI_Comm comm, const Plan& plan, const CompositeOptio
       throw Error("image size " + std::to_string(width) + "x" + std::to_string(height) +
                   " is negative");
     if (plan.ranks != m.size)
-      throw Error("the plan is for " + std::to_string(plan.ranks) + " ranks but the communicator has " +
-                  std::to_string(m.size));
+      throw Error("the plan is for " + std::to_string(plan.ranks) +
+                  " ranks but the communicator has " + std::to_string(m.size));
     if (plan.pixels != m.pixels)
       throw Error("the plan is for " + std::to_string(plan.pixels) + " pixels but the image has " +
                   std::to_string(m.pixels));
@@ -193,7 +192,8 @@ DeviceEngine::DeviceEngine(MPI_Comm comm, const Plan& plan, const CompositeOptio
       throw Error("unknown transport '" + t + "' for GPU images (expected auto, cuda, mpi or shm)");
     plan.validate();
     m.bpp = bytes_per_pixel(opts.precision);
-    if (!cuda_usable()) throw Error("the device engine needs a usable GPU: " + cuda_unusable_reason());
+    if (!cuda_usable())
+      throw Error("the device engine needs a usable GPU: " + cuda_unusable_reason());
   });
   const std::uint64_t h = std::hash<std::string>{}(fingerprint(width, height, plan, opts, m.cfg));
   std::uint64_t lo = h, hi = h;
@@ -218,15 +218,13 @@ DeviceEngine::DeviceEngine(MPI_Comm comm, const Plan& plan, const CompositeOptio
       for (int p = 0; p < m.size; ++p)
         if (p != m.rank && m.tx->same_host(p) && !m.mapped(p))
           throw Error("transport cuda: rank " + std::to_string(m.rank) +
-                      " cannot map the memory of rank " + std::to_string(p) + ": " +
-                      m.tx->path(p));
+                      " cannot map the memory of rank " + std::to_string(p) + ": " + m.tx->path(p));
     NUMACOMP_CUDA_CHECK(cudaStreamCreateWithFlags(&m.stream, cudaStreamNonBlocking));
     m.setup_staging();
   });
   if (m.cfg.log_transport) {
     const std::string text = m.tx->describe_all();
-    if (m.rank == 0)
-      std::fprintf(stderr, "numacomp: device transport:\n%s", text.c_str());
+    if (m.rank == 0) std::fprintf(stderr, "numacomp: device transport:\n%s", text.c_str());
   }
 }
 
@@ -265,8 +263,7 @@ void DeviceEngine::Impl::setup_staging() {
       host_image_needed = true;
     }
   }
-  if (host_image_needed)
-    host_image = PinnedMem(static_cast<std::size_t>(pixels) * px_bytes());
+  if (host_image_needed) host_image = PinnedMem(static_cast<std::size_t>(pixels) * px_bytes());
 }
 
 void DeviceEngine::Impl::copy_host_to_slot(std::byte* host, std::byte* slot, std::size_t n) {
@@ -286,8 +283,9 @@ void DeviceEngine::Impl::validate_frame(const ConstImageView& input,
   if (z && (!in.depth || (in.pixels() > 0 && input.depth() == nullptr)))
     throw Error("z mode needs a depth buffer, but the input image has none");
   if (in.pixels() > 0 && memory_space(input.color()) != MemorySpace::device)
-    throw Error("the device engine's input colour is not in device memory (upload it first, "
-                "e.g. with DeviceImage, or use the CPU Compositor)");
+    throw Error(
+        "the device engine's input colour is not in device memory (upload it first, "
+        "e.g. with DeviceImage, or use the CPU Compositor)");
   if (z && in.pixels() > 0 && memory_space(input.depth()) != MemorySpace::device)
     throw Error("the device engine's input depth is not in device memory");
   const bool wants_output = opts.gather ? rank == opts.root : true;
@@ -314,7 +312,8 @@ void DeviceEngine::Impl::run_fold(std::uint64_t base) {
   const std::size_t n = static_cast<std::size_t>(pixels);
   if (rp.fold == RankPlan::Fold::send) {
     if (!mapped(rp.fold_peer) && n > 0) {
-      NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(host_c(0), work, n * bpp, cudaMemcpyDeviceToHost, stream));
+      NUMACOMP_CUDA_CHECK(
+          cudaMemcpyAsync(host_c(0), work, n * bpp, cudaMemcpyDeviceToHost, stream));
       if (z)
         NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(host_z(0), work_z(), n * sizeof(float),
                                             cudaMemcpyDeviceToHost, stream));
@@ -333,7 +332,8 @@ void DeviceEngine::Impl::run_fold(std::uint64_t base) {
       tx->count_bytes(n * px_bytes());
       if (cfg.copy_then_blend) {
         std::byte* s = dev_slot[0].get();
-        NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(s, src.color, n * bpp, cudaMemcpyDeviceToDevice, stream));
+        NUMACOMP_CUDA_CHECK(
+            cudaMemcpyAsync(s, src.color, n * bpp, cudaMemcpyDeviceToDevice, stream));
         if (z)
           NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(slot_z(s), src.depth, n * sizeof(float),
                                               cudaMemcpyDeviceToDevice, stream));
@@ -342,7 +342,8 @@ void DeviceEngine::Impl::run_fold(std::uint64_t base) {
     } else {
       std::byte* h = host_slot[0].get();
       const auto rc = tx->post_recv(rp.fold_peer, kFoldTag, bytes_of(h, n * bpp));
-      if (z) tx->wait(tx->post_recv(rp.fold_peer, kFoldTag + 1, bytes_of(slot_z(h), n * sizeof(float))));
+      if (z)
+        tx->wait(tx->post_recv(rp.fold_peer, kFoldTag + 1, bytes_of(slot_z(h), n * sizeof(float))));
       tx->wait(rc);
       copy_host_to_slot(h, dev_slot[0].get(), n);
       src = {dev_slot[0].get(), z ? slot_z(dev_slot[0].get()) : nullptr};
@@ -443,8 +444,8 @@ void DeviceEngine::Impl::run_round(int r, std::uint64_t base) {
 
 // Writes range x of an image laid out like the working image (colour at src_c, depth at src_z,
 // device memory) into the output, converting the colour format if needed.
-void DeviceEngine::Impl::emit(Range x, const std::byte* src_c, const float* src_z,
-                              bool with_depth, const ImageView& output) {
+void DeviceEngine::Impl::emit(Range x, const std::byte* src_c, const float* src_z, bool with_depth,
+                              const ImageView& output) {
   if (x.empty()) return;
   const ColorFormat of = output.desc().color;
   const std::size_t obpp = bytes_per_pixel(of), len = static_cast<std::size_t>(x.size()),

@@ -33,9 +33,9 @@ struct DeviceEngineConfig {
   // an error), "mpi" or "shm" (every peer staged through host memory over MPI point-to-point).
   // Empty: CompositeOptions::transport, or auto when that is empty too.
   std::string transport;
-  int virtual_hosts = 0;         // > 1: pretend each host is that many hosts (tests the staged path)
-  double timeout_s = 120;        // longest wait for a peer's progress before failing
-  bool log_transport = false;    // rank 0 prints every pair's path to stderr at construction
+  int virtual_hosts = 0;       // > 1: pretend each host is that many hosts (tests the staged path)
+  double timeout_s = 120;      // longest wait for a peer's progress before failing
+  bool log_transport = false;  // rank 0 prints every pair's path to stderr at construction
   bool copy_then_blend = false;  // copy each mapped peer's piece locally (cudaMemcpyAsync) before
                                  // blending, instead of reading it in the kernel; for measurement
 };

@@ -1,0 +1,438 @@
+// One-process tests of the active-pixel encoding (collectives/sparse.hpp): every encoded piece
+// blends to exactly what its dense form blends to, never exceeds the stated size bound (dense plus
+// a 32-byte header, worst case alternating active and inactive pixels), and skipping empty pixels
+// is exact in every format; wire formats, opaque colour, depth quantisation, row spans and row
+// interleaving.
+#include <gtest/gtest.h>
+
+#include <Imath/half.h>
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <numeric>
+#include <vector>
+
+#include "collectives/sparse.hpp"
+#include "test_util.hpp"
+
+namespace numacomp {
+namespace {
+
+using test::Rng;
+
+constexpr ColorFormat kFormats[] = {ColorFormat::rgba8, ColorFormat::rgba16f, ColorFormat::rgba32f};
+
+// Which pixels of a test image are active.
+enum class Pattern { none, all, alternating, random, spans };
+const Pattern kPatterns[] = {Pattern::none, Pattern::all, Pattern::alternating, Pattern::random,
+                             Pattern::spans};
+
+bool active_at(Pattern p, std::int64_t i, std::uint64_t seed) {
+  switch (p) {
+    case Pattern::none:
+      return false;
+    case Pattern::all:
+      return true;
+    case Pattern::alternating:
+      return i % 2 == 1;
+    case Pattern::random:
+      return test::hash_of(seed, 7, static_cast<std::uint64_t>(i)) % 3 == 0;
+    case Pattern::spans:  // long runs and long gaps, some longer than a 16-bit run word
+      return (i / 70001 + i / 37) % 3 == 0;
+  }
+  return false;
+}
+
+// A working image (planes owned by vectors) with the given pattern of active pixels, already in
+// canonical form, as load_pixels leaves it.
+struct Work {
+  WireFormat w;
+  std::int64_t width = 0, height = 0;
+  std::vector<std::byte> color;
+  std::vector<float> depth;
+  Planes planes() {
+    return Planes{w.has_color ? color.data() : nullptr, w.has_depth ? depth.data() : nullptr,
+                  width};
+  }
+};
+
+Work make_work(const WireFormat& w, std::int64_t width, std::int64_t height, Pattern p,
+               std::uint64_t seed) {
+  Work k;
+  k.w = w;
+  k.width = width;
+  k.height = height;
+  const std::int64_t n = width * height;
+  const ImageDesc d{n, 1, w.work, w.has_depth};
+  Image src(ImageDesc{n, 1, ColorFormat::rgba32f, true});
+  for (std::int64_t i = 0; i < n; ++i) {
+    if (!active_at(p, i, seed)) continue;
+    Rng rng(test::hash_of(seed, 1, static_cast<std::uint64_t>(i)));
+    const float a = w.alpha ? static_cast<float>(rng.uniform()) : 1.0f;
+    const float c[3] = {a * static_cast<float>(rng.uniform()),
+                        a * static_cast<float>(rng.uniform()),
+                        a * static_cast<float>(rng.uniform())};
+    // Over mode needs some channel non-zero to count as active.
+    src.set(i, {c[0], c[1], std::max(c[2], 0.5f), std::max(a, 0.5f)});
+    src.set_depth(i, static_cast<float>(rng.uniform()));
+  }
+  k.color.resize(w.has_color ? d.color_bytes() : 0);
+  k.depth.resize(w.has_depth ? static_cast<std::size_t>(n) : 0);
+  const DepthCodec codec{w.depth, 0.0, 1.0};
+  load_pixels(w, codec, !w.alpha, src, 0, k.planes(), 0, n);
+  return k;
+}
+
+RowSpans all_valid(std::int64_t width, std::int64_t height) {
+  RowSpans s;
+  s.reset(width, height);
+  for (std::int64_t r = 0; r < height; ++r) s.set_row(r, 0, width);
+  return s;
+}
+
+std::vector<WireFormat> wire_formats() {
+  std::vector<WireFormat> out;
+  for (Mode m : {Mode::z, Mode::over, Mode::depth})
+    for (ColorFormat work : kFormats)
+      for (ColorFormat color : kFormats) {
+        if (bytes_per_pixel(color) > bytes_per_pixel(work)) continue;
+        for (bool alpha : {true, false})
+          for (DepthWire dw : {DepthWire::f32, DepthWire::u16, DepthWire::u24}) {
+            if (m != Mode::z && !alpha) continue;
+            if (m == Mode::over && dw != DepthWire::f32) continue;
+            if (m == Mode::depth && (color != work || work != ColorFormat::rgba32f)) continue;
+            WireFormat w;
+            w.mode = m;
+            w.work = work;
+            w.color = color;
+            w.has_color = m != Mode::depth;
+            w.alpha = alpha;
+            w.has_depth = m != Mode::over;
+            w.depth = dw;
+            out.push_back(w);
+          }
+      }
+  return out;
+}
+
+std::string label(const WireFormat& w) {
+  return std::string(to_string(w.mode)) + " work " + std::string(to_string(w.work)) + " wire " +
+         std::string(to_string(w.color)) + (w.alpha ? "" : " rgb") + " depth " +
+         std::string(to_string(w.depth));
+}
+
+// The piece as the dense wire form would carry it: encode a copy densely.
+TEST(SparseCodec, EncodedPiecesBlendLikeDenseOnesAndObeyTheBound) {
+  const std::int64_t width = 97, height = 5;  // pieces cross row boundaries
+  int n_cases = 0;
+  for (const WireFormat& w : wire_formats())
+    for (Pattern p : kPatterns)
+      for (bool front : {true, false}) {
+        SCOPED_TRACE(label(w) + " pattern " + std::to_string(static_cast<int>(p)) +
+                     (front ? " front" : " back"));
+        const std::uint64_t seed = 11 + static_cast<std::uint64_t>(n_cases++);
+        const Range r{13, width * height - 21};
+        Work sender_s = make_work(w, width, height, p, seed);
+        Work sender_d = sender_s;
+        Work acc_s = make_work(w, width, height, Pattern::random, seed + 1000);
+        Work acc_d = acc_s;
+        RowSpans vs = all_valid(width, height), vd = all_valid(width, height);
+        RowSpans as = all_valid(width, height), ad = all_valid(width, height);
+        std::vector<RunWord> runs(static_cast<std::size_t>(width * height));
+        const PieceHeader hs =
+            encode_piece(w, sender_s.planes(), vs, r, runs.data() + r.begin, Encoding::sparse);
+        const PieceHeader hd = encode_piece(w, sender_d.planes(), vd, r, nullptr, Encoding::dense);
+        EXPECT_EQ(hd.dense, 1u);
+        EXPECT_EQ(hd.payload_bytes(w), static_cast<std::size_t>(r.size()) * w.pixel_bytes());
+        // The bound: never more than dense plus the header.
+        EXPECT_LE(hs.payload_bytes(w) + sizeof(PieceHeader), encoded_bound(w, r.size()));
+        if (p == Pattern::none) {
+          EXPECT_EQ(hs.payload_bytes(w), 0u);
+        }
+        if (p == Pattern::all) {
+          EXPECT_EQ(hs.dense, 1u);
+        }
+        if (p == Pattern::spans) {
+          EXPECT_EQ(hs.dense, 0u);
+        }
+        const PieceView v_s = piece_at(w, hs, sender_s.planes(), r, runs.data() + r.begin);
+        const PieceView v_d = piece_at(w, hd, sender_d.planes(), r, nullptr);
+        blend_piece(w, v_s, acc_s.planes(), as, r, front);
+        blend_piece(w, v_d, acc_d.planes(), ad, r, front);
+        EXPECT_TRUE(acc_s.color == acc_d.color) << "colour differs";
+        EXPECT_EQ(std::memcmp(acc_s.depth.data(), acc_d.depth.data(), acc_s.depth.size() * 4), 0)
+            << "depth differs";
+      }
+}
+
+// The worst case for runs: every other pixel active, one run word per active pixel. The encoder
+// sends whichever of runs (n/2 words and n/2 pixels) and dense is smaller, so the bytes never
+// exceed dense + header whatever the pixel size.
+TEST(SparseCodec, AlternatingIsTheWorstCaseAndStaysWithinTheBound) {
+  for (const WireFormat& w : wire_formats()) {
+    SCOPED_TRACE(label(w));
+    for (std::int64_t n : {1, 2, 3, 64, 1000, 70000}) {
+      Work s = make_work(w, n, 1, Pattern::alternating, 5);
+      RowSpans v = all_valid(n, 1);
+      std::vector<RunWord> runs(static_cast<std::size_t>(n));
+      const PieceHeader h = encode_piece(w, s.planes(), v, {0, n}, runs.data(), Encoding::sparse);
+      EXPECT_LE(h.payload_bytes(w) + sizeof(PieceHeader), encoded_bound(w, n));
+      const std::size_t as_runs = static_cast<std::size_t>(n / 2) * (sizeof(RunWord) + w.pixel_bytes());
+      const std::size_t dense = static_cast<std::size_t>(n) * w.pixel_bytes();
+      EXPECT_EQ(h.payload_bytes(w), std::min(as_runs, dense)) << "n " << n;
+      EXPECT_EQ(h.dense, as_runs < dense ? 0u : 1u) << "n " << n;
+    }
+  }
+}
+
+// At 100% active a piece costs exactly dense plus the header (one run would cost 4 bytes more).
+TEST(SparseCodec, FullyActiveCostsTheHeaderOnly) {
+  for (const WireFormat& w : wire_formats()) {
+    const std::int64_t n = 4099;
+    Work s = make_work(w, n, 1, Pattern::all, 9);
+    RowSpans v = all_valid(n, 1);
+    std::vector<RunWord> runs(static_cast<std::size_t>(n));
+    const PieceHeader h = encode_piece(w, s.planes(), v, {0, n}, runs.data(), Encoding::sparse);
+    EXPECT_EQ(h.dense, 1u) << label(w);
+    EXPECT_EQ(h.payload_bytes(w), static_cast<std::size_t>(n) * w.pixel_bytes()) << label(w);
+  }
+}
+
+// Long gaps and runs split into 16-bit words and decode back to the same pixels.
+TEST(SparseCodec, LongRunsAndGapsSplitIntoWords) {
+  WireFormat w;
+  w.mode = Mode::z;
+  w.work = w.color = ColorFormat::rgba8;
+  const std::int64_t n = 3 * kMaxRun + 17;
+  Work s = make_work(w, n, 1, Pattern::none, 1);
+  // Active: [10, 10 + 2 kMaxRun + 5) and the last pixel.
+  Work a = make_work(w, n, 1, Pattern::all, 2);
+  for (std::int64_t i = 10; i < 10 + 2 * kMaxRun + 5; ++i) {
+    std::memcpy(s.color.data() + i * 4, a.color.data() + i * 4, 4);
+    s.depth[i] = a.depth[i];
+  }
+  s.depth[n - 1] = 0.5f;
+  std::memcpy(s.color.data() + (n - 1) * 4, a.color.data(), 4);
+  Work orig = s;
+  RowSpans v = all_valid(n, 1);
+  std::vector<RunWord> runs(static_cast<std::size_t>(n));
+  const PieceHeader h = encode_piece(w, s.planes(), v, {0, n}, runs.data(), Encoding::sparse);
+  ASSERT_EQ(h.dense, 0u);
+  EXPECT_EQ(h.active, static_cast<std::uint64_t>(2 * kMaxRun + 6));
+  // Words: (10, 65535), (0, 65535), (0, 5), then a gap of kMaxRun + 11 - 1: (65535, 0), (?, 1).
+  ASSERT_EQ(h.runs, 5u);
+  EXPECT_EQ(runs[0].skip, 10);
+  EXPECT_EQ(runs[0].count, kMaxRun);
+  EXPECT_EQ(runs[1].skip, 0);
+  EXPECT_EQ(runs[2].count, 5);
+  EXPECT_EQ(runs[3].skip, kMaxRun);
+  EXPECT_EQ(runs[3].count, 0);
+  EXPECT_EQ(runs[4].count, 1);
+  // Decoding gives the original image back.
+  Image out(ImageDesc{n, 1, ColorFormat::rgba8, true});
+  test::fill_bytes(out.view(), 0x5a);
+  decode_piece(w, DepthCodec{}, piece_at(w, h, s.planes(), {0, n}, runs.data()), {0, n}, out.view(),
+               {}, true);
+  EXPECT_EQ(std::memcmp(out.view().color(), orig.color.data(), orig.color.size()), 0);
+  EXPECT_EQ(std::memcmp(out.view().depth(), orig.depth.data(), orig.depth.size() * 4), 0);
+}
+
+// Skipping is exact: x over empty == x and empty over x == x bit for bit, and the depth test
+// against an empty pixel returns x, in every format. rgba8: every channel value and alpha
+// exhaustively; half: every finite non-negative bit pattern; float: random and special values.
+TEST(SparseCodec, SkippingEmptyPixelsIsExact) {
+  for (std::uint32_t a = 0; a < 256; ++a)
+    for (std::uint32_t c = 0; c < 256; ++c) {
+      const auto v = static_cast<std::uint8_t>(c), al = static_cast<std::uint8_t>(a);
+      ASSERT_EQ(over8(v, al, 0), v);  // x over empty
+      ASSERT_EQ(over8(0, 0, v), v);   // empty over x
+    }
+  const Rgba16f e16{0, 0, 0, 0};
+  for (std::uint32_t bits = 0; bits < 0x7c00; ++bits) {  // +0 .. largest finite half
+    const auto b = static_cast<std::uint16_t>(bits);
+    const Rgba16f x{b, b, b, static_cast<std::uint16_t>(0x3c00 - (bits % 0x3c00))};
+    const Rgba16f xo = over(x, e16), ox = over(e16, x);
+    ASSERT_EQ(std::memcmp(&xo, &x, sizeof x), 0) << bits;
+    ASSERT_EQ(std::memcmp(&ox, &x, sizeof x), 0) << bits;
+  }
+  Rng rng(77);
+  const Rgba32f e32{0, 0, 0, 0};
+  std::vector<float> values = {
+      0.0f, 1.0f, std::numeric_limits<float>::denorm_min(), std::numeric_limits<float>::min(), 0.5f,
+      2.0f, 1e30f};
+  for (int i = 0; i < 100000; ++i) values.push_back(static_cast<float>(rng.uniform()));
+  for (std::size_t i = 0; i < values.size(); ++i) {
+    const float a = values[(i * 7919) % values.size()];
+    const Rgba32f x{values[i], values[(i + 1) % values.size()], values[(i + 2) % values.size()], a};
+    const Rgba32f xo = over(x, e32), ox = over(e32, x);
+    ASSERT_EQ(std::memcmp(&xo, &x, sizeof x), 0) << i;
+    ASSERT_EQ(std::memcmp(&ox, &x, sizeof x), 0) << i;
+  }
+}
+
+// load_pixels canonicalises: -0 colour becomes +0 (so an all-zero pixel is inactive and skipping
+// it exact), a z-mode pixel at +infinity or NaN depth loses its colour, NaN depth becomes +inf.
+TEST(SparseCodec, LoadCanonicalisesEmptyPixels) {
+  WireFormat w;
+  w.mode = Mode::over;
+  w.work = w.color = ColorFormat::rgba32f;
+  w.has_depth = false;
+  Image src(ImageDesc{3, 1, ColorFormat::rgba32f, false});
+  src.set(0, {-0.0f, -0.0f, -0.0f, -0.0f});
+  src.set(1, {-0.0f, 0.25f, 0.0f, 0.5f});
+  std::vector<std::byte> c(3 * 16);
+  EXPECT_EQ(load_pixels(w, {}, false, src, 0, Planes{c.data(), nullptr, 3}, 0, 3), 1);
+  float f[12];
+  std::memcpy(f, c.data(), sizeof f);
+  EXPECT_EQ(std::bit_cast<std::uint32_t>(f[0]), 0u);
+  EXPECT_EQ(std::bit_cast<std::uint32_t>(f[4]), 0u);
+  EXPECT_EQ(f[5], 0.25f);
+
+  w.mode = Mode::z;
+  w.has_depth = true;
+  Image zs(ImageDesc{3, 1, ColorFormat::rgba32f, true});
+  zs.set(0, {0.5f, 0.5f, 0.5f, 1.0f});
+  zs.set_depth(0, kEmptyDepth);
+  zs.set(1, {0.5f, 0.5f, 0.5f, 1.0f});
+  zs.set_depth(1, std::numeric_limits<float>::quiet_NaN());
+  zs.set(2, {0.5f, 0.5f, 0.5f, 1.0f});
+  zs.set_depth(2, 0.25f);
+  std::vector<float> z(3);
+  EXPECT_EQ(load_pixels(w, {}, false, zs, 0, Planes{c.data(), z.data(), 3}, 0, 3), 1);
+  std::memcpy(f, c.data(), sizeof f);
+  for (int i = 0; i < 8; ++i) EXPECT_EQ(f[i], 0.0f);
+  EXPECT_EQ(z[0], kEmptyDepth);
+  EXPECT_EQ(z[1], kEmptyDepth);
+  EXPECT_EQ(z[2], 0.25f);
+}
+
+TEST(SparseCodec, OpaqueAndDepthRangePromisesAreChecked) {
+  WireFormat w;
+  w.mode = Mode::z;
+  w.work = w.color = ColorFormat::rgba8;
+  w.alpha = false;
+  Image src(ImageDesc{2, 1, ColorFormat::rgba32f, true});
+  src.set(0, {0.5f, 0.5f, 0.5f, 1.0f});
+  src.set_depth(0, 0.5f);
+  src.set(1, {0.25f, 0.25f, 0.25f, 0.5f});
+  src.set_depth(1, 0.5f);
+  std::vector<std::byte> c(8);
+  std::vector<float> z(2);
+  EXPECT_THROW(load_pixels(w, {}, true, src, 0, Planes{c.data(), z.data(), 2}, 0, 2), Error);
+  EXPECT_EQ(load_pixels(w, {}, true, src, 0, Planes{c.data(), z.data(), 2}, 0, 1), 1);
+  src.set_depth(1, kEmptyDepth);  // an empty pixel may have any alpha: it is no fragment
+  EXPECT_EQ(load_pixels(w, {}, true, src, 0, Planes{c.data(), z.data(), 2}, 0, 2), 1);
+
+  w.alpha = true;
+  w.depth = DepthWire::u16;
+  const DepthCodec codec{DepthWire::u16, 0.25, 0.75};
+  src.set_depth(1, 0.8f);
+  EXPECT_THROW(load_pixels(w, codec, false, src, 0, Planes{c.data(), z.data(), 2}, 0, 2), Error);
+  src.set_depth(1, 0.75f);
+  EXPECT_EQ(load_pixels(w, codec, false, src, 0, Planes{c.data(), z.data(), 2}, 0, 2), 2);
+  EXPECT_EQ(z[0], static_cast<float>(codec.steps() / 2));
+  EXPECT_EQ(z[1], static_cast<float>(codec.steps()));
+}
+
+// The quantisation rule: monotonic, the top code is empty, and depths at least a step apart
+// (with a margin for the double arithmetic, 1e-8 of a step; 1e-7 here) never share a code.
+TEST(SparseCodec, DepthQuantisationKeepsWinnersOfSeparatedFragments) {
+  for (DepthWire dw : {DepthWire::u16, DepthWire::u24})
+    for (auto [near, far] :
+         {std::pair{0.0, 1.0}, std::pair{-3.5, 250.0}, std::pair{0.125, 0.126}}) {
+      const DepthCodec c{dw, near, far};
+      SCOPED_TRACE(std::string(to_string(dw)) + " [" + std::to_string(near) + ", " +
+                   std::to_string(far) + "]");
+      EXPECT_EQ(c.encode(static_cast<float>(near)), 0.0f);
+      EXPECT_EQ(c.decode(0.0f), static_cast<float>(near));
+      EXPECT_EQ(c.encode(kEmptyDepth), kEmptyDepth);
+      EXPECT_EQ(c.decode(kEmptyDepth), kEmptyDepth);
+      EXPECT_EQ(c.steps() + 1, static_cast<double>(c.empty_code()));
+      Rng rng(5);
+      float prev_z = static_cast<float>(near);
+      float prev_c = c.encode(prev_z);
+      for (int i = 0; i < 200000; ++i) {
+        // Monotonic along an increasing sweep of floats through the range.
+        const float z = std::nextafter(prev_z, std::numeric_limits<float>::infinity()) +
+                        static_cast<float>(rng.uniform() * c.step() * 3);
+        if (z >= far) break;
+        const float code = c.encode(z);
+        ASSERT_GE(code, prev_c);
+        ASSERT_LE(code, static_cast<float>(c.steps()));
+        ASSERT_EQ(code, std::floor(code));
+        prev_z = z;
+        prev_c = code;
+      }
+      int separated = 0;
+      for (int i = 0; i < 100000; ++i) {
+        const double a = near + rng.uniform() * (far - near) * 0.9;
+        const double b = a + c.step() * (1 + 1e-7) * (1 + 4 * rng.uniform());
+        const float fa = static_cast<float>(a), fb = static_cast<float>(b);
+        if (!(static_cast<double>(fb) - fa >= c.step() * (1 + 1e-7)) || fb > far) continue;
+        ++separated;
+        ASSERT_LT(c.encode(fa), c.encode(fb)) << a << " " << b;
+      }
+      EXPECT_GT(separated, 1000);
+    }
+}
+
+TEST(SparseCodec, RowSpansClearOnlyWhatBecomesValid) {
+  WireFormat w;
+  w.mode = Mode::z;
+  w.work = w.color = ColorFormat::rgba8;
+  const std::int64_t width = 10, height = 3;
+  std::vector<std::byte> c(static_cast<std::size_t>(width * height * 4), std::byte{0x77});
+  std::vector<float> z(static_cast<std::size_t>(width * height), 0.125f);
+  const Planes p{c.data(), z.data(), width};
+  RowSpans s;
+  s.reset(width, height);
+  s.set_row(1, 4, 6);
+  std::vector<Range> seen;
+  s.for_valid({0, 30}, [&](std::int64_t b, std::int64_t e) { seen.push_back({b, e}); });
+  ASSERT_EQ(seen.size(), 1u);
+  EXPECT_EQ(seen[0], (Range{14, 16}));
+  // Valid pixels keep their data; newly valid ones become empty; the rest stay untouched.
+  s.make_valid(w, p, {12, 23});
+  for (std::int64_t i = 0; i < width * height; ++i) {
+    const bool kept = i == 14 || i == 15, cleared = (i >= 12 && i < 14) || (i >= 16 && i < 23);
+    SCOPED_TRACE(i);
+    EXPECT_EQ(z[i], cleared ? kEmptyDepth : 0.125f);
+    EXPECT_EQ(c[static_cast<std::size_t>(i * 4)], std::byte{cleared ? 0 : 0x77});
+    (void)kept;
+  }
+  seen.clear();
+  s.for_valid({0, 30}, [&](std::int64_t b, std::int64_t e) { seen.push_back({b, e}); });
+  ASSERT_EQ(seen.size(), 2u);
+  EXPECT_EQ(seen[0], (Range{12, 20}));
+  EXPECT_EQ(seen[1], (Range{20, 23}));
+}
+
+TEST(SparseCodec, InterleavedRowsArePermutationsDealtRoundRobin) {
+  for (std::int64_t h : {0, 1, 2, 7, 503})
+    for (int parts : {1, 2, 3, 8, 600}) {
+      const std::vector<std::int64_t> rows = interleaved_rows(h, parts);
+      ASSERT_EQ(static_cast<std::int64_t>(rows.size()), h);
+      std::vector<std::int64_t> sorted = rows;
+      std::sort(sorted.begin(), sorted.end());
+      for (std::int64_t y = 0; y < h; ++y) EXPECT_EQ(sorted[static_cast<std::size_t>(y)], y);
+      for (std::size_t v = 1; v < rows.size(); ++v)
+        if (rows[v] % parts == rows[v - 1] % parts) EXPECT_EQ(rows[v], rows[v - 1] + parts);
+    }
+}
+
+TEST(SparseCodec, NamesParse) {
+  EXPECT_EQ(parse_encoding("sparse"), Encoding::sparse);
+  EXPECT_EQ(parse_encoding(to_string(Encoding::dense)), Encoding::dense);
+  EXPECT_THROW(parse_encoding("rle"), Error);
+  for (DepthWire d : {DepthWire::f32, DepthWire::u16, DepthWire::u24})
+    EXPECT_EQ(parse_depth_wire(to_string(d)), d);
+  EXPECT_THROW(parse_depth_wire("u8"), Error);
+  EXPECT_EQ(parse_mode("depth"), Mode::depth);
+  EXPECT_EQ(to_string(Mode::depth), "depth");
+}
+
+}  // namespace
+}  // namespace numacomp
