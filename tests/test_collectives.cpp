@@ -89,9 +89,28 @@ CompositeOptions options_of(const Case& c) {
   return o;
 }
 
-std::vector<Image> inputs_of(const Case& c) {
-  const ImageDesc d{c.width, c.height, c.input, c.mode == Mode::z || c.input_depth};
-  return test::make_images(d, ranks(), c.spec_of);
+ImageDesc input_desc(const Case& c) {
+  return {c.width, c.height, c.input, c.mode == Mode::z || c.input_depth};
+}
+
+Image input_of(const Case& c, int r) {
+  return test::make_image(input_desc(c), c.spec_of(r), r);
+}
+
+// The pixels this rank checks: the whole image on the gathering root, owned() when distributed.
+Range needed(const Case& c, const Compositor& comp) {
+  if (c.gather) return rank() == c.root ? Range{0, c.width * c.height} : Range{};
+  return comp.owned();
+}
+
+// The reference over `need` only (a need.size() x 1 image unless it is the whole image), from
+// every rank's regenerated input: for a large image a rank never generates more than it checks.
+ReferenceImage reference_of(const Case& c, Range need) {
+  if (need.empty()) return {};
+  std::vector<Image> parts;
+  for (int r = 0; r < ranks(); ++r)
+    parts.push_back(test::make_image(input_desc(c), c.spec_of(r), r, need));
+  return reference_composite(test::views(parts), c.mode, c.order, c.precision);
 }
 
 // Bytes the plan moves in one frame before the gather, summed over ranks: fold senders move N
@@ -154,7 +173,8 @@ void observe(const Case& c, const ConstImageView& out, const ReferenceImage& ref
   observed.tol[f] = tol;
 }
 
-// Checks one composite result on this rank. Returns the range that was checked.
+// Checks one composite result on this rank against reference_of(c, needed(c, comp)). Returns
+// the range that was checked.
 Range check_result(const Case& c, const Compositor& comp, const ImageView& out,
                    const ReferenceImage& ref) {
   const std::int64_t N = c.width * c.height;
@@ -171,8 +191,12 @@ Range check_result(const Case& c, const Compositor& comp, const ImageView& out,
   }
   const Range own = comp.owned();
   EXPECT_EQ(own, comp.plan().rank[rank()].result);
-  EXPECT_TRUE(test::matches_reference(out, ref, own, c.mode, c.precision, ranks()));
-  observe(c, out, ref, own);
+  if (!own.empty()) {
+    const ConstImageView mine = test::crop(out, own);  // pixel numbers below are relative to own
+    EXPECT_TRUE(test::matches_reference(mine, ref, {0, own.size()}, c.mode, c.precision, ranks()))
+        << "owned range [" << own.begin << ", " << own.end << ")";
+    observe(c, mine, ref, {0, own.size()});
+  }
   EXPECT_TRUE(test::all_bytes(out, {0, own.begin}, kSentinel)) << "written outside owned()";
   EXPECT_TRUE(test::all_bytes(out, {own.end, N}, kSentinel)) << "written outside owned()";
   return own;
@@ -194,10 +218,9 @@ void run_case(const Case& c) {
   EXPECT_EQ(comp->options().order, c.order.empty() ? identity_order(ranks()) : c.order);
   EXPECT_EQ(comp->working_desc(), (ImageDesc{c.width, c.height, c.precision, c.mode == Mode::z}));
 
-  const std::vector<Image> inputs = inputs_of(c);
-  const std::vector<ConstImageView> in_views = test::views(inputs);
-  const ReferenceImage ref = reference_composite(in_views, c.mode, c.order, c.precision);
-  const Image input_copy = inputs[me];
+  const Image input = input_of(c, me);
+  const Image input_copy = input;
+  const ReferenceImage ref = reference_of(c, needed(c, *comp));
 
   const bool has_output = !c.gather || me == c.root;
   const ImageDesc out_desc{c.width, c.height, c.output, c.output_depth};
@@ -210,12 +233,12 @@ void run_case(const Case& c) {
   }
   FrameStats st;
   try {
-    st = comp->composite(inputs[me], has_output ? out1.view() : ImageView());
+    st = comp->composite(input, has_output ? out1.view() : ImageView());
   } catch (const std::exception& e) {
     ADD_FAILURE() << "composite threw: " << e.what();
     return;
   }
-  EXPECT_TRUE(test::same_bytes(inputs[me], input_copy, {0, N})) << "the input was modified";
+  EXPECT_TRUE(test::same_bytes(input, input_copy, {0, N})) << "the input was modified";
   Range checked;
   if (has_output) checked = check_result(c, *comp, out1.view(), ref);
 
@@ -249,7 +272,7 @@ void run_case(const Case& c) {
 
   if (c.repeat) {
     try {
-      comp->composite(inputs[me], has_output ? out2.view() : ImageView());
+      comp->composite(input, has_output ? out2.view() : ImageView());
     } catch (const std::exception& e) {
       ADD_FAILURE() << "second composite threw: " << e.what();
       return;
@@ -445,13 +468,12 @@ TEST(Collectives, FramesReuseTheCompositor) {
             return ImageSpec{r % 3 == 1 ? Content::translucent : frames[f],
                              static_cast<std::uint64_t>(900 + f), 0.2};
           };
-          const std::vector<Image> inputs = inputs_of(c);
-          const ReferenceImage ref =
-              reference_composite(test::views(inputs), c.mode, c.order, c.precision);
+          const Image input = input_of(c, rank());
+          const ReferenceImage ref = reference_of(c, needed(c, *comp));
           test::fill_bytes(out.view(), kSentinel);
           FrameStats st;
           try {
-            st = comp->composite(inputs[rank()], has_output ? out.view() : ImageView());
+            st = comp->composite(input, has_output ? out.view() : ImageView());
           } catch (const std::exception& e) {
             ADD_FAILURE() << "composite threw: " << e.what();
             break;
@@ -492,11 +514,9 @@ TEST(Collectives, InterleavedCompositors) {
     for (const Case* c : {&a, &b}) {
       SCOPED_TRACE(c->label());
       Compositor& comp = c == &a ? ca : cb;
-      const std::vector<Image> inputs = inputs_of(*c);
-      const ReferenceImage ref =
-          reference_composite(test::views(inputs), c->mode, c->order, c->precision);
+      const ReferenceImage ref = reference_of(*c, needed(*c, comp));
       Image out(ImageDesc{c->width, c->height, c->output, c->output_depth});
-      comp.composite(inputs[rank()], rank() == 0 ? out.view() : ImageView());
+      comp.composite(input_of(*c, rank()), rank() == 0 ? out.view() : ImageView());
       if (rank() == 0) check_result(*c, comp, out.view(), ref);
     }
 }

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "collectives/sparse.hpp"
+#include "runtime/error.hpp"
 #include "test_util.hpp"
 
 namespace numacomp {
@@ -180,7 +181,8 @@ TEST(SparseCodec, AlternatingIsTheWorstCaseAndStaysWithinTheBound) {
       std::vector<RunWord> runs(static_cast<std::size_t>(n));
       const PieceHeader h = encode_piece(w, s.planes(), v, {0, n}, runs.data(), Encoding::sparse);
       EXPECT_LE(h.payload_bytes(w) + sizeof(PieceHeader), encoded_bound(w, n));
-      const std::size_t as_runs = static_cast<std::size_t>(n / 2) * (sizeof(RunWord) + w.pixel_bytes());
+      const std::size_t as_runs =
+          static_cast<std::size_t>(n / 2) * (sizeof(RunWord) + w.pixel_bytes());
       const std::size_t dense = static_cast<std::size_t>(n) * w.pixel_bytes();
       EXPECT_EQ(h.payload_bytes(w), std::min(as_runs, dense)) << "n " << n;
       EXPECT_EQ(h.dense, as_runs < dense ? 0u : 1u) << "n " << n;
@@ -397,11 +399,10 @@ TEST(SparseCodec, RowSpansClearOnlyWhatBecomesValid) {
   // Valid pixels keep their data; newly valid ones become empty; the rest stay untouched.
   s.make_valid(w, p, {12, 23});
   for (std::int64_t i = 0; i < width * height; ++i) {
-    const bool kept = i == 14 || i == 15, cleared = (i >= 12 && i < 14) || (i >= 16 && i < 23);
+    const bool cleared = (i >= 12 && i < 14) || (i >= 16 && i < 23);
     SCOPED_TRACE(i);
     EXPECT_EQ(z[i], cleared ? kEmptyDepth : 0.125f);
-    EXPECT_EQ(c[static_cast<std::size_t>(i * 4)], std::byte{cleared ? 0 : 0x77});
-    (void)kept;
+    EXPECT_EQ(c[static_cast<std::size_t>(i * 4)], cleared ? std::byte{0} : std::byte{0x77});
   }
   seen.clear();
   s.for_valid({0, 30}, [&](std::int64_t b, std::int64_t e) { seen.push_back({b, e}); });
@@ -419,7 +420,9 @@ TEST(SparseCodec, InterleavedRowsArePermutationsDealtRoundRobin) {
       std::sort(sorted.begin(), sorted.end());
       for (std::int64_t y = 0; y < h; ++y) EXPECT_EQ(sorted[static_cast<std::size_t>(y)], y);
       for (std::size_t v = 1; v < rows.size(); ++v)
-        if (rows[v] % parts == rows[v - 1] % parts) EXPECT_EQ(rows[v], rows[v - 1] + parts);
+        if (rows[v] % parts == rows[v - 1] % parts) {
+          EXPECT_EQ(rows[v], rows[v - 1] + parts);
+        }
     }
 }
 

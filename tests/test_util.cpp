@@ -113,10 +113,17 @@ Sample sample(const ImageSpec& spec, int rank, std::int64_t i) {
 }  // namespace
 
 Image make_image(const ImageDesc& desc, const ImageSpec& spec, int rank) {
+  return make_image(desc, spec, rank, {0, desc.pixels()});
+}
+
+Image make_image(const ImageDesc& full, const ImageSpec& spec, int rank, Range range) {
+  ImageDesc desc = full;
+  if (range.begin != 0 || range.end != full.pixels())
+    desc = {range.size(), 1, full.color, full.depth};
   Image img(desc);
   ImageView v = img.view();
   for (std::int64_t i = 0; i < desc.pixels(); ++i) {
-    const Sample s = sample(spec, rank, i);
+    const Sample s = sample(spec, rank, range.begin + i);
     switch (desc.color) {
       case ColorFormat::rgba8: {
         // colour = round(alpha8 * frac) <= alpha8: valid premultiplied input.
@@ -146,6 +153,13 @@ Image make_image(const ImageDesc& desc, const ImageSpec& spec, int rank) {
     if (desc.depth) v.depth()[i] = s.depth;
   }
   return img;
+}
+
+ConstImageView crop(const ConstImageView& v, Range range) {
+  const ImageDesc d{range.size(), 1, v.desc().color, v.desc().depth};
+  return ConstImageView(
+      d, v.color() + static_cast<std::size_t>(range.begin) * bytes_per_pixel(d.color),
+      v.depth() ? v.depth() + range.begin : nullptr);
 }
 
 std::vector<Image> make_images(const ImageDesc& desc, int ranks,
