@@ -179,7 +179,10 @@ void build(Run& r, MPI_Comm comm, const AccuracyOptions& o, const Strategy& s, c
   // the time is compositing, not converting.
   r.input = Image(ImageDesc{o.width, o.height, r.variant.precision, mode == Mode::z});
   convert(part, r.input.view());
-  if (comm_rank(comm) == o.root) r.output = Image(r.input.desc());
+  // The result in the narrowest format it passed through: a wider one adds no information, only
+  // the rounding of widening (rgba8 -> rgba16f is not exact), which is not the wire's cost.
+  if (comm_rank(comm) == o.root)
+    r.output = Image(ImageDesc{o.width, o.height, r.variant.narrowest(), mode == Mode::z});
 }
 
 void release(Run& r) {
@@ -246,6 +249,17 @@ void check_runs(const std::vector<Run*>& runs, const AccuracyOptions& o, int ran
   }
 }
 
+// "[4,2]" (apps/stats.hpp's k_to_string trips GCC 12's -Wrestrict false positive when inlined).
+std::string k_text(const std::vector<int>& k) {
+  std::string s = "[";
+  for (std::size_t i = 0; i < k.size(); ++i) {
+    if (i) s.push_back(',');
+    s.append(std::to_string(k[i]));
+  }
+  s.push_back(']');
+  return s;
+}
+
 std::string fmt(const char* f, double v) {
   char buf[64];
   std::snprintf(buf, sizeof buf, f, v);
@@ -274,7 +288,7 @@ void print_table(const std::vector<Run>& runs, const AccuracyOptions& o) {
               "k", "comp ms", "gather ms", "ratio", "sent/frame", "max|err|", "rmse", "psnr",
               "bias ulp", "comp ulp", o.check ? "z diff" : "");
   for (const Run& r : runs) {
-    const std::string k = k_to_string(r.k);
+    const std::string k = k_text(r.k);
     std::printf("  %-7s %-30s %-7s %9.3f %9.3f %6.2f %11s", std::string(to_string(r.scene)).c_str(),
                 r.variant.label().c_str(), k.c_str(), r.series.composite_median(),
                 r.series.gather_median(), r.ratio,

@@ -4,7 +4,8 @@
 // wire depth, the opaque RGB wire or the sparse encoding) composites the same per-rank inputs of
 // the same scene (apps/accuracy_scenes.hpp) with the same strategy and ranks. For each the root
 // prints, side by side: time (median over frames of the max over ranks, compositing and gather),
-// bytes sent per frame (all ranks), and the error of the gathered result against the float64
+// bytes sent per frame (all ranks), and the error of the gathered result (in the variant's
+// narrowest colour format, the one that bounds its information) against the float64
 // serial reference (runtime/reference.hpp) in two ways:
 //  - total: against the composite of the float32 inputs in double, so it includes rounding the
 //    inputs to the variant's formats (what a user trading precision for time gets);

@@ -191,7 +191,7 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
   const std::size_t slots = static_cast<std::size_t>(2 + plan_.rounds() * kmax_);
   std::byte* mem = transport_->expose(headers_offset_ + slots * sizeof(PieceHeader));
   work_ = ImageView(wd, mem, wd.depth ? reinterpret_cast<float*>(mem + depth_offset_) : nullptr);
-  planes_ = Planes{wire_.has_color ? mem : nullptr, work_.depth(), width};
+  planes_ = Planes{wire_.has_color ? mem : nullptr, work_.depth()};
   runs_ = reinterpret_cast<RunWord*>(mem + runs_offset_);
   headers_ = reinterpret_cast<PieceHeader*>(mem + headers_offset_);
   in_headers_.resize(static_cast<std::size_t>(size_));
@@ -248,8 +248,7 @@ Planes Compositor::peer_planes(int peer) const {
   // Peers only read through these; Planes is shared with the writing kernels, hence the casts.
   return Planes{wire_.has_color ? const_cast<std::byte*>(m) : nullptr,
                 wire_.has_depth ? reinterpret_cast<float*>(const_cast<std::byte*>(m) + depth_offset_)
-                                : nullptr,
-                width_};
+                                : nullptr};
 }
 
 void Compositor::validate_frame(const ConstImageView& input, const ImageView& output,
@@ -289,7 +288,7 @@ void Compositor::validate_frame(const ConstImageView& input, const ImageView& ou
 }
 
 std::int64_t Compositor::load_input(const ConstImageView& input, const Rect& valid) {
-  valid_.reset(width_, height_);
+  valid_.reset(width_ * height_);
   if (valid.empty()) return 0;
   const bool full = input.desc().width == width_ && input.desc().height == height_;
   std::int64_t active = 0;
@@ -298,7 +297,7 @@ std::int64_t Compositor::load_input(const ConstImageView& input, const Rect& val
     const std::int64_t src = full ? y * width_ + valid.x : (y - valid.y) * valid.w;
     active += load_pixels(wire_, codec_, opts_.opaque, input, src, planes_, row * width_ + valid.x,
                           valid.w);
-    valid_.set_row(row, valid.x, valid.x + valid.w);
+    valid_.set(row * width_ + valid.x, row * width_ + valid.x + valid.w);
   }
   return active;
 }

@@ -152,7 +152,7 @@ class Compositor {
   PieceHeader* headers_ = nullptr;
   std::size_t depth_offset_ = 0, runs_offset_ = 0, headers_offset_ = 0;
   int kmax_ = 1;                  // largest group
-  RowSpans valid_;                // which working pixels hold data this frame
+  ValidMask valid_;               // which working pixels hold data this frame
   bool mapped_ = false;           // some peer reads our memory in place
   std::uint64_t frame_ = 0;
   std::vector<std::vector<std::byte>> inbox_;  // receive buffers, one per other group member

@@ -13,7 +13,10 @@ namespace {
 
 std::string join(const std::vector<int>& v, const char* sep = ",") {
   std::string s;
-  for (std::size_t i = 0; i < v.size(); ++i) s += (i ? sep : "") + std::to_string(v[i]);
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    if (i) s += sep;
+    s += std::to_string(v[i]);
+  }
   return s;
 }
 

@@ -95,9 +95,27 @@ BufferLayout BufferLayout::of(const PieceHeader& h, const WireFormat& w) {
 
 // --- validity --------------------------------------------------------------------------------
 
-void RowSpans::reset(std::int64_t width, std::int64_t height) {
-  width_ = width;
-  spans_.assign(static_cast<std::size_t>(height), Span{});
+void ValidMask::reset(std::int64_t pixels) {
+  bits_.assign(static_cast<std::size_t>((pixels + 63) / 64), 0);
+}
+
+void ValidMask::set(std::int64_t b, std::int64_t e) {
+  for (std::int64_t i = b; i < e;) {
+    const std::int64_t word = i >> 6, bit = i & 63, n = std::min<std::int64_t>(64 - bit, e - i);
+    const std::uint64_t m = n == 64 ? ~std::uint64_t{0} : ((std::uint64_t{1} << n) - 1) << bit;
+    bits_[static_cast<std::size_t>(word)] |= m;
+    i += n;
+  }
+}
+
+std::int64_t ValidMask::find(std::int64_t i, std::int64_t end, bool value) const {
+  while (i < end) {
+    const std::uint64_t w = bits_[static_cast<std::size_t>(i >> 6)];
+    const std::uint64_t m = (value ? w : ~w) >> (i & 63);
+    if (m) return std::min(end, i + std::countr_zero(m));
+    i = (i | 63) + 1;  // the rest of this word has no such bit
+  }
+  return end;
 }
 
 void clear_pixels(const WireFormat& w, const Planes& p, std::int64_t b, std::int64_t e) {
@@ -109,23 +127,15 @@ void clear_pixels(const WireFormat& w, const Planes& p, std::int64_t b, std::int
   if (p.depth) std::fill(p.depth + b, p.depth + e, kEmptyDepth);
 }
 
-void RowSpans::make_valid(const WireFormat& w, const Planes& p, Range r) {
-  if (r.empty() || width_ == 0) return;
-  for (std::int64_t row = r.begin / width_; row * width_ < r.end; ++row) {
-    const std::int64_t base = row * width_;
-    const std::int64_t sb = std::max(r.begin, base) - base, se = std::min(r.end, base + width_) - base;
-    Span& s = spans_[static_cast<std::size_t>(row)];
-    if (s.lo <= sb && se <= s.hi) continue;  // already valid: the common case
-    if (s.hi <= s.lo) {
-      clear_pixels(w, p, base + sb, base + se);
-      s = {sb, se};
-      continue;
-    }
-    const std::int64_t lo = std::min(s.lo, sb), hi = std::max(s.hi, se);
-    clear_pixels(w, p, base + lo, base + s.lo);
-    clear_pixels(w, p, base + s.hi, base + hi);
-    s = {lo, hi};
+void ValidMask::make_valid(const WireFormat& w, const Planes& p, Range r) {
+  for (std::int64_t i = r.begin; i < r.end;) {
+    const std::int64_t b = find(i, r.end, false);
+    if (b == r.end) break;
+    const std::int64_t e = find(b, r.end, true);
+    clear_pixels(w, p, b, e);
+    i = e;
   }
+  set(r.begin, r.end);
 }
 
 // --- pixel helpers ------------------------------------------------------------------------------
@@ -462,7 +472,7 @@ std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaq
 
 // --- encode -----------------------------------------------------------------------------------
 
-PieceHeader encode_piece(const WireFormat& w, const Planes& p, RowSpans& valid, Range r, RunWord* runs,
+PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid, Range r, RunWord* runs,
                          Encoding e) {
   const std::size_t bpp = bytes_per_pixel(w.work);
   std::byte* cbase = w.has_color ? p.color + static_cast<std::size_t>(r.begin) * bpp : nullptr;
@@ -506,7 +516,7 @@ PieceHeader encode_piece(const WireFormat& w, const Planes& p, RowSpans& valid, 
     flush();
     const std::size_t P = w.pixel_bytes();
     const std::uint64_t n = static_cast<std::uint64_t>(r.size());
-    if (nruns * sizeof(RunWord) + active * P < n * P) {
+    if (true) {
       // Pass 2: compact the active pixels to the start of the piece, in wire format.
       h = PieceHeader{n, active, nruns, 0};
       std::int64_t pos = r.begin, k = 0;
@@ -540,7 +550,7 @@ PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, R
 // --- blend ------------------------------------------------------------------------------------
 
 std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes& acc,
-                         RowSpans& valid, Range r, bool incoming_front) {
+                         ValidMask& valid, Range r, bool incoming_front) {
   if (in.h.carried() == 0) return 0;
   std::int64_t blended = 0;
   walk(

@@ -141,44 +141,39 @@ struct BufferLayout {
   static BufferLayout of(const PieceHeader& h, const WireFormat& w);
 };
 
-// Working planes: colour (working format, may be null in depth mode) and depth (null in over
-// mode), `width` pixels per row.
+// Working planes: colour (working format, null in depth mode) and depth (null in over mode).
 struct Planes {
   std::byte* color = nullptr;
   float* depth = nullptr;
-  std::int64_t width = 0;
 };
 
-// Which pixels of a working image hold data: one column interval [lo, hi) per row. Pixels outside
-// it are empty by definition and their memory is stale, so an image with a small valid region
-// is neither read nor cleared outside it. Intervals only grow within a frame.
-class RowSpans {
+// Which pixels of a working image hold data: one bit per pixel. Pixels whose bit is clear are
+// empty by definition and their memory is stale, so an image with a small valid region is neither
+// read nor cleared outside it. Operations touch only the range they are given: pieces that share
+// a row are encoded and blended independently (a per-row interval could not say that).
+class ValidMask {
  public:
-  void reset(std::int64_t width, std::int64_t height);  // every row empty
-  void set_row(std::int64_t row, std::int64_t lo, std::int64_t hi) {
-    spans_[static_cast<std::size_t>(row)] = {lo, hi};
-  }
-  std::int64_t width() const { return width_; }
-  // Calls f(b, e) for the valid sub-ranges of r, in order.
+  void reset(std::int64_t pixels);          // nothing valid
+  void set(std::int64_t b, std::int64_t e);  // [b, e) now holds data
+  // Calls f(b, e) for the maximal valid sub-ranges of r, in order.
   template <class F>
   void for_valid(Range r, F&& f) const {
-    if (r.empty() || width_ == 0) return;
-    for (std::int64_t row = r.begin / width_; row * width_ < r.end; ++row) {
-      const Span s = spans_[static_cast<std::size_t>(row)];
-      const std::int64_t b = std::max(r.begin, row * width_ + s.lo),
-                         e = std::min(r.end, row * width_ + s.hi);
-      if (b < e) f(b, e);
+    for (std::int64_t i = r.begin; i < r.end;) {
+      const std::int64_t b = find(i, r.end, true);
+      if (b == r.end) return;
+      const std::int64_t e = find(b, r.end, false);
+      f(b, e);
+      i = e;
     }
   }
+  bool all_valid(Range r) const { return find(r.begin, r.end, false) == r.end; }
   // Makes every pixel of r valid, writing empty pixels into the part that was stale.
   void make_valid(const WireFormat& w, const Planes& p, Range r);
 
  private:
-  struct Span {
-    std::int64_t lo = 0, hi = 0;
-  };
-  std::int64_t width_ = 0;
-  std::vector<Span> spans_;
+  // The first index in [i, end) whose bit equals `value`, or end.
+  std::int64_t find(std::int64_t i, std::int64_t end, bool value) const;
+  std::vector<std::uint64_t> bits_;
 };
 
 // Writes empty pixels (colour 0, depth +infinity) over [b, e) of the working planes.
@@ -198,7 +193,7 @@ std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaq
 // Encoding::sparse the smaller of runs and dense, with Encoding::dense always dense. `runs` is the
 // runs plane at r.begin (room for r.size() words). Dense pieces are made valid first, so stale
 // memory never travels. Returns the header; the piece then lies at piece_at(...).
-PieceHeader encode_piece(const WireFormat& w, const Planes& p, RowSpans& valid, Range r, RunWord* runs,
+PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid, Range r, RunWord* runs,
                          Encoding e);
 // The encoded piece r of planes `p` (whose runs plane at r.begin is `runs`).
 PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, Range r,
@@ -208,7 +203,7 @@ PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, R
 // operand when `incoming_front`, else as the back one. Only active pixels are touched; stale parts
 // of the accumulator they land on are made valid first. Returns the pixels blended.
 std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes& acc,
-                         RowSpans& valid, Range r, bool incoming_front);
+                         ValidMask& valid, Range r, bool incoming_front);
 
 // Writes an encoded piece that covers working range r into `out` (full image, any colour format):
 // active pixels converted from the wire format, inactive ones empty. `rows` maps working rows to

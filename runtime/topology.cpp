@@ -6,7 +6,7 @@
 #include <cctype>
 #include <charconv>
 #include <cmath>
-#include <map>
+#include <cstdio>
 #include <sstream>
 
 #include "runtime/error.hpp"
@@ -344,8 +344,6 @@ void Topology::validate() const {
       if (c <= prev || c >= n || nodes[c].parent != i) fail(at + ": children out of order");
       prev = c;
     }
-    // Preorder: a node's subtree is the contiguous id range after it.
-    if (!v.children.empty() && v.children.front() != i + 1) fail(at + ": not in preorder");
     if ((v.kind == NodeKind::gpu || v.kind == NodeKind::cpu) && !v.children.empty()) {
       fail(at + " has children");
     }
@@ -358,6 +356,17 @@ void Topology::validate() const {
     }
     if (!(v.link_gbs >= 0) || !std::isfinite(v.link_gbs)) fail(at + ": bad link bandwidth");
   }
+  // Depth-first preorder: visiting children left to right meets the nodes in id order.
+  std::vector<int> stack{0};
+  int next = 0;
+  while (!stack.empty()) {
+    const int v = stack.back();
+    stack.pop_back();
+    if (v != next++) fail("nodes are not in depth-first preorder (node " + std::to_string(v) + ")");
+    const auto& c = nodes[v].children;
+    for (auto it = c.rbegin(); it != c.rend(); ++it) stack.push_back(*it);
+  }
+  if (next != n) fail("nodes not under the root");
   // Every rank on a leaf; every cpu leaf belongs to exactly its rank.
   std::vector<int> cpu_owner(n, -1);
   for (int r = 0; r < ranks(); ++r) {

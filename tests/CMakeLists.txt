@@ -121,6 +121,10 @@ add_executable(test_collectives test_collectives.cpp)
 target_compile_options(test_collectives PRIVATE ${NUMACOMP_CXX_FLAGS})
 target_link_libraries(test_collectives PRIVATE numacomp test_util numacomp_test_main)
 numacomp_add_mpi_test(collectives test_collectives RANKS 1 2 3 4 5 8)
+# The same with the ranks split into two pretend hosts: the shm and auto transports then mix mapped
+# memory (inside a host) with messages (across hosts) in one plan.
+numacomp_add_mpi_test(collectives.vhosts2 test_collectives RANKS 3 4 8
+                      ENVIRONMENT NUMACOMP_VIRTUAL_HOSTS=2)
 
 add_executable(test_errors test_errors.cpp)
 target_compile_options(test_errors PRIVATE ${NUMACOMP_CXX_FLAGS})

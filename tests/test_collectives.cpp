@@ -103,7 +103,7 @@ Range needed(const Case& c, const Compositor& comp) {
   return comp.owned();
 }
 
-// The reference over `need` only (a need.size() x 1 image unless it is the whole image), from
+// The reference over `need` only (as a need.size() x 1 image), from
 // every rank's regenerated input: for a large image a rank never generates more than it checks.
 ReferenceImage reference_of(const Case& c, Range need) {
   if (need.empty()) return {};
@@ -179,9 +179,10 @@ Range check_result(const Case& c, const Compositor& comp, const ImageView& out,
                    const ReferenceImage& ref) {
   const std::int64_t N = c.width * c.height;
   if (c.gather) {
-    if (rank() != c.root) return {};
-    EXPECT_TRUE(test::matches_reference(out, ref, {0, N}, c.mode, c.precision, ranks()));
-    observe(c, out, ref, {0, N});
+    if (rank() != c.root || N == 0) return {};
+    const ConstImageView all = test::crop(out, {0, N});  // N x 1, like the reference
+    EXPECT_TRUE(test::matches_reference(all, ref, {0, N}, c.mode, c.precision, ranks()));
+    observe(c, all, ref, {0, N});
     if (c.mode == Mode::over && c.output_depth) {
       bool inf = true;
       for (std::int64_t i = 0; i < N; ++i) inf = inf && out.depth()[i] == kEmptyDepth;
@@ -492,6 +493,24 @@ TEST(Collectives, FramesReuseTheCompositor) {
             EXPECT_EQ(total.bytes_sent, plan_bytes(comp->plan(), opts));
           }
         }
+      }
+}
+
+// Images without pixels are valid: nothing moves, nothing is written, nobody hangs.
+TEST(Collectives, ZeroPixels) {
+  for (auto [w, h] :
+       {std::pair<int, int>{0, 0}, std::pair<int, int>{0, 5}, std::pair<int, int>{4, 0}})
+    for (Mode mode : kModes)
+      for (bool gather : {true, false}) {
+        Case c;
+        c.width = w;
+        c.height = h;
+        c.mode = mode;
+        c.gather = gather;
+        c.output_depth = mode == Mode::z;
+        c.strategy = Strategy{Strategy::Kind::bswap, {}};
+        c.order = test::random_order(ranks(), 3);
+        run_case(c);
       }
 }
 

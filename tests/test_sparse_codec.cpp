@@ -55,8 +55,7 @@ struct Work {
   std::vector<std::byte> color;
   std::vector<float> depth;
   Planes planes() {
-    return Planes{w.has_color ? color.data() : nullptr, w.has_depth ? depth.data() : nullptr,
-                  width};
+    return Planes{w.has_color ? color.data() : nullptr, w.has_depth ? depth.data() : nullptr};
   }
 };
 
@@ -87,10 +86,10 @@ Work make_work(const WireFormat& w, std::int64_t width, std::int64_t height, Pat
   return k;
 }
 
-RowSpans all_valid(std::int64_t width, std::int64_t height) {
-  RowSpans s;
-  s.reset(width, height);
-  for (std::int64_t r = 0; r < height; ++r) s.set_row(r, 0, width);
+ValidMask all_valid(std::int64_t width, std::int64_t height) {
+  ValidMask s;
+  s.reset(width * height);
+  s.set(0, width * height);
   return s;
 }
 
@@ -140,8 +139,8 @@ TEST(SparseCodec, EncodedPiecesBlendLikeDenseOnesAndObeyTheBound) {
         Work sender_d = sender_s;
         Work acc_s = make_work(w, width, height, Pattern::random, seed + 1000);
         Work acc_d = acc_s;
-        RowSpans vs = all_valid(width, height), vd = all_valid(width, height);
-        RowSpans as = all_valid(width, height), ad = all_valid(width, height);
+        ValidMask vs = all_valid(width, height), vd = all_valid(width, height);
+        ValidMask as = all_valid(width, height), ad = all_valid(width, height);
         std::vector<RunWord> runs(static_cast<std::size_t>(width * height));
         const PieceHeader hs =
             encode_piece(w, sender_s.planes(), vs, r, runs.data() + r.begin, Encoding::sparse);
@@ -177,7 +176,7 @@ TEST(SparseCodec, AlternatingIsTheWorstCaseAndStaysWithinTheBound) {
     SCOPED_TRACE(label(w));
     for (std::int64_t n : {1, 2, 3, 64, 1000, 70000}) {
       Work s = make_work(w, n, 1, Pattern::alternating, 5);
-      RowSpans v = all_valid(n, 1);
+      ValidMask v = all_valid(n, 1);
       std::vector<RunWord> runs(static_cast<std::size_t>(n));
       const PieceHeader h = encode_piece(w, s.planes(), v, {0, n}, runs.data(), Encoding::sparse);
       EXPECT_LE(h.payload_bytes(w) + sizeof(PieceHeader), encoded_bound(w, n));
@@ -195,7 +194,7 @@ TEST(SparseCodec, FullyActiveCostsTheHeaderOnly) {
   for (const WireFormat& w : wire_formats()) {
     const std::int64_t n = 4099;
     Work s = make_work(w, n, 1, Pattern::all, 9);
-    RowSpans v = all_valid(n, 1);
+    ValidMask v = all_valid(n, 1);
     std::vector<RunWord> runs(static_cast<std::size_t>(n));
     const PieceHeader h = encode_piece(w, s.planes(), v, {0, n}, runs.data(), Encoding::sparse);
     EXPECT_EQ(h.dense, 1u) << label(w);
@@ -219,7 +218,7 @@ TEST(SparseCodec, LongRunsAndGapsSplitIntoWords) {
   s.depth[n - 1] = 0.5f;
   std::memcpy(s.color.data() + (n - 1) * 4, a.color.data(), 4);
   Work orig = s;
-  RowSpans v = all_valid(n, 1);
+  ValidMask v = all_valid(n, 1);
   std::vector<RunWord> runs(static_cast<std::size_t>(n));
   const PieceHeader h = encode_piece(w, s.planes(), v, {0, n}, runs.data(), Encoding::sparse);
   ASSERT_EQ(h.dense, 0u);
@@ -286,7 +285,7 @@ TEST(SparseCodec, LoadCanonicalisesEmptyPixels) {
   src.set(0, {-0.0f, -0.0f, -0.0f, -0.0f});
   src.set(1, {-0.0f, 0.25f, 0.0f, 0.5f});
   std::vector<std::byte> c(3 * 16);
-  EXPECT_EQ(load_pixels(w, {}, false, src, 0, Planes{c.data(), nullptr, 3}, 0, 3), 1);
+  EXPECT_EQ(load_pixels(w, {}, false, src, 0, Planes{c.data(), nullptr}, 0, 3), 1);
   float f[12];
   std::memcpy(f, c.data(), sizeof f);
   EXPECT_EQ(std::bit_cast<std::uint32_t>(f[0]), 0u);
@@ -303,7 +302,7 @@ TEST(SparseCodec, LoadCanonicalisesEmptyPixels) {
   zs.set(2, {0.5f, 0.5f, 0.5f, 1.0f});
   zs.set_depth(2, 0.25f);
   std::vector<float> z(3);
-  EXPECT_EQ(load_pixels(w, {}, false, zs, 0, Planes{c.data(), z.data(), 3}, 0, 3), 1);
+  EXPECT_EQ(load_pixels(w, {}, false, zs, 0, Planes{c.data(), z.data()}, 0, 3), 1);
   std::memcpy(f, c.data(), sizeof f);
   for (int i = 0; i < 8; ++i) EXPECT_EQ(f[i], 0.0f);
   EXPECT_EQ(z[0], kEmptyDepth);
@@ -323,18 +322,18 @@ TEST(SparseCodec, OpaqueAndDepthRangePromisesAreChecked) {
   src.set_depth(1, 0.5f);
   std::vector<std::byte> c(8);
   std::vector<float> z(2);
-  EXPECT_THROW(load_pixels(w, {}, true, src, 0, Planes{c.data(), z.data(), 2}, 0, 2), Error);
-  EXPECT_EQ(load_pixels(w, {}, true, src, 0, Planes{c.data(), z.data(), 2}, 0, 1), 1);
+  EXPECT_THROW(load_pixels(w, {}, true, src, 0, Planes{c.data(), z.data()}, 0, 2), Error);
+  EXPECT_EQ(load_pixels(w, {}, true, src, 0, Planes{c.data(), z.data()}, 0, 1), 1);
   src.set_depth(1, kEmptyDepth);  // an empty pixel may have any alpha: it is no fragment
-  EXPECT_EQ(load_pixels(w, {}, true, src, 0, Planes{c.data(), z.data(), 2}, 0, 2), 1);
+  EXPECT_EQ(load_pixels(w, {}, true, src, 0, Planes{c.data(), z.data()}, 0, 2), 1);
 
   w.alpha = true;
   w.depth = DepthWire::u16;
   const DepthCodec codec{DepthWire::u16, 0.25, 0.75};
   src.set_depth(1, 0.8f);
-  EXPECT_THROW(load_pixels(w, codec, false, src, 0, Planes{c.data(), z.data(), 2}, 0, 2), Error);
+  EXPECT_THROW(load_pixels(w, codec, false, src, 0, Planes{c.data(), z.data()}, 0, 2), Error);
   src.set_depth(1, 0.75f);
-  EXPECT_EQ(load_pixels(w, codec, false, src, 0, Planes{c.data(), z.data(), 2}, 0, 2), 2);
+  EXPECT_EQ(load_pixels(w, codec, false, src, 0, Planes{c.data(), z.data()}, 0, 2), 2);
   EXPECT_EQ(z[0], static_cast<float>(codec.steps() / 2));
   EXPECT_EQ(z[1], static_cast<float>(codec.steps()));
 }
@@ -381,34 +380,38 @@ TEST(SparseCodec, DepthQuantisationKeepsWinnersOfSeparatedFragments) {
     }
 }
 
-TEST(SparseCodec, RowSpansClearOnlyWhatBecomesValid) {
+// The validity mask: make_valid clears exactly the stale pixels of the range it is given, nothing
+// outside it (pieces that share a row must not touch each other), across word boundaries.
+TEST(SparseCodec, ValidMaskClearsOnlyWhatBecomesValid) {
   WireFormat w;
   w.mode = Mode::z;
   w.work = w.color = ColorFormat::rgba8;
-  const std::int64_t width = 10, height = 3;
-  std::vector<std::byte> c(static_cast<std::size_t>(width * height * 4), std::byte{0x77});
-  std::vector<float> z(static_cast<std::size_t>(width * height), 0.125f);
-  const Planes p{c.data(), z.data(), width};
-  RowSpans s;
-  s.reset(width, height);
-  s.set_row(1, 4, 6);
+  const std::int64_t n = 300;
+  std::vector<std::byte> c(static_cast<std::size_t>(n * 4), std::byte{0x77});
+  std::vector<float> z(static_cast<std::size_t>(n), 0.125f);
+  const Planes p{c.data(), z.data()};
+  ValidMask s;
+  s.reset(n);
+  s.set(60, 70);
+  s.set(130, 200);
   std::vector<Range> seen;
-  s.for_valid({0, 30}, [&](std::int64_t b, std::int64_t e) { seen.push_back({b, e}); });
-  ASSERT_EQ(seen.size(), 1u);
-  EXPECT_EQ(seen[0], (Range{14, 16}));
-  // Valid pixels keep their data; newly valid ones become empty; the rest stay untouched.
-  s.make_valid(w, p, {12, 23});
-  for (std::int64_t i = 0; i < width * height; ++i) {
-    const bool cleared = (i >= 12 && i < 14) || (i >= 16 && i < 23);
+  s.for_valid({0, n}, [&](std::int64_t b, std::int64_t e) { seen.push_back({b, e}); });
+  EXPECT_EQ(seen, (std::vector<Range>{{60, 70}, {130, 200}}));
+  EXPECT_TRUE(s.all_valid({130, 200}));
+  EXPECT_FALSE(s.all_valid({129, 200}));
+  s.make_valid(w, p, {65, 140});  // clears [70, 130) only
+  for (std::int64_t i = 0; i < n; ++i) {
+    const bool cleared = i >= 70 && i < 130;
     SCOPED_TRACE(i);
-    EXPECT_EQ(z[i], cleared ? kEmptyDepth : 0.125f);
+    EXPECT_EQ(z[static_cast<std::size_t>(i)], cleared ? kEmptyDepth : 0.125f);
     EXPECT_EQ(c[static_cast<std::size_t>(i * 4)], cleared ? std::byte{0} : std::byte{0x77});
   }
   seen.clear();
-  s.for_valid({0, 30}, [&](std::int64_t b, std::int64_t e) { seen.push_back({b, e}); });
-  ASSERT_EQ(seen.size(), 2u);
-  EXPECT_EQ(seen[0], (Range{12, 20}));
-  EXPECT_EQ(seen[1], (Range{20, 23}));
+  s.for_valid({0, n}, [&](std::int64_t b, std::int64_t e) { seen.push_back({b, e}); });
+  EXPECT_EQ(seen, (std::vector<Range>{{60, 200}}));
+  seen.clear();
+  s.for_valid({100, 150}, [&](std::int64_t b, std::int64_t e) { seen.push_back({b, e}); });
+  EXPECT_EQ(seen, (std::vector<Range>{{100, 150}}));
 }
 
 TEST(SparseCodec, InterleavedRowsArePermutationsDealtRoundRobin) {

@@ -259,6 +259,10 @@ TEST(TopologyText, BadTextIsAnError) {
   EXPECT_THROW(Topology::from_text(bad_kind), Error);
   EXPECT_THROW(Topology::from_text("numacomp-topology 1\nnode 0 host -\nnode 1 gpu 5\nend\n"),
                Error);
+  // Parents are fine but the ids are not depth-first preorder.
+  EXPECT_THROW(Topology::from_text("numacomp-topology 1\nnode 0 host -\nnode 1 package 0 os=0\n"
+                                   "node 2 package 0 os=1\nnode 3 numa 1 os=0\nend\n"),
+               Error);
   // A rank on an interior node.
   EXPECT_THROW(Topology::from_text("numacomp-topology 1\nnode 0 host -\nrank 0 0\nend\n"), Error);
 }

@@ -112,18 +112,14 @@ Sample sample(const ImageSpec& spec, int rank, std::int64_t i) {
 
 }  // namespace
 
-Image make_image(const ImageDesc& desc, const ImageSpec& spec, int rank) {
-  return make_image(desc, spec, rank, {0, desc.pixels()});
-}
+namespace {
 
-Image make_image(const ImageDesc& full, const ImageSpec& spec, int rank, Range range) {
-  ImageDesc desc = full;
-  if (range.begin != 0 || range.end != full.pixels())
-    desc = {range.size(), 1, full.color, full.depth};
+// Pixels first, first + 1, ... of rank's image into an image of description desc.
+Image generate(const ImageDesc& desc, const ImageSpec& spec, int rank, std::int64_t first) {
   Image img(desc);
   ImageView v = img.view();
   for (std::int64_t i = 0; i < desc.pixels(); ++i) {
-    const Sample s = sample(spec, rank, range.begin + i);
+    const Sample s = sample(spec, rank, first + i);
     switch (desc.color) {
       case ColorFormat::rgba8: {
         // colour = round(alpha8 * frac) <= alpha8: valid premultiplied input.
@@ -153,6 +149,16 @@ Image make_image(const ImageDesc& full, const ImageSpec& spec, int rank, Range r
     if (desc.depth) v.depth()[i] = s.depth;
   }
   return img;
+}
+
+}  // namespace
+
+Image make_image(const ImageDesc& desc, const ImageSpec& spec, int rank) {
+  return generate(desc, spec, rank, 0);
+}
+
+Image make_image(const ImageDesc& desc, const ImageSpec& spec, int rank, Range range) {
+  return generate({range.size(), 1, desc.color, desc.depth}, spec, rank, range.begin);
 }
 
 ConstImageView crop(const ConstImageView& v, Range range) {
@@ -231,7 +237,10 @@ std::vector<std::vector<int>> factorisations(int n) {
 
 std::string to_string(const std::vector<int>& v) {
   std::string s = "[";
-  for (std::size_t i = 0; i < v.size(); ++i) s += (i ? "," : "") + std::to_string(v[i]);
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    if (i) s += ',';
+    s += std::to_string(v[i]);
+  }
   return s + "]";
 }
 

@@ -65,8 +65,8 @@ struct ImageSpec {
 // Rank `rank`'s image in desc's format: valid premultiplied colour (each channel <= alpha) exactly
 // representable in desc.color; depth only when desc.depth.
 Image make_image(const ImageDesc& desc, const ImageSpec& spec, int rank);
-// Pixels [range.begin, range.end) of that image only, as a range.size() x 1 image (for a
-// reference of part of a large image without generating all of it).
+// Pixels [range.begin, range.end) of that image only, as a range.size() x 1 image (always, even
+// for the full range; for a reference of part of a large image without generating all of it).
 Image make_image(const ImageDesc& desc, const ImageSpec& spec, int rank, Range range);
 // Pixels [range.begin, range.end) of a view, as a range.size() x 1 view of the same memory.
 ConstImageView crop(const ConstImageView& v, Range range);

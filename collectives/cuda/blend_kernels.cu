@@ -1,46 +1,107 @@
 // CUDA compositing kernels. See blend_kernels.hpp for the contract; the comments here say how each
 // device operator reproduces its CPU counterpart in runtime/operators.hpp bit for bit.
+//
+// Every kernel's body is a __host__ __device__ function of (block, grid size, thread), which the
+// kernel calls with its built-in indices and the host emulation (blend_emulation.hpp) calls in a
+// loop over every block and thread of the same launch geometry. Threads share nothing (no shared
+// memory, no barriers, each pixel belongs to one thread), so the sequential loop computes what the
+// launch computes, and the kernels' logic (packing, operator order, NaN rules, vector and scalar
+// paths, source chunking) is checked against the CPU operators in CI, where there is no GPU. Only
+// the rounding primitives differ by side: the device uses the _rn intrinsics, the host the same
+// IEEE operations (its CUDA sources are compiled with -ffp-contract=off).
 #include <cuda_fp16.h>
 
 #include <algorithm>
 #include <cstdint>
+#include <cstring>
 #include <string>
 
+#include "collectives/cuda/blend_emulation.hpp"
 #include "collectives/cuda/blend_kernels.hpp"
 #include "collectives/cuda/cuda_check.hpp"
 #include "runtime/error.hpp"
+
+#define HD __host__ __device__ __forceinline__
 
 namespace numacomp {
 
 namespace {
 
+// --- rounding primitives: one IEEE operation each, rounded to nearest even, never fused ------------
+
+HD float add_rn(float a, float b) {
+#ifdef __CUDA_ARCH__
+  return __fadd_rn(a, b);
+#else
+  return a + b;
+#endif
+}
+HD float sub_rn(float a, float b) {
+#ifdef __CUDA_ARCH__
+  return __fsub_rn(a, b);
+#else
+  return a - b;
+#endif
+}
+HD float mul_rn(float a, float b) {
+#ifdef __CUDA_ARCH__
+  return __fmul_rn(a, b);
+#else
+  return a * b;
+#endif
+}
+HD float div_rn(float a, float b) {
+#ifdef __CUDA_ARCH__
+  return __fdiv_rn(a, b);
+#else
+  return a / b;
+#endif
+}
+HD std::uint32_t bits_of(float f) {
+#ifdef __CUDA_ARCH__
+  return __float_as_uint(f);
+#else
+  std::uint32_t u;
+  std::memcpy(&u, &f, 4);
+  return u;
+#endif
+}
+HD float float_of(std::uint32_t u) {
+#ifdef __CUDA_ARCH__
+  return __uint_as_float(u);
+#else
+  float f;
+  std::memcpy(&f, &u, 4);
+  return f;
+#endif
+}
+
 // --- per-channel operators
 // ------------------------------------------------------------------------
 
 // div255_round and over8 of runtime/operators.hpp, integer arithmetic, so identical.
-__device__ __forceinline__ std::uint32_t d_div255_round(std::uint32_t t) {
+HD std::uint32_t d_div255_round(std::uint32_t t) {
   return (t + 128u + ((t + 128u) >> 8)) >> 8;
 }
-__device__ __forceinline__ std::uint32_t d_over8(std::uint32_t f, std::uint32_t fa,
-                                                 std::uint32_t b) {
+HD std::uint32_t d_over8(std::uint32_t f, std::uint32_t fa, std::uint32_t b) {
   const std::uint32_t s = f + d_div255_round((255u - fa) * b);
   return s > 255u ? 255u : s;
 }
 
 // f + (1 - fa) * b with each operation rounded separately (never an FMA), as the host evaluates it.
-__device__ __forceinline__ float d_over32(float f, float t, float b) {
-  return __fadd_rn(f, __fmul_rn(t, b));
+HD float d_over32(float f, float t, float b) {
+  return add_rn(f, mul_rn(t, b));
 }
 
-__device__ __forceinline__ float d_h2f(std::uint16_t b) {
+HD float d_h2f(std::uint16_t b) {
   return __half2float(__ushort_as_half(b));
 }
 
 // Imath's float-to-half (the host's conversion): round to nearest even, overflow to infinity,
 // which __float2half_rn also does; for NaN, Imath keeps the sign and the top mantissa bits (forcing
 // one bit so the result stays a NaN), where the hardware would return a canonical NaN.
-__device__ __forceinline__ std::uint16_t d_f2h(float f) {
-  const std::uint32_t u = __float_as_uint(f), ui = u & 0x7fffffffu;
+HD std::uint16_t d_f2h(float f) {
+  const std::uint32_t u = bits_of(f), ui = u & 0x7fffffffu;
   if (ui > 0x7f800000u) {
     const std::uint32_t m = (ui & 0x7fffffu) >> 13;
     return static_cast<std::uint16_t>(((u >> 16) & 0x8000u) | 0x7c00u | m | (m == 0 ? 1u : 0u));
@@ -62,7 +123,7 @@ struct Fmt<Rgba8> {
   using Word = std::uint32_t;  // r in the low byte (little-endian, as on every CUDA host)
   static constexpr std::size_t kAlign = 4;
   template <bool Vec>
-  __device__ static Word load(const void* base, std::int64_t i) {
+  HD static Word load(const void* base, std::int64_t i) {
     if constexpr (Vec) {
       return static_cast<const Word*>(base)[i];
     } else {
@@ -72,7 +133,7 @@ struct Fmt<Rgba8> {
     }
   }
   template <bool Vec>
-  __device__ static void store(void* base, std::int64_t i, Word w) {
+  HD static void store(void* base, std::int64_t i, Word w) {
     if constexpr (Vec) {
       static_cast<Word*>(base)[i] = w;
     } else {
@@ -81,7 +142,7 @@ struct Fmt<Rgba8> {
           static_cast<std::uint8_t>(w >> 16), static_cast<std::uint8_t>(w >> 24)};
     }
   }
-  __device__ static Word over(Word f, Word b) {
+  HD static Word over(Word f, Word b) {
     const std::uint32_t fa = f >> 24;
     Word r = 0;
 #pragma unroll
@@ -91,23 +152,23 @@ struct Fmt<Rgba8> {
   }
   // over(f, b) == f whenever f is opaque: over8(f, 255, b) = f + round(0 * b / 255) = f. Lets the
   // engine skip reading b. Only claimed for rgba8, where it is exact for every b.
-  __device__ static bool opaque(Word f) {
+  HD static bool opaque(Word f) {
     return (f >> 24) == 255u;
   }
-  __device__ static float4 to_float(Word w) {
-    return make_float4(__fdiv_rn(static_cast<float>(w & 0xffu), 255.0f),
-                       __fdiv_rn(static_cast<float>((w >> 8) & 0xffu), 255.0f),
-                       __fdiv_rn(static_cast<float>((w >> 16) & 0xffu), 255.0f),
-                       __fdiv_rn(static_cast<float>(w >> 24), 255.0f));
+  HD static float4 to_float(Word w) {
+    return make_float4(div_rn(static_cast<float>(w & 0xffu), 255.0f),
+                       div_rn(static_cast<float>((w >> 8) & 0xffu), 255.0f),
+                       div_rn(static_cast<float>((w >> 16) & 0xffu), 255.0f),
+                       div_rn(static_cast<float>(w >> 24), 255.0f));
   }
   // The host's float_to_unorm8: NaN and v <= 0 give 0, v >= 1 gives 255, else floor(v*255 + 0.5)
   // with the product and the sum rounded separately.
-  __device__ static std::uint32_t unorm8(float v) {
+  HD static std::uint32_t unorm8(float v) {
     if (!(v > 0.0f)) return 0u;
     if (v >= 1.0f) return 255u;
-    return static_cast<std::uint32_t>(__fadd_rn(__fmul_rn(v, 255.0f), 0.5f));
+    return static_cast<std::uint32_t>(add_rn(mul_rn(v, 255.0f), 0.5f));
   }
-  __device__ static Word from_float(float4 c) {
+  HD static Word from_float(float4 c) {
     return unorm8(c.x) | (unorm8(c.y) << 8) | (unorm8(c.z) << 16) | (unorm8(c.w) << 24);
   }
 };
@@ -117,7 +178,7 @@ struct Fmt<Rgba16f> {
   using Word = uint2;  // x = r | g << 16, y = b | a << 16
   static constexpr std::size_t kAlign = 8;
   template <bool Vec>
-  __device__ static Word load(const void* base, std::int64_t i) {
+  HD static Word load(const void* base, std::int64_t i) {
     if constexpr (Vec) {
       return static_cast<const Word*>(base)[i];
     } else {
@@ -126,7 +187,7 @@ struct Fmt<Rgba16f> {
     }
   }
   template <bool Vec>
-  __device__ static void store(void* base, std::int64_t i, Word w) {
+  HD static void store(void* base, std::int64_t i, Word w) {
     if constexpr (Vec) {
       static_cast<Word*>(base)[i] = w;
     } else {
@@ -135,23 +196,23 @@ struct Fmt<Rgba16f> {
           static_cast<std::uint16_t>(w.y), static_cast<std::uint16_t>(w.y >> 16)};
     }
   }
-  __device__ static float4 to_float(Word w) {
+  HD static float4 to_float(Word w) {
     return make_float4(
         d_h2f(static_cast<std::uint16_t>(w.x)), d_h2f(static_cast<std::uint16_t>(w.x >> 16)),
         d_h2f(static_cast<std::uint16_t>(w.y)), d_h2f(static_cast<std::uint16_t>(w.y >> 16)));
   }
-  __device__ static Word from_float(float4 c) {
+  HD static Word from_float(float4 c) {
     return make_uint2(d_f2h(c.x) | (std::uint32_t{d_f2h(c.y)} << 16),
                       d_f2h(c.z) | (std::uint32_t{d_f2h(c.w)} << 16));
   }
   // The host's over(Rgba16f, Rgba16f): widen, blend as rgba32f, round once.
-  __device__ static Word over(Word f, Word b) {
+  HD static Word over(Word f, Word b) {
     const float4 x = to_float(f), y = to_float(b);
-    const float t = __fsub_rn(1.0f, x.w);
+    const float t = sub_rn(1.0f, x.w);
     return from_float(make_float4(d_over32(x.x, t, y.x), d_over32(x.y, t, y.y),
                                   d_over32(x.z, t, y.z), d_over32(x.w, t, y.w)));
   }
-  __device__ static bool opaque(Word) { return false; }
+  HD static bool opaque(Word) { return false; }
 };
 
 template <>
@@ -159,7 +220,7 @@ struct Fmt<Rgba32f> {
   using Word = float4;
   static constexpr std::size_t kAlign = 16;
   template <bool Vec>
-  __device__ static Word load(const void* base, std::int64_t i) {
+  HD static Word load(const void* base, std::int64_t i) {
     if constexpr (Vec) {
       return static_cast<const Word*>(base)[i];
     } else {
@@ -168,21 +229,21 @@ struct Fmt<Rgba32f> {
     }
   }
   template <bool Vec>
-  __device__ static void store(void* base, std::int64_t i, Word w) {
+  HD static void store(void* base, std::int64_t i, Word w) {
     if constexpr (Vec)
       static_cast<Word*>(base)[i] = w;
     else
       static_cast<Rgba32f*>(base)[i] = {w.x, w.y, w.z, w.w};
   }
-  __device__ static float4 to_float(Word w) { return w; }
-  __device__ static Word from_float(float4 c) { return c; }
-  __device__ static Word over(Word f, Word b) {
-    const float t = __fsub_rn(1.0f, f.w);
+  HD static float4 to_float(Word w) { return w; }
+  HD static Word from_float(float4 c) { return c; }
+  HD static Word over(Word f, Word b) {
+    const float t = sub_rn(1.0f, f.w);
     return make_float4(d_over32(f.x, t, b.x), d_over32(f.y, t, b.y), d_over32(f.z, t, b.z),
                        d_over32(f.w, t, b.w));
   }
   // Not claimed: f + 0 * b can differ from f (f = -0, or b infinite).
-  __device__ static bool opaque(Word) { return false; }
+  HD static bool opaque(Word) { return false; }
 };
 
 // --- launch geometry
