@@ -34,7 +34,8 @@ set_target_properties(numacomp PROPERTIES
 # side is built with -ffp-contract=off). -Xcompiler passes the host compiler's warning flags.
 target_compile_options(numacomp PRIVATE
   $<$<COMPILE_LANGUAGE:CUDA>:-fmad=false -ftz=false -prec-div=true -prec-sqrt=true
-                              -Xcompiler=-Wall>)
+                              -Xcompiler=-ffp-contract=off -Xcompiler=-Wall
+                              -Xcompiler=-Wno-unknown-pragmas>)
 target_compile_definitions(numacomp PUBLIC NUMACOMP_HAVE_CUDA=1)
 # The public headers of the CUDA parts need no CUDA headers, but the library's objects need the
 # runtime: consumers of an installed numacomp therefore need find_dependency(CUDAToolkit).

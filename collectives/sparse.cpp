@@ -147,9 +147,94 @@ constexpr std::int64_t kChunk = 256;  // pixels converted at a time through a st
 ConstImageView cview(ColorFormat f, const void* c, std::int64_t n) {
   return ConstImageView(ImageDesc{n, 1, f, false}, c, nullptr);
 }
-ImageView view(ColorFormat f, void* c, std::int64_t n) {
-  return ImageView(ImageDesc{n, 1, f, false}, c, nullptr);
+
+// Colour conversion with the rules of runtime/image.cpp's convert() (test_sparse_codec checks
+// them bit for bit): rgba8 widens to v / 255 in float, float narrows to rgba8 by clamping to
+// [0, 1] and rounding (v * 255 + 0.5, truncated; NaN to 0), float <-> half through Imath (round
+// to nearest even). Inline and typed, because the hot loops here convert every pixel that
+// travels in a narrower wire format; convert() goes through two switches per pixel.
+inline Rgba32f widen(Rgba8 p) {
+  return {p.r / 255.0f, p.g / 255.0f, p.b / 255.0f, p.a / 255.0f};
 }
+inline float h2f(std::uint16_t b) {
+  Imath::half h;
+  h.setBits(b);
+  return static_cast<float>(h);
+}
+inline Rgba32f widen(Rgba16f p) {
+  return {h2f(p.r), h2f(p.g), h2f(p.b), h2f(p.a)};
+}
+inline Rgba32f widen(Rgba32f p) {
+  return p;
+}
+inline std::uint8_t to_unorm8(float v) {
+  if (!(v > 0.0f)) return 0;
+  if (v >= 1.0f) return 255;
+  return static_cast<std::uint8_t>(v * 255.0f + 0.5f);
+}
+inline std::uint16_t f2h(float v) {
+  return Imath::half(v).bits();
+}
+template <class P>
+P narrow(Rgba32f c);
+template <>
+inline Rgba8 narrow<Rgba8>(Rgba32f c) {
+  return {to_unorm8(c.r), to_unorm8(c.g), to_unorm8(c.b), to_unorm8(c.a)};
+}
+template <>
+inline Rgba16f narrow<Rgba16f>(Rgba32f c) {
+  return {f2h(c.r), f2h(c.g), f2h(c.b), f2h(c.a)};
+}
+template <>
+inline Rgba32f narrow<Rgba32f>(Rgba32f c) {
+  return c;
+}
+
+// Pixel by pixel through memcpy, so source and destination may overlap as the in-place packing
+// needs (destination not after the source, pixels not wider).
+template <class S, class D>
+void convert_typed(const std::byte* src, std::byte* dst, std::int64_t n) {
+  for (std::int64_t i = 0; i < n; ++i) {
+    S s;
+    std::memcpy(&s, src + static_cast<std::size_t>(i) * sizeof(S), sizeof s);
+    const D d = narrow<D>(widen(s));
+    std::memcpy(dst + static_cast<std::size_t>(i) * sizeof(D), &d, sizeof d);
+  }
+}
+
+template <class S>
+void convert_from(const std::byte* src, ColorFormat to, std::byte* dst, std::int64_t n) {
+  switch (to) {
+    case ColorFormat::rgba8:
+      return convert_typed<S, Rgba8>(src, dst, n);
+    case ColorFormat::rgba16f:
+      return convert_typed<S, Rgba16f>(src, dst, n);
+    case ColorFormat::rgba32f:
+      return convert_typed<S, Rgba32f>(src, dst, n);
+  }
+}
+
+}  // namespace
+
+void convert_colors(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n) {
+  const auto* s = static_cast<const std::byte*>(src);
+  auto* d = static_cast<std::byte*>(dst);
+  if (n <= 0) return;
+  if (from == to) {
+    std::memmove(d, s, static_cast<std::size_t>(n) * bytes_per_pixel(from));
+    return;
+  }
+  switch (from) {
+    case ColorFormat::rgba8:
+      return convert_from<Rgba8>(s, to, d, n);
+    case ColorFormat::rgba16f:
+      return convert_from<Rgba16f>(s, to, d, n);
+    case ColorFormat::rgba32f:
+      return convert_from<Rgba32f>(s, to, d, n);
+  }
+}
+
+namespace {
 
 // The bits of alpha = 1 in each format, and of channel 3 of pixel i.
 std::uint32_t one_bits(ColorFormat f) {
@@ -273,7 +358,7 @@ void pack(const WireFormat& w, const Planes& p, std::int64_t s, std::byte* cdst,
       const std::size_t vb = bytes_per_pixel(w.color), cb = w.color_bytes();
       for (std::int64_t k = 0; k < n; k += kChunk) {
         const std::int64_t m = std::min(kChunk, n - k);
-        convert(cview(w.work, src + static_cast<std::size_t>(k) * bpp, m), view(w.color, tmp, m));
+        convert_colors(w.work, src + static_cast<std::size_t>(k) * bpp, w.color, tmp, m);
         std::byte* d = cdst + static_cast<std::size_t>(k) * cb;
         if (w.alpha)
           std::memcpy(d, tmp, static_cast<std::size_t>(m) * vb);
@@ -327,10 +412,7 @@ void unpack(const WireFormat& w, const PieceView& in, std::int64_t k, std::int64
     }
     rgba = tmp;
   }
-  if (w.color == to)
-    std::memcpy(cout, rgba, static_cast<std::size_t>(n) * vb);
-  else
-    convert(cview(w.color, rgba, n), view(to, cout, n));
+  convert_colors(w.color, rgba, to, cout, n);
 }
 
 // Depth mode's kernel: the nearer depth wins, ties to the front operand.
@@ -423,13 +505,12 @@ std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaq
     const std::int64_t m = std::min(kChunk, n - k);
     std::byte* c = w.has_color ? p.color + static_cast<std::size_t>(d + k) * bpp : nullptr;
     if (c) {
-      const ConstImageView in =
-          cview(src.desc().color, src.color() + static_cast<std::size_t>(s + k) * sbpp, m);
+      const std::byte* in = src.color() + static_cast<std::size_t>(s + k) * sbpp;
       if (w.color == w.work) {
-        convert(in, view(w.work, c, m));
+        convert_colors(src.desc().color, in, w.work, c, m);
       } else {  // round to the wire precision once, then widen (exact) to the working format
-        convert(in, view(w.color, tmp, m));
-        convert(cview(w.color, tmp, m), view(w.work, c, m));
+        convert_colors(src.desc().color, in, w.color, tmp, m);
+        convert_colors(w.color, tmp, w.work, c, m);
       }
     }
     if (w.mode == Mode::over) {
@@ -516,7 +597,7 @@ PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid,
     flush();
     const std::size_t P = w.pixel_bytes();
     const std::uint64_t n = static_cast<std::uint64_t>(r.size());
-    if (true) {
+    if (nruns * sizeof(RunWord) + active * P < n * P) {
       // Pass 2: compact the active pixels to the start of the piece, in wire format.
       h = PieceHeader{n, active, nruns, 0};
       std::int64_t pos = r.begin, k = 0;

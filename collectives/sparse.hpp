@@ -176,6 +176,10 @@ class ValidMask {
   std::vector<std::uint64_t> bits_;
 };
 
+// Converts n colour pixels between formats with exactly the rules of convert() (runtime/image.hpp),
+// but inline and typed. dst may overlap src if it does not start after it and is not wider.
+void convert_colors(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n);
+
 // Writes empty pixels (colour 0, depth +infinity) over [b, e) of the working planes.
 void clear_pixels(const WireFormat& w, const Planes& p, std::int64_t b, std::int64_t e);
 

@@ -7,12 +7,16 @@ endif()
 
 set(NUMACOMP_CUDA_SKIP_CODE 77)
 
-# Kernels against the CPU operators, one process.
+# Kernels against the CPU operators, one process: on the GPU (skipped without one), and the same
+# kernel bodies emulated on the host, which runs everywhere (CI included).
 add_executable(test_cuda_kernels test_cuda_kernels.cpp)
 target_compile_options(test_cuda_kernels PRIVATE ${NUMACOMP_CXX_FLAGS})
 target_link_libraries(test_cuda_kernels PRIVATE numacomp test_util GTest::gtest CUDA::cudart)
-numacomp_add_test(cuda_kernels test_cuda_kernels LABELS cuda)
+numacomp_add_test(cuda_kernels test_cuda_kernels LABELS cuda
+                  ARGS --gtest_filter=CudaKernels.*:*/gpu*)
 set_tests_properties(cuda_kernels PROPERTIES SKIP_RETURN_CODE ${NUMACOMP_CUDA_SKIP_CODE})
+numacomp_add_test(cuda_kernels_emulated test_cuda_kernels LABELS cuda
+                  ARGS --gtest_filter=*/emulated*)
 
 # The device engine against the CPU Compositor and the reference, several ranks sharing the GPU.
 set(_cuda_ranks 1 2 3 4)

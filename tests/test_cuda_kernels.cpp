@@ -2,8 +2,12 @@
 // format, both modes, bit for bit. rgba8 over is checked exhaustively over every (front colour,
 // front alpha, back value) triple; the float formats on random bit patterns (finite values of every
 // magnitude, denormals, signed zeros, out-of-range premultiplied colour) and on valid premultiplied
-// pixels. With no usable GPU every test skips with the reason and the program exits with 77, which
-// CTest reports as skipped (SKIP_RETURN_CODE in tests/cuda.cmake).
+// pixels.
+//
+// Every test runs twice: on the GPU ("gpu", skipped with the reason when there is none) and in the
+// host emulation of the same kernel bodies ("emulated", collectives/cuda/blend_emulation.hpp), so
+// CI without a GPU still checks the kernels' logic. When every test that was selected skipped, the
+// program exits with 77, which CTest reports as skipped (SKIP_RETURN_CODE in tests/cuda.cmake).
 #include <cuda_runtime_api.h>
 #include <gtest/gtest.h>
 
@@ -14,6 +18,7 @@
 #include <cstring>
 #include <vector>
 
+#include "collectives/cuda/blend_emulation.hpp"
 #include "collectives/cuda/blend_kernels.hpp"
 #include "collectives/cuda/device.hpp"
 #include "runtime/error.hpp"
@@ -33,28 +38,39 @@ void ok(cudaError_t e) {
   ASSERT_EQ(e, cudaSuccess) << cudaGetErrorString(e);
 }
 
-// A device copy of a host byte vector, freed on scope exit.
-class Dev {
+// Memory of one backend: device memory for the GPU, host memory for the emulation.
+class Buf {
  public:
-  explicit Dev(std::size_t bytes) : n_(bytes) {
-    if (cudaMalloc(&p_, bytes ? bytes : 1) != cudaSuccess) throw std::runtime_error("cudaMalloc");
+  Buf(bool gpu, std::size_t bytes) : gpu_(gpu) {
+    if (!gpu) {
+      host_.resize(bytes ? bytes : 1);
+      p_ = host_.data();
+    } else if (cudaMalloc(&p_, bytes ? bytes : 1) != cudaSuccess) {
+      throw std::runtime_error("cudaMalloc");
+    }
   }
   template <class T>
-  explicit Dev(const std::vector<T>& v) : Dev(v.size() * sizeof(T)) {
+  Buf(bool gpu, const std::vector<T>& v) : Buf(gpu, v.size() * sizeof(T)) {
     put(v);
   }
-  ~Dev() { cudaFree(p_); }
-  Dev(const Dev&) = delete;
+  ~Buf() {
+    if (gpu_) cudaFree(p_);
+  }
+  Buf(const Buf&) = delete;
   template <class T>
   void put(const std::vector<T>& v) {
-    if (cudaMemcpy(p_, v.data(), v.size() * sizeof(T), cudaMemcpyHostToDevice) != cudaSuccess)
+    if (!gpu_)
+      std::memcpy(p_, v.data(), v.size() * sizeof(T));
+    else if (cudaMemcpy(p_, v.data(), v.size() * sizeof(T), cudaMemcpyHostToDevice) != cudaSuccess)
       throw std::runtime_error("cudaMemcpy");
   }
   template <class T>
   std::vector<T> get(std::size_t count) const {
     std::vector<T> v(count);
-    if (cudaDeviceSynchronize() != cudaSuccess ||
-        cudaMemcpy(v.data(), p_, count * sizeof(T), cudaMemcpyDeviceToHost) != cudaSuccess)
+    if (!gpu_)
+      std::memcpy(v.data(), p_, count * sizeof(T));
+    else if (cudaDeviceSynchronize() != cudaSuccess ||
+             cudaMemcpy(v.data(), p_, count * sizeof(T), cudaMemcpyDeviceToHost) != cudaSuccess)
       throw std::runtime_error("cudaMemcpy");
     return v;
   }
@@ -62,8 +78,34 @@ class Dev {
   float* floats() const { return static_cast<float*>(p_); }
 
  private:
+  bool gpu_;
   void* p_ = nullptr;
-  std::size_t n_;
+  std::vector<std::byte> host_;
+};
+
+// The launchers of one backend.
+struct Kernels {
+  bool gpu;
+  void blend_over(ColorFormat f, const void* a, const void* b, void* o, std::int64_t n) const {
+    gpu ? cuda_blend_over(f, a, b, o, n, nullptr) : cuda_emulation::blend_over(f, a, b, o, n);
+  }
+  void blend_z(ColorFormat f, const void* cf, const float* zf, const void* cb, const float* zb,
+               void* co, float* zo, std::int64_t n) const {
+    gpu ? cuda_blend_z(f, cf, zf, cb, zb, co, zo, n, nullptr)
+        : cuda_emulation::blend_z(f, cf, zf, cb, zb, co, zo, n);
+  }
+  void blend_sources(ColorFormat f, Mode m, const BlendSource* fr, int nf, const BlendSource* bk,
+                     int nb, void* ac, float* az, std::int64_t n) const {
+    gpu ? cuda_blend_sources(f, m, fr, nf, bk, nb, ac, az, n, nullptr)
+        : cuda_emulation::blend_sources(f, m, fr, nf, bk, nb, ac, az, n);
+  }
+  void convert(ColorFormat from, const void* s, ColorFormat to, void* d, std::int64_t n) const {
+    gpu ? cuda_convert_color(from, s, to, d, n, nullptr)
+        : cuda_emulation::convert_color(from, s, to, d, n);
+  }
+  void copy_depth(const float* s, float* d, std::int64_t n) const {
+    gpu ? cuda_copy_depth(s, d, n, nullptr) : cuda_emulation::copy_depth(s, d, n);
+  }
 };
 
 bool is_nan_bits(ColorFormat f, const std::byte* p) {
@@ -190,9 +232,22 @@ TEST(CudaKernels, ProbeReportsUsable) {
   cudaFree(p);
 }
 
+// The backend of a test: true = the GPU, false = the host emulation of the kernels.
+class OnBackend : public testing::TestWithParam<bool> {
+ protected:
+  void SetUp() override {
+    if (GetParam() && !cuda_usable()) GTEST_SKIP() << "no usable GPU: " << cuda_unusable_reason();
+  }
+  bool gpu() const { return GetParam(); }
+  Kernels k() const { return Kernels{GetParam()}; }
+};
+
+std::string backend_name(bool gpu) {
+  return gpu ? "gpu" : "emulated";
+}
+
 // Every (front colour, front alpha, back value) triple of rgba8 over: 2^24 pixels, one launch.
-TEST(CudaKernels, Rgba8OverExhaustive) {
-  SKIP_WITHOUT_GPU();
+TEST_P(OnBackend, Rgba8OverExhaustive) {
   const std::int64_t n = 1 << 24;
   std::vector<Rgba8> f(n), b(n), want(n);
   for (std::int64_t i = 0; i < n; ++i) {
@@ -205,8 +260,8 @@ TEST(CudaKernels, Rgba8OverExhaustive) {
             static_cast<std::uint8_t>(bv * 7)};
     want[i] = over(f[i], b[i]);
   }
-  Dev df(f), db(b), dout(n * sizeof(Rgba8));
-  cuda_blend_over(ColorFormat::rgba8, df.bytes(), db.bytes(), dout.bytes(), n, nullptr);
+  Buf df(gpu(), f), db(gpu(), b), dout(gpu(), n * sizeof(Rgba8));
+  k().blend_over(ColorFormat::rgba8, df.bytes(), db.bytes(), dout.bytes(), n);
   const std::vector<Rgba8> got = dout.get<Rgba8>(n);
   std::int64_t bad = 0, first = -1;
   for (std::int64_t i = 0; i < n; ++i)
@@ -215,41 +270,48 @@ TEST(CudaKernels, Rgba8OverExhaustive) {
                     << ((first >> 8) & 255) << ", back " << (first & 255);
 }
 
-class PerFormat : public testing::TestWithParam<ColorFormat> {};
+class PerFormat : public testing::TestWithParam<std::tuple<bool, ColorFormat>> {
+ protected:
+  void SetUp() override {
+    if (gpu() && !cuda_usable()) GTEST_SKIP() << "no usable GPU: " << cuda_unusable_reason();
+  }
+  bool gpu() const { return std::get<0>(GetParam()); }
+  ColorFormat fmt() const { return std::get<1>(GetParam()); }
+  Kernels k() const { return Kernels{gpu()}; }
+};
 
 TEST_P(PerFormat, OverMatchesCpu) {
-  SKIP_WITHOUT_GPU();
-  const ColorFormat f = GetParam();
+  const ColorFormat f = fmt();
   const std::int64_t n = 200003;  // not a multiple of the tile
   for (const bool valid : {true, false}) {
     const auto fr = random_colors(f, n, 11 + valid, valid),
                bk = random_colors(f, n, 23 + valid, valid);
     std::vector<std::byte> want(fr.size());
     blend_over(f, fr.data(), bk.data(), want.data(), n);
-    Dev df(fr), db(bk), dout(fr.size());
-    cuda_blend_over(f, df.bytes(), db.bytes(), dout.bytes(), n, nullptr);
+    Buf df(gpu(), fr), db(gpu(), bk), dout(gpu(), fr.size());
+    k().blend_over(f, df.bytes(), db.bytes(), dout.bytes(), n);
     std::string first;
     EXPECT_EQ(count_diffs(f, dout.get<std::byte>(fr.size()), want, n, &first), 0)
         << to_string(f) << (valid ? " valid pixels: " : " random bits: ") << first;
     // In place (out aliases the back input), as the engine uses it.
-    cuda_blend_over(f, df.bytes(), db.bytes(), db.bytes(), n, nullptr);
+    k().blend_over(f, df.bytes(), db.bytes(), db.bytes(), n);
     EXPECT_EQ(count_diffs(f, db.get<std::byte>(fr.size()), want, n, &first), 0)
         << "in place: " << first;
   }
 }
 
 TEST_P(PerFormat, DepthTestMatchesCpu) {
-  SKIP_WITHOUT_GPU();
-  const ColorFormat f = GetParam();
+  const ColorFormat f = fmt();
   const std::int64_t n = 150001;
   const auto cf = random_colors(f, n, 5, false), cb = random_colors(f, n, 6, false);
   const auto zf = random_depths(n, 7), zb = random_depths(n, 8);
   std::vector<std::byte> want(cf.size());
   std::vector<float> wz(static_cast<std::size_t>(n));
   blend_z(f, cf.data(), zf.data(), cb.data(), zb.data(), want.data(), wz.data(), n);
-  Dev dcf(cf), dcb(cb), dzf(zf), dzb(zb), dco(cf.size()), dzo(zf.size() * 4);
-  cuda_blend_z(f, dcf.bytes(), dzf.floats(), dcb.bytes(), dzb.floats(), dco.bytes(), dzo.floats(),
-               n, nullptr);
+  Buf dcf(gpu(), cf), dcb(gpu(), cb), dzf(gpu(), zf), dzb(gpu(), zb), dco(gpu(), cf.size()),
+      dzo(gpu(), zf.size() * 4);
+  k().blend_z(f, dcf.bytes(), dzf.floats(), dcb.bytes(), dzb.floats(), dco.bytes(), dzo.floats(),
+              n);
   std::string first;
   EXPECT_EQ(count_diffs(f, dco.get<std::byte>(cf.size()), want, n, &first), 0) << first;
   const auto gz = dzo.get<float>(zf.size());
@@ -260,8 +322,7 @@ TEST_P(PerFormat, DepthTestMatchesCpu) {
 // nearest first (each in front of the accumulator), then back members nearest first. 20 sources
 // exceed one launch's table, so the chunked path is covered too.
 TEST_P(PerFormat, FusedSourcesMatchPairwiseSequence) {
-  SKIP_WITHOUT_GPU();
-  const ColorFormat f = GetParam();
+  const ColorFormat f = fmt();
   const std::size_t bpp = bytes_per_pixel(f);
   const std::int64_t n = 40961;
   for (const Mode mode : {Mode::z, Mode::over}) {
@@ -276,17 +337,17 @@ TEST_P(PerFormat, FusedSourcesMatchPairwiseSequence) {
         srcs.push_back(random_colors(f, n, seed + 10 + j, true));
         srcz.push_back(random_depths(n, seed + 50 + j));
       }
-      Dev dacc(acc), daccz(accz);
-      std::vector<std::unique_ptr<Dev>> dc, dz;
+      Buf dacc(gpu(), acc), daccz(gpu(), accz);
+      std::vector<std::unique_ptr<Buf>> dc, dz;
       std::vector<BlendSource> front, back;
       for (int j = 0; j < nf + nb; ++j) {
-        dc.push_back(std::make_unique<Dev>(srcs[j]));
-        dz.push_back(std::make_unique<Dev>(srcz[j]));
+        dc.push_back(std::make_unique<Buf>(gpu(), srcs[j]));
+        dz.push_back(std::make_unique<Buf>(gpu(), srcz[j]));
         const BlendSource s{dc.back()->bytes(), mode == Mode::z ? dz.back()->floats() : nullptr};
         (j < nf ? front : back).push_back(s);
       }
-      cuda_blend_sources(f, mode, front.data(), nf, back.data(), nb, dacc.bytes(),
-                         mode == Mode::z ? daccz.floats() : nullptr, n, nullptr);
+      k().blend_sources(f, mode, front.data(), nf, back.data(), nb, dacc.bytes(),
+                        mode == Mode::z ? daccz.floats() : nullptr, n);
       for (int j = 0; j < nf + nb; ++j) {
         const bool is_front = j < nf;
         if (mode == Mode::z) {
@@ -318,8 +379,7 @@ TEST_P(PerFormat, FusedSourcesMatchPairwiseSequence) {
 // Pointers with only the alignment C++ guarantees for the pixel type take the element-wise path
 // and give the same result.
 TEST_P(PerFormat, UnalignedPointers) {
-  SKIP_WITHOUT_GPU();
-  const ColorFormat f = GetParam();
+  const ColorFormat f = fmt();
   const std::size_t bpp = bytes_per_pixel(f);
   const std::size_t shift = f == ColorFormat::rgba8 ? 1 : f == ColorFormat::rgba16f ? 2 : 4;
   const std::int64_t n = 9999;
@@ -329,8 +389,8 @@ TEST_P(PerFormat, UnalignedPointers) {
   std::vector<std::byte> fs(fr.size() + shift), bs(bk.size() + shift);
   std::memcpy(fs.data() + shift, fr.data(), fr.size());
   std::memcpy(bs.data() + shift, bk.data(), bk.size());
-  Dev df(fs), db(bs), dout(fr.size() + shift);
-  cuda_blend_over(f, df.bytes() + shift, db.bytes() + shift, dout.bytes() + shift, n, nullptr);
+  Buf df(gpu(), fs), db(gpu(), bs), dout(gpu(), fr.size() + shift);
+  k().blend_over(f, df.bytes() + shift, db.bytes() + shift, dout.bytes() + shift, n);
   auto got = dout.get<std::byte>(fr.size() + shift);
   got.erase(got.begin(), got.begin() + static_cast<std::ptrdiff_t>(shift));
   std::string first;
@@ -340,25 +400,26 @@ TEST_P(PerFormat, UnalignedPointers) {
   std::vector<std::byte> wc(bk.size());
   std::vector<float> wz = zb;
   blend_z(f, fr.data(), zf.data(), bk.data(), zb.data(), wc.data(), wz.data(), n);
-  Dev dzf(zf), dzb(zb);
+  Buf dzf(gpu(), zf), dzb(gpu(), zb);
   db.put(bs);
   const BlendSource s{df.bytes() + shift, dzf.floats()};
-  cuda_blend_sources(f, Mode::z, &s, 1, nullptr, 0, db.bytes() + shift, dzb.floats(), n, nullptr);
+  k().blend_sources(f, Mode::z, &s, 1, nullptr, 0, db.bytes() + shift, dzb.floats(), n);
   got = db.get<std::byte>(bk.size() + shift);
   got.erase(got.begin(), got.begin() + static_cast<std::ptrdiff_t>(shift));
   EXPECT_EQ(count_diffs(f, got, wc, n, &first), 0) << "fused, z mode: " << first;
   (void)bpp;
 }
 
-INSTANTIATE_TEST_SUITE_P(AllFormats, PerFormat, testing::ValuesIn(kFormats),
-                         [](const testing::TestParamInfo<ColorFormat>& i) {
-                           return std::string(to_string(i.param));
+INSTANTIATE_TEST_SUITE_P(Kernels, PerFormat,
+                         testing::Combine(testing::Bool(), testing::ValuesIn(kFormats)),
+                         [](const testing::TestParamInfo<std::tuple<bool, ColorFormat>>& i) {
+                           return backend_name(std::get<0>(i.param)) + "_" +
+                                  std::string(to_string(std::get<1>(i.param)));
                          });
 
 // cuda_convert_color against numacomp::convert for every pair of formats, on values inside and
 // outside [0,1], NaN, infinities and denormals.
-TEST(CudaKernels, ConvertMatchesCpu) {
-  SKIP_WITHOUT_GPU();
+TEST_P(OnBackend, ConvertMatchesCpu) {
   const std::int64_t n = 65537;
   for (const ColorFormat from : kFormats) {
     auto bytes = random_colors(from, n, 300 + static_cast<int>(from), false);
@@ -377,13 +438,13 @@ TEST(CudaKernels, ConvertMatchesCpu) {
       }
     }
     const ImageDesc sd{n, 1, from, false};
-    Dev dsrc(bytes);
+    Buf dsrc(gpu(), bytes);
     for (const ColorFormat to : kFormats) {
       Image want(ImageDesc{n, 1, to, false});
       convert(ConstImageView(sd, bytes.data(), nullptr), want.view());
       const std::size_t ob = want.desc().color_bytes();
-      Dev dst(ob);
-      cuda_convert_color(from, dsrc.bytes(), to, dst.bytes(), n, nullptr);
+      Buf dst(gpu(), ob);
+      k().convert(from, dsrc.bytes(), to, dst.bytes(), n);
       std::vector<std::byte> w(want.view().color(), want.view().color() + ob);
       std::string first;
       EXPECT_EQ(count_diffs(to, dst.get<std::byte>(ob), w, n, &first), 0)
@@ -392,22 +453,27 @@ TEST(CudaKernels, ConvertMatchesCpu) {
   }
 }
 
-TEST(CudaKernels, DepthCopyAndFill) {
-  SKIP_WITHOUT_GPU();
+TEST_P(OnBackend, DepthCopy) {
   std::vector<float> z = random_depths(5000, 77);
   z[3] = std::nanf("");
   z[4] = -std::nanf("");
-  Dev d(z), o(z.size() * 4);
-  cuda_copy_depth(d.floats(), o.floats(), static_cast<std::int64_t>(z.size()), nullptr);
+  Buf d(gpu(), z), o(gpu(), z.size() * 4);
+  k().copy_depth(d.floats(), o.floats(), static_cast<std::int64_t>(z.size()));
   const auto got = o.get<float>(z.size());
   for (std::size_t i = 0; i < z.size(); ++i) {
     const float want = std::isnan(z[i]) ? kEmptyDepth : z[i];
     ASSERT_EQ(std::memcmp(&got[i], &want, 4), 0) << "pixel " << i;
   }
+}
+
+TEST(CudaKernels, FillDepth) {
+  SKIP_WITHOUT_GPU();
+  std::vector<float> z = random_depths(5000, 78);
+  Buf o(true, z);
   cuda_fill_depth(o.floats(), kEmptyDepth, 4999, nullptr);
   const auto filled = o.get<float>(z.size());
   for (std::size_t i = 0; i < 4999; ++i) ASSERT_EQ(filled[i], kEmptyDepth);
-  EXPECT_EQ(std::memcmp(&filled[4999], &got[4999], 4), 0) << "wrote past n";
+  EXPECT_EQ(std::memcmp(&filled[4999], &z[4999], 4), 0) << "wrote past n";
 }
 
 TEST(CudaKernels, DeviceImageRoundTrip) {
@@ -424,14 +490,20 @@ TEST(CudaKernels, DeviceImageRoundTrip) {
   EXPECT_THROW(dev.upload(Image(ImageDesc{36, 11, ColorFormat::rgba16f, true})), Error);
 }
 
+INSTANTIATE_TEST_SUITE_P(Kernels, OnBackend, testing::Bool(),
+                         [](const testing::TestParamInfo<bool>& i) {
+                           return backend_name(i.param);
+                         });
+
 }  // namespace
 }  // namespace numacomp
 
 int main(int argc, char** argv) {
   testing::InitGoogleTest(&argc, argv);
   const int rc = RUN_ALL_TESTS();
-  if (rc == 0 && !numacomp::cuda_usable()) {
-    std::printf("SKIPPED: no usable GPU (%s); the CUDA kernel tests need one\n",
+  const testing::UnitTest& u = *testing::UnitTest::GetInstance();
+  if (rc == 0 && u.test_to_run_count() > 0 && u.skipped_test_count() == u.test_to_run_count()) {
+    std::printf("SKIPPED: no usable GPU (%s); every selected test needs one\n",
                 numacomp::cuda_unusable_reason().c_str());
     return numacomp::kSkipCode;
   }

@@ -27,7 +27,8 @@ namespace numacomp {
 
 namespace {
 
-// --- rounding primitives: one IEEE operation each, rounded to nearest even, never fused ------------
+// --- rounding primitives: one IEEE operation each, rounded to nearest even, never fused
+// ------------
 
 HD float add_rn(float a, float b) {
 #ifdef __CUDA_ARCH__
@@ -246,8 +247,7 @@ struct Fmt<Rgba32f> {
   HD static bool opaque(Word) { return false; }
 };
 
-// --- launch geometry
-// --------------------------------------------------------------------------------
+// --- launch geometry ----------------------------------------------------------------------------
 //
 // A block of 256 threads handles a tile of 1024 consecutive pixels, each thread 4 pixels 256 apart:
 // every access of a warp is coalesced and each thread has 4 independent loads per input in flight.
@@ -261,17 +261,31 @@ unsigned grid_for(std::int64_t n) {
   return static_cast<unsigned>(std::min<std::int64_t>(tiles, 1 << 20));
 }
 
+bool aligned(const void* p, std::size_t a) {
+  return reinterpret_cast<std::uintptr_t>(p) % a == 0;
+}
+
+// Where a launch runs: on the GPU (a stream), or emulated on the host thread by thread.
+struct Exec {
+  cudaStream_t stream = nullptr;
+  bool host = false;
+};
+
+// Runs body(block, grid, thread) for every thread of the launch geometry of n pixels.
+template <class Body>
+void emulate(std::int64_t n, Body&& body) {
+  const unsigned g = grid_for(n);
+  for (unsigned b = 0; b < g; ++b)
+    for (unsigned t = 0; t < static_cast<unsigned>(kThreads); ++t) body(b, g, t);
+}
+
 void check_launch(const char* what) {
   const cudaError_t e = cudaGetLastError();
   if (e != cudaSuccess) cuda_detail::throw_cuda_error(e, what, __FILE__, __LINE__);
 }
 
-bool aligned(const void* p, std::size_t a) {
-  return reinterpret_cast<std::uintptr_t>(p) % a == 0;
-}
-
 // --- the fused round kernel
-// -------------------------------------------------------------------------
+// -----------------------------------------------------------------------
 
 constexpr int kMaxSources = 16;
 struct SourceTable {
@@ -282,15 +296,14 @@ struct SourceTable {
 };
 
 template <class P, bool Z, bool Vec>
-__global__ void __launch_bounds__(kThreads)
-    blend_sources_kernel(const __grid_constant__ SourceTable t, void* acc_c, float* acc_z,
-                         std::int64_t n) {
+HD void blend_sources_body(const SourceTable& t, void* acc_c, float* acc_z, std::int64_t n,
+                           unsigned block, unsigned grid, unsigned thread) {
   using F = Fmt<P>;
   using W = typename F::Word;
-  for (std::int64_t tile = blockIdx.x; tile * kTile < n; tile += gridDim.x) {
-    const std::int64_t first = tile * kTile + threadIdx.x;
-    W a[kUnroll];
-    float za[kUnroll];
+  for (std::int64_t tile = block; tile * kTile < n; tile += grid) {
+    const std::int64_t first = tile * kTile + thread;
+    W a[kUnroll] = {};
+    float za[kUnroll] = {};
 #pragma unroll
     for (int u = 0; u < kUnroll; ++u) {
       const std::int64_t i = first + u * kThreads;
@@ -304,7 +317,7 @@ __global__ void __launch_bounds__(kThreads)
       if constexpr (Z) {
         // blend_z(front=src, back=acc) takes the source where zs <= za; blend_z(front=acc,
         // back=src) keeps acc where za <= zs, so it takes the source where !(za <= zs).
-        float zs[kUnroll];
+        float zs[kUnroll] = {};
 #pragma unroll
         for (int u = 0; u < kUnroll; ++u) {
           const std::int64_t i = first + u * kThreads;
@@ -319,7 +332,7 @@ __global__ void __launch_bounds__(kThreads)
           }
         }
       } else {
-        W s[kUnroll];
+        W s[kUnroll] = {};
 #pragma unroll
         for (int u = 0; u < kUnroll; ++u) {
           const std::int64_t i = first + u * kThreads;
@@ -349,202 +362,55 @@ __global__ void __launch_bounds__(kThreads)
   }
 }
 
-template <class P>
-void launch_sources(Mode mode, const SourceTable& t, void* acc_c, float* acc_z, std::int64_t n,
-                    cudaStream_t stream) {
-  bool vec = aligned(acc_c, Fmt<P>::kAlign);
-  for (int j = 0; j < t.count; ++j) vec = vec && aligned(t.color[j], Fmt<P>::kAlign);
-  const unsigned g = grid_for(n);
-  if (mode == Mode::z) {
-    if (vec)
-      blend_sources_kernel<P, true, true><<<g, kThreads, 0, stream>>>(t, acc_c, acc_z, n);
-    else
-      blend_sources_kernel<P, true, false><<<g, kThreads, 0, stream>>>(t, acc_c, acc_z, n);
-  } else {
-    if (vec)
-      blend_sources_kernel<P, false, true><<<g, kThreads, 0, stream>>>(t, acc_c, acc_z, n);
-    else
-      blend_sources_kernel<P, false, false><<<g, kThreads, 0, stream>>>(t, acc_c, acc_z, n);
-  }
-  check_launch("blend kernel launch");
-}
-
-void launch_table(ColorFormat fmt, Mode mode, const SourceTable& t, void* acc_c, float* acc_z,
-                  std::int64_t n, cudaStream_t stream) {
-  switch (fmt) {
-    case ColorFormat::rgba8:
-      return launch_sources<Rgba8>(mode, t, acc_c, acc_z, n, stream);
-    case ColorFormat::rgba16f:
-      return launch_sources<Rgba16f>(mode, t, acc_c, acc_z, n, stream);
-    case ColorFormat::rgba32f:
-      return launch_sources<Rgba32f>(mode, t, acc_c, acc_z, n, stream);
-  }
-  throw Error("cuda blend: invalid colour format");
-}
-
-// --- pairwise blends (out may differ from both inputs)
-// --------------------------------------------
-
+// The table travels as a __grid_constant__ parameter: indexed at run time without a local copy.
 template <class P, bool Z, bool Vec>
 __global__ void __launch_bounds__(kThreads)
-    blend_pair_kernel(const void* cf, const float* zf, const void* cb, const float* zb, void* co,
-                      float* zo, std::int64_t n) {
-  using F = Fmt<P>;
-  using W = typename F::Word;
-  for (std::int64_t tile = blockIdx.x; tile * kTile < n; tile += gridDim.x) {
-    const std::int64_t first = tile * kTile + threadIdx.x;
-    if constexpr (Z) {
-      float a[kUnroll], b[kUnroll];
-#pragma unroll
-      for (int u = 0; u < kUnroll; ++u) {
-        const std::int64_t i = first + u * kThreads;
-        if (i < n) a[u] = zf[i], b[u] = zb[i];
-      }
-      W c[kUnroll];
-#pragma unroll
-      for (int u = 0; u < kUnroll; ++u) {
-        const std::int64_t i = first + u * kThreads;
-        if (i < n) c[u] = F::template load<Vec>(a[u] <= b[u] ? cf : cb, i);
-      }
-#pragma unroll
-      for (int u = 0; u < kUnroll; ++u) {
-        const std::int64_t i = first + u * kThreads;
-        if (i < n) {
-          F::template store<Vec>(co, i, c[u]);
-          zo[i] = a[u] <= b[u] ? a[u] : b[u];
-        }
-      }
-    } else {
-      W f[kUnroll], b[kUnroll];
-#pragma unroll
-      for (int u = 0; u < kUnroll; ++u) {
-        const std::int64_t i = first + u * kThreads;
-        if (i < n) f[u] = F::template load<Vec>(cf, i), b[u] = F::template load<Vec>(cb, i);
-      }
-#pragma unroll
-      for (int u = 0; u < kUnroll; ++u) {
-        const std::int64_t i = first + u * kThreads;
-        if (i < n) F::template store<Vec>(co, i, F::over(f[u], b[u]));
-      }
-    }
-  }
+    blend_sources_kernel(const __grid_constant__ SourceTable t, void* acc_c, float* acc_z,
+                         std::int64_t n) {
+  blend_sources_body<P, Z, Vec>(t, acc_c, acc_z, n, blockIdx.x, gridDim.x, threadIdx.x);
 }
 
-template <class P>
-void launch_pair(bool z, const void* cf, const float* zf, const void* cb, const float* zb, void* co,
-                 float* zo, std::int64_t n, cudaStream_t stream) {
-  const std::size_t a = Fmt<P>::kAlign;
-  const bool vec = aligned(cf, a) && aligned(cb, a) && aligned(co, a);
-  const unsigned g = grid_for(n);
-  if (z) {
-    if (vec)
-      blend_pair_kernel<P, true, true><<<g, kThreads, 0, stream>>>(cf, zf, cb, zb, co, zo, n);
-    else
-      blend_pair_kernel<P, true, false><<<g, kThreads, 0, stream>>>(cf, zf, cb, zb, co, zo, n);
-  } else {
-    if (vec)
-      blend_pair_kernel<P, false, true><<<g, kThreads, 0, stream>>>(cf, zf, cb, zb, co, zo, n);
-    else
-      blend_pair_kernel<P, false, false><<<g, kThreads, 0, stream>>>(cf, zf, cb, zb, co, zo, n);
+template <class P, bool Z, bool Vec>
+void run_sources(const Exec& x, const SourceTable& t, void* acc_c, float* acc_z, std::int64_t n) {
+  if (x.host) {
+    emulate(n, [&](unsigned b, unsigned g, unsigned th) {
+      blend_sources_body<P, Z, Vec>(t, acc_c, acc_z, n, b, g, th);
+    });
+    return;
   }
+  blend_sources_kernel<P, Z, Vec><<<grid_for(n), kThreads, 0, x.stream>>>(t, acc_c, acc_z, n);
   check_launch("blend kernel launch");
 }
 
-void launch_pair_fmt(ColorFormat fmt, bool z, const void* cf, const float* zf, const void* cb,
-                     const float* zb, void* co, float* zo, std::int64_t n, cudaStream_t stream) {
+template <class P>
+void launch_sources(const Exec& x, Mode mode, const SourceTable& t, void* acc_c, float* acc_z,
+                    std::int64_t n) {
+  bool vec = aligned(acc_c, Fmt<P>::kAlign);
+  for (int j = 0; j < t.count; ++j) vec = vec && aligned(t.color[j], Fmt<P>::kAlign);
+  if (mode == Mode::z)
+    vec ? run_sources<P, true, true>(x, t, acc_c, acc_z, n)
+        : run_sources<P, true, false>(x, t, acc_c, acc_z, n);
+  else
+    vec ? run_sources<P, false, true>(x, t, acc_c, acc_z, n)
+        : run_sources<P, false, false>(x, t, acc_c, acc_z, n);
+}
+
+void launch_table(const Exec& x, ColorFormat fmt, Mode mode, const SourceTable& t, void* acc_c,
+                  float* acc_z, std::int64_t n) {
   switch (fmt) {
     case ColorFormat::rgba8:
-      return launch_pair<Rgba8>(z, cf, zf, cb, zb, co, zo, n, stream);
+      return launch_sources<Rgba8>(x, mode, t, acc_c, acc_z, n);
     case ColorFormat::rgba16f:
-      return launch_pair<Rgba16f>(z, cf, zf, cb, zb, co, zo, n, stream);
+      return launch_sources<Rgba16f>(x, mode, t, acc_c, acc_z, n);
     case ColorFormat::rgba32f:
-      return launch_pair<Rgba32f>(z, cf, zf, cb, zb, co, zo, n, stream);
+      return launch_sources<Rgba32f>(x, mode, t, acc_c, acc_z, n);
   }
   throw Error("cuda blend: invalid colour format");
 }
 
-// --- conversions
-// -------------------------------------------------------------------------------------
-
-template <class From, class To, bool Vec>
-__global__ void __launch_bounds__(kThreads)
-    convert_kernel(const void* src, void* dst, std::int64_t n) {
-  for (std::int64_t tile = blockIdx.x; tile * kTile < n; tile += gridDim.x) {
-    const std::int64_t first = tile * kTile + threadIdx.x;
-    typename Fmt<From>::Word w[kUnroll];
-#pragma unroll
-    for (int u = 0; u < kUnroll; ++u) {
-      const std::int64_t i = first + u * kThreads;
-      if (i < n) w[u] = Fmt<From>::template load<Vec>(src, i);
-    }
-#pragma unroll
-    for (int u = 0; u < kUnroll; ++u) {
-      const std::int64_t i = first + u * kThreads;
-      if (i < n)
-        Fmt<To>::template store<Vec>(dst, i, Fmt<To>::from_float(Fmt<From>::to_float(w[u])));
-    }
-  }
-}
-
-template <class From, class To>
-void launch_convert(const void* src, void* dst, std::int64_t n, cudaStream_t stream) {
-  const bool vec = aligned(src, Fmt<From>::kAlign) && aligned(dst, Fmt<To>::kAlign);
-  const unsigned g = grid_for(n);
-  if (vec)
-    convert_kernel<From, To, true><<<g, kThreads, 0, stream>>>(src, dst, n);
-  else
-    convert_kernel<From, To, false><<<g, kThreads, 0, stream>>>(src, dst, n);
-  check_launch("convert kernel launch");
-}
-
-template <class From>
-void launch_convert_to(ColorFormat to, const void* src, void* dst, std::int64_t n,
-                       cudaStream_t stream) {
-  switch (to) {
-    case ColorFormat::rgba8:
-      return launch_convert<From, Rgba8>(src, dst, n, stream);
-    case ColorFormat::rgba16f:
-      return launch_convert<From, Rgba16f>(src, dst, n, stream);
-    case ColorFormat::rgba32f:
-      return launch_convert<From, Rgba32f>(src, dst, n, stream);
-  }
-  throw Error("cuda convert: invalid colour format");
-}
-
-__global__ void __launch_bounds__(kThreads)
-    copy_depth_kernel(const float* src, float* dst, std::int64_t n) {
-  const std::int64_t stride = static_cast<std::int64_t>(gridDim.x) * kThreads;
-  for (std::int64_t i = static_cast<std::int64_t>(blockIdx.x) * kThreads + threadIdx.x; i < n;
-       i += stride) {
-    const float z = src[i];
-    dst[i] = isnan(z) ? __int_as_float(0x7f800000) : z;
-  }
-}
-
-__global__ void __launch_bounds__(kThreads) fill_depth_kernel(float* dst, float v, std::int64_t n) {
-  const std::int64_t stride = static_cast<std::int64_t>(gridDim.x) * kThreads;
-  for (std::int64_t i = static_cast<std::int64_t>(blockIdx.x) * kThreads + threadIdx.x; i < n;
-       i += stride)
-    dst[i] = v;
-}
-
-}  // namespace
-
-void cuda_blend_over(ColorFormat fmt, const void* front, const void* back, void* out,
-                     std::int64_t n, cudaStream_t stream) {
-  if (n <= 0) return;
-  launch_pair_fmt(fmt, false, front, nullptr, back, nullptr, out, nullptr, n, stream);
-}
-
-void cuda_blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, const float* zb,
-                  void* cout, float* zout, std::int64_t n, cudaStream_t stream) {
-  if (n <= 0) return;
-  launch_pair_fmt(fmt, true, cf, zf, cb, zb, cout, zout, n, stream);
-}
-
-void cuda_blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfront,
-                        const BlendSource* back, int nback, void* acc_color, float* acc_depth,
-                        std::int64_t n, cudaStream_t stream) {
+void blend_sources(const Exec& x, ColorFormat fmt, Mode mode, const BlendSource* front, int nfront,
+                   const BlendSource* back, int nback, void* acc_color, float* acc_depth,
+                   std::int64_t n) {
   if (mode != Mode::z && mode != Mode::over)
     throw Error("cuda_blend_sources: mode " + std::string(to_string(mode)) + " has no kernel");
   if (n <= 0 || nfront + nback == 0) return;
@@ -552,7 +418,7 @@ void cuda_blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, in
   // apply them in the same order, so the result does not depend on the table size.
   SourceTable t{};
   auto flush = [&] {
-    if (t.count > 0) launch_table(fmt, mode, t, acc_color, acc_depth, n, stream);
+    if (t.count > 0) launch_table(x, fmt, mode, t, acc_color, acc_depth, n);
     t = SourceTable{};
   };
   for (int j = 0; j < nfront; ++j) {
@@ -570,24 +436,232 @@ void cuda_blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, in
   flush();
 }
 
-void cuda_convert_color(ColorFormat from, const void* src, ColorFormat to, void* dst,
-                        std::int64_t n, cudaStream_t stream) {
+// --- pairwise blends (out may differ from both inputs)
+// ---------------------------------------------
+
+template <class P, bool Z, bool Vec>
+HD void blend_pair_body(const void* cf, const float* zf, const void* cb, const float* zb, void* co,
+                        float* zo, std::int64_t n, unsigned block, unsigned grid, unsigned thread) {
+  using F = Fmt<P>;
+  using W = typename F::Word;
+  for (std::int64_t tile = block; tile * kTile < n; tile += grid) {
+    const std::int64_t first = tile * kTile + thread;
+    if constexpr (Z) {
+      float a[kUnroll] = {}, b[kUnroll] = {};
+#pragma unroll
+      for (int u = 0; u < kUnroll; ++u) {
+        const std::int64_t i = first + u * kThreads;
+        if (i < n) a[u] = zf[i], b[u] = zb[i];
+      }
+      W c[kUnroll] = {};
+#pragma unroll
+      for (int u = 0; u < kUnroll; ++u) {
+        const std::int64_t i = first + u * kThreads;
+        if (i < n) c[u] = F::template load<Vec>(a[u] <= b[u] ? cf : cb, i);
+      }
+#pragma unroll
+      for (int u = 0; u < kUnroll; ++u) {
+        const std::int64_t i = first + u * kThreads;
+        if (i < n) {
+          F::template store<Vec>(co, i, c[u]);
+          zo[i] = a[u] <= b[u] ? a[u] : b[u];
+        }
+      }
+    } else {
+      W f[kUnroll] = {}, b[kUnroll] = {};
+#pragma unroll
+      for (int u = 0; u < kUnroll; ++u) {
+        const std::int64_t i = first + u * kThreads;
+        if (i < n) f[u] = F::template load<Vec>(cf, i), b[u] = F::template load<Vec>(cb, i);
+      }
+#pragma unroll
+      for (int u = 0; u < kUnroll; ++u) {
+        const std::int64_t i = first + u * kThreads;
+        if (i < n) F::template store<Vec>(co, i, F::over(f[u], b[u]));
+      }
+    }
+  }
+}
+
+template <class P, bool Z, bool Vec>
+__global__ void __launch_bounds__(kThreads)
+    blend_pair_kernel(const void* cf, const float* zf, const void* cb, const float* zb, void* co,
+                      float* zo, std::int64_t n) {
+  blend_pair_body<P, Z, Vec>(cf, zf, cb, zb, co, zo, n, blockIdx.x, gridDim.x, threadIdx.x);
+}
+
+template <class P, bool Z, bool Vec>
+void run_pair(const Exec& x, const void* cf, const float* zf, const void* cb, const float* zb,
+              void* co, float* zo, std::int64_t n) {
+  if (x.host) {
+    emulate(n, [&](unsigned b, unsigned g, unsigned th) {
+      blend_pair_body<P, Z, Vec>(cf, zf, cb, zb, co, zo, n, b, g, th);
+    });
+    return;
+  }
+  blend_pair_kernel<P, Z, Vec><<<grid_for(n), kThreads, 0, x.stream>>>(cf, zf, cb, zb, co, zo, n);
+  check_launch("blend kernel launch");
+}
+
+template <class P>
+void launch_pair(const Exec& x, bool z, const void* cf, const float* zf, const void* cb,
+                 const float* zb, void* co, float* zo, std::int64_t n) {
+  const std::size_t a = Fmt<P>::kAlign;
+  const bool vec = aligned(cf, a) && aligned(cb, a) && aligned(co, a);
+  if (z)
+    vec ? run_pair<P, true, true>(x, cf, zf, cb, zb, co, zo, n)
+        : run_pair<P, true, false>(x, cf, zf, cb, zb, co, zo, n);
+  else
+    vec ? run_pair<P, false, true>(x, cf, zf, cb, zb, co, zo, n)
+        : run_pair<P, false, false>(x, cf, zf, cb, zb, co, zo, n);
+}
+
+void blend_pair(const Exec& x, ColorFormat fmt, bool z, const void* cf, const float* zf,
+                const void* cb, const float* zb, void* co, float* zo, std::int64_t n) {
+  if (n <= 0) return;
+  switch (fmt) {
+    case ColorFormat::rgba8:
+      return launch_pair<Rgba8>(x, z, cf, zf, cb, zb, co, zo, n);
+    case ColorFormat::rgba16f:
+      return launch_pair<Rgba16f>(x, z, cf, zf, cb, zb, co, zo, n);
+    case ColorFormat::rgba32f:
+      return launch_pair<Rgba32f>(x, z, cf, zf, cb, zb, co, zo, n);
+  }
+  throw Error("cuda blend: invalid colour format");
+}
+
+// --- conversions
+// -------------------------------------------------------------------------------------
+
+template <class From, class To, bool Vec>
+HD void convert_body(const void* src, void* dst, std::int64_t n, unsigned block, unsigned grid,
+                     unsigned thread) {
+  for (std::int64_t tile = block; tile * kTile < n; tile += grid) {
+    const std::int64_t first = tile * kTile + thread;
+    typename Fmt<From>::Word w[kUnroll] = {};
+#pragma unroll
+    for (int u = 0; u < kUnroll; ++u) {
+      const std::int64_t i = first + u * kThreads;
+      if (i < n) w[u] = Fmt<From>::template load<Vec>(src, i);
+    }
+#pragma unroll
+    for (int u = 0; u < kUnroll; ++u) {
+      const std::int64_t i = first + u * kThreads;
+      if (i < n)
+        Fmt<To>::template store<Vec>(dst, i, Fmt<To>::from_float(Fmt<From>::to_float(w[u])));
+    }
+  }
+}
+
+template <class From, class To, bool Vec>
+__global__ void __launch_bounds__(kThreads)
+    convert_kernel(const void* src, void* dst, std::int64_t n) {
+  convert_body<From, To, Vec>(src, dst, n, blockIdx.x, gridDim.x, threadIdx.x);
+}
+
+template <class From, class To, bool Vec>
+void run_convert(const Exec& x, const void* src, void* dst, std::int64_t n) {
+  if (x.host) {
+    emulate(n, [&](unsigned b, unsigned g, unsigned th) {
+      convert_body<From, To, Vec>(src, dst, n, b, g, th);
+    });
+    return;
+  }
+  convert_kernel<From, To, Vec><<<grid_for(n), kThreads, 0, x.stream>>>(src, dst, n);
+  check_launch("convert kernel launch");
+}
+
+template <class From, class To>
+void launch_convert(const Exec& x, const void* src, void* dst, std::int64_t n) {
+  if (aligned(src, Fmt<From>::kAlign) && aligned(dst, Fmt<To>::kAlign))
+    run_convert<From, To, true>(x, src, dst, n);
+  else
+    run_convert<From, To, false>(x, src, dst, n);
+}
+
+template <class From>
+void launch_convert_to(const Exec& x, ColorFormat to, const void* src, void* dst, std::int64_t n) {
+  switch (to) {
+    case ColorFormat::rgba8:
+      return launch_convert<From, Rgba8>(x, src, dst, n);
+    case ColorFormat::rgba16f:
+      return launch_convert<From, Rgba16f>(x, src, dst, n);
+    case ColorFormat::rgba32f:
+      return launch_convert<From, Rgba32f>(x, src, dst, n);
+  }
+  throw Error("cuda convert: invalid colour format");
+}
+
+void convert_color(const Exec& x, ColorFormat from, const void* src, ColorFormat to, void* dst,
+                   std::int64_t n) {
   if (n <= 0) return;
   if (from == to) {
-    if (src != dst)
-      NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(
-          dst, src, static_cast<std::size_t>(n) * bytes_per_pixel(to), cudaMemcpyDefault, stream));
+    if (src == dst) return;
+    const std::size_t bytes = static_cast<std::size_t>(n) * bytes_per_pixel(to);
+    if (x.host)
+      std::memmove(dst, src, bytes);
+    else
+      NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(dst, src, bytes, cudaMemcpyDefault, x.stream));
     return;
   }
   switch (from) {
     case ColorFormat::rgba8:
-      return launch_convert_to<Rgba8>(to, src, dst, n, stream);
+      return launch_convert_to<Rgba8>(x, to, src, dst, n);
     case ColorFormat::rgba16f:
-      return launch_convert_to<Rgba16f>(to, src, dst, n, stream);
+      return launch_convert_to<Rgba16f>(x, to, src, dst, n);
     case ColorFormat::rgba32f:
-      return launch_convert_to<Rgba32f>(to, src, dst, n, stream);
+      return launch_convert_to<Rgba32f>(x, to, src, dst, n);
   }
   throw Error("cuda convert: invalid colour format");
+}
+
+// --- depth planes
+// --------------------------------------------------------------------------------------
+
+HD void copy_depth_body(const float* src, float* dst, std::int64_t n, unsigned block, unsigned grid,
+                        unsigned thread) {
+  const std::int64_t stride = static_cast<std::int64_t>(grid) * kThreads;
+  for (std::int64_t i = static_cast<std::int64_t>(block) * kThreads + thread; i < n; i += stride) {
+    const float z = src[i];
+    dst[i] = z != z ? float_of(0x7f800000u) : z;  // NaN -> +infinity
+  }
+}
+
+__global__ void __launch_bounds__(kThreads)
+    copy_depth_kernel(const float* src, float* dst, std::int64_t n) {
+  copy_depth_body(src, dst, n, blockIdx.x, gridDim.x, threadIdx.x);
+}
+
+__global__ void __launch_bounds__(kThreads) fill_depth_kernel(float* dst, float v, std::int64_t n) {
+  const std::int64_t stride = static_cast<std::int64_t>(gridDim.x) * kThreads;
+  for (std::int64_t i = static_cast<std::int64_t>(blockIdx.x) * kThreads + threadIdx.x; i < n;
+       i += stride)
+    dst[i] = v;
+}
+
+constexpr Exec on_host{nullptr, true};
+
+}  // namespace
+
+void cuda_blend_over(ColorFormat fmt, const void* front, const void* back, void* out,
+                     std::int64_t n, cudaStream_t stream) {
+  blend_pair(Exec{stream}, fmt, false, front, nullptr, back, nullptr, out, nullptr, n);
+}
+
+void cuda_blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, const float* zb,
+                  void* cout, float* zout, std::int64_t n, cudaStream_t stream) {
+  blend_pair(Exec{stream}, fmt, true, cf, zf, cb, zb, cout, zout, n);
+}
+
+void cuda_blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfront,
+                        const BlendSource* back, int nback, void* acc_color, float* acc_depth,
+                        std::int64_t n, cudaStream_t stream) {
+  blend_sources(Exec{stream}, fmt, mode, front, nfront, back, nback, acc_color, acc_depth, n);
+}
+
+void cuda_convert_color(ColorFormat from, const void* src, ColorFormat to, void* dst,
+                        std::int64_t n, cudaStream_t stream) {
+  convert_color(Exec{stream}, from, src, to, dst, n);
 }
 
 void cuda_copy_depth(const float* src, float* dst, std::int64_t n, cudaStream_t stream) {
@@ -601,5 +675,33 @@ void cuda_fill_depth(float* dst, float value, std::int64_t n, cudaStream_t strea
   fill_depth_kernel<<<grid_for(n), kThreads, 0, stream>>>(dst, value, n);
   check_launch("depth fill kernel launch");
 }
+
+namespace cuda_emulation {
+
+void blend_over(ColorFormat fmt, const void* front, const void* back, void* out, std::int64_t n) {
+  blend_pair(on_host, fmt, false, front, nullptr, back, nullptr, out, nullptr, n);
+}
+
+void blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, const float* zb,
+             void* cout, float* zout, std::int64_t n) {
+  blend_pair(on_host, fmt, true, cf, zf, cb, zb, cout, zout, n);
+}
+
+void blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfront,
+                   const BlendSource* back, int nback, void* acc_color, float* acc_depth,
+                   std::int64_t n) {
+  numacomp::blend_sources(on_host, fmt, mode, front, nfront, back, nback, acc_color, acc_depth, n);
+}
+
+void convert_color(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n) {
+  numacomp::convert_color(on_host, from, src, to, dst, n);
+}
+
+void copy_depth(const float* src, float* dst, std::int64_t n) {
+  if (n <= 0) return;
+  emulate(n, [&](unsigned b, unsigned g, unsigned th) { copy_depth_body(src, dst, n, b, g, th); });
+}
+
+}  // namespace cuda_emulation
 
 }  // namespace numacomp

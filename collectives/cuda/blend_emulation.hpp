@@ -1,0 +1,25 @@
+// The CUDA kernels of blend_kernels.hpp run on the host: the same kernel bodies (they are
+// __host__ __device__ functions of block and thread index) called for every block and thread of the
+// same launch geometry, on host pointers. For testing where there is no GPU (CI): the kernels'
+// logic is then checked against the CPU operators bit for bit, and a GPU run checks the same
+// bodies on the device. Slow (a loop over threads); not for production use.
+#pragma once
+
+#include <cstdint>
+
+#include "collectives/cuda/blend_kernels.hpp"
+#include "runtime/image.hpp"
+#include "runtime/operators.hpp"
+
+namespace numacomp::cuda_emulation {
+
+void blend_over(ColorFormat fmt, const void* front, const void* back, void* out, std::int64_t n);
+void blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, const float* zb,
+             void* cout, float* zout, std::int64_t n);
+void blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfront,
+                   const BlendSource* back, int nback, void* acc_color, float* acc_depth,
+                   std::int64_t n);
+void convert_color(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n);
+void copy_depth(const float* src, float* dst, std::int64_t n);
+
+}  // namespace numacomp::cuda_emulation
