@@ -104,6 +104,7 @@ endif()
 # dependency on them.
 add_library(numacomp_io runtime/image_io.cpp)
 add_library(numacomp::io ALIAS numacomp_io)
+set_target_properties(numacomp_io PROPERTIES EXPORT_NAME io)
 target_compile_options(numacomp_io PRIVATE ${NUMACOMP_CXX_FLAGS})
 target_link_libraries(numacomp_io PUBLIC numacomp)
 if(OpenEXR_FOUND)

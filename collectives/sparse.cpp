@@ -6,6 +6,7 @@
 #include <bit>
 #include <cmath>
 #include <cstring>
+#include <type_traits>
 
 #include "runtime/error.hpp"
 
@@ -306,18 +307,58 @@ bool canonicalise_color(ColorFormat f, std::byte* px) {
   return false;
 }
 
-// Activity of working pixel i.
-struct Activity {
-  Mode mode;
-  ColorFormat work;
-  const std::byte* color;
-  const float* depth;
-  std::size_t bpp;
-  bool operator()(std::int64_t i) const {
-    if (mode == Mode::over) return color_nonzero(work, color + static_cast<std::size_t>(i) * bpp);
-    return depth[i] < kEmptyDepth;
+// Activity of 64 working pixels at a time: bit j of the result says whether pixel i + j is active
+// (j < m <= 64). Building a word branch-free and walking its runs with bit scans keeps the
+// encoder fast on long runs and on noisy images alike.
+using ActiveBits = std::uint64_t (*)(const Planes& p, std::int64_t i, std::int64_t m);
+
+std::uint64_t depth_bits(const Planes& p, std::int64_t i, std::int64_t m) {
+  const float* z = p.depth + i;
+  // Counting first vectorises and settles the common uniform words (all empty, all covered)
+  // without building the mask bit by bit.
+  int count = 0;
+  for (std::int64_t j = 0; j < m; ++j) count += z[j] < kEmptyDepth;
+  if (count == 0) return 0;
+  if (count == m) return m == 64 ? ~std::uint64_t{0} : (std::uint64_t{1} << m) - 1;
+  std::uint64_t bits = 0;
+  for (std::int64_t j = 0; j < m; ++j) bits |= static_cast<std::uint64_t>(z[j] < kEmptyDepth) << j;
+  return bits;
+}
+
+template <class P>
+std::uint64_t color_bits(const Planes& p, std::int64_t i, std::int64_t m) {
+  // Any bit set in the pixel's channels; the words of P in turn, ORed.
+  constexpr std::size_t words = sizeof(P) < 8 ? 1 : sizeof(P) / 8;
+  using Word = std::conditional_t<(sizeof(P) < 8), std::uint32_t, std::uint64_t>;
+  const std::byte* c = p.color + static_cast<std::size_t>(i) * sizeof(P);
+  auto on = [&](std::int64_t j) {
+    Word w[words];
+    std::memcpy(w, c + static_cast<std::size_t>(j) * sizeof(P), sizeof(P));
+    Word o = 0;
+    for (std::size_t k = 0; k < words; ++k) o |= w[k];
+    return o != 0;
+  };
+  int count = 0;
+  for (std::int64_t j = 0; j < m; ++j) count += on(j);
+  if (count == 0) return 0;
+  if (count == m) return m == 64 ? ~std::uint64_t{0} : (std::uint64_t{1} << m) - 1;
+  std::uint64_t bits = 0;
+  for (std::int64_t j = 0; j < m; ++j) bits |= static_cast<std::uint64_t>(on(j)) << j;
+  return bits;
+}
+
+ActiveBits active_bits_for(const WireFormat& w) {
+  if (w.mode != Mode::over) return depth_bits;
+  switch (w.work) {
+    case ColorFormat::rgba8:
+      return color_bits<Rgba8>;
+    case ColorFormat::rgba16f:
+      return color_bits<Rgba16f>;
+    case ColorFormat::rgba32f:
+      return color_bits<Rgba32f>;
   }
-};
+  return depth_bits;
+}
 
 // Depth codes on the wire: f32 as is; u16/u24 the integer code, top code for +infinity.
 void put_depth(const WireFormat& w, std::byte* dst, float code) {
@@ -561,14 +602,15 @@ PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid,
   PieceHeader h = PieceHeader::dense_of(r.size());
   if (e == Encoding::sparse && !r.empty()) {
     // Pass 1: run words and the active count, reading only the valid parts of r.
-    const Activity act{w.mode, w.work, p.color, p.depth, bpp};
+    const ActiveBits bits_of = active_bits_for(w);
     std::uint64_t nruns = 0, active = 0;
-    std::int64_t cursor = r.begin;           // pixels before it are described by words
-    std::int64_t run_at = -1, run_len = 0;   // the active run being collected
+    std::int64_t cursor = r.begin;          // pixels before it are described by words
+    std::int64_t run_at = -1, run_len = 0;  // the active run being collected
     auto flush = [&] {
       if (run_len == 0) return;
       std::int64_t skip = run_at - cursor, len = run_len;
-      for (; skip > kMaxRun; skip -= kMaxRun) runs[nruns++] = {static_cast<std::uint16_t>(kMaxRun), 0};
+      for (; skip > kMaxRun; skip -= kMaxRun)
+        runs[nruns++] = {static_cast<std::uint16_t>(kMaxRun), 0};
       for (; len > kMaxRun; len -= kMaxRun, skip = 0)
         runs[nruns++] = {static_cast<std::uint16_t>(skip), static_cast<std::uint16_t>(kMaxRun)};
       runs[nruns++] = {static_cast<std::uint16_t>(skip), static_cast<std::uint16_t>(len)};
@@ -577,21 +619,20 @@ PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid,
       run_len = 0;
     };
     valid.for_valid(r, [&](std::int64_t b, std::int64_t end) {
-      for (std::int64_t i = b; i < end;) {
-        if (!act(i)) {
-          ++i;
-          continue;
+      for (std::int64_t i = b; i < end; i += 64) {
+        std::uint64_t bits = bits_of(p, i, std::min<std::int64_t>(64, end - i));
+        while (bits) {
+          const int at = std::countr_zero(bits), len = std::countr_one(bits >> at);
+          if (run_len > 0 && run_at + run_len == i + at) {
+            run_len += len;  // continues across a word or valid-range boundary
+          } else {
+            flush();
+            run_at = i + at;
+            run_len = len;
+          }
+          if (at + len >= 64) break;
+          bits &= ~std::uint64_t{0} << (at + len);
         }
-        std::int64_t j = i + 1;
-        while (j < end && act(j)) ++j;
-        if (run_len > 0 && run_at + run_len == i)
-          run_len += j - i;  // continues across a row boundary
-        else {
-          flush();
-          run_at = i;
-          run_len = j - i;
-        }
-        i = j;
       }
     });
     flush();

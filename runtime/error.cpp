@@ -19,8 +19,15 @@ void agree_on_error(MPI_Comm comm, const std::string& local_error) {
   std::vector<char> text(local_error.begin(), local_error.end());
   text.resize(static_cast<size_t>(len));
   MPI_Bcast(text.data(), len, MPI_CHAR, first, comm);
-  std::string msg = "rank " + std::to_string(first) + ": " + std::string(text.begin(), text.end());
-  if (count > 1) msg += " (and " + std::to_string(count - 1) + " other rank(s) failed)";
+  std::string msg = "rank ";
+  msg += std::to_string(first);
+  msg += ": ";
+  msg.append(text.begin(), text.end());
+  if (count > 1) {
+    msg += " (and ";
+    msg += std::to_string(count - 1);
+    msg += " other rank(s) failed)";
+  }
   throw CollectiveError(msg);
 }
 
@@ -47,8 +54,13 @@ void agree_on_value(MPI_Comm comm, const std::string& what, const std::string& v
   MPI_Allreduce(MPI_IN_PLACE, &differing, 1, MPI_INT, MPI_MIN, comm);
   if (differing == size) return;
   const std::string other = bcast_string(comm, value, differing);
-  throw CollectiveError("ranks disagree on " + what + ": rank 0 has '" + first + "', rank " +
-                        std::to_string(differing) + " has '" + other + "'");
+  std::string msg = "ranks disagree on ";
+  msg += what;
+  for (const std::string& piece :
+       {std::string(": rank 0 has '"), first, std::string("', rank "), std::to_string(differing),
+        std::string(" has '"), other, std::string("'")})
+    msg += piece;
+  throw CollectiveError(msg);
 }
 
 }  // namespace numacomp

@@ -8,6 +8,21 @@
 
 namespace numacomp {
 
+namespace {
+
+// Pixel i as exact doubles: rgba8 as v / 255 in double (not via a float), the float formats
+// widened.
+std::array<double, 4> load_exact(const ConstImageView& v, std::int64_t i) {
+  if (v.desc().color == ColorFormat::rgba8) {
+    const Rgba8 p = v.pixels<Rgba8>()[i];
+    return {p.r / 255.0, p.g / 255.0, p.b / 255.0, p.a / 255.0};
+  }
+  const Rgba32f c = load_pixel(v, i);
+  return {c.r, c.g, c.b, c.a};
+}
+
+}  // namespace
+
 ReferenceImage reference_composite(std::span<const ConstImageView> inputs, Mode mode,
                                    const std::vector<int>& order_in, ColorFormat precision) {
   if (inputs.empty()) throw Error("reference_composite: no inputs");
@@ -46,15 +61,14 @@ ReferenceImage reference_composite(std::span<const ConstImageView> inputs, Mode 
         if (std::isnan(z)) z = std::numeric_limits<double>::infinity();
         if (z < best) best = z, winner = r;
       }
-      const Rgba32f c = q[static_cast<std::size_t>(winner)].get(i);
-      out = {c.r, c.g, c.b, c.a};
+      out = load_exact(q[static_cast<std::size_t>(winner)].view(), i);
       ref.depth[static_cast<std::size_t>(i)] = best;
     } else {
       for (auto it = order.rbegin(); it != order.rend();
            ++it) {  // back to front: out = c + (1 - a) out
-        const Rgba32f c = q[static_cast<std::size_t>(*it)].get(i);
-        const double t = 1.0 - static_cast<double>(c.a);
-        out = {c.r + t * out[0], c.g + t * out[1], c.b + t * out[2], c.a + t * out[3]};
+        const std::array<double, 4> c = load_exact(q[static_cast<std::size_t>(*it)].view(), i);
+        const double t = 1.0 - c[3];
+        out = {c[0] + t * out[0], c[1] + t * out[1], c[2] + t * out[2], c[3] + t * out[3]};
       }
     }
   }
@@ -81,11 +95,10 @@ ErrorStats compare(const ConstImageView& out, const ReferenceImage& ref) {
   ErrorStats s;
   double sum2 = 0, sum = 0, peak = 1;
   for (std::int64_t i = 0; i < n; ++i) {
-    const Rgba32f c = load_pixel(out, i);
-    const float v[4] = {c.r, c.g, c.b, c.a};
+    const std::array<double, 4> v = load_exact(out, i);
     for (int ch = 0; ch < 4; ++ch) {
       const double r = ref.color[static_cast<std::size_t>(i)][static_cast<std::size_t>(ch)];
-      const double e = static_cast<double>(v[ch]) - r;
+      const double e = v[static_cast<std::size_t>(ch)] - r;
       s.max_abs = std::max(s.max_abs, std::abs(e));
       sum2 += e * e;
       sum += e;

@@ -47,7 +47,7 @@ struct Disc {
   double cx, cy, r, z;
 };
 
-enum class Scene { scale1, clustered, disc, noise, alternating };
+enum class Scene { scale1, clustered, disc, full, noise, alternating };
 const char* name(Scene s) {
   switch (s) {
     case Scene::scale1:
@@ -56,6 +56,8 @@ const char* name(Scene s) {
       return "clustered";
     case Scene::disc:
       return "disc";
+    case Scene::full:
+      return "full 100%";
     case Scene::noise:
       return "noise";
     case Scene::alternating:
@@ -66,7 +68,7 @@ const char* name(Scene s) {
 
 // scale1: 8 discs spread over the image, about 15% active per rank (the seed paper's Scale-1 scene
 // has 10 to 24%); clustered: the same discs confined to the top quarter of the rows; disc: one
-// centred disc covering `fraction`; noise: each pixel active with probability `fraction`;
+// centred disc covering `fraction` (clipped to the image); full: every pixel; noise: each pixel active with probability `fraction`;
 // alternating: every other pixel.
 Image make_scene(Scene s, std::int64_t w, std::int64_t h, int rank, double fraction, bool z) {
   Image img(ImageDesc{w, h, ColorFormat::rgba32f, true});
@@ -99,6 +101,9 @@ Image make_scene(Scene s, std::int64_t w, std::int64_t h, int rank, double fract
       } else if (s == Scene::alternating) {
         on = i % 2 == 1;
         depth = 1.5f;
+      } else if (s == Scene::full) {
+        on = true;
+        depth = static_cast<float>(1 + rng.uniform());
       } else {
         for (const Disc& d : discs) {
           const double dx = x + 0.5 - d.cx, dy = y + 0.5 - d.cy, q = dx * dx + dy * dy;
@@ -195,7 +200,7 @@ struct SceneCase {
 };
 
 const SceneCase kScenes[] = {{Scene::scale1, 0},  {Scene::disc, 0.01}, {Scene::disc, 0.10},
-                             {Scene::disc, 0.25}, {Scene::disc, 0.50}, {Scene::disc, 1.0},
+                             {Scene::disc, 0.25}, {Scene::disc, 0.50}, {Scene::full, 1.0},
                              {Scene::noise, 0.10}, {Scene::noise, 0.30}, {Scene::alternating, 0}};
 
 // --- A: bytes ---------------------------------------------------------------------------------
@@ -310,7 +315,7 @@ void section_b(std::int64_t side) {
   const std::pair<const char*, WireFormat> ws[] = {
       {"rgba32f/rgba32f", w32}, {"rgba32f/rgba16f", w16}, {"rgba8/rgba8", w8}};
   const SceneCase scenes[] = {{Scene::scale1, 0}, {Scene::disc, 0.10}, {Scene::disc, 0.25},
-                              {Scene::disc, 0.50}, {Scene::disc, 1.0}, {Scene::noise, 0.30}};
+                              {Scene::disc, 0.50}, {Scene::full, 1.0}, {Scene::noise, 0.30}};
   for (const auto& [label, w] : ws)
     for (const SceneCase& sc : scenes) {
       const Image img = make_scene(sc.s, side, side, 0, sc.fraction, true);

@@ -429,6 +429,58 @@ TEST(SparseCodec, InterleavedRowsArePermutationsDealtRoundRobin) {
     }
 }
 
+// The engine's typed conversions agree bit for bit with convert() from runtime/image.hpp: every
+// rgba8 value, every half bit pattern, and floats around every rounding boundary plus specials.
+TEST(SparseCodec, TypedConversionsMatchConvert) {
+  std::vector<Rgba32f> floats;
+  auto add = [&](float v) { floats.push_back({v, -v, v * 0.5f, std::nextafter(v, 2.0f)}); };
+  for (float v : {0.0f, -0.0f, 1.0f, 2.0f, -1.0f, std::numeric_limits<float>::infinity(),
+                  -std::numeric_limits<float>::infinity(), std::numeric_limits<float>::quiet_NaN(),
+                  std::numeric_limits<float>::denorm_min(), std::numeric_limits<float>::min(),
+                  65504.0f, 65520.0f, 1e-8f, 6.1e-5f})
+    add(v);
+  for (int k = 0; k <= 255; ++k) {  // rgba8 rounding boundaries (k + 1/2) / 255 and neighbours
+    const float b = (k + 0.5f) / 255.0f;
+    add(b);
+    add(std::nextafter(b, 0.0f));
+    add(std::nextafter(b, 1.0f));
+    add(k / 255.0f);
+  }
+  for (std::uint32_t h = 0; h < 0x10000; ++h) {  // half rounding boundaries: midpoints of halves
+    Imath::half a, b;
+    a.setBits(static_cast<std::uint16_t>(h));
+    b.setBits(static_cast<std::uint16_t>(h + 1 <= 0xffff ? h + 1 : h));
+    const float lo = a, hi = b;
+    if (std::isfinite(lo) && std::isfinite(hi)) add(0.5f * (lo + hi));
+  }
+  Rng rng(3);
+  for (int i = 0; i < 20000; ++i) add(static_cast<float>(rng.uniform() * 4 - 2));
+  Image src32(ImageDesc{static_cast<std::int64_t>(floats.size()), 1, ColorFormat::rgba32f, false});
+  for (std::size_t i = 0; i < floats.size(); ++i)
+    std::memcpy(src32.view().color() + i * 16, &floats[i], 16);
+  Image src16(ImageDesc{0x4000, 1, ColorFormat::rgba16f, false});
+  for (std::uint32_t i = 0; i < 0x4000; ++i) {
+    const std::uint16_t c[4] = {static_cast<std::uint16_t>(4 * i), static_cast<std::uint16_t>(4 * i + 1),
+                                static_cast<std::uint16_t>(4 * i + 2), static_cast<std::uint16_t>(4 * i + 3)};
+    std::memcpy(src16.view().color() + i * 8, c, 8);
+  }
+  Image src8(ImageDesc{256, 1, ColorFormat::rgba8, false});
+  for (int i = 0; i < 256; ++i) {
+    const std::uint8_t c[4] = {static_cast<std::uint8_t>(i), static_cast<std::uint8_t>(255 - i),
+                               static_cast<std::uint8_t>(i ^ 0x55), static_cast<std::uint8_t>(i)};
+    std::memcpy(src8.view().color() + i * 4, c, 4);
+  }
+  for (const Image* src : {&src8, &src16, &src32})
+    for (ColorFormat to : kFormats) {
+      const std::int64_t n = src->desc().width;
+      Image want(ImageDesc{n, 1, to, false}), got(ImageDesc{n, 1, to, false});
+      convert(src->view(), want.view());
+      convert_colors(src->desc().color, src->view().color(), to, got.view().color(), n);
+      EXPECT_EQ(std::memcmp(want.view().color(), got.view().color(), want.desc().color_bytes()), 0)
+          << to_string(src->desc().color) << " -> " << to_string(to);
+    }
+}
+
 TEST(SparseCodec, NamesParse) {
   EXPECT_EQ(parse_encoding("sparse"), Encoding::sparse);
   EXPECT_EQ(parse_encoding(to_string(Encoding::dense)), Encoding::dense);
