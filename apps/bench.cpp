@@ -27,6 +27,7 @@ struct Options {
   std::int64_t width = 512, height = 512;
   std::vector<std::string> precisions{"rgba32f"};
   std::vector<std::string> strategies{"auto,bswap,direct"};
+  std::vector<std::string> transports{"auto"};
   std::string mode = "z";
   int frames = 20, warmup = 3;
   double active = 1.0;
@@ -45,7 +46,7 @@ struct Variant {
   FrameSeries series;
 
   std::string label() const {
-    return strategy.to_string() + " " + std::string(to_string(precision));
+    return std::string(comp->transport_name()) + " " + strategy.to_string() + " " + std::string(to_string(precision));
   }
 };
 
@@ -93,7 +94,13 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
                                    const Image& image) {
   std::vector<Strategy> strategies;
   std::vector<ColorFormat> precisions;
+  std::vector<std::string> transports;
   agree(comm, [&] {
+    for (const std::string& t : split_commas(opt.transports, "--transport")) {
+      if (t != "auto" && t != "mpi" && t != "shm")
+        throw Error("unknown transport '" + t + "' in --transport (expected auto, mpi or shm)");
+      transports.push_back(t);
+    }
     for (const std::string& s : split_strategies(opt.strategies)) {
       strategies.push_back(Strategy::parse(s));
       resolve_k(strategies.back(), comm_size(comm));
@@ -102,23 +109,25 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
       precisions.push_back(parse_color_format(p));
   });
   std::vector<Variant> variants;
-  for (const Strategy& s : strategies) {
-    for (ColorFormat p : precisions) {
-      Variant v;
-      v.strategy = s;
-      v.precision = p;
-      CompositeOptions co;
-      co.mode = mode;
-      co.precision = p;
-      co.strategy = s;
-      co.root = opt.root;
-      v.comp = std::make_unique<Compositor>(comm, opt.width, opt.height, co);
-      v.input = Image(ImageDesc{opt.width, opt.height, p, mode == Mode::z});
-      convert(image, v.input.view());
-      if (comm_rank(comm) == opt.root) v.output = Image(v.input.desc());
-      variants.push_back(std::move(v));
+  for (const std::string& t : transports)
+    for (const Strategy& s : strategies) {
+      for (ColorFormat p : precisions) {
+        Variant v;
+          v.strategy = s;
+        v.precision = p;
+        CompositeOptions co;
+        co.mode = mode;
+        co.precision = p;
+        co.strategy = s;
+        co.root = opt.root;
+        co.transport = t;
+        v.comp = std::make_unique<Compositor>(comm, opt.width, opt.height, co);
+        v.input = Image(ImageDesc{opt.width, opt.height, p, mode == Mode::z});
+        convert(image, v.input.view());
+        if (comm_rank(comm) == opt.root) v.output = Image(v.input.desc());
+        variants.push_back(std::move(v));
+      }
     }
-  }
   return variants;
 }
 
@@ -145,19 +154,17 @@ std::string format_bytes(std::uint64_t b) {
 void report(const Options& opt, const std::vector<Variant>& variants, int ranks) {
   const double base = variants.empty() ? 0 : variants[0].series.composite_median();
   std::printf(
-      "numacomp bench: %d ranks, %lldx%lld, %s mode, active %.2f, %d frame(s) after %d warmup, "
-      "transport %s\n",
+      "numacomp bench: %d ranks, %lldx%lld, %s mode, active %.2f, %d frame(s) after %d warmup\n",
       ranks, static_cast<long long>(opt.width), static_cast<long long>(opt.height),
-      opt.mode.c_str(), opt.active, opt.frames, opt.warmup,
-      variants.empty() ? "-" : std::string(variants[0].comp->transport_name()).c_str());
+      opt.mode.c_str(), opt.active, opt.frames, opt.warmup);
   std::printf("  times are the max over ranks of one frame; median and min over frames\n");
-  std::printf("  %-24s %-10s %21s %21s %13s %7s\n", "variant", "k", "composite ms med/min",
+  std::printf("  %-34s %-10s %21s %21s %13s %7s\n", "variant", "k", "composite ms med/min",
               "gather ms med/min", "sent/frame", "ratio");
   nlohmann::json jv = nlohmann::json::array();
   for (const Variant& v : variants) {
     const FrameSeries& s = v.series;
     const double ratio = base > 0 ? s.composite_median() / base : 0;
-    std::printf("  %-24s %-10s %10.3f %10.3f %10.3f %10.3f %13s %7.2f\n", v.label().c_str(),
+    std::printf("  %-34s %-10s %10.3f %10.3f %10.3f %10.3f %13s %7.2f\n", v.label().c_str(),
                 k_to_string(v.comp->plan().k).c_str(), s.composite_median(),
                 minimum(s.composite_ms), s.gather_median(), minimum(s.gather_ms),
                 format_bytes(s.bytes_per_frame()).c_str(), ratio);
@@ -226,6 +233,10 @@ Command register_bench(CLI::App& app) {
   sub->add_option("--strategy", opt->strategies,
                   "Comma-separated strategies, e.g. bswap,direct,radixk:2,2 (numbers after radixk: "
                   "belong to it)")
+      ->capture_default_str();
+  sub->add_option("--transport", opt->transports,
+                  "Comma-separated transports to compare: auto, mpi (point-to-point messages), shm "
+                  "(zero-copy shared memory)")
       ->capture_default_str();
   sub->add_option("--mode", opt->mode, "z or over")
       ->check(CLI::IsMember({"z", "over"}))

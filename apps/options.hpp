@@ -24,6 +24,7 @@ struct CompositeFlags {
   int root = 0;
   int frames = 1;
   std::string stats;
+  std::string transport;  // empty: NUMACOMP_TRANSPORT, else auto
 };
 
 inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::string& mode_help) {
@@ -46,6 +47,11 @@ inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::str
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   sub->add_option("--stats", f.stats, "Write statistics as JSON to this file (root)");
+  sub->add_option(
+         "--transport", f.transport,
+         "auto (shared memory between ranks of one host, MPI messages between hosts), mpi or "
+         "shm; default NUMACOMP_TRANSPORT or auto")
+      ->check(CLI::IsMember({"auto", "mpi", "shm"}));
 }
 
 // Turns the flags into CompositeOptions (mode set by the caller). Collective: every rank throws the
@@ -64,6 +70,7 @@ inline CompositeOptions resolve_composite_flags(MPI_Comm comm, const CompositeFl
       throw Error("--root " + std::to_string(f.root) + " is not a rank of this job (0.." +
                   std::to_string(ranks - 1) + ")");
     o.root = f.root;
+    o.transport = f.transport;
     if (rank == o.root) {
       for (const std::string& out : root_outputs)
         if (!out.empty()) check_output_path(out, "output");
