@@ -18,6 +18,9 @@
 #include "apps/stats.hpp"
 #include "collectives/compositor.hpp"
 #include "runtime/error.hpp"
+#ifdef NUMACOMP_HAVE_CUDA
+#include "collectives/cuda/device_bench.hpp"
+#endif
 
 namespace numacomp::apps {
 
@@ -28,6 +31,7 @@ struct Options {
   std::vector<std::string> precisions{"rgba32f"};
   std::vector<std::string> strategies{"auto,bswap,direct"};
   std::vector<std::string> transports{"auto"};
+  std::string device = "cpu";
   std::string mode = "z";
   int frames = 20, warmup = 3;
   double active = 1.0;
@@ -46,7 +50,8 @@ struct Variant {
   FrameSeries series;
 
   std::string label() const {
-    return std::string(comp->transport_name()) + " " + strategy.to_string() + " " + std::string(to_string(precision));
+    return std::string(comp->transport_name()) + " " + strategy.to_string() + " " +
+           std::string(to_string(precision));
   }
 };
 
@@ -113,7 +118,7 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
     for (const Strategy& s : strategies) {
       for (ColorFormat p : precisions) {
         Variant v;
-          v.strategy = s;
+        v.strategy = s;
         v.precision = p;
         CompositeOptions co;
         co.mode = mode;
@@ -183,6 +188,39 @@ void report(const Options& opt, const std::vector<Variant>& variants, int ranks)
   }
 }
 
+// `--device gpu`: the device engine on images in GPU memory (CUDA IPC between ranks of one host),
+// against the bytes-moved bound and the host-staged path; see collectives/cuda/device_bench.hpp.
+int run_gpu(const Options& opt, Mode mode) {
+#ifdef NUMACOMP_HAVE_CUDA
+  MPI_Comm comm = MPI_COMM_WORLD;
+  DeviceBenchOptions o;
+  agree(comm, [&] {
+    o.width = opt.width;
+    o.height = opt.height;
+    o.mode = mode;
+    o.active = opt.active;
+    o.frames = opt.frames;
+    o.warmup = opt.warmup;
+    o.precision = parse_color_format(split_commas(opt.precisions, "--precision").at(0));
+    o.strategy = Strategy::parse(split_strategies(opt.strategies).at(0));
+  });
+  const DeviceBenchResult r = run_device_bench(comm, o);
+  int bad = 0;
+  if (comm_rank(comm) == 0) {
+    std::printf("%s\n", r.to_markdown().c_str());
+    for (const DeviceBenchRow& row : r.rows)
+      if (row.verified && !row.identical) bad = 1;
+  }
+  MPI_Bcast(&bad, 1, MPI_INT, 0, comm);
+  if (bad) throw CollectiveError("a GPU path's result differs from the CPU Compositor's");
+  return 0;
+#else
+  (void)opt;
+  (void)mode;
+  throw CollectiveError("built without CUDA: --device gpu is unavailable");
+#endif
+}
+
 int run(const Options& opt) {
   MPI_Comm comm = MPI_COMM_WORLD;
   const int rank = comm_rank(comm), ranks = comm_size(comm);
@@ -197,6 +235,7 @@ int run(const Options& opt) {
                   std::to_string(ranks - 1) + ")");
     if (rank == opt.root && !opt.json.empty()) check_output_path(opt.json, "--json");
   });
+  if (opt.device == "gpu") return run_gpu(opt, mode);
   Image input;
   agree(comm, [&] {
     input = synthetic_part(opt.width, opt.height, mode, opt.active, rank, ranks, opt.seed);
@@ -237,6 +276,11 @@ Command register_bench(CLI::App& app) {
   sub->add_option("--transport", opt->transports,
                   "Comma-separated transports to compare: auto, mpi (point-to-point messages), shm "
                   "(zero-copy shared memory)")
+      ->capture_default_str();
+  sub->add_option("--device", opt->device,
+                  "cpu, or gpu: images in GPU memory, the device engine over CUDA IPC against the "
+                  "bytes-moved bound and the host-staged path (first --precision and --strategy)")
+      ->check(CLI::IsMember({"cpu", "gpu"}))
       ->capture_default_str();
   sub->add_option("--mode", opt->mode, "z or over")
       ->check(CLI::IsMember({"z", "over"}))

@@ -34,8 +34,8 @@ namespace numacomp {
 // locking: in round r a rank writes (encodes) only the pieces it gives away and, while blending,
 // only its kept piece; peers read only their own kept pieces from it, which are disjoint from
 // each other and from ours; round r+1 writes inside the round-r kept piece, which no peer read in
-// round r. A barrier ends every frame that used mapped memory, so no rank's next load overwrites
-// memory a peer (or the gathering root) is still reading.
+// round r. A barrier (of every rank, when any rank maps a peer) ends each frame, so no rank's next
+// load overwrites memory a peer (or the gathering root) is still reading.
 
 namespace {
 
@@ -160,6 +160,11 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
     throw;
   }
   mapped_ = transport_->maps_any_memory();
+  // The end-of-frame barrier is collective: every rank takes part when any rank maps a peer (with
+  // several hosts some ranks map nobody, yet their partners on other hosts still wait in it).
+  int any = mapped_ ? 1 : 0;
+  MPI_Allreduce(MPI_IN_PLACE, &any, 1, MPI_INT, MPI_MAX, comm_);
+  barrier_ = any != 0;
 
   wire_.mode = opts_.mode;
   wire_.work = opts_.precision;
@@ -672,7 +677,7 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
     gather(output);
   else
     write_owned(output);
-  if (mapped_) MPI_Barrier(comm_);
+  if (barrier_) MPI_Barrier(comm_);
   st.composite_ms = t1 - t0;
   st.gather_ms = now_ms() - t1;
   st.bytes_sent = transport_->bytes_sent() - sent0;

@@ -154,6 +154,7 @@ class Compositor {
   int kmax_ = 1;                  // largest group
   ValidMask valid_;               // which working pixels hold data this frame
   bool mapped_ = false;           // some peer reads our memory in place
+  bool barrier_ = false;          // some rank maps a peer: frames end with a barrier
   std::uint64_t frame_ = 0;
   std::vector<std::vector<std::byte>> inbox_;  // receive buffers, one per other group member
   std::vector<PieceHeader> in_headers_;        // headers of message peers (one per rank)

@@ -11,6 +11,8 @@ if(EXISTS ${CMAKE_CURRENT_LIST_DIR}/test_sparse.cpp)
   target_compile_options(test_sparse PRIVATE ${NUMACOMP_CXX_FLAGS})
   target_link_libraries(test_sparse PRIVATE numacomp test_util numacomp_test_main)
   numacomp_add_mpi_test(sparse test_sparse RANKS 1 2 3 4 5 8)
+  # Two pretend hosts: mapped memory inside each, messages between them, in one plan.
+  numacomp_add_mpi_test(sparse.vhosts2 test_sparse RANKS 3 4 8 ENVIRONMENT NUMACOMP_VIRTUAL_HOSTS=2)
 endif()
 
 # The measurements behind the choice of encoding (docs/SPARSE.md); not a test:
