@@ -107,8 +107,8 @@ void convert_color(ColorFormat from, const std::byte* src, ColorFormat to, std::
 void check_options(const CompositeOptions& o) {
   if (o.wire_color && bytes_per_pixel(*o.wire_color) > bytes_per_pixel(o.precision))
     throw Error("wire colour format " + std::string(to_string(*o.wire_color)) +
-                " is wider than the compositing precision " +
-                std::string(to_string(o.precision)) + "; it would only add bytes");
+                " is wider than the compositing precision " + std::string(to_string(o.precision)) +
+                "; it would only add bytes");
   if (o.opaque && o.mode != Mode::z)
     throw Error("opaque applies to z mode (colour without alpha, next to depth); mode is " +
                 std::string(to_string(o.mode)));
@@ -190,9 +190,9 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
   const std::size_t color_bytes = wire_.has_color ? wd.color_bytes() : 0;
   depth_offset_ = up64(color_bytes);
   runs_offset_ = up64(depth_offset_ + wd.depth_bytes());
-  headers_offset_ =
-      up64(runs_offset_ +
-           (opts_.encoding == Encoding::sparse ? static_cast<std::size_t>(n) * sizeof(RunWord) : 0));
+  headers_offset_ = up64(runs_offset_ + (opts_.encoding == Encoding::sparse
+                                             ? static_cast<std::size_t>(n) * sizeof(RunWord)
+                                             : 0));
   const std::size_t slots = static_cast<std::size_t>(2 + plan_.rounds() * kmax_);
   std::byte* mem = transport_->expose(headers_offset_ + slots * sizeof(PieceHeader));
   work_ = ImageView(wd, mem, wd.depth ? reinterpret_cast<float*>(mem + depth_offset_) : nullptr);
@@ -252,8 +252,9 @@ Planes Compositor::peer_planes(int peer) const {
   const std::byte* m = transport_->peer_memory(peer);
   // Peers only read through these; Planes is shared with the writing kernels, hence the casts.
   return Planes{wire_.has_color ? const_cast<std::byte*>(m) : nullptr,
-                wire_.has_depth ? reinterpret_cast<float*>(const_cast<std::byte*>(m) + depth_offset_)
-                                : nullptr};
+                wire_.has_depth
+                    ? reinterpret_cast<float*>(const_cast<std::byte*>(m) + depth_offset_)
+                    : nullptr};
 }
 
 void Compositor::validate_frame(const ConstImageView& input, const ImageView& output,
@@ -324,7 +325,8 @@ void Compositor::post_payload(int peer, int tag, const PieceHeader& h, const Wir
                               std::byte* runs, std::byte* color, std::byte* depth,
                               std::vector<Transport::Request>& reqs) {
   if (opts_.encoding == Encoding::sparse && h.carried() == 0) return;
-  if (h.runs) reqs.push_back(transport_->post_recv(peer, tag + kRuns, bytes_of(runs, h.run_bytes())));
+  if (h.runs)
+    reqs.push_back(transport_->post_recv(peer, tag + kRuns, bytes_of(runs, h.run_bytes())));
   if (w.has_color)
     reqs.push_back(transport_->post_recv(peer, tag + kColor, bytes_of(color, h.color_bytes(w))));
   if (w.has_depth)
@@ -378,7 +380,8 @@ void Compositor::run_fold() {
   } else {
     PieceHeader& h = in_headers_[0];
     if (opts_.encoding == Encoding::sparse) {
-      transport_->wait(transport_->post_recv(me.fold_peer, kFoldTag + kHeader, bytes_of(&h, sizeof h)));
+      transport_->wait(
+          transport_->post_recv(me.fold_peer, kFoldTag + kHeader, bytes_of(&h, sizeof h)));
       check_header(h, all, wire_, me.fold_peer);
     } else {
       h = PieceHeader::dense_of(n);
@@ -386,7 +389,8 @@ void Compositor::run_fold() {
     std::byte* buf = inbox_[0].data();
     const BufferLayout l = BufferLayout::of(h, wire_);
     std::vector<Transport::Request> reqs;
-    post_payload(me.fold_peer, kFoldTag, h, wire_, buf + l.runs, buf + l.color, buf + l.depth, reqs);
+    post_payload(me.fold_peer, kFoldTag, h, wire_, buf + l.runs, buf + l.color, buf + l.depth,
+                 reqs);
     for (auto r : reqs) transport_->wait(r);
     v = PieceView{h, reinterpret_cast<const RunWord*>(buf + l.runs), buf + l.color, buf + l.depth};
   }
@@ -409,8 +413,8 @@ void Compositor::run_round(int r) {
   // Encode the pieces the other members keep, in place, and tell memory peers they are ready.
   for (int m = 0; m < k; ++m)
     if (m != rd.position)
-      header_slot(round_slot(r, m)) = encode_piece(wire_, planes_, valid_, piece(m),
-                                                   runs_ + piece(m).begin, opts_.encoding);
+      header_slot(round_slot(r, m)) =
+          encode_piece(wire_, planes_, valid_, piece(m), runs_ + piece(m).begin, opts_.encoding);
   if (mapped_) transport_->publish(stage_round(r));
 
   // Message peers: post every receive (of headers when sparse), then every send, so all transfers
@@ -459,7 +463,8 @@ void Compositor::run_round(int r) {
       const std::byte* buf = inbox_[slot(m)].data();
       const PieceHeader& h = in_headers_[static_cast<std::size_t>(m)];
       const BufferLayout l = BufferLayout::of(h, wire_);
-      v = PieceView{h, reinterpret_cast<const RunWord*>(buf + l.runs), buf + l.color, buf + l.depth};
+      v = PieceView{h, reinterpret_cast<const RunWord*>(buf + l.runs), buf + l.color,
+                    buf + l.depth};
     }
     blended_ +=
         static_cast<std::uint64_t>(blend_piece(wire_, v, planes_, valid_, mine, m < rd.position));
@@ -562,8 +567,8 @@ void Compositor::gather(const ImageView& output) {
   for (int r : plan_.virtual_ranks) {
     if (!message_peer(r)) continue;
     const Range x = result_of(r);
-    decode_piece(g, codec_, piece_at(g, in_headers_[static_cast<std::size_t>(r)], planes_, x,
-                                     runs_ + x.begin),
+    decode_piece(g, codec_,
+                 piece_at(g, in_headers_[static_cast<std::size_t>(r)], planes_, x, runs_ + x.begin),
                  x, output, rows_, with_depth);
   }
   if (output.desc().depth && !with_depth)

@@ -99,7 +99,8 @@ class Compositor {
   MPI_Comm comm() const { return comm_; }
 
  private:
-  void validate_frame(const ConstImageView& input, const ImageView& output, const Rect& valid) const;
+  void validate_frame(const ConstImageView& input, const ImageView& output,
+                      const Rect& valid) const;
   std::int64_t load_input(const ConstImageView& input, const Rect& valid);
   void run_fold();
   void run_round(int r);
@@ -121,7 +122,9 @@ class Compositor {
   // Progress stages published to memory peers, unique per frame (see compositor.cpp).
   std::uint64_t stage_base() const { return frame_ * (plan_.k.size() + 3); }
   std::uint64_t stage_fold() const { return stage_base() + 1; }
-  std::uint64_t stage_round(int r) const { return stage_base() + 2 + static_cast<std::uint64_t>(r); }
+  std::uint64_t stage_round(int r) const {
+    return stage_base() + 2 + static_cast<std::uint64_t>(r);
+  }
   std::uint64_t stage_gather() const { return stage_base() + 2 + plan_.k.size(); }
 
   // A peer's exposed memory, same layout as ours.
@@ -151,13 +154,13 @@ class Compositor {
   RunWord* runs_ = nullptr;
   PieceHeader* headers_ = nullptr;
   std::size_t depth_offset_ = 0, runs_offset_ = 0, headers_offset_ = 0;
-  int kmax_ = 1;                  // largest group
-  ValidMask valid_;               // which working pixels hold data this frame
-  bool mapped_ = false;           // some peer reads our memory in place
-  bool barrier_ = false;          // some rank maps a peer: frames end with a barrier
+  int kmax_ = 1;          // largest group
+  ValidMask valid_;       // which working pixels hold data this frame
+  bool mapped_ = false;   // some peer reads our memory in place
+  bool barrier_ = false;  // some rank maps a peer: frames end with a barrier
   std::uint64_t frame_ = 0;
-  std::vector<std::vector<std::byte>> inbox_;  // receive buffers, one per other group member
-  std::vector<PieceHeader> in_headers_;        // headers of message peers (one per rank)
+  std::vector<std::vector<std::byte>> inbox_;    // receive buffers, one per other group member
+  std::vector<PieceHeader> in_headers_;          // headers of message peers (one per rank)
   std::uint64_t pixels_sent_ = 0, blended_ = 0;  // this frame
 };
 

@@ -41,19 +41,6 @@ DepthWire parse_depth_wire(std::string_view s) {
   throw Error("unknown wire depth format '" + std::string(s) + "' (expected f32, u16 or u24)");
 }
 
-float DepthCodec::encode(float z) const {
-  if (!quantised() || z == kEmptyDepth) return z;
-  // Every operation is monotonic (correctly rounded, positive divisor and factor), so the code is
-  // monotonic in z; floor(u + 0.5) rounds to nearest.
-  const double u = (static_cast<double>(z) - near) / (far - near) * steps();
-  return static_cast<float>(std::floor(u + 0.5));
-}
-
-float DepthCodec::decode(float code) const {
-  if (!quantised() || code == kEmptyDepth) return code;
-  return static_cast<float>(near + static_cast<double>(code) * (far - near) / steps());
-}
-
 namespace {
 
 std::size_t channel_bytes(ColorFormat f) {
@@ -154,8 +141,17 @@ ConstImageView cview(ColorFormat f, const void* c, std::int64_t n) {
 // [0, 1] and rounding (v * 255 + 0.5, truncated; NaN to 0), float <-> half through Imath (round
 // to nearest even). Inline and typed, because the hot loops here convert every pixel that
 // travels in a narrower wire format; convert() goes through two switches per pixel.
+// v / 255.0f for every v, computed once by the same division (a table lookup is exact here and
+// four divisions per pixel are not cheap).
+struct Unorm8Table {
+  float v[256];
+  Unorm8Table() {
+    for (int i = 0; i < 256; ++i) v[i] = static_cast<float>(i) / 255.0f;
+  }
+};
+const Unorm8Table kUnorm8;
 inline Rgba32f widen(Rgba8 p) {
-  return {p.r / 255.0f, p.g / 255.0f, p.b / 255.0f, p.a / 255.0f};
+  return {kUnorm8.v[p.r], kUnorm8.v[p.g], kUnorm8.v[p.b], kUnorm8.v[p.a]};
 }
 inline float h2f(std::uint16_t b) {
   Imath::half h;
@@ -405,8 +401,8 @@ void pack(const WireFormat& w, const Planes& p, std::int64_t s, std::byte* cdst,
           std::memcpy(d, tmp, static_cast<std::size_t>(m) * vb);
         else
           for (std::int64_t i = 0; i < m; ++i)
-            std::memcpy(d + static_cast<std::size_t>(i) * cb, tmp + static_cast<std::size_t>(i) * vb,
-                        cb);
+            std::memcpy(d + static_cast<std::size_t>(i) * cb,
+                        tmp + static_cast<std::size_t>(i) * vb, cb);
       }
     }
   }
@@ -535,8 +531,8 @@ void walk(const PieceView& in, Range r, F&& f, G&& g) {
 // --- load -------------------------------------------------------------------------------------
 
 std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaque,
-                         const ConstImageView& src, std::int64_t s, const Planes& p,
-                         std::int64_t d, std::int64_t n) {
+                         const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
+                         std::int64_t n) {
   const std::size_t bpp = bytes_per_pixel(w.work);
   const std::size_t sbpp = bytes_per_pixel(src.desc().color);
   const std::uint32_t one = one_bits(w.work);
@@ -568,8 +564,8 @@ std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaq
         if (!(v >= codec.near && v <= codec.far))
           throw Error("input pixel " + std::to_string(s + k + i) + " has depth " +
                       std::to_string(v) + ", outside the stated depth range [" +
-                      std::to_string(codec.near) + ", " + std::to_string(codec.far) +
-                      "] that " + std::string(to_string(codec.wire)) + " wire depth quantises");
+                      std::to_string(codec.near) + ", " + std::to_string(codec.far) + "] that " +
+                      std::string(to_string(codec.wire)) + " wire depth quantises");
         v = codec.encode(v);
       }
       z[i] = v;
@@ -594,8 +590,8 @@ std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaq
 
 // --- encode -----------------------------------------------------------------------------------
 
-PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid, Range r, RunWord* runs,
-                         Encoding e) {
+PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid, Range r,
+                         RunWord* runs, Encoding e) {
   const std::size_t bpp = bytes_per_pixel(w.work);
   std::byte* cbase = w.has_color ? p.color + static_cast<std::size_t>(r.begin) * bpp : nullptr;
   std::byte* dbase = w.has_depth ? reinterpret_cast<std::byte*>(p.depth + r.begin) : nullptr;
@@ -736,7 +732,8 @@ void decode_piece(const WireFormat& w, const DepthCodec& codec, const PieceView&
             }
             if (!depth_out) return;
             if (real_depth)
-              for (std::int64_t i = 0; i < cnt; ++i) out.depth()[o + i] = codec.decode(ztmp[off + i]);
+              for (std::int64_t i = 0; i < cnt; ++i)
+                out.depth()[o + i] = codec.decode(ztmp[off + i]);
             else
               std::fill_n(out.depth() + o, cnt, kEmptyDepth);
           });

@@ -4,7 +4,8 @@
 //
 // Encoding. A piece (a contiguous range of the working image) travels either dense (every pixel,
 // in the wire format) or as run words plus its active pixels only:
-//   runs:   RunWord{skip, count} words: skip inactive pixels, then `count` active ones (16 bits each,
+//   runs:   RunWord{skip, count} words: skip inactive pixels, then `count` active ones (16 bits
+//   each,
 //           so a longer gap or run takes several words; trailing inactive pixels need no word);
 //   colour: the active pixels' colour, packed, in the wire colour format;
 //   depth:  the active pixels' depth, packed, in the wire depth format.
@@ -27,6 +28,7 @@
 // exposed memory, and keeps the pieces of one round, which are disjoint, from overlapping.
 #pragma once
 
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <string>
@@ -68,10 +70,20 @@ struct DepthCodec {
   std::uint32_t empty_code() const { return (std::uint32_t{1} << bits()) - 1; }
   double steps() const { return static_cast<double>(empty_code() - 1); }
   double step() const { return (far - near) / steps(); }
-  // z in [near, far] or +infinity (the caller checks); returns the code as a float.
-  float encode(float z) const;
-  // A code (or +infinity) back to a depth: near + code * step, rounded once to float.
-  float decode(float code) const;
+  // z in [near, far] or +infinity (the caller checks); returns the code as a float:
+  // floor((z - near) * (steps / (far - near)) + 1/2) in double. Every operation is monotonic
+  // (correctly rounded, positive factor), so the code is monotonic in z; the relative error of the
+  // double arithmetic (a few 2^-53) is the 1e-8-of-a-step margin of the rule above.
+  float encode(float z) const {
+    if (!quantised() || z == kEmptyDepth) return z;
+    return static_cast<float>(
+        std::floor((static_cast<double>(z) - near) * (steps() / (far - near)) + 0.5));
+  }
+  // A code (or +infinity) back to a depth: near + code * (far - near) / steps, rounded once.
+  float decode(float code) const {
+    if (!quantised() || code == kEmptyDepth) return code;
+    return static_cast<float>(near + static_cast<double>(code) * ((far - near) / steps()));
+  }
 };
 
 // What one pixel looks like on the wire.
@@ -153,7 +165,7 @@ struct Planes {
 // a row are encoded and blended independently (a per-row interval could not say that).
 class ValidMask {
  public:
-  void reset(std::int64_t pixels);          // nothing valid
+  void reset(std::int64_t pixels);           // nothing valid
   void set(std::int64_t b, std::int64_t e);  // [b, e) now holds data
   // Calls f(b, e) for the maximal valid sub-ranges of r, in order.
   template <class F>
@@ -190,15 +202,15 @@ void clear_pixels(const WireFormat& w, const Planes& p, std::int64_t b, std::int
 // of active pixels. Throws Error when `opaque` and an active pixel's alpha is not 1, or a depth
 // lies outside the codec's range.
 std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaque,
-                         const ConstImageView& src, std::int64_t s, const Planes& p,
-                         std::int64_t d, std::int64_t n);
+                         const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
+                         std::int64_t n);
 
 // Encodes piece r of the working planes in place (see the top of this file): with
 // Encoding::sparse the smaller of runs and dense, with Encoding::dense always dense. `runs` is the
 // runs plane at r.begin (room for r.size() words). Dense pieces are made valid first, so stale
 // memory never travels. Returns the header; the piece then lies at piece_at(...).
-PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid, Range r, RunWord* runs,
-                         Encoding e);
+PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid, Range r,
+                         RunWord* runs, Encoding e);
 // The encoded piece r of planes `p` (whose runs plane at r.begin is `runs`).
 PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, Range r,
                    const RunWord* runs);

@@ -9,8 +9,8 @@
 namespace numacomp {
 
 enum class Mode : std::uint8_t {
-  z,     // depth test: nearer wins; on equal depth the fragment earlier in visibility order wins
-  over,  // premultiplied over, front to back in visibility order
+  z,      // depth test: nearer wins; on equal depth the fragment earlier in visibility order wins
+  over,   // premultiplied over, front to back in visibility order
   depth,  // depth only: the nearest depth wins, no colour travels or is blended (docs/SPARSE.md)
 };
 std::string_view to_string(Mode m);

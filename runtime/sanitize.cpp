@@ -112,7 +112,8 @@ void check_range(const ConstImageView& v, std::int64_t begin, std::int64_t end, 
   if (begin < 0 || end > v.desc().pixels() || begin > end)
     throw Error(std::string(who) + ": range [" + std::to_string(begin) + ", " +
                 std::to_string(end) + ") is outside the " + v.desc().to_string() + " image");
-  if (end > begin && v.color() == nullptr) throw Error(std::string(who) + ": colour buffer is null");
+  if (end > begin && v.color() == nullptr)
+    throw Error(std::string(who) + ": colour buffer is null");
 }
 
 std::string format_value(float v) {

@@ -32,7 +32,8 @@
 //    equal depths, +0 and -0 included, go to the fragment earlier in visibility order.
 //
 // Cost: one pass over the input's channel bits with one compare per channel, vectorised; pixels
-// are classified (NaN, infinite or overflow, first index) only in the blocks that contain a bad one.
+// are classified (NaN, infinite or overflow, first index) only in the blocks that contain a bad
+// one.
 #pragma once
 
 #include <cstdint>

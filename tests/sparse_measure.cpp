@@ -1,8 +1,9 @@
 // The measurements behind docs/SPARSE.md (not a test): which active-pixel encoding to use, what it
 // costs, and what row interleaving does to load balance.
 //
-//   sparse_measure [--size N]                  one process: sections A (bytes), B (speed), C (balance)
-//   mpirun -n P sparse_measure --mpi [--size N] [--frames F]   section D: dense against sparse
+//   sparse_measure [--size N]                  one process: sections A (bytes), B (speed), C
+//   (balance) mpirun -n P sparse_measure --mpi [--size N] [--frames F]   section D: dense against
+//   sparse
 //                                               compositing through the real engine
 //
 // A. Bytes of one piece, for several scenes and wire formats: dense (n P), a bitmask (n/8 + a P)
@@ -68,8 +69,8 @@ const char* name(Scene s) {
 
 // scale1: 8 discs spread over the image, about 15% active per rank (the seed paper's Scale-1 scene
 // has 10 to 24%); clustered: the same discs confined to the top quarter of the rows; disc: one
-// centred disc covering `fraction` (clipped to the image); full: every pixel; noise: each pixel active with probability `fraction`;
-// alternating: every other pixel.
+// centred disc covering `fraction` (clipped to the image); full: every pixel; noise: each pixel
+// active with probability `fraction`; alternating: every other pixel.
 Image make_scene(Scene s, std::int64_t w, std::int64_t h, int rank, double fraction, bool z) {
   Image img(ImageDesc{w, h, ColorFormat::rgba32f, true});
   Rng rng(test::hash_of(4242, static_cast<std::uint64_t>(rank), static_cast<std::uint64_t>(s)));
@@ -127,7 +128,8 @@ Rect bbox(const Image& img) {
   for (std::int64_t y = 0; y < h; ++y)
     for (std::int64_t x = 0; x < w; ++x)
       if (img.depth(y * w + x) < kEmptyDepth) {
-        x0 = std::min(x0, x), x1 = std::max(x1, x + 1), y0 = std::min(y0, y), y1 = std::max(y1, y + 1);
+        x0 = std::min(x0, x), x1 = std::max(x1, x + 1), y0 = std::min(y0, y),
+        y1 = std::max(y1, y + 1);
       }
   return x1 > x0 ? Rect{x0, y0, x1 - x0, y1 - y0} : Rect{};
 }
@@ -177,12 +179,18 @@ std::vector<Format> formats() {
     return w;
   };
   return {
-      {"z rgba32f+f32 (20 B)", f(Mode::z, ColorFormat::rgba32f, ColorFormat::rgba32f, true, DepthWire::f32)},
-      {"z rgba8+f32 (8 B)", f(Mode::z, ColorFormat::rgba8, ColorFormat::rgba8, true, DepthWire::f32)},
-      {"z opaque rgb8+u16 (5 B)", f(Mode::z, ColorFormat::rgba32f, ColorFormat::rgba8, false, DepthWire::u16)},
-      {"over rgba16f (8 B)", f(Mode::over, ColorFormat::rgba32f, ColorFormat::rgba16f, true, DepthWire::f32)},
-      {"over rgba8 (4 B)", f(Mode::over, ColorFormat::rgba8, ColorFormat::rgba8, true, DepthWire::f32)},
-      {"depth u16 (2 B)", f(Mode::depth, ColorFormat::rgba32f, ColorFormat::rgba32f, true, DepthWire::u16)},
+      {"z rgba32f+f32 (20 B)",
+       f(Mode::z, ColorFormat::rgba32f, ColorFormat::rgba32f, true, DepthWire::f32)},
+      {"z rgba8+f32 (8 B)",
+       f(Mode::z, ColorFormat::rgba8, ColorFormat::rgba8, true, DepthWire::f32)},
+      {"z opaque rgb8+u16 (5 B)",
+       f(Mode::z, ColorFormat::rgba32f, ColorFormat::rgba8, false, DepthWire::u16)},
+      {"over rgba16f (8 B)",
+       f(Mode::over, ColorFormat::rgba32f, ColorFormat::rgba16f, true, DepthWire::f32)},
+      {"over rgba8 (4 B)",
+       f(Mode::over, ColorFormat::rgba8, ColorFormat::rgba8, true, DepthWire::f32)},
+      {"depth u16 (2 B)",
+       f(Mode::depth, ColorFormat::rgba32f, ColorFormat::rgba32f, true, DepthWire::u16)},
   };
 }
 
@@ -199,8 +207,8 @@ struct SceneCase {
   }
 };
 
-const SceneCase kScenes[] = {{Scene::scale1, 0},  {Scene::disc, 0.01}, {Scene::disc, 0.10},
-                             {Scene::disc, 0.25}, {Scene::disc, 0.50}, {Scene::full, 1.0},
+const SceneCase kScenes[] = {{Scene::scale1, 0},   {Scene::disc, 0.01},  {Scene::disc, 0.10},
+                             {Scene::disc, 0.25},  {Scene::disc, 0.50},  {Scene::full, 1.0},
                              {Scene::noise, 0.10}, {Scene::noise, 0.30}, {Scene::alternating, 0}};
 
 // --- A: bytes ---------------------------------------------------------------------------------
@@ -270,7 +278,8 @@ Bitmask bitmask_encode(const WireFormat& w, Work& k, std::int64_t n) {
   return m;
 }
 
-void bitmask_blend(const WireFormat& w, const Bitmask& m, const Work& in, Work& acc, std::int64_t n) {
+void bitmask_blend(const WireFormat& w, const Bitmask& m, const Work& in, Work& acc,
+                   std::int64_t n) {
   const std::size_t bpp = bytes_per_pixel(w.work);
   std::int64_t k = 0;
   for (std::size_t wi = 0; wi < m.bits.size(); ++wi) {
@@ -301,9 +310,10 @@ double best_ms(int reps, F&& f) {
 
 void section_b(std::int64_t side) {
   const std::int64_t n = side * side;
-  std::printf("\nB. Moving one %lldx%lld piece into an accumulator (ns per pixel of the piece, "
-              "best of 5; z mode)\n",
-              static_cast<long long>(side), static_cast<long long>(side));
+  std::printf(
+      "\nB. Moving one %lldx%lld piece into an accumulator (ns per pixel of the piece, "
+      "best of 5; z mode)\n",
+      static_cast<long long>(side), static_cast<long long>(side));
   std::printf("%-22s %-14s %10s %10s %10s %10s %10s\n", "working/wire", "scene", "dense",
               "runs enc", "runs blend", "runs total", "bitmask");
   WireFormat w32;
@@ -314,8 +324,8 @@ void section_b(std::int64_t side) {
   w8.work = w8.color = ColorFormat::rgba8;
   const std::pair<const char*, WireFormat> ws[] = {
       {"rgba32f/rgba32f", w32}, {"rgba32f/rgba16f", w16}, {"rgba8/rgba8", w8}};
-  const SceneCase scenes[] = {{Scene::scale1, 0}, {Scene::disc, 0.10}, {Scene::disc, 0.25},
-                              {Scene::disc, 0.50}, {Scene::full, 1.0}, {Scene::noise, 0.30}};
+  const SceneCase scenes[] = {{Scene::scale1, 0},  {Scene::disc, 0.10}, {Scene::disc, 0.25},
+                              {Scene::disc, 0.50}, {Scene::full, 1.0},  {Scene::noise, 0.30}};
   for (const auto& [label, w] : ws)
     for (const SceneCase& sc : scenes) {
       const Image img = make_scene(sc.s, side, side, 0, sc.fraction, true);
@@ -416,7 +426,8 @@ std::vector<std::vector<std::int64_t>> simulate(const Plan& plan, std::vector<Bi
   for (int r = 0; r < P; ++r) {
     const RankPlan& rp = plan.rank[static_cast<std::size_t>(r)];
     if (rp.fold == RankPlan::Fold::receive) {
-      got[static_cast<std::size_t>(r)][0] += popcount_range(act[static_cast<std::size_t>(rp.fold_peer)], all);
+      got[static_cast<std::size_t>(r)][0] +=
+          popcount_range(act[static_cast<std::size_t>(rp.fold_peer)], all);
       or_range(act[static_cast<std::size_t>(r)], act[static_cast<std::size_t>(rp.fold_peer)], all);
     }
   }
@@ -454,14 +465,16 @@ Bits activity(const Image& img, const std::vector<std::int64_t>& rows) {
 }
 
 void section_c(std::int64_t side) {
-  std::printf("\nC. Load balance: active pixels received per rank (all rounds), max / mean over "
-              "ranks, and the worst round's max / mean (%lldx%lld, scenes per rank)\n",
-              static_cast<long long>(side), static_cast<long long>(side));
+  std::printf(
+      "\nC. Load balance: active pixels received per rank (all rounds), max / mean over "
+      "ranks, and the worst round's max / mean (%lldx%lld, scenes per rank)\n",
+      static_cast<long long>(side), static_cast<long long>(side));
   std::printf("%-4s %-10s %-10s %14s %14s %14s %14s\n", "P", "k", "scene", "total max/mean",
               "interleaved", "worst round", "interleaved");
   for (int P : {4, 8, 16})
     for (Scene s : {Scene::scale1, Scene::clustered})
-      for (const Strategy& st : {Strategy{Strategy::Kind::bswap, {}}, Strategy{Strategy::Kind::direct, {}}}) {
+      for (const Strategy& st :
+           {Strategy{Strategy::Kind::bswap, {}}, Strategy{Strategy::Kind::direct, {}}}) {
         const std::vector<int> k = resolve_k(st, P);
         const Plan plan = make_plan(P, k, {}, side * side);
         std::vector<Image> imgs;
@@ -510,9 +523,10 @@ void section_d(std::int64_t side, int frames) {
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
   MPI_Comm_size(MPI_COMM_WORLD, &P);
   if (rank == 0)
-    std::printf("\nD. Compositing %lldx%lld rgba32f z mode on %d ranks, scale1 scene (regions = "
-                "bounding box of each rank's discs), median of %d frames\n",
-                static_cast<long long>(side), static_cast<long long>(side), P, frames);
+    std::printf(
+        "\nD. Compositing %lldx%lld rgba32f z mode on %d ranks, scale1 scene (regions = "
+        "bounding box of each rank's discs), median of %d frames\n",
+        static_cast<long long>(side), static_cast<long long>(side), P, frames);
   const Image img = make_scene(Scene::scale1, side, side, rank, 0, true);
   const Rect box = bbox(img);
   struct Variant {
@@ -529,8 +543,10 @@ void section_d(std::int64_t side, int frames) {
       {"dense + region", Encoding::dense, true, {}, false, DepthWire::f32, false},
       {"sparse + region", Encoding::sparse, true, {}, false, DepthWire::f32, false},
       {"sparse + interleave", Encoding::sparse, true, {}, false, DepthWire::f32, true},
-      {"sparse + rgba16f", Encoding::sparse, true, ColorFormat::rgba16f, false, DepthWire::f32, false},
-      {"sparse + rgb8/u16", Encoding::sparse, true, ColorFormat::rgba8, true, DepthWire::u16, false},
+      {"sparse + rgba16f", Encoding::sparse, true, ColorFormat::rgba16f, false, DepthWire::f32,
+       false},
+      {"sparse + rgb8/u16", Encoding::sparse, true, ColorFormat::rgba8, true, DepthWire::u16,
+       false},
   };
   if (rank == 0)
     std::printf("%-10s %-22s %12s %12s %14s %12s %12s\n", "transport", "variant", "composite ms",

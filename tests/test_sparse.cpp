@@ -63,7 +63,8 @@ Rect region_of(Region k, int r, std::int64_t w, std::int64_t h, std::uint64_t se
   test::Rng rng(test::hash_of(seed, 31, static_cast<std::uint64_t>(r)));
   auto random_rect = [&] {
     const std::int64_t x = rng.below(static_cast<int>(w)), y = rng.below(static_cast<int>(h));
-    return Rect{x, y, 1 + rng.below(static_cast<int>(w - x)), 1 + rng.below(static_cast<int>(h - y))};
+    return Rect{x, y, 1 + rng.below(static_cast<int>(w - x)),
+                1 + rng.below(static_cast<int>(h - y))};
   };
   switch (k) {
     case Region::full:
@@ -193,10 +194,10 @@ Image sparse_input(const Case& c, const Image& masked) {
   if (c.windowed) {
     Image win(ImageDesc{rr.w, rr.h, c.input, true});
     for (std::int64_t y = 0; y < rr.h; ++y)
-      convert(ConstImageView(ImageDesc{rr.w, 1, c.input, true},
-                             masked.view().color() +
-                                 ((rr.y + y) * c.width + rr.x) * bytes_per_pixel(c.input),
-                             masked.view().depth() + (rr.y + y) * c.width + rr.x),
+      convert(ConstImageView(
+                  ImageDesc{rr.w, 1, c.input, true},
+                  masked.view().color() + ((rr.y + y) * c.width + rr.x) * bytes_per_pixel(c.input),
+                  masked.view().depth() + (rr.y + y) * c.width + rr.x),
               ImageView(ImageDesc{rr.w, 1, c.input, true},
                         win.view().color() + y * rr.w * bytes_per_pixel(c.input),
                         win.view().depth() + y * rr.w));
@@ -305,12 +306,11 @@ Outcome run_frame(const Case& c, Compositor& sparse, Compositor& dense) {
     EXPECT_LE(res.sparse.bytes_sent, res.dense.bytes_sent + sizeof(PieceHeader) * t);
   }
   EXPECT_LE(ts.pixels_sent, td.pixels_sent);
-  EXPECT_EQ(ts.max_blended_pixels,
-            [&] {
-              std::uint64_t m = res.sparse.blended_pixels;
-              MPI_Allreduce(MPI_IN_PLACE, &m, 1, MPI_UINT64_T, MPI_MAX, world());
-              return m;
-            }());
+  EXPECT_EQ(ts.max_blended_pixels, [&] {
+    std::uint64_t m = res.sparse.blended_pixels;
+    MPI_Allreduce(MPI_IN_PLACE, &m, 1, MPI_UINT64_T, MPI_MAX, world());
+    return m;
+  }());
   res.ok = test::all_ranks(world(), same);
   return res;
 }
@@ -319,8 +319,10 @@ Outcome run_case(const Case& c) {
   SCOPED_TRACE(c.label());
   std::unique_ptr<Compositor> sparse, dense;
   try {
-    sparse = std::make_unique<Compositor>(world(), c.width, c.height, options_of(c, Encoding::sparse));
-    dense = std::make_unique<Compositor>(world(), c.width, c.height, options_of(c, Encoding::dense));
+    sparse =
+        std::make_unique<Compositor>(world(), c.width, c.height, options_of(c, Encoding::sparse));
+    dense =
+        std::make_unique<Compositor>(world(), c.width, c.height, options_of(c, Encoding::dense));
   } catch (const std::exception& e) {
     ADD_FAILURE() << "Compositor threw: " << e.what();
     return {};
@@ -510,9 +512,10 @@ TEST(Sparse, QuantisedDepthKeepsWinners) {
         const DepthCodec codec{dw, c.near, c.far};
         // Depths on a grid 1.5 steps apart, few enough values that ranks often tie exactly.
         c.depth_of = [codec](int r, std::int64_t i, float) {
-          const std::uint64_t j = test::hash_of(17, static_cast<std::uint64_t>(r),
-                                                static_cast<std::uint64_t>(i)) % 40;
-          return static_cast<float>(codec.near + (static_cast<double>(j) * 1.5 + 0.25) * codec.step());
+          const std::uint64_t j =
+              test::hash_of(17, static_cast<std::uint64_t>(r), static_cast<std::uint64_t>(i)) % 40;
+          return static_cast<float>(codec.near +
+                                    (static_cast<double>(j) * 1.5 + 0.25) * codec.step());
         };
         c.spec_of = [n](int r) {
           return ImageSpec{r % 2 ? Content::sparse : Content::translucent,
@@ -526,8 +529,10 @@ TEST(Sparse, QuantisedDepthKeepsWinners) {
         f.wire_depth = DepthWire::f32;
         std::unique_ptr<Compositor> q, fl;
         try {
-          q = std::make_unique<Compositor>(world(), c.width, c.height, options_of(c, Encoding::sparse));
-          fl = std::make_unique<Compositor>(world(), c.width, c.height, options_of(f, Encoding::dense));
+          q = std::make_unique<Compositor>(world(), c.width, c.height,
+                                           options_of(c, Encoding::sparse));
+          fl = std::make_unique<Compositor>(world(), c.width, c.height,
+                                            options_of(f, Encoding::dense));
         } catch (const std::exception& e) {
           ADD_FAILURE() << e.what();
           continue;
@@ -643,8 +648,7 @@ TEST(Sparse, DepthMode) {
             }
             const float want = codec.decode(best);
             const Rgba32f col = out.get(i);
-            bad += std::memcmp(&want, &out.view().depth()[i], 4) != 0 || col.a != 0 ||
-                   col.r != 0;
+            bad += std::memcmp(&want, &out.view().depth()[i], 4) != 0 || col.a != 0 || col.r != 0;
           }
         EXPECT_EQ(bad, 0);
       }
@@ -703,16 +707,16 @@ TEST(Sparse, FramesWithChangingRegions) {
         SCOPED_TRACE(c.label());
         std::unique_ptr<Compositor> sparse, dense;
         try {
-          sparse =
-              std::make_unique<Compositor>(world(), c.width, c.height, options_of(c, Encoding::sparse));
-          dense =
-              std::make_unique<Compositor>(world(), c.width, c.height, options_of(c, Encoding::dense));
+          sparse = std::make_unique<Compositor>(world(), c.width, c.height,
+                                                options_of(c, Encoding::sparse));
+          dense = std::make_unique<Compositor>(world(), c.width, c.height,
+                                               options_of(c, Encoding::dense));
         } catch (const std::exception& e) {
           ADD_FAILURE() << e.what();
           continue;
         }
-        const Region frames[] = {Region::full, Region::single_pixel, Region::empty_all,
-                                 Region::disjoint, Region::random, Region::full};
+        const Region frames[] = {Region::full,     Region::single_pixel, Region::empty_all,
+                                 Region::disjoint, Region::random,       Region::full};
         for (int f = 0; f < 6; ++f) {
           SCOPED_TRACE("frame " + std::to_string(f));
           c.region = frames[f];

@@ -460,8 +460,9 @@ TEST(SparseCodec, TypedConversionsMatchConvert) {
     std::memcpy(src32.view().color() + i * 16, &floats[i], 16);
   Image src16(ImageDesc{0x4000, 1, ColorFormat::rgba16f, false});
   for (std::uint32_t i = 0; i < 0x4000; ++i) {
-    const std::uint16_t c[4] = {static_cast<std::uint16_t>(4 * i), static_cast<std::uint16_t>(4 * i + 1),
-                                static_cast<std::uint16_t>(4 * i + 2), static_cast<std::uint16_t>(4 * i + 3)};
+    const std::uint16_t c[4] = {
+        static_cast<std::uint16_t>(4 * i), static_cast<std::uint16_t>(4 * i + 1),
+        static_cast<std::uint16_t>(4 * i + 2), static_cast<std::uint16_t>(4 * i + 3)};
     std::memcpy(src16.view().color() + i * 8, c, 8);
   }
   Image src8(ImageDesc{256, 1, ColorFormat::rgba8, false});
