@@ -86,6 +86,8 @@ add_library(numacomp
   transport/mpi_transport.cpp
   transport/shm_transport.cpp
   runtime/config.cpp
+  runtime/sanitize.cpp
+  runtime/metrics.cpp
 )
 add_library(numacomp::numacomp ALIAS numacomp)
 target_compile_options(numacomp PRIVATE $<$<COMPILE_LANGUAGE:CXX>:${NUMACOMP_CXX_FLAGS}>)
@@ -125,10 +127,16 @@ add_executable(numacomp_cli
   apps/bench.cpp
 )
 set_target_properties(numacomp_cli PROPERTIES OUTPUT_NAME numacomp)
+# `numacomp bench --accuracy` as a library, so the command and the tests share one build of it.
+add_library(numacomp_accuracy STATIC apps/accuracy.cpp apps/accuracy_plot.cpp apps/accuracy_scenes.cpp)
+target_compile_options(numacomp_accuracy PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_include_directories(numacomp_accuracy PUBLIC ${NUMACOMP_INC_CLI_CLI_hpp}
+                                                    ${NUMACOMP_INC_nlohmann_json_hpp})
+target_link_libraries(numacomp_accuracy PUBLIC numacomp numacomp_io)
 target_compile_options(numacomp_cli PRIVATE ${NUMACOMP_CXX_FLAGS})
 target_include_directories(numacomp_cli PRIVATE ${NUMACOMP_INC_CLI_CLI_hpp}
                                                 ${NUMACOMP_INC_nlohmann_json_hpp})
-target_link_libraries(numacomp_cli PRIVATE numacomp numacomp_io)
+target_link_libraries(numacomp_cli PRIVATE numacomp numacomp_io numacomp_accuracy)
 
 # Optional parts, each owned by its own CMake file.
 include(cmake/topology.cmake OPTIONAL)

@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "apps/accuracy.hpp"
 #include "apps/commands.hpp"
 #include "apps/options.hpp"
 #include "apps/scene.hpp"
@@ -32,6 +33,7 @@ struct Options {
   std::vector<std::string> strategies{"auto,bswap,direct"};
   std::vector<std::string> transports{"auto"};
   std::string device = "cpu";
+  bool accuracy = false;
   std::string mode = "z";
   int frames = 20, warmup = 3;
   double active = 1.0;
@@ -297,7 +299,31 @@ Command register_bench(CLI::App& app) {
   sub->add_option("--root", opt->root, "Rank that gathers the result")->capture_default_str();
   sub->add_option("--seed", opt->seed, "Seed of the synthetic images")->capture_default_str();
   sub->add_option("--json", opt->json, "Write the results as JSON to this file (root)");
-  return [opt] { return run(*opt); };
+  auto acc = std::make_shared<AccuracyOptions>();
+  sub->add_flag("--accuracy", opt->accuracy,
+                "Accuracy against speed: every precision (and wire precision) on the same scenes, "
+                "time, bytes and error against the float64 reference side by side, with a plot");
+  add_accuracy_options(sub, *acc, false);
+  return [opt, acc, sub] {
+    if (!opt->accuracy) return run(*opt);
+    AccuracyOptions a = *acc;
+    a.width = opt->width;
+    a.height = opt->height;
+    a.frames = opt->frames;
+    a.warmup = opt->warmup;
+    a.root = opt->root;
+    a.seed = opt->seed;
+    a.json = opt->json;
+    if (sub->count("--precision")) a.variants = opt->precisions;
+    if (sub->count("--strategy")) {
+      const std::vector<std::string> s = split_strategies(opt->strategies);
+      if (s.size() != 1)
+        throw CollectiveError("--accuracy takes one --strategy, got " + std::to_string(s.size()));
+      a.strategy = s[0];
+    }
+    a.transport = split_commas(opt->transports, "--transport").at(0);
+    return run_accuracy_bench(MPI_COMM_WORLD, a);
+  };
 }
 
 }  // namespace numacomp::apps

@@ -1,6 +1,7 @@
 #include "runtime/metrics.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 
@@ -8,18 +9,32 @@
 
 namespace numacomp {
 
+namespace {
+
+// Pixel i as exact doubles, as compare() reads it: rgba8 as v / 255 in double (a float would be
+// off by up to 2^-25 relative, which is not the engine's error), the float formats widened.
+std::array<double, 4> exact_pixel(const ConstImageView& v, std::int64_t i) {
+  if (v.desc().color == ColorFormat::rgba8) {
+    const Rgba8 p = v.pixels<Rgba8>()[i];
+    return {p.r / 255.0, p.g / 255.0, p.b / 255.0, p.a / 255.0};
+  }
+  const Rgba32f c = load_pixel(v, i);
+  return {c.r, c.g, c.b, c.a};
+}
+
+}  // namespace
+
 void ErrorSums::add(const ConstImageView& out, const ReferenceImage& ref) {
   if (out.desc().width != ref.width || out.desc().height != ref.height)
     throw Error("ErrorSums::add: output " + out.desc().to_string() + " and reference " +
                 std::to_string(ref.width) + "x" + std::to_string(ref.height) + " differ in size");
   const std::int64_t n = ref.width * ref.height;
   for (std::int64_t i = 0; i < n; ++i) {
-    const Rgba32f c = load_pixel(out, i);
-    const float v[4] = {c.r, c.g, c.b, c.a};
+    const std::array<double, 4> v = exact_pixel(out, i);
     const auto& r = ref.color[static_cast<std::size_t>(i)];
     bool differs = false;
     for (int ch = 0; ch < 4; ++ch) {
-      const double e = static_cast<double>(v[ch]) - r[static_cast<std::size_t>(ch)];
+      const double e = v[static_cast<std::size_t>(ch)] - r[static_cast<std::size_t>(ch)];
       differs = differs || e != 0;
       max_abs = std::max(max_abs, std::abs(e));
       sum2 += e * e;

@@ -61,7 +61,9 @@ ReferenceImage reference_composite(std::span<const ConstImageView> inputs, Mode 
         if (std::isnan(z)) z = std::numeric_limits<double>::infinity();
         if (z < best) best = z, winner = r;
       }
-      out = load_exact(q[static_cast<std::size_t>(winner)].view(), i);
+      // No fragment nearer than +infinity: the pixel is empty, whatever colour the inputs carry.
+      if (best < std::numeric_limits<double>::infinity())
+        out = load_exact(q[static_cast<std::size_t>(winner)].view(), i);
       ref.depth[static_cast<std::size_t>(i)] = best;
     } else {
       for (auto it = order.rbegin(); it != order.rend();

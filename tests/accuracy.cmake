@@ -12,25 +12,6 @@
 #    (built only once CompositeOptions has the `sanitize` field, i.e. the engine calls
 #    runtime/sanitize.hpp; see docs/ACCURACY.md).
 
-# The library and command pieces of this part. The root CMakeLists.txt may already list them
-# (then nothing is added twice).
-get_target_property(_acc_lib_sources numacomp SOURCES)
-if(NOT _acc_lib_sources MATCHES "runtime/sanitize.cpp")
-  target_sources(numacomp PRIVATE ${PROJECT_SOURCE_DIR}/runtime/sanitize.cpp
-                                  ${PROJECT_SOURCE_DIR}/runtime/metrics.cpp)
-endif()
-if(NOT TARGET numacomp_accuracy)
-  # `numacomp bench --accuracy` as a library, so the command and the tests share one build of it.
-  add_library(numacomp_accuracy STATIC ${PROJECT_SOURCE_DIR}/apps/accuracy.cpp
-                                       ${PROJECT_SOURCE_DIR}/apps/accuracy_plot.cpp
-                                       ${PROJECT_SOURCE_DIR}/apps/accuracy_scenes.cpp)
-  target_compile_options(numacomp_accuracy PRIVATE ${NUMACOMP_CXX_FLAGS})
-  target_include_directories(numacomp_accuracy PUBLIC ${NUMACOMP_INC_CLI_CLI_hpp}
-                                                      ${NUMACOMP_INC_nlohmann_json_hpp})
-  target_link_libraries(numacomp_accuracy PUBLIC numacomp numacomp_io)
-  target_link_libraries(numacomp_cli PRIVATE numacomp_accuracy)
-endif()
-
 add_executable(test_accuracy_units test_accuracy_units.cpp)
 target_compile_options(test_accuracy_units PRIVATE ${NUMACOMP_CXX_FLAGS})
 target_link_libraries(test_accuracy_units PRIVATE numacomp_accuracy test_util GTest::gtest_main)

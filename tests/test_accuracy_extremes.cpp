@@ -301,8 +301,7 @@ TEST(Extremes, OutOfRangeColourSaturatesInRgba8) {
       const Rgba8 p = out.view().pixels<Rgba8>()[i];
       const bool empty = i % 5 == 0;
       bad += empty ? (p.r | p.g | p.b | p.a) != 0 : (p.r != 255 || p.g != 255 || p.b != 255);
-      // The reference holds rgba8 inputs as float(v / 255): 1e-7 covers that representation.
-      bad += std::abs(p.a / 255.0 - ref.color[static_cast<std::size_t>(i)][3]) > tol + 1e-7;
+      bad += std::abs(p.a / 255.0 - ref.color[static_cast<std::size_t>(i)][3]) > tol;
     }
     EXPECT_EQ(bad, 0) << what(o);
   }

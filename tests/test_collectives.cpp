@@ -17,6 +17,7 @@
 #include <mpi.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <memory>
 #include <numeric>
@@ -140,10 +141,11 @@ std::uint64_t rank_plan_bytes(const Plan& p, int r, const CompositeOptions& o) {
 
 constexpr std::uint8_t kSentinel = 0xa5;
 
-// The largest over-mode error seen per working precision, and the bound it was checked against,
-// printed once at the end (how tight the derived tolerance is).
+// The largest over-mode error and bias seen per working precision, and the bound checked, printed
+// once at the end (how tight the derived tolerance is); observe() also checks the bias.
 struct Observed {
   double max_abs[3] = {0, 0, 0};
+  double bias[3] = {0, 0, 0};  // largest |mean signed error| of a result of >= 1000 pixels
   double tol[3] = {0, 0, 0};
 };
 Observed observed;
@@ -151,15 +153,18 @@ Observed observed;
 class ReportObserved : public testing::Environment {
  public:
   void TearDown() override {
-    double v[6];
-    for (int f = 0; f < 3; ++f) v[f] = observed.max_abs[f], v[3 + f] = observed.tol[f];
-    MPI_Allreduce(MPI_IN_PLACE, v, 6, MPI_DOUBLE, MPI_MAX, world());
+    double v[9];
+    for (int f = 0; f < 3; ++f)
+      v[f] = observed.max_abs[f], v[3 + f] = observed.bias[f], v[6 + f] = observed.tol[f];
+    MPI_Allreduce(MPI_IN_PLACE, v, 9, MPI_DOUBLE, MPI_MAX, world());
     if (rank() != 0) return;
     for (int f = 0; f < 3; ++f)
-      if (v[3 + f] > 0)
-        std::printf("over mode at P=%d, %s: max |error| %.3g, bound %.3g (%.0f%% of it)\n", ranks(),
-                    std::string(to_string(kFormats[f])).c_str(), v[f], v[3 + f],
-                    100.0 * v[f] / v[3 + f]);
+      if (v[6 + f] > 0)
+        std::printf(
+            "over mode at P=%d, %s: max |error| %.3g, bound %.3g (%.0f%% of it); "
+            "largest |bias| %.3g (%.1f%% of the bound)\n",
+            ranks(), std::string(to_string(kFormats[f])).c_str(), v[f], v[6 + f],
+            100.0 * v[f] / v[6 + f], v[3 + f], 100.0 * v[3 + f] / v[6 + f]);
   }
 };
 testing::Environment* const report_observed = testing::AddGlobalTestEnvironment(new ReportObserved);
@@ -170,6 +175,14 @@ void observe(const Case& c, const ConstImageView& out, const ReferenceImage& ref
   const double tol = test::over_tolerance(ranks(), c.precision);
   const test::Comparison cmp = test::compare_within(out, ref, r, tol);
   observed.max_abs[f] = std::max(observed.max_abs[f], cmp.max_abs);
+  if (cmp.compared >= 1000) {
+    observed.bias[f] = std::max(observed.bias[f], std::fabs(cmp.mean_signed));
+    // Rounding to nearest is unbiased, so over >= 4000 channel values the mean signed error is a
+    // tiny fraction of the bound (observed <= 1%; a standard deviation is ~0.3% at P = 2).
+    // Truncation would bias every blend by half a unit, about half the bound.
+    EXPECT_LE(std::fabs(cmp.mean_signed), 0.05 * tol)
+        << "over mode is biased: mean signed error " << cmp.mean_signed << " (bound " << tol << ")";
+  }
   observed.tol[f] = tol;
 }
 

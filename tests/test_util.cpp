@@ -337,7 +337,7 @@ bool expected_raw(double ref, ColorFormat precision, ColorFormat output, std::ui
     case ColorFormat::rgba8: {
       const double q = ref * 255.0;
       const double n = std::nearbyint(q);
-      if (std::fabs(q - n) > 1e-4 || n < 0 || n > 255) return false;  // see the slack note below
+      if (std::fabs(q - n) > 1e-9 || n < 0 || n > 255) return false;
       if (output == ColorFormat::rgba8) {
         *raw = static_cast<std::uint32_t>(n);
         return true;
@@ -439,6 +439,7 @@ Comparison compare_within(const ConstImageView& out, const ReferenceImage& ref, 
   Comparison cmp;
   if (!check_sizes(cmp, out, ref, range)) return cmp;
   const double limit = tol + slack;
+  double sum = 0;
   for (std::int64_t i = range.begin; i < range.end; ++i) {
     ++cmp.compared;
     std::ostringstream bad;
@@ -450,19 +451,19 @@ Comparison compare_within(const ConstImageView& out, const ReferenceImage& ref, 
             << "; ";
       }
       if (!std::isnan(e)) cmp.max_abs = std::max(cmp.max_abs, e);
+      sum += o - r;
     }
     if (!bad.str().empty()) describe(cmp, out, i, bad.str());
   }
+  if (cmp.compared > 0) cmp.mean_signed = sum / (4.0 * static_cast<double>(cmp.compared));
   return cmp;
 }
 
 testing::AssertionResult matches_reference(const ConstImageView& out, const ReferenceImage& ref,
                                            Range range, Mode mode, ColorFormat precision,
                                            int ranks) {
-  // The reference holds quantised rgba8 inputs as float(n / 255) (runtime/reference.cpp widens
-  // through Image::get), up to 2^-25 away from n / 255; the slack absorbs that representation
-  // only, it is far below any tolerance at P >= 2.
-  const double slack = precision == ColorFormat::rgba8 ? std::ldexp(1.0, -24) : 1e-12;
+  // rgba8 values are n / 255 in double on both sides; the slack only absorbs that representation.
+  const double slack = 1e-12;
   const Comparison cmp =
       mode == Mode::z ? compare_exact(out, ref, range, precision)
                       : compare_within(out, ref, range,

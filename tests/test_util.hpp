@@ -132,6 +132,7 @@ struct Comparison {
   std::int64_t compared = 0;    // pixels compared
   std::int64_t mismatches = 0;  // pixels that failed
   double max_abs = 0;           // max |out - ref| over colour channels
+  double mean_signed = 0;       // mean of out - ref over colour channels (compare_within): bias
   std::string first;            // description of the first few failures
   bool ok() const { return mismatches == 0; }
   std::string summary() const;
