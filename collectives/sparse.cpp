@@ -165,8 +165,10 @@ inline Rgba32f widen(Rgba32f p) {
   return p;
 }
 inline std::uint8_t to_unorm8(float v) {
-  if (!(v > 0.0f)) return 0;
-  if (v >= 1.0f) return 255;
+  // convert()'s rule (NaN and v <= 0 to 0, v >= 1 to 255, else truncate v * 255 + 0.5) written as
+  // a clamp the compiler turns into maxss/minss: NaN fails `v > 0` and becomes 0.
+  v = v > 0.0f ? v : 0.0f;
+  v = v < 1.0f ? v : 1.0f;
   return static_cast<std::uint8_t>(v * 255.0f + 0.5f);
 }
 inline std::uint16_t f2h(float v) {

@@ -28,7 +28,6 @@
 // exposed memory, and keeps the pieces of one round, which are disjoint, from overlapping.
 #pragma once
 
-#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <string>
@@ -76,8 +75,9 @@ struct DepthCodec {
   // double arithmetic (a few 2^-53) is the 1e-8-of-a-step margin of the rule above.
   float encode(float z) const {
     if (!quantised() || z == kEmptyDepth) return z;
-    return static_cast<float>(
-        std::floor((static_cast<double>(z) - near) * (steps() / (far - near)) + 0.5));
+    // u + 1/2 >= 0 for z >= near, where truncation is floor (and needs no libm call).
+    const double u = (static_cast<double>(z) - near) * (steps() / (far - near));
+    return static_cast<float>(static_cast<std::int64_t>(u + 0.5));
   }
   // A code (or +infinity) back to a depth: near + code * (far - near) / steps, rounded once.
   float decode(float code) const {

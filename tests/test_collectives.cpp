@@ -64,6 +64,7 @@ struct Case {
   std::string transport = "mpi";
   std::function<ImageSpec(int)> spec_of = [](int) { return ImageSpec{}; };
   bool repeat = true;  // composite twice and require identical bits
+  bool decoy = false;  // gather: non-root ranks pass a full output, which must stay untouched
 
   std::string label() const {
     std::ostringstream s;
@@ -237,9 +238,10 @@ void run_case(const Case& c) {
   const ReferenceImage ref = reference_of(c, needed(c, *comp));
 
   const bool has_output = !c.gather || me == c.root;
+  const bool decoy = c.gather && me != c.root && c.decoy;
   const ImageDesc out_desc{c.width, c.height, c.output, c.output_depth};
   Image out1, out2;
-  if (has_output) {
+  if (has_output || decoy) {
     out1 = Image(out_desc);
     out2 = Image(out_desc);
     test::fill_bytes(out1.view(), kSentinel);
@@ -247,7 +249,7 @@ void run_case(const Case& c) {
   }
   FrameStats st;
   try {
-    st = comp->composite(input, has_output ? out1.view() : ImageView());
+    st = comp->composite(input, has_output || decoy ? out1.view() : ImageView());
   } catch (const std::exception& e) {
     ADD_FAILURE() << "composite threw: " << e.what();
     return;
@@ -255,6 +257,10 @@ void run_case(const Case& c) {
   EXPECT_TRUE(test::same_bytes(input, input_copy, {0, N})) << "the input was modified";
   Range checked;
   if (has_output) checked = check_result(c, *comp, out1.view(), ref);
+  if (decoy) {
+    EXPECT_TRUE(test::all_bytes(out1, {0, N}, kSentinel))
+        << "a non-root rank's output was written although the result is gathered on the root";
+  }
 
   // Traffic: the plan's formulas, summed over ranks (transport-independent: a memory peer counts
   // what it reads, a message peer what it sends); per rank under pure message passing.
@@ -340,6 +346,7 @@ TEST(Collectives, EveryStrategyModeAndPrecision) {
           c.root = (n / 2) % 2 ? ranks() - 1 : 0;
           c.gather = (n / 4) % 2 == 0;
           c.transport = kTransports[(n / 3) % 3];
+          c.decoy = n % 3 == 1;
           const int base = n;
           c.spec_of = [base](int r) {
             return ImageSpec{test::kAllContents[(r + base) % 5],
