@@ -92,6 +92,8 @@ std::string fingerprint(std::int64_t w, std::int64_t h, const CompositeOptions& 
   add(std::to_string(std::bit_cast<std::uint64_t>(o.depth_far)));
   add(o.opaque ? "opaque" : "-");
   add(o.interleave ? "interleave" : "-");
+  add("sanitize");
+  add(to_string(o.sanitize));
   add("order");
   for (int r : o.order) add(std::to_string(r));
   return s;
@@ -290,6 +292,12 @@ void Compositor::validate_frame(const ConstImageView& input, const ImageView& ou
       throw Error("output depth buffer is null");
     if (opts_.mode == Mode::depth && !out.depth)
       throw Error("depth mode composites depth only, but the output image has no depth plane");
+  }
+  if (wire_.has_color && opts_.sanitize == Sanitize::off) {
+    const NonFiniteCount bad = count_nonfinite(input, wire_.color, valid);
+    if (!bad.ok())
+      throw Error(bad.describe(in.width, wire_.color) +
+                  " (CompositeOptions::sanitize replaces them on request)");
   }
 }
 
@@ -662,6 +670,14 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
 FrameStats Compositor::composite(const ConstImageView& input, const ImageView& output,
                                  const Rect& valid) {
   agree(comm_, [&] { validate_frame(input, output, valid); });
+  ConstImageView in = input;
+  if (opts_.sanitize != Sanitize::off && wire_.has_color &&
+      !count_nonfinite(input, wire_.color, valid).ok()) {
+    if (!(sanitized_.desc() == input.desc())) sanitized_ = Image(input.desc());
+    convert(input, sanitized_.view());
+    sanitize(sanitized_.view(), wire_.color, opts_.sanitize, valid);
+    in = sanitized_.view();
+  }
   ++frame_;
   pixels_sent_ = blended_ = 0;
   FrameStats st;
@@ -671,9 +687,9 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
   // reach every rank before any of them waits on a peer.
   std::int64_t active = 0;
   if (opts_.opaque || codec_.quantised())
-    agree(comm_, [&] { active = load_input(input, valid); });
+    agree(comm_, [&] { active = load_input(in, valid); });
   else
-    active = load_input(input, valid);
+    active = load_input(in, valid);
   run_fold();
   if (plan_.rank[static_cast<std::size_t>(rank_)].fold != RankPlan::Fold::send)
     for (int r = 0; r < plan_.rounds(); ++r) run_round(r);

@@ -16,6 +16,7 @@
 #include "runtime/image.hpp"
 #include "runtime/operators.hpp"
 #include "runtime/region.hpp"
+#include "runtime/sanitize.hpp"
 #include "transport/transport.hpp"
 
 namespace numacomp {
@@ -51,6 +52,9 @@ struct CompositeOptions {
   // Deal image rows round-robin over the final pieces (see interleaved_rows), so clustered active
   // pixels spread evenly over the ranks; the gather puts the rows back.
   bool interleave = false;
+  // NaN or infinite colour/alpha in an input: an error naming the rank and pixel count (off), or
+  // replaced in a private copy of the input by the given rule (runtime/sanitize.hpp).
+  Sanitize sanitize = Sanitize::off;
 };
 
 struct FrameStats {
@@ -159,6 +163,7 @@ class Compositor {
   bool mapped_ = false;   // some peer reads our memory in place
   bool barrier_ = false;  // some rank maps a peer: frames end with a barrier
   std::uint64_t frame_ = 0;
+  Image sanitized_;  // the sanitised copy of a bad input (CompositeOptions::sanitize)
   std::vector<std::vector<std::byte>> inbox_;    // receive buffers, one per other group member
   std::vector<PieceHeader> in_headers_;          // headers of message peers (one per rank)
   std::uint64_t pixels_sent_ = 0, blended_ = 0;  // this frame

@@ -9,28 +9,13 @@
 
 namespace numacomp {
 
-namespace {
-
-// Pixel i as exact doubles, as compare() reads it: rgba8 as v / 255 in double (a float would be
-// off by up to 2^-25 relative, which is not the engine's error), the float formats widened.
-std::array<double, 4> exact_pixel(const ConstImageView& v, std::int64_t i) {
-  if (v.desc().color == ColorFormat::rgba8) {
-    const Rgba8 p = v.pixels<Rgba8>()[i];
-    return {p.r / 255.0, p.g / 255.0, p.b / 255.0, p.a / 255.0};
-  }
-  const Rgba32f c = load_pixel(v, i);
-  return {c.r, c.g, c.b, c.a};
-}
-
-}  // namespace
-
 void ErrorSums::add(const ConstImageView& out, const ReferenceImage& ref) {
   if (out.desc().width != ref.width || out.desc().height != ref.height)
     throw Error("ErrorSums::add: output " + out.desc().to_string() + " and reference " +
                 std::to_string(ref.width) + "x" + std::to_string(ref.height) + " differ in size");
   const std::int64_t n = ref.width * ref.height;
   for (std::int64_t i = 0; i < n; ++i) {
-    const std::array<double, 4> v = exact_pixel(out, i);
+    const std::array<double, 4> v = load_pixel_exact(out, i);
     const auto& r = ref.color[static_cast<std::size_t>(i)];
     bool differs = false;
     for (int ch = 0; ch < 4; ++ch) {

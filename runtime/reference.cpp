@@ -8,11 +8,7 @@
 
 namespace numacomp {
 
-namespace {
-
-// Pixel i as exact doubles: rgba8 as v / 255 in double (not via a float), the float formats
-// widened.
-std::array<double, 4> load_exact(const ConstImageView& v, std::int64_t i) {
+std::array<double, 4> load_pixel_exact(const ConstImageView& v, std::int64_t i) {
   if (v.desc().color == ColorFormat::rgba8) {
     const Rgba8 p = v.pixels<Rgba8>()[i];
     return {p.r / 255.0, p.g / 255.0, p.b / 255.0, p.a / 255.0};
@@ -20,8 +16,6 @@ std::array<double, 4> load_exact(const ConstImageView& v, std::int64_t i) {
   const Rgba32f c = load_pixel(v, i);
   return {c.r, c.g, c.b, c.a};
 }
-
-}  // namespace
 
 ReferenceImage reference_composite(std::span<const ConstImageView> inputs, Mode mode,
                                    const std::vector<int>& order_in, ColorFormat precision) {
@@ -39,8 +33,9 @@ ReferenceImage reference_composite(std::span<const ConstImageView> inputs, Mode 
   for (const ConstImageView& in : inputs) {
     if (in.desc().width != w || in.desc().height != h)
       throw Error("reference_composite: input sizes differ");
-    if (mode == Mode::z && !in.desc().depth) throw Error("reference_composite: z mode needs depth");
-    Image img(ImageDesc{w, h, precision, mode == Mode::z});
+    if (mode != Mode::over && !in.desc().depth)
+      throw Error("reference_composite: z and depth modes need depth");
+    Image img(ImageDesc{w, h, precision, mode != Mode::over});
     convert(in, img.view());
     q.push_back(std::move(img));
   }
@@ -49,11 +44,11 @@ ReferenceImage reference_composite(std::span<const ConstImageView> inputs, Mode 
   ref.width = w;
   ref.height = h;
   ref.color.assign(static_cast<std::size_t>(n), {0, 0, 0, 0});
-  if (mode == Mode::z)
+  if (mode != Mode::over)
     ref.depth.assign(static_cast<std::size_t>(n), std::numeric_limits<double>::infinity());
   for (std::int64_t i = 0; i < n; ++i) {
     auto& out = ref.color[static_cast<std::size_t>(i)];
-    if (mode == Mode::z) {
+    if (mode != Mode::over) {
       double best = std::numeric_limits<double>::infinity();
       int winner = order[0];
       for (int r : order) {  // front to back: a strictly nearer fragment replaces the current one
@@ -62,13 +57,15 @@ ReferenceImage reference_composite(std::span<const ConstImageView> inputs, Mode 
         if (z < best) best = z, winner = r;
       }
       // No fragment nearer than +infinity: the pixel is empty, whatever colour the inputs carry.
-      if (best < std::numeric_limits<double>::infinity())
-        out = load_exact(q[static_cast<std::size_t>(winner)].view(), i);
+      // Depth mode carries no colour: the result is depth alone, colour stays empty.
+      if (mode == Mode::z && best < std::numeric_limits<double>::infinity())
+        out = load_pixel_exact(q[static_cast<std::size_t>(winner)].view(), i);
       ref.depth[static_cast<std::size_t>(i)] = best;
     } else {
       for (auto it = order.rbegin(); it != order.rend();
            ++it) {  // back to front: out = c + (1 - a) out
-        const std::array<double, 4> c = load_exact(q[static_cast<std::size_t>(*it)].view(), i);
+        const std::array<double, 4> c =
+            load_pixel_exact(q[static_cast<std::size_t>(*it)].view(), i);
         const double t = 1.0 - c[3];
         out = {c[0] + t * out[0], c[1] + t * out[1], c[2] + t * out[2], c[3] + t * out[3]};
       }
@@ -97,7 +94,7 @@ ErrorStats compare(const ConstImageView& out, const ReferenceImage& ref) {
   ErrorStats s;
   double sum2 = 0, sum = 0, peak = 1;
   for (std::int64_t i = 0; i < n; ++i) {
-    const std::array<double, 4> v = load_exact(out, i);
+    const std::array<double, 4> v = load_pixel_exact(out, i);
     for (int ch = 0; ch < 4; ++ch) {
       const double r = ref.color[static_cast<std::size_t>(i)][static_cast<std::size_t>(ch)];
       const double e = v[static_cast<std::size_t>(ch)] - r;

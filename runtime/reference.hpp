@@ -21,9 +21,14 @@ struct ReferenceImage {
 // Composites inputs[r] (rank r's image) in visibility order `order` (front to back; empty means
 // rank order). Each input is first quantised to `precision` exactly as the engine does on input,
 // so the reference measures compositing error only. z mode: nearer wins, ties go to the earlier
-// position, NaN depth is empty. over mode: front-to-back premultiplied over in double.
+// position, NaN and +infinity depth are empty (colour 0); depth mode: the same on depth alone,
+// colour 0. over mode: front-to-back premultiplied over in double.
 ReferenceImage reference_composite(std::span<const ConstImageView> inputs, Mode mode,
                                    const std::vector<int>& order, ColorFormat precision);
+
+// Pixel i as exact doubles: rgba8 as v / 255 computed in double (through a float it would be off
+// by up to 2^-25 relative, which is not compositing error), half and float widened exactly.
+std::array<double, 4> load_pixel_exact(const ConstImageView& v, std::int64_t i);
 
 struct ErrorStats {
   double max_abs = 0;   // max |out - ref| over all colour channels (in [0,1] units)

@@ -206,8 +206,12 @@ int check(const Args& a) {
       ranks, a.get("--mode", "z").c_str(), a.get("--precision", "rgba32f").c_str(), e.max_abs, ulp,
       mode == numacomp::Mode::z ? 0.0 : tol_ulp, e.rmse,
       static_cast<long long>(e.depth_mismatches));
-  const bool ok =
-      mode == numacomp::Mode::z ? (e.max_abs == 0 && e.depth_mismatches == 0) : ulp <= tol_ulp;
+  // z mode selects fragments, so the result must be the reference's winners exactly; the file
+  // holds them as float, so an rgba8 value v arrives as float(v / 255), within 2^-25 of the exact
+  // v / 255 the reference holds. Anything beyond half a float ulp at 1 is a different fragment.
+  const bool ok = mode == numacomp::Mode::z
+                      ? (e.max_abs <= std::ldexp(1.0, -24) && e.depth_mismatches == 0)
+                      : ulp <= tol_ulp;
   if (!ok) std::fprintf(stderr, "FAILED: the result differs from reference_composite\n");
   return ok ? 0 : 1;
 }
