@@ -36,13 +36,16 @@ struct Options {
   bool accuracy = false;
   std::string mode = "z";
   int frames = 20, warmup = 3;
-  double active = 1.0;
+  std::vector<double> active{1.0};  // one value for every rank, or one per rank
+  std::string scene;                // scale1 | scale2: the seed paper's per-GPU active ratios
+  std::vector<std::string> encodings{"dense,sparse"};
   int root = 0;
   std::uint32_t seed = 1;
   std::string json;
 };
 
 struct Variant {
+  Encoding encoding = Encoding::dense;
   Strategy strategy;
   ColorFormat precision = ColorFormat::rgba32f;
   std::unique_ptr<Compositor> comp;
@@ -52,8 +55,8 @@ struct Variant {
   FrameSeries series;
 
   std::string label() const {
-    return std::string(comp->transport_name()) + " " + strategy.to_string() + " " +
-           std::string(to_string(precision));
+    return std::string(comp->transport_name()) + " " + std::string(to_string(encoding)) + " " +
+           strategy.to_string() + " " + std::string(to_string(precision));
   }
 };
 
@@ -102,7 +105,10 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
   std::vector<Strategy> strategies;
   std::vector<ColorFormat> precisions;
   std::vector<std::string> transports;
+  std::vector<Encoding> encodings;
   agree(comm, [&] {
+    for (const std::string& e : split_commas(opt.encodings, "--encoding"))
+      encodings.push_back(parse_encoding(e));
     for (const std::string& t : split_commas(opt.transports, "--transport")) {
       if (t != "auto" && t != "mpi" && t != "shm")
         throw Error("unknown transport '" + t + "' in --transport (expected auto, mpi or shm)");
@@ -117,24 +123,27 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
   });
   std::vector<Variant> variants;
   for (const std::string& t : transports)
-    for (const Strategy& s : strategies) {
-      for (ColorFormat p : precisions) {
-        Variant v;
-        v.strategy = s;
-        v.precision = p;
-        CompositeOptions co;
-        co.mode = mode;
-        co.precision = p;
-        co.strategy = s;
-        co.root = opt.root;
-        co.transport = t;
-        v.comp = std::make_unique<Compositor>(comm, opt.width, opt.height, co);
-        v.input = Image(ImageDesc{opt.width, opt.height, p, mode == Mode::z});
-        convert(image, v.input.view());
-        if (comm_rank(comm) == opt.root) v.output = Image(v.input.desc());
-        variants.push_back(std::move(v));
+    for (Encoding e : encodings)
+      for (const Strategy& s : strategies) {
+        for (ColorFormat p : precisions) {
+          Variant v;
+          v.strategy = s;
+          v.encoding = e;
+          v.precision = p;
+          CompositeOptions co;
+          co.mode = mode;
+          co.precision = p;
+          co.strategy = s;
+          co.root = opt.root;
+          co.transport = t;
+          co.encoding = e;
+          v.comp = std::make_unique<Compositor>(comm, opt.width, opt.height, co);
+          v.input = Image(ImageDesc{opt.width, opt.height, p, mode == Mode::z});
+          convert(image, v.input.view());
+          if (comm_rank(comm) == opt.root) v.output = Image(v.input.desc());
+          variants.push_back(std::move(v));
+        }
       }
-    }
   return variants;
 }
 
@@ -157,13 +166,46 @@ std::string format_bytes(std::uint64_t b) {
   return buf;
 }
 
+// Each rank's fraction of active pixels: --scene's per-GPU ratios from the seed paper (section 5.3;
+// cycled when there are not 4 ranks), else --active (one value for all, or one per rank).
+std::vector<double> active_fractions(const Options& opt, int ranks) {
+  std::vector<double> list = opt.active;
+  if (opt.scene == "scale1")
+    list = {0.10, 0.15, 0.17, 0.24};
+  else if (opt.scene == "scale2")
+    list = {0.18, 0.30, 0.33, 0.43};
+  else if (!opt.scene.empty())
+    throw Error("unknown --scene '" + opt.scene + "' (expected scale1 or scale2)");
+  else if (list.size() != 1 && static_cast<int>(list.size()) != ranks)
+    throw Error("--active needs one fraction or one per rank (" + std::to_string(ranks) +
+                "), got " + std::to_string(list.size()));
+  for (double a : list)
+    if (!(a >= 0 && a <= 1)) throw Error("--active fractions must lie in [0, 1]");
+  std::vector<double> out(static_cast<std::size_t>(ranks));
+  for (int r = 0; r < ranks; ++r)
+    out[static_cast<std::size_t>(r)] = list[static_cast<std::size_t>(r) % list.size()];
+  return out;
+}
+
+std::string join_fractions(const std::vector<double>& v) {
+  std::string s;
+  char buf[16];
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    std::snprintf(buf, sizeof buf, "%s%.2f", i ? "," : "", v[i]);
+    s += buf;
+  }
+  return s;
+}
+
 // Prints the table and writes the JSON file (root only).
-void report(const Options& opt, const std::vector<Variant>& variants, int ranks) {
+void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
+            const std::vector<double>& active) {
   const double base = variants.empty() ? 0 : variants[0].series.composite_median();
   std::printf(
-      "numacomp bench: %d ranks, %lldx%lld, %s mode, active %.2f, %d frame(s) after %d warmup\n",
+      "numacomp bench: %d ranks, %lldx%lld, %s mode, active %s%s%s, %d frame(s) after %d warmup\n",
       ranks, static_cast<long long>(opt.width), static_cast<long long>(opt.height),
-      opt.mode.c_str(), opt.active, opt.frames, opt.warmup);
+      opt.mode.c_str(), join_fractions(active).c_str(), opt.scene.empty() ? "" : " scene ",
+      opt.scene.c_str(), opt.frames, opt.warmup);
   std::printf("  times are the max over ranks of one frame; median and min over frames\n");
   std::printf("  %-34s %-10s %21s %21s %13s %7s\n", "variant", "k", "composite ms med/min",
               "gather ms med/min", "sent/frame", "ratio");
@@ -183,9 +225,9 @@ void report(const Options& opt, const std::vector<Variant>& variants, int ranks)
   }
   std::fflush(stdout);
   if (!opt.json.empty()) {
-    nlohmann::json j{{"ranks", ranks},       {"width", opt.width},   {"height", opt.height},
-                     {"mode", opt.mode},     {"active", opt.active}, {"frames", opt.frames},
-                     {"warmup", opt.warmup}, {"seed", opt.seed},     {"variants", jv}};
+    nlohmann::json j{{"ranks", ranks},       {"width", opt.width}, {"height", opt.height},
+                     {"mode", opt.mode},     {"active", active},   {"frames", opt.frames},
+                     {"warmup", opt.warmup}, {"seed", opt.seed},   {"variants", jv}};
     write_json_atomically(opt.json, j);
   }
 }
@@ -200,7 +242,7 @@ int run_gpu(const Options& opt, Mode mode) {
     o.width = opt.width;
     o.height = opt.height;
     o.mode = mode;
-    o.active = opt.active;
+    o.active = active_fractions(opt, comm_size(comm)).at(0);
     o.frames = opt.frames;
     o.warmup = opt.warmup;
     o.precision = parse_color_format(split_commas(opt.precisions, "--precision").at(0));
@@ -239,8 +281,11 @@ int run(const Options& opt) {
   });
   if (opt.device == "gpu") return run_gpu(opt, mode);
   Image input;
+  std::vector<double> active;
   agree(comm, [&] {
-    input = synthetic_part(opt.width, opt.height, mode, opt.active, rank, ranks, opt.seed);
+    active = active_fractions(opt, ranks);
+    input = synthetic_part(opt.width, opt.height, mode, active[static_cast<std::size_t>(rank)],
+                           rank, ranks, opt.seed);
   });
   std::vector<Variant> variants = make_variants(comm, opt, mode, input);
   input = Image();  // every variant has its own copy
@@ -256,7 +301,7 @@ int run(const Options& opt) {
 
   // The root reports; agreed, so a failure to write the JSON file ends every rank the same way.
   agree(comm, [&] {
-    if (rank == opt.root) report(opt, variants, ranks);
+    if (rank == opt.root) report(opt, variants, ranks, active);
   });
   return 0;
 }
@@ -293,8 +338,17 @@ Command register_bench(CLI::App& app) {
   sub->add_option("--warmup", opt->warmup, "Unmeasured frames per variant first")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
-  sub->add_option("--active", opt->active, "Fraction of each rank's pixels that are not empty")
-      ->check(CLI::Range(0.0, 1.0))
+  sub->add_option(
+         "--active", opt->active,
+         "Fraction of pixels that are not empty: one for every rank, or R0,R1,... per rank")
+      ->delimiter(',')
+      ->capture_default_str();
+  sub->add_option("--scene", opt->scene,
+                  "scale1 or scale2: the seed paper's per-GPU active ratios (10/15/17/24% and "
+                  "18/30/33/43%), instead of --active");
+  sub->add_option(
+         "--encoding", opt->encodings,
+         "Comma-separated encodings to compare: dense (every pixel), sparse (active pixels)")
       ->capture_default_str();
   sub->add_option("--root", opt->root, "Rank that gathers the result")->capture_default_str();
   sub->add_option("--seed", opt->seed, "Seed of the synthetic images")->capture_default_str();

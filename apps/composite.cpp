@@ -2,6 +2,7 @@
 // the root writes the result. Every check that can fail on some ranks only (a missing file, a
 // different display window, no Z channel) is agreed on first, so all ranks report the same error
 // and exit instead of leaving the others blocked in the compositor.
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <memory>
@@ -55,9 +56,10 @@ Mode decide_mode(const std::string& requested, const std::vector<Window>& all,
                           " has none); pass --mode over to blend them in --order");
   }
   const Mode m = parse_mode(requested);
-  if (m == Mode::z && without_z >= 0)
-    throw CollectiveError("--mode z needs a Z channel in every input, but " + file(without_z) +
-                          " (rank " + std::to_string(without_z) + ") has none");
+  if (m != Mode::over && without_z >= 0)
+    throw CollectiveError("--mode " + std::string(to_string(m)) +
+                          " needs a Z channel in every input, but " + file(without_z) + " (rank " +
+                          std::to_string(without_z) + ") has none");
   return m;
 }
 
@@ -94,16 +96,23 @@ int run(const Options& opt) {
 
   // In over mode a Z channel in the files plays no part.
   ImageDesc in_desc = file.image.desc();
-  in_desc.depth = co.mode == Mode::z;
+  in_desc.depth = co.mode != Mode::over;
   const ConstImageView input(in_desc, file.image.view().color(),
                              in_desc.depth ? file.image.view().depth() : nullptr);
   // Float output holds every precision's values exactly (rgba8's v/255 and half both widen
   // exactly); the file stores half for rgba16f.
   Image result;
   if (rank == co.root)
-    result = Image(ImageDesc{width, height, ColorFormat::rgba32f, co.mode == Mode::z});
+    result = Image(ImageDesc{width, height, ColorFormat::rgba32f, co.mode != Mode::over});
+  // The EXR data window is the valid region: nothing outside it is read, sent or blended.
+  // (Clipped to the display window, which the image covers.)
+  const std::int64_t x0 = std::clamp<std::int64_t>(file.data_x, 0, width),
+                     y0 = std::clamp<std::int64_t>(file.data_y, 0, height),
+                     x1 = std::clamp<std::int64_t>(file.data_x + file.data_width, x0, width),
+                     y1 = std::clamp<std::int64_t>(file.data_y + file.data_height, y0, height);
+  const Rect valid{x0, y0, x1 - x0, y1 - y0};
   const FrameSeries series = composite_frames(
-      comp, input, rank == co.root ? result.view() : ImageView{}, opt.flags.frames);
+      comp, input, rank == co.root ? result.view() : ImageView{}, opt.flags.frames, valid);
 
   agree(comm, [&] {
     if (rank != co.root) return;

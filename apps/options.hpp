@@ -11,6 +11,7 @@
 #include "apps/stats.hpp"
 #include "collectives/compositor.hpp"
 #include "collectives/plan.hpp"
+#include "collectives/sparse.hpp"
 #include "runtime/error.hpp"
 #include "runtime/image.hpp"
 
@@ -25,10 +26,17 @@ struct CompositeFlags {
   int frames = 1;
   std::string stats;
   std::string transport;  // empty: NUMACOMP_TRANSPORT, else auto
+  std::string encoding = "sparse";
+  std::string wire_color;  // empty: the precision
+  std::string wire_depth = "f32";
+  std::vector<double> depth_range;  // near, far (needed by u16/u24 wire depth)
+  bool opaque = false;
+  bool interleave = false;
+  std::string sanitize = "off";
 };
 
 inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::string& mode_help) {
-  sub->add_option("--mode", f.mode, mode_help)->check(CLI::IsMember({"z", "over"}));
+  sub->add_option("--mode", f.mode, mode_help)->check(CLI::IsMember({"z", "over", "depth"}));
   sub->add_option("--order", f.order,
                   "Visibility order front to back for over mode, a permutation of 0..P-1 such as "
                   "3,1,0,2 (default 0,1,...,P-1)");
@@ -52,6 +60,30 @@ inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::str
          "auto (shared memory between ranks of one host, MPI messages between hosts), mpi or "
          "shm; default NUMACOMP_TRANSPORT or auto")
       ->check(CLI::IsMember({"auto", "mpi", "shm"}));
+  sub->add_option("--encoding", f.encoding,
+                  "sparse: only active pixels travel (runs; never more than dense plus a header), "
+                  "dense: every pixel")
+      ->check(CLI::IsMember({"dense", "sparse"}))
+      ->capture_default_str();
+  sub->add_option("--wire-color", f.wire_color,
+                  "Colour precision on the wire when narrower than --precision: rgba8 or rgba16f")
+      ->check(CLI::IsMember({"rgba8", "rgba16f", "rgba32f"}));
+  sub->add_option("--wire-depth", f.wire_depth,
+                  "Depth on the wire: f32, or u16/u24 quantised over --depth-range (z mode)")
+      ->check(CLI::IsMember({"f32", "u16", "u24"}))
+      ->capture_default_str();
+  sub->add_option("--depth-range", f.depth_range, "near,far: the depth range u16/u24 quantise")
+      ->expected(2)
+      ->delimiter(',');
+  sub->add_flag("--opaque", f.opaque,
+                "z mode: every fragment is opaque, so colour travels without alpha");
+  sub->add_flag("--interleave", f.interleave,
+                "Deal image rows round-robin over ranks so clustered active pixels balance");
+  sub->add_option("--sanitize", f.sanitize,
+                  "NaN/infinite colour in an input: off (an error), zero (replace values), empty "
+                  "(drop the pixel)")
+      ->check(CLI::IsMember({"off", "zero", "empty"}))
+      ->capture_default_str();
 }
 
 // Turns the flags into CompositeOptions (mode set by the caller). Collective: every rank throws the
@@ -71,6 +103,16 @@ inline CompositeOptions resolve_composite_flags(MPI_Comm comm, const CompositeFl
                   std::to_string(ranks - 1) + ")");
     o.root = f.root;
     o.transport = f.transport;
+    o.encoding = parse_encoding(f.encoding);
+    if (!f.wire_color.empty()) o.wire_color = parse_color_format(f.wire_color);
+    o.wire_depth = parse_depth_wire(f.wire_depth);
+    if (!f.depth_range.empty()) {
+      o.depth_near = f.depth_range[0];
+      o.depth_far = f.depth_range[1];
+    }
+    o.opaque = f.opaque;
+    o.interleave = f.interleave;
+    o.sanitize = parse_sanitize(f.sanitize);
     if (rank == o.root) {
       for (const std::string& out : root_outputs)
         if (!out.empty()) check_output_path(out, "output");
@@ -82,13 +124,13 @@ inline CompositeOptions resolve_composite_flags(MPI_Comm comm, const CompositeFl
 
 // The frames loop: composites `frames` times and reduces each frame's statistics over ranks.
 inline FrameSeries composite_frames(Compositor& comp, const ConstImageView& input,
-                                    const ImageView& output, int frames) {
+                                    const ImageView& output, int frames, const Rect& valid) {
   FrameSeries series;
   for (int f = 0; f < frames; ++f) {
     // Start every frame together, so a rank that arrives late does not charge its lateness to
     // the others' composite time.
     MPI_Barrier(comp.comm());
-    series.add(reduce_stats(comp.comm(), comp.composite(input, output)));
+    series.add(reduce_stats(comp.comm(), comp.composite(input, output, valid)));
   }
   return series;
 }
@@ -108,6 +150,9 @@ inline nlohmann::json stats_json(const Compositor& comp, const FrameSeries& s, s
   j["root"] = o.root;
   j["precision"] = std::string(to_string(o.precision));
   j["transport"] = std::string(comp.transport_name());
+  j["encoding"] = std::string(to_string(o.encoding));
+  j["wire_color"] = std::string(to_string(o.wire_color.value_or(o.precision)));
+  j["wire_depth"] = std::string(to_string(o.wire_depth));
   j["frames"] = s.frames();
   j["composite_ms"] = s.composite_median();
   j["gather_ms"] = s.gather_median();

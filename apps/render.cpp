@@ -74,7 +74,8 @@ std::vector<Image> gather_parts(MPI_Comm comm, int root, const Image& part) {
 // blends; 4 P units in the last place is far above that growth for the P this demo runs and far
 // below what a wrong order or a lost piece gives (hundreds to millions of units).
 bool check_passes(Mode mode, const ErrorStats& e, ColorFormat precision, int ranks) {
-  if (mode == Mode::z) return e.max_abs == 0 && e.depth_mismatches == 0;
+  // (The result is float; an rgba8 value v is float(v / 255), within 2^-25 of the exact v / 255.)
+  if (mode == Mode::z) return e.max_abs <= std::ldexp(1.0, -24) && e.depth_mismatches == 0;
   return e.max_abs <= 4.0 * ranks * unit_in_last_place(precision);
 }
 
@@ -89,6 +90,8 @@ int run(const Options& opt) {
   co.mode = opt.flags.mode.empty() ? Mode::z : parse_mode(opt.flags.mode);
   Scene scene;
   agree(comm, [&] {
+    if (co.mode == Mode::depth)
+      throw Error("numacomp render draws z or over scenes, not depth only");
     if (opt.width <= 0 || opt.height <= 0)
       throw Error("--width and --height must be positive, got " + std::to_string(opt.width) + "x" +
                   std::to_string(opt.height));
@@ -124,7 +127,8 @@ int run(const Options& opt) {
   if (rank == co.root)
     result = Image(ImageDesc{opt.width, opt.height, ColorFormat::rgba32f, co.mode == Mode::z});
   const FrameSeries series =
-      composite_frames(comp, part, rank == co.root ? result.view() : ImageView{}, opt.flags.frames);
+      composite_frames(comp, part, rank == co.root ? result.view() : ImageView{}, opt.flags.frames,
+                       Rect::full(part.desc().width, part.desc().height));
 
   ErrorStats err;
   double err_ulp = 0;  // max_abs in units of the precision (compare() uses the output's, float)
