@@ -97,7 +97,10 @@ void add_accuracy_options(CLI::App* sub, AccuracyOptions& o, bool common) {
     sub->add_option("--seed", o.seed, "Seed of the scenes")->capture_default_str();
     sub->add_option("--json", o.json, "Write the results as JSON to this file (root)");
   }
-  sub->add_option("--scene", o.scenes, "Comma-separated scenes: random, volume, mesh")
+  sub->add_option("--scene", o.scenes,
+                  "Comma-separated scenes: random, volume, mesh (with bench --accuracy); scale1 or "
+                  "scale2, the seed paper's per-GPU active ratios 10/15/17/24% and 18/30/33/43% "
+                  "(plain bench)")
       ->capture_default_str();
   sub->add_option("--variant", o.variants,
                   "Comma-separated variants PRECISION[/wire=FORMAT][/depth=u16|u24][/opaque]"

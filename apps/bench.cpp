@@ -343,9 +343,6 @@ Command register_bench(CLI::App& app) {
          "Fraction of pixels that are not empty: one for every rank, or R0,R1,... per rank")
       ->delimiter(',')
       ->capture_default_str();
-  sub->add_option("--scene", opt->scene,
-                  "scale1 or scale2: the seed paper's per-GPU active ratios (10/15/17/24% and "
-                  "18/30/33/43%), instead of --active");
   sub->add_option(
          "--encoding", opt->encodings,
          "Comma-separated encodings to compare: dense (every pixel), sparse (active pixels)")
@@ -359,7 +356,12 @@ Command register_bench(CLI::App& app) {
                 "time, bytes and error against the float64 reference side by side, with a plot");
   add_accuracy_options(sub, *acc, false);
   return [opt, acc, sub] {
-    if (!opt->accuracy) return run(*opt);
+    if (!opt->accuracy) {
+      // --scene is shared with --accuracy: here it names the seed paper's scale1 or scale2.
+      Options o = *opt;
+      if (sub->count("--scene")) o.scene = acc->scenes.empty() ? "" : acc->scenes.front();
+      return run(o);
+    }
     AccuracyOptions a = *acc;
     a.width = opt->width;
     a.height = opt->height;

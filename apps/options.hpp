@@ -33,6 +33,8 @@ struct CompositeFlags {
   bool opaque = false;
   bool interleave = false;
   std::string sanitize = "off";
+  bool locality = false;
+  std::string topology;  // hwloc XML or `numacomp topo --save` file; empty: NUMACOMP_TOPOLOGY
 };
 
 inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::string& mode_help) {
@@ -84,6 +86,11 @@ inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::str
                   "(drop the pixel)")
       ->check(CLI::IsMember({"off", "zero", "empty"}))
       ->capture_default_str();
+  sub->add_flag("--locality", f.locality,
+                "Order ranks by the machine's PCIe/NVLink tree (z mode) and choose k bottom-up, so "
+                "the rounds that move the most pixels stay under one switch (see numacomp topo)");
+  sub->add_option("--topology", f.topology,
+                  "With --locality: plan for this hwloc XML machine instead of the one running");
 }
 
 // Turns the flags into CompositeOptions (mode set by the caller). Collective: every rank throws the
@@ -113,6 +120,8 @@ inline CompositeOptions resolve_composite_flags(MPI_Comm comm, const CompositeFl
     o.opaque = f.opaque;
     o.interleave = f.interleave;
     o.sanitize = parse_sanitize(f.sanitize);
+    o.locality = f.locality || !f.topology.empty();
+    o.topology_file = f.topology;
     if (rank == o.root) {
       for (const std::string& out : root_outputs)
         if (!out.empty()) check_output_path(out, "output");

@@ -6,8 +6,10 @@
 #include <cmath>
 #include <cstring>
 
+#include "collectives/schedule.hpp"
 #include "runtime/config.hpp"
 #include "runtime/error.hpp"
+#include "runtime/topology.hpp"
 
 namespace numacomp {
 
@@ -92,6 +94,8 @@ std::string fingerprint(std::int64_t w, std::int64_t h, const CompositeOptions& 
   add(std::to_string(std::bit_cast<std::uint64_t>(o.depth_far)));
   add(o.opaque ? "opaque" : "-");
   add(o.interleave ? "interleave" : "-");
+  add(o.locality ? "locality" : "-");
+  add(o.topology_file);
   add("sanitize");
   add(to_string(o.sanitize));
   add("order");
@@ -136,6 +140,17 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
   MPI_Comm_rank(comm_, &rank_);
   MPI_Comm_size(comm_, &size_);
   try {
+    // Locality (seed paper 4.1): the machine's tree orders the ranks and picks k bottom-up. In over
+    // mode the caller's visibility order stands (correctness first) and only k follows the tree.
+    std::vector<int> order = opts.order, k_topology;
+    if (opts.locality) {
+      TopologyConfig tc = TopologyConfig::from(env);
+      if (!opts.topology_file.empty()) tc.xml_file = opts.topology_file;
+      const Topology topo = discover_topology(comm_, tc);
+      if (order.empty() && opts.mode != Mode::over) order = locality_order(topo);
+      if (opts.strategy.kind == Strategy::Kind::automatic)
+        k_topology = choose_k_bottom_up(topo, order.empty() ? identity_order(size_) : order, size_);
+    }
     agree(comm_, [&] {
       if (width < 0 || height < 0)
         throw Error("image size " + std::to_string(width) + "x" + std::to_string(height) +
@@ -146,7 +161,8 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
       if (opts_.transport != "auto" && opts_.transport != "mpi" && opts_.transport != "shm")
         throw Error("unknown transport '" + opts_.transport + "' (expected auto, mpi or shm)");
       check_options(opts_);
-      plan_ = make_plan(size_, resolve_k(opts.strategy, size_), opts.order, width * height);
+      plan_ = make_plan(size_, k_topology.empty() ? resolve_k(opts.strategy, size_) : k_topology,
+                        order, width * height);
     });
     // Every rank passed its own checks; now make sure they all asked for the same thing.
     agree_on_value(comm_,

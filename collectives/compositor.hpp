@@ -55,6 +55,13 @@ struct CompositeOptions {
   // NaN or infinite colour/alpha in an input: an error naming the rank and pixel count (off), or
   // replaced in a private copy of the input by the given rule (runtime/sanitize.hpp).
   Sanitize sanitize = Sanitize::off;
+
+  // --- Topology (collectives/schedule.hpp). With locality, the machine's PCIe/NVLink tree (read
+  // with hwloc, or topology_file / NUMACOMP_TOPOLOGY) orders the ranks as its leaves left to right
+  // in z and depth mode, so the first rounds, which move the most pixels, stay under one switch,
+  // and `auto` picks k bottom-up. Depth ties then resolve in that order.
+  bool locality = false;
+  std::string topology_file;
 };
 
 struct FrameStats {

@@ -208,7 +208,7 @@ endforeach()
 # --- the benchmark: every variant measured and reported ---------------------------------------------
 cli_case(bench.z NP 4 WORKDIR ${CLI_WORK}/out.bench.z
          CMD ${mpirun4} bench --width 64 --height 48 --frames 3 --warmup 1
-             --strategy bswap,direct,radixk:2,2 --precision rgba8,rgba32f
+             --strategy bswap,direct,radixk:2,2 --precision rgba8,rgba32f --encoding dense
              --json ${CLI_WORK}/out.bench.z/bench.json
          EXPECT_OUT_ONCE "radixk:2,2 rgba8"
          JSON ${CLI_WORK}/out.bench.z/bench.json
@@ -217,6 +217,14 @@ cli_case(bench.z NP 4 WORKDIR ${CLI_WORK}/out.bench.z
                      variants.5.frames=3)
 cli_case(bench.over.sparse NP 3 WORKDIR ${CLI_WORK}/out.bench.over
          CMD ${mpirun3} bench --width 40 --height 30 --frames 2 --warmup 0 --mode over
-             --active 0.3 --strategy auto,direct --json ${CLI_WORK}/out.bench.over/bench.json
+             --active 0.3,0.1,0.5 --strategy auto,direct --encoding sparse
+             --json ${CLI_WORK}/out.bench.over/bench.json
          JSON ${CLI_WORK}/out.bench.over/bench.json
-         JSON_EXPECT ranks=3 mode=over "#variants=2" variants.1.k.0=3)
+         JSON_EXPECT ranks=3 mode=over "#variants=2" variants.1.k.0=3 variants.0.encoding=sparse)
+# The seed paper's Scale-1 active ratios, dense against sparse: sparse must send fewer bytes.
+cli_case(bench.scale1 NP 4 WORKDIR ${CLI_WORK}/out.bench.scale1
+         CMD ${mpirun4} bench --width 64 --height 64 --frames 2 --warmup 0 --scene scale1
+             --strategy bswap --json ${CLI_WORK}/out.bench.scale1/bench.json
+         EXPECT_OUT_ONCE "active 0.10,0.15,0.17,0.24"
+         JSON ${CLI_WORK}/out.bench.scale1/bench.json
+         JSON_EXPECT "#variants=2" variants.0.encoding=dense variants.1.encoding=sparse)
