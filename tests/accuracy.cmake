@@ -9,8 +9,6 @@
 #    accumulated opacity within the derived bound per format, and 8-bit drift;
 #  - accuracy.bench.npP: `numacomp bench --accuracy` end to end (table, JSON, PNG plot);
 #  - accuracy.nan.npP: NaN / infinite colour is an error on every rank, or sanitised on request
-#    (built only once CompositeOptions has the `sanitize` field, i.e. the engine calls
-#    runtime/sanitize.hpp; see docs/ACCURACY.md).
 
 add_executable(test_accuracy_units test_accuracy_units.cpp)
 target_compile_options(test_accuracy_units PRIVATE ${NUMACOMP_CXX_FLAGS})
@@ -34,16 +32,7 @@ target_compile_options(test_accuracy_bench PRIVATE ${NUMACOMP_CXX_FLAGS})
 target_link_libraries(test_accuracy_bench PRIVATE numacomp_accuracy test_util numacomp_test_main)
 numacomp_add_mpi_test(accuracy.bench test_accuracy_bench RANKS 1 3 4 LABELS accuracy)
 
-# A standalone driver of the accuracy bench (the same options as `numacomp bench --accuracy`),
-# for measurements before the flag is wired and for the runs in docs/ACCURACY.md.
-add_executable(accuracy_bench test_accuracy_driver.cpp)
-target_compile_options(accuracy_bench PRIVATE ${NUMACOMP_CXX_FLAGS})
-target_link_libraries(accuracy_bench PRIVATE numacomp_accuracy)
-
-file(READ ${PROJECT_SOURCE_DIR}/collectives/compositor.hpp _acc_compositor_hpp)
-if(_acc_compositor_hpp MATCHES "Sanitize sanitize")
-  add_executable(test_accuracy_nan test_accuracy_nan.cpp)
-  target_compile_options(test_accuracy_nan PRIVATE ${NUMACOMP_CXX_FLAGS})
-  target_link_libraries(test_accuracy_nan PRIVATE numacomp test_util numacomp_test_main)
-  numacomp_add_mpi_test(accuracy.nan test_accuracy_nan RANKS 1 2 3 4 LABELS accuracy)
-endif()
+add_executable(test_accuracy_nan test_accuracy_nan.cpp)
+target_compile_options(test_accuracy_nan PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(test_accuracy_nan PRIVATE numacomp test_util numacomp_test_main)
+numacomp_add_mpi_test(accuracy.nan test_accuracy_nan RANKS 1 2 3 4 LABELS accuracy)
