@@ -116,21 +116,6 @@ void add_accuracy_options(CLI::App* sub, AccuracyOptions& o, bool common) {
 
 namespace {
 
-std::vector<std::string> split_list(const std::vector<std::string>& args, const char* what) {
-  std::vector<std::string> out;
-  for (const std::string& arg : args) {
-    std::size_t at = 0;
-    while (at <= arg.size()) {
-      std::size_t comma = arg.find(',', at);
-      if (comma == std::string::npos) comma = arg.size();
-      if (comma == at) throw Error(std::string("empty entry in ") + what + " list '" + arg + "'");
-      out.push_back(arg.substr(at, comma - at));
-      at = comma + 1;
-    }
-  }
-  return out;
-}
-
 // One variant of one scene: its compositor, its copy of this rank's input in its precision, the
 // root's output, and what was measured.
 struct Run {

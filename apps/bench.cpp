@@ -64,35 +64,12 @@ struct Variant {
 // is bswap, radixk:2,2 and direct (a bare number continues the radixk before it).
 std::vector<std::string> split_strategies(const std::vector<std::string>& args) {
   std::vector<std::string> out;
-  for (const std::string& arg : args) {
-    std::size_t at = 0;
-    while (at <= arg.size()) {
-      std::size_t comma = arg.find(',', at);
-      if (comma == std::string::npos) comma = arg.size();
-      const std::string tok = arg.substr(at, comma - at);
-      at = comma + 1;
-      if (tok.empty()) throw Error("empty entry in --strategy list '" + arg + "'");
-      if (std::isdigit(static_cast<unsigned char>(tok[0])) && !out.empty() &&
-          out.back().rfind("radixk:", 0) == 0)
-        out.back() += "," + tok;
-      else
-        out.push_back(tok);
-    }
-  }
-  return out;
-}
-
-std::vector<std::string> split_commas(const std::vector<std::string>& args, const char* what) {
-  std::vector<std::string> out;
-  for (const std::string& arg : args) {
-    std::size_t at = 0;
-    while (at <= arg.size()) {
-      std::size_t comma = arg.find(',', at);
-      if (comma == std::string::npos) comma = arg.size();
-      if (comma == at) throw Error(std::string("empty entry in ") + what + " list '" + arg + "'");
-      out.push_back(arg.substr(at, comma - at));
-      at = comma + 1;
-    }
+  for (const std::string& tok : split_list(args, "--strategy")) {
+    if (std::isdigit(static_cast<unsigned char>(tok[0])) && !out.empty() &&
+        out.back().rfind("radixk:", 0) == 0)
+      out.back() += "," + tok;
+    else
+      out.push_back(tok);
   }
   return out;
 }
@@ -107,9 +84,9 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
   std::vector<std::string> transports;
   std::vector<Encoding> encodings;
   agree(comm, [&] {
-    for (const std::string& e : split_commas(opt.encodings, "--encoding"))
+    for (const std::string& e : split_list(opt.encodings, "--encoding"))
       encodings.push_back(parse_encoding(e));
-    for (const std::string& t : split_commas(opt.transports, "--transport")) {
+    for (const std::string& t : split_list(opt.transports, "--transport")) {
       if (t != "auto" && t != "mpi" && t != "shm")
         throw Error("unknown transport '" + t + "' in --transport (expected auto, mpi or shm)");
       transports.push_back(t);
@@ -118,7 +95,7 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
       strategies.push_back(Strategy::parse(s));
       resolve_k(strategies.back(), comm_size(comm));
     }
-    for (const std::string& p : split_commas(opt.precisions, "--precision"))
+    for (const std::string& p : split_list(opt.precisions, "--precision"))
       precisions.push_back(parse_color_format(p));
   });
   std::vector<Variant> variants;
@@ -245,7 +222,7 @@ int run_gpu(const Options& opt, Mode mode) {
     o.active = active_fractions(opt, comm_size(comm)).at(0);
     o.frames = opt.frames;
     o.warmup = opt.warmup;
-    o.precision = parse_color_format(split_commas(opt.precisions, "--precision").at(0));
+    o.precision = parse_color_format(split_list(opt.precisions, "--precision").at(0));
     o.strategy = Strategy::parse(split_strategies(opt.strategies).at(0));
   });
   const DeviceBenchResult r = run_device_bench(comm, o);
@@ -377,7 +354,7 @@ Command register_bench(CLI::App& app) {
         throw CollectiveError("--accuracy takes one --strategy, got " + std::to_string(s.size()));
       a.strategy = s[0];
     }
-    a.transport = split_commas(opt->transports, "--transport").at(0);
+    a.transport = split_list(opt->transports, "--transport").at(0);
     return run_accuracy_bench(MPI_COMM_WORLD, a);
   };
 }

@@ -142,4 +142,21 @@ inline int comm_size(MPI_Comm c) {
   return s;
 }
 
+// Splits comma-separated option values ("a,b" "c" -> a, b, c); an empty entry is an Error naming
+// the option.
+inline std::vector<std::string> split_list(const std::vector<std::string>& args, const char* what) {
+  std::vector<std::string> out;
+  for (const std::string& arg : args) {
+    std::size_t at = 0;
+    while (at <= arg.size()) {
+      std::size_t comma = arg.find(',', at);
+      if (comma == std::string::npos) comma = arg.size();
+      if (comma == at) throw Error(std::string("empty entry in ") + what + " list '" + arg + "'");
+      out.push_back(arg.substr(at, comma - at));
+      at = comma + 1;
+    }
+  }
+  return out;
+}
+
 }  // namespace numacomp::apps

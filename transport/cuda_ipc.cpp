@@ -62,21 +62,8 @@ std::string uuid_of(int device) {
 CudaIpcTransport::CudaIpcTransport(MPI_Comm comm, int virtual_hosts, double timeout_s,
                                    bool allow_ipc)
     : comm_(comm), mpi_(make_mpi_transport(comm)), timeout_s_(timeout_s), allow_ipc_(allow_ipc) {
-  MPI_Comm node;
-  MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node);
-  if (virtual_hosts > 1) {
-    // Cut each host's ranks into contiguous blocks that pretend to be separate hosts (the same rule
-    // as the shm transport, so both agree on which ranks share a host).
-    int nr = 0, ns = 1;
-    MPI_Comm_rank(node, &nr);
-    MPI_Comm_size(node, &ns);
-    MPI_Comm part;
-    MPI_Comm_split(node, static_cast<int>(static_cast<long long>(nr) * virtual_hosts / ns), nr,
-                   &part);
-    MPI_Comm_free(&node);
-    node = part;
-  }
-  host_ = node;
+  // The same rule as the shm transport, so both agree on which ranks share a host.
+  host_ = split_host(comm, virtual_hosts);
   MPI_Comm_size(host_, &host_size_);
   MPI_Comm_rank(host_, &host_me_);
 

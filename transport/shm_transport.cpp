@@ -41,20 +41,7 @@ class ShmTransport final : public Transport {
  public:
   ShmTransport(MPI_Comm comm, int virtual_hosts, double timeout_s)
       : comm_(comm), mpi_(make_mpi_transport(comm)), timeout_s_(timeout_s) {
-    MPI_Comm node;
-    MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node);
-    if (virtual_hosts > 1) {
-      // Cut each host's ranks into contiguous blocks that pretend to be separate hosts.
-      int nr = 0, ns = 1;
-      MPI_Comm_rank(node, &nr);
-      MPI_Comm_size(node, &ns);
-      MPI_Comm part;
-      MPI_Comm_split(node, static_cast<int>(static_cast<long long>(nr) * virtual_hosts / ns), nr,
-                     &part);
-      MPI_Comm_free(&node);
-      node = part;
-    }
-    host_ = node;
+    host_ = split_host(comm, virtual_hosts);
     // Map every communicator rank to its rank on this host (or MPI_UNDEFINED).
     const int n = size();
     std::vector<int> all(static_cast<std::size_t>(n));
@@ -175,6 +162,20 @@ class ShmTransport final : public Transport {
 };
 
 }  // namespace
+
+MPI_Comm split_host(MPI_Comm comm, int virtual_hosts) {
+  MPI_Comm node;
+  MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node);
+  if (virtual_hosts <= 1) return node;
+  int nr = 0, ns = 1;
+  MPI_Comm_rank(node, &nr);
+  MPI_Comm_size(node, &ns);
+  MPI_Comm part;
+  MPI_Comm_split(node, static_cast<int>(static_cast<long long>(nr) * virtual_hosts / ns), nr,
+                 &part);
+  MPI_Comm_free(&node);
+  return part;
+}
 
 std::unique_ptr<Transport> make_shm_transport(MPI_Comm comm, int virtual_hosts, double timeout_s) {
   return std::make_unique<ShmTransport>(comm, virtual_hosts, timeout_s);

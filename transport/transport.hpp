@@ -64,6 +64,11 @@ class Transport {
 // MPI point-to-point (MPI_Isend / MPI_Irecv). Works between any ranks, on one host or several.
 std::unique_ptr<Transport> make_mpi_transport(MPI_Comm comm);
 
+// The ranks of comm that share this rank's host (MPI_Comm_split_type MPI_COMM_TYPE_SHARED), each
+// host's ranks cut into `virtual_hosts` contiguous blocks that pretend to be hosts when it is > 1
+// (for exercising cross-host paths on one machine). Collective; the caller frees the result.
+MPI_Comm split_host(MPI_Comm comm, int virtual_hosts);
+
 // MPI shared memory: ranks of one host (MPI_Comm_split_type, optionally cut into `virtual_hosts`
 // pretend hosts for testing) map each other's exposed memory from MPI_Win_allocate_shared; ranks
 // on different hosts exchange messages over MPI point-to-point.
