@@ -85,6 +85,7 @@ add_library(numacomp
   collectives/compositor.cpp
   transport/mpi_transport.cpp
   transport/shm_transport.cpp
+  transport/progress.cpp
   runtime/config.cpp
   runtime/sanitize.cpp
   runtime/metrics.cpp

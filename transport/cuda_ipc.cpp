@@ -1,9 +1,10 @@
 // CUDA IPC transport (see cuda_ipc.hpp).
 //
-// Memory ordering. Each rank owns one 64-bit progress counter on its own cache line of an
-// MPI_Win_allocate_shared window on its host (ordinary cache-coherent memory mapped into every
-// process of the host; the C++ atomics below are lock-free and address-free, so they order
-// accesses across processes). The chain that makes a writer's device stores visible to a reader:
+// Memory ordering. Each rank owns one 64-bit progress counter (transport/progress.hpp) on its own
+// cache line of an MPI_Win_allocate_shared window on its host (ordinary cache-coherent memory
+// mapped into every process of the host; the C++ atomics below are lock-free and address-free, so
+// they order accesses across processes). The chain that makes a writer's device stores visible to a
+// reader:
 //   1. the writer's kernels store into its exposed device memory on its stream;
 //   2. the writer calls cudaStreamSynchronize: when it returns those kernels have completed, and
 //      completed stores are in the device's memory system (its L2, the point of coherence for
@@ -26,10 +27,7 @@
 #include "transport/cuda_ipc.hpp"
 
 #include <cuda_runtime_api.h>
-#include <sched.h>
 
-#include <atomic>
-#include <chrono>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -40,8 +38,6 @@
 namespace numacomp {
 
 namespace {
-
-constexpr std::size_t kLine = 64;
 
 // What each rank tells the other ranks of its host in expose().
 struct Exposed {
@@ -84,19 +80,7 @@ CudaIpcTransport::CudaIpcTransport(MPI_Comm comm, int virtual_hosts, double time
         h == MPI_UNDEFINED ? "staged via host memory (other host)" : "not set up yet";
   }
 
-  void* mine = nullptr;
-  MPI_Win_allocate_shared(kLine, kLine, MPI_INFO_NULL, host_, &mine, &flag_win_);
-  flags_.resize(static_cast<std::size_t>(host_size_));
-  for (int h = 0; h < host_size_; ++h) {
-    MPI_Aint sz;
-    int du;
-    void* p;
-    MPI_Win_shared_query(flag_win_, h, &sz, &du, &p);
-    flags_[static_cast<std::size_t>(h)] = static_cast<std::uint64_t*>(p);
-  }
-  std::atomic_ref<std::uint64_t>(*static_cast<std::uint64_t*>(mine))
-      .store(0, std::memory_order_release);
-  MPI_Barrier(host_);  // counters are zero before anybody reads one
+  flags_ = std::make_unique<ProgressFlags>(host_, timeout_s_);
 }
 
 CudaIpcTransport::~CudaIpcTransport() {
@@ -109,7 +93,7 @@ CudaIpcTransport::~CudaIpcTransport() {
     MPI_Barrier(host_);
     cudaFree(exposed_);
   }
-  MPI_Win_free(&flag_win_);
+  flags_.reset();
   MPI_Comm_free(&host_);
 }
 
@@ -247,34 +231,14 @@ const std::byte* CudaIpcTransport::peer_memory(int peer) const {
 }
 
 void CudaIpcTransport::publish(std::uint64_t stage) {
-  std::atomic_ref<std::uint64_t>(*flags_[static_cast<std::size_t>(host_me_)])
-      .store(stage, std::memory_order_release);
+  flags_->publish(stage);
 }
 
 void CudaIpcTransport::await(int peer, std::uint64_t stage) {
   if (!same_host(peer))
     throw Error("cuda-ipc transport: rank " + std::to_string(rank()) +
                 " cannot await progress of rank " + std::to_string(peer) + " on another host");
-  std::atomic_ref<std::uint64_t> flag(
-      *flags_[static_cast<std::size_t>(peers_[static_cast<std::size_t>(peer)].host_rank)]);
-  if (flag.load(std::memory_order_acquire) >= stage) return;
-  const auto start = std::chrono::steady_clock::now();
-  for (unsigned spins = 1;; ++spins) {
-    if (flag.load(std::memory_order_acquire) >= stage) return;
-    // Oversubscribed ranks must give the core to the peer they wait for.
-    sched_yield();
-    if ((spins & 1023u) == 0) {
-      // Let MPI progress this rank's pending messages to staged peers while it waits.
-      int pending = 0;
-      MPI_Iprobe(MPI_ANY_SOURCE, MPI_ANY_TAG, comm_, &pending, MPI_STATUS_IGNORE);
-      if (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() >
-          timeout_s_)
-        throw Error("cuda-ipc transport: rank " + std::to_string(rank()) + " waited more than " +
-                    std::to_string(timeout_s_) + " s for rank " + std::to_string(peer) +
-                    " to reach stage " + std::to_string(stage) + " (it is at " +
-                    std::to_string(flag.load()) + ")");
-    }
-  }
+  flags_->await(peers_[static_cast<std::size_t>(peer)].host_rank, stage, comm_, rank(), peer);
 }
 
 std::string CudaIpcTransport::path(int peer) const {

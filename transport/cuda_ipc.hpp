@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "transport/progress.hpp"
 #include "transport/transport.hpp"
 
 namespace numacomp {
@@ -75,9 +76,8 @@ class CudaIpcTransport final : public Transport {
   bool allow_ipc_;
   MPI_Comm host_ = MPI_COMM_NULL;
   int host_size_ = 1, host_me_ = 0;
-  MPI_Win flag_win_ = MPI_WIN_NULL;
-  std::vector<std::uint64_t*> flags_;  // by host rank
-  std::vector<Peer> peers_;            // by communicator rank
+  std::unique_ptr<ProgressFlags> flags_;
+  std::vector<Peer> peers_;  // by communicator rank
   void* exposed_ = nullptr;
 };
 

@@ -2,25 +2,18 @@
 // MPI_Win_allocate_shared once; peers read it in place. Messages (and peers on other hosts) go
 // over the MPI point-to-point transport this one wraps.
 //
-// Memory ordering. Each rank owns one 64-bit progress counter on its own cache line in a second
-// shared window. publish(s) is a release store of s after the rank's plain stores to its exposed
-// memory; await(peer, s) spins on an acquire load of the peer's counter until it reaches s. The
-// release/acquire pair on the same location makes every store before the publish happen-before
-// every load after the await, across processes, because MPI_Win_allocate_shared memory is
-// ordinary cache-coherent memory mapped into both address spaces (MPI's unified memory model) and
-// the C++ atomics operate on that memory (lock-free 64-bit atomics are address-free). Readers never
-// write a peer's memory, and the engine never writes a range a peer may still read in the same
-// stage (see collectives/compositor.cpp), so no further fences are needed; the engine ends each
-// frame with a barrier so no rank overwrites its memory while a peer still reads it.
-#include <sched.h>
+// Memory ordering: the progress counters of transport/progress.hpp (a release store after this
+// rank's writes, an acquire load before a peer's reads). Readers never write a peer's memory, and
+// the engine never writes a range a peer may still read in the same stage (see
+// collectives/compositor.cpp); it ends each frame with a barrier so no rank overwrites its memory
+// while a peer still reads it.
 
-#include <atomic>
-#include <chrono>
 #include <cstdio>
 #include <string>
 #include <vector>
 
 #include "runtime/error.hpp"
+#include "transport/progress.hpp"
 #include "transport/transport.hpp"
 
 namespace numacomp {
@@ -55,26 +48,12 @@ class ShmTransport final : public Transport {
     MPI_Group_free(&g_host);
     MPI_Comm_size(host_, &host_size_);
 
-    MPI_Info info = noncontig_info();
-    void* mine = nullptr;
-    MPI_Win_allocate_shared(kLine, kLine, info, host_, &mine, &flag_win_);
-    MPI_Info_free(&info);
-    flags_.resize(static_cast<std::size_t>(host_size_));
-    for (int h = 0; h < host_size_; ++h) {
-      MPI_Aint sz;
-      int du;
-      void* p;
-      MPI_Win_shared_query(flag_win_, h, &sz, &du, &p);
-      flags_[static_cast<std::size_t>(h)] = static_cast<std::uint64_t*>(p);
-    }
-    std::atomic_ref<std::uint64_t>(*static_cast<std::uint64_t*>(mine))
-        .store(0, std::memory_order_release);
-    MPI_Barrier(host_);  // counters are zero before anybody reads one
+    flags_ = std::make_unique<ProgressFlags>(host_, timeout_s_);
   }
 
   ~ShmTransport() override {
     if (data_win_ != MPI_WIN_NULL) MPI_Win_free(&data_win_);
-    MPI_Win_free(&flag_win_);
+    flags_.reset();
     MPI_Comm_free(&host_);
   }
 
@@ -124,29 +103,10 @@ class ShmTransport final : public Transport {
     return peers_[static_cast<std::size_t>(host_rank_[static_cast<std::size_t>(peer)])];
   }
 
-  void publish(std::uint64_t stage) override {
-    const int me = host_rank_[static_cast<std::size_t>(rank())];
-    std::atomic_ref<std::uint64_t>(*flags_[static_cast<std::size_t>(me)])
-        .store(stage, std::memory_order_release);
-  }
+  void publish(std::uint64_t stage) override { flags_->publish(stage); }
 
   void await(int peer, std::uint64_t stage) override {
-    std::atomic_ref<std::uint64_t> flag(
-        *flags_[static_cast<std::size_t>(host_rank_[static_cast<std::size_t>(peer)])]);
-    if (flag.load(std::memory_order_acquire) >= stage) return;
-    const auto start = std::chrono::steady_clock::now();
-    for (unsigned spins = 0;; ++spins) {
-      if (flag.load(std::memory_order_acquire) >= stage) return;
-      // Oversubscribed ranks must give the core to the peer they wait for.
-      sched_yield();
-      if ((spins & 1023u) == 0 &&
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() >
-              timeout_s_)
-        throw Error("shm transport: rank " + std::to_string(rank()) + " waited more than " +
-                    std::to_string(timeout_s_) + " s for rank " + std::to_string(peer) +
-                    " to reach stage " + std::to_string(stage) + " (it is at " +
-                    std::to_string(flag.load()) + ")");
-    }
+    flags_->await(host_rank_[static_cast<std::size_t>(peer)], stage, comm_, rank(), peer);
   }
 
  private:
@@ -156,8 +116,8 @@ class ShmTransport final : public Transport {
   MPI_Comm host_ = MPI_COMM_NULL;
   int host_size_ = 1;
   std::vector<int> host_rank_;  // communicator rank -> rank on this host, or MPI_UNDEFINED
-  MPI_Win flag_win_ = MPI_WIN_NULL, data_win_ = MPI_WIN_NULL;
-  std::vector<std::uint64_t*> flags_;
+  MPI_Win data_win_ = MPI_WIN_NULL;
+  std::unique_ptr<ProgressFlags> flags_;
   std::vector<const std::byte*> peers_;
 };
 

@@ -1,0 +1,68 @@
+#include "transport/progress.hpp"
+
+#include <sched.h>
+
+#include <atomic>
+#include <chrono>
+#include <string>
+
+#include "runtime/error.hpp"
+
+namespace numacomp {
+
+ProgressFlags::ProgressFlags(MPI_Comm host, double timeout_s) : timeout_s_(timeout_s) {
+  constexpr MPI_Aint kLine = 64;
+  int n = 1;
+  MPI_Comm_rank(host, &me_);
+  MPI_Comm_size(host, &n);
+  // Each rank's line separately, so first touch places it on that rank's NUMA node.
+  MPI_Info info;
+  MPI_Info_create(&info);
+  MPI_Info_set(info, "alloc_shared_noncontig", "true");
+  void* mine = nullptr;
+  MPI_Win_allocate_shared(kLine, kLine, info, host, &mine, &win_);
+  MPI_Info_free(&info);
+  flags_.resize(static_cast<std::size_t>(n));
+  for (int h = 0; h < n; ++h) {
+    MPI_Aint sz;
+    int du;
+    void* p;
+    MPI_Win_shared_query(win_, h, &sz, &du, &p);
+    flags_[static_cast<std::size_t>(h)] = static_cast<std::uint64_t*>(p);
+  }
+  std::atomic_ref<std::uint64_t>(*static_cast<std::uint64_t*>(mine))
+      .store(0, std::memory_order_release);
+  MPI_Barrier(host);  // counters are zero before anybody reads one
+}
+
+ProgressFlags::~ProgressFlags() {
+  if (win_ != MPI_WIN_NULL) MPI_Win_free(&win_);
+}
+
+void ProgressFlags::publish(std::uint64_t stage) {
+  std::atomic_ref<std::uint64_t>(*flags_[static_cast<std::size_t>(me_)])
+      .store(stage, std::memory_order_release);
+}
+
+void ProgressFlags::await(int host_rank, std::uint64_t stage, MPI_Comm progress, int who,
+                          int peer) const {
+  std::atomic_ref<std::uint64_t> flag(*flags_.at(static_cast<std::size_t>(host_rank)));
+  if (flag.load(std::memory_order_acquire) >= stage) return;
+  const auto start = std::chrono::steady_clock::now();
+  for (unsigned spins = 1;; ++spins) {
+    if (flag.load(std::memory_order_acquire) >= stage) return;
+    sched_yield();
+    if ((spins & 1023u) == 0) {
+      int pending = 0;
+      MPI_Iprobe(MPI_ANY_SOURCE, MPI_ANY_TAG, progress, &pending, MPI_STATUS_IGNORE);
+      if (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() >
+          timeout_s_)
+        throw Error("rank " + std::to_string(who) + " waited more than " +
+                    std::to_string(timeout_s_) + " s for rank " + std::to_string(peer) +
+                    " to reach stage " + std::to_string(stage) + " (it is at " +
+                    std::to_string(flag.load()) + ")");
+    }
+  }
+}
+
+}  // namespace numacomp
