@@ -5,19 +5,19 @@
 #include <mpi.h>
 
 #include <algorithm>
-#include <atomic>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <string>
 #include <vector>
 
-#include <unistd.h>
 
 #include <nlohmann/json.hpp>
 
 #include "collectives/compositor.hpp"
+#include "collectives/plan.hpp"
 #include "runtime/error.hpp"
+#include "runtime/image_io.hpp"
 
 namespace numacomp::apps {
 
@@ -66,8 +66,9 @@ inline std::string replace_rank(std::string pattern, int rank) {
 
 inline std::string k_to_string(const std::vector<int>& k) {
   std::string s = "[";
-  for (std::size_t i = 0; i < k.size(); ++i) s += (i ? "," : "") + std::to_string(k[i]);
-  return s + "]";
+  s += join_ints(k);
+  s += ']';
+  return s;
 }
 
 // What a k-vector amounts to at P ranks, for summaries: binary swap, direct send or radix-k.
@@ -99,32 +100,12 @@ inline void check_output_path(const std::string& path, const std::string& what) 
 // the whole file or none. Throws Error naming the file.
 inline void write_text_atomically(const std::string& path, const std::string& text) {
   check_output_path(path, "file");
-  static std::atomic<unsigned> counter{0};
-  const std::filesystem::path p(path);
-  // Appended piecewise: GCC 12 warns (-Wrestrict, a false positive) on "." + std::string.
-  std::string name(1, '.');
-  name += p.filename().string();
-  name += ".tmp.";
-  name += std::to_string(::getpid());
-  name += '.';
-  name += std::to_string(counter++);
-  const std::filesystem::path tmp = p.parent_path() / name;
-  std::error_code ec;
-  {
+  write_file_atomically(path, [&](const std::string& tmp) {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     out << text;
     out.close();
-    if (!out) {
-      std::filesystem::remove(tmp, ec);
-      throw Error("cannot write " + path + ": write failed");
-    }
-  }
-  std::filesystem::rename(tmp, p, ec);
-  if (ec) {
-    std::error_code ignored;
-    std::filesystem::remove(tmp, ignored);
-    throw Error("cannot write " + path + ": " + ec.message());
-  }
+    if (!out) throw Error("write failed");
+  });
 }
 
 inline void write_json_atomically(const std::string& path, const nlohmann::json& j) {

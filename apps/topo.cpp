@@ -46,24 +46,6 @@ struct TopoFlags {
   std::string save;
 };
 
-std::string join(const std::vector<int>& v, const char* sep = ",") {
-  std::string s;
-  for (std::size_t i = 0; i < v.size(); ++i) {
-    if (i) s += sep;
-    s += std::to_string(v[i]);
-  }
-  return s;
-}
-
-std::string human_bytes(double b) {
-  const char* unit[] = {"B", "KiB", "MiB", "GiB", "TiB"};
-  int u = 0;
-  while (b >= 1024 && u < 4) b /= 1024, ++u;
-  char buf[64];
-  std::snprintf(buf, sizeof buf, u == 0 ? "%.0f %s" : "%.2f %s", b, unit[u]);
-  return buf;
-}
-
 std::string read_file(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error("cannot open topology file '" + path + "'");
@@ -186,7 +168,7 @@ std::string rounds_text(const Topology& t, const Schedule& s) {
     const auto& ri = s.rounds[i];
     o << "round " << i + 1 << " (k=" << p.k[i] << ", worst " << ri.worst.to_string() << "):";
     for (const auto& g : ri.groups) {
-      o << "  [" << join(g.ranks, " ") << "] " << g.worst.to_string() << " under "
+      o << "  [" << join_ints(g.ranks, " ") << "] " << g.worst.to_string() << " under "
         << node_name(t, g.lca);
     }
     o << '\n';
@@ -464,8 +446,8 @@ int run_topo(const TopoFlags& f) {
             << rounds_text(topo, sched) << "\nSimulated traffic\n"
             << traffic_text(topo, sched.traffic);
   if (sched.order_kept_for_visibility) {
-    std::cout << "\nFor comparison, locality order [" << join(sched.locality) << "] with k = ["
-              << join(sched.locality_k) << "]\n"
+    std::cout << "\nFor comparison, locality order [" << join_ints(sched.locality) << "] with k = ["
+              << join_ints(sched.locality_k) << "]\n"
               << traffic_text(topo, sched.locality_traffic);
   }
   return 0;

@@ -11,15 +11,6 @@ namespace numacomp {
 
 namespace {
 
-std::string join(const std::vector<int>& v, const char* sep = ",") {
-  std::string s;
-  for (std::size_t i = 0; i < v.size(); ++i) {
-    if (i) s += sep;
-    s += std::to_string(v[i]);
-  }
-  return s;
-}
-
 std::vector<int> parse_int_list(std::string_view s, const std::string& what) {
   std::vector<int> out;
   std::size_t pos = 0;
@@ -55,6 +46,15 @@ std::vector<int> binary_swap_k(int ranks) {
 
 }  // namespace
 
+std::string join_ints(const std::vector<int>& v, std::string_view sep) {
+  std::string s;
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    if (i) s += sep;
+    s += std::to_string(v[i]);
+  }
+  return s;
+}
+
 Strategy Strategy::parse(std::string_view s) {
   Strategy st;
   if (s == "auto") return st;
@@ -88,7 +88,7 @@ std::string Strategy::to_string() const {
     case Kind::direct:
       return "direct";
     case Kind::radixk:
-      return "radixk:" + join(k);
+      return "radixk:" + join_ints(k);
   }
   return "invalid";
 }
@@ -103,9 +103,10 @@ std::vector<int> resolve_k(const Strategy& s, int ranks) {
     case Strategy::Kind::radixk: {
       for (int k : s.k)
         if (k < 2)
-          throw Error("invalid radix-k vector [" + join(s.k) + "]: every k must be at least 2");
+          throw Error("invalid radix-k vector [" + join_ints(s.k) +
+                      "]: every k must be at least 2");
       if (product(s.k) != ranks)
-        throw Error("radix-k vector [" + join(s.k) + "] multiplies to " +
+        throw Error("radix-k vector [" + join_ints(s.k) + "] multiplies to " +
                     std::to_string(product(s.k)) + " but there are " + std::to_string(ranks) +
                     " ranks; the product must equal the rank count");
       return s.k;
@@ -141,15 +142,15 @@ namespace {
 
 void check_order(const std::vector<int>& order, int ranks) {
   if (static_cast<int>(order.size()) != ranks)
-    throw Error("visibility order [" + join(order) + "] has " + std::to_string(order.size()) +
+    throw Error("visibility order [" + join_ints(order) + "] has " + std::to_string(order.size()) +
                 " entries but there are " + std::to_string(ranks) + " ranks");
   std::vector<char> seen(static_cast<std::size_t>(ranks), 0);
   for (int r : order) {
     if (r < 0 || r >= ranks)
-      throw Error("visibility order [" + join(order) + "] names rank " + std::to_string(r) +
+      throw Error("visibility order [" + join_ints(order) + "] names rank " + std::to_string(r) +
                   ", outside 0.." + std::to_string(ranks - 1));
     if (seen[static_cast<std::size_t>(r)]++)
-      throw Error("visibility order [" + join(order) + "] names rank " + std::to_string(r) +
+      throw Error("visibility order [" + join_ints(order) + "] names rank " + std::to_string(r) +
                   " twice");
   }
 }
@@ -179,12 +180,13 @@ Plan make_plan(int ranks, const std::vector<int>& k, const std::vector<int>& ord
   if (ranks < 1) throw Error("need at least one rank, got " + std::to_string(ranks));
   if (pixels < 0) throw Error("pixel count must not be negative");
   for (int x : k)
-    if (x < 2) throw Error("invalid radix-k vector [" + join(k) + "]: every k must be at least 2");
+    if (x < 2)
+      throw Error("invalid radix-k vector [" + join_ints(k) + "]: every k must be at least 2");
   const std::vector<int> order = order_in.empty() ? identity_order(ranks) : order_in;
   check_order(order, ranks);
   const long long vranks = product(k);
   if (vranks > ranks || 2 * vranks < ranks)
-    throw Error("radix-k vector [" + join(k) + "] multiplies to " + std::to_string(vranks) +
+    throw Error("radix-k vector [" + join_ints(k) + "] multiplies to " + std::to_string(vranks) +
                 ", which cannot serve " + std::to_string(ranks) +
                 " ranks (folding needs product <= ranks <= 2 * product)");
 
@@ -350,8 +352,8 @@ void Plan::validate() const {
 std::string Plan::to_text() const {
   std::ostringstream o;
   o << "numacomp-plan 1\n";
-  o << "ranks " << ranks << "\npixels " << pixels << "\nk " << join(k, " ") << "\norder "
-    << join(order, " ") << "\nvirtual " << join(virtual_ranks, " ") << "\n";
+  o << "ranks " << ranks << "\npixels " << pixels << "\nk " << join_ints(k, " ") << "\norder "
+    << join_ints(order, " ") << "\nvirtual " << join_ints(virtual_ranks, " ") << "\n";
   static const char* fold_names[] = {"none", "send", "receive"};
   for (int r = 0; r < ranks; ++r) {
     const RankPlan& rp = rank[static_cast<std::size_t>(r)];
@@ -361,7 +363,7 @@ std::string Plan::to_text() const {
     for (std::size_t i = 0; i < rp.rounds.size(); ++i) {
       const Round& rd = rp.rounds[i];
       o << "  round " << i << " input " << rd.input.begin << " " << rd.input.end << " position "
-        << rd.position << " group " << join(rd.group, " ") << " pieces";
+        << rd.position << " group " << join_ints(rd.group, " ") << " pieces";
       for (const Range& p : rd.pieces) o << " " << p.begin << " " << p.end;
       o << "\n";
     }

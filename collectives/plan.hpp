@@ -87,6 +87,9 @@ Plan parse_plan(std::string_view text);
 std::vector<int> identity_order(int n);
 std::vector<int> parse_order(std::string_view s, int ranks);
 
+// "2,2,2" (or with another separator): how plans, k-vectors and orders print.
+std::string join_ints(const std::vector<int>& v, std::string_view sep = ",");
+
 // Splits r into k near-equal contiguous pieces (the first r.size() % k pieces one pixel longer).
 std::vector<Range> split_range(Range r, int k);
 

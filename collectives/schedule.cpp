@@ -10,17 +10,6 @@
 
 namespace numacomp {
 
-namespace {
-
-std::string join(const std::vector<int>& v) {
-  std::string s;
-  for (std::size_t i = 0; i < v.size(); ++i) {
-    if (i) s += ',';
-    s += std::to_string(v[i]);
-  }
-  return s;
-}
-
 std::string human_bytes(double b) {
   const char* unit[] = {"B", "KiB", "MiB", "GiB", "TiB"};
   int u = 0;
@@ -30,6 +19,8 @@ std::string human_bytes(double b) {
   s << std::fixed << b << ' ' << unit[u];
   return s.str();
 }
+
+namespace {
 
 // Routes flows over the tree (or an NVLink) and accumulates one step's loads.
 class Router {
@@ -445,10 +436,10 @@ Schedule make_schedule(const Topology& t, const ScheduleRequest& req) {
 
   std::ostringstream why;
   why << (req.ordered
-              ? "Ordered blending: ranks composite in visibility order [" + join(s.order) + "]"
-              : "Depth compositing: ranks composite in locality order [" + join(s.order) +
+              ? "Ordered blending: ranks composite in visibility order [" + join_ints(s.order) + "]"
+              : "Depth compositing: ranks composite in locality order [" + join_ints(s.order) +
                     "] (the leaves of the tree, left to right)");
-  why << "; k = [" << join(s.k) << "] "
+  why << "; k = [" << join_ints(s.k) << "] "
       << (automatic ? "chosen bottom-up (least time on the busiest link of each tier, from the "
                       "network and the host bridges down to the switches, then least contention)"
                     : "from --strategy " + req.strategy.to_string())
@@ -462,7 +453,7 @@ Schedule make_schedule(const Topology& t, const ScheduleRequest& req) {
     const double ioh_l = s.locality_traffic.through_kind(t, NodeKind::hostbridge);
     const double net = s.traffic.through_kind(t, NodeKind::net);
     const double net_l = s.locality_traffic.through_kind(t, NodeKind::net);
-    why << " The visibility order differs from the locality order [" << join(s.locality)
+    why << " The visibility order differs from the locality order [" << join_ints(s.locality)
         << "]; it is kept because over-blending needs contiguous runs of it. Cost: "
         << human_bytes(ioh) << " through host bridges (IOH) instead of " << human_bytes(ioh_l);
     if (net > 0 || net_l > 0)

@@ -98,6 +98,9 @@ std::vector<LinkTier> link_tiers(const Topology& t, const Traffic& traffic);
 // The ranks as the leaves of the tree left to right; ranks sharing a leaf (a GPU) by rank.
 std::vector<int> locality_order(const Topology& t);
 
+// A byte count for people: "512 B", "1.50 MiB" (binary units, two decimals above bytes).
+std::string human_bytes(double bytes);
+
 // The k-vector for compositing `ranks` (= t.ranks()) ranks in visibility order `order` (empty:
 // identity): the candidate with the smallest link_tiers costs (compared tier by tier, most
 // contended tier first), then the least

@@ -51,9 +51,20 @@ std::string temp_name(const std::string& path) {
   return (p.parent_path() / name).string();
 }
 
-// Runs write(tmp) and renames tmp to path; on any failure removes tmp and throws Error naming path.
-void write_atomically(const std::string& path,
-                      const std::function<void(const std::string&)>& write) {
+void check_writable_image(const std::string& path, const ConstImageView& image) {
+  const ImageDesc& d = image.desc();
+  if (d.width <= 0 || d.height <= 0)
+    throw Error("cannot write " + path + ": the image is empty (" + d.to_string() + ")");
+  if (d.width > INT_MAX || d.height > INT_MAX)
+    throw Error("cannot write " + path + ": the image is too large (" + d.to_string() + ")");
+  if (image.color() == nullptr || (d.depth && image.depth() == nullptr))
+    throw Error("cannot write " + path + ": the image view has no pixel memory");
+}
+
+}  // namespace
+
+void write_file_atomically(const std::string& path,
+                           const std::function<void(const std::string& tmp)>& write) {
   if (path.empty()) throw Error("cannot write an image: empty file name");
   const fs::path parent = fs::path(path).parent_path();
   std::error_code ec;
@@ -68,18 +79,6 @@ void write_atomically(const std::string& path,
     throw Error("cannot write " + path + ": " + e.what());
   }
 }
-
-void check_writable_image(const std::string& path, const ConstImageView& image) {
-  const ImageDesc& d = image.desc();
-  if (d.width <= 0 || d.height <= 0)
-    throw Error("cannot write " + path + ": the image is empty (" + d.to_string() + ")");
-  if (d.width > INT_MAX || d.height > INT_MAX)
-    throw Error("cannot write " + path + ": the image is too large (" + d.to_string() + ")");
-  if (image.color() == nullptr || (d.depth && image.depth() == nullptr))
-    throw Error("cannot write " + path + ": the image view has no pixel memory");
-}
-
-}  // namespace
 
 #if NUMACOMP_HAVE_OPENEXR
 
@@ -193,7 +192,7 @@ void write_exr(const std::string& path, const ConstImageView& image, bool half_c
     }
   }
 
-  write_atomically(path, [&](const std::string& tmp) {
+  write_file_atomically(path, [&](const std::string& tmp) {
     Imf::Header header(static_cast<int>(d.width), static_cast<int>(d.height));
     header.compression() = Imf::ZIP_COMPRESSION;
     const char* names[4] = {"R", "G", "B", "A"};
@@ -275,7 +274,7 @@ void write_png(const std::string& path, const ConstImageView& image, bool opaque
     rgba[4 * i + 3] = to8(a);
   }
 
-  write_atomically(path, [&](const std::string& tmp) {
+  write_file_atomically(path, [&](const std::string& tmp) {
     png_image png{};
     png.version = PNG_IMAGE_VERSION;
     png.width = static_cast<png_uint_32>(d.width);

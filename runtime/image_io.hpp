@@ -3,11 +3,17 @@
 // file beside the target and rename it into place.
 #pragma once
 
+#include <functional>
 #include <string>
 
 #include "runtime/image.hpp"
 
 namespace numacomp {
+
+// Runs write(tmp) for a temporary name beside `path`, then renames it to `path`: readers see the
+// whole file or none. On any failure removes the temporary and throws Error naming `path`.
+void write_file_atomically(const std::string& path,
+                           const std::function<void(const std::string& tmp)>& write);
 
 bool have_exr();  // false when built without OpenEXR; the functions below then throw Error
 
