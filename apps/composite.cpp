@@ -1,7 +1,8 @@
 // `numacomp composite`: every rank reads its own EXR, the ranks composite them collectively, and
 // the root writes the result. Every check that can fail on some ranks only (a missing file, a
 // different display window, no Z channel) is agreed on first, so all ranks report the same error
-// and exit instead of leaving the others blocked in the compositor.
+// and exit instead of leaving the others blocked in the compositor. --device gpu or auto composites
+// on the GPU (apps/options.hpp, FrameEngine).
 #include <algorithm>
 #include <array>
 #include <cstdio>
@@ -92,7 +93,7 @@ int run(const Options& opt) {
   co.mode = decide_mode(opt.flags.mode, all, opt.input);
 
   const std::int64_t width = all[0].width, height = all[0].height;
-  Compositor comp(comm, width, height, co);
+  FrameEngine comp(comm, width, height, co, opt.flags);
 
   // In over mode a Z channel in the files plays no part.
   ImageDesc in_desc = file.image.desc();
@@ -111,14 +112,15 @@ int run(const Options& opt) {
                      x1 = std::clamp<std::int64_t>(file.data_x + file.data_width, x0, width),
                      y1 = std::clamp<std::int64_t>(file.data_y + file.data_height, y0, height);
   const Rect valid{x0, y0, x1 - x0, y1 - y0};
-  const FrameSeries series = composite_frames(
-      comp, input, rank == co.root ? result.view() : ImageView{}, opt.flags.frames, valid);
+  const FrameSeries series = comp.composite_frames(
+      input, rank == co.root ? result.view() : ImageView{}, opt.flags.frames, valid);
 
   agree(comm, [&] {
     if (rank != co.root) return;
     write_exr(opt.output, result, co.precision == ColorFormat::rgba16f);
     if (!opt.flags.stats.empty()) {
       nlohmann::json j = stats_json(comp, series, width, height);
+      j["device"] = comp.gpu() ? "gpu" : "cpu";
       j["input"] = opt.input;
       j["output"] = opt.output;
       write_json_atomically(opt.flags.stats, j);
@@ -128,11 +130,12 @@ int run(const Options& opt) {
   if (rank == co.root) {
     std::printf(
         "numacomp composite: %d ranks, %lldx%lld, %s mode, strategy %s k=%s (%s), %s, transport "
-        "%s\n",
+        "%s, %s\n",
         ranks, static_cast<long long>(width), static_cast<long long>(height),
         std::string(to_string(co.mode)).c_str(), co.strategy.to_string().c_str(),
         k_to_string(comp.plan().k).c_str(), k_description(comp.plan().k, ranks).c_str(),
-        std::string(to_string(co.precision)).c_str(), std::string(comp.transport_name()).c_str());
+        std::string(to_string(co.precision)).c_str(), std::string(comp.transport_name()).c_str(),
+        comp.device_summary().c_str());
     std::printf(
         "  composite %.3f ms, gather %.3f ms (max over ranks, median of %zu frame(s)), "
         "%llu bytes sent per frame\n",

@@ -4,6 +4,8 @@
 
 #include <mpi.h>
 
+#include <functional>
+#include <memory>
 #include <string>
 
 #include <CLI/CLI.hpp>
@@ -14,6 +16,11 @@
 #include "collectives/sparse.hpp"
 #include "runtime/error.hpp"
 #include "runtime/image.hpp"
+#include "runtime/sanitize.hpp"
+#ifdef NUMACOMP_HAVE_CUDA
+#include "collectives/cuda/device.hpp"
+#include "collectives/cuda/device_engine.hpp"
+#endif
 
 namespace numacomp::apps {
 
@@ -25,8 +32,8 @@ struct CompositeFlags {
   int root = 0;
   int frames = 1;
   std::string stats;
-  std::string transport;  // empty: NUMACOMP_TRANSPORT, else auto
-  std::string encoding = "sparse";
+  std::string transport;   // empty: NUMACOMP_TRANSPORT, else auto
+  std::string encoding;    // empty: sparse on the CPU, dense on the GPU
   std::string wire_color;  // empty: the precision
   std::string wire_depth = "f32";
   std::vector<double> depth_range;  // near, far (needed by u16/u24 wire depth)
@@ -35,6 +42,7 @@ struct CompositeFlags {
   std::string sanitize = "off";
   bool locality = false;
   std::string topology;  // hwloc XML or `numacomp topo --save` file; empty: NUMACOMP_TOPOLOGY
+  std::string device = "cpu";
 };
 
 inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::string& mode_help) {
@@ -64,9 +72,8 @@ inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::str
       ->check(CLI::IsMember({"auto", "mpi", "shm"}));
   sub->add_option("--encoding", f.encoding,
                   "sparse: only active pixels travel (runs; never more than dense plus a header), "
-                  "dense: every pixel")
-      ->check(CLI::IsMember({"dense", "sparse"}))
-      ->capture_default_str();
+                  "dense: every pixel; default: sparse on the CPU, dense (its only one) on the GPU")
+      ->check(CLI::IsMember({"dense", "sparse"}));
   sub->add_option("--wire-color", f.wire_color,
                   "Colour precision on the wire when narrower than --precision: rgba8 or rgba16f")
       ->check(CLI::IsMember({"rgba8", "rgba16f", "rgba32f"}));
@@ -91,6 +98,25 @@ inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::str
                 "the rounds that move the most pixels stay under one switch (see numacomp topo)");
   sub->add_option("--topology", f.topology,
                   "With --locality: plan for this hwloc XML machine instead of the one running");
+  sub->add_option("--device", f.device,
+                  "cpu; gpu: the device engine on images in GPU memory (z or over, dense), or the "
+                  "CPU, saying why, where a rank has no usable GPU; auto: the GPU where every rank "
+                  "has one and no flag needs the CPU, else the CPU")
+      ->check(CLI::IsMember({"cpu", "gpu", "auto"}))
+      ->capture_default_str();
+}
+
+// The first flag the GPU path (collectives/cuda/device_engine.hpp) cannot honour, "" if none.
+inline std::string gpu_unsupported_flag(const CompositeFlags& f) {
+  if (f.encoding == "sparse") return "--encoding sparse";
+  if (!f.wire_color.empty() && f.wire_color != f.precision) return "--wire-color " + f.wire_color;
+  if (f.wire_depth != "f32") return "--wire-depth " + f.wire_depth;
+  if (f.opaque) return "--opaque";
+  if (f.interleave) return "--interleave";
+  if (f.mode == "depth") return "--mode depth";
+  if (f.locality) return "--locality";
+  if (!f.topology.empty()) return "--topology";
+  return "";
 }
 
 // Turns the flags into CompositeOptions (mode set by the caller). Collective: every rank throws the
@@ -110,7 +136,7 @@ inline CompositeOptions resolve_composite_flags(MPI_Comm comm, const CompositeFl
                   std::to_string(ranks - 1) + ")");
     o.root = f.root;
     o.transport = f.transport;
-    o.encoding = parse_encoding(f.encoding);
+    o.encoding = parse_encoding(f.encoding.empty() ? "sparse" : f.encoding);
     if (!f.wire_color.empty()) o.wire_color = parse_color_format(f.wire_color);
     o.wire_depth = parse_depth_wire(f.wire_depth);
     if (!f.depth_range.empty()) {
@@ -122,6 +148,10 @@ inline CompositeOptions resolve_composite_flags(MPI_Comm comm, const CompositeFl
     o.sanitize = parse_sanitize(f.sanitize);
     o.locality = f.locality || !f.topology.empty();
     o.topology_file = f.topology;
+    if (const std::string flag = gpu_unsupported_flag(f); f.device == "gpu" && !flag.empty())
+      throw Error("--device gpu cannot honour " + flag +
+                  ": the device engine composites z or over mode, dense at the working precision, "
+                  "without --opaque, --interleave or --locality (use --device auto or cpu)");
     if (rank == o.root) {
       for (const std::string& out : root_outputs)
         if (!out.empty()) check_output_path(out, "output");
@@ -131,21 +161,154 @@ inline CompositeOptions resolve_composite_flags(MPI_Comm comm, const CompositeFl
   return o;
 }
 
-// The frames loop: composites `frames` times and reduces each frame's statistics over ranks.
-inline FrameSeries composite_frames(Compositor& comp, const ConstImageView& input,
-                                    const ImageView& output, int frames, const Rect& valid) {
+// The frames loop: runs `frame` (one collective composite) `frames` times and reduces each
+// frame's statistics over ranks.
+inline FrameSeries composite_frames(MPI_Comm comm, int frames,
+                                    const std::function<FrameStats()>& frame) {
   FrameSeries series;
   for (int f = 0; f < frames; ++f) {
     // Start every frame together, so a rank that arrives late does not charge its lateness to
     // the others' composite time.
-    MPI_Barrier(comp.comm());
-    series.add(reduce_stats(comp.comm(), comp.composite(input, output, valid)));
+    MPI_Barrier(comm);
+    series.add(reduce_stats(comm, frame()));
   }
   return series;
 }
 
+// What `numacomp composite` and `render` composite with (--device): the CPU Compositor, or the
+// device engine on a copy of the input in GPU memory, composited into the root's host image.
+// gpu and auto take the GPU when numacomp was built with CUDA, no flag needs the CPU
+// (gpu_unsupported_flag) and every rank has a usable GPU; otherwise the CPU, and for an explicit
+// --device gpu the summary says why (auto falls back silently).
+class FrameEngine {
+ public:
+  // Collective; every rank decides the same.
+  FrameEngine(MPI_Comm comm, std::int64_t width, std::int64_t height, CompositeOptions o,
+              const CompositeFlags& f);
+  ~FrameEngine();
+  FrameEngine(const FrameEngine&) = delete;
+  FrameEngine& operator=(const FrameEngine&) = delete;
+
+  // Collective: composites `input` (host memory, never modified) `frames` times into `output`
+  // (host memory, the root's; ignored elsewhere). `valid` is as for Compositor::composite.
+  FrameSeries composite_frames(const ConstImageView& input, const ImageView& output, int frames,
+                               const Rect& valid);
+
+  bool gpu() const { return !cpu_; }
+  // For summaries: "device gpu", "device cpu" or "device cpu (gpu unavailable: <why>)".
+  std::string device_summary() const {
+    return std::string("device ") + (gpu() ? "gpu" : "cpu") +
+           (unavailable_.empty() ? "" : " (gpu unavailable: " + unavailable_ + ")");
+  }
+  const Plan& plan() const { return plan_; }
+  const CompositeOptions& options() const { return opts_; }
+  std::string_view transport_name() const { return transport_; }
+
+ private:
+#ifdef NUMACOMP_HAVE_CUDA
+  void upload(const ConstImageView& input, const Rect& valid, DeviceImage& dev) const;
+  std::unique_ptr<DeviceEngine> gpu_;
+#endif
+  std::unique_ptr<Compositor> cpu_;
+  MPI_Comm comm_ = MPI_COMM_NULL;  // the Compositor's, or the device engine's duplicate
+  Plan plan_;
+  CompositeOptions opts_;
+  std::string transport_, unavailable_;
+};
+
+inline FrameEngine::FrameEngine(MPI_Comm comm, std::int64_t width, std::int64_t height,
+                                CompositeOptions o, const CompositeFlags& f) {
+  bool gpu = false;
+  if (f.device != "cpu" && gpu_unsupported_flag(f).empty()) {
+#ifdef NUMACOMP_HAVE_CUDA
+    const bool mine = select_device(comm) >= 0 && cuda_usable();
+    int all = mine ? 1 : 0;
+    MPI_Allreduce(MPI_IN_PLACE, &all, 1, MPI_INT, MPI_MIN, comm);
+    gpu = all != 0;
+    if (!gpu) unavailable_ = mine ? "another rank has no usable GPU" : cuda_unusable_reason();
+#else
+    unavailable_ = "numacomp was built without CUDA";
+#endif
+    if (f.device == "auto") unavailable_.clear();
+  }
+  if (!gpu) {
+    cpu_ = std::make_unique<Compositor>(comm, width, height, o);
+    comm_ = cpu_->comm();
+    plan_ = cpu_->plan();
+    opts_ = cpu_->options();
+    transport_ = cpu_->transport_name();
+    return;
+  }
+#ifdef NUMACOMP_HAVE_CUDA
+  o.encoding = Encoding::dense;
+  const int ranks = comm_size(comm);
+  agree(comm,
+        [&] { plan_ = make_plan(ranks, resolve_k(o.strategy, ranks), o.order, width * height); });
+  o.order = plan_.order;
+  MPI_Comm_dup(comm, &comm_);  // the engine's own, freed after it
+  try {
+    gpu_ = std::make_unique<DeviceEngine>(comm_, plan_, o, width, height);
+  } catch (...) {
+    MPI_Comm_free(&comm_);
+    throw;
+  }
+  opts_ = gpu_->options();
+  transport_ = o.transport == "mpi" || o.transport == "shm" ? "host-staged" : "cuda-ipc";
+#endif
+}
+
+inline FrameEngine::~FrameEngine() {
+#ifdef NUMACOMP_HAVE_CUDA
+  if (gpu_) {
+    gpu_.reset();
+    MPI_Comm_free(&comm_);
+  }
+#endif
+}
+
+inline FrameSeries FrameEngine::composite_frames(const ConstImageView& input,
+                                                 const ImageView& output, int frames,
+                                                 const Rect& valid) {
+  std::function<FrameStats()> frame = [&] { return cpu_->composite(input, output, valid); };
+#ifdef NUMACOMP_HAVE_CUDA
+  DeviceImage dev;
+  if (gpu_) {
+    upload(input, valid, dev);
+    frame = [&] { return gpu_->composite(dev, output); };
+  }
+#endif
+  return apps::composite_frames(comm_, frames, frame);
+}
+
+#ifdef NUMACOMP_HAVE_CUDA
+// The Compositor checks (or sanitises a copy of) its input on every frame and the device engine
+// does neither, so the input is checked or sanitised here, the same way, before the one upload.
+// (Pixels outside `valid` are empty in a full-size input, so the device engine may read them.)
+inline void FrameEngine::upload(const ConstImageView& input, const Rect& valid,
+                                DeviceImage& dev) const {
+  agree(comm_, [&] {
+    Image clean;
+    ConstImageView in = input;
+    if (opts_.sanitize != Sanitize::off) {
+      clean = Image(input.desc());
+      convert(input, clean.view());
+      sanitize(clean.view(), opts_.precision, opts_.sanitize, valid);
+      in = clean.view();
+    } else if (const NonFiniteCount bad = count_nonfinite(input, opts_.precision, valid);
+               !bad.ok()) {
+      throw Error(bad.describe(input.desc().width, opts_.precision) +
+                  " (CompositeOptions::sanitize replaces them on request)");
+    }
+    dev = DeviceImage(in.desc());
+    dev.upload(in);
+  });
+}
+#endif
+
 // The statistics every compositing command writes (see README, `--stats`).
-inline nlohmann::json stats_json(const Compositor& comp, const FrameSeries& s, std::int64_t width,
+// `Engine`: a Compositor or a FrameEngine.
+template <class Engine>
+inline nlohmann::json stats_json(const Engine& comp, const FrameSeries& s, std::int64_t width,
                                  std::int64_t height) {
   const CompositeOptions& o = comp.options();
   nlohmann::json j;

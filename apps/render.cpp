@@ -1,7 +1,8 @@
 // `numacomp render`: the demo's main job, a small sort-last renderer on the CPU. Every rank builds
 // the same scene (apps/scene.hpp), renders only its share into a partial image, and the ranks
 // composite the partial images with the Compositor. The root writes the result and checks it
-// against the serial float64 reference_composite of every rank's partial image.
+// against the serial float64 reference_composite of every rank's partial image. --device gpu or
+// auto composites on the GPU (apps/options.hpp, FrameEngine).
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -122,13 +123,13 @@ int run(const Options& opt) {
     }
   }
 
-  Compositor comp(comm, opt.width, opt.height, co);
+  FrameEngine comp(comm, opt.width, opt.height, co, opt.flags);
   Image result;
   if (rank == co.root)
     result = Image(ImageDesc{opt.width, opt.height, ColorFormat::rgba32f, co.mode == Mode::z});
   const FrameSeries series =
-      composite_frames(comp, part, rank == co.root ? result.view() : ImageView{}, opt.flags.frames,
-                       Rect::full(part.desc().width, part.desc().height));
+      comp.composite_frames(part, rank == co.root ? result.view() : ImageView{}, opt.flags.frames,
+                            Rect::full(part.desc().width, part.desc().height));
 
   ErrorStats err;
   double err_ulp = 0;  // max_abs in units of the precision (compare() uses the output's, float)
@@ -152,6 +153,7 @@ int run(const Options& opt) {
     if (have_exr()) write_exr(exr_path, result, co.precision == ColorFormat::rgba16f);
     write_png(png_path, result, true, {0.07f, 0.08f, 0.11f, 1.0f});
     nlohmann::json j = stats_json(comp, series, opt.width, opt.height);
+    j["device"] = comp.gpu() ? "gpu" : "cpu";
     j["scene"] = scene.describe();
     j["render_ms"] = render_ms;
     if (!opt.no_check) {
@@ -168,10 +170,11 @@ int run(const Options& opt) {
     std::printf("numacomp render: %d ranks, %lldx%lld, %s mode, %s\n", ranks,
                 static_cast<long long>(opt.width), static_cast<long long>(opt.height),
                 std::string(to_string(co.mode)).c_str(), scene.describe().c_str());
-    std::printf(
-        "  strategy %s: k=%s (%s), precision %s, transport %s\n", co.strategy.to_string().c_str(),
-        k_to_string(comp.plan().k).c_str(), k_description(comp.plan().k, ranks).c_str(),
-        std::string(to_string(co.precision)).c_str(), std::string(comp.transport_name()).c_str());
+    std::printf("  strategy %s: k=%s (%s), precision %s, transport %s, %s\n",
+                co.strategy.to_string().c_str(), k_to_string(comp.plan().k).c_str(),
+                k_description(comp.plan().k, ranks).c_str(),
+                std::string(to_string(co.precision)).c_str(),
+                std::string(comp.transport_name()).c_str(), comp.device_summary().c_str());
     std::printf(
         "  render %.1f ms, composite %.3f ms, gather %.3f ms (max over ranks; median of %zu "
         "frame(s))\n",

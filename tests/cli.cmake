@@ -169,13 +169,60 @@ cli_case(usage.missing_output NP 3 CMD ${mpirun3} composite --input x.exr
          EXPECT_RC 106 EXPECT_ONCE "--output is required")
 cli_case(usage.help NP 3 CMD ${mpirun3} --help EXPECT_OUT_ONCE "Subcommands:")
 
+# --- --device: the GPU where every rank has a usable one, else the CPU ------------------------------
+# z mode is bit-exact on either, so `--device gpu` must write the same file as `--device cpu`,
+# whether it ran on the GPU or fell back (as it does without a GPU or without CUDA). The summary
+# says which, and which one depends on the machine running the test, so its check accepts both:
+# ", device gpu" or "gpu unavailable: <why>". (With a pass regex CTest ignores the exit code; the
+# fail regex catches every failure of run_case.cmake, which all end in message(FATAL_ERROR).)
+function(cli_device_tolerant test)
+  set_tests_properties(${test} PROPERTIES PASS_REGULAR_EXPRESSION ", device gpu|gpu unavailable: "
+                                          FAIL_REGULAR_EXPRESSION "CMake Error")
+endfunction()
+set(work ${CLI_WORK}/out.device)
+cli_case(device.cpu EXR NP 3 WORKDIR ${work}/cpu
+         CMD ${mpirun3} composite --input ${CLI_WORK}/p3z/part-{rank}.exr
+             --output ${work}/cpu/result.exr --stats ${work}/cpu/stats.json --device cpu
+         EXPECT_OUT_ONCE ", device cpu"
+         JSON ${work}/cpu/stats.json JSON_EXPECT device=cpu encoding=sparse
+         FIXTURES_SETUP cli_device_cpu FIXTURES_REQUIRED cli_p3z)
+cli_case(device.gpu EXR NP 3 WORKDIR ${work}/gpu
+         CMD ${mpirun3} composite --input ${CLI_WORK}/p3z/part-{rank}.exr
+             --output ${work}/gpu/result.exr --device gpu --frames 2
+         CHECK ${CMAKE_COMMAND} -E compare_files ${work}/cpu/result.exr ${work}/gpu/result.exr
+         FIXTURES_REQUIRED cli_p3z cli_device_cpu)
+cli_device_tolerant(cli.device.gpu)
+# auto falls back silently, and a flag only the CPU honours selects the CPU.
+cli_case(device.auto_sparse EXR NP 3 WORKDIR ${work}/auto
+         CMD ${mpirun3} composite --input ${CLI_WORK}/p3z/part-{rank}.exr
+             --output ${work}/auto/result.exr --stats ${work}/auto/stats.json --device auto
+             --encoding sparse
+         EXPECT_OUT_ONCE ", device cpu"
+         JSON ${work}/auto/stats.json JSON_EXPECT device=cpu encoding=sparse
+         CHECK ${CMAKE_COMMAND} -E compare_files ${work}/cpu/result.exr ${work}/auto/result.exr
+         FIXTURES_REQUIRED cli_p3z cli_device_cpu)
+set_tests_properties(cli.device.auto_sparse PROPERTIES FAIL_REGULAR_EXPRESSION "gpu unavailable")
+cli_composite(p4.over.device_auto p4o over rgba16f --device auto --strategy radixk:2,2)
+cli_case(render.device_gpu NP 3 WORKDIR ${CLI_WORK}/out.render.device_gpu
+         CMD ${mpirun3} render --width 64 --height 48 --out ${CLI_WORK}/out.render.device_gpu
+             --device gpu --frames 2
+         JSON ${CLI_WORK}/out.render.device_gpu/stats.json
+         JSON_EXPECT ranks=3 mode=z check.passed=ON check.depth_mismatches=0)
+cli_device_tolerant(cli.render.device_gpu)
+# What the GPU path cannot do, asked for with --device gpu, is one clear error on every rank.
+cli_bad(device_gpu_sparse p3z
+        "rank 0: --device gpu cannot honour --encoding sparse: the device engine composites z or over mode, dense at the working precision, without --opaque, --interleave or --locality (use --device auto or cpu)"
+        --device gpu --encoding sparse)
+cli_bad(device_gpu_interleave p3z "rank 0: --device gpu cannot honour --interleave:" --device gpu
+        --interleave)
+
 # --- the renderer: its own reference check, and its parts through `numacomp composite` ----------------
 cli_case(render.z NP 3 WORKDIR ${CLI_WORK}/out.render.z
          CMD ${mpirun3} render --width 96 --height 64 --out ${CLI_WORK}/out.render.z --frames 2
          EXISTS ${CLI_WORK}/out.render.z/result.png
          JSON ${CLI_WORK}/out.render.z/stats.json
          JSON_EXPECT ranks=3 width=96 height=64 mode=z check.passed=ON check.depth_mismatches=0
-                     frames=2)
+                     frames=2 device=cpu)
 cli_mpirun(mpirun4 4)
 cli_case(render.over NP 4 WORKDIR ${CLI_WORK}/out.render.over
          CMD ${mpirun4} render --width 80 --height 60 --out ${CLI_WORK}/out.render.over --mode over
