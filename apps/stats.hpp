@@ -11,7 +11,6 @@
 #include <string>
 #include <vector>
 
-
 #include <nlohmann/json.hpp>
 
 #include "collectives/compositor.hpp"
