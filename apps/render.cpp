@@ -151,7 +151,7 @@ int run(const Options& opt) {
   agree(comm, [&] {
     if (rank != co.root) return;
     if (have_exr()) write_exr(exr_path, result, co.precision == ColorFormat::rgba16f);
-    write_png(png_path, result, true, {0.07f, 0.08f, 0.11f, 1.0f});
+    if (have_png()) write_png(png_path, result, true, {0.07f, 0.08f, 0.11f, 1.0f});
     nlohmann::json j = stats_json(comp, series, opt.width, opt.height);
     j["device"] = comp.gpu() ? "gpu" : "cpu";
     j["scene"] = scene.describe();
@@ -190,8 +190,8 @@ int run(const Options& opt) {
         std::printf(", %lld depth mismatches", static_cast<long long>(err.depth_mismatches));
       std::printf(": %s\n", passed ? "ok" : "FAILED");
     }
-    std::printf("  wrote %s%s, %s\n", have_exr() ? (exr_path + ", ").c_str() : "", png_path.c_str(),
-                stats_path.c_str());
+    std::printf("  wrote %s%s%s\n", have_exr() ? (exr_path + ", ").c_str() : "",
+                have_png() ? (png_path + ", ").c_str() : "", stats_path.c_str());
     std::fflush(stdout);
   }
 

@@ -236,6 +236,10 @@ void write_exr(const std::string& path, const ConstImageView&, bool) {
 
 #if NUMACOMP_HAVE_PNG
 
+bool have_png() {
+  return true;
+}
+
 void write_png(const std::string& path, const ConstImageView& image, bool opaque_background,
                Rgba32f background) {
   check_writable_image(path, image);
@@ -290,6 +294,10 @@ void write_png(const std::string& path, const ConstImageView& image, bool opaque
 }
 
 #else  // !NUMACOMP_HAVE_PNG
+
+bool have_png() {
+  return false;
+}
 
 void write_png(const std::string& path, const ConstImageView&, bool, Rgba32f) {
   throw Error("cannot write " + path + ": numacomp was built without libpng");

@@ -16,6 +16,7 @@ void write_file_atomically(const std::string& path,
                            const std::function<void(const std::string& tmp)>& write);
 
 bool have_exr();  // false when built without OpenEXR; the functions below then throw Error
+bool have_png();  // false when built without libpng; write_png then throws Error
 
 struct ExrFile {
   Image image;  // the full display window, rgba32f, depth when the file has Z; empty outside data
