@@ -21,7 +21,9 @@ namespace numacomp {
 //    blends it in the same pass (no copy, no message).
 // Before a piece leaves a rank it is encoded in place (collectives/sparse.hpp): made valid where
 // the rank's valid region left it stale, narrowed to the wire format, and with Encoding::sparse
-// compacted to its active pixels with run words in the runs plane at the piece's offset. With the
+// compacted to its active pixels with run words in the runs plane at the piece's offset. A sparse
+// piece for a memory peer in the working format (no narrowing) is not compacted: only its run
+// words are written, and the peer blends each run straight from its own pixel positions. With the
 // default options (dense, wire format = working format) encoding does nothing and pieces move
 // exactly as they lie in the working image.
 //
@@ -36,7 +38,11 @@ namespace numacomp {
 // locking: in round r a rank writes (encodes) only the pieces it gives away and, while blending,
 // only its kept piece; peers read only their own kept pieces from it, which are disjoint from
 // each other and from ours; round r+1 writes inside the round-r kept piece, which no peer read in
-// round r. A barrier (of every rank, when any rank maps a peer) ends each frame, so no rank's next
+// round r. (What a peer reads of a piece, compacted or in place, lies inside the piece's range and
+// its runs; each piece has one reader, so whether it is compacted is decided per piece.) The root
+// receives a message peer's result into its own planes only once that result exists, which needs
+// every rank that took part of its range from the root to have finished that round's reading.
+// A barrier (of every rank, when any rank maps a peer) ends each frame, so no rank's next
 // load overwrites memory a peer (or the gathering root) is still reading.
 
 namespace {
@@ -367,8 +373,8 @@ void Compositor::check_header(const PieceHeader& h, Range x, const WireFormat& w
                 std::to_string(h.runs) + ")");
 }
 
-// Range x of a memory peer's exposed memory, encoded with header slot `slot`, once the peer has
-// reached `stage`.
+// Range x of a memory peer's exposed memory, encoded with header slot `slot` (in place, see
+// encode_piece), once the peer has reached `stage`.
 PieceView Compositor::peer_piece(int peer, int slot, Range x, const WireFormat& w,
                                  std::uint64_t stage) {
   transport_->await(peer, stage);
@@ -377,7 +383,7 @@ PieceView Compositor::peer_piece(int peer, int slot, Range x, const WireFormat& 
   if (sparse) check_header(h, x, w, peer);
   transport_->count_bytes((sparse ? sizeof h : 0) + h.payload_bytes(w));
   pixels_sent_ += h.carried();
-  return piece_at(w, h, peer_planes(peer), x, peer_runs(peer) + x.begin);
+  return piece_at(w, h, peer_planes(peer), x, peer_runs(peer) + x.begin, true);
 }
 
 // --- fold and rounds ---------------------------------------------------------------------------
@@ -389,7 +395,7 @@ void Compositor::run_fold() {
   const bool mapped = transport_->maps_memory(me.fold_peer);
   const Range all{0, n};
   if (me.fold == RankPlan::Fold::send) {
-    header_slot(0) = encode_piece(wire_, planes_, valid_, all, runs_, opts_.encoding);
+    header_slot(0) = encode_piece(wire_, planes_, valid_, all, runs_, opts_.encoding, mapped);
     if (mapped) {
       transport_->publish(stage_fold());  // the receiver reads our image in place
       return;
@@ -438,7 +444,8 @@ void Compositor::run_round(int r) {
   for (int m = 0; m < k; ++m)
     if (m != rd.position)
       header_slot(round_slot(r, m)) =
-          encode_piece(wire_, planes_, valid_, piece(m), runs_ + piece(m).begin, opts_.encoding);
+          encode_piece(wire_, planes_, valid_, piece(m), runs_ + piece(m).begin, opts_.encoding,
+                       transport_->maps_memory(peer(m)));
   if (mapped_) transport_->publish(stage_round(r));
 
   // Message peers: post every receive (of headers when sparse), then every send, so all transfers
@@ -533,8 +540,9 @@ void Compositor::gather(const ImageView& output) {
   if (rank_ != opts_.root) {
     const Range x = owned();
     if (x.empty()) return;
-    header_slot(gs) = encode_piece(g, planes_, valid_, x, runs_ + x.begin, opts_.encoding);
-    if (transport_->maps_memory(opts_.root)) {
+    const bool mapped = transport_->maps_memory(opts_.root);
+    header_slot(gs) = encode_piece(g, planes_, valid_, x, runs_ + x.begin, opts_.encoding, mapped);
+    if (mapped) {
       transport_->publish(stage_gather());  // the root reads it in place
       return;
     }

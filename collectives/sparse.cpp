@@ -508,7 +508,8 @@ void blend_wire(const WireFormat& w, const PieceView& in, std::int64_t k, const 
 }
 
 // Calls f(pos, len, k) for every active stretch of an encoded piece covering range r (k: index
-// of its first pixel among the carried ones) and g(pos, len) for every inactive stretch, in order.
+// of its first pixel among the carried ones, or in the piece when in place) and g(pos, len) for
+// every inactive stretch, in order.
 template <class F, class G>
 void walk(const PieceView& in, Range r, F&& f, G&& g) {
   if (in.h.dense) {
@@ -521,7 +522,7 @@ void walk(const PieceView& in, Range r, F&& f, G&& g) {
     std::memcpy(&run, in.runs + i, sizeof run);
     if (run.skip) g(pos, std::int64_t{run.skip});
     pos += run.skip;
-    if (run.count) f(pos, std::int64_t{run.count}, k);
+    if (run.count) f(pos, std::int64_t{run.count}, in.in_place ? pos - r.begin : k);
     pos += run.count;
     k += run.count;
   }
@@ -593,7 +594,7 @@ std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaq
 // --- encode -----------------------------------------------------------------------------------
 
 PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid, Range r,
-                         RunWord* runs, Encoding e) {
+                         RunWord* runs, Encoding e, bool in_place) {
   const std::size_t bpp = bytes_per_pixel(w.work);
   std::byte* cbase = w.has_color ? p.color + static_cast<std::size_t>(r.begin) * bpp : nullptr;
   std::byte* dbase = w.has_depth ? reinterpret_cast<std::byte*>(p.depth + r.begin) : nullptr;
@@ -637,8 +638,9 @@ PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid,
     const std::size_t P = w.pixel_bytes();
     const std::uint64_t n = static_cast<std::uint64_t>(r.size());
     if (nruns * sizeof(RunWord) + active * P < n * P) {
-      // Pass 2: compact the active pixels to the start of the piece, in wire format.
       h = PieceHeader{n, active, nruns, 0};
+      if (in_place && w.identity()) return h;  // the reader takes the runs where they lie
+      // Pass 2: compact the active pixels to the start of the piece, in wire format.
       std::int64_t pos = r.begin, k = 0;
       const std::size_t cb = w.color_bytes(), db = w.depth_bytes();
       for (std::uint64_t i = 0; i < nruns; ++i) {
@@ -658,10 +660,11 @@ PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid,
 }
 
 PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, Range r,
-                   const RunWord* runs) {
+                   const RunWord* runs, bool in_place) {
   PieceView v;
   v.h = h;
   v.runs = runs;
+  v.in_place = in_place && w.identity();
   if (w.has_color) v.color = p.color + static_cast<std::size_t>(r.begin) * bytes_per_pixel(w.work);
   if (w.has_depth) v.depth = reinterpret_cast<const std::byte*>(p.depth + r.begin);
   return v;

@@ -26,6 +26,9 @@
 // runs plane at the piece's offset. Every piece therefore has a fixed home whose size is its dense
 // size, which is what lets shared-memory peers read encoded pieces straight out of the sender's
 // exposed memory, and keeps the pieces of one round, which are disjoint, from overlapping.
+// A piece read in place whose wire format is the working format (identity()) is not compacted at
+// all: only its run words are written, and the reader finds each run's pixels at their own
+// positions (PieceView::in_place).
 #pragma once
 
 #include <cstddef>
@@ -144,6 +147,7 @@ struct PieceView {
   const RunWord* runs = nullptr;
   const std::byte* color = nullptr;
   const std::byte* depth = nullptr;
+  bool in_place = false;  // runs name pixels at their own positions in the piece (not compacted)
 };
 
 // A receive buffer's layout for a piece: runs, colour and depth each on a 64-byte boundary.
@@ -208,12 +212,14 @@ std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaq
 // Encodes piece r of the working planes in place (see the top of this file): with
 // Encoding::sparse the smaller of runs and dense, with Encoding::dense always dense. `runs` is the
 // runs plane at r.begin (room for r.size() words). Dense pieces are made valid first, so stale
-// memory never travels. Returns the header; the piece then lies at piece_at(...).
+// memory never travels. With `in_place` (the reader maps these planes) and an identity wire
+// format, sparse pieces write the run words only and leave every pixel where it is. Returns the
+// header; the piece then lies at piece_at(..., in_place) with the same `in_place`.
 PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid, Range r,
-                         RunWord* runs, Encoding e);
+                         RunWord* runs, Encoding e, bool in_place = false);
 // The encoded piece r of planes `p` (whose runs plane at r.begin is `runs`).
 PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, Range r,
-                   const RunWord* runs);
+                   const RunWord* runs, bool in_place = false);
 
 // Blends an encoded piece into the working planes' range r (the accumulator), as the front
 // operand when `incoming_front`, else as the back one. Only active pixels are touched; stale parts

@@ -411,6 +411,58 @@ TEST(Sparse, ValidRegions) {
       }
 }
 
+// Sparse pieces in the working format over shm are read in place: the sender writes only the run
+// words and the reader blends each run from the sender's uncompacted planes (with two pretend
+// hosts, next to compacted pieces sent as messages in the same rounds). Every strategy and mode,
+// uneven regions, orders, roots, gather with and without depth, distributed results, interleaving
+// and several frames on one compositor pair (stale pixels of the earlier frame lie in the planes).
+TEST(Sparse, InPlaceRunsOverSharedMemory) {
+  const Region regions[] = {Region::random, Region::cluster, Region::disjoint, Region::border,
+                            Region::empty_some};
+  int n = 0;
+  for (const Strategy& s : test::strategies_for(ranks()))
+    for (Mode mode : {Mode::z, Mode::over, Mode::depth}) {
+      Case c;
+      c.width = 37;
+      c.height = 23;
+      c.mode = mode;
+      c.precision = mode == Mode::depth ? ColorFormat::rgba32f : kFormats[n % 3];
+      if (n % 2) c.wire_color = c.precision;  // stated, but the same: still no narrowing
+      c.input = kFormats[(n + 1) % 3];
+      c.output = n % 3 == 0 ? ColorFormat::rgba32f : c.precision;
+      c.output_depth = mode == Mode::depth || (mode == Mode::z && n % 4 != 1);
+      c.strategy = s;
+      c.order = order_variant(n, 8100 + n);
+      c.root = (n / 2) % 2 ? ranks() - 1 : 0;
+      c.gather = n % 5 != 4;
+      c.transport = "shm";
+      c.interleave = n % 4 == 3;
+      SCOPED_TRACE(c.label());
+      std::unique_ptr<Compositor> sparse, dense;
+      try {
+        sparse = std::make_unique<Compositor>(world(), c.width, c.height,
+                                              options_of(c, Encoding::sparse));
+        dense = std::make_unique<Compositor>(world(), c.width, c.height,
+                                             options_of(c, Encoding::dense));
+      } catch (const std::exception& e) {
+        ADD_FAILURE() << e.what();
+        continue;
+      }
+      for (int f = 0; f < 3; ++f) {
+        SCOPED_TRACE("frame " + std::to_string(f));
+        c.region = f == 1 ? Region::full : regions[(n + f) % 5];
+        c.windowed = (n + f) % 3 == 2 && c.region != Region::full;
+        c.seed = 8300 + static_cast<std::uint64_t>(3 * n + f);
+        c.spec_of = [n, f](int r) {
+          return ImageSpec{test::kAllContents[(r + n + f) % 5],
+                           static_cast<std::uint64_t>(8400 + 3 * n + f), 0.25};
+        };
+        EXPECT_TRUE(run_frame(c, *sparse, *dense).ok);
+      }
+      ++n;
+    }
+}
+
 // Narrower colour on the wire, opaque RGB: sparse equals dense, and z mode equals the reference
 // at the wire precision (each rank's own input is rounded to it too).
 TEST(Sparse, WireColourFormats) {

@@ -168,6 +168,61 @@ TEST(SparseCodec, EncodedPiecesBlendLikeDenseOnesAndObeyTheBound) {
       }
 }
 
+// A piece read in place by a memory peer: in the working format (identity) the encoder writes the
+// run words only and leaves every pixel where it lies; the reader blends and decodes the runs from
+// their own positions, with the same header and the same bits as the compacted piece. Narrower
+// wire formats still compact (in_place changes nothing for them).
+TEST(SparseCodec, PiecesReadInPlaceBlendAndDecodeLikeCompactedOnes) {
+  const std::int64_t width = 97, height = 5;
+  int n_cases = 0;
+  for (const WireFormat& w : wire_formats())
+    for (Pattern p : kPatterns)
+      for (bool front : {true, false}) {
+        SCOPED_TRACE(label(w) + " pattern " + std::to_string(static_cast<int>(p)) +
+                     (front ? " front" : " back"));
+        const std::uint64_t seed = 5011 + static_cast<std::uint64_t>(n_cases++);
+        const Range r{13, width * height - 21};
+        Work sender_c = make_work(w, width, height, p, seed);
+        Work sender_p = sender_c;
+        const Work original = sender_c;
+        Work acc_c = make_work(w, width, height, Pattern::random, seed + 1000);
+        Work acc_p = acc_c;
+        ValidMask vc = all_valid(width, height), vp = all_valid(width, height);
+        ValidMask ac = all_valid(width, height), ap = all_valid(width, height);
+        std::vector<RunWord> runs_c(static_cast<std::size_t>(width * height));
+        std::vector<RunWord> runs_p(runs_c.size());
+        const PieceHeader hc =
+            encode_piece(w, sender_c.planes(), vc, r, runs_c.data() + r.begin, Encoding::sparse);
+        const PieceHeader hp = encode_piece(w, sender_p.planes(), vp, r, runs_p.data() + r.begin,
+                                            Encoding::sparse, true);
+        EXPECT_EQ(std::memcmp(&hc, &hp, sizeof hc), 0) << "headers differ";
+        EXPECT_EQ(std::memcmp(runs_c.data(), runs_p.data(), hc.run_bytes()), 0);
+        if (w.identity() && !hp.dense) {
+          EXPECT_TRUE(sender_p.color == original.color) << "colour moved";
+          EXPECT_EQ(
+              std::memcmp(sender_p.depth.data(), original.depth.data(), original.depth.size() * 4),
+              0)
+              << "depth moved";
+        }
+        const PieceView v_c = piece_at(w, hc, sender_c.planes(), r, runs_c.data() + r.begin);
+        const PieceView v_p = piece_at(w, hp, sender_p.planes(), r, runs_p.data() + r.begin, true);
+        EXPECT_EQ(v_p.in_place, w.identity());
+        blend_piece(w, v_c, acc_c.planes(), ac, r, front);
+        blend_piece(w, v_p, acc_p.planes(), ap, r, front);
+        EXPECT_TRUE(acc_c.color == acc_p.color) << "colour differs";
+        EXPECT_EQ(std::memcmp(acc_c.depth.data(), acc_p.depth.data(), acc_c.depth.size() * 4), 0)
+            << "depth differs";
+        const ImageDesc od{width, height, ColorFormat::rgba32f, true};
+        Image out_c(od), out_p(od);
+        test::fill_bytes(out_c.view(), 0x5a);
+        test::fill_bytes(out_p.view(), 0x5a);
+        const DepthCodec codec{w.depth, 0.0, 1.0};
+        decode_piece(w, codec, v_c, r, out_c.view(), {}, w.has_depth);
+        decode_piece(w, codec, v_p, r, out_p.view(), {}, w.has_depth);
+        EXPECT_TRUE(test::same_bytes(out_c, out_p, {0, width * height})) << "decoded differ";
+      }
+}
+
 // The worst case for runs: every other pixel active, one run word per active pixel. The encoder
 // sends whichever of runs (n/2 words and n/2 pixels) and dense is smaller, so the bytes never
 // exceed dense + header whatever the pixel size.
