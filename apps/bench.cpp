@@ -256,7 +256,19 @@ int run(const Options& opt) {
                   std::to_string(ranks - 1) + ")");
     if (rank == opt.root && !opt.json.empty()) check_output_path(opt.json, "--json");
   });
-  if (opt.device == "gpu") return run_gpu(opt, mode);
+  // `--transport cuda` is the GPU comparison: its table holds every GPU path side by side (CUDA
+  // IPC, staged through host memory over MPI, and D2H + CPU Compositor + H2D) on the same device
+  // images, which CPU variants do not share, so it stands alone.
+  bool cuda = false;
+  agree(comm, [&] {
+    const std::vector<std::string> t = split_list(opt.transports, "--transport");
+    cuda = std::find(t.begin(), t.end(), "cuda") != t.end();
+    if (cuda && t.size() > 1)
+      throw Error(
+          "--transport cuda runs alone: it compares the GPU paths (cuda-ipc, host-staged MPI, "
+          "D2H + CPU + H2D) side by side on images in GPU memory");
+  });
+  if (opt.device == "gpu" || cuda) return run_gpu(opt, mode);
   Image input;
   std::vector<double> active;
   agree(comm, [&] {
@@ -299,7 +311,7 @@ Command register_bench(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--transport", opt->transports,
                   "Comma-separated transports to compare: auto, mpi (point-to-point messages), shm "
-                  "(zero-copy shared memory)")
+                  "(zero-copy shared memory); or cuda alone (the same as --device gpu)")
       ->capture_default_str();
   sub->add_option("--device", opt->device,
                   "cpu, or gpu: images in GPU memory, the device engine over CUDA IPC against the "

@@ -268,6 +268,10 @@ cli_case(bench.over.sparse NP 3 WORKDIR ${CLI_WORK}/out.bench.over
              --json ${CLI_WORK}/out.bench.over/bench.json
          JSON ${CLI_WORK}/out.bench.over/bench.json
          JSON_EXPECT ranks=3 mode=over "#variants=2" variants.1.k.0=3 variants.0.encoding=sparse)
+# `--transport cuda` is the GPU comparison and stands alone.
+cli_case(bad.bench_cuda_mixed NP 3 WORKDIR ${CLI_WORK}/out.bad.bench_cuda
+         CMD ${mpirun3} bench --width 16 --height 16 --transport cuda,shm
+         EXPECT_RC 1 EXPECT_ONCE "numacomp: error: rank 0: --transport cuda runs alone")
 # The seed paper's Scale-1 active ratios, dense against sparse: sparse must send fewer bytes.
 cli_case(bench.scale1 NP 4 WORKDIR ${CLI_WORK}/out.bench.scale1
          CMD ${mpirun4} bench --width 64 --height 64 --frames 2 --warmup 0 --scene scale1
