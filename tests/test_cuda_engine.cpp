@@ -10,6 +10,8 @@
 #include <gtest/gtest.h>
 #include <mpi.h>
 
+#include <cstdio>
+#include <cstdlib>
 #include <memory>
 #include <sstream>
 #include <string>
@@ -96,7 +98,7 @@ DeviceEngineConfig config_of(const Case& c) {
   DeviceEngineConfig cfg;
   cfg.transport = c.transport;
   cfg.virtual_hosts = c.virtual_hosts;
-  cfg.timeout_s = 60;
+  cfg.timeout_s = 20;  // well inside the 60 s per test of scripts/gpu-check
   cfg.copy_then_blend = c.copy_then_blend;
   return cfg;
 }
@@ -138,6 +140,12 @@ struct Output {
 void run_case(const Case& c) {
   SCOPED_TRACE(c.label());
   const int me = rank(), P = ranks();
+  // NUMACOMP_TEST_TRACE=1 (scripts/gpu-check sets it): each case is named before it runs, so a
+  // run stopped at its time limit shows which one it was in.
+  if (me == 0 && std::getenv("NUMACOMP_TEST_TRACE")) {
+    std::fprintf(stderr, "[rank 0] case: %s\n", c.label().c_str());
+    std::fflush(stderr);
+  }
   const std::int64_t N = c.width * c.height;
   const CompositeOptions opts = options_of(c);
   std::unique_ptr<Compositor> cpu;

@@ -15,6 +15,7 @@
 #include "runtime/error.hpp"
 #include "runtime/reference.hpp"
 #include "test_util.hpp"
+#include "transport/progress.hpp"
 
 namespace numacomp {
 namespace {
@@ -292,6 +293,36 @@ TEST(Errors, RepeatedRejectionsNeverHang) {
     expect_same_error("frame " + std::to_string(i), [&] { c.composite(f.input, f.out_view); });
     expect_intact_and_usable(c, f, o);
   }
+}
+
+// The memory transports' progress counters: a rank that gives up on a frame (ProgressFlags::fail,
+// which the device engine calls on an error) releases the ranks waiting for it at once, with
+// PeerFailed, instead of leaving them to their timeout; its next publish makes it usable again.
+TEST(Errors, ProgressWaitersStopAtOnceWhenThePeerFails) {
+  MPI_Comm host;
+  MPI_Comm_split_type(world(), MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &host);
+  const int me = test::comm_rank(host), n = test::comm_size(host);
+  {
+    ProgressFlags flags(host, 60);
+    if (n > 1) {
+      const double t0 = MPI_Wtime();
+      if (me == n - 1) flags.fail();
+      if (me == 0) {
+        EXPECT_THROW(flags.await(n - 1, 5, host, 0, n - 1), PeerFailed);
+        EXPECT_LT(MPI_Wtime() - t0, 30.0) << "the waiter ran into its timeout";
+      }
+      MPI_Barrier(host);
+      // As in the device engine: the failed rank publishes an ordinary stage, and only after a
+      // barrier does anybody wait on it again.
+      if (me == n - 1) flags.publish(7);
+      MPI_Barrier(host);
+      if (me == 0) {
+        EXPECT_NO_THROW(flags.await(n - 1, 7, host, 0, n - 1));
+      }
+    }
+    MPI_Barrier(host);
+  }
+  MPI_Comm_free(&host);
 }
 
 }  // namespace

@@ -234,6 +234,10 @@ void CudaIpcTransport::publish(std::uint64_t stage) {
   flags_->publish(stage);
 }
 
+void CudaIpcTransport::fail() {
+  flags_->fail();
+}
+
 void CudaIpcTransport::await(int peer, std::uint64_t stage) {
   if (!same_host(peer))
     throw Error("cuda-ipc transport: rank " + std::to_string(rank()) +

@@ -44,13 +44,29 @@ void ProgressFlags::publish(std::uint64_t stage) {
       .store(stage, std::memory_order_release);
 }
 
+namespace {
+constexpr std::uint64_t kFailed = ~std::uint64_t{0};
+}  // namespace
+
+void ProgressFlags::fail() {
+  publish(kFailed);
+}
+
 void ProgressFlags::await(int host_rank, std::uint64_t stage, MPI_Comm progress, int who,
                           int peer) const {
   std::atomic_ref<std::uint64_t> flag(*flags_.at(static_cast<std::size_t>(host_rank)));
-  if (flag.load(std::memory_order_acquire) >= stage) return;
+  // True when the peer reached the stage; throws when it gave up on the frame.
+  auto reached = [&] {
+    const std::uint64_t v = flag.load(std::memory_order_acquire);
+    if (v == kFailed)
+      throw PeerFailed("rank " + std::to_string(who) + " stopped waiting for rank " +
+                       std::to_string(peer) + ", which failed in this frame");
+    return v >= stage;
+  };
+  if (reached()) return;
   const auto start = std::chrono::steady_clock::now();
   for (unsigned spins = 1;; ++spins) {
-    if (flag.load(std::memory_order_acquire) >= stage) return;
+    if (reached()) return;
     sched_yield();
     if ((spins & 1023u) == 0) {
       int pending = 0;

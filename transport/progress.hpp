@@ -12,9 +12,19 @@
 #include <mpi.h>
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
+#include "runtime/error.hpp"
+
 namespace numacomp {
+
+// Thrown by ProgressFlags::await when the awaited rank gave up on the frame (fail()): the error
+// that made it give up is that rank's to report, so the waiter's is secondary.
+class PeerFailed : public Error {
+ public:
+  explicit PeerFailed(const std::string& what) : Error(what) {}
+};
 
 class ProgressFlags {
  public:
@@ -25,6 +35,10 @@ class ProgressFlags {
   ProgressFlags& operator=(const ProgressFlags&) = delete;
 
   void publish(std::uint64_t stage);
+  // This rank gives up on the current frame: every await on it throws PeerFailed at once instead
+  // of waiting out the timeout. The next publish (after the ranks have agreed on the failure)
+  // makes the counter an ordinary stage again.
+  void fail();
   // Waits until host rank `host_rank` has published `stage` or more. While it waits it yields the
   // core (oversubscribed ranks) and lets MPI progress `progress` (pending messages to other peers).
   // After the timeout it throws Error naming `who` (this rank), `peer` and both stages.

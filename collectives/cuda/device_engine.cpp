@@ -14,6 +14,7 @@
 #include "collectives/cuda/device.hpp"
 #include "runtime/error.hpp"
 #include "transport/cuda_ipc.hpp"
+#include "transport/progress.hpp"
 
 namespace numacomp {
 
@@ -589,12 +590,22 @@ FrameStats DeviceEngine::composite(const ConstImageView& input, const ImageView&
       else
         m.write_owned(output);
     }
+  } catch (const PeerFailed&) {
+    m.tx->fail();  // a peer's own error is the one to report; release our waiters too
   } catch (const std::exception& e) {
     err = e.what();
+    m.tx->fail();  // peers waiting for this rank stop now, not at their timeout
   }
   // The frame barrier (no rank overwrites its buffer while a peer may still read it) doubles as the
-  // error agreement: a CUDA error on one rank reaches all of them here.
-  agree_on_error(m.comm, err);
+  // error agreement: a CUDA error on one rank reaches all of them here. After a failed frame every
+  // rank's counter is set to this frame's last stage before any rank starts the next frame.
+  try {
+    agree_on_error(m.comm, err);
+  } catch (...) {
+    m.tx->publish(base + static_cast<std::uint64_t>(m.plan.rounds()));
+    MPI_Barrier(m.comm);
+    throw;
+  }
   st.composite_ms = t1 - t0;
   st.gather_ms = now_ms() - t1;
   st.bytes_sent = m.tx->bytes_sent() - sent0;
