@@ -8,3 +8,7 @@
 #include "runtime/operators.hpp"
 #include "runtime/reference.hpp"
 #include "transport/transport.hpp"
+#ifdef NUMACOMP_HAVE_CUDA  // numacomp built with CUDA: images in GPU memory
+#include "collectives/cuda/device.hpp"
+#include "collectives/cuda/device_engine.hpp"
+#endif
