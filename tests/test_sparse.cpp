@@ -315,9 +315,9 @@ Outcome run_frame(const Case& c, Compositor& sparse, Compositor& dense) {
   return res;
 }
 
-Outcome run_case(const Case& c) {
-  SCOPED_TRACE(c.label());
-  std::unique_ptr<Compositor> sparse, dense;
+// The case's sparse and dense Compositors (collective); false, with a failure, when one throws.
+bool make_compositors(const Case& c, std::unique_ptr<Compositor>& sparse,
+                      std::unique_ptr<Compositor>& dense) {
   try {
     sparse =
         std::make_unique<Compositor>(world(), c.width, c.height, options_of(c, Encoding::sparse));
@@ -325,8 +325,15 @@ Outcome run_case(const Case& c) {
         std::make_unique<Compositor>(world(), c.width, c.height, options_of(c, Encoding::dense));
   } catch (const std::exception& e) {
     ADD_FAILURE() << "Compositor threw: " << e.what();
-    return {};
+    return false;
   }
+  return true;
+}
+
+Outcome run_case(const Case& c) {
+  SCOPED_TRACE(c.label());
+  std::unique_ptr<Compositor> sparse, dense;
+  if (!make_compositors(c, sparse, dense)) return {};
   return run_frame(c, *sparse, *dense);
 }
 
@@ -439,15 +446,7 @@ TEST(Sparse, InPlaceRunsOverSharedMemory) {
       c.interleave = n % 4 == 3;
       SCOPED_TRACE(c.label());
       std::unique_ptr<Compositor> sparse, dense;
-      try {
-        sparse = std::make_unique<Compositor>(world(), c.width, c.height,
-                                              options_of(c, Encoding::sparse));
-        dense = std::make_unique<Compositor>(world(), c.width, c.height,
-                                             options_of(c, Encoding::dense));
-      } catch (const std::exception& e) {
-        ADD_FAILURE() << e.what();
-        continue;
-      }
+      if (!make_compositors(c, sparse, dense)) continue;
       for (int f = 0; f < 3; ++f) {
         SCOPED_TRACE("frame " + std::to_string(f));
         c.region = f == 1 ? Region::full : regions[(n + f) % 5];
@@ -758,15 +757,7 @@ TEST(Sparse, FramesWithChangingRegions) {
         c.interleave = interleave;
         SCOPED_TRACE(c.label());
         std::unique_ptr<Compositor> sparse, dense;
-        try {
-          sparse = std::make_unique<Compositor>(world(), c.width, c.height,
-                                                options_of(c, Encoding::sparse));
-          dense = std::make_unique<Compositor>(world(), c.width, c.height,
-                                               options_of(c, Encoding::dense));
-        } catch (const std::exception& e) {
-          ADD_FAILURE() << e.what();
-          continue;
-        }
+        if (!make_compositors(c, sparse, dense)) continue;
         const Region frames[] = {Region::full,     Region::single_pixel, Region::empty_all,
                                  Region::disjoint, Region::random,       Region::full};
         for (int f = 0; f < 6; ++f) {
