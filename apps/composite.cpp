@@ -120,7 +120,6 @@ int run(const Options& opt) {
     write_exr(opt.output, result, co.precision == ColorFormat::rgba16f);
     if (!opt.flags.stats.empty()) {
       nlohmann::json j = stats_json(comp, series, width, height);
-      j["device"] = comp.gpu() ? "gpu" : "cpu";
       j["input"] = opt.input;
       j["output"] = opt.output;
       write_json_atomically(opt.flags.stats, j);

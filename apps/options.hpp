@@ -306,7 +306,7 @@ inline void FrameEngine::upload(const ConstImageView& input, const Rect& valid,
 #endif
 
 // The statistics every compositing command writes (see README, `--stats`).
-// `Engine`: a Compositor or a FrameEngine.
+// `Engine`: a Compositor or a FrameEngine (which adds where it ran, "device").
 template <class Engine>
 inline nlohmann::json stats_json(const Engine& comp, const FrameSeries& s, std::int64_t width,
                                  std::int64_t height) {
@@ -331,6 +331,7 @@ inline nlohmann::json stats_json(const Engine& comp, const FrameSeries& s, std::
   j["bytes_sent"] = s.bytes_per_frame();
   j["composite_ms_per_frame"] = s.composite_ms;
   j["gather_ms_per_frame"] = s.gather_ms;
+  if constexpr (requires { comp.gpu(); }) j["device"] = comp.gpu() ? "gpu" : "cpu";
   return j;
 }
 

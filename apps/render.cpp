@@ -153,7 +153,6 @@ int run(const Options& opt) {
     if (have_exr()) write_exr(exr_path, result, co.precision == ColorFormat::rgba16f);
     if (have_png()) write_png(png_path, result, true, {0.07f, 0.08f, 0.11f, 1.0f});
     nlohmann::json j = stats_json(comp, series, opt.width, opt.height);
-    j["device"] = comp.gpu() ? "gpu" : "cpu";
     j["scene"] = scene.describe();
     j["render_ms"] = render_ms;
     if (!opt.no_check) {
