@@ -540,8 +540,11 @@ void Compositor::gather(const ImageView& output) {
   if (rank_ != opts_.root) {
     const Range x = owned();
     if (x.empty()) return;
+    // A root that reads our memory writes every output pixel anyway, so runs would save it no
+    // copy, only cost us the scan: memory roots get the dense piece.
     const bool mapped = transport_->maps_memory(opts_.root);
-    header_slot(gs) = encode_piece(g, planes_, valid_, x, runs_ + x.begin, opts_.encoding, mapped);
+    header_slot(gs) = encode_piece(g, planes_, valid_, x, runs_ + x.begin,
+                                   mapped ? Encoding::dense : opts_.encoding, mapped);
     if (mapped) {
       transport_->publish(stage_gather());  // the root reads it in place
       return;

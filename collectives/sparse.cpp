@@ -716,6 +716,26 @@ void decode_piece(const WireFormat& w, const DepthCodec& codec, const PieceView&
                   static_cast<std::size_t>(m) * obpp);
     if (depth_out) std::fill_n(out.depth() + o, m, kEmptyDepth);
   };
+  if (w.identity() && !codec.quantised() && rows.empty() && w.mode != Mode::depth) {
+    // The common case, pieces in the working format laid out as the output: each run goes
+    // straight from the piece into the output, without the chunked staging below.
+    const std::size_t bpp = bytes_per_pixel(w.work);
+    walk(
+        in, r,
+        [&](std::int64_t pos, std::int64_t len, std::int64_t k0) {
+          if (out.color())
+            convert_colors(w.work, in.color + static_cast<std::size_t>(k0) * bpp, of,
+                           out.color() + static_cast<std::size_t>(pos) * obpp, len);
+          if (!depth_out) return;
+          if (real_depth)
+            std::memcpy(out.depth() + pos, in.depth + static_cast<std::size_t>(k0) * sizeof(float),
+                        static_cast<std::size_t>(len) * sizeof(float));
+          else
+            std::fill_n(out.depth() + pos, len, kEmptyDepth);
+        },
+        empty);
+    return;
+  }
   alignas(16) std::byte ctmp[kChunk * sizeof(Rgba32f)];
   float ztmp[kChunk];
   walk(
