@@ -79,6 +79,7 @@ set(NUMACOMP_CXX_FLAGS -ffp-contract=off -Wall -Wextra -Wno-unused-parameter)
 add_library(numacomp
   runtime/error.cpp
   runtime/image.cpp
+  runtime/half.cpp
   runtime/operators.cpp
   runtime/reference.cpp
   collectives/plan.cpp

@@ -1,7 +1,5 @@
 #include "collectives/sparse.hpp"
 
-#include <Imath/half.h>
-
 #include <algorithm>
 #include <bit>
 #include <cmath>
@@ -9,6 +7,7 @@
 #include <type_traits>
 
 #include "runtime/error.hpp"
+#include "runtime/half.hpp"
 
 namespace numacomp {
 
@@ -153,13 +152,8 @@ const Unorm8Table kUnorm8;
 inline Rgba32f widen(Rgba8 p) {
   return {kUnorm8.v[p.r], kUnorm8.v[p.g], kUnorm8.v[p.b], kUnorm8.v[p.a]};
 }
-inline float h2f(std::uint16_t b) {
-  Imath::half h;
-  h.setBits(b);
-  return static_cast<float>(h);
-}
 inline Rgba32f widen(Rgba16f p) {
-  return {h2f(p.r), h2f(p.g), h2f(p.b), h2f(p.a)};
+  return {half_to_float(p.r), half_to_float(p.g), half_to_float(p.b), half_to_float(p.a)};
 }
 inline Rgba32f widen(Rgba32f p) {
   return p;
@@ -171,9 +165,6 @@ inline std::uint8_t to_unorm8(float v) {
   v = v < 1.0f ? v : 1.0f;
   return static_cast<std::uint8_t>(v * 255.0f + 0.5f);
 }
-inline std::uint16_t f2h(float v) {
-  return Imath::half(v).bits();
-}
 template <class P>
 P narrow(Rgba32f c);
 template <>
@@ -182,7 +173,7 @@ inline Rgba8 narrow<Rgba8>(Rgba32f c) {
 }
 template <>
 inline Rgba16f narrow<Rgba16f>(Rgba32f c) {
-  return {f2h(c.r), f2h(c.g), f2h(c.b), f2h(c.a)};
+  return {float_to_half(c.r), float_to_half(c.g), float_to_half(c.b), float_to_half(c.a)};
 }
 template <>
 inline Rgba32f narrow<Rgba32f>(Rgba32f c) {
@@ -193,6 +184,43 @@ inline Rgba32f narrow<Rgba32f>(Rgba32f c) {
 // needs (destination not after the source, pixels not wider).
 template <class S, class D>
 void convert_typed(const std::byte* src, std::byte* dst, std::int64_t n) {
+  if constexpr (std::is_same_v<S, Rgba16f> || std::is_same_v<D, Rgba16f>) {
+    // Half on either side: chunk by chunk through float, the halves converted in bulk (F16C where
+    // the CPU has it; the same bits as pixel by pixel). Each chunk is read whole before it is
+    // written, and a destination not after the source and not wider never reaches source pixels
+    // of a later chunk, so the in-place packing still holds.
+    constexpr std::int64_t kC = 256;
+    float w[kC * 4];
+    std::uint16_t h[kC * 4];
+    for (std::int64_t i0 = 0; i0 < n; i0 += kC) {
+      const std::int64_t m = std::min(kC, n - i0);
+      const std::byte* s = src + static_cast<std::size_t>(i0) * sizeof(S);
+      std::byte* d = dst + static_cast<std::size_t>(i0) * sizeof(D);
+      if constexpr (std::is_same_v<S, Rgba16f>) {
+        std::memcpy(h, s, static_cast<std::size_t>(m) * sizeof(S));
+        halves_to_floats(h, w, static_cast<std::size_t>(4 * m));
+      } else {
+        for (std::int64_t i = 0; i < m; ++i) {
+          S p;
+          std::memcpy(&p, s + static_cast<std::size_t>(i) * sizeof(S), sizeof p);
+          const Rgba32f c = widen(p);
+          std::memcpy(w + 4 * i, &c, sizeof c);
+        }
+      }
+      if constexpr (std::is_same_v<D, Rgba16f>) {
+        floats_to_halves(w, h, static_cast<std::size_t>(4 * m));
+        std::memcpy(d, h, static_cast<std::size_t>(m) * sizeof(D));
+      } else {
+        for (std::int64_t i = 0; i < m; ++i) {
+          Rgba32f c;
+          std::memcpy(&c, w + 4 * i, sizeof c);
+          const D p = narrow<D>(c);
+          std::memcpy(d + static_cast<std::size_t>(i) * sizeof(D), &p, sizeof p);
+        }
+      }
+    }
+    return;
+  }
   for (std::int64_t i = 0; i < n; ++i) {
     S s;
     std::memcpy(&s, src + static_cast<std::size_t>(i) * sizeof(S), sizeof s);

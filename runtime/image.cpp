@@ -1,11 +1,10 @@
 #include "runtime/image.hpp"
 
-#include <Imath/half.h>
-
 #include <algorithm>
 #include <cmath>
 
 #include "runtime/error.hpp"
+#include "runtime/half.hpp"
 
 namespace numacomp {
 
@@ -60,15 +59,6 @@ void Image::clear() {
 }
 
 namespace {
-
-inline float half_to_float(std::uint16_t bits) {
-  Imath::half h;
-  h.setBits(bits);
-  return static_cast<float>(h);
-}
-inline std::uint16_t float_to_half(float v) {
-  return Imath::half(v).bits();
-}
 
 // Clamp to [0,1] and round to nearest: floor(v * 255 + 0.5). NaN maps to 0.
 inline std::uint8_t float_to_unorm8(float v) {

@@ -1,8 +1,10 @@
 #include "runtime/operators.hpp"
 
-#include <Imath/half.h>
+#include <algorithm>
+#include <cstring>
 
 #include "runtime/error.hpp"
+#include "runtime/half.hpp"
 
 namespace numacomp {
 
@@ -27,21 +29,42 @@ Mode parse_mode(std::string_view s) {
 
 namespace {
 
-inline float h2f(std::uint16_t b) {
-  Imath::half h;
-  h.setBits(b);
-  return static_cast<float>(h);
-}
-inline std::uint16_t f2h(float v) {
-  return Imath::half(v).bits();
-}
-
 template <class P>
 void over_range(const void* front, const void* back, void* out, std::int64_t n) {
   const P* f = static_cast<const P*>(front);
   const P* b = static_cast<const P*>(back);
   P* o = static_cast<P*>(out);
   for (std::int64_t i = 0; i < n; ++i) o[i] = over(f[i], b[i]);
+}
+
+// Half colour, chunk by chunk: both chunks widened in bulk (F16C where the CPU has it), blended in
+// float exactly as over(Rgba16f, Rgba16f) does, narrowed in bulk. The same bits as pixel by pixel,
+// and out may be front or back, as there (each chunk is read whole before it is written).
+template <>
+void over_range<Rgba16f>(const void* front, const void* back, void* out, std::int64_t n) {
+  constexpr std::int64_t kChunk = 256;
+  const auto* f = static_cast<const std::byte*>(front);
+  const auto* b = static_cast<const std::byte*>(back);
+  auto* o = static_cast<std::byte*>(out);
+  std::uint16_t hf[kChunk * 4], hb[kChunk * 4];
+  float wf[kChunk * 4], wb[kChunk * 4];
+  for (std::int64_t i = 0; i < n; i += kChunk) {
+    const std::size_t m = static_cast<std::size_t>(std::min(kChunk, n - i)),
+                      at = static_cast<std::size_t>(i) * sizeof(Rgba16f);
+    std::memcpy(hf, f + at, m * sizeof(Rgba16f));
+    std::memcpy(hb, b + at, m * sizeof(Rgba16f));
+    halves_to_floats(hf, wf, 4 * m);
+    halves_to_floats(hb, wb, 4 * m);
+    for (std::size_t j = 0; j < m; ++j) {
+      Rgba32f pf, pb;
+      std::memcpy(&pf, wf + 4 * j, sizeof pf);
+      std::memcpy(&pb, wb + 4 * j, sizeof pb);
+      pf = over(pf, pb);
+      std::memcpy(wf + 4 * j, &pf, sizeof pf);
+    }
+    floats_to_halves(wf, hf, 4 * m);
+    std::memcpy(o + at, hf, m * sizeof(Rgba16f));
+  }
 }
 
 template <class P>
@@ -60,9 +83,10 @@ void z_range(const void* cf, const float* zf, const void* cb, const float* zb, v
 }  // namespace
 
 Rgba16f over(Rgba16f f, Rgba16f b) {
-  const Rgba32f r = over(Rgba32f{h2f(f.r), h2f(f.g), h2f(f.b), h2f(f.a)},
-                         Rgba32f{h2f(b.r), h2f(b.g), h2f(b.b), h2f(b.a)});
-  return {f2h(r.r), f2h(r.g), f2h(r.b), f2h(r.a)};
+  const Rgba32f r =
+      over(Rgba32f{half_to_float(f.r), half_to_float(f.g), half_to_float(f.b), half_to_float(f.a)},
+           Rgba32f{half_to_float(b.r), half_to_float(b.g), half_to_float(b.b), half_to_float(b.a)});
+  return {float_to_half(r.r), float_to_half(r.g), float_to_half(r.b), float_to_half(r.a)};
 }
 
 void blend_over(ColorFormat fmt, const void* front, const void* back, void* out, std::int64_t n) {

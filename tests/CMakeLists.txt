@@ -117,6 +117,11 @@ target_compile_options(test_operators PRIVATE ${NUMACOMP_CXX_FLAGS})
 target_link_libraries(test_operators PRIVATE numacomp test_util GTest::gtest_main)
 numacomp_add_test(operators test_operators)
 
+add_executable(test_half test_half.cpp)
+target_compile_options(test_half PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(test_half PRIVATE numacomp GTest::gtest_main)
+numacomp_add_test(half test_half)
+
 add_executable(test_collectives test_collectives.cpp)
 target_compile_options(test_collectives PRIVATE ${NUMACOMP_CXX_FLAGS})
 target_link_libraries(test_collectives PRIVATE numacomp test_util numacomp_test_main)
