@@ -14,6 +14,7 @@
 #include "collectives/compositor.hpp"
 #include "collectives/plan.hpp"
 #include "collectives/sparse.hpp"
+#include "runtime/config.hpp"
 #include "runtime/error.hpp"
 #include "runtime/image.hpp"
 #include "runtime/sanitize.hpp"
@@ -68,8 +69,9 @@ inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::str
   sub->add_option(
          "--transport", f.transport,
          "auto (shared memory between ranks of one host, MPI messages between hosts), mpi or "
-         "shm; default NUMACOMP_TRANSPORT or auto")
-      ->check(CLI::IsMember({"auto", "mpi", "shm"}));
+         "shm; with --device gpu|auto also cuda (CUDA IPC required between ranks of a host); "
+         "default NUMACOMP_TRANSPORT or auto")
+      ->check(CLI::IsMember({"auto", "mpi", "shm", "cuda"}));
   sub->add_option("--encoding", f.encoding,
                   "sparse: only active pixels travel (runs; never more than dense plus a header), "
                   "dense: every pixel; default: sparse on the CPU, dense (its only one) on the GPU")
@@ -148,6 +150,8 @@ inline CompositeOptions resolve_composite_flags(MPI_Comm comm, const CompositeFl
     o.sanitize = parse_sanitize(f.sanitize);
     o.locality = f.locality || !f.topology.empty();
     o.topology_file = f.topology;
+    if (f.transport == "cuda" && f.device == "cpu")
+      throw Error("--transport cuda is for images in GPU memory: add --device gpu or auto");
     if (const std::string flag = gpu_unsupported_flag(f); f.device == "gpu" && !flag.empty())
       throw Error("--device gpu cannot honour " + flag +
                   ": the device engine composites z or over mode, dense at the working precision, "
@@ -231,7 +235,12 @@ inline FrameEngine::FrameEngine(MPI_Comm comm, std::int64_t width, std::int64_t 
 #endif
     if (f.device == "auto") unavailable_.clear();
   }
+  // The transport: the flag, else NUMACOMP_TRANSPORT (as the Compositor reads it). "cuda" means
+  // CUDA IPC between the GPUs; a CPU fallback takes the host's default instead.
+  const Config& env = Config::environment();
+  const std::string transport = o.transport.empty() ? env.transport : o.transport;
   if (!gpu) {
+    if (transport == "cuda") o.transport = "auto";
     cpu_ = std::make_unique<Compositor>(comm, width, height, o);
     comm_ = cpu_->comm();
     plan_ = cpu_->plan();
@@ -246,14 +255,19 @@ inline FrameEngine::FrameEngine(MPI_Comm comm, std::int64_t width, std::int64_t 
         [&] { plan_ = make_plan(ranks, resolve_k(o.strategy, ranks), o.order, width * height); });
   o.order = plan_.order;
   MPI_Comm_dup(comm, &comm_);  // the engine's own, freed after it
+  DeviceEngineConfig cfg;      // the environment's settings, as the Compositor takes them
+  cfg.transport = transport;
+  cfg.virtual_hosts = env.virtual_hosts;
+  cfg.timeout_s = env.timeout_s;
+  cfg.log_transport = env.log_transport;
   try {
-    gpu_ = std::make_unique<DeviceEngine>(comm_, plan_, o, width, height);
+    gpu_ = std::make_unique<DeviceEngine>(comm_, plan_, o, width, height, cfg);
   } catch (...) {
     MPI_Comm_free(&comm_);
     throw;
   }
   opts_ = gpu_->options();
-  transport_ = o.transport == "mpi" || o.transport == "shm" ? "host-staged" : "cuda-ipc";
+  transport_ = transport == "mpi" || transport == "shm" ? "host-staged" : "cuda-ipc";
 #endif
 }
 

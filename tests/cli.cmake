@@ -213,6 +213,9 @@ cli_device_tolerant(cli.render.device_gpu)
 cli_bad(device_gpu_sparse p3z
         "rank 0: --device gpu cannot honour --encoding sparse: the device engine composites z or over mode, dense at the working precision, without --opaque, --interleave or --locality (use --device auto or cpu)"
         --device gpu --encoding sparse)
+cli_bad(transport_cuda_cpu p3z
+        "rank 0: --transport cuda is for images in GPU memory: add --device gpu or auto"
+        --transport cuda)
 cli_bad(device_gpu_interleave p3z "rank 0: --device gpu cannot honour --interleave:" --device gpu
         --interleave)
 
