@@ -301,18 +301,12 @@ inline FrameSeries FrameEngine::composite_frames(const ConstImageView& input,
 inline void FrameEngine::upload(const ConstImageView& input, const Rect& valid,
                                 DeviceImage& dev) const {
   agree(comm_, [&] {
-    Image clean;
+    Image scratch;
     ConstImageView in = input;
-    if (opts_.sanitize != Sanitize::off) {
-      clean = Image(input.desc());
-      convert(input, clean.view());
-      sanitize(clean.view(), opts_.precision, opts_.sanitize, valid);
-      in = clean.view();
-    } else if (const NonFiniteCount bad = count_nonfinite(input, opts_.precision, valid);
-               !bad.ok()) {
-      throw Error(bad.describe(input.desc().width, opts_.precision) +
-                  " (CompositeOptions::sanitize replaces them on request)");
-    }
+    if (opts_.sanitize == Sanitize::off)
+      require_finite(input, opts_.precision, valid);
+    else
+      in = sanitized_input(input, opts_.precision, opts_.sanitize, valid, scratch);
     dev = DeviceImage(in.desc());
     dev.upload(in);
   });

@@ -315,12 +315,7 @@ void Compositor::validate_frame(const ConstImageView& input, const ImageView& ou
     if (opts_.mode == Mode::depth && !out.depth)
       throw Error("depth mode composites depth only, but the output image has no depth plane");
   }
-  if (wire_.has_color && opts_.sanitize == Sanitize::off) {
-    const NonFiniteCount bad = count_nonfinite(input, wire_.color, valid);
-    if (!bad.ok())
-      throw Error(bad.describe(in.width, wire_.color) +
-                  " (CompositeOptions::sanitize replaces them on request)");
-  }
+  if (wire_.has_color && opts_.sanitize == Sanitize::off) require_finite(input, wire_.color, valid);
 }
 
 std::int64_t Compositor::load_input(const ConstImageView& input, const Rect& valid) {
@@ -697,14 +692,10 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
 FrameStats Compositor::composite(const ConstImageView& input, const ImageView& output,
                                  const Rect& valid) {
   agree(comm_, [&] { validate_frame(input, output, valid); });
-  ConstImageView in = input;
-  if (opts_.sanitize != Sanitize::off && wire_.has_color &&
-      !count_nonfinite(input, wire_.color, valid).ok()) {
-    if (!(sanitized_.desc() == input.desc())) sanitized_ = Image(input.desc());
-    convert(input, sanitized_.view());
-    sanitize(sanitized_.view(), wire_.color, opts_.sanitize, valid);
-    in = sanitized_.view();
-  }
+  const ConstImageView in =
+      opts_.sanitize != Sanitize::off && wire_.has_color
+          ? sanitized_input(input, wire_.color, opts_.sanitize, valid, sanitized_)
+          : input;
   ++frame_;
   pixels_sent_ = blended_ = 0;
   FrameStats st;

@@ -263,4 +263,20 @@ NonFiniteCount sanitize(const ImageView& image, ColorFormat precision, Sanitize 
   return c;
 }
 
+void require_finite(const ConstImageView& input, ColorFormat precision, const Rect& valid) {
+  const NonFiniteCount bad = count_nonfinite(input, precision, valid);
+  if (!bad.ok())
+    throw Error(bad.describe(input.desc().width, precision) +
+                " (CompositeOptions::sanitize replaces them on request)");
+}
+
+ConstImageView sanitized_input(const ConstImageView& input, ColorFormat precision, Sanitize policy,
+                               const Rect& valid, Image& scratch) {
+  if (count_nonfinite(input, precision, valid).ok()) return input;
+  if (!(scratch.desc() == input.desc())) scratch = Image(input.desc());
+  convert(input, scratch.view());
+  sanitize(scratch.view(), precision, policy, valid);
+  return scratch.view();
+}
+
 }  // namespace numacomp

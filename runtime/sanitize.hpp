@@ -103,4 +103,12 @@ inline NonFiniteCount sanitize(const ImageView& image, ColorFormat precision, Sa
 NonFiniteCount sanitize(const ImageView& image, ColorFormat precision, Sanitize policy,
                         const Rect& valid);
 
+// What a compositor does with its input under Sanitize::off: throws Error naming the bad pixels of
+// `input` in `valid` (count_nonfinite), if there are any.
+void require_finite(const ConstImageView& input, ColorFormat precision, const Rect& valid);
+// And under zero or empty: `input` itself when it has no bad pixel in `valid`, else a copy in
+// `scratch` (reallocated only when its description differs) with them sanitised by `policy`.
+ConstImageView sanitized_input(const ConstImageView& input, ColorFormat precision, Sanitize policy,
+                               const Rect& valid, Image& scratch);
+
 }  // namespace numacomp
