@@ -124,48 +124,56 @@ std::string label(const WireFormat& w) {
          std::string(to_string(w.depth));
 }
 
-// The piece as the dense wire form would carry it: encode a copy densely.
-TEST(SparseCodec, EncodedPiecesBlendLikeDenseOnesAndObeyTheBound) {
-  const std::int64_t width = 97, height = 5;  // pieces cross row boundaries
-  int n_cases = 0;
+// Every wire format, activity pattern and blend side, each under its own trace, with seeds counted
+// up from first_seed: f(w, p, front, seed).
+template <class F>
+void for_each_piece_case(std::uint64_t first_seed, F&& f) {
+  std::uint64_t seed = first_seed;
   for (const WireFormat& w : wire_formats())
     for (Pattern p : kPatterns)
       for (bool front : {true, false}) {
         SCOPED_TRACE(label(w) + " pattern " + std::to_string(static_cast<int>(p)) +
                      (front ? " front" : " back"));
-        const std::uint64_t seed = 11 + static_cast<std::uint64_t>(n_cases++);
-        const Range r{13, width * height - 21};
-        Work sender_s = make_work(w, width, height, p, seed);
-        Work sender_d = sender_s;
-        Work acc_s = make_work(w, width, height, Pattern::random, seed + 1000);
-        Work acc_d = acc_s;
-        ValidMask vs = all_valid(width, height), vd = all_valid(width, height);
-        ValidMask as = all_valid(width, height), ad = all_valid(width, height);
-        std::vector<RunWord> runs(static_cast<std::size_t>(width * height));
-        const PieceHeader hs =
-            encode_piece(w, sender_s.planes(), vs, r, runs.data() + r.begin, Encoding::sparse);
-        const PieceHeader hd = encode_piece(w, sender_d.planes(), vd, r, nullptr, Encoding::dense);
-        EXPECT_EQ(hd.dense, 1u);
-        EXPECT_EQ(hd.payload_bytes(w), static_cast<std::size_t>(r.size()) * w.pixel_bytes());
-        // The bound: never more than dense plus the header.
-        EXPECT_LE(hs.payload_bytes(w) + sizeof(PieceHeader), encoded_bound(w, r.size()));
-        if (p == Pattern::none) {
-          EXPECT_EQ(hs.payload_bytes(w), 0u);
-        }
-        if (p == Pattern::all) {
-          EXPECT_EQ(hs.dense, 1u);
-        }
-        if (p == Pattern::spans) {
-          EXPECT_EQ(hs.dense, 0u);
-        }
-        const PieceView v_s = piece_at(w, hs, sender_s.planes(), r, runs.data() + r.begin);
-        const PieceView v_d = piece_at(w, hd, sender_d.planes(), r, nullptr);
-        blend_piece(w, v_s, acc_s.planes(), as, r, front);
-        blend_piece(w, v_d, acc_d.planes(), ad, r, front);
-        EXPECT_TRUE(acc_s.color == acc_d.color) << "colour differs";
-        EXPECT_EQ(std::memcmp(acc_s.depth.data(), acc_d.depth.data(), acc_s.depth.size() * 4), 0)
-            << "depth differs";
+        f(w, p, front, seed++);
       }
+}
+
+// The piece as the dense wire form would carry it: encode a copy densely.
+TEST(SparseCodec, EncodedPiecesBlendLikeDenseOnesAndObeyTheBound) {
+  const std::int64_t width = 97, height = 5;  // pieces cross row boundaries
+  for_each_piece_case(11, [&](const WireFormat& w, Pattern p, bool front, std::uint64_t seed) {
+    const Range r{13, width * height - 21};
+    Work sender_s = make_work(w, width, height, p, seed);
+    Work sender_d = sender_s;
+    Work acc_s = make_work(w, width, height, Pattern::random, seed + 1000);
+    Work acc_d = acc_s;
+    ValidMask vs = all_valid(width, height), vd = all_valid(width, height);
+    ValidMask as = all_valid(width, height), ad = all_valid(width, height);
+    std::vector<RunWord> runs(static_cast<std::size_t>(width * height));
+    const PieceHeader hs =
+        encode_piece(w, sender_s.planes(), vs, r, runs.data() + r.begin, Encoding::sparse);
+    const PieceHeader hd = encode_piece(w, sender_d.planes(), vd, r, nullptr, Encoding::dense);
+    EXPECT_EQ(hd.dense, 1u);
+    EXPECT_EQ(hd.payload_bytes(w), static_cast<std::size_t>(r.size()) * w.pixel_bytes());
+    // The bound: never more than dense plus the header.
+    EXPECT_LE(hs.payload_bytes(w) + sizeof(PieceHeader), encoded_bound(w, r.size()));
+    if (p == Pattern::none) {
+      EXPECT_EQ(hs.payload_bytes(w), 0u);
+    }
+    if (p == Pattern::all) {
+      EXPECT_EQ(hs.dense, 1u);
+    }
+    if (p == Pattern::spans) {
+      EXPECT_EQ(hs.dense, 0u);
+    }
+    const PieceView v_s = piece_at(w, hs, sender_s.planes(), r, runs.data() + r.begin);
+    const PieceView v_d = piece_at(w, hd, sender_d.planes(), r, nullptr);
+    blend_piece(w, v_s, acc_s.planes(), as, r, front);
+    blend_piece(w, v_d, acc_d.planes(), ad, r, front);
+    EXPECT_TRUE(acc_s.color == acc_d.color) << "colour differs";
+    EXPECT_EQ(std::memcmp(acc_s.depth.data(), acc_d.depth.data(), acc_s.depth.size() * 4), 0)
+        << "depth differs";
+  });
 }
 
 // A piece read in place by a memory peer: in the working format (identity) the encoder writes the
@@ -174,53 +182,46 @@ TEST(SparseCodec, EncodedPiecesBlendLikeDenseOnesAndObeyTheBound) {
 // wire formats still compact (in_place changes nothing for them).
 TEST(SparseCodec, PiecesReadInPlaceBlendAndDecodeLikeCompactedOnes) {
   const std::int64_t width = 97, height = 5;
-  int n_cases = 0;
-  for (const WireFormat& w : wire_formats())
-    for (Pattern p : kPatterns)
-      for (bool front : {true, false}) {
-        SCOPED_TRACE(label(w) + " pattern " + std::to_string(static_cast<int>(p)) +
-                     (front ? " front" : " back"));
-        const std::uint64_t seed = 5011 + static_cast<std::uint64_t>(n_cases++);
-        const Range r{13, width * height - 21};
-        Work sender_c = make_work(w, width, height, p, seed);
-        Work sender_p = sender_c;
-        const Work original = sender_c;
-        Work acc_c = make_work(w, width, height, Pattern::random, seed + 1000);
-        Work acc_p = acc_c;
-        ValidMask vc = all_valid(width, height), vp = all_valid(width, height);
-        ValidMask ac = all_valid(width, height), ap = all_valid(width, height);
-        std::vector<RunWord> runs_c(static_cast<std::size_t>(width * height));
-        std::vector<RunWord> runs_p(runs_c.size());
-        const PieceHeader hc =
-            encode_piece(w, sender_c.planes(), vc, r, runs_c.data() + r.begin, Encoding::sparse);
-        const PieceHeader hp = encode_piece(w, sender_p.planes(), vp, r, runs_p.data() + r.begin,
-                                            Encoding::sparse, true);
-        EXPECT_EQ(std::memcmp(&hc, &hp, sizeof hc), 0) << "headers differ";
-        EXPECT_EQ(std::memcmp(runs_c.data(), runs_p.data(), hc.run_bytes()), 0);
-        if (w.identity() && !hp.dense) {
-          EXPECT_TRUE(sender_p.color == original.color) << "colour moved";
-          EXPECT_EQ(
-              std::memcmp(sender_p.depth.data(), original.depth.data(), original.depth.size() * 4),
-              0)
-              << "depth moved";
-        }
-        const PieceView v_c = piece_at(w, hc, sender_c.planes(), r, runs_c.data() + r.begin);
-        const PieceView v_p = piece_at(w, hp, sender_p.planes(), r, runs_p.data() + r.begin, true);
-        EXPECT_EQ(v_p.in_place, w.identity());
-        blend_piece(w, v_c, acc_c.planes(), ac, r, front);
-        blend_piece(w, v_p, acc_p.planes(), ap, r, front);
-        EXPECT_TRUE(acc_c.color == acc_p.color) << "colour differs";
-        EXPECT_EQ(std::memcmp(acc_c.depth.data(), acc_p.depth.data(), acc_c.depth.size() * 4), 0)
-            << "depth differs";
-        const ImageDesc od{width, height, ColorFormat::rgba32f, true};
-        Image out_c(od), out_p(od);
-        test::fill_bytes(out_c.view(), 0x5a);
-        test::fill_bytes(out_p.view(), 0x5a);
-        const DepthCodec codec{w.depth, 0.0, 1.0};
-        decode_piece(w, codec, v_c, r, out_c.view(), {}, w.has_depth);
-        decode_piece(w, codec, v_p, r, out_p.view(), {}, w.has_depth);
-        EXPECT_TRUE(test::same_bytes(out_c, out_p, {0, width * height})) << "decoded differ";
-      }
+  for_each_piece_case(5011, [&](const WireFormat& w, Pattern p, bool front, std::uint64_t seed) {
+    const Range r{13, width * height - 21};
+    Work sender_c = make_work(w, width, height, p, seed);
+    Work sender_p = sender_c;
+    const Work original = sender_c;
+    Work acc_c = make_work(w, width, height, Pattern::random, seed + 1000);
+    Work acc_p = acc_c;
+    ValidMask vc = all_valid(width, height), vp = all_valid(width, height);
+    ValidMask ac = all_valid(width, height), ap = all_valid(width, height);
+    std::vector<RunWord> runs_c(static_cast<std::size_t>(width * height));
+    std::vector<RunWord> runs_p(runs_c.size());
+    const PieceHeader hc =
+        encode_piece(w, sender_c.planes(), vc, r, runs_c.data() + r.begin, Encoding::sparse);
+    const PieceHeader hp =
+        encode_piece(w, sender_p.planes(), vp, r, runs_p.data() + r.begin, Encoding::sparse, true);
+    EXPECT_EQ(std::memcmp(&hc, &hp, sizeof hc), 0) << "headers differ";
+    EXPECT_EQ(std::memcmp(runs_c.data(), runs_p.data(), hc.run_bytes()), 0);
+    if (w.identity() && !hp.dense) {
+      EXPECT_TRUE(sender_p.color == original.color) << "colour moved";
+      EXPECT_EQ(
+          std::memcmp(sender_p.depth.data(), original.depth.data(), original.depth.size() * 4), 0)
+          << "depth moved";
+    }
+    const PieceView v_c = piece_at(w, hc, sender_c.planes(), r, runs_c.data() + r.begin);
+    const PieceView v_p = piece_at(w, hp, sender_p.planes(), r, runs_p.data() + r.begin, true);
+    EXPECT_EQ(v_p.in_place, w.identity());
+    blend_piece(w, v_c, acc_c.planes(), ac, r, front);
+    blend_piece(w, v_p, acc_p.planes(), ap, r, front);
+    EXPECT_TRUE(acc_c.color == acc_p.color) << "colour differs";
+    EXPECT_EQ(std::memcmp(acc_c.depth.data(), acc_p.depth.data(), acc_c.depth.size() * 4), 0)
+        << "depth differs";
+    const ImageDesc od{width, height, ColorFormat::rgba32f, true};
+    Image out_c(od), out_p(od);
+    test::fill_bytes(out_c.view(), 0x5a);
+    test::fill_bytes(out_p.view(), 0x5a);
+    const DepthCodec codec{w.depth, 0.0, 1.0};
+    decode_piece(w, codec, v_c, r, out_c.view(), {}, w.has_depth);
+    decode_piece(w, codec, v_p, r, out_p.view(), {}, w.has_depth);
+    EXPECT_TRUE(test::same_bytes(out_c, out_p, {0, width * height})) << "decoded differ";
+  });
 }
 
 // The worst case for runs: every other pixel active, one run word per active pixel. The encoder
