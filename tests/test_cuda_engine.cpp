@@ -13,6 +13,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <memory>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -137,6 +138,21 @@ struct Output {
   }
 };
 
+// Runs `step` (work local to this rank) and tells every rank whether all ranks finished it; a rank
+// whose step threw reports the exception with its rank.
+template <class F>
+bool local_step(const char* what, F&& step) {
+  int failed = 0;
+  try {
+    step();
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "rank " << rank() << ": " << what << " threw: " << e.what();
+    failed = 1;
+  }
+  MPI_Allreduce(MPI_IN_PLACE, &failed, 1, MPI_INT, MPI_MAX, world());
+  return failed == 0;
+}
+
 void run_case(const Case& c) {
   SCOPED_TRACE(c.label());
   const int me = rank(), P = ranks();
@@ -173,20 +189,31 @@ void run_case(const Case& c) {
   const ImageDesc out_desc{c.width, c.height, c.output, c.output_depth};
   for (int f = 0; f < c.frames; ++f) {
     SCOPED_TRACE("frame " + std::to_string(f));
-    // Each frame a new input, so stale pieces from the previous frame would show.
-    const std::vector<Image> inputs = test::make_images(in_desc, P, [&](int r) {
-      ImageSpec s{c.content, c.seed * 7919 + static_cast<std::uint64_t>(f) * 104729 + 1, 0.25};
-      // Mix contents across ranks in some frames, empty and opaque images included.
-      if (f % 2 == 1) s.content = test::kAllContents[static_cast<std::size_t>(r + f) % 5];
-      return s;
-    });
-    const ReferenceImage ref =
-        reference_composite(test::views(inputs), c.mode, c.order, c.precision);
-    DeviceImage din(in_desc);
-    din.upload(inputs[static_cast<std::size_t>(me)]);
-
-    Output want = has_output ? Output(out_desc, false) : Output();
-    Output got = has_output ? Output(out_desc, c.output_on_device) : Output();
+    // The test's own CUDA calls (uploads, downloads) run on one rank at a time and may fail on
+    // one rank only; every rank then leaves the case at the same point (local_step), so none is
+    // left waiting in a collective its peers never enter.
+    std::vector<Image> inputs;
+    std::optional<ReferenceImage> ref;
+    std::optional<DeviceImage> din;
+    Output want, got;
+    if (!local_step("setting up the frame", [&] {
+          // Each frame a new input, so stale pieces from the previous frame would show.
+          inputs = test::make_images(in_desc, P, [&](int r) {
+            ImageSpec s{c.content, c.seed * 7919 + static_cast<std::uint64_t>(f) * 104729 + 1,
+                        0.25};
+            // Mix contents across ranks in some frames, empty and opaque images included.
+            if (f % 2 == 1) s.content = test::kAllContents[static_cast<std::size_t>(r + f) % 5];
+            return s;
+          });
+          ref = reference_composite(test::views(inputs), c.mode, c.order, c.precision);
+          din.emplace(in_desc);
+          din->upload(inputs[static_cast<std::size_t>(me)]);
+          if (has_output) {
+            want = Output(out_desc, false);
+            got = Output(out_desc, c.output_on_device);
+          }
+        }))
+      break;
     FrameStats cs, gs;
     try {
       cs = cpu->composite(inputs[static_cast<std::size_t>(me)],
@@ -196,28 +223,32 @@ void run_case(const Case& c) {
       break;
     }
     try {
-      gs = gpu->composite(din, has_output ? got.view() : ImageView());
+      gs = gpu->composite(*din, has_output ? got.view() : ImageView());
     } catch (const std::exception& e) {
       ADD_FAILURE() << "DeviceEngine::composite threw: " << e.what();
       break;
     }
-    if (has_output) {
-      const Image& g = got.result();
-      EXPECT_TRUE(test::same_bytes(g.view(), want.host.view(), {0, N}))
-          << "device result differs from the CPU Compositor's";
-      const Range range = c.gather ? Range{0, N} : gpu->owned();
-      EXPECT_TRUE(test::matches_reference(g.view(), ref, range, c.mode, c.precision, P));
-      if (!c.gather) {
-        EXPECT_TRUE(test::all_bytes(g.view(), {0, range.begin}, kSentinel))
-            << "written outside owned()";
-        EXPECT_TRUE(test::all_bytes(g.view(), {range.end, N}, kSentinel))
-            << "written outside owned()";
-      }
-    }
-    Image back(in_desc);
-    din.download(back.view());
-    EXPECT_TRUE(test::same_bytes(back.view(), inputs[static_cast<std::size_t>(me)].view(), {0, N}))
-        << "the input was modified";
+    if (!local_step("checking the result", [&] {
+          if (has_output) {
+            const Image& g = got.result();
+            EXPECT_TRUE(test::same_bytes(g.view(), want.host.view(), {0, N}))
+                << "device result differs from the CPU Compositor's";
+            const Range range = c.gather ? Range{0, N} : gpu->owned();
+            EXPECT_TRUE(test::matches_reference(g.view(), *ref, range, c.mode, c.precision, P));
+            if (!c.gather) {
+              EXPECT_TRUE(test::all_bytes(g.view(), {0, range.begin}, kSentinel))
+                  << "written outside owned()";
+              EXPECT_TRUE(test::all_bytes(g.view(), {range.end, N}, kSentinel))
+                  << "written outside owned()";
+            }
+          }
+          Image back(in_desc);
+          din->download(back.view());
+          EXPECT_TRUE(
+              test::same_bytes(back.view(), inputs[static_cast<std::size_t>(me)].view(), {0, N}))
+              << "the input was modified";
+        }))
+      break;
     // Traffic: a mapped peer counts what it reads, a staged one what it sends; either way the
     // sum over ranks is what the plan moves (the CPU engine's count), plus the gather.
     const FrameStats gt = reduce_stats(world(), gs), ct = reduce_stats(world(), cs);
