@@ -232,7 +232,9 @@ void run_case(const Case& c) {
           if (has_output) {
             const Image& g = got.result();
             EXPECT_TRUE(test::same_bytes(g.view(), want.host.view(), {0, N}))
-                << "device result differs from the CPU Compositor's";
+                << "device result differs from the CPU Compositor's: "
+                << test::first_difference(g.view(), want.host.view(), {0, N}) << " (owned "
+                << gpu->owned().begin << ".." << gpu->owned().end << ")";
             const Range range = c.gather ? Range{0, N} : gpu->owned();
             EXPECT_TRUE(test::matches_reference(g.view(), *ref, range, c.mode, c.precision, P));
             if (!c.gather) {

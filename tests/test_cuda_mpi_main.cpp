@@ -4,9 +4,12 @@
 // host spread over its GPUs, several ranks sharing one when there are fewer), and when no rank has
 // a usable GPU the program says so and exits with 77, which CTest reports as skipped
 // (SKIP_RETURN_CODE in tests/cuda.cmake) instead of passed.
+#include <execinfo.h>
 #include <gtest/gtest.h>
 #include <mpi.h>
+#include <unistd.h>
 
+#include <csignal>
 #include <cstdio>
 
 #include "collectives/cuda/device.hpp"
@@ -33,6 +36,18 @@ class RankFailurePrinter : public testing::EmptyTestEventListener {
   int rank_;
 };
 
+// SIGUSR1 prints this rank's stack to stderr and lets the program go on: scripts/gpu-check sends it
+// to the ranks of a test that has run past its limit, before killing them, to show where each one
+// waits. backtrace() is called once at start-up, so the handler does not load libgcc in a signal.
+int g_rank = -1;
+extern "C" void print_stack(int) {
+  char head[64];
+  const int n = std::snprintf(head, sizeof head, "[rank %d] stack at SIGUSR1:\n", g_rank);
+  if (n > 0 && write(STDERR_FILENO, head, static_cast<std::size_t>(n)) < 0) return;
+  void* frames[64];
+  backtrace_symbols_fd(frames, backtrace(frames, 64), STDERR_FILENO);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -43,6 +58,10 @@ int main(int argc, char** argv) {
   int rank = 0, size = 1;
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
   MPI_Comm_size(MPI_COMM_WORLD, &size);
+  g_rank = rank;
+  void* warm[1];
+  backtrace(warm, 1);
+  std::signal(SIGUSR1, print_stack);
   const int device = numacomp::select_device(MPI_COMM_WORLD);
   const bool usable = device >= 0 && numacomp::cuda_usable();
   if (usable && size > 1) std::fprintf(stderr, "[rank %d] using CUDA device %d\n", rank, device);

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <numeric>
@@ -198,6 +199,40 @@ bool same_bytes(const ConstImageView& a, const ConstImageView& b, Range r) {
       std::memcmp(a.depth() + off, b.depth() + off, n * sizeof(float)) != 0)
     return false;
   return true;
+}
+
+std::string first_difference(const ConstImageView& a, const ConstImageView& b, Range r) {
+  if (!(a.desc() == b.desc()))
+    return "descriptions differ: " + a.desc().to_string() + " vs " + b.desc().to_string();
+  std::string out;
+  auto plane = [&](const char* name, const std::byte* pa, const std::byte* pb, std::size_t bpp) {
+    std::int64_t first = -1, count = 0;
+    for (std::int64_t i = r.begin; i < r.end; ++i)
+      if (std::memcmp(pa + static_cast<std::size_t>(i) * bpp,
+                      pb + static_cast<std::size_t>(i) * bpp, bpp) != 0) {
+        if (first < 0) first = i;
+        ++count;
+      }
+    if (count == 0) return;
+    auto hex = [&](const std::byte* p) {
+      std::string h;
+      char buf[4];
+      for (std::size_t k = 0; k < bpp; ++k) {
+        std::snprintf(buf, sizeof buf, "%02x", static_cast<unsigned>(p[k]));
+        h += buf;
+      }
+      return h;
+    };
+    const std::size_t off = static_cast<std::size_t>(first) * bpp;
+    out += std::string(out.empty() ? "" : "; ") + name + ": " + std::to_string(count) +
+           " pixels differ, the first at " + std::to_string(first) + " (" + hex(pa + off) + " vs " +
+           hex(pb + off) + ")";
+  };
+  plane("colour", a.color(), b.color(), bytes_per_pixel(a.desc().color));
+  if (a.depth() && b.depth())
+    plane("depth", reinterpret_cast<const std::byte*>(a.depth()),
+          reinterpret_cast<const std::byte*>(b.depth()), sizeof(float));
+  return out;
 }
 
 bool all_bytes(const ConstImageView& v, Range r, std::uint8_t byte) {

@@ -81,6 +81,9 @@ void fill_bytes(const ImageView& v, std::uint8_t byte);
 // True when pixels [r.begin, r.end) of a and b have the same colour bytes and depth bytes (when
 // both have depth). Descriptions must match.
 bool same_bytes(const ConstImageView& a, const ConstImageView& b, Range r);
+// Where same_bytes(a, b, r) fails: the plane, the first differing pixel and how many differ (for
+// failure messages; "" when the bytes are the same).
+std::string first_difference(const ConstImageView& a, const ConstImageView& b, Range r);
 // True when every colour and depth byte of pixels in r equals `byte`.
 bool all_bytes(const ConstImageView& v, Range r, std::uint8_t byte);
 

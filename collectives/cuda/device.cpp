@@ -163,6 +163,9 @@ void DeviceImage::upload(const ConstImageView& host) {
     NUMACOMP_CUDA_CHECK(cudaMemcpy(color_, host.color(), desc_.color_bytes(), cudaMemcpyDefault));
   if (depth_)
     NUMACOMP_CUDA_CHECK(cudaMemcpy(depth_, host.depth(), desc_.depth_bytes(), cudaMemcpyDefault));
+  // From pageable memory cudaMemcpy returns once the data is staged, before the DMA into device
+  // memory has finished; work on a non-blocking stream (the caller's) is not ordered after it.
+  NUMACOMP_CUDA_CHECK(cudaStreamSynchronize(cudaStreamLegacy));
 }
 
 void DeviceImage::download(const ImageView& host) const {

@@ -220,7 +220,9 @@ DeviceEngine::DeviceEngine(MPI_Comm comm, const Plan& plan, const CompositeOptio
         if (p != m.rank && m.tx->same_host(p) && !m.mapped(p))
           throw Error("transport cuda: rank " + std::to_string(m.rank) +
                       " cannot map the memory of rank " + std::to_string(p) + ": " + m.tx->path(p));
-    NUMACOMP_CUDA_CHECK(cudaStreamCreateWithFlags(&m.stream, cudaStreamNonBlocking));
+    // A blocking stream: the engine's work is ordered after the caller's work on the legacy
+    // default stream (a render kernel, a cudaMemcpy), as a cudaMemcpy would be.
+    NUMACOMP_CUDA_CHECK(cudaStreamCreateWithFlags(&m.stream, cudaStreamDefault));
     m.setup_staging();
   });
   if (m.cfg.log_transport) {
