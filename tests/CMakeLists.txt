@@ -13,9 +13,13 @@ set(NUMACOMP_MPI_TEST_ENV
 set(NUMACOMP_TEST_TIMEOUT 300 CACHE STRING "CTest timeout of each numacomp test, seconds")
 
 # --- the GoogleTest main for MPI programs, and shared helpers --------------------------------------
+add_library(numacomp_test_runner STATIC mpi_test_runner.cpp)
+target_compile_options(numacomp_test_runner PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_include_directories(numacomp_test_runner PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(numacomp_test_runner PUBLIC GTest::gtest MPI::MPI_CXX)
 add_library(numacomp_test_main STATIC mpi_main.cpp)
 target_compile_options(numacomp_test_main PRIVATE ${NUMACOMP_CXX_FLAGS})
-target_link_libraries(numacomp_test_main PUBLIC GTest::gtest MPI::MPI_CXX)
+target_link_libraries(numacomp_test_main PUBLIC numacomp_test_runner)
 
 add_library(test_util STATIC test_util.cpp)
 target_compile_options(test_util PRIVATE ${NUMACOMP_CXX_FLAGS})

@@ -22,8 +22,8 @@ numacomp_add_test(cuda_kernels_emulated test_cuda_kernels LABELS cuda
 set(_cuda_ranks 1 2 3 4)
 add_executable(test_cuda_engine test_cuda_engine.cpp test_cuda_mpi_main.cpp)
 target_compile_options(test_cuda_engine PRIVATE ${NUMACOMP_CXX_FLAGS})
-target_link_libraries(test_cuda_engine PRIVATE numacomp test_util GTest::gtest CUDA::cudart)
-# Exported symbols name the frames of the stacks printed on SIGUSR1 (test_cuda_mpi_main.cpp).
+target_link_libraries(test_cuda_engine PRIVATE numacomp test_util numacomp_test_runner CUDA::cudart)
+# Exported symbols name the frames of the stacks printed on SIGUSR1 (mpi_test_runner.hpp).
 set_target_properties(test_cuda_engine PROPERTIES ENABLE_EXPORTS ON)
 numacomp_add_mpi_test(cuda_engine test_cuda_engine RANKS ${_cuda_ranks} LABELS cuda)
 
