@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "collectives/compositor.hpp"
+#include "collectives/cuda/cuda_check.hpp"
 #include "collectives/cuda/device.hpp"
 #include "collectives/cuda/device_bench.hpp"
 #include "collectives/cuda/device_engine.hpp"
@@ -361,6 +362,61 @@ TEST(DeviceEngine, TransportsAgree) {
         c.frames = 3;
         run_case(c);
       }
+}
+
+// The ordering contract of DeviceEngine::composite: the engine's work follows the caller's work on
+// the default stream. Each frame's input arrives by an asynchronous copy from page-locked memory
+// on stream 0 into the device image that held the previous frame's input, and composite() is
+// called without synchronising; the result must still be the CPU Compositor's. (With the engine on
+// a non-blocking stream it would blend part of the previous frame.)
+TEST(DeviceEngine, OrderedAfterDefaultStreamWork) {
+  SKIP_WITHOUT_GPU();
+  const int me = rank(), P = ranks();
+  const std::int64_t w = 1024, h = 768, N = w * h;
+  CompositeOptions o;
+  o.mode = Mode::z;
+  o.precision = ColorFormat::rgba8;
+  o.transport = "mpi";
+  Compositor cpu(world(), w, h, o);
+  MPI_Comm dc;
+  MPI_Comm_dup(world(), &dc);
+  {
+    DeviceEngine gpu(dc, cpu.plan(), o, w, h);
+    const ImageDesc d{w, h, ColorFormat::rgba8, true};
+    DeviceImage din(d);
+    DeviceImage dout(d);
+    for (int f = 0; f < 4; ++f) {
+      SCOPED_TRACE("frame " + std::to_string(f));
+      const std::vector<Image> inputs = test::make_images(d, P, [&](int r) {
+        return ImageSpec{test::kAllContents[static_cast<std::size_t>(r + f) % 5],
+                         static_cast<std::uint64_t>(f) * 31 + 5, 0.5};
+      });
+      const Image& mine = inputs[static_cast<std::size_t>(me)];
+      Image want(d), got(d);
+      cpu.composite(mine, me == 0 ? want.view() : ImageView());
+      if (!local_step("copying the input on stream 0", [&] {
+            const ConstImageView v = mine.view();
+            auto copy = [&](void* dst, const void* src, std::size_t bytes) {
+              void* p = const_cast<void*>(src);
+              NUMACOMP_CUDA_CHECK(cudaHostRegister(p, bytes, cudaHostRegisterDefault));
+              NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(dst, src, bytes, cudaMemcpyHostToDevice, 0));
+            };
+            copy(din.view().color(), v.color(), d.color_bytes());
+            copy(din.view().depth(), v.depth(), d.depth_bytes());
+          }))
+        break;
+      gpu.composite(din, me == 0 ? dout.view() : ImageView());
+      EXPECT_TRUE(local_step("checking the result", [&] {
+        NUMACOMP_CUDA_CHECK(cudaHostUnregister(const_cast<std::byte*>(mine.view().color())));
+        NUMACOMP_CUDA_CHECK(cudaHostUnregister(const_cast<float*>(mine.view().depth())));
+        if (me != 0) return;
+        dout.download(got.view());
+        EXPECT_TRUE(test::same_bytes(got.view(), want.view(), {0, N}))
+            << test::first_difference(got.view(), want.view(), {0, N});
+      }));
+    }
+  }
+  MPI_Comm_free(&dc);
 }
 
 TEST(DeviceEngine, BadArgumentsThrowOnEveryRank) {
