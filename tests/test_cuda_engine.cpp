@@ -367,8 +367,8 @@ TEST(DeviceEngine, TransportsAgree) {
 // The ordering contract of DeviceEngine::composite: the engine's work follows the caller's work on
 // the default stream. Each frame's input arrives by an asynchronous copy from page-locked memory
 // on stream 0 into the device image that held the previous frame's input, and composite() is
-// called without synchronising; the result must still be the CPU Compositor's. (With the engine on
-// a non-blocking stream it would blend part of the previous frame.)
+// called without synchronising; the result must still be the CPU Compositor's. (An engine on a
+// non-blocking stream could blend part of the previous frame's input.)
 TEST(DeviceEngine, OrderedAfterDefaultStreamWork) {
   SKIP_WITHOUT_GPU();
   const int me = rank(), P = ranks();
