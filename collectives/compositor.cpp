@@ -558,9 +558,22 @@ void Compositor::gather(const ImageView& output) {
   };
   std::vector<Transport::Request> hreq(static_cast<std::size_t>(size_), -1);
   std::vector<Transport::Request> preq;
+  // A dense piece whose bytes the output stores as they are (working format, float depth, rows in
+  // order) lands straight in the output, as in gather_dense, and is not decoded; other pieces land
+  // in the working planes and are decoded into the output below.
+  const bool output_as_wire = g.identity() && !codec_.quantised() && rows_.empty() &&
+                              opts_.mode != Mode::depth && out_fmt == opts_.precision;
+  std::vector<char> in_output(static_cast<std::size_t>(size_), 0);
   auto post_payload_of = [&](int r) {
     const Range x = result_of(r);
     const PieceHeader& h = in_headers_[static_cast<std::size_t>(r)];
+    if (output_as_wire && h.dense) {
+      const auto at = static_cast<std::size_t>(x.begin);
+      post_payload(r, kGatherTag, h, g, nullptr, output.color() + at * bytes_per_pixel(out_fmt),
+                   with_depth ? reinterpret_cast<std::byte*>(output.depth() + at) : nullptr, preq);
+      in_output[static_cast<std::size_t>(r)] = 1;
+      return;
+    }
     const PieceView v = piece_at(g, h, planes_, x, runs_ + x.begin);
     post_payload(r, kGatherTag, h, g, reinterpret_cast<std::byte*>(runs_ + x.begin),
                  const_cast<std::byte*>(v.color), const_cast<std::byte*>(v.depth), preq);
@@ -595,7 +608,7 @@ void Compositor::gather(const ImageView& output) {
     }
   transport_->wait_all();
   for (int r : plan_.virtual_ranks) {
-    if (!message_peer(r)) continue;
+    if (!message_peer(r) || in_output[static_cast<std::size_t>(r)]) continue;
     const Range x = result_of(r);
     decode_piece(g, codec_,
                  piece_at(g, in_headers_[static_cast<std::size_t>(r)], planes_, x, runs_ + x.begin),
