@@ -20,15 +20,9 @@
 namespace numacomp {
 namespace {
 
-MPI_Comm world() {
-  return MPI_COMM_WORLD;
-}
-int rank() {
-  return test::comm_rank(world());
-}
-int ranks() {
-  return test::comm_size(world());
-}
+using test::rank;
+using test::ranks;
+using test::world;
 
 TEST(AccuracyBench, WritesTableJsonAndPlot) {
   const std::string dir = "accuracy_bench_np" + std::to_string(ranks());

@@ -44,17 +44,11 @@ namespace {
 
 using test::Rng;
 
-constexpr ColorFormat kFormats[] = {ColorFormat::rgba8, ColorFormat::rgba16f, ColorFormat::rgba32f};
+using test::kFormats;
 
-MPI_Comm world() {
-  return MPI_COMM_WORLD;
-}
-int rank() {
-  return test::comm_rank(world());
-}
-int ranks() {
-  return test::comm_size(world());
-}
+using test::rank;
+using test::ranks;
+using test::world;
 
 double alpha_bound(int P, ColorFormat f, double A) {
   const double u = std::ldexp(1.0, -24), Ap = 1.05 * A;

@@ -24,15 +24,9 @@ namespace {
 constexpr float kInf = std::numeric_limits<float>::infinity();
 const float kNaN = std::numeric_limits<float>::quiet_NaN();
 
-MPI_Comm world() {
-  return MPI_COMM_WORLD;
-}
-int rank() {
-  return test::comm_rank(world());
-}
-int ranks() {
-  return test::comm_size(world());
-}
+using test::rank;
+using test::ranks;
+using test::world;
 
 constexpr std::int64_t kW = 9, kH = 7;
 

@@ -36,18 +36,12 @@ namespace {
 using test::Content;
 using test::ImageSpec;
 
-constexpr ColorFormat kFormats[] = {ColorFormat::rgba8, ColorFormat::rgba16f, ColorFormat::rgba32f};
+using test::kFormats;
 constexpr Mode kModes[] = {Mode::z, Mode::over};
 
-MPI_Comm world() {
-  return MPI_COMM_WORLD;
-}
-int rank() {
-  return test::comm_rank(world());
-}
-int ranks() {
-  return test::comm_size(world());
-}
+using test::rank;
+using test::ranks;
+using test::world;
 
 struct Case {
   std::int64_t width = 1, height = 1;

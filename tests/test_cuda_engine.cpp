@@ -33,19 +33,13 @@ namespace {
 using test::Content;
 using test::ImageSpec;
 
-constexpr ColorFormat kFormats[] = {ColorFormat::rgba8, ColorFormat::rgba16f, ColorFormat::rgba32f};
+using test::kFormats;
 constexpr Mode kModes[] = {Mode::z, Mode::over};
 constexpr std::uint8_t kSentinel = 0xa5;
 
-MPI_Comm world() {
-  return MPI_COMM_WORLD;
-}
-int rank() {
-  return test::comm_rank(world());
-}
-int ranks() {
-  return test::comm_size(world());
-}
+using test::rank;
+using test::ranks;
+using test::world;
 
 // Every rank sees the same GPU state (one machine), so a skip happens on all ranks alike and no
 // collective is left half-entered.

@@ -219,7 +219,7 @@ std::vector<float> random_depths(std::int64_t n, std::uint64_t seed) {
   return z;
 }
 
-constexpr ColorFormat kFormats[] = {ColorFormat::rgba8, ColorFormat::rgba16f, ColorFormat::rgba32f};
+using test::kFormats;
 
 TEST(CudaKernels, ProbeReportsUsable) {
   SKIP_WITHOUT_GPU();

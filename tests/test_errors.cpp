@@ -23,15 +23,9 @@ namespace {
 using test::Content;
 using test::ImageSpec;
 
-MPI_Comm world() {
-  return MPI_COMM_WORLD;
-}
-int rank() {
-  return test::comm_rank(world());
-}
-int ranks() {
-  return test::comm_size(world());
-}
+using test::rank;
+using test::ranks;
+using test::world;
 int last() {
   return ranks() - 1;
 }

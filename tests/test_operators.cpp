@@ -199,7 +199,7 @@ TEST(Over16f, Identities) {
 
 // --- range kernels
 // ------------------------------------------------------------------------------------
-constexpr ColorFormat kFormats[] = {ColorFormat::rgba8, ColorFormat::rgba16f, ColorFormat::rgba32f};
+using test::kFormats;
 
 Image random_image(ColorFormat fmt, std::int64_t n, std::uint64_t seed, bool depth = true) {
   return test::make_image({n, 1, fmt, depth}, {test::Content::translucent, seed}, 0);

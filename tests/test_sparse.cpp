@@ -35,17 +35,11 @@ namespace {
 using test::Content;
 using test::ImageSpec;
 
-constexpr ColorFormat kFormats[] = {ColorFormat::rgba8, ColorFormat::rgba16f, ColorFormat::rgba32f};
+using test::kFormats;
 
-MPI_Comm world() {
-  return MPI_COMM_WORLD;
-}
-int rank() {
-  return test::comm_rank(world());
-}
-int ranks() {
-  return test::comm_size(world());
-}
+using test::rank;
+using test::ranks;
+using test::world;
 
 enum class Region { full, empty_all, empty_some, single_pixel, border, disjoint, random, cluster };
 constexpr Region kRegions[] = {Region::full,         Region::empty_all, Region::empty_some,

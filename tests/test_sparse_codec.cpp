@@ -24,7 +24,7 @@ namespace {
 
 using test::Rng;
 
-constexpr ColorFormat kFormats[] = {ColorFormat::rgba8, ColorFormat::rgba16f, ColorFormat::rgba32f};
+using test::kFormats;
 
 // Which pixels of a test image are active.
 enum class Pattern { none, all, alternating, random, spans };

@@ -22,6 +22,10 @@
 
 namespace numacomp::test {
 
+// Every colour format, narrowest first.
+inline constexpr ColorFormat kFormats[] = {ColorFormat::rgba8, ColorFormat::rgba16f,
+                                           ColorFormat::rgba32f};
+
 // --- deterministic randomness
 // ----------------------------------------------------------------------- splitmix64: a bijective
 // 64-bit mixer; good enough for test data and identical everywhere (the standard library's
@@ -165,6 +169,16 @@ double channel(const ConstImageView& v, std::int64_t i, int c);
 // ----------------------------------------------------------------------------------------------
 int comm_rank(MPI_Comm comm);
 int comm_size(MPI_Comm comm);
+// The communicator of the MPI tests, this rank in it and its size.
+inline MPI_Comm world() {
+  return MPI_COMM_WORLD;
+}
+inline int rank() {
+  return comm_rank(world());
+}
+inline int ranks() {
+  return comm_size(world());
+}
 // Every rank's string, indexed by rank (collective).
 std::vector<std::string> allgather_strings(MPI_Comm comm, const std::string& s);
 // Every rank's range (collective).
