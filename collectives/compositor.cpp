@@ -190,13 +190,8 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
   MPI_Allreduce(MPI_IN_PLACE, &any, 1, MPI_INT, MPI_MAX, comm_);
   barrier_ = any != 0;
 
-  wire_.mode = opts_.mode;
-  wire_.work = opts_.precision;
-  wire_.color = opts_.wire_color.value_or(opts_.precision);
-  wire_.has_color = opts_.mode != Mode::depth;
-  wire_.alpha = !opts_.opaque;
-  wire_.has_depth = opts_.mode != Mode::over;
-  wire_.depth = opts_.wire_depth;
+  wire_ = WireFormat::of(opts_.mode, opts_.precision, opts_.wire_color.value_or(opts_.precision),
+                         !opts_.opaque, opts_.wire_depth);
   codec_ = DepthCodec{opts_.wire_depth, opts_.depth_near, opts_.depth_far};
   const int parts = static_cast<int>(plan_.virtual_ranks.size());
   if (opts_.interleave && parts > 1 && height_ > 1) {

@@ -99,6 +99,12 @@ struct WireFormat {
   bool has_depth = true;                     // false in over mode and for gathers without depth
   DepthWire depth = DepthWire::f32;
 
+  // The wire format of a mode: colour unless depth mode, depth unless over mode.
+  static WireFormat of(Mode mode, ColorFormat work, ColorFormat color, bool alpha,
+                       DepthWire depth) {
+    return WireFormat{mode, work, color, mode != Mode::depth, alpha, mode != Mode::over, depth};
+  }
+
   std::size_t color_bytes() const;  // per pixel
   std::size_t depth_bytes() const;  // per pixel
   std::size_t pixel_bytes() const { return color_bytes() + depth_bytes(); }

@@ -167,17 +167,7 @@ struct Format {
 };
 
 std::vector<Format> formats() {
-  auto f = [](Mode m, ColorFormat work, ColorFormat color, bool alpha, DepthWire d) {
-    WireFormat w;
-    w.mode = m;
-    w.work = work;
-    w.color = color;
-    w.has_color = m != Mode::depth;
-    w.alpha = alpha;
-    w.has_depth = m != Mode::over;
-    w.depth = d;
-    return w;
-  };
+  constexpr auto f = &WireFormat::of;
   return {
       {"z rgba32f+f32 (20 B)",
        f(Mode::z, ColorFormat::rgba32f, ColorFormat::rgba32f, true, DepthWire::f32)},

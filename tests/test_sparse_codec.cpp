@@ -104,15 +104,7 @@ std::vector<WireFormat> wire_formats() {
             if (m != Mode::z && !alpha) continue;
             if (m == Mode::over && dw != DepthWire::f32) continue;
             if (m == Mode::depth && (color != work || work != ColorFormat::rgba32f)) continue;
-            WireFormat w;
-            w.mode = m;
-            w.work = work;
-            w.color = color;
-            w.has_color = m != Mode::depth;
-            w.alpha = alpha;
-            w.has_depth = m != Mode::over;
-            w.depth = dw;
-            out.push_back(w);
+            out.push_back(WireFormat::of(m, work, color, alpha, dw));
           }
       }
   return out;
