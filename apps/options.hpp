@@ -100,10 +100,11 @@ inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::str
                 "the rounds that move the most pixels stay under one switch (see numacomp topo)");
   sub->add_option("--topology", f.topology,
                   "With --locality: plan for this hwloc XML machine instead of the one running");
-  sub->add_option("--device", f.device,
-                  "cpu; gpu: the device engine on images in GPU memory (z or over, dense), or the "
-                  "CPU, saying why, where a rank has no usable GPU; auto: the GPU where every rank "
-                  "has one and no flag needs the CPU, else the CPU")
+  sub->add_option(
+         "--device", f.device,
+         "cpu; gpu: the device engine on images in GPU memory (z, over or depth, dense), or the "
+         "CPU, saying why, where a rank has no usable GPU; auto: the GPU where every rank "
+         "has one and no flag needs the CPU, else the CPU")
       ->check(CLI::IsMember({"cpu", "gpu", "auto"}))
       ->capture_default_str();
 }
@@ -115,7 +116,6 @@ inline std::string gpu_unsupported_flag(const CompositeFlags& f) {
   if (f.wire_depth != "f32") return "--wire-depth " + f.wire_depth;
   if (f.opaque) return "--opaque";
   if (f.interleave) return "--interleave";
-  if (f.mode == "depth") return "--mode depth";
   if (f.locality) return "--locality";
   if (!f.topology.empty()) return "--topology";
   return "";
@@ -153,9 +153,10 @@ inline CompositeOptions resolve_composite_flags(MPI_Comm comm, const CompositeFl
     if (f.transport == "cuda" && f.device == "cpu")
       throw Error("--transport cuda is for images in GPU memory: add --device gpu or auto");
     if (const std::string flag = gpu_unsupported_flag(f); f.device == "gpu" && !flag.empty())
-      throw Error("--device gpu cannot honour " + flag +
-                  ": the device engine composites z or over mode, dense at the working precision, "
-                  "without --opaque, --interleave or --locality (use --device auto or cpu)");
+      throw Error(
+          "--device gpu cannot honour " + flag +
+          ": the device engine composites z, over or depth mode, dense at the working precision, "
+          "without --opaque, --interleave or --locality (use --device auto or cpu)");
     if (rank == o.root) {
       for (const std::string& out : root_outputs)
         if (!out.empty()) check_output_path(out, "output");
@@ -303,10 +304,13 @@ inline void FrameEngine::upload(const ConstImageView& input, const Rect& valid,
   agree(comm_, [&] {
     Image scratch;
     ConstImageView in = input;
-    if (opts_.sanitize == Sanitize::off)
-      require_finite(input, opts_.precision, valid);
-    else
-      in = sanitized_input(input, opts_.precision, opts_.sanitize, valid, scratch);
+    // Depth mode reads no colour, so none is checked (as in the Compositor).
+    if (opts_.mode != Mode::depth) {
+      if (opts_.sanitize == Sanitize::off)
+        require_finite(input, opts_.precision, valid);
+      else
+        in = sanitized_input(input, opts_.precision, opts_.sanitize, valid, scratch);
+    }
     dev = DeviceImage(in.desc());
     dev.upload(in);
   });

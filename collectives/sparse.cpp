@@ -482,11 +482,6 @@ void unpack(const WireFormat& w, const PieceView& in, std::int64_t k, std::int64
   convert_colors(w.color, rgba, to, cout, n);
 }
 
-// Depth mode's kernel: the nearer depth wins, ties to the front operand.
-void blend_depth(const float* zf, const float* zb, float* zout, std::int64_t n) {
-  for (std::int64_t i = 0; i < n; ++i) zout[i] = zf[i] <= zb[i] ? zf[i] : zb[i];
-}
-
 // Blends n pixels (working format colour c, depth z) into the accumulator at working index at.
 void blend_span(const WireFormat& w, const std::byte* c, const float* z, const Planes& acc,
                 std::int64_t at, std::int64_t n, bool incoming_front) {

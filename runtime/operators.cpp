@@ -112,4 +112,8 @@ void blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, c
   }
 }
 
+void blend_depth(const float* zf, const float* zb, float* zout, std::int64_t n) {
+  for (std::int64_t i = 0; i < n; ++i) zout[i] = zf[i] <= zb[i] ? zf[i] : zb[i];
+}
+
 }  // namespace numacomp

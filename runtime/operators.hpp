@@ -55,4 +55,8 @@ void blend_over(ColorFormat fmt, const void* front, const void* back, void* out,
 void blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, const float* zb,
              void* cout, float* zout, std::int64_t n);
 
+// Depth mode over a range (depth only): zout = zf <= zb ? zf : zb, so ties go to the front.
+// NaN-free, as blend_z. Outputs may alias inputs.
+void blend_depth(const float* zf, const float* zb, float* zout, std::int64_t n);
+
 }  // namespace numacomp

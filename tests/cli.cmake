@@ -211,7 +211,7 @@ cli_case(render.device_gpu NP 3 WORKDIR ${CLI_WORK}/out.render.device_gpu
 cli_device_tolerant(cli.render.device_gpu)
 # What the GPU path cannot do, asked for with --device gpu, is one clear error on every rank.
 cli_bad(device_gpu_sparse p3z
-        "rank 0: --device gpu cannot honour --encoding sparse: the device engine composites z or over mode, dense at the working precision, without --opaque, --interleave or --locality (use --device auto or cpu)"
+        "rank 0: --device gpu cannot honour --encoding sparse: the device engine composites z, over or depth mode, dense at the working precision, without --opaque, --interleave or --locality (use --device auto or cpu)"
         --device gpu --encoding sparse)
 cli_bad(transport_cuda_cpu p3z
         "rank 0: --transport cuda is for images in GPU memory: add --device gpu or auto"

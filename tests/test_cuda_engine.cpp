@@ -34,7 +34,7 @@ using test::Content;
 using test::ImageSpec;
 
 using test::kFormats;
-constexpr Mode kModes[] = {Mode::z, Mode::over};
+constexpr Mode kModes[] = {Mode::z, Mode::over, Mode::depth};
 constexpr std::uint8_t kSentinel = 0xa5;
 
 using test::rank;
@@ -101,7 +101,8 @@ DeviceEngineConfig config_of(const Case& c) {
 
 // Pixels moved between ranks before the gather by the plan (as in test_collectives.cpp).
 std::uint64_t plan_bytes(const Plan& p, const CompositeOptions& o) {
-  const std::uint64_t px = bytes_per_pixel(o.precision) + (o.mode == Mode::z ? sizeof(float) : 0);
+  const std::uint64_t px = (o.mode == Mode::depth ? 0 : bytes_per_pixel(o.precision)) +
+                           (o.mode != Mode::over ? sizeof(float) : 0);
   int pv = 1;
   for (int k : p.k) pv *= k;
   std::uint64_t pixels = static_cast<std::uint64_t>(p.ranks - pv) * p.pixels;
@@ -177,10 +178,10 @@ void run_case(const Case& c) {
     return;
   }
   EXPECT_EQ(gpu->owned(), cpu->owned());
-  EXPECT_EQ(gpu->working_desc(), (ImageDesc{c.width, c.height, c.precision, c.mode == Mode::z}));
+  EXPECT_EQ(gpu->working_desc(), (ImageDesc{c.width, c.height, c.precision, c.mode != Mode::over}));
 
   const bool has_output = !c.gather || me == c.root;
-  const ImageDesc in_desc{c.width, c.height, c.input, c.mode == Mode::z};
+  const ImageDesc in_desc{c.width, c.height, c.input, c.mode != Mode::over};
   const ImageDesc out_desc{c.width, c.height, c.output, c.output_depth};
   for (int f = 0; f < c.frames; ++f) {
     SCOPED_TRACE("frame " + std::to_string(f));
@@ -272,7 +273,7 @@ TEST(DeviceEngine, EveryStrategyModeAndFormat) {
         c.strategy = s;
         c.mode = mode;
         c.precision = c.input = c.output = f;
-        c.output_depth = mode == Mode::z;
+        c.output_depth = mode != Mode::over;
         c.content = test::kAllContents[seed % 5];
         c.seed = seed++;
         run_case(c);
@@ -311,7 +312,8 @@ TEST(DeviceEngine, FormatConversionsAndOutputs) {
         c.input = in;
         c.output = out;
         c.precision = kFormats[seed % 3];
-        c.output_depth = seed % 3 != 0;  // over mode with depth: +infinity must be written
+        // over mode with depth: +infinity must be written; depth mode needs depth.
+        c.output_depth = seed % 3 != 0 || mode == Mode::depth;
         c.output_on_device = seed % 2 == 0;
         c.gather = seed % 4 != 1;
         c.root = ranks() - 1;

@@ -320,15 +320,17 @@ TEST_P(PerFormat, DepthTestMatchesCpu) {
 
 // The fused round kernel equals the CPU engine's sequence of pairwise blends: front members
 // nearest first (each in front of the accumulator), then back members nearest first. 20 sources
-// exceed one launch's table, so the chunked path is covered too.
+// exceed one launch's table, so the chunked path is covered too. Depth mode: depth alone, and the
+// colour is left as it was.
 TEST_P(PerFormat, FusedSourcesMatchPairwiseSequence) {
   const ColorFormat f = fmt();
   const std::size_t bpp = bytes_per_pixel(f);
   const std::int64_t n = 40961;
-  for (const Mode mode : {Mode::z, Mode::over}) {
+  for (const Mode mode : {Mode::z, Mode::over, Mode::depth}) {
+    const bool has_depth = mode != Mode::over;
     for (const auto& [nf, nb] :
          {std::pair{0, 1}, {1, 0}, {1, 1}, {3, 4}, {7, 0}, {0, 9}, {9, 11}}) {
-      const std::uint64_t seed = 1000 * nf + 10 * nb + (mode == Mode::z);
+      const std::uint64_t seed = 1000 * nf + 10 * nb + static_cast<std::uint64_t>(mode);
       auto acc = random_colors(f, n, seed, true);
       auto accz = random_depths(n, seed + 1);
       std::vector<std::vector<std::byte>> srcs;
@@ -343,11 +345,13 @@ TEST_P(PerFormat, FusedSourcesMatchPairwiseSequence) {
       for (int j = 0; j < nf + nb; ++j) {
         dc.push_back(std::make_unique<Buf>(gpu(), srcs[j]));
         dz.push_back(std::make_unique<Buf>(gpu(), srcz[j]));
-        const BlendSource s{dc.back()->bytes(), mode == Mode::z ? dz.back()->floats() : nullptr};
+        // Depth mode reads no colour: its sources have none.
+        const BlendSource s{mode == Mode::depth ? nullptr : dc.back()->bytes(),
+                            has_depth ? dz.back()->floats() : nullptr};
         (j < nf ? front : back).push_back(s);
       }
       k().blend_sources(f, mode, front.data(), nf, back.data(), nb, dacc.bytes(),
-                        mode == Mode::z ? daccz.floats() : nullptr, n);
+                        has_depth ? daccz.floats() : nullptr, n);
       for (int j = 0; j < nf + nb; ++j) {
         const bool is_front = j < nf;
         if (mode == Mode::z) {
@@ -357,6 +361,11 @@ TEST_P(PerFormat, FusedSourcesMatchPairwiseSequence) {
           else
             blend_z(f, acc.data(), accz.data(), srcs[j].data(), srcz[j].data(), acc.data(),
                     accz.data(), n);
+        } else if (mode == Mode::depth) {
+          if (is_front)
+            blend_depth(srcz[j].data(), accz.data(), accz.data(), n);
+          else
+            blend_depth(accz.data(), srcz[j].data(), accz.data(), n);
         } else if (is_front) {
           blend_over(f, srcs[j].data(), acc.data(), acc.data(), n);
         } else {
@@ -367,7 +376,7 @@ TEST_P(PerFormat, FusedSourcesMatchPairwiseSequence) {
       EXPECT_EQ(count_diffs(f, dacc.get<std::byte>(acc.size()), acc, n, &first), 0)
           << to_string(f) << " " << to_string(mode) << " front " << nf << " back " << nb << ": "
           << first;
-      if (mode == Mode::z) {
+      if (has_depth) {
         const auto gz = daccz.get<float>(accz.size());
         EXPECT_EQ(std::memcmp(gz.data(), accz.data(), accz.size() * 4), 0);
       }

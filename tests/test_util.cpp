@@ -499,13 +499,16 @@ testing::AssertionResult matches_reference(const ConstImageView& out, const Refe
                                            int ranks) {
   // rgba8 values are n / 255 in double on both sides; the slack only absorbs that representation.
   const double slack = 1e-12;
+  // z and depth mode select, so they are exact; over mode rounds.
   const Comparison cmp =
-      mode == Mode::z ? compare_exact(out, ref, range, precision)
-                      : compare_within(out, ref, range,
-                                       over_tolerance(ranks, precision, out.desc().color), slack);
+      mode != Mode::over
+          ? compare_exact(out, ref, range, precision)
+          : compare_within(out, ref, range, over_tolerance(ranks, precision, out.desc().color),
+                           slack);
   if (cmp.ok()) return testing::AssertionSuccess();
   return testing::AssertionFailure()
-         << (mode == Mode::z ? "z mode, bit-exact: " : "over mode, within tolerance: ")
+         << to_string(mode)
+         << (mode != Mode::over ? " mode, bit-exact: " : " mode, within tolerance: ")
          << cmp.summary();
 }
 

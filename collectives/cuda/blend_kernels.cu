@@ -382,6 +382,36 @@ void run_sources(const Exec& x, const SourceTable& t, void* acc_c, float* acc_z,
   check_launch("blend kernel launch");
 }
 
+// Depth mode: the z-mode kernel's selections on depth alone (no colour travels).
+HD void blend_depths_body(const SourceTable& t, float* acc_z, std::int64_t n, unsigned block,
+                          unsigned grid, unsigned thread) {
+  const std::int64_t stride = static_cast<std::int64_t>(grid) * kThreads;
+  for (std::int64_t i = static_cast<std::int64_t>(block) * kThreads + thread; i < n; i += stride) {
+    float za = acc_z[i];
+    for (int j = 0; j < t.count; ++j) {
+      const float zs = t.depth[j][i];
+      // blend_depth(src, acc) takes zs when zs <= za; blend_depth(acc, src) when !(za <= zs).
+      if (j < t.nfront ? zs <= za : !(za <= zs)) za = zs;
+    }
+    acc_z[i] = za;
+  }
+}
+
+__global__ void __launch_bounds__(kThreads)
+    blend_depths_kernel(const __grid_constant__ SourceTable t, float* acc_z, std::int64_t n) {
+  blend_depths_body(t, acc_z, n, blockIdx.x, gridDim.x, threadIdx.x);
+}
+
+void run_depths(const Exec& x, const SourceTable& t, float* acc_z, std::int64_t n) {
+  if (x.host) {
+    emulate(n,
+            [&](unsigned b, unsigned g, unsigned th) { blend_depths_body(t, acc_z, n, b, g, th); });
+    return;
+  }
+  blend_depths_kernel<<<grid_for(n), kThreads, 0, x.stream>>>(t, acc_z, n);
+  check_launch("depth blend kernel launch");
+}
+
 template <class P>
 void launch_sources(const Exec& x, Mode mode, const SourceTable& t, void* acc_c, float* acc_z,
                     std::int64_t n) {
@@ -397,6 +427,7 @@ void launch_sources(const Exec& x, Mode mode, const SourceTable& t, void* acc_c,
 
 void launch_table(const Exec& x, ColorFormat fmt, Mode mode, const SourceTable& t, void* acc_c,
                   float* acc_z, std::int64_t n) {
+  if (mode == Mode::depth) return run_depths(x, t, acc_z, n);
   switch (fmt) {
     case ColorFormat::rgba8:
       return launch_sources<Rgba8>(x, mode, t, acc_c, acc_z, n);
@@ -411,7 +442,7 @@ void launch_table(const Exec& x, ColorFormat fmt, Mode mode, const SourceTable& 
 void blend_sources(const Exec& x, ColorFormat fmt, Mode mode, const BlendSource* front, int nfront,
                    const BlendSource* back, int nback, void* acc_color, float* acc_depth,
                    std::int64_t n) {
-  if (mode != Mode::z && mode != Mode::over)
+  if (mode != Mode::z && mode != Mode::over && mode != Mode::depth)
     throw Error("cuda_blend_sources: mode " + std::string(to_string(mode)) + " has no kernel");
   if (n <= 0 || nfront + nback == 0) return;
   // More sources than one kernel's table holds: consecutive launches over the same accumulator

@@ -36,16 +36,17 @@ void cuda_blend_over(ColorFormat fmt, const void* front, const void* back, void*
 void cuda_blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, const float* zb,
                   void* cout, float* zout, std::int64_t n, cudaStream_t stream);
 
-// One fused pass of a compositing round over an accumulator (acc_depth only in z mode):
+// One fused pass of a compositing round over an accumulator (acc_depth in z and depth mode):
 //   for j in 0..nfront-1: acc = front[j] OP acc   (front[0] is the member nearest to acc)
 //   for j in 0..nback-1:  acc = acc OP back[j]    (back[0] is the member nearest to acc)
-// with OP = over or the depth test, rounding acc to `fmt` after every step. This is exactly the
+// with OP = over, the depth test, or in depth mode blend_depth on depth alone (colour pointers
+// are then ignored and may be null), rounding acc to `fmt` after every step. This is exactly the
 // sequence of pairwise blend_over/blend_z calls the CPU engine makes, so the result is identical,
 // but acc is read and written once instead of once per source. In z mode a source's colour is
 // read only where its depth wins.
 struct BlendSource {
   const void* color = nullptr;
-  const float* depth = nullptr;  // z mode only
+  const float* depth = nullptr;  // z and depth mode
 };
 void cuda_blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfront,
                         const BlendSource* back, int nback, void* acc_color, float* acc_depth,

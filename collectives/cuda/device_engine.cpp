@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <functional>
 #include <utility>
 #include <vector>
@@ -97,7 +98,8 @@ struct DeviceEngine::Impl {
   CompositeOptions opts;
   DeviceEngineConfig cfg;
   Plan plan;
-  bool z = false;
+  bool z = false;           // a depth plane travels: z and depth mode
+  bool depth_only = false;  // depth mode: no colour travels (bpp is 0)
   std::size_t bpp = 0;
   std::size_t depth_offset = 0;  // of the depth plane in every rank's exposed buffer
   std::unique_ptr<CudaIpcTransport> tx;
@@ -164,7 +166,8 @@ DeviceEngine::DeviceEngine(MPI_Comm comm, const Plan& plan, const CompositeOptio
   m.cfg = config;
   if (m.cfg.transport.empty()) m.cfg.transport = opts.transport.empty() ? "auto" : opts.transport;
   m.plan = plan;
-  m.z = opts.mode == Mode::z;
+  m.z = opts.mode != Mode::over;
+  m.depth_only = opts.mode == Mode::depth;
   agree(comm, [&] {
     if (width < 0 || height < 0)
       throw Error("image size " + std::to_string(width) + "x" + std::to_string(height) +
@@ -178,8 +181,8 @@ DeviceEngine::DeviceEngine(MPI_Comm comm, const Plan& plan, const CompositeOptio
     if (opts.root < 0 || opts.root >= m.size)
       throw Error("root " + std::to_string(opts.root) + " is not a rank of this communicator (0.." +
                   std::to_string(m.size - 1) + ")");
-    if (opts.mode != Mode::z && opts.mode != Mode::over)
-      throw Error("the device engine composites in z or over mode, not " +
+    if (opts.mode != Mode::z && opts.mode != Mode::over && opts.mode != Mode::depth)
+      throw Error("the device engine composites in z, over or depth mode, not " +
                   std::string(to_string(opts.mode)));
     // The dense path of the CPU engine: what it sends is the working image itself.
     if (opts.encoding != Encoding::dense) throw Error("the device engine sends dense pieces only");
@@ -192,7 +195,7 @@ DeviceEngine::DeviceEngine(MPI_Comm comm, const Plan& plan, const CompositeOptio
     if (t != "auto" && t != "cuda" && t != "mpi" && t != "shm")
       throw Error("unknown transport '" + t + "' for GPU images (expected auto, cuda, mpi or shm)");
     plan.validate();
-    m.bpp = bytes_per_pixel(opts.precision);
+    m.bpp = m.depth_only ? 0 : bytes_per_pixel(opts.precision);
     if (!cuda_usable())
       throw Error("the device engine needs a usable GPU: " + cuda_unusable_reason());
   });
@@ -282,10 +285,13 @@ void DeviceEngine::Impl::validate_frame(const ConstImageView& input,
   if (in.width != width || in.height != height)
     throw Error("input image is " + in.to_string() + " but the device engine was set up for " +
                 std::to_string(width) + "x" + std::to_string(height));
-  if (in.pixels() > 0 && input.color() == nullptr) throw Error("input colour buffer is null");
+  // Depth mode reads no colour, so the input's may be null.
+  if (!depth_only && in.pixels() > 0 && input.color() == nullptr)
+    throw Error("input colour buffer is null");
   if (z && (!in.depth || (in.pixels() > 0 && input.depth() == nullptr)))
-    throw Error("z mode needs a depth buffer, but the input image has none");
-  if (in.pixels() > 0 && memory_space(input.color()) != MemorySpace::device)
+    throw Error(std::string(to_string(opts.mode)) +
+                " mode needs a depth buffer, but the input image has none");
+  if (!depth_only && in.pixels() > 0 && memory_space(input.color()) != MemorySpace::device)
     throw Error(
         "the device engine's input colour is not in device memory (upload it first, "
         "e.g. with DeviceImage, or use the CPU Compositor)");
@@ -298,14 +304,18 @@ void DeviceEngine::Impl::validate_frame(const ConstImageView& input,
       throw Error("output image is " + out.to_string() + " but the composite is " +
                   std::to_string(width) + "x" + std::to_string(height) +
                   (opts.gather ? " (the root needs a full-size output)" : ""));
-    if (out.pixels() > 0 && output.color() == nullptr) throw Error("output colour buffer is null");
+    if (!depth_only && out.pixels() > 0 && output.color() == nullptr)
+      throw Error("output colour buffer is null");
     if (out.depth && out.pixels() > 0 && output.depth() == nullptr)
       throw Error("output depth buffer is null");
+    if (depth_only && !out.depth)
+      throw Error("depth mode composites depth only, but the output image has no depth plane");
   }
 }
 
 void DeviceEngine::Impl::load_input(const ConstImageView& input) {
-  cuda_convert_color(input.desc().color, input.color(), opts.precision, work, pixels, stream);
+  if (!depth_only)
+    cuda_convert_color(input.desc().color, input.color(), opts.precision, work, pixels, stream);
   // NaN depth means "no fragment": map it to +infinity so the depth test never sees NaN.
   if (z) cuda_copy_depth(input.depth(), work_z(), pixels, stream);
 }
@@ -454,8 +464,16 @@ void DeviceEngine::Impl::emit(Range x, const std::byte* src_c, const float* src_
   const std::size_t obpp = bytes_per_pixel(of), len = static_cast<std::size_t>(x.size()),
                     off = static_cast<std::size_t>(x.begin);
   const std::byte* s = src_c + off * bpp;
-  std::byte* d = output.color() + off * obpp;
-  if (of == opts.precision) {
+  std::byte* d = output.color() ? output.color() + off * obpp : nullptr;
+  if (depth_only) {
+    // No colour travels; the output's colour, if it has a buffer, is written empty (zero bytes).
+    if (d && memory_space(d) == MemorySpace::device) {
+      NUMACOMP_CUDA_CHECK(cudaMemsetAsync(d, 0, len * obpp, stream));
+    } else if (d) {
+      sync();
+      std::memset(d, 0, len * obpp);
+    }
+  } else if (of == opts.precision) {
     NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(d, s, len * bpp, cudaMemcpyDefault, stream));
   } else if (memory_space(output.color()) == MemorySpace::device) {
     cuda_convert_color(opts.precision, s, of, d, x.size(), stream);

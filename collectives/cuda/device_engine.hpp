@@ -46,9 +46,9 @@ class DeviceEngine {
   // frees) after the engine. `plan` is the plan for comm's size and width * height pixels (every
   // rank passes the same plan and options; a mismatch or invalid argument throws the same Error on
   // every rank). Uses the calling thread's current CUDA device (see select_device in device.hpp).
-  // Of the options, the device engine implements mode (z or over), precision, root and gather with
-  // the dense encoding (no sparse pieces, wire formats, opaque colour or interleaving: those are
-  // refused with an Error); the plan supplies strategy and order.
+  // Of the options, the device engine implements mode (z, over or depth), precision, root and
+  // gather with the dense encoding (no sparse pieces, wire formats, opaque colour or interleaving:
+  // those are refused with an Error); the plan supplies strategy and order.
   DeviceEngine(MPI_Comm comm, const Plan& plan, const CompositeOptions& opts, std::int64_t width,
                std::int64_t height, const DeviceEngineConfig& config = {});
   ~DeviceEngine();
