@@ -127,6 +127,9 @@ cli_composite(p3.over.direct.rgba8 p3o over rgba8 --mode over --strategy direct)
 cli_composite(p4.z.auto p4z z rgba32f)
 cli_composite(p4.z.radixk22.rgba8 p4z z rgba8 --strategy radixk:2,2)
 cli_composite(p4.z.direct.root2 p4z z rgba16f --strategy direct --root 2)
+# Depth mode: depth alone travels; the result has Z and empty colour, exact.
+cli_composite(p3.depth p3z depth rgba32f --mode depth)
+cli_composite(p4.depth.device_auto p4z depth rgba8 --mode depth --device auto --strategy direct)
 cli_composite(p4.over.bswap.order p4o over rgba32f --strategy bswap ORDER 3,1,0,2)
 cli_composite(p4.over.radixk4.rgba16f p4o over rgba16f --strategy radixk:4)
 

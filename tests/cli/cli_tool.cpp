@@ -9,11 +9,12 @@
 //     are multiples of 1/8 so that ranks tie and the visibility-order tie rule is exercised; some
 //     pixels are empty. --bad-display R gives rank R a display window one pixel wider.
 //
-//   cli_tool check --result F --mode z|over --precision p [--order o] [--tolerance-ulp T] PARTS...
+//   cli_tool check --result F --mode z|over|depth --precision p [--order o] [--tolerance-ulp T]
+//   PARTS...
 //     reads the parts and the result, composites the parts with reference_composite, and fails
-//     unless the result matches: z mode bit-exact in colour and depth, over mode within T units in
-//     the last place of the precision. Also checks the result's size and that it has Z exactly in z
-//     mode.
+//     unless the result matches: z and depth mode bit-exact in colour and depth (depth mode: empty
+//     colour), over mode within T units in the last place of the precision. Also checks the
+//     result's size and that it has Z exactly in z and depth mode.
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -169,12 +170,14 @@ int check(const Args& a) {
                                      ? numacomp::identity_order(ranks)
                                      : numacomp::parse_order(a.get("--order"), ranks);
 
+  // z and depth mode select fragments by depth (exact results); over mode blends (a tolerance).
+  const bool selects = mode != numacomp::Mode::over;
   std::vector<numacomp::ExrFile> parts;
   for (const std::string& p : a.positional) parts.push_back(numacomp::read_exr(p));
   std::vector<numacomp::ConstImageView> views;
   for (const auto& p : parts) {
     numacomp::ImageDesc d = p.image.desc();
-    d.depth = mode == numacomp::Mode::z;  // over mode: a Z channel in the inputs plays no part
+    d.depth = selects;  // over mode: a Z channel in the inputs plays no part
     views.emplace_back(d, p.image.view().color(), d.depth ? p.image.view().depth() : nullptr);
   }
   const numacomp::ReferenceImage ref = numacomp::reference_composite(views, mode, order, precision);
@@ -186,9 +189,9 @@ int check(const Args& a) {
                  static_cast<long long>(ref.width), static_cast<long long>(ref.height));
     return 1;
   }
-  if (result.has_depth != (mode == numacomp::Mode::z)) {
+  if (result.has_depth != selects) {
     std::fprintf(stderr, "result %s a Z channel in %s mode\n", result.has_depth ? "has" : "lacks",
-                 mode == numacomp::Mode::z ? "z" : "over");
+                 std::string(numacomp::to_string(mode)).c_str());
     return 1;
   }
   if (result.data_x != 0 || result.data_y != 0 || result.data_width != rd.width ||
@@ -204,14 +207,13 @@ int check(const Args& a) {
       "%d parts, %s, %s: max abs %.3g (%.3g ulp, tolerance %.3g ulp), rmse %.3g, %lld depth "
       "mismatches\n",
       ranks, a.get("--mode", "z").c_str(), a.get("--precision", "rgba32f").c_str(), e.max_abs, ulp,
-      mode == numacomp::Mode::z ? 0.0 : tol_ulp, e.rmse,
-      static_cast<long long>(e.depth_mismatches));
+      selects ? 0.0 : tol_ulp, e.rmse, static_cast<long long>(e.depth_mismatches));
   // z mode selects fragments, so the result must be the reference's winners exactly; the file
   // holds them as float, so an rgba8 value v arrives as float(v / 255), within 2^-25 of the exact
   // v / 255 the reference holds. Anything beyond half a float ulp at 1 is a different fragment.
-  const bool ok = mode == numacomp::Mode::z
-                      ? (e.max_abs <= std::ldexp(1.0, -24) && e.depth_mismatches == 0)
-                      : ulp <= tol_ulp;
+  // Depth mode: the same for depth, and the colour must be empty as the reference's.
+  const bool ok =
+      selects ? (e.max_abs <= std::ldexp(1.0, -24) && e.depth_mismatches == 0) : ulp <= tol_ulp;
   if (!ok) std::fprintf(stderr, "FAILED: the result differs from reference_composite\n");
   return ok ? 0 : 1;
 }
