@@ -56,13 +56,14 @@ class DeviceEngine {
   DeviceEngine& operator=(const DeviceEngine&) = delete;
 
   // Collective; the same contract as Compositor::composite, except that `input` (any colour
-  // format, depth in z mode) must be in device memory, and `output` may be in device or host
-  // memory. The input is never modified. FrameStats::bytes_sent counts the bytes this rank read
-  // from mapped peers plus the bytes it sent to staged peers.
-  // Ordering: the engine runs on its own stream, which is ordered after work the caller put on the
-  // legacy default stream; work on the caller's other streams that writes the input (or touches
-  // the output) must be complete (cudaStreamSynchronize) before the call. composite() returns when
-  // the output is written and the input is no longer read.
+  // format, depth in z and depth mode; depth mode reads no colour, which may be null) must be in
+  // device memory, and `output` may be in device or host memory (depth mode writes its colour
+  // empty, and needs its depth plane). The input is never modified. FrameStats::bytes_sent counts
+  // the bytes this rank read from mapped peers plus the bytes it sent to staged peers. Ordering:
+  // the engine runs on its own stream, which is ordered after work the caller put on the legacy
+  // default stream; work on the caller's other streams that writes the input (or touches the
+  // output) must be complete (cudaStreamSynchronize) before the call. composite() returns when the
+  // output is written and the input is no longer read.
   FrameStats composite(const ConstImageView& input, const ImageView& output);
 
   const Plan& plan() const;
