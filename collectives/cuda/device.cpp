@@ -149,10 +149,9 @@ void DeviceImage::release() noexcept {
 
 void DeviceImage::clear() {
   if (color_) NUMACOMP_CUDA_CHECK(cudaMemset(color_, 0, desc_.color_bytes()));
-  if (depth_) {
-    cuda_fill_depth(depth_, kEmptyDepth, desc_.pixels(), nullptr);
-    NUMACOMP_CUDA_CHECK(cudaDeviceSynchronize());
-  }
+  if (depth_) cuda_fill_depth(depth_, kEmptyDepth, desc_.pixels(), nullptr);
+  // cudaMemset of device memory and the fill both run asynchronously on the default stream.
+  NUMACOMP_CUDA_CHECK(cudaStreamSynchronize(cudaStreamLegacy));
 }
 
 void DeviceImage::upload(const ConstImageView& host) {

@@ -47,10 +47,10 @@ class DeviceImage {
   ConstImageView view() const { return ConstImageView(desc_, color_, depth_); }
   operator ConstImageView() const { return view(); }
 
-  void clear();  // every pixel empty
-  // Both return when the copy is complete: a kernel on any stream may read the uploaded image,
-  // and the host may read the downloaded one. (A plain cudaMemcpy from pageable host memory may
-  // return before the data has reached the device; upload waits for it.)
+  // All three return when they are done: a kernel on any stream may read the cleared or uploaded
+  // image, and the host may read the downloaded one. (A plain cudaMemcpy from pageable host memory
+  // may return before the data has reached the device; upload waits for it.)
+  void clear();                                // every pixel empty
   void upload(const ConstImageView& host);     // host image of the same description
   void download(const ImageView& host) const;  // into a host image of the same description
 
