@@ -34,7 +34,7 @@ struct Options {
   std::vector<std::string> transports{"auto"};
   std::string device = "cpu";
   bool accuracy = false;
-  std::string mode = "z";
+  std::vector<std::string> modes{"z"};
   int frames = 20, warmup = 3;
   std::vector<double> active{1.0};  // one value for every rank, or one per rank
   std::string scene;                // scale1 | scale2: the seed paper's per-GPU active ratios
@@ -45,6 +45,8 @@ struct Options {
 };
 
 struct Variant {
+  Mode mode = Mode::z;
+  bool show_mode = false;  // several modes in one run: the label names it
   Encoding encoding = Encoding::dense;
   Strategy strategy;
   ColorFormat precision = ColorFormat::rgba32f;
@@ -55,7 +57,8 @@ struct Variant {
   FrameSeries series;
 
   std::string label() const {
-    return std::string(comp->transport_name()) + " " + std::string(to_string(encoding)) + " " +
+    return (show_mode ? std::string(to_string(mode)) + " " : std::string()) +
+           std::string(comp->transport_name()) + " " + std::string(to_string(encoding)) + " " +
            strategy.to_string() + " " + std::string(to_string(precision));
   }
 };
@@ -74,11 +77,11 @@ std::vector<std::string> split_strategies(const std::vector<std::string>& args) 
   return out;
 }
 
-// Every (strategy, precision) pair, strategies outermost, each with its own Compositor and its
-// copies of `image` (and of the root's output) in its precision. Collective: a bad entry gives
-// every rank the same error.
-std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
-                                   const Image& image) {
+// Every (transport, encoding, strategy, precision) of one mode, precisions innermost, each with its
+// own Compositor and its copies of `image` (and of the root's output) in its precision.
+// Collective: a bad entry gives every rank the same error.
+std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode, const Image& image,
+                                   bool show_mode) {
   std::vector<Strategy> strategies;
   std::vector<ColorFormat> precisions;
   std::vector<std::string> transports;
@@ -104,6 +107,8 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
       for (const Strategy& s : strategies) {
         for (ColorFormat p : precisions) {
           Variant v;
+          v.mode = mode;
+          v.show_mode = show_mode;
           v.strategy = s;
           v.encoding = e;
           v.precision = p;
@@ -115,7 +120,7 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
           co.transport = t;
           co.encoding = e;
           v.comp = std::make_unique<Compositor>(comm, opt.width, opt.height, co);
-          v.input = Image(ImageDesc{opt.width, opt.height, p, mode == Mode::z});
+          v.input = Image(ImageDesc{opt.width, opt.height, p, mode != Mode::over});
           convert(image, v.input.view());
           if (comm_rank(comm) == opt.root) v.output = Image(v.input.desc());
           variants.push_back(std::move(v));
@@ -178,11 +183,14 @@ std::string join_fractions(const std::vector<double>& v) {
 void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
             const std::vector<double>& active) {
   const double base = variants.empty() ? 0 : variants[0].series.composite_median();
+  std::string modes;  // "z" or "z,depth"
+  for (const std::string& m : split_list(opt.modes, "--mode"))
+    modes += (modes.empty() ? "" : ",") + m;
   std::printf(
       "numacomp bench: %d ranks, %lldx%lld, %s mode, active %s%s%s, %d frame(s) after %d warmup\n",
-      ranks, static_cast<long long>(opt.width), static_cast<long long>(opt.height),
-      opt.mode.c_str(), join_fractions(active).c_str(), opt.scene.empty() ? "" : " scene ",
-      opt.scene.c_str(), opt.frames, opt.warmup);
+      ranks, static_cast<long long>(opt.width), static_cast<long long>(opt.height), modes.c_str(),
+      join_fractions(active).c_str(), opt.scene.empty() ? "" : " scene ", opt.scene.c_str(),
+      opt.frames, opt.warmup);
   std::printf("  times are the max over ranks of one frame; median and min over frames\n");
   std::printf("  %-34s %-10s %21s %21s %13s %7s\n", "variant", "k", "composite ms med/min",
               "gather ms med/min", "sent/frame", "ratio");
@@ -203,7 +211,7 @@ void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
   std::fflush(stdout);
   if (!opt.json.empty()) {
     nlohmann::json j{{"ranks", ranks},       {"width", opt.width}, {"height", opt.height},
-                     {"mode", opt.mode},     {"active", active},   {"frames", opt.frames},
+                     {"mode", modes},        {"active", active},   {"frames", opt.frames},
                      {"warmup", opt.warmup}, {"seed", opt.seed},   {"variants", jv}};
     write_json_atomically(opt.json, j);
   }
@@ -245,9 +253,13 @@ int run_gpu(const Options& opt, Mode mode) {
 int run(const Options& opt) {
   MPI_Comm comm = MPI_COMM_WORLD;
   const int rank = comm_rank(comm), ranks = comm_size(comm);
-  Mode mode = Mode::z;
+  std::vector<Mode> modes;
   agree(comm, [&] {
-    mode = parse_mode(opt.mode);
+    for (const std::string& m : split_list(opt.modes, "--mode")) {
+      modes.push_back(parse_mode(m));
+      if (std::count(modes.begin(), modes.end(), modes.back()) > 1)
+        throw Error("--mode lists " + m + " twice");
+    }
     if (opt.width <= 0 || opt.height <= 0)
       throw Error("--width and --height must be positive, got " + std::to_string(opt.width) + "x" +
                   std::to_string(opt.height));
@@ -268,16 +280,27 @@ int run(const Options& opt) {
           "--transport cuda runs alone: it compares the GPU paths (cuda-ipc, host-staged MPI, "
           "D2H + CPU + H2D) side by side on images in GPU memory");
   });
-  if (opt.device == "gpu" || cuda) return run_gpu(opt, mode);
-  Image input;
-  std::vector<double> active;
   agree(comm, [&] {
-    active = active_fractions(opt, ranks);
-    input = synthetic_part(opt.width, opt.height, mode, active[static_cast<std::size_t>(rank)],
-                           rank, ranks, opt.seed);
+    if ((opt.device == "gpu" || cuda) && (modes.size() != 1 || modes[0] == Mode::depth))
+      throw Error(
+          "the GPU benchmark measures one mode, z or over (depth mode runs on the GPU through "
+          "numacomp composite --device gpu)");
   });
-  std::vector<Variant> variants = make_variants(comm, opt, mode, input);
-  input = Image();  // every variant has its own copy
+  if (opt.device == "gpu" || cuda) return run_gpu(opt, modes[0]);
+  std::vector<double> active;
+  agree(comm, [&] { active = active_fractions(opt, ranks); });
+  // One run holds every mode's variants, so their times are measured side by side. z and depth
+  // mode composite the same images (depth mode reads only their depth).
+  std::vector<Variant> variants;
+  for (const Mode mode : modes) {
+    Image input;
+    agree(comm, [&] {
+      input = synthetic_part(opt.width, opt.height, mode, active[static_cast<std::size_t>(rank)],
+                             rank, ranks, opt.seed);
+    });
+    for (Variant& v : make_variants(comm, opt, mode, input, modes.size() > 1))
+      variants.push_back(std::move(v));
+  }
 
   const std::size_t n = variants.size();
   for (int f = 0; f < opt.warmup + opt.frames; ++f) {
@@ -318,8 +341,11 @@ Command register_bench(CLI::App& app) {
                   "bytes-moved bound and the host-staged path (first --precision and --strategy)")
       ->check(CLI::IsMember({"cpu", "gpu"}))
       ->capture_default_str();
-  sub->add_option("--mode", opt->mode, "z or over")
-      ->check(CLI::IsMember({"z", "over"}))
+  sub->add_option("--mode", opt->modes,
+                  "z, over or depth (depth alone travels and is composited); a comma list measures "
+                  "each side by side")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"z", "over", "depth"}))
       ->capture_default_str();
   sub->add_option("--frames", opt->frames, "Measured frames per variant")
       ->check(CLI::PositiveNumber)

@@ -230,7 +230,8 @@ Image synthetic_part(std::int64_t width, std::int64_t height, Mode mode, double 
   if (!(active >= 0 && active <= 1))
     throw Error("--active must be in [0, 1], got " + std::to_string(active));
   if (ranks < 1 || rank < 0 || rank >= ranks) throw Error("synthetic_part: rank out of range");
-  Image img(ImageDesc{width, height, ColorFormat::rgba32f, mode == Mode::z});
+  const bool depth = mode != Mode::over;
+  Image img(ImageDesc{width, height, ColorFormat::rgba32f, depth});
   const std::int64_t n = width * height;
   const auto count = std::clamp<std::int64_t>(std::llround(active * static_cast<double>(n)), 0, n);
   const std::int64_t start = static_cast<std::int64_t>(rank) * n / ranks;
@@ -239,10 +240,10 @@ Image synthetic_part(std::int64_t width, std::int64_t height, Mode mode, double 
     const auto u = [&](int c) {
       return hash01(seed, static_cast<std::uint64_t>(rank), static_cast<std::uint64_t>(4 * i + c));
     };
-    const float a = mode == Mode::z ? 1.0f : static_cast<float>(0.25 + 0.75 * u(3));
+    const float a = depth ? 1.0f : static_cast<float>(0.25 + 0.75 * u(3));
     img.set(i, {a * static_cast<float>(u(0)), a * static_cast<float>(u(1)),
                 a * static_cast<float>(u(2)), a});
-    if (mode == Mode::z) img.set_depth(i, static_cast<float>(1 + u(3)));
+    if (depth) img.set_depth(i, static_cast<float>(1 + u(3)));
   }
   return img;
 }

@@ -57,8 +57,9 @@ Image render_part(const Scene& scene, std::int64_t width, std::int64_t height, i
 
 // A synthetic partial image for benchmarks: round(active * width * height) active pixels in one
 // contiguous run of rows (wrapping around), starting at a rank-dependent offset so ranks overlap
-// only partly; pseudo-random premultiplied colour, alpha in [0.25, 1] (1 in z mode), depth in
-// [1, 2) in z mode. rgba32f, depth only in z mode. Deterministic in (seed, rank).
+// only partly; pseudo-random premultiplied colour, alpha in [0.25, 1] (1 in z and depth mode),
+// depth in [1, 2) in z and depth mode. rgba32f, with a depth plane in z and depth mode (depth mode
+// composites that alone). Deterministic in (seed, rank).
 Image synthetic_part(std::int64_t width, std::int64_t height, Mode mode, double active, int rank,
                      int ranks, std::uint32_t seed);
 

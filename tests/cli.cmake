@@ -274,6 +274,27 @@ cli_case(bench.over.sparse NP 3 WORKDIR ${CLI_WORK}/out.bench.over
              --json ${CLI_WORK}/out.bench.over/bench.json
          JSON ${CLI_WORK}/out.bench.over/bench.json
          JSON_EXPECT ranks=3 mode=over "#variants=2" variants.1.k.0=3 variants.0.encoding=sparse)
+# Depth mode: depth alone travels, 4 bytes a pixel whatever the colour precision. Direct send at 3
+# ranks moves 2 of 3 pieces of 1200 pixels from every rank, and the gather 2 pieces: 3200 pixels.
+cli_case(bench.depth NP 3 WORKDIR ${CLI_WORK}/out.bench.depth
+         CMD ${mpirun3} bench --width 40 --height 30 --frames 2 --warmup 0 --mode depth
+             --precision rgba8,rgba32f --strategy direct --encoding dense
+             --json ${CLI_WORK}/out.bench.depth/bench.json
+         JSON ${CLI_WORK}/out.bench.depth/bench.json
+         JSON_EXPECT ranks=3 mode=depth "#variants=2" variants.0.bytes_sent=12800
+                     variants.1.bytes_sent=12800)
+# Several modes in one run: each variant's label and JSON name its mode.
+cli_case(bench.modes NP 3 WORKDIR ${CLI_WORK}/out.bench.modes
+         CMD ${mpirun3} bench --width 40 --height 30 --frames 2 --warmup 0 --mode z,depth
+             --precision rgba8 --strategy direct --encoding dense
+             --json ${CLI_WORK}/out.bench.modes/bench.json
+         EXPECT_OUT_ONCE "depth shm dense direct rgba8"
+         JSON ${CLI_WORK}/out.bench.modes/bench.json
+         JSON_EXPECT mode=z,depth "#variants=2" variants.0.mode=z variants.0.bytes_sent=25600
+                     variants.1.mode=depth variants.1.bytes_sent=12800)
+cli_case(bad.bench_gpu_depth NP 3 WORKDIR ${CLI_WORK}/out.bad.bench_gpu_depth
+         CMD ${mpirun3} bench --width 16 --height 16 --mode depth --device gpu
+         EXPECT_RC 1 EXPECT_ONCE "numacomp: error: rank 0: the GPU benchmark measures one mode, z or over")
 # `--transport cuda` is the GPU comparison and stands alone.
 cli_case(bad.bench_cuda_mixed NP 3 WORKDIR ${CLI_WORK}/out.bad.bench_cuda
          CMD ${mpirun3} bench --width 16 --height 16 --transport cuda,shm
