@@ -701,6 +701,44 @@ TEST(Sparse, DepthMode) {
 
 // Clustered active pixels: interleaving rows evens out the pixels each rank blends, and changes
 // nothing in z mode. (The measured effect is in docs/SPARSE.md.)
+// Depth mode writes no colour, so an output may come without a colour buffer (a depth-only pass):
+// the depth plane alone is written, equal to the reference's nearest depths, gathered and
+// distributed, dense and sparse.
+TEST(Sparse, DepthModeOutputWithoutColour) {
+  const std::int64_t w = 23, h = 17, N = w * h;
+  const ImageDesc d{w, h, ColorFormat::rgba32f, true};
+  for (bool gather : {true, false})
+    for (Encoding e : {Encoding::dense, Encoding::sparse}) {
+      SCOPED_TRACE(std::string(gather ? "gather " : "distributed ") + std::string(to_string(e)));
+      CompositeOptions o;
+      o.mode = Mode::depth;
+      o.gather = gather;
+      o.encoding = e;
+      o.root = ranks() - 1;
+      Compositor comp(world(), w, h, o);
+      const std::vector<Image> inputs = test::make_images(d, ranks(), [](int r) {
+        return ImageSpec{test::kAllContents[static_cast<std::size_t>(r) % 5],
+                         static_cast<std::uint64_t>(60 + r), 0.3};
+      });
+      const ReferenceImage ref =
+          reference_composite(test::views(inputs), Mode::depth, {}, o.precision);
+      std::vector<float> z(static_cast<std::size_t>(N), -1.0f);  // -1: never a result
+      const bool has_output = !gather || rank() == o.root;
+      comp.composite(inputs[static_cast<std::size_t>(rank())],
+                     has_output ? ImageView(d, nullptr, z.data()) : ImageView());
+      if (!has_output) continue;
+      const Range r = gather ? Range{0, N} : comp.owned();
+      std::int64_t wrong = 0;
+      for (std::int64_t i = 0; i < N; ++i) {
+        const double want =
+            i >= r.begin && i < r.end ? ref.depth[static_cast<std::size_t>(i)] : -1.0;
+        if (static_cast<double>(z[static_cast<std::size_t>(i)]) != want) ++wrong;
+      }
+      EXPECT_EQ(wrong, 0) << "pixels whose depth differs from the reference (or written outside "
+                             "the result)";
+    }
+}
+
 TEST(Sparse, InterleavingBalancesClusteredPixels) {
   for (const char* transport : kTransports) {
     Case c;
