@@ -45,8 +45,7 @@ struct Options {
 };
 
 struct Variant {
-  Mode mode = Mode::z;
-  bool show_mode = false;  // several modes in one run: the label names it
+  bool show_mode = false;  // several modes in one run: the label names the variant's
   Encoding encoding = Encoding::dense;
   Strategy strategy;
   ColorFormat precision = ColorFormat::rgba32f;
@@ -57,7 +56,7 @@ struct Variant {
   FrameSeries series;
 
   std::string label() const {
-    return (show_mode ? std::string(to_string(mode)) + " " : std::string()) +
+    return (show_mode ? std::string(to_string(comp->options().mode)) + " " : std::string()) +
            std::string(comp->transport_name()) + " " + std::string(to_string(encoding)) + " " +
            strategy.to_string() + " " + std::string(to_string(precision));
   }
@@ -107,7 +106,6 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
       for (const Strategy& s : strategies) {
         for (ColorFormat p : precisions) {
           Variant v;
-          v.mode = mode;
           v.show_mode = show_mode;
           v.strategy = s;
           v.encoding = e;

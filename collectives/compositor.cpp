@@ -558,7 +558,6 @@ void Compositor::gather(const ImageView& output) {
   // in the working planes and are decoded into the output below.
   const bool output_as_wire = g.identity() && !codec_.quantised() && rows_.empty() &&
                               opts_.mode != Mode::depth && out_fmt == opts_.precision;
-  std::vector<char> in_output(static_cast<std::size_t>(size_), 0);
   auto post_payload_of = [&](int r) {
     const Range x = result_of(r);
     const PieceHeader& h = in_headers_[static_cast<std::size_t>(r)];
@@ -566,7 +565,6 @@ void Compositor::gather(const ImageView& output) {
       const auto at = static_cast<std::size_t>(x.begin);
       post_payload(r, kGatherTag, h, g, nullptr, output.color() + at * bytes_per_pixel(out_fmt),
                    with_depth ? reinterpret_cast<std::byte*>(output.depth() + at) : nullptr, preq);
-      in_output[static_cast<std::size_t>(r)] = 1;
       return;
     }
     const PieceView v = piece_at(g, h, planes_, x, runs_ + x.begin);
@@ -603,7 +601,8 @@ void Compositor::gather(const ImageView& output) {
     }
   transport_->wait_all();
   for (int r : plan_.virtual_ranks) {
-    if (!message_peer(r) || in_output[static_cast<std::size_t>(r)]) continue;
+    if (!message_peer(r) || (output_as_wire && in_headers_[static_cast<std::size_t>(r)].dense))
+      continue;  // received straight into the output
     const Range x = result_of(r);
     decode_piece(g, codec_,
                  piece_at(g, in_headers_[static_cast<std::size_t>(r)], planes_, x, runs_ + x.begin),
