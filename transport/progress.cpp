@@ -7,6 +7,7 @@
 #include <string>
 
 #include "runtime/error.hpp"
+#include "transport/transport.hpp"
 
 namespace numacomp {
 
@@ -22,14 +23,8 @@ ProgressFlags::ProgressFlags(MPI_Comm host, double timeout_s) : timeout_s_(timeo
   void* mine = nullptr;
   MPI_Win_allocate_shared(kLine, kLine, info, host, &mine, &win_);
   MPI_Info_free(&info);
-  flags_.resize(static_cast<std::size_t>(n));
-  for (int h = 0; h < n; ++h) {
-    MPI_Aint sz;
-    int du;
-    void* p;
-    MPI_Win_shared_query(win_, h, &sz, &du, &p);
-    flags_[static_cast<std::size_t>(h)] = static_cast<std::uint64_t*>(p);
-  }
+  for (std::byte* p : shared_segments(win_, n))
+    flags_.push_back(reinterpret_cast<std::uint64_t*>(p));
   std::atomic_ref<std::uint64_t>(*static_cast<std::uint64_t*>(mine))
       .store(0, std::memory_order_release);
   MPI_Barrier(host);  // counters are zero before anybody reads one

@@ -86,14 +86,8 @@ class ShmTransport final : public Transport {
     if (rc != MPI_SUCCESS)
       throw Error("shm transport: MPI_Win_allocate_shared of " + std::to_string(size) +
                   " bytes failed");
-    peers_.resize(static_cast<std::size_t>(host_size_));
-    for (int h = 0; h < host_size_; ++h) {
-      MPI_Aint sz;
-      int du;
-      void* p;
-      MPI_Win_shared_query(data_win_, h, &sz, &du, &p);
-      peers_[static_cast<std::size_t>(h)] = static_cast<const std::byte*>(p);
-    }
+    const std::vector<std::byte*> segments = shared_segments(data_win_, host_size_);
+    peers_.assign(segments.begin(), segments.end());
     return static_cast<std::byte*>(mine);
   }
 
@@ -122,6 +116,18 @@ class ShmTransport final : public Transport {
 };
 
 }  // namespace
+
+std::vector<std::byte*> shared_segments(MPI_Win win, int ranks) {
+  std::vector<std::byte*> out(static_cast<std::size_t>(ranks));
+  for (int h = 0; h < ranks; ++h) {
+    MPI_Aint size;
+    int disp_unit;
+    void* p;
+    MPI_Win_shared_query(win, h, &size, &disp_unit, &p);
+    out[static_cast<std::size_t>(h)] = static_cast<std::byte*>(p);
+  }
+  return out;
+}
 
 MPI_Comm split_host(MPI_Comm comm, int virtual_hosts) {
   MPI_Comm node;

@@ -69,6 +69,10 @@ std::unique_ptr<Transport> make_mpi_transport(MPI_Comm comm);
 // (for exercising cross-host paths on one machine). Collective; the caller frees the result.
 MPI_Comm split_host(MPI_Comm comm, int virtual_hosts);
 
+// Every rank's segment of a window from MPI_Win_allocate_shared over a communicator of `ranks`
+// ranks, as mapped in this process (MPI_Win_shared_query), indexed by rank in that communicator.
+std::vector<std::byte*> shared_segments(MPI_Win win, int ranks);
+
 // MPI shared memory: ranks of one host (MPI_Comm_split_type, optionally cut into `virtual_hosts`
 // pretend hosts for testing) map each other's exposed memory from MPI_Win_allocate_shared; ranks
 // on different hosts exchange messages over MPI point-to-point.
