@@ -219,6 +219,7 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
   runs_ = reinterpret_cast<RunWord*>(mem + runs_offset_);
   headers_ = reinterpret_cast<PieceHeader*>(mem + headers_offset_);
   in_headers_.resize(static_cast<std::size_t>(size_));
+  incoming_.resize(static_cast<std::size_t>(std::max(size_, kmax_)));
 
   // Receive buffers for message peers, sized once: one per other group member, each holding any
   // encoding of the largest piece this rank keeps in any round; a fold receiver needs a whole
@@ -245,6 +246,13 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
 Compositor::~Compositor() {
   transport_.reset();
   if (comm_ != MPI_COMM_NULL) MPI_Comm_free(&comm_);
+}
+
+ImageView Compositor::framebuffer() {
+  if (!rows_.empty())
+    throw Error("the framebuffer is not lent with interleave: its rows are not in image order");
+  const ImageDesc d = work_.desc();
+  return ImageView(d, wire_.has_color ? work_.color() : nullptr, work_.depth());
 }
 
 Range Compositor::owned() const {
@@ -310,21 +318,32 @@ void Compositor::validate_frame(const ConstImageView& input, const ImageView& ou
     if (opts_.mode == Mode::depth && !out.depth)
       throw Error("depth mode composites depth only, but the output image has no depth plane");
   }
-  if (wire_.has_color && opts_.sanitize == Sanitize::off) require_finite(input, wire_.color, valid);
 }
 
 std::int64_t Compositor::load_input(const ConstImageView& input, const Rect& valid) {
   valid_.reset(width_ * height_);
   if (valid.empty()) return 0;
   const bool full = input.desc().width == width_ && input.desc().height == height_;
+  // Non-finite colour is looked for while the pixels are read, not in a pass of its own; when
+  // there is some, require_finite names it (a second look, on the error path only). It is also
+  // the error reported first when the data breaks another promise (opacity, depth range).
+  const bool check = opts_.sanitize == Sanitize::off;
   std::int64_t active = 0;
-  for (std::int64_t y = valid.y; y < valid.y + valid.h; ++y) {
-    const std::int64_t row = row_of_.empty() ? y : row_of_[static_cast<std::size_t>(y)];
-    const std::int64_t src = full ? y * width_ + valid.x : (y - valid.y) * valid.w;
-    active += load_pixels(wire_, codec_, opts_.opaque, input, src, planes_, row * width_ + valid.x,
-                          valid.w);
-    valid_.set(row * width_ + valid.x, row * width_ + valid.x + valid.w);
+  bool nonfinite = false;
+  try {
+    for (std::int64_t y = valid.y; y < valid.y + valid.h; ++y) {
+      const std::int64_t row = row_of_.empty() ? y : row_of_[static_cast<std::size_t>(y)];
+      const std::int64_t src = full ? y * width_ + valid.x : (y - valid.y) * valid.w;
+      const LoadStats st = load_active(wire_, codec_, opts_.opaque, input, src, planes_,
+                                       row * width_ + valid.x, valid.w, valid_, check);
+      active += st.active;
+      nonfinite = nonfinite || st.nonfinite;
+    }
+  } catch (const Error&) {
+    if (check && wire_.has_color) require_finite(input, wire_.color, valid);
+    throw;
   }
+  if (nonfinite) require_finite(input, wire_.color, valid);
   return active;
 }
 
@@ -342,15 +361,22 @@ void Compositor::send_piece(int peer, int tag, const PieceHeader& h, Range x, co
 }
 
 void Compositor::post_payload(int peer, int tag, const PieceHeader& h, const WireFormat& w,
-                              std::byte* runs, std::byte* color, std::byte* depth,
-                              std::vector<Transport::Request>& reqs) {
+                              std::byte* runs, std::byte* color, std::byte* depth, Incoming& in) {
+  in.count = 0;
   if (opts_.encoding == Encoding::sparse && h.carried() == 0) return;
   if (h.runs)
-    reqs.push_back(transport_->post_recv(peer, tag + kRuns, bytes_of(runs, h.run_bytes())));
+    in.parts[in.count++] = transport_->post_recv(peer, tag + kRuns, bytes_of(runs, h.run_bytes()));
   if (w.has_color)
-    reqs.push_back(transport_->post_recv(peer, tag + kColor, bytes_of(color, h.color_bytes(w))));
+    in.parts[in.count++] =
+        transport_->post_recv(peer, tag + kColor, bytes_of(color, h.color_bytes(w)));
   if (w.has_depth)
-    reqs.push_back(transport_->post_recv(peer, tag + kDepth, bytes_of(depth, h.depth_bytes(w))));
+    in.parts[in.count++] =
+        transport_->post_recv(peer, tag + kDepth, bytes_of(depth, h.depth_bytes(w)));
+}
+
+void Compositor::wait_payload(Incoming& in) {
+  for (int i = 0; i < in.count; ++i) transport_->wait(in.parts[i]);
+  in.count = 0;
 }
 
 void Compositor::check_header(const PieceHeader& h, Range x, const WireFormat& w, int peer) const {
@@ -408,10 +434,9 @@ void Compositor::run_fold() {
     }
     std::byte* buf = inbox_[0].data();
     const BufferLayout l = BufferLayout::of(h, wire_);
-    std::vector<Transport::Request> reqs;
-    post_payload(me.fold_peer, kFoldTag, h, wire_, buf + l.runs, buf + l.color, buf + l.depth,
-                 reqs);
-    for (auto r : reqs) transport_->wait(r);
+    Incoming& in = incoming_[0];
+    post_payload(me.fold_peer, kFoldTag, h, wire_, buf + l.runs, buf + l.color, buf + l.depth, in);
+    wait_payload(in);
     v = PieceView{h, reinterpret_cast<const RunWord*>(buf + l.runs), buf + l.color, buf + l.depth};
   }
   // The receiver is in front of its fold partner.
@@ -440,22 +465,19 @@ void Compositor::run_round(int r) {
 
   // Message peers: post every receive (of headers when sparse), then every send, so all transfers
   // are in flight together.
-  std::vector<Transport::Request> hreq(static_cast<std::size_t>(k), -1);
-  std::vector<std::vector<Transport::Request>> preq(static_cast<std::size_t>(k));
+  auto incoming = [&](int m) -> Incoming& { return incoming_[static_cast<std::size_t>(m)]; };
   auto post_payload_of = [&](int m) {
     std::byte* buf = inbox_[slot(m)].data();
     const PieceHeader& h = in_headers_[static_cast<std::size_t>(m)];
     const BufferLayout l = BufferLayout::of(h, wire_);
-    post_payload(peer(m), tag, h, wire_, buf + l.runs, buf + l.color, buf + l.depth,
-                 preq[static_cast<std::size_t>(m)]);
+    post_payload(peer(m), tag, h, wire_, buf + l.runs, buf + l.color, buf + l.depth, incoming(m));
   };
   for (int m = 0; m < k; ++m) {
     if (!messages(m)) continue;
     if (!mine.empty()) {
       PieceHeader& h = in_headers_[static_cast<std::size_t>(m)];
       if (sparse) {
-        hreq[static_cast<std::size_t>(m)] =
-            transport_->post_recv(peer(m), tag + kHeader, bytes_of(&h, sizeof h));
+        incoming(m).header = transport_->post_recv(peer(m), tag + kHeader, bytes_of(&h, sizeof h));
       } else {
         h = PieceHeader::dense_of(mine.size());
         post_payload_of(m);
@@ -466,7 +488,7 @@ void Compositor::run_round(int r) {
   if (sparse && !mine.empty())
     for (int m = 0; m < k; ++m) {
       if (!messages(m)) continue;
-      transport_->wait(hreq[static_cast<std::size_t>(m)]);
+      transport_->wait(incoming(m).header);
       check_header(in_headers_[static_cast<std::size_t>(m)], mine, wire_, peer(m));
       post_payload_of(m);
     }
@@ -480,7 +502,7 @@ void Compositor::run_round(int r) {
     if (!messages(m)) {
       v = peer_piece(peer(m), round_slot(r, rd.position), mine, wire_, stage_round(r));
     } else {
-      for (auto q : preq[static_cast<std::size_t>(m)]) transport_->wait(q);
+      wait_payload(incoming(m));
       const std::byte* buf = inbox_[slot(m)].data();
       const PieceHeader& h = in_headers_[static_cast<std::size_t>(m)];
       const BufferLayout l = BufferLayout::of(h, wire_);
@@ -551,8 +573,7 @@ void Compositor::gather(const ImageView& output) {
   auto message_peer = [&](int r) {
     return r != rank_ && !result_of(r).empty() && !transport_->maps_memory(r);
   };
-  std::vector<Transport::Request> hreq(static_cast<std::size_t>(size_), -1);
-  std::vector<Transport::Request> preq;
+  auto incoming = [&](int r) -> Incoming& { return incoming_[static_cast<std::size_t>(r)]; };
   // A dense piece whose bytes the output stores as they are (working format, float depth, rows in
   // order) lands straight in the output, as in gather_dense, and is not decoded; other pieces land
   // in the working planes and are decoded into the output below.
@@ -564,19 +585,19 @@ void Compositor::gather(const ImageView& output) {
     if (output_as_wire && h.dense) {
       const auto at = static_cast<std::size_t>(x.begin);
       post_payload(r, kGatherTag, h, g, nullptr, output.color() + at * bytes_per_pixel(out_fmt),
-                   with_depth ? reinterpret_cast<std::byte*>(output.depth() + at) : nullptr, preq);
+                   with_depth ? reinterpret_cast<std::byte*>(output.depth() + at) : nullptr,
+                   incoming(r));
       return;
     }
     const PieceView v = piece_at(g, h, planes_, x, runs_ + x.begin);
     post_payload(r, kGatherTag, h, g, reinterpret_cast<std::byte*>(runs_ + x.begin),
-                 const_cast<std::byte*>(v.color), const_cast<std::byte*>(v.depth), preq);
+                 const_cast<std::byte*>(v.color), const_cast<std::byte*>(v.depth), incoming(r));
   };
   for (int r : plan_.virtual_ranks) {
     if (!message_peer(r)) continue;
     PieceHeader& h = in_headers_[static_cast<std::size_t>(r)];
     if (sparse) {
-      hreq[static_cast<std::size_t>(r)] =
-          transport_->post_recv(r, kGatherTag + kHeader, bytes_of(&h, sizeof h));
+      incoming(r).header = transport_->post_recv(r, kGatherTag + kHeader, bytes_of(&h, sizeof h));
     } else {
       h = PieceHeader::dense_of(result_of(r).size());
       post_payload_of(r);
@@ -595,7 +616,7 @@ void Compositor::gather(const ImageView& output) {
   if (sparse)
     for (int r : plan_.virtual_ranks) {
       if (!message_peer(r)) continue;
-      transport_->wait(hreq[static_cast<std::size_t>(r)]);
+      transport_->wait(incoming(r).header);
       check_header(in_headers_[static_cast<std::size_t>(r)], result_of(r), g, r);
       post_payload_of(r);
     }
@@ -698,23 +719,23 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
 
 FrameStats Compositor::composite(const ConstImageView& input, const ImageView& output,
                                  const Rect& valid) {
-  agree(comm_, [&] { validate_frame(input, output, valid); });
-  const ConstImageView in =
-      opts_.sanitize != Sanitize::off && wire_.has_color
-          ? sanitized_input(input, wire_.color, opts_.sanitize, valid, sanitized_)
-          : input;
   ++frame_;
   pixels_sent_ = blended_ = 0;
   FrameStats st;
   const std::uint64_t sent0 = transport_->bytes_sent();
   const double t0 = now_ms();
-  // Loading checks the data itself when the options make promises about it; those errors must
-  // reach every rank before any of them waits on a peer.
+  // Loading checks the data itself (finite colour, and the promises of opaque and quantised
+  // depth); those errors, like the arguments', must reach every rank before any of them waits on
+  // a peer, so validation and loading share one agreement.
   std::int64_t active = 0;
-  if (opts_.opaque || codec_.quantised())
-    agree(comm_, [&] { active = load_input(in, valid); });
-  else
+  agree(comm_, [&] {
+    validate_frame(input, output, valid);
+    const ConstImageView in =
+        opts_.sanitize != Sanitize::off && wire_.has_color
+            ? sanitized_input(input, wire_.color, opts_.sanitize, valid, sanitized_)
+            : input;
     active = load_input(in, valid);
+  });
   run_fold();
   if (plan_.rank[static_cast<std::size_t>(rank_)].fold != RankPlan::Fold::send)
     for (int r = 0; r < plan_.rounds(); ++r) run_round(r);

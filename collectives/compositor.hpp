@@ -96,6 +96,15 @@ class Compositor {
   // EXR data window). The rectangle may be empty, and differ per rank and per frame.
   FrameStats composite(const ConstImageView& input, const ImageView& output, const Rect& valid);
 
+  // The working image, in the memory the transport exposes to peers, lent to the caller: draw this
+  // rank's partial image into it (colour in the working precision, depth in z and depth mode; no
+  // colour buffer in depth mode) and pass it to composite() as the input. Compositing then starts
+  // without copying the image: loading only checks and canonicalises it where it lies. Collective
+  // use rules: draw only between composite() calls (peers read this memory during one), and draw
+  // every frame anew, since composite() leaves its contents undefined. Throws Error with
+  // interleave, whose working rows are not in image order.
+  ImageView framebuffer();
+
   const Plan& plan() const { return plan_; }
   const CompositeOptions& options() const { return opts_; }
   ImageDesc working_desc() const { return work_.desc(); }
@@ -125,8 +134,15 @@ class Compositor {
   int round_slot(int r, int member) const { return 1 + r * kmax_ + member; }
   int gather_slot() const { return 1 + plan_.rounds() * kmax_; }
   void send_piece(int peer, int tag, const PieceHeader& h, Range x, const WireFormat& w);
+  // The receives of one incoming piece: its header (sparse) and up to three payload parts.
+  struct Incoming {
+    Transport::Request header = -1;
+    Transport::Request parts[3] = {-1, -1, -1};
+    int count = 0;
+  };
   void post_payload(int peer, int tag, const PieceHeader& h, const WireFormat& w, std::byte* runs,
-                    std::byte* color, std::byte* depth, std::vector<Transport::Request>& reqs);
+                    std::byte* color, std::byte* depth, Incoming& in);
+  void wait_payload(Incoming& in);
   PieceView peer_piece(int peer, int slot, Range x, const WireFormat& w, std::uint64_t stage);
   void check_header(const PieceHeader& h, Range x, const WireFormat& w, int peer) const;
 
@@ -173,6 +189,7 @@ class Compositor {
   Image sanitized_;  // the sanitised copy of a bad input (CompositeOptions::sanitize)
   std::vector<std::vector<std::byte>> inbox_;    // receive buffers, one per other group member
   std::vector<PieceHeader> in_headers_;          // headers of message peers (one per rank)
+  std::vector<Incoming> incoming_;               // receives in flight, one per group member or rank
   std::uint64_t pixels_sent_ = 0, blended_ = 0;  // this frame
 };
 

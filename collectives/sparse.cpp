@@ -8,6 +8,7 @@
 
 #include "runtime/error.hpp"
 #include "runtime/half.hpp"
+#include "runtime/sanitize.hpp"
 
 namespace numacomp {
 
@@ -556,33 +557,62 @@ void walk(const PieceView& in, Range r, F&& f, G&& g) {
 
 // --- load -------------------------------------------------------------------------------------
 
-std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaque,
-                         const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
-                         std::int64_t n) {
+namespace {
+
+// One implementation of load_pixels (valid == nullptr: every pixel written canonical) and
+// load_active (valid given: background stretches skipped).
+LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
+                    const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
+                    std::int64_t n, ValidMask* valid, bool check_finite) {
   const std::size_t bpp = bytes_per_pixel(w.work);
-  const std::size_t sbpp = bytes_per_pixel(src.desc().color);
+  const ColorFormat sf = src.desc().color;
+  const std::size_t sbpp = bytes_per_pixel(sf);
   const std::uint32_t one = one_bits(w.work);
+  // A lent framebuffer: the input is the working image. Colour in the working format that the
+  // wire does not narrow is then already where it belongs.
+  const bool same_color = w.has_color && sf == w.work && w.color == w.work &&
+                          src.color() + static_cast<std::size_t>(s) * sbpp ==
+                              p.color + static_cast<std::size_t>(d) * bpp;
+  const bool same_depth = src.depth() && p.depth && src.depth() + s == p.depth + d;
+  const bool check = check_finite && w.has_color && sf != ColorFormat::rgba8;
   alignas(16) std::byte tmp[kChunk * sizeof(Rgba32f)];
-  std::int64_t active = 0;
+  float code[kChunk];
+  LoadStats st;
+  // Colour of pixels [i, i + m) of the chunk at k: converted (through the wire format) into the
+  // working planes, or left where it is.
+  auto colour = [&](std::int64_t k, std::int64_t i, std::int64_t m) {
+    if (same_color || m <= 0) return;
+    std::byte* c = p.color + static_cast<std::size_t>(d + k + i) * bpp;
+    const std::byte* in = src.color() + static_cast<std::size_t>(s + k + i) * sbpp;
+    if (w.color == w.work) {
+      convert_colors(sf, in, w.work, c, m);
+    } else {  // round to the wire precision once, then widen (exact) to the working format
+      convert_colors(sf, in, w.color, tmp, m);
+      convert_colors(w.color, tmp, w.work, c, m);
+    }
+  };
+  auto check_opaque = [&](std::int64_t k, std::int64_t i) {
+    const std::byte* px = p.color + static_cast<std::size_t>(d + k + i) * bpp;
+    if (opaque && alpha_bits(w.work, px) != one)
+      throw Error("the scene was declared opaque, but input pixel " + std::to_string(s + k + i) +
+                  " has a fragment with alpha " +
+                  std::to_string(load_pixel(cview(w.work, px, 1), 0).a) + " (it must be 1)");
+  };
   for (std::int64_t k = 0; k < n; k += kChunk) {
     const std::int64_t m = std::min(kChunk, n - k);
+    if (check && !st.nonfinite) st.nonfinite = any_nonfinite(src, w.color, s + k, s + k + m);
     std::byte* c = w.has_color ? p.color + static_cast<std::size_t>(d + k) * bpp : nullptr;
-    if (c) {
-      const std::byte* in = src.color() + static_cast<std::size_t>(s + k) * sbpp;
-      if (w.color == w.work) {
-        convert_colors(src.desc().color, in, w.work, c, m);
-      } else {  // round to the wire precision once, then widen (exact) to the working format
-        convert_colors(src.desc().color, in, w.color, tmp, m);
-        convert_colors(w.color, tmp, w.work, c, m);
-      }
-    }
     if (w.mode == Mode::over) {
+      colour(k, 0, m);
       for (std::int64_t i = 0; i < m; ++i)
-        active += canonicalise_color(w.work, c + static_cast<std::size_t>(i) * bpp);
+        st.active += canonicalise_color(w.work, c + static_cast<std::size_t>(i) * bpp);
+      if (valid) valid->set(d + k, d + k + m);
       continue;
     }
-    float* z = p.depth + d + k;
+    // z and depth mode: the depth codes first, which say where the fragments are.
     const float* zin = src.depth() ? src.depth() + s + k : nullptr;
+    std::int64_t active = 0, stretches = 0;
+    bool prev = false;
     for (std::int64_t i = 0; i < m; ++i) {
       float v = zin ? zin[i] : kEmptyDepth;
       if (std::isnan(v)) v = kEmptyDepth;  // NaN depth means no fragment
@@ -594,24 +624,68 @@ std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaq
                       std::string(to_string(codec.wire)) + " wire depth quantises");
         v = codec.encode(v);
       }
-      z[i] = v;
-      if (!c) {
-        active += v < kEmptyDepth;
-        continue;
-      }
-      std::byte* px = c + static_cast<std::size_t>(i) * bpp;
-      if (v == kEmptyDepth) {
-        std::memset(px, 0, bpp);  // a fragment at +infinity is no fragment
-        continue;
-      }
-      ++active;
-      if (opaque && alpha_bits(w.work, px) != one)
-        throw Error("the scene was declared opaque, but input pixel " + std::to_string(s + k + i) +
-                    " has a fragment with alpha " +
-                    std::to_string(load_pixel(cview(w.work, px, 1), 0).a) + " (it must be 1)");
+      code[i] = v;
+      const bool on = v < kEmptyDepth;
+      active += on;
+      stretches += on && !prev;
+      prev = on;
     }
+    st.active += active;
+    float* z = p.depth + d + k;
+    if (valid && (active == 0 || stretches <= 8)) {
+      // Few stretches: only the fragments are loaded; the background stays stale.
+      for (std::int64_t i = 0; i < m;) {
+        if (!(code[i] < kEmptyDepth)) {
+          ++i;
+          continue;
+        }
+        std::int64_t e = i;
+        while (e < m && code[e] < kEmptyDepth) ++e;
+        if (same_depth) {
+          for (std::int64_t j = i; j < e; ++j)
+            if (std::bit_cast<std::uint32_t>(z[j]) != std::bit_cast<std::uint32_t>(code[j]))
+              z[j] = code[j];
+        } else {
+          std::memcpy(z + i, code + i, static_cast<std::size_t>(e - i) * sizeof(float));
+        }
+        if (c) {
+          colour(k, i, e - i);
+          if (opaque)
+            for (std::int64_t j = i; j < e; ++j) check_opaque(k, j);
+        }
+        valid->set(d + k + i, d + k + e);
+        i = e;
+      }
+      continue;
+    }
+    // Every pixel of the chunk, canonical.
+    std::memcpy(z, code, static_cast<std::size_t>(m) * sizeof(float));
+    if (c) {
+      colour(k, 0, m);
+      for (std::int64_t i = 0; i < m; ++i) {
+        if (code[i] == kEmptyDepth)
+          std::memset(c + static_cast<std::size_t>(i) * bpp, 0, bpp);  // no fragment
+        else
+          check_opaque(k, i);
+      }
+    }
+    if (valid) valid->set(d + k, d + k + m);
   }
-  return active;
+  return st;
+}
+
+}  // namespace
+
+std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaque,
+                         const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
+                         std::int64_t n) {
+  return load_impl(w, codec, opaque, src, s, p, d, n, nullptr, false).active;
+}
+
+LoadStats load_active(const WireFormat& w, const DepthCodec& codec, bool opaque,
+                      const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
+                      std::int64_t n, ValidMask& valid, bool check_finite) {
+  return load_impl(w, codec, opaque, src, s, p, d, n, &valid, check_finite);
 }
 
 // --- encode -----------------------------------------------------------------------------------

@@ -210,10 +210,26 @@ void clear_pixels(const WireFormat& w, const Planes& p, std::int64_t b, std::int
 // fragments carry the precision its received ones do), depth NaN to +infinity and quantised when
 // the codec says so, inactive pixels canonicalised (see the top of this file). Returns the number
 // of active pixels. Throws Error when `opaque` and an active pixel's alpha is not 1, or a depth
-// lies outside the codec's range.
+// lies outside the codec's range. The source may be the destination itself (a lent framebuffer):
+// pixels already in the working format are then not copied.
 std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaque,
                          const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
                          std::int64_t n);
+
+// What load_active found.
+struct LoadStats {
+  std::int64_t active = 0;
+  bool nonfinite = false;  // some colour read is NaN or infinite for w.color (sanitize.hpp)
+};
+// load_pixels for a compositor's frame: the same pixels, but background is recognised while it is
+// read and left alone. In z and depth mode, stretches without a fragment are neither converted nor
+// written (a chunk with many short stretches is loaded whole, as load_pixels does); only what was
+// written is marked in `valid`, whose other bits must be clear. With `check_finite`, the colour of
+// every pixel read is tested for non-finite values in the same pass (no error is thrown for them:
+// the caller reports them with require_finite, which names the pixels).
+LoadStats load_active(const WireFormat& w, const DepthCodec& codec, bool opaque,
+                      const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
+                      std::int64_t n, ValidMask& valid, bool check_finite);
 
 // Encodes piece r of the working planes in place (see the top of this file): with
 // Encoding::sparse the smaller of runs and dense, with Encoding::dense always dense. `runs` is the

@@ -158,6 +158,28 @@ std::string NonFiniteCount::describe(std::int64_t width, ColorFormat precision) 
   return s;
 }
 
+bool any_nonfinite(const ConstImageView& input, ColorFormat precision, std::int64_t begin,
+                   std::int64_t end) {
+  const std::size_t n = static_cast<std::size_t>(std::max<std::int64_t>(end - begin, 0)) * 4;
+  unsigned any = 0;
+  switch (input.desc().color) {
+    case ColorFormat::rgba8:
+      return false;
+    case ColorFormat::rgba32f: {
+      const std::uint32_t limit = f32_limit(precision);
+      const auto* p = reinterpret_cast<const std::uint32_t*>(input.color()) + 4 * begin;
+      for (std::size_t j = 0; j < n; ++j) any |= (p[j] & kF32Abs) >= limit;
+      break;
+    }
+    case ColorFormat::rgba16f: {
+      const auto* p = reinterpret_cast<const std::uint16_t*>(input.color()) + 4 * begin;
+      for (std::size_t j = 0; j < n; ++j) any |= (p[j] & kF16Abs) >= kF16Inf;
+      break;
+    }
+  }
+  return any != 0;
+}
+
 NonFiniteCount count_nonfinite(const ConstImageView& input, ColorFormat precision,
                                std::int64_t begin, std::int64_t end) {
   check_range(input, begin, end, "count_nonfinite");

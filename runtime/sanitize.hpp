@@ -103,6 +103,12 @@ inline NonFiniteCount sanitize(const ImageView& image, ColorFormat precision, Sa
 NonFiniteCount sanitize(const ImageView& image, ColorFormat precision, Sanitize policy,
                         const Rect& valid);
 
+// Whether pixels [begin, end) of `input` hold a bad channel (the rules above, for `precision`):
+// the branch-free test of count_nonfinite alone, for a caller that reads those pixels anyway and
+// wants the full count (and its message) only when there is something to report.
+bool any_nonfinite(const ConstImageView& input, ColorFormat precision, std::int64_t begin,
+                   std::int64_t end);
+
 // What a compositor does with its input under Sanitize::off: throws Error naming the bad pixels of
 // `input` in `valid` (count_nonfinite), if there are any.
 void require_finite(const ConstImageView& input, ColorFormat precision, const Rect& valid);

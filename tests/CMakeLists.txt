@@ -140,6 +140,12 @@ target_compile_options(test_errors PRIVATE ${NUMACOMP_CXX_FLAGS})
 target_link_libraries(test_errors PRIVATE numacomp test_util numacomp_test_main)
 numacomp_add_mpi_test(errors test_errors RANKS 1 2 3 4)
 
+# The frame loop: no allocation per frame, and the lent framebuffer equals a copied input.
+add_executable(test_frames test_frames.cpp)
+target_compile_options(test_frames PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(test_frames PRIVATE numacomp test_util numacomp_test_main)
+numacomp_add_mpi_test(frames test_frames RANKS 1 2 3 4 5 8)
+
 # --- fragments of the other parts (tests/cli.cmake, tests/topology.cmake, tests/icet.cmake, ...) ----
 file(GLOB NUMACOMP_TEST_FRAGMENTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cmake)
 list(SORT NUMACOMP_TEST_FRAGMENTS)

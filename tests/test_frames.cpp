@@ -1,0 +1,226 @@
+// Frame-loop properties of the Compositor that hold on every path: a frame allocates nothing once
+// the compositor is built and warmed up, and a lent framebuffer composites to the same bytes as
+// a copied input. Run under mpirun at several rank counts.
+#include <gtest/gtest.h>
+#include <mpi.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <cstring>
+#include <memory>
+#include <new>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "collectives/compositor.hpp"
+#include "runtime/error.hpp"
+#include "test_util.hpp"
+
+// Counting replacements of the global allocation functions: while `counting` is set, every C++
+// allocation of this process is counted (MPI's own mallocs are not C++ allocations).
+namespace {
+std::atomic<bool> counting{false};
+std::atomic<long> allocations{0};
+}  // namespace
+
+void* operator new(std::size_t n) {
+  if (counting.load(std::memory_order_relaxed)) allocations.fetch_add(1);
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n) {
+  return operator new(n);
+}
+void* operator new(std::size_t n, std::align_val_t a) {
+  if (counting.load(std::memory_order_relaxed)) allocations.fetch_add(1);
+  const std::size_t al = static_cast<std::size_t>(a);
+  if (void* p = std::aligned_alloc(al, (n + al - 1) / al * al)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n, std::align_val_t a) {
+  return operator new(n, a);
+}
+void operator delete(void* p) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, std::size_t) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::size_t) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, std::align_val_t) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::align_val_t) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept {
+  std::free(p);
+}
+
+namespace numacomp {
+namespace {
+
+using test::rank;
+using test::ranks;
+using test::world;
+
+struct FrameSetup {
+  Mode mode;
+  ColorFormat precision;
+  Encoding encoding;
+  const char* transport;
+  bool gather;
+  std::optional<ColorFormat> wire;
+
+  std::string label() const {
+    return std::string(to_string(mode)) + " " + std::string(to_string(precision)) + " " +
+           std::string(to_string(encoding)) + " " + transport +
+           (gather ? " gather" : " distributed") +
+           (wire ? " wire " + std::string(to_string(*wire)) : "");
+  }
+  CompositeOptions options() const {
+    CompositeOptions o;
+    o.mode = mode;
+    o.precision = precision;
+    o.encoding = encoding;
+    o.transport = transport;
+    o.gather = gather;
+    o.wire_color = wire;
+    o.order = test::random_order(ranks(), 17);
+    o.root = ranks() - 1;
+    return o;
+  }
+};
+
+std::vector<FrameSetup> setups() {
+  std::vector<FrameSetup> out;
+  for (Mode mode : {Mode::z, Mode::over, Mode::depth})
+    for (ColorFormat f : test::kFormats)
+      for (Encoding e : {Encoding::dense, Encoding::sparse})
+        for (const char* t : {"mpi", "shm"})
+          for (bool gather : {true, false}) {
+            if (mode == Mode::depth && f != ColorFormat::rgba32f) continue;
+            out.push_back({mode, f, e, t, gather, std::nullopt});
+          }
+  // A wire narrower than the working precision rounds the framebuffer in place.
+  out.push_back({Mode::z, ColorFormat::rgba32f, Encoding::sparse, "shm", true, ColorFormat::rgba8});
+  out.push_back(
+      {Mode::over, ColorFormat::rgba32f, Encoding::dense, "mpi", true, ColorFormat::rgba16f});
+  return out;
+}
+
+test::ImageSpec spec_of(Mode mode, int frame, int r) {
+  const test::Content c[] = {test::Content::sparse, test::Content::translucent, test::Content::ties,
+                             test::Content::empty};
+  return test::ImageSpec{mode == Mode::over && c[(frame + r) % 4] == test::Content::ties
+                             ? test::Content::translucent
+                             : c[(frame + r) % 4],
+                         static_cast<std::uint64_t>(300 + 7 * frame + r), 0.3};
+}
+
+// 100 frames after a warm-up allocate nothing, on every rank.
+TEST(Frames, NoAllocationPerFrame) {
+  {  // the counter itself sees an allocation
+    counting = true;
+    auto probe = std::make_unique<std::vector<int>>(100);
+    counting = false;
+    ASSERT_EQ(allocations.exchange(0), 2) << "the counting operator new is not in use";
+  }
+  const std::int64_t w = 37, h = 23;
+  for (const FrameSetup& s : setups()) {
+    SCOPED_TRACE(s.label());
+    const CompositeOptions opts = s.options();
+    Compositor comp(world(), w, h, opts);
+    const ImageDesc in_desc{w, h, ColorFormat::rgba32f, s.mode != Mode::over};
+    std::vector<Image> inputs;
+    for (int f = 0; f < 4; ++f)
+      inputs.push_back(test::make_image(in_desc, spec_of(s.mode, f, rank()), rank()));
+    const bool has_output = !s.gather || rank() == opts.root;
+    Image out(ImageDesc{w, h, s.precision, s.mode != Mode::over});
+    for (int f = 0; f < 3; ++f)
+      comp.composite(inputs[f % 4], has_output ? out.view() : ImageView());
+    MPI_Barrier(world());
+    allocations = 0;
+    counting = true;
+    for (int f = 0; f < 100; ++f)
+      comp.composite(inputs[f % 4], has_output ? out.view() : ImageView());
+    counting = false;
+    long n = allocations.load();
+    MPI_Allreduce(MPI_IN_PLACE, &n, 1, MPI_LONG, MPI_MAX, world());
+    EXPECT_EQ(n, 0) << "allocations in 100 frames (max over ranks)";
+  }
+}
+
+// Drawing into framebuffer() and compositing it gives the bytes of compositing a copy.
+TEST(Frames, FramebufferEqualsCopiedInput) {
+  for (auto [w, h] : {std::pair<std::int64_t, std::int64_t>{41, 29}, {1, 1}, {300, 7}})
+    for (const FrameSetup& s : setups()) {
+      SCOPED_TRACE(s.label() + " " + std::to_string(w) + "x" + std::to_string(h));
+      const CompositeOptions opts = s.options();
+      Compositor copied(world(), w, h, opts), lent(world(), w, h, opts);
+      const bool has_output = !s.gather || rank() == opts.root;
+      const ImageDesc out_desc{w, h, s.precision, s.mode != Mode::over};
+      Image a(out_desc), b(out_desc);
+      for (int f = 0; f < 3; ++f) {
+        SCOPED_TRACE("frame " + std::to_string(f));
+        const ImageDesc in_desc{w, h, s.precision, s.mode != Mode::over};
+        Image input = test::make_image(in_desc, spec_of(s.mode, f, rank()), rank());
+        const Image before = input;
+        test::fill_bytes(a.view(), 0x5a);
+        test::fill_bytes(b.view(), 0xa5);
+        copied.composite(input, has_output ? a.view() : ImageView());
+        // The renderer's part: write the same image into the lent framebuffer.
+        const ImageView fb = lent.framebuffer();
+        ASSERT_EQ(fb.desc().width, w);
+        ASSERT_EQ(fb.desc().height, h);
+        ASSERT_EQ(fb.desc().color, s.precision);
+        if (fb.color())
+          std::memcpy(fb.color(), input.view().color(),
+                      static_cast<std::size_t>(in_desc.color_bytes()));
+        if (fb.depth())
+          std::memcpy(fb.depth(), input.view().depth(),
+                      static_cast<std::size_t>(in_desc.depth_bytes()));
+        lent.composite(fb, has_output ? b.view() : ImageView());
+        EXPECT_TRUE(test::same_bytes(input.view(), before.view(), {0, w * h}))
+            << "the copied input changed";
+        if (!has_output) continue;
+        const ImageView av = a.view(), bv = b.view();
+        const std::vector<Range> written =
+            s.gather ? std::vector<Range>{{0, w * h}} : copied.owned_pixels();
+        for (const Range& x : written) {
+          const std::size_t bpp = bytes_per_pixel(s.precision);
+          EXPECT_EQ(std::memcmp(av.color() + x.begin * bpp, bv.color() + x.begin * bpp,
+                                static_cast<std::size_t>(x.size()) * bpp),
+                    0)
+              << "colour differs in [" << x.begin << ", " << x.end << ")";
+          if (av.depth()) {
+            EXPECT_EQ(std::memcmp(av.depth() + x.begin, bv.depth() + x.begin,
+                                  static_cast<std::size_t>(x.size()) * sizeof(float)),
+                      0)
+                << "depth differs in [" << x.begin << ", " << x.end << ")";
+          }
+        }
+      }
+    }
+}
+
+TEST(Frames, FramebufferRefusedWithInterleave) {
+  CompositeOptions o;
+  o.interleave = true;
+  Compositor comp(world(), 8, 8, o);
+  if (ranks() > 1) {
+    EXPECT_THROW(comp.framebuffer(), Error);
+  }
+}
+
+}  // namespace
+}  // namespace numacomp
