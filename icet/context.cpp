@@ -11,6 +11,7 @@
 #include <new>
 
 #include "icet/context.hpp"
+#include "runtime/config.hpp"
 #include "runtime/error.hpp"
 
 namespace numacomp::icet {
@@ -71,24 +72,25 @@ void set_defaults(Context& c) {
                      ICET_COLLECT_IMAGES})
     c.enabled[e - ICET_STATE_ENABLE_START] = true;
   // IceT reads these two from the environment when a context is created; so does numacomp.
-  if (const char* k = std::getenv("ICET_MAGIC_K")) {
-    const int v = std::atoi(k);
+  const Config& env = Config::environment();
+  if (const auto& k = env.icet_magic_k) {
+    const int v = std::atoi(k->c_str());
     if (v > 1)
       c.magic_k = v;
     else
-      raise_error(ICET_INVALID_VALUE,
-                  "environment variable ICET_MAGIC_K must be an integer greater than 1, not '" +
-                      std::string(k) + "'");
+      raise_error(
+          ICET_INVALID_VALUE,
+          "environment variable ICET_MAGIC_K must be an integer greater than 1, not '" + *k + "'");
   }
-  if (const char* s = std::getenv("ICET_MAX_IMAGE_SPLIT")) {
-    const int v = std::atoi(s);
+  if (const auto& s = env.icet_max_image_split) {
+    const int v = std::atoi(s->c_str());
     if (v > 0)
       c.max_image_split = v;
     else
       raise_error(ICET_INVALID_VALUE,
                   "environment variable ICET_MAX_IMAGE_SPLIT must be an integer greater than 0, "
                   "not '" +
-                      std::string(s) + "'");
+                      *s + "'");
   }
   const double identity[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
   std::copy(identity, identity + 16, c.projection.begin());

@@ -25,6 +25,9 @@ Config read_environment() {
     throw Error("NUMACOMP_VIRTUAL_HOSTS and NUMACOMP_TIMEOUT must be numbers");
   }
   if (const char* v = get("NUMACOMP_LOG_TRANSPORT")) c.log_transport = std::string(v) != "0";
+  // Unlike ours, IceT's variables count when set to the empty string (IceT rejects that value).
+  if (const char* v = std::getenv("ICET_MAGIC_K")) c.icet_magic_k = v;
+  if (const char* v = std::getenv("ICET_MAX_IMAGE_SPLIT")) c.icet_max_image_split = v;
   return c;
 }
 

@@ -1,8 +1,9 @@
-// The one configuration object (STYLE.md lesson 9): read once from the environment, overridden by
-// command-line flags in the apps, passed explicitly to whatever needs it. No other code calls
-// getenv.
+// The one configuration object, so that every setting has one place to be read, named and
+// printed: read once from the environment, overridden by command-line flags in the apps, passed
+// explicitly to whatever needs it. No other code calls getenv.
 #pragma once
 
+#include <optional>
 #include <string>
 
 namespace numacomp {
@@ -14,6 +15,11 @@ struct Config {
   int virtual_hosts = 0;       // NUMACOMP_VIRTUAL_HOSTS: split one host's ranks into N hosts
   double timeout_s = 120;      // NUMACOMP_TIMEOUT: seconds a rank waits on a peer before failing
   bool log_transport = false;  // NUMACOMP_LOG_TRANSPORT=1: print the transport chosen per pair
+
+  // IceT's own variables, as set (an empty value included): the IceT layer parses and checks them
+  // when a context is created, as IceT does, and reports a bad value as an IceT error.
+  std::optional<std::string> icet_magic_k;          // ICET_MAGIC_K
+  std::optional<std::string> icet_max_image_split;  // ICET_MAX_IMAGE_SPLIT
 
   // The process environment, read on first use.
   static const Config& environment();
