@@ -12,6 +12,7 @@ set(NUMACOMP_CUDA_ARCHITECTURES "90-real;75-virtual"
     CACHE STRING "CUDA architectures for numacomp's kernels")
 
 target_sources(numacomp PRIVATE
+  ${CMAKE_CURRENT_LIST_DIR}/../runtime/cuda_check.cpp
   ${CMAKE_CURRENT_LIST_DIR}/../collectives/cuda/blend_kernels.cu
   ${CMAKE_CURRENT_LIST_DIR}/../collectives/cuda/bench_kernels.cu
   ${CMAKE_CURRENT_LIST_DIR}/../collectives/cuda/device.cpp

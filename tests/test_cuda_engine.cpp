@@ -19,10 +19,10 @@
 #include <vector>
 
 #include "collectives/compositor.hpp"
-#include "collectives/cuda/cuda_check.hpp"
 #include "collectives/cuda/device.hpp"
 #include "collectives/cuda/device_bench.hpp"
 #include "collectives/cuda/device_engine.hpp"
+#include "runtime/cuda_check.hpp"
 #include "runtime/error.hpp"
 #include "runtime/reference.hpp"
 #include "test_util.hpp"

@@ -32,7 +32,7 @@
 #include <string>
 #include <vector>
 
-#include "collectives/cuda/cuda_check.hpp"
+#include "runtime/cuda_check.hpp"
 #include "runtime/error.hpp"
 
 namespace numacomp {

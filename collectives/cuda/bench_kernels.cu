@@ -2,7 +2,7 @@
 
 #include <algorithm>
 
-#include "collectives/cuda/cuda_check.hpp"
+#include "runtime/cuda_check.hpp"
 
 namespace numacomp {
 

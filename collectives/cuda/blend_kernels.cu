@@ -18,7 +18,7 @@
 
 #include "collectives/cuda/blend_emulation.hpp"
 #include "collectives/cuda/blend_kernels.hpp"
-#include "collectives/cuda/cuda_check.hpp"
+#include "runtime/cuda_check.hpp"
 #include "runtime/error.hpp"
 
 #define HD __host__ __device__ __forceinline__

@@ -7,20 +7,10 @@
 #include <utility>
 
 #include "collectives/cuda/blend_kernels.hpp"
-#include "collectives/cuda/cuda_check.hpp"
+#include "runtime/cuda_check.hpp"
 #include "runtime/error.hpp"
 
 namespace numacomp {
-
-namespace cuda_detail {
-
-void throw_cuda_error(cudaError_t e, const char* what, const char* file, int line) {
-  cudaGetLastError();  // clear a non-sticky error so later checks do not report it again
-  throw Error("CUDA error in " + std::string(what) + " (" + file + ":" + std::to_string(line) +
-              "): " + cudaGetErrorString(e));
-}
-
-}  // namespace cuda_detail
 
 namespace {
 

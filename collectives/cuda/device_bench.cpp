@@ -12,9 +12,9 @@
 #include "collectives/compositor.hpp"
 #include "collectives/cuda/bench_kernels.hpp"
 #include "collectives/cuda/blend_kernels.hpp"
-#include "collectives/cuda/cuda_check.hpp"
 #include "collectives/cuda/device.hpp"
 #include "collectives/cuda/device_engine.hpp"
+#include "runtime/cuda_check.hpp"
 #include "runtime/error.hpp"
 
 namespace numacomp {

@@ -11,8 +11,8 @@
 #include <vector>
 
 #include "collectives/cuda/blend_kernels.hpp"
-#include "collectives/cuda/cuda_check.hpp"
 #include "collectives/cuda/device.hpp"
+#include "runtime/cuda_check.hpp"
 #include "runtime/error.hpp"
 #include "transport/cuda_ipc.hpp"
 #include "transport/progress.hpp"

@@ -1,6 +1,7 @@
 // CUDA error checking for numacomp's device code (internal header: needs the CUDA runtime API).
 // Every CUDA runtime call goes through NUMACOMP_CUDA_CHECK, which throws numacomp::Error carrying
-// the call, the place and cudaGetErrorString's text (STYLE.md lesson 8: one error model).
+// the call, the place and cudaGetErrorString's text, so a CUDA failure reaches callers the same
+// way as every other numacomp error. In runtime/ because the transports check CUDA calls too.
 #pragma once
 
 #include <cuda_runtime_api.h>
