@@ -80,6 +80,7 @@ add_library(numacomp
   runtime/error.cpp
   runtime/image.cpp
   runtime/half.cpp
+  runtime/hosts.cpp
   runtime/operators.cpp
   runtime/reference.cpp
   collectives/plan.cpp

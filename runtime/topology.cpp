@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "runtime/error.hpp"
+#include "runtime/hosts.hpp"
 
 namespace numacomp {
 
@@ -697,7 +698,7 @@ Topology plan_placement(const Topology& machine, int ranks, int hosts) {
   }
   std::vector<int> host_of(ranks), count(hosts, 0);
   for (int r = 0; r < ranks; ++r) {
-    host_of[r] = static_cast<int>(static_cast<std::int64_t>(r) * hosts / ranks);
+    host_of[r] = virtual_host_block(r, ranks, hosts);  // the ranks of one host, cut as at run time
     ++count[host_of[r]];
   }
   std::vector<RankLocation> where;

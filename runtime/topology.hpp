@@ -142,7 +142,7 @@ std::vector<RankLocation> default_locations(const Topology& machine, int count);
 // numacomp::Config (NUMACOMP_TOPOLOGY, NUMACOMP_VIRTUAL_HOSTS); flags override the fields after.
 struct TopologyConfig {
   std::string xml_file;   // plan for this hwloc XML machine instead of reading this one
-  int virtual_hosts = 0;  // > 1: pretend the ranks run on this many hosts (contiguous blocks)
+  int virtual_hosts = 0;  // > 1: cut each host's ranks into this many (split_host)
   std::string gpu_busid;  // this rank's GPU; empty: ask CUDA (local rank modulo device count)
 
   static TopologyConfig from(const Config& c);  // Error for a negative virtual host count

@@ -7,8 +7,10 @@
 #include <algorithm>
 #include <map>
 #include <sstream>
+#include <utility>
 
 #include "runtime/error.hpp"
+#include "runtime/hosts.hpp"
 #include "runtime/topology.hpp"
 
 #ifdef NUMACOMP_HAVE_CUDA
@@ -149,9 +151,8 @@ Topology discover_topology(MPI_Comm comm, const TopologyConfig& config) {
   MPI_Comm_rank(comm, &rank);
   MPI_Comm_size(comm, &size);
 
-  // Hosts: the ranks sharing memory with us; named by their lowest rank (the leader).
-  MPI_Comm local = MPI_COMM_NULL;
-  MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, rank, MPI_INFO_NULL, &local);
+  // Real hosts: the ranks sharing memory with us; named by their lowest rank (the leader).
+  MPI_Comm local = split_host(comm, 1);
   int local_rank = 0, leader = rank;
   MPI_Comm_rank(local, &local_rank);
   MPI_Bcast(&leader, 1, MPI_INT, 0, local);
@@ -205,16 +206,23 @@ Topology discover_topology(MPI_Comm comm, const TopologyConfig& config) {
     std::vector<int> machine_of_host;  // host -> the leader whose machine it uses
     std::vector<std::string> host_name;
     if (config.virtual_hosts > 1) {
-      // Contiguous blocks of ranks pretend to be hosts (for exercising NET paths on one machine);
-      // each is a copy of the real machine of its first rank.
-      const int v = std::min(config.virtual_hosts, size);
-      for (int r = 0; r < size; ++r)
-        host_of[r] = static_cast<int>(static_cast<long long>(r) * v / size);
-      for (int i = 0; i < v; ++i) {
-        int first = 0;
-        while (host_of[first] != i) ++first;
-        machine_of_host.push_back(reports[first].leader);
-        host_name.push_back(reports[first].hostname + "/v" + std::to_string(i));
+      // Each real host's ranks cut into contiguous blocks that pretend to be hosts (for exercising
+      // NET paths on one machine), the blocks of the transports (virtual_host_block); each is a
+      // copy of its real host's machine. Hosts are numbered by their first rank, and named after
+      // their real host and their place among its blocks.
+      std::vector<int> node_rank(size), node_size(h, 0), blocks_on(h, 0);
+      for (int r = 0; r < size; ++r) node_rank[r] = node_size[real_host[r]]++;
+      std::map<std::pair<int, int>, int> host_index_of;  // (real host, block) -> host
+      for (int r = 0; r < size; ++r) {
+        const int real = real_host[r];
+        const int block = virtual_host_block(node_rank[r], node_size[real], config.virtual_hosts);
+        const auto [it, first] =
+            host_index_of.emplace(std::pair(real, block), static_cast<int>(machine_of_host.size()));
+        if (first) {
+          machine_of_host.push_back(reports[r].leader);
+          host_name.push_back(reports[r].hostname + "/v" + std::to_string(blocks_on[real]++));
+        }
+        host_of[r] = it->second;
       }
     } else {
       host_of = real_host;

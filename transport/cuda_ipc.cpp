@@ -34,6 +34,7 @@
 
 #include "runtime/cuda_check.hpp"
 #include "runtime/error.hpp"
+#include "runtime/hosts.hpp"
 
 namespace numacomp {
 

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "runtime/error.hpp"
+#include "runtime/hosts.hpp"
 #include "transport/progress.hpp"
 #include "transport/transport.hpp"
 
@@ -127,20 +128,6 @@ std::vector<std::byte*> shared_segments(MPI_Win win, int ranks) {
     out[static_cast<std::size_t>(h)] = static_cast<std::byte*>(p);
   }
   return out;
-}
-
-MPI_Comm split_host(MPI_Comm comm, int virtual_hosts) {
-  MPI_Comm node;
-  MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node);
-  if (virtual_hosts <= 1) return node;
-  int nr = 0, ns = 1;
-  MPI_Comm_rank(node, &nr);
-  MPI_Comm_size(node, &ns);
-  MPI_Comm part;
-  MPI_Comm_split(node, static_cast<int>(static_cast<long long>(nr) * virtual_hosts / ns), nr,
-                 &part);
-  MPI_Comm_free(&node);
-  return part;
 }
 
 std::unique_ptr<Transport> make_shm_transport(MPI_Comm comm, int virtual_hosts, double timeout_s) {

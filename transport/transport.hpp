@@ -1,4 +1,5 @@
-// The transport interface the engine executes plans over (STYLE.md lesson 6: transports are small).
+// The transport interface the engine executes plans over. Transports are kept small (move bytes,
+// map memory, signal progress) so that each one is easy to check and a new one easy to add.
 // A transport moves bytes between ranks of one communicator with non-blocking point-to-point
 // operations. Buffers handed to it must stay valid until the matching wait returns; the engine
 // allocates them once per compositor and reuses them for every frame.
@@ -13,6 +14,8 @@
 #include <vector>
 
 #include <mpi.h>
+
+#include "runtime/hosts.hpp"  // split_host: the ranks a transport treats as one host
 
 namespace numacomp {
 
@@ -63,11 +66,6 @@ class Transport {
 
 // MPI point-to-point (MPI_Isend / MPI_Irecv). Works between any ranks, on one host or several.
 std::unique_ptr<Transport> make_mpi_transport(MPI_Comm comm);
-
-// The ranks of comm that share this rank's host (MPI_Comm_split_type MPI_COMM_TYPE_SHARED), each
-// host's ranks cut into `virtual_hosts` contiguous blocks that pretend to be hosts when it is > 1
-// (for exercising cross-host paths on one machine). Collective; the caller frees the result.
-MPI_Comm split_host(MPI_Comm comm, int virtual_hosts);
 
 // Every rank's segment of a window from MPI_Win_allocate_shared over a communicator of `ranks`
 // ranks, as mapped in this process (MPI_Win_shared_query), indexed by rank in that communicator.

@@ -9,6 +9,7 @@
 #include "collectives/cuda/blend_kernels.hpp"
 #include "runtime/cuda_check.hpp"
 #include "runtime/error.hpp"
+#include "runtime/hosts.hpp"
 
 namespace numacomp {
 
@@ -68,8 +69,9 @@ std::string cuda_unusable_reason() {
 }
 
 int select_device(MPI_Comm comm) {
-  MPI_Comm host;
-  MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &host);
+  // The real host, not a virtual one: GPUs are physical, and ranks on different virtual hosts of
+  // one machine still share its devices.
+  MPI_Comm host = split_host(comm, 1);
   int local = 0;
   MPI_Comm_rank(host, &local);
   MPI_Comm_free(&host);

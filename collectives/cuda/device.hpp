@@ -21,8 +21,9 @@ std::string cuda_unusable_reason();
 
 // Collective over comm: makes device (rank among the ranks of this host) % (visible devices) this
 // process's current device, the usual one-GPU-per-rank binding (ranks beyond the device count
-// share GPUs). Returns the device ordinal, or -1 (and changes nothing) when no device is visible.
-// Every rank must call it; it never throws.
+// share GPUs). The host is the real one, split_host(comm, 1): virtual hosts do not change which
+// GPU a rank gets. Returns the device ordinal, or -1 (and changes nothing) when no device is
+// visible. Every rank must call it; it never throws.
 int select_device(MPI_Comm comm);
 
 // Where a pointer's memory lives as the CUDA runtime sees it: device (or managed) memory that

@@ -1,0 +1,22 @@
+// Which ranks share a host, real or virtual. Virtual hosts exercise cross-host paths on one
+// machine: each host's ranks, in rank order, are cut into contiguous blocks that pretend to be
+// hosts. The transports, topology discovery and planning all cut them with virtual_host_block, so
+// they agree on which ranks share a host.
+#pragma once
+
+#include <mpi.h>
+
+namespace numacomp {
+
+// The block (0, 1, ...) of the rank that is number node_rank of the node_size ranks of its host,
+// when the host's ranks are cut into `virtual_hosts` contiguous blocks: node_rank * virtual_hosts
+// / node_size, and 0 when virtual_hosts <= 1. With virtual_hosts >= node_size every rank is a block
+// of its own; block numbers then skip values but still increase with node_rank.
+int virtual_host_block(int node_rank, int node_size, int virtual_hosts);
+
+// The ranks of comm that share this rank's host (MPI_Comm_split_type MPI_COMM_TYPE_SHARED), in
+// their order in comm, cut into the blocks of virtual_host_block when virtual_hosts > 1 (pass 1 for
+// the real host). Collective; the caller frees the result.
+MPI_Comm split_host(MPI_Comm comm, int virtual_hosts);
+
+}  // namespace numacomp
