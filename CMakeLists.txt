@@ -157,9 +157,11 @@ install(TARGETS numacomp numacomp_io EXPORT numacompTargets
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
   INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/numacomp)
 install(TARGETS numacomp_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+# The GPU benchmark's headers stay out: its code is not in the installed library (cmake/cuda.cmake).
 foreach(dir runtime collectives transport)
   install(DIRECTORY ${dir}/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/numacomp/${dir}
-          FILES_MATCHING PATTERN "*.hpp")
+          FILES_MATCHING PATTERN "*.hpp"
+          PATTERN "device_bench.hpp" EXCLUDE PATTERN "bench_kernels.hpp" EXCLUDE)
 endforeach()
 install(FILES numacomp.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/numacomp)
 install(EXPORT numacompTargets NAMESPACE numacomp:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/numacomp)

@@ -1,4 +1,4 @@
-# CUDA tests (issue 4). They build wherever nvcc is found (CI: a compile and link check) and, without
+# CUDA tests. They build wherever nvcc is found (CI: a compile and link check) and, without
 # a usable GPU, every test prints why it skips and exits with 77, which CTest reports as skipped.
 # scripts/gpu-check builds and runs them on a GPU machine.
 if(NOT NUMACOMP_HAVE_CUDA)
@@ -22,7 +22,8 @@ numacomp_add_test(cuda_kernels_emulated test_cuda_kernels LABELS cuda
 set(_cuda_ranks 1 2 3 4)
 add_executable(test_cuda_engine test_cuda_engine.cpp test_cuda_mpi_main.cpp)
 target_compile_options(test_cuda_engine PRIVATE ${NUMACOMP_CXX_FLAGS})
-target_link_libraries(test_cuda_engine PRIVATE numacomp test_util numacomp_test_runner CUDA::cudart)
+target_link_libraries(test_cuda_engine PRIVATE numacomp numacomp_bench test_util numacomp_test_runner
+                                               CUDA::cudart)
 # Exported symbols name the frames of the stacks printed on SIGUSR1 (mpi_test_runner.hpp).
 set_target_properties(test_cuda_engine PROPERTIES ENABLE_EXPORTS ON)
 numacomp_add_mpi_test(cuda_engine test_cuda_engine RANKS ${_cuda_ranks} LABELS cuda)
@@ -30,7 +31,7 @@ numacomp_add_mpi_test(cuda_engine test_cuda_engine RANKS ${_cuda_ranks} LABELS c
 # The GPU benchmark driver, small, as a smoke test (scripts/gpu-check runs it at full size).
 add_executable(test_cuda_bench test_cuda_bench.cpp)
 target_compile_options(test_cuda_bench PRIVATE ${NUMACOMP_CXX_FLAGS})
-target_link_libraries(test_cuda_bench PRIVATE numacomp)
+target_link_libraries(test_cuda_bench PRIVATE numacomp numacomp_bench)
 numacomp_add_mpi_test(cuda_bench test_cuda_bench RANKS 4 LABELS cuda
                       ARGS --width 256 --height 128 --frames 2 --warmup 1)
 
