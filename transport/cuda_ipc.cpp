@@ -32,8 +32,9 @@
 #include <string>
 #include <vector>
 
-#include "collectives/cuda/cuda_check.hpp"
+#include "runtime/cuda_check.hpp"
 #include "runtime/error.hpp"
+#include "runtime/hosts.hpp"
 
 namespace numacomp {
 

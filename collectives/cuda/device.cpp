@@ -7,20 +7,11 @@
 #include <utility>
 
 #include "collectives/cuda/blend_kernels.hpp"
-#include "collectives/cuda/cuda_check.hpp"
+#include "runtime/cuda_check.hpp"
 #include "runtime/error.hpp"
+#include "runtime/hosts.hpp"
 
 namespace numacomp {
-
-namespace cuda_detail {
-
-void throw_cuda_error(cudaError_t e, const char* what, const char* file, int line) {
-  cudaGetLastError();  // clear a non-sticky error so later checks do not report it again
-  throw Error("CUDA error in " + std::string(what) + " (" + file + ":" + std::to_string(line) +
-              "): " + cudaGetErrorString(e));
-}
-
-}  // namespace cuda_detail
 
 namespace {
 
@@ -78,8 +69,9 @@ std::string cuda_unusable_reason() {
 }
 
 int select_device(MPI_Comm comm) {
-  MPI_Comm host;
-  MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &host);
+  // The real host, not a virtual one: GPUs are physical, and ranks on different virtual hosts of
+  // one machine still share its devices.
+  MPI_Comm host = split_host(comm, 1);
   int local = 0;
   MPI_Comm_rank(host, &local);
   MPI_Comm_free(&host);
