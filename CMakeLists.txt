@@ -84,6 +84,7 @@ add_library(numacomp
   runtime/reference.cpp
   collectives/plan.cpp
   collectives/compositor.cpp
+  collectives/bound.cpp
   transport/mpi_transport.cpp
   transport/shm_transport.cpp
   transport/progress.cpp
