@@ -5,11 +5,19 @@
 // Structure for later options: a variant is data (what to run) plus its Compositor and samples;
 // make_variants() builds the list from the flags and measure() times one frame of one variant.
 // New dimensions (transport, scene) add fields to Variant and loops to make_variants().
+//
+// The bound. Before the variants run, every rank measures the machine's copy bandwidth (memcpy),
+// alone and all at once, and each variant is reported against the time its frame's memory traffic
+// takes at that bandwidth (collectives/bound.hpp): `x bound` says how far a variant is from what
+// the memory allows, where `ratio` only compares variants with each other.
 #include <algorithm>
 #include <cctype>
+#include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "apps/accuracy.hpp"
@@ -17,6 +25,7 @@
 #include "apps/options.hpp"
 #include "apps/scene.hpp"
 #include "apps/stats.hpp"
+#include "collectives/bound.hpp"
 #include "collectives/compositor.hpp"
 #include "runtime/error.hpp"
 #ifdef NUMACOMP_HAVE_CUDA
@@ -42,6 +51,7 @@ struct Options {
   int root = 0;
   std::uint32_t seed = 1;
   std::string json;
+  int copy_mib = 64;  // per rank, to measure the copy bandwidth; 0 skips it (no bound)
 };
 
 struct Variant {
@@ -54,6 +64,7 @@ struct Variant {
   // over, so the time is compositing rather than format conversion.
   Image input, output;
   FrameSeries series;
+  FrameTraffic traffic;  // what the frame must read and write (the model, not a measurement)
 
   std::string label() const {
     return (show_mode ? std::string(to_string(comp->options().mode)) + " " : std::string()) +
@@ -135,6 +146,74 @@ FrameStats measure(Variant& v) {
   return reduce_stats(v.comp->comm(), v.comp->composite(v.input, out));
 }
 
+// Waits in a barrier without spinning: ranks that share cores with one that is being timed must
+// leave it the CPU, whatever MPI's own waiting policy is.
+void idle_barrier(MPI_Comm comm) {
+  MPI_Request req;
+  MPI_Ibarrier(comm, &req);
+  for (int done = 0;;) {
+    MPI_Test(&req, &done, MPI_STATUS_IGNORE);
+    if (done) return;
+    std::this_thread::sleep_for(std::chrono::microseconds(200));
+  }
+}
+
+// The copy bandwidth in bytes touched per second (a memcpy of B bytes reads B and writes B):
+// `single` with the root copying while the others sleep, `aggregate` with every rank copying at
+// once (all ranks' bytes over the slowest rank's time), each the median of `reps` repetitions.
+// The buffers are written before timing, so page faults are not timed. Collective.
+Bandwidth measure_bandwidth(MPI_Comm comm, int root, std::size_t bytes, int reps) {
+  if (bytes == 0) return {};
+  const int rank = comm_rank(comm), ranks = comm_size(comm);
+  std::vector<std::byte> src, dst;
+  agree(comm, [&] {  // a rank that cannot allocate them stops every rank, before any waits
+    src.assign(bytes, std::byte{1});
+    dst.assign(bytes, std::byte{0});
+  });
+  volatile std::byte sink{};  // one byte of every copy is read, so no copy can be left out
+  auto copy_ms = [&] {
+    const auto t0 = std::chrono::steady_clock::now();
+    std::memcpy(dst.data(), src.data(), bytes);
+    const auto t1 = std::chrono::steady_clock::now();
+    sink = dst[bytes - 1];
+    return std::chrono::duration<double, std::milli>(t1 - t0).count();
+  };
+  copy_ms();  // caches, TLB and frequency settle
+  const double touched = 2.0 * static_cast<double>(bytes);
+  std::vector<double> single, aggregate;
+  for (int i = 0; i < reps; ++i) {
+    idle_barrier(comm);
+    double t = copy_ms();
+    idle_barrier(comm);
+    MPI_Allreduce(MPI_IN_PLACE, &t, 1, MPI_DOUBLE, MPI_MAX, comm);
+    aggregate.push_back(ranks * touched / (t * 1e-3));
+  }
+  for (int i = 0; i < reps; ++i) {
+    idle_barrier(comm);
+    double t = rank == root ? copy_ms() : 0;
+    idle_barrier(comm);
+    MPI_Bcast(&t, 1, MPI_DOUBLE, root, comm);
+    single.push_back(touched / (t * 1e-3));
+  }
+  return Bandwidth{median(single), median(aggregate)};
+}
+
+// The model's bytes for one variant's frame (every rank computes the same).
+FrameTraffic variant_traffic(const Variant& v, const std::vector<double>& active) {
+  const Compositor& c = *v.comp;
+  TrafficOptions o;
+  o.wire = c.wire();
+  o.encoding = c.options().encoding;
+  o.input_color = v.input.desc().color;
+  o.input_depth = v.input.desc().depth;
+  // Only the root holds the output; it has the input's description.
+  o.output_color = v.input.desc().color;
+  o.output_depth = v.input.desc().depth;
+  o.gather = c.options().gather;
+  o.root = c.options().root;
+  return frame_traffic(c.plan(), active, o);
+}
+
 std::string format_bytes(std::uint64_t b) {
   char buf[32];
   if (b >= (1u << 20))
@@ -179,7 +258,7 @@ std::string join_fractions(const std::vector<double>& v) {
 
 // Prints the table and writes the JSON file (root only).
 void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
-            const std::vector<double>& active) {
+            const std::vector<double>& active, const Bandwidth& bw) {
   const double base = variants.empty() ? 0 : variants[0].series.composite_median();
   std::string modes;  // "z" or "z,depth"
   for (const std::string& m : split_list(opt.modes, "--mode"))
@@ -189,28 +268,57 @@ void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
       ranks, static_cast<long long>(opt.width), static_cast<long long>(opt.height), modes.c_str(),
       join_fractions(active).c_str(), opt.scene.empty() ? "" : " scene ", opt.scene.c_str(),
       opt.frames, opt.warmup);
+  constexpr double kGiB = 1024.0 * 1024 * 1024;
+  if (bw.single > 0)
+    std::printf(
+        "  copy bandwidth (memcpy of %d MiB a rank, bytes read + written): 1 rank %.2f GiB/s, %d "
+        "ranks at once %.2f GiB/s\n",
+        opt.copy_mib, bw.single / kGiB, ranks, bw.aggregate / kGiB);
+  else
+    std::printf("  copy bandwidth not measured (--copy-mib 0): no bound\n");
   std::printf("  times are the max over ranks of one frame; median and min over frames\n");
-  std::printf("  %-34s %-10s %21s %21s %13s %7s\n", "variant", "k", "composite ms med/min",
-              "gather ms med/min", "sent/frame", "ratio");
+  std::printf(
+      "  touched: bytes a frame must read and write, all ranks (model, collectives/bound.hpp)\n");
+  std::printf("  x bound: median composite + gather over the larger of touched at the %d-rank\n",
+              ranks);
+  std::printf("  bandwidth and the busiest rank's bytes at the 1-rank bandwidth\n");
+  std::printf("  %-34s %-10s %21s %21s %13s %7s %13s %8s\n", "variant", "k", "composite ms med/min",
+              "gather ms med/min", "sent/frame", "ratio", "touched", "x bound");
   nlohmann::json jv = nlohmann::json::array();
   for (const Variant& v : variants) {
     const FrameSeries& s = v.series;
     const double ratio = base > 0 ? s.composite_median() / base : 0;
-    std::printf("  %-34s %-10s %10.3f %10.3f %10.3f %10.3f %13s %7.2f\n", v.label().c_str(),
-                k_to_string(v.comp->plan().k).c_str(), s.composite_median(),
+    const Bound b = frame_bound(v.traffic, bw);
+    const double x_bound = b.ms() > 0 ? s.frame_median() / b.ms() : 0;
+    char xb[16] = "-";
+    if (b.ms() > 0) std::snprintf(xb, sizeof xb, "%.2f", x_bound);
+    std::printf("  %-34s %-10s %10.3f %10.3f %10.3f %10.3f %13s %7.2f %13s %8s\n",
+                v.label().c_str(), k_to_string(v.comp->plan().k).c_str(), s.composite_median(),
                 minimum(s.composite_ms), s.gather_median(), minimum(s.gather_ms),
-                format_bytes(s.bytes_per_frame()).c_str(), ratio);
+                format_bytes(s.bytes_per_frame()).c_str(), ratio,
+                format_bytes(v.traffic.total()).c_str(), xb);
     nlohmann::json j = stats_json(*v.comp, s, opt.width, opt.height);
     j["composite_ms_min"] = minimum(s.composite_ms);
     j["gather_ms_min"] = minimum(s.gather_ms);
     j["ratio"] = ratio;
+    j["frame_ms"] = s.frame_median();
+    j["touched_bytes"] = v.traffic.total();
+    j["touched_max_rank_bytes"] = v.traffic.max_rank();
+    j["bound_ms"] = b.ms();
+    j["bound_single_ms"] = b.single_ms;
+    j["bound_aggregate_ms"] = b.aggregate_ms;
+    j["x_bound"] = x_bound;
     jv.push_back(j);
   }
   std::fflush(stdout);
   if (!opt.json.empty()) {
+    const nlohmann::json jbw{{"copy_bytes", static_cast<std::uint64_t>(opt.copy_mib) << 20},
+                             {"single_bytes_per_s", bw.single},
+                             {"aggregate_bytes_per_s", bw.aggregate}};
     nlohmann::json j{{"ranks", ranks},       {"width", opt.width}, {"height", opt.height},
                      {"mode", modes},        {"active", active},   {"frames", opt.frames},
-                     {"warmup", opt.warmup}, {"seed", opt.seed},   {"variants", jv}};
+                     {"warmup", opt.warmup}, {"seed", opt.seed},   {"bandwidth", jbw},
+                     {"variants", jv}};
     write_json_atomically(opt.json, j);
   }
 }
@@ -287,6 +395,10 @@ int run(const Options& opt) {
   if (opt.device == "gpu" || cuda) return run_gpu(opt, modes[0]);
   std::vector<double> active;
   agree(comm, [&] { active = active_fractions(opt, ranks); });
+  // Measured first, while the variants' images do not yet take memory, and in the same run, so
+  // the bound reflects the machine as it is now (other jobs included).
+  const Bandwidth bw =
+      measure_bandwidth(comm, opt.root, static_cast<std::size_t>(opt.copy_mib) << 20, 5);
   // One run holds every mode's variants, so their times are measured side by side. z and depth
   // mode composite the same images (depth mode reads only their depth).
   std::vector<Variant> variants;
@@ -296,8 +408,10 @@ int run(const Options& opt) {
       input = synthetic_part(opt.width, opt.height, mode, active[static_cast<std::size_t>(rank)],
                              rank, ranks, opt.seed);
     });
-    for (Variant& v : make_variants(comm, opt, mode, input, modes.size() > 1))
+    for (Variant& v : make_variants(comm, opt, mode, input, modes.size() > 1)) {
+      v.traffic = variant_traffic(v, active);
       variants.push_back(std::move(v));
+    }
   }
 
   const std::size_t n = variants.size();
@@ -311,7 +425,7 @@ int run(const Options& opt) {
 
   // The root reports; agreed, so a failure to write the JSON file ends every rank the same way.
   agree(comm, [&] {
-    if (rank == opt.root) report(opt, variants, ranks, active);
+    if (rank == opt.root) report(opt, variants, ranks, active, bw);
   });
   return 0;
 }
@@ -361,6 +475,10 @@ Command register_bench(CLI::App& app) {
          "Comma-separated encodings to compare: dense (every pixel), sparse (active pixels)")
       ->capture_default_str();
   sub->add_option("--root", opt->root, "Rank that gathers the result")->capture_default_str();
+  sub->add_option("--copy-mib", opt->copy_mib,
+                  "MiB each rank copies to measure the copy bandwidth of the bound (0: no bound)")
+      ->check(CLI::Range(0, 4096))
+      ->capture_default_str();
   sub->add_option("--seed", opt->seed, "Seed of the synthetic images")->capture_default_str();
   sub->add_option("--json", opt->json, "Write the results as JSON to this file (root)");
   auto acc = std::make_shared<AccuracyOptions>();

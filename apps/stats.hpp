@@ -46,6 +46,13 @@ struct FrameSeries {
   std::size_t frames() const { return composite_ms.size(); }
   double composite_median() const { return median(composite_ms); }
   double gather_median() const { return median(gather_ms); }
+  // Median over frames of composite plus gather: the whole frame, which is what a bound on the
+  // frame's memory traffic compares with (the two medians may come from different frames).
+  double frame_median() const {
+    std::vector<double> t(composite_ms.size());
+    for (std::size_t i = 0; i < t.size(); ++i) t[i] = composite_ms[i] + gather_ms[i];
+    return median(t);
+  }
   // Bytes per frame. A plan sends the same bytes every frame; the median guards against a
   // transport that, say, sends a one-off handshake in the first frame.
   std::uint64_t bytes_per_frame() const {
