@@ -304,10 +304,14 @@ void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
     j["frame_ms"] = s.frame_median();
     j["touched_bytes"] = v.traffic.total();
     j["touched_max_rank_bytes"] = v.traffic.max_rank();
-    j["bound_ms"] = b.ms();
-    j["bound_single_ms"] = b.single_ms;
-    j["bound_aggregate_ms"] = b.aggregate_ms;
-    j["x_bound"] = x_bound;
+    if (b.ms() > 0) {  // null without a measured bandwidth
+      j["bound_ms"] = b.ms();
+      j["bound_single_ms"] = b.single_ms;
+      j["bound_aggregate_ms"] = b.aggregate_ms;
+      j["x_bound"] = x_bound;
+    } else {
+      j["bound_ms"] = j["x_bound"] = nullptr;
+    }
     jv.push_back(j);
   }
   std::fflush(stdout);

@@ -306,3 +306,33 @@ cli_case(bench.scale1 NP 4 WORKDIR ${CLI_WORK}/out.bench.scale1
          EXPECT_OUT_ONCE "active 0.10,0.15,0.17,0.24"
          JSON ${CLI_WORK}/out.bench.scale1/bench.json
          JSON_EXPECT "#variants=2" variants.0.encoding=dense variants.1.encoding=sparse)
+# The bound: the copy bandwidth measured in the run heads the table, and every variant has the
+# bytes its frame must touch (collectives/bound.hpp). 2 ranks, binary swap, 64x48 rgba8 with depth
+# (8 bytes a pixel, 24576 bytes an image): rank 0 reads its input and writes its working image
+# (2 x 24576), reads its half and its partner's (24576) and writes its half (12288), then reads
+# both results and writes the output (2 x 24576); rank 1 the same without the gather. 221184 in
+# all, 135168 the busiest rank.
+cli_mpirun(mpirun2 2)
+cli_case(bench.bound NP 2 WORKDIR ${CLI_WORK}/out.bench.bound
+         CMD ${mpirun2} bench --width 64 --height 48 --frames 2 --warmup 0 --precision rgba8
+             --strategy bswap --encoding dense --copy-mib 8
+             --json ${CLI_WORK}/out.bench.bound/bench.json
+         EXPECT_OUT_ONCE "copy bandwidth (memcpy of 8 MiB a rank, bytes read + written): 1 rank"
+         JSON ${CLI_WORK}/out.bench.bound/bench.json
+         JSON_EXPECT "#variants=1" bandwidth.copy_bytes=8388608 variants.0.touched_bytes=221184
+                     variants.0.touched_max_rank_bytes=135168)
+cli_case(bench.bound.sparse NP 4 WORKDIR ${CLI_WORK}/out.bench.bound.sparse
+         CMD ${mpirun4} bench --width 64 --height 48 --frames 2 --warmup 0 --precision rgba8
+             --strategy bswap,direct --encoding dense,sparse --active 0.5 --copy-mib 8
+             --json ${CLI_WORK}/out.bench.bound.sparse/bench.json
+         EXPECT_OUT_ONCE "sent/frame   ratio       touched  x bound"
+         JSON ${CLI_WORK}/out.bench.bound.sparse/bench.json
+         JSON_EXPECT "#variants=4" variants.3.encoding=sparse variants.3.strategy=direct
+                     bandwidth.copy_bytes=8388608)
+# Without the measurement there is no bound: the table says so, and the JSON has null.
+cli_case(bench.no_bound NP 2 WORKDIR ${CLI_WORK}/out.bench.no_bound
+         CMD ${mpirun2} bench --width 32 --height 32 --frames 1 --warmup 0 --strategy bswap
+             --encoding dense --copy-mib 0 --json ${CLI_WORK}/out.bench.no_bound/bench.json
+         EXPECT_OUT_ONCE "copy bandwidth not measured (--copy-mib 0): no bound"
+         JSON ${CLI_WORK}/out.bench.no_bound/bench.json
+         JSON_EXPECT variants.0.x_bound= variants.0.touched_bytes=184320)
