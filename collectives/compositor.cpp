@@ -104,6 +104,8 @@ std::string fingerprint(std::int64_t w, std::int64_t h, const CompositeOptions& 
   add(o.topology_file);
   add("sanitize");
   add(to_string(o.sanitize));
+  add("far");
+  add(std::to_string(std::bit_cast<std::uint32_t>(o.far_depth)));
   add("order");
   for (int r : o.order) add(std::to_string(r));
   return s;
@@ -117,6 +119,8 @@ void convert_color(ColorFormat from, const std::byte* src, ColorFormat to, std::
 }
 
 void check_options(const CompositeOptions& o) {
+  if (std::isnan(o.far_depth))
+    throw Error("far depth is NaN; background lies at or beyond a depth, +infinity by default");
   if (o.wire_color && bytes_per_pixel(*o.wire_color) > bytes_per_pixel(o.precision))
     throw Error("wire colour format " + std::string(to_string(*o.wire_color)) +
                 " is wider than the compositing precision " + std::string(to_string(o.precision)) +
@@ -334,8 +338,9 @@ std::int64_t Compositor::load_input(const ConstImageView& input, const Rect& val
     for (std::int64_t y = valid.y; y < valid.y + valid.h; ++y) {
       const std::int64_t row = row_of_.empty() ? y : row_of_[static_cast<std::size_t>(y)];
       const std::int64_t src = full ? y * width_ + valid.x : (y - valid.y) * valid.w;
-      const LoadStats st = load_active(wire_, codec_, opts_.opaque, input, src, planes_,
-                                       row * width_ + valid.x, valid.w, valid_, check);
+      const LoadStats st =
+          load_active(wire_, codec_, opts_.opaque, input, src, planes_, row * width_ + valid.x,
+                      valid.w, valid_, check, opts_.far_depth);
       active += st.active;
       nonfinite = nonfinite || st.nonfinite;
     }

@@ -55,6 +55,10 @@ struct CompositeOptions {
   // NaN or infinite colour/alpha in an input: an error naming the rank and pixel count (off), or
   // replaced in a private copy of the input by the given rule (runtime/sanitize.hpp).
   Sanitize sanitize = Sanitize::off;
+  // z and depth mode: input depths at or beyond this value are background, like NaN (a
+  // renderer's cleared depth buffer, 1 in OpenGL's window coordinates, needs no staging pass).
+  // The result gives background depth +infinity. NaN is an error.
+  float far_depth = kEmptyDepth;
 
   // --- Topology (collectives/schedule.hpp). With locality, the machine's PCIe/NVLink tree (read
   // with hwloc, or topology_file / NUMACOMP_TOPOLOGY) orders the ranks as its leaves left to right

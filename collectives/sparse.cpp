@@ -309,6 +309,27 @@ bool color_nonzero(ColorFormat f, const std::byte* px) {
   return false;
 }
 
+// Whether a pixel is active once canonicalised (any channel other than +0 and -0), without
+// writing it.
+bool color_nonzero_canonical(ColorFormat f, const std::byte* px) {
+  switch (f) {
+    case ColorFormat::rgba8:
+      return color_nonzero(f, px);
+    case ColorFormat::rgba16f: {
+      std::uint64_t v;
+      std::memcpy(&v, px, 8);
+      return (v & 0x7fff7fff7fff7fffull) != 0;
+    }
+    case ColorFormat::rgba32f: {
+      std::uint64_t a, b;
+      std::memcpy(&a, px, 8);
+      std::memcpy(&b, px + 8, 8);
+      return ((a | b) & 0x7fffffff7fffffffull) != 0;
+    }
+  }
+  return false;
+}
+
 // -0 -> +0 in every channel (float formats); returns whether any channel is non-zero.
 bool canonicalise_color(ColorFormat f, std::byte* px) {
   switch (f) {
@@ -563,7 +584,7 @@ namespace {
 // load_active (valid given: background stretches skipped).
 LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
                     const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
-                    std::int64_t n, ValidMask* valid, bool check_finite) {
+                    std::int64_t n, ValidMask* valid, bool check_finite, float far) {
   const std::size_t bpp = bytes_per_pixel(w.work);
   const ColorFormat sf = src.desc().color;
   const std::size_t sbpp = bytes_per_pixel(sf);
@@ -603,10 +624,58 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
     if (check && !st.nonfinite) st.nonfinite = any_nonfinite(src, w.color, s + k, s + k + m);
     std::byte* c = w.has_color ? p.color + static_cast<std::size_t>(d + k) * bpp : nullptr;
     if (w.mode == Mode::over) {
-      colour(k, 0, m);
-      for (std::int64_t i = 0; i < m; ++i)
-        st.active += canonicalise_color(w.work, c + static_cast<std::size_t>(i) * bpp);
-      if (valid) valid->set(d + k, d + k + m);
+      if (!valid) {
+        colour(k, 0, m);
+        for (std::int64_t i = 0; i < m; ++i)
+          st.active += canonicalise_color(w.work, c + static_cast<std::size_t>(i) * bpp);
+        continue;
+      }
+      // Which pixels carry colour, from the canonical working colour: read from the input where it
+      // is in the working format already, else converted into a chunk buffer first.
+      const bool direct = sf == w.work && w.color == w.work;
+      const std::byte* cc = direct ? src.color() + static_cast<std::size_t>(s + k) * sbpp : tmp;
+      if (!direct) {
+        if (w.color == w.work) {
+          convert_colors(sf, src.color() + static_cast<std::size_t>(s + k) * sbpp, w.work, tmp, m);
+        } else {
+          alignas(16) std::byte wire[kChunk * sizeof(Rgba32f)];
+          convert_colors(sf, src.color() + static_cast<std::size_t>(s + k) * sbpp, w.color, wire,
+                         m);
+          convert_colors(w.color, wire, w.work, tmp, m);
+        }
+      }
+      bool on[kChunk];
+      std::int64_t active = 0, stretches = 0;
+      for (std::int64_t i = 0; i < m; ++i) {
+        on[i] = color_nonzero_canonical(w.work, cc + static_cast<std::size_t>(i) * bpp);
+        active += on[i];
+        stretches += on[i] && (i == 0 || !on[i - 1]);
+      }
+      st.active += active;
+      auto place = [&](std::int64_t i, std::int64_t e) {
+        std::byte* dst = c + static_cast<std::size_t>(i) * bpp;
+        if (!(direct && same_color))
+          std::memmove(dst, cc + static_cast<std::size_t>(i) * bpp,
+                       static_cast<std::size_t>(e - i) * bpp);
+        for (std::int64_t j = i; j < e; ++j)
+          canonicalise_color(w.work, c + static_cast<std::size_t>(j) * bpp);
+      };
+      if (active == 0 || stretches <= 8) {
+        for (std::int64_t i = 0; i < m;) {
+          if (!on[i]) {
+            ++i;
+            continue;
+          }
+          std::int64_t e = i;
+          while (e < m && on[e]) ++e;
+          place(i, e);
+          valid->set(d + k + i, d + k + e);
+          i = e;
+        }
+      } else {
+        place(0, m);
+        valid->set(d + k, d + k + m);
+      }
       continue;
     }
     // z and depth mode: the depth codes first, which say where the fragments are.
@@ -615,7 +684,7 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
     bool prev = false;
     for (std::int64_t i = 0; i < m; ++i) {
       float v = zin ? zin[i] : kEmptyDepth;
-      if (std::isnan(v)) v = kEmptyDepth;  // NaN depth means no fragment
+      if (!(v < far)) v = kEmptyDepth;  // NaN depth, or depth at the far plane: no fragment
       if (codec.quantised() && v != kEmptyDepth) {
         if (!(v >= codec.near && v <= codec.far))
           throw Error("input pixel " + std::to_string(s + k + i) + " has depth " +
@@ -679,13 +748,13 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
 std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaque,
                          const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
                          std::int64_t n) {
-  return load_impl(w, codec, opaque, src, s, p, d, n, nullptr, false).active;
+  return load_impl(w, codec, opaque, src, s, p, d, n, nullptr, false, kEmptyDepth).active;
 }
 
 LoadStats load_active(const WireFormat& w, const DepthCodec& codec, bool opaque,
                       const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
-                      std::int64_t n, ValidMask& valid, bool check_finite) {
-  return load_impl(w, codec, opaque, src, s, p, d, n, &valid, check_finite);
+                      std::int64_t n, ValidMask& valid, bool check_finite, float far) {
+  return load_impl(w, codec, opaque, src, s, p, d, n, &valid, check_finite, far);
 }
 
 // --- encode -----------------------------------------------------------------------------------

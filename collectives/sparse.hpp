@@ -226,10 +226,11 @@ struct LoadStats {
 // written (a chunk with many short stretches is loaded whole, as load_pixels does); only what was
 // written is marked in `valid`, whose other bits must be clear. With `check_finite`, the colour of
 // every pixel read is tested for non-finite values in the same pass (no error is thrown for them:
-// the caller reports them with require_finite, which names the pixels).
+// the caller reports them with require_finite, which names the pixels). Input depths at or
+// beyond `far` are background too, as NaN is (a renderer's cleared depth buffer: 1 in OpenGL).
 LoadStats load_active(const WireFormat& w, const DepthCodec& codec, bool opaque,
                       const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
-                      std::int64_t n, ValidMask& valid, bool check_finite);
+                      std::int64_t n, ValidMask& valid, bool check_finite, float far = kEmptyDepth);
 
 // Encodes piece r of the working planes in place (see the top of this file): with
 // Encoding::sparse the smaller of runs and dense, with Encoding::dense always dense. `runs` is the

@@ -150,7 +150,7 @@ struct Context {
   // Compositing resources, allocated once and reused while the sizes stay the same.
   std::unique_ptr<Compositor> compositor;
   std::vector<std::byte> in_color;  // staged input colour in the working format
-  std::vector<float> in_depth;      // staged input depth, +infinity where empty
+  std::vector<float> in_depth;      // windowed input depth (render buffers wider than the tile)
   std::vector<std::byte> out_rgba;  // result in RGBA32F before packing to RGB_FLOAT
   std::vector<std::byte> dummy;     // colour stand-in for ICET_IMAGE_COLOR_NONE (always zero)
   ImageRecord result;

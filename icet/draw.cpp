@@ -20,9 +20,10 @@
 //     as outside the Compositor's valid region, which never reads them; RGBA colour is passed in
 //     place, without a copy.
 //   * Empty pixels. IceT's z-buffer mode treats depth >= 1 (the far plane) as no fragment;
-//     numacomp uses +infinity, so depth is staged (only inside the valid region) with depth >= 1
-//     and NaN mapped to +infinity. The result's empty pixels (depth +infinity) become IceT's
-//     background colour and depth 1. Blend mode composites on transparent black, as IceT does.
+//     the Compositor's far_depth of 1 does the same while it loads (depth is passed in place like
+//     colour, or copied with it into a window). The result's empty pixels (depth +infinity)
+//     become IceT's background colour and depth 1. Blend mode composites on transparent black, as
+//     IceT does.
 //   * Background. Blend mode blends the true background under the result at the end when
 //     ICET_CORRECT_COLORED_BACKGROUND is on and the background is not black, as IceT does.
 #include <algorithm>
@@ -263,6 +264,7 @@ FrameSetup setup_frame(Context& c) {
   // IceT always sends active pixels only (run-length encoded); numacomp's sparse encoding does
   // the same and falls back to dense pieces where that is smaller.
   f.opts.encoding = Encoding::sparse;
+  f.opts.far_depth = 1.0f;  // IceT's far plane: depth >= 1 is no fragment
   // IceT's ICET_INTERLACE_IMAGES (on by default) balances sparse images by interleaving them
   // before compositing; numacomp deals rows round-robin for the same reason. A distributed
   // result must stay one contiguous range (ICET_VALID_PIXELS_OFFSET/NUM), so not without gather.
@@ -328,13 +330,19 @@ Staged stage_input(Context& c, const FrameSetup& f, const Source& src, const Vie
   // Destination of tile pixel (x, y): full-size (in place) or windowed.
   const std::int64_t dw = in_place ? w : region.w;
   const std::int64_t dx = in_place ? 0 : region.x, dy = in_place ? 0 : region.y;
-  if (has_depth)
+  // Depth at or beyond IceT's far plane is background: the Compositor's far_depth (1) says so, so
+  // depth whose rows are the tile's rows is read in place too.
+  const float* depth = nullptr;
+  if (has_depth && in_place) {
+    depth = src.depth;
+  } else if (has_depth) {
     for (std::int64_t y = region.y; y < region.y + region.h; ++y) {
       const float* in = src.depth + y * src.stride;
       float* out = c.in_depth.data() + (y - dy) * dw - dx;
-      for (std::int64_t x = region.x; x < region.x + region.w; ++x)
-        out[x] = in[x] < 1.0f ? in[x] : kEmptyDepth;  // NaN compares false: no fragment
+      std::copy(in + region.x, in + region.x + region.w, out + region.x);
     }
+    depth = c.in_depth.data();
+  }
   const void* color = nullptr;
   if (cf != ICET_IMAGE_COLOR_NONE) {
     if (in_place) {
@@ -355,7 +363,7 @@ Staged stage_input(Context& c, const FrameSetup& f, const Source& src, const Vie
     }
   }
   const ImageDesc d{in_place ? w : region.w, in_place ? h : region.h, f.opts.precision, has_depth};
-  s.input = ConstImageView(d, color, has_depth ? c.in_depth.data() : nullptr);
+  s.input = ConstImageView(d, color, depth);
   return s;
 }
 
@@ -366,7 +374,7 @@ void reserve_buffers(Context& c, const FrameSetup& f, bool render) {
   const std::size_t work_bpp = bytes_per_pixel(f.opts.precision);
   const bool windowed = render || c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT;
   c.in_color.resize(windowed && c.color_format != ICET_IMAGE_COLOR_NONE ? n * work_bpp : 0);
-  c.in_depth.resize(f.opts.mode != Mode::over ? n : 0);
+  c.in_depth.resize(windowed && f.opts.mode != Mode::over ? n : 0);
   const bool holds_result = !f.collect || c.rank == f.tile.display_rank;
   c.out_rgba.resize(holds_result && c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT ? n * work_bpp
                                                                                  : 0);

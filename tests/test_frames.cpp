@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cstdlib>
 #include <cstring>
+#include <limits>
 #include <memory>
 #include <new>
 #include <optional>
@@ -211,6 +212,44 @@ TEST(Frames, FramebufferEqualsCopiedInput) {
         }
       }
     }
+}
+
+// far_depth: depths at or beyond it are background while loading, exactly as if the caller had
+// mapped them to +infinity first (every strategy's result equal byte for byte).
+TEST(Frames, FarDepthEqualsMappedInput) {
+  const std::int64_t w = 45, h = 31;
+  for (Mode mode : {Mode::z, Mode::depth})
+    for (Encoding e : {Encoding::dense, Encoding::sparse})
+      for (const char* t : {"mpi", "shm"}) {
+        SCOPED_TRACE(std::string(to_string(mode)) + " " + std::string(to_string(e)) + " " + t);
+        CompositeOptions o;
+        o.mode = mode;
+        o.precision = ColorFormat::rgba8;
+        o.encoding = e;
+        o.transport = t;
+        o.order = test::random_order(ranks(), 5);
+        CompositeOptions far = o;
+        far.far_depth = 1.0f;
+        Compositor plain(world(), w, h, o), cut(world(), w, h, far);
+        const ImageDesc d{w, h, ColorFormat::rgba8, true};
+        Image raw = test::make_image(d, test::ImageSpec{test::Content::translucent, 11}, rank());
+        // Depths in [0, 2): about half at or beyond the far plane, and some exactly at it.
+        for (std::int64_t i = 0; i < d.pixels(); ++i)
+          raw.view().depth()[i] = i % 7 == 0 ? 1.0f : 2.0f * raw.view().depth()[i];
+        Image mapped = raw;
+        for (std::int64_t i = 0; i < d.pixels(); ++i)
+          if (!(mapped.view().depth()[i] < 1.0f)) mapped.view().depth()[i] = kEmptyDepth;
+        const bool root = rank() == o.root;
+        Image a(d), b(d);
+        plain.composite(mapped, root ? a.view() : ImageView());
+        cut.composite(raw, root ? b.view() : ImageView());
+        if (root) {
+          EXPECT_TRUE(test::same_bytes(a.view(), b.view(), {0, w * h}));
+        }
+      }
+  CompositeOptions bad;
+  bad.far_depth = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_THROW(Compositor(world(), 4, 4, bad), Error);
 }
 
 TEST(Frames, FramebufferRefusedWithInterleave) {
