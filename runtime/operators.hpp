@@ -5,6 +5,7 @@
 #include <cstdint>
 
 #include "runtime/image.hpp"
+#include "runtime/pixel_rules.hpp"
 
 namespace numacomp {
 
@@ -16,32 +17,8 @@ enum class Mode : std::uint8_t {
 std::string_view to_string(Mode m);
 Mode parse_mode(std::string_view s);
 
-// round(t / 255) for 0 <= t <= 65025 (= 255 * 255), exactly. Ties cannot occur: t/255 = n + 1/2
-// would need 2t = 255(2n + 1), an even number equal to an odd one. The shift form is the classic
-// exact division trick (t + 128 + ((t + 128) >> 8)) >> 8, checked for every t in the tests.
-constexpr std::uint32_t div255_round(std::uint32_t t) {
-  return (t + 128u + ((t + 128u) >> 8)) >> 8;
-}
-
-// rgba8 over. The rounding rule: out = f + round((255 - f.a) * b / 255) per channel, where round is
-// to nearest (never a tie, see div255_round), so the only error is one rounding of the exact
-// rational (255 - f.a) * b / 255 and it is unbiased. The sum saturates at 255, which only happens
-// for out-of-range premultiplied input (colour > alpha); for valid input f + (1 - f.a) b <= 1.
-// Identities hold exactly: empty over b == b, f over empty == f, opaque f over b == f.
-constexpr std::uint8_t over8(std::uint8_t f, std::uint8_t fa, std::uint8_t b) {
-  const std::uint32_t s = f + div255_round((255u - fa) * b);
-  return static_cast<std::uint8_t>(s > 255u ? 255u : s);
-}
-constexpr Rgba8 over(Rgba8 f, Rgba8 b) {
-  return {over8(f.r, f.a, b.r), over8(f.g, f.a, b.g), over8(f.b, f.a, b.b), over8(f.a, f.a, b.a)};
-}
-
-// rgba32f over: out = f + (1 - f.a) * b, evaluated as written (the build disables FMA contraction
-// so every rank, strategy and device rounds the same two operations the same way).
-inline Rgba32f over(Rgba32f f, Rgba32f b) {
-  const float t = 1.0f - f.a;
-  return {f.r + t * b.r, f.g + t * b.g, f.b + t * b.b, f.a + t * b.a};
-}
+// The per-pixel rules (div255_round, over8, over for rgba8 and rgba32f, the depth test) are in
+// runtime/pixel_rules.hpp, shared with the CUDA kernels.
 
 // rgba16f over: widen to float, blend as rgba32f, round to nearest even half once.
 Rgba16f over(Rgba16f f, Rgba16f b);

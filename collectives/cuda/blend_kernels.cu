@@ -7,8 +7,9 @@
 // memory, no barriers, each pixel belongs to one thread), so the sequential loop computes what the
 // launch computes, and the kernels' logic (packing, operator order, NaN rules, vector and scalar
 // paths, source chunking) is checked against the CPU operators in CI, where there is no GPU. Only
-// the rounding primitives differ by side: the device uses the _rn intrinsics, the host the same
-// IEEE operations (its CUDA sources are compiled with -ffp-contract=off).
+// the rounding primitives differ by side (rn:: of runtime/pixel_rules.hpp): the device uses the
+// _rn intrinsics, the host the same IEEE operations (its CUDA sources are compiled with
+// -ffp-contract=off).
 #include <cuda_fp16.h>
 
 #include <algorithm>
@@ -20,6 +21,7 @@
 #include "collectives/cuda/blend_kernels.hpp"
 #include "collectives/cuda/cuda_check.hpp"
 #include "runtime/error.hpp"
+#include "runtime/pixel_rules.hpp"
 
 #define HD __host__ __device__ __forceinline__
 
@@ -27,37 +29,8 @@ namespace numacomp {
 
 namespace {
 
-// --- rounding primitives: one IEEE operation each, rounded to nearest even, never fused
-// ------------
+// --- bit casts (the rounding primitives and the pixel rules are in runtime/pixel_rules.hpp) -----
 
-HD float add_rn(float a, float b) {
-#ifdef __CUDA_ARCH__
-  return __fadd_rn(a, b);
-#else
-  return a + b;
-#endif
-}
-HD float sub_rn(float a, float b) {
-#ifdef __CUDA_ARCH__
-  return __fsub_rn(a, b);
-#else
-  return a - b;
-#endif
-}
-HD float mul_rn(float a, float b) {
-#ifdef __CUDA_ARCH__
-  return __fmul_rn(a, b);
-#else
-  return a * b;
-#endif
-}
-HD float div_rn(float a, float b) {
-#ifdef __CUDA_ARCH__
-  return __fdiv_rn(a, b);
-#else
-  return a / b;
-#endif
-}
 HD std::uint32_t bits_of(float f) {
 #ifdef __CUDA_ARCH__
   return __float_as_uint(f);
@@ -79,20 +52,6 @@ HD float float_of(std::uint32_t u) {
 
 // --- per-channel operators
 // ------------------------------------------------------------------------
-
-// div255_round and over8 of runtime/operators.hpp, integer arithmetic, so identical.
-HD std::uint32_t d_div255_round(std::uint32_t t) {
-  return (t + 128u + ((t + 128u) >> 8)) >> 8;
-}
-HD std::uint32_t d_over8(std::uint32_t f, std::uint32_t fa, std::uint32_t b) {
-  const std::uint32_t s = f + d_div255_round((255u - fa) * b);
-  return s > 255u ? 255u : s;
-}
-
-// f + (1 - fa) * b with each operation rounded separately (never an FMA), as the host evaluates it.
-HD float d_over32(float f, float t, float b) {
-  return add_rn(f, mul_rn(t, b));
-}
 
 HD float d_h2f(std::uint16_t b) {
   return __half2float(__ushort_as_half(b));
@@ -148,7 +107,10 @@ struct Fmt<Rgba8> {
     Word r = 0;
 #pragma unroll
     for (int c = 0; c < 4; ++c)
-      r |= d_over8((f >> (8 * c)) & 0xffu, fa, (b >> (8 * c)) & 0xffu) << (8 * c);
+      r |= std::uint32_t{over8(static_cast<std::uint8_t>(f >> (8 * c)),
+                               static_cast<std::uint8_t>(fa),
+                               static_cast<std::uint8_t>(b >> (8 * c)))}
+           << (8 * c);
     return r;
   }
   // over(f, b) == f whenever f is opaque: over8(f, 255, b) = f + round(0 * b / 255) = f. Lets the
@@ -157,20 +119,12 @@ struct Fmt<Rgba8> {
     return (f >> 24) == 255u;
   }
   HD static float4 to_float(Word w) {
-    return make_float4(div_rn(static_cast<float>(w & 0xffu), 255.0f),
-                       div_rn(static_cast<float>((w >> 8) & 0xffu), 255.0f),
-                       div_rn(static_cast<float>((w >> 16) & 0xffu), 255.0f),
-                       div_rn(static_cast<float>(w >> 24), 255.0f));
-  }
-  // The host's float_to_unorm8: NaN and v <= 0 give 0, v >= 1 gives 255, else floor(v*255 + 0.5)
-  // with the product and the sum rounded separately.
-  HD static std::uint32_t unorm8(float v) {
-    if (!(v > 0.0f)) return 0u;
-    if (v >= 1.0f) return 255u;
-    return static_cast<std::uint32_t>(add_rn(mul_rn(v, 255.0f), 0.5f));
+    return make_float4(from_unorm8(w & 0xffu), from_unorm8((w >> 8) & 0xffu),
+                       from_unorm8((w >> 16) & 0xffu), from_unorm8(w >> 24));
   }
   HD static Word from_float(float4 c) {
-    return unorm8(c.x) | (unorm8(c.y) << 8) | (unorm8(c.z) << 16) | (unorm8(c.w) << 24);
+    return std::uint32_t{to_unorm8(c.x)} | (std::uint32_t{to_unorm8(c.y)} << 8) |
+           (std::uint32_t{to_unorm8(c.z)} << 16) | (std::uint32_t{to_unorm8(c.w)} << 24);
   }
 };
 
@@ -209,9 +163,9 @@ struct Fmt<Rgba16f> {
   // The host's over(Rgba16f, Rgba16f): widen, blend as rgba32f, round once.
   HD static Word over(Word f, Word b) {
     const float4 x = to_float(f), y = to_float(b);
-    const float t = sub_rn(1.0f, x.w);
-    return from_float(make_float4(d_over32(x.x, t, y.x), d_over32(x.y, t, y.y),
-                                  d_over32(x.z, t, y.z), d_over32(x.w, t, y.w)));
+    const float t = over_weight(x.w);
+    return from_float(make_float4(over_channel(x.x, t, y.x), over_channel(x.y, t, y.y),
+                                  over_channel(x.z, t, y.z), over_channel(x.w, t, y.w)));
   }
   HD static bool opaque(Word) { return false; }
 };
@@ -239,9 +193,9 @@ struct Fmt<Rgba32f> {
   HD static float4 to_float(Word w) { return w; }
   HD static Word from_float(float4 c) { return c; }
   HD static Word over(Word f, Word b) {
-    const float t = sub_rn(1.0f, f.w);
-    return make_float4(d_over32(f.x, t, b.x), d_over32(f.y, t, b.y), d_over32(f.z, t, b.z),
-                       d_over32(f.w, t, b.w));
+    const float t = over_weight(f.w);
+    return make_float4(over_channel(f.x, t, b.x), over_channel(f.y, t, b.y),
+                       over_channel(f.z, t, b.z), over_channel(f.w, t, b.w));
   }
   // Not claimed: f + 0 * b can differ from f (f = -0, or b infinite).
   HD static bool opaque(Word) { return false; }
@@ -326,7 +280,7 @@ HD void blend_sources_body(const SourceTable& t, void* acc_c, float* acc_z, std:
 #pragma unroll
         for (int u = 0; u < kUnroll; ++u) {
           const std::int64_t i = first + u * kThreads;
-          if (i < n && (front ? zs[u] <= za[u] : !(za[u] <= zs[u]))) {
+          if (i < n && (front ? front_wins(zs[u], za[u]) : !front_wins(za[u], zs[u]))) {
             a[u] = F::template load<Vec>(t.color[j], i);
             za[u] = zs[u];
           }
@@ -391,7 +345,7 @@ HD void blend_depths_body(const SourceTable& t, float* acc_z, std::int64_t n, un
     for (int j = 0; j < t.count; ++j) {
       const float zs = t.depth[j][i];
       // blend_depth(src, acc) takes zs when zs <= za; blend_depth(acc, src) when !(za <= zs).
-      if (j < t.nfront ? zs <= za : !(za <= zs)) za = zs;
+      if (j < t.nfront ? front_wins(zs, za) : !front_wins(za, zs)) za = zs;
     }
     acc_z[i] = za;
   }
@@ -488,14 +442,14 @@ HD void blend_pair_body(const void* cf, const float* zf, const void* cb, const f
 #pragma unroll
       for (int u = 0; u < kUnroll; ++u) {
         const std::int64_t i = first + u * kThreads;
-        if (i < n) c[u] = F::template load<Vec>(a[u] <= b[u] ? cf : cb, i);
+        if (i < n) c[u] = F::template load<Vec>(front_wins(a[u], b[u]) ? cf : cb, i);
       }
 #pragma unroll
       for (int u = 0; u < kUnroll; ++u) {
         const std::int64_t i = first + u * kThreads;
         if (i < n) {
           F::template store<Vec>(co, i, c[u]);
-          zo[i] = a[u] <= b[u] ? a[u] : b[u];
+          zo[i] = nearer_depth(a[u], b[u]);
         }
       }
     } else {
