@@ -20,6 +20,9 @@ find_package(MPI REQUIRED COMPONENTS CXX)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HWLOC REQUIRED IMPORTED_TARGET hwloc)
 find_package(Threads REQUIRED)
+# Google Highway: the vectorised kernels (runtime/kernels_simd.cpp), compiled for every instruction
+# set it targets and chosen at run time.
+find_package(hwy REQUIRED)
 
 # Imath's half. Debian and most distributions ship it (with OpenEXR 3). Where only the headers are
 # available (the GPU machine carries them), use them without the library's lookup table.
@@ -81,6 +84,7 @@ add_library(numacomp
   runtime/image.cpp
   runtime/half.cpp
   runtime/operators.cpp
+  runtime/kernels_simd.cpp
   runtime/reference.cpp
   collectives/plan.cpp
   collectives/compositor.cpp
@@ -98,6 +102,7 @@ target_include_directories(numacomp PUBLIC
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/numacomp>)
 # Only the MPI C API is used; Open MPI's deprecated C++ bindings would only add warnings.
 target_compile_definitions(numacomp PUBLIC OMPI_SKIP_MPICXX=1 MPICH_SKIP_MPICXX=1)
+target_link_libraries(numacomp PRIVATE hwy::hwy)
 target_link_libraries(numacomp PUBLIC MPI::MPI_CXX PkgConfig::HWLOC Threads::Threads
                                       $<BUILD_INTERFACE:${NUMACOMP_IMATH_TARGET}>)
 if(Imath_FOUND)

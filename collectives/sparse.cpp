@@ -8,6 +8,7 @@
 
 #include "runtime/error.hpp"
 #include "runtime/half.hpp"
+#include "runtime/kernels.hpp"
 
 namespace numacomp {
 
@@ -135,130 +136,13 @@ ConstImageView cview(ColorFormat f, const void* c, std::int64_t n) {
   return ConstImageView(ImageDesc{n, 1, f, false}, c, nullptr);
 }
 
-// Colour conversion with the rules of runtime/image.cpp's convert() (test_sparse_codec checks
-// them bit for bit): rgba8 widens to v / 255 in float, float narrows to rgba8 by clamping to
-// [0, 1] and rounding (v * 255 + 0.5, truncated; NaN to 0), float <-> half through Imath (round
-// to nearest even). Inline and typed, because the hot loops here convert every pixel that
-// travels in a narrower wire format; convert() goes through two switches per pixel.
-// v / 255.0f for every v, computed once by the same division (a table lookup is exact here and
-// four divisions per pixel are not cheap).
-struct Unorm8Table {
-  float v[256];
-  Unorm8Table() {
-    for (int i = 0; i < 256; ++i) v[i] = static_cast<float>(i) / 255.0f;
-  }
-};
-const Unorm8Table kUnorm8;
-inline Rgba32f widen(Rgba8 p) {
-  return {kUnorm8.v[p.r], kUnorm8.v[p.g], kUnorm8.v[p.b], kUnorm8.v[p.a]};
-}
-inline Rgba32f widen(Rgba16f p) {
-  return {half_to_float(p.r), half_to_float(p.g), half_to_float(p.b), half_to_float(p.a)};
-}
-inline Rgba32f widen(Rgba32f p) {
-  return p;
-}
-inline std::uint8_t to_unorm8(float v) {
-  // convert()'s rule (NaN and v <= 0 to 0, v >= 1 to 255, else truncate v * 255 + 0.5) written as
-  // a clamp the compiler turns into maxss/minss: NaN fails `v > 0` and becomes 0.
-  v = v > 0.0f ? v : 0.0f;
-  v = v < 1.0f ? v : 1.0f;
-  return static_cast<std::uint8_t>(v * 255.0f + 0.5f);
-}
-template <class P>
-P narrow(Rgba32f c);
-template <>
-inline Rgba8 narrow<Rgba8>(Rgba32f c) {
-  return {to_unorm8(c.r), to_unorm8(c.g), to_unorm8(c.b), to_unorm8(c.a)};
-}
-template <>
-inline Rgba16f narrow<Rgba16f>(Rgba32f c) {
-  return {float_to_half(c.r), float_to_half(c.g), float_to_half(c.b), float_to_half(c.a)};
-}
-template <>
-inline Rgba32f narrow<Rgba32f>(Rgba32f c) {
-  return c;
-}
-
-// Pixel by pixel through memcpy, so source and destination may overlap as the in-place packing
-// needs (destination not after the source, pixels not wider).
-template <class S, class D>
-void convert_typed(const std::byte* src, std::byte* dst, std::int64_t n) {
-  if constexpr (std::is_same_v<S, Rgba16f> || std::is_same_v<D, Rgba16f>) {
-    // Half on either side: chunk by chunk through float, the halves converted in bulk (F16C where
-    // the CPU has it; the same bits as pixel by pixel). Each chunk is read whole before it is
-    // written, and a destination not after the source and not wider never reaches source pixels
-    // of a later chunk, so the in-place packing still holds.
-    constexpr std::int64_t kC = 256;
-    float w[kC * 4];
-    std::uint16_t h[kC * 4];
-    for (std::int64_t i0 = 0; i0 < n; i0 += kC) {
-      const std::int64_t m = std::min(kC, n - i0);
-      const std::byte* s = src + static_cast<std::size_t>(i0) * sizeof(S);
-      std::byte* d = dst + static_cast<std::size_t>(i0) * sizeof(D);
-      if constexpr (std::is_same_v<S, Rgba16f>) {
-        std::memcpy(h, s, static_cast<std::size_t>(m) * sizeof(S));
-        halves_to_floats(h, w, static_cast<std::size_t>(4 * m));
-      } else {
-        for (std::int64_t i = 0; i < m; ++i) {
-          S p;
-          std::memcpy(&p, s + static_cast<std::size_t>(i) * sizeof(S), sizeof p);
-          const Rgba32f c = widen(p);
-          std::memcpy(w + 4 * i, &c, sizeof c);
-        }
-      }
-      if constexpr (std::is_same_v<D, Rgba16f>) {
-        floats_to_halves(w, h, static_cast<std::size_t>(4 * m));
-        std::memcpy(d, h, static_cast<std::size_t>(m) * sizeof(D));
-      } else {
-        for (std::int64_t i = 0; i < m; ++i) {
-          Rgba32f c;
-          std::memcpy(&c, w + 4 * i, sizeof c);
-          const D p = narrow<D>(c);
-          std::memcpy(d + static_cast<std::size_t>(i) * sizeof(D), &p, sizeof p);
-        }
-      }
-    }
-    return;
-  }
-  for (std::int64_t i = 0; i < n; ++i) {
-    S s;
-    std::memcpy(&s, src + static_cast<std::size_t>(i) * sizeof(S), sizeof s);
-    const D d = narrow<D>(widen(s));
-    std::memcpy(dst + static_cast<std::size_t>(i) * sizeof(D), &d, sizeof d);
-  }
-}
-
-template <class S>
-void convert_from(const std::byte* src, ColorFormat to, std::byte* dst, std::int64_t n) {
-  switch (to) {
-    case ColorFormat::rgba8:
-      return convert_typed<S, Rgba8>(src, dst, n);
-    case ColorFormat::rgba16f:
-      return convert_typed<S, Rgba16f>(src, dst, n);
-    case ColorFormat::rgba32f:
-      return convert_typed<S, Rgba32f>(src, dst, n);
-  }
-}
-
 }  // namespace
 
+// The rules of runtime/image.cpp's convert() (runtime/pixel_rules.hpp; test_sparse_codec checks
+// them bit for bit), in bulk: the hot loops here convert every pixel that travels in a narrower
+// wire format.
 void convert_colors(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n) {
-  const auto* s = static_cast<const std::byte*>(src);
-  auto* d = static_cast<std::byte*>(dst);
-  if (n <= 0) return;
-  if (from == to) {
-    std::memmove(d, s, static_cast<std::size_t>(n) * bytes_per_pixel(from));
-    return;
-  }
-  switch (from) {
-    case ColorFormat::rgba8:
-      return convert_from<Rgba8>(s, to, d, n);
-    case ColorFormat::rgba16f:
-      return convert_from<Rgba16f>(s, to, d, n);
-    case ColorFormat::rgba32f:
-      return convert_from<Rgba32f>(s, to, d, n);
-  }
+  convert_pixels(from, src, to, dst, n);
 }
 
 namespace {

@@ -2,9 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 #include "runtime/error.hpp"
 #include "runtime/half.hpp"
+#include "runtime/kernels.hpp"
+#include "runtime/pixel_rules.hpp"
 
 namespace numacomp {
 
@@ -58,22 +61,11 @@ void Image::clear() {
   std::fill(depth_.begin(), depth_.end(), kEmptyDepth);
 }
 
-namespace {
-
-// Clamp to [0,1] and round to nearest: floor(v * 255 + 0.5). NaN maps to 0.
-inline std::uint8_t float_to_unorm8(float v) {
-  if (!(v > 0.0f)) return 0;
-  if (v >= 1.0f) return 255;
-  return static_cast<std::uint8_t>(v * 255.0f + 0.5f);
-}
-
-}  // namespace
-
 Rgba32f load_pixel(const ConstImageView& v, std::int64_t i) {
   switch (v.desc().color) {
     case ColorFormat::rgba8: {
       const Rgba8 p = v.pixels<Rgba8>()[i];
-      return {p.r / 255.0f, p.g / 255.0f, p.b / 255.0f, p.a / 255.0f};
+      return {from_unorm8(p.r), from_unorm8(p.g), from_unorm8(p.b), from_unorm8(p.a)};
     }
     case ColorFormat::rgba16f: {
       const Rgba16f p = v.pixels<Rgba16f>()[i];
@@ -90,8 +82,7 @@ namespace {
 void store_pixel(const ImageView& v, std::int64_t i, Rgba32f c) {
   switch (v.desc().color) {
     case ColorFormat::rgba8:
-      v.pixels<Rgba8>()[i] = {float_to_unorm8(c.r), float_to_unorm8(c.g), float_to_unorm8(c.b),
-                              float_to_unorm8(c.a)};
+      v.pixels<Rgba8>()[i] = {to_unorm8(c.r), to_unorm8(c.g), to_unorm8(c.b), to_unorm8(c.a)};
       return;
     case ColorFormat::rgba16f:
       v.pixels<Rgba16f>()[i] = {float_to_half(c.r), float_to_half(c.g), float_to_half(c.b),
@@ -120,18 +111,129 @@ void convert(const ConstImageView& src, const ImageView& dst, std::int64_t begin
     throw Error("convert: size mismatch " + s.to_string() + " vs " + d.to_string());
   if (begin < 0 || end > s.pixels() || begin > end) throw Error("convert: range out of bounds");
   const std::size_t n = static_cast<std::size_t>(end - begin);
-  if (s.color == d.color) {
-    const std::size_t bpp = bytes_per_pixel(s.color);
-    std::copy_n(src.color() + begin * bpp, n * bpp, dst.color() + begin * bpp);
-  } else {
-    for (std::int64_t i = begin; i < end; ++i) store_pixel(dst, i, load_pixel(src, i));
-  }
+  const std::size_t sb = bytes_per_pixel(s.color), db = bytes_per_pixel(d.color);
+  convert_pixels(s.color, src.color() + begin * sb, d.color, dst.color() + begin * db, end - begin);
   if (d.depth) {
     if (s.depth)
       std::copy_n(src.depth() + begin, n, dst.depth() + begin);
     else
       std::fill_n(dst.depth() + begin, n, kEmptyDepth);
   }
+}
+
+// --- colour conversion of ranges --------------------------------------------------------------
+
+namespace {
+
+// from_unorm8(v) for every v, computed once by the same division: a lookup is exact and four
+// divisions per pixel are not cheap.
+struct Unorm8Table {
+  float v[256];
+  Unorm8Table() {
+    for (std::uint32_t i = 0; i < 256; ++i) v[i] = from_unorm8(i);
+  }
+};
+const Unorm8Table kUnorm8;
+
+// Whether the rgba8 <-> rgba32f conversions use the vectorised code (they measured faster than the
+// scalar loops, tests/kernels_bench.cpp).
+constexpr bool kSimdConvert = true;
+
+}  // namespace
+
+namespace scalar {
+
+void unorm8_to_floats(const std::uint8_t* src, float* dst, std::size_t n) {
+  for (std::size_t i = 0; i < n; ++i) dst[i] = kUnorm8.v[src[i]];
+}
+
+// Forward, one channel read before it is written: a destination at or before the source never
+// overwrites a source channel not yet read.
+void floats_to_unorm8(const float* src, std::uint8_t* dst, std::size_t n) {
+  for (std::size_t i = 0; i < n; ++i) {
+    float v;
+    std::memcpy(&v, src + i, sizeof v);
+    const std::uint8_t u = to_unorm8(v);
+    std::memcpy(dst + i, &u, 1);
+  }
+}
+
+void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n) {
+  kernels_detail::convert_pixels(from, src, to, dst, n, unorm8_to_floats, floats_to_unorm8);
+}
+
+}  // namespace scalar
+
+namespace kernels_detail {
+
+void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n,
+                    ToFloats to_floats, ToUnorm8 to_unorm8) {
+  if (n <= 0) return;
+  const auto* s = static_cast<const std::byte*>(src);
+  auto* d = static_cast<std::byte*>(dst);
+  const std::size_t channels = 4 * static_cast<std::size_t>(n);
+  if (from == to) {
+    std::memmove(d, s, static_cast<std::size_t>(n) * bytes_per_pixel(from));
+    return;
+  }
+  // rgba8 <-> rgba32f directly. rgba32f -> rgba8 may be in place (destination not after the
+  // source): the unorm8 step allows that. rgba8 -> rgba32f widens, so cannot overlap.
+  if (from == ColorFormat::rgba8 && to == ColorFormat::rgba32f)
+    return to_floats(reinterpret_cast<const std::uint8_t*>(s), reinterpret_cast<float*>(d),
+                     channels);
+  if (from == ColorFormat::rgba32f && to == ColorFormat::rgba8)
+    return to_unorm8(reinterpret_cast<const float*>(s), reinterpret_cast<std::uint8_t*>(d),
+                     channels);
+  // Half on either side: chunk by chunk through float, the halves converted in bulk (F16C where
+  // the CPU has it; the same bits as Imath pixel by pixel). Each chunk is read whole into the
+  // stack before it is written, and a destination not after the source and not wider never
+  // reaches source pixels of a later chunk, so the in-place packing still holds.
+  constexpr std::int64_t kC = 256;
+  float w[kC * 4];
+  std::uint16_t h[kC * 4];
+  const std::size_t sb = bytes_per_pixel(from), db = bytes_per_pixel(to);
+  for (std::int64_t i0 = 0; i0 < n; i0 += kC) {
+    const std::size_t m = static_cast<std::size_t>(std::min(kC, n - i0));
+    const std::byte* sp = s + static_cast<std::size_t>(i0) * sb;
+    std::byte* dp = d + static_cast<std::size_t>(i0) * db;
+    switch (from) {
+      case ColorFormat::rgba16f:
+        std::memcpy(h, sp, m * sb);
+        halves_to_floats(h, w, 4 * m);
+        break;
+      case ColorFormat::rgba8: {
+        std::uint8_t u[kC * 4];
+        std::memcpy(u, sp, m * sb);
+        to_floats(u, w, 4 * m);
+        break;
+      }
+      case ColorFormat::rgba32f:
+        std::memcpy(w, sp, m * sb);
+        break;
+    }
+    switch (to) {
+      case ColorFormat::rgba16f:
+        floats_to_halves(w, h, 4 * m);
+        std::memcpy(dp, h, m * db);
+        break;
+      case ColorFormat::rgba8: {
+        std::uint8_t u[kC * 4];
+        to_unorm8(w, u, 4 * m);
+        std::memcpy(dp, u, m * db);
+        break;
+      }
+      case ColorFormat::rgba32f:
+        std::memcpy(dp, w, m * db);
+        break;
+    }
+  }
+}
+
+}  // namespace kernels_detail
+
+void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n) {
+  kSimdConvert ? simd::convert_pixels(from, src, to, dst, n)
+               : scalar::convert_pixels(from, src, to, dst, n);
 }
 
 }  // namespace numacomp

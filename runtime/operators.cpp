@@ -5,6 +5,7 @@
 
 #include "runtime/error.hpp"
 #include "runtime/half.hpp"
+#include "runtime/kernels.hpp"
 
 namespace numacomp {
 
@@ -37,11 +38,38 @@ void over_range(const void* front, const void* back, void* out, std::int64_t n) 
   for (std::int64_t i = 0; i < n; ++i) o[i] = over(f[i], b[i]);
 }
 
-// Half colour, chunk by chunk: both chunks widened in bulk (F16C where the CPU has it), blended in
-// float exactly as over(Rgba16f, Rgba16f) does, narrowed in bulk. The same bits as pixel by pixel,
-// and out may be front or back, as there (each chunk is read whole before it is written).
-template <>
-void over_range<Rgba16f>(const void* front, const void* back, void* out, std::int64_t n) {
+void over_floats(const float* front, const float* back, float* out, std::int64_t n) {
+  over_range<Rgba32f>(front, back, out, n);
+}
+
+template <class P>
+void z_range(const void* cf, const float* zf, const void* cb, const float* zb, void* cout,
+             float* zout, std::int64_t n) {
+  const P* f = static_cast<const P*>(cf);
+  const P* b = static_cast<const P*>(cb);
+  P* o = static_cast<P*>(cout);
+  for (std::int64_t i = 0; i < n; ++i) {
+    const bool front = front_wins(zf[i], zb[i]);
+    o[i] = front ? f[i] : b[i];
+    zout[i] = front ? zf[i] : zb[i];
+  }
+}
+
+// Which range kernels use the vectorised code: those that measured faster than the scalar loop
+// (tests/kernels_bench, 4M pixels out of cache). rgba8 over and the depth tests with colour do
+// (the scalar loops do not vectorise); rgba32f over and depth alone do not, as the compiler
+// vectorises their scalar loops already and both are bound by memory; rgba16f over is bound by
+// its half conversions, which are F16C either way.
+constexpr bool kSimdOver8 = true, kSimdOver32f = false, kSimdOver16f = false, kSimdZ = true,
+               kSimdDepth = false;
+
+}  // namespace
+
+namespace kernels_detail {
+
+// Chunk by chunk, so out may be front or back: each chunk is read whole before it is written. The
+// same bits as over(Rgba16f, Rgba16f) pixel by pixel.
+void over_rgba16f(const void* front, const void* back, void* out, std::int64_t n, Over32 over32) {
   constexpr std::int64_t kChunk = 256;
   const auto* f = static_cast<const std::byte*>(front);
   const auto* b = static_cast<const std::byte*>(back);
@@ -55,32 +83,13 @@ void over_range<Rgba16f>(const void* front, const void* back, void* out, std::in
     std::memcpy(hb, b + at, m * sizeof(Rgba16f));
     halves_to_floats(hf, wf, 4 * m);
     halves_to_floats(hb, wb, 4 * m);
-    for (std::size_t j = 0; j < m; ++j) {
-      Rgba32f pf, pb;
-      std::memcpy(&pf, wf + 4 * j, sizeof pf);
-      std::memcpy(&pb, wb + 4 * j, sizeof pb);
-      pf = over(pf, pb);
-      std::memcpy(wf + 4 * j, &pf, sizeof pf);
-    }
+    over32(wf, wb, wf, static_cast<std::int64_t>(m));
     floats_to_halves(wf, hf, 4 * m);
     std::memcpy(o + at, hf, m * sizeof(Rgba16f));
   }
 }
 
-template <class P>
-void z_range(const void* cf, const float* zf, const void* cb, const float* zb, void* cout,
-             float* zout, std::int64_t n) {
-  const P* f = static_cast<const P*>(cf);
-  const P* b = static_cast<const P*>(cb);
-  P* o = static_cast<P*>(cout);
-  for (std::int64_t i = 0; i < n; ++i) {
-    const bool front = zf[i] <= zb[i];
-    o[i] = front ? f[i] : b[i];
-    zout[i] = front ? zf[i] : zb[i];
-  }
-}
-
-}  // namespace
+}  // namespace kernels_detail
 
 Rgba16f over(Rgba16f f, Rgba16f b) {
   const Rgba32f r =
@@ -89,12 +98,14 @@ Rgba16f over(Rgba16f f, Rgba16f b) {
   return {float_to_half(r.r), float_to_half(r.g), float_to_half(r.b), float_to_half(r.a)};
 }
 
+namespace scalar {
+
 void blend_over(ColorFormat fmt, const void* front, const void* back, void* out, std::int64_t n) {
   switch (fmt) {
     case ColorFormat::rgba8:
       return over_range<Rgba8>(front, back, out, n);
     case ColorFormat::rgba16f:
-      return over_range<Rgba16f>(front, back, out, n);
+      return kernels_detail::over_rgba16f(front, back, out, n, over_floats);
     case ColorFormat::rgba32f:
       return over_range<Rgba32f>(front, back, out, n);
   }
@@ -113,7 +124,26 @@ void blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, c
 }
 
 void blend_depth(const float* zf, const float* zb, float* zout, std::int64_t n) {
-  for (std::int64_t i = 0; i < n; ++i) zout[i] = zf[i] <= zb[i] ? zf[i] : zb[i];
+  for (std::int64_t i = 0; i < n; ++i) zout[i] = nearer_depth(zf[i], zb[i]);
+}
+
+}  // namespace scalar
+
+void blend_over(ColorFormat fmt, const void* front, const void* back, void* out, std::int64_t n) {
+  const bool vec = fmt == ColorFormat::rgba8     ? kSimdOver8
+                   : fmt == ColorFormat::rgba32f ? kSimdOver32f
+                                                 : kSimdOver16f;
+  vec ? simd::blend_over(fmt, front, back, out, n) : scalar::blend_over(fmt, front, back, out, n);
+}
+
+void blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, const float* zb,
+             void* cout, float* zout, std::int64_t n) {
+  kSimdZ ? simd::blend_z(fmt, cf, zf, cb, zb, cout, zout, n)
+         : scalar::blend_z(fmt, cf, zf, cb, zb, cout, zout, n);
+}
+
+void blend_depth(const float* zf, const float* zb, float* zout, std::int64_t n) {
+  kSimdDepth ? simd::blend_depth(zf, zb, zout, n) : scalar::blend_depth(zf, zb, zout, n);
 }
 
 }  // namespace numacomp

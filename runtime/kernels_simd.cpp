@@ -1,0 +1,365 @@
+// The vectorised range kernels of runtime/kernels.hpp, written once with Google Highway and
+// compiled for every x86 (or other) instruction set Highway targets; HWY_DYNAMIC_DISPATCH picks
+// the best the CPU has at the first call. Each kernel computes exactly what its scalar
+// counterpart does (runtime/pixel_rules.hpp) lane by lane: integer rules in integer lanes, float
+// rules one IEEE operation per intrinsic (the build disables FMA contraction, so a Mul followed by
+// an Add stays two roundings), the depth test as the same `<=` comparison. Tails shorter than a
+// vector go through the scalar rules.
+//
+// Aliasing: a blend's output may be either input at the same position. Every vector step loads
+// all its inputs before it stores, and steps never read what an earlier step wrote, so that
+// holds. The rgba32f -> rgba8 conversion may run in place with the destination at or before the
+// source: a step stores bytes below the next step's first source byte, so forward order is safe.
+
+#include <cstring>
+
+#include "runtime/kernels.hpp"
+#include "runtime/operators.hpp"
+#include "runtime/pixel_rules.hpp"
+
+#undef HWY_TARGET_INCLUDE
+#define HWY_TARGET_INCLUDE "runtime/kernels_simd.cpp"
+#include <hwy/foreach_target.h>  // IWYU pragma: keep
+#include <hwy/highway.h>
+
+HWY_BEFORE_NAMESPACE();
+namespace numacomp {
+namespace HWY_NAMESPACE {
+namespace {
+
+namespace hn = hwy::HWY_NAMESPACE;
+
+// The single-lane fallback target cannot split a lane (BitCast to narrower lanes, per-block
+// broadcasts), so it runs the scalar rules throughout; every other target has 128 bits or more.
+#define NUMACOMP_VECTOR (HWY_TARGET != HWY_SCALAR)
+
+// --- scalar tails -------------------------------------------------------------------------------
+
+template <class P>
+void z_tail(const std::uint8_t* cf, const float* zf, const std::uint8_t* cb, const float* zb,
+            std::uint8_t* co, float* zo, std::int64_t i, std::int64_t n) {
+  for (; i < n; ++i) {
+    const bool front = front_wins(zf[i], zb[i]);
+    const std::size_t at = static_cast<std::size_t>(i) * sizeof(P);
+    std::memmove(co + at, (front ? cf : cb) + at, sizeof(P));
+    zo[i] = front ? zf[i] : zb[i];
+  }
+}
+
+template <class P>
+void over_tail(const std::uint8_t* f, const std::uint8_t* b, std::uint8_t* o, std::int64_t i,
+               std::int64_t n) {
+  for (; i < n; ++i) {
+    const std::size_t at = static_cast<std::size_t>(i) * sizeof(P);
+    P pf, pb;
+    std::memcpy(&pf, f + at, sizeof(P));
+    std::memcpy(&pb, b + at, sizeof(P));
+    const P r = over(pf, pb);
+    std::memcpy(o + at, &r, sizeof(P));
+  }
+}
+
+// --- depth --------------------------------------------------------------------------------------
+
+void Depth(const float* zf, const float* zb, float* zo, std::int64_t n) {
+  std::int64_t i = 0;
+#if NUMACOMP_VECTOR
+  {
+    const hn::ScalableTag<float> d;
+    const std::int64_t N = static_cast<std::int64_t>(hn::Lanes(d));
+    for (; i + N <= n; i += N) {
+      const auto a = hn::LoadU(d, zf + i), b = hn::LoadU(d, zb + i);
+      hn::StoreU(hn::IfThenElse(a <= b, a, b), d, zo + i);
+    }
+  }
+#endif
+  for (; i < n; ++i) zo[i] = nearer_depth(zf[i], zb[i]);
+}
+
+// --- depth test with colour
+// -----------------------------------------------------------------------
+//
+// Colour travels as 32-bit lanes, P per pixel (rgba8 1, rgba16f 2, rgba32f 4): one vector of N
+// depths selects P colour vectors. The comparison mask of pixel p drives lanes P p .. P p + P - 1,
+// so colour vector k takes lane l's mask from pixel k N / P + l / P, one lane permutation.
+
+template <class Pixel>
+void ZColor(const void* cfv, const float* zf, const void* cbv, const float* zb, void* cov,
+            float* zo, std::int64_t n) {
+  [[maybe_unused]] constexpr int P = static_cast<int>(sizeof(Pixel) / 4);
+  const auto* cf = static_cast<const std::uint8_t*>(cfv);
+  const auto* cb = static_cast<const std::uint8_t*>(cbv);
+  auto* co = static_cast<std::uint8_t*>(cov);
+  std::int64_t i = 0;
+#if NUMACOMP_VECTOR
+  {
+    const hn::ScalableTag<float> df;
+    const hn::RebindToUnsigned<decltype(df)> du;
+    const hn::RebindToSigned<decltype(df)> di;
+    const hn::Repartition<std::uint8_t, decltype(du)> d8;
+    const std::int64_t N = static_cast<std::int64_t>(hn::Lanes(df));
+    if (N >= P) {
+      constexpr int kShift = P == 1 ? 0 : P == 2 ? 1 : 2;
+      const auto lane_pixel = hn::ShiftRight<kShift>(hn::Iota(di, 0));
+      for (; i + N <= n; i += N) {
+        const auto a = hn::LoadU(df, zf + i), b = hn::LoadU(df, zb + i);
+        const auto m = a <= b;
+        const auto mv = hn::BitCast(du, hn::VecFromMask(df, m));
+        for (int k = 0; k < P; ++k) {
+          const std::size_t at = static_cast<std::size_t>(i * P + k * N) * 4;
+          const auto f = hn::BitCast(du, hn::LoadU(d8, cf + at));
+          const auto g = hn::BitCast(du, hn::LoadU(d8, cb + at));
+          auto sel = mv;
+          if constexpr (P > 1) {
+            const auto idx = hn::Add(lane_pixel, hn::Set(di, static_cast<std::int32_t>(k * N / P)));
+            sel = hn::TableLookupLanes(mv, hn::IndicesFromVec(du, idx));
+          }
+          hn::StoreU(hn::BitCast(d8, hn::IfThenElse(hn::MaskFromVec(sel), f, g)), d8, co + at);
+        }
+        hn::StoreU(hn::IfThenElse(m, a, b), df, zo + i);
+      }
+    }
+  }
+#endif
+  z_tail<Pixel>(cf, zf, cb, zb, co, zo, i, n);
+}
+
+void ZRgba8(const void* cf, const float* zf, const void* cb, const float* zb, void* co, float* zo,
+            std::int64_t n) {
+  ZColor<Rgba8>(cf, zf, cb, zb, co, zo, n);
+}
+void ZRgba16f(const void* cf, const float* zf, const void* cb, const float* zb, void* co, float* zo,
+              std::int64_t n) {
+  ZColor<Rgba16f>(cf, zf, cb, zb, co, zo, n);
+}
+void ZRgba32f(const void* cf, const float* zf, const void* cb, const float* zb, void* co, float* zo,
+              std::int64_t n) {
+  ZColor<Rgba32f>(cf, zf, cb, zb, co, zo, n);
+}
+
+// --- over
+// -----------------------------------------------------------------------------------------
+
+// rgba8: one 32-bit lane per pixel, split into its even channels (r, b) and odd channels (g, a)
+// as 16-bit lanes, so over8's arithmetic runs on 16-bit lanes without overflow: (255 - fa) * b is
+// at most 65025, div255_round's t + 128 + ((t + 128) >> 8) at most 65407, f + round(...) at most
+// 510 before the saturation at 255.
+void Over8(const void* fv, const void* bv, void* ov, std::int64_t n) {
+  const auto* f = static_cast<const std::uint8_t*>(fv);
+  const auto* b = static_cast<const std::uint8_t*>(bv);
+  auto* o = static_cast<std::uint8_t*>(ov);
+  std::int64_t i = 0;
+#if NUMACOMP_VECTOR
+  {
+    const hn::ScalableTag<std::uint32_t> du;
+    const hn::Repartition<std::uint16_t, decltype(du)> dw;
+    const hn::Repartition<std::uint8_t, decltype(du)> d8;
+    const std::int64_t N = static_cast<std::int64_t>(hn::Lanes(du));
+    const auto low = hn::Set(du, 0x00ff00ffu);
+    const auto c128 = hn::Set(dw, std::uint16_t{128}), c255 = hn::Set(dw, std::uint16_t{255});
+    const auto blend = [&](auto fc, auto inv, auto bc) {  // over8 on 16-bit lanes
+      const auto u = hn::Add(hn::Mul(inv, bc), c128);
+      const auto q = hn::ShiftRight<8>(hn::Add(u, hn::ShiftRight<8>(u)));
+      return hn::Min(hn::Add(fc, q), c255);
+    };
+    for (; i + N <= n; i += N) {
+      const std::size_t at = static_cast<std::size_t>(i) * 4;
+      const auto F = hn::BitCast(du, hn::LoadU(d8, f + at));
+      const auto B = hn::BitCast(du, hn::LoadU(d8, b + at));
+      const auto fa = hn::ShiftRight<24>(F);
+      const auto inv = hn::BitCast(dw, hn::Sub(low, hn::Or(fa, hn::ShiftLeft<16>(fa))));
+      const auto even =
+          blend(hn::BitCast(dw, hn::And(F, low)), inv, hn::BitCast(dw, hn::And(B, low)));
+      const auto odd = blend(hn::BitCast(dw, hn::And(hn::ShiftRight<8>(F), low)), inv,
+                             hn::BitCast(dw, hn::And(hn::ShiftRight<8>(B), low)));
+      const auto r = hn::Or(hn::BitCast(du, even), hn::ShiftLeft<8>(hn::BitCast(du, odd)));
+      hn::StoreU(hn::BitCast(d8, r), d8, o + at);
+    }
+  }
+#endif
+  over_tail<Rgba8>(f, b, o, i, n);
+}
+
+// rgba32f: four float lanes per pixel, so every 128-bit block is one pixel and the block-wise
+// broadcast of lane 3 gives each lane its pixel's alpha.
+void Over32(const float* f, const float* b, float* o, std::int64_t n) {
+  std::int64_t i = 0;  // pixels
+#if NUMACOMP_VECTOR
+  {
+    const hn::ScalableTag<float> d;
+    const std::int64_t N = static_cast<std::int64_t>(hn::Lanes(d));  // a multiple of 4
+    const auto one = hn::Set(d, 1.0f);
+    for (; 4 * i + N <= 4 * n; i += N / 4) {
+      const auto F = hn::LoadU(d, f + 4 * i), B = hn::LoadU(d, b + 4 * i);
+      const auto t = hn::Sub(one, hn::Broadcast<3>(F));
+      hn::StoreU(hn::Add(F, hn::Mul(t, B)), d, o + 4 * i);
+    }
+  }
+#endif
+  over_tail<Rgba32f>(reinterpret_cast<const std::uint8_t*>(f),
+                     reinterpret_cast<const std::uint8_t*>(b), reinterpret_cast<std::uint8_t*>(o),
+                     i, n);
+}
+
+// --- unorm8 <-> float
+// -----------------------------------------------------------------------------
+
+void Unorm8ToFloats(const std::uint8_t* s, float* d, std::size_t n) {
+  std::size_t i = 0;
+#if NUMACOMP_VECTOR
+  {
+    const hn::ScalableTag<float> df;
+    const hn::Rebind<std::int32_t, decltype(df)> di;
+    const hn::Rebind<std::uint8_t, decltype(df)> d8;
+    const std::size_t N = hn::Lanes(df);
+    const auto k255 = hn::Set(df, 255.0f);
+    for (; i + N <= n; i += N)
+      hn::StoreU(hn::Div(hn::ConvertTo(df, hn::PromoteTo(di, hn::LoadU(d8, s + i))), k255), df,
+                 d + i);
+  }
+#endif
+  for (; i < n; ++i) d[i] = from_unorm8(s[i]);
+}
+
+// Clamp with comparisons rather than Min/Max, whose NaN results differ between instruction sets:
+// NaN fails `v > 0` and becomes 0, as in to_unorm8. The truncating conversion cannot overflow
+// (0.5 <= v * 255 + 0.5 <= 255.5).
+void FloatsToUnorm8(const float* s, std::uint8_t* d, std::size_t n) {
+  std::size_t i = 0;
+#if NUMACOMP_VECTOR
+  {
+    const hn::ScalableTag<float> df;
+    const hn::Rebind<std::int32_t, decltype(df)> di;
+    const hn::Rebind<std::uint8_t, decltype(df)> d8;
+    const std::size_t N = hn::Lanes(df);
+    const auto zero = hn::Zero(df), one = hn::Set(df, 1.0f), k255 = hn::Set(df, 255.0f),
+               half = hn::Set(df, 0.5f);
+    for (; i + N <= n; i += N) {
+      auto v = hn::LoadU(df, s + i);
+      v = hn::IfThenElse(v > zero, v, zero);
+      v = hn::IfThenElse(v < one, v, one);
+      const auto q = hn::ConvertTo(di, hn::Add(hn::Mul(v, k255), half));
+      hn::StoreU(hn::DemoteTo(d8, q), d8, d + i);
+    }
+  }
+#endif
+  for (; i < n; ++i) {
+    float v;
+    std::memcpy(&v, s + i, sizeof v);
+    const std::uint8_t u = to_unorm8(v);
+    std::memcpy(d + i, &u, 1);
+  }
+}
+
+}  // namespace
+
+// Entry points named for HWY_EXPORT, which needs functions outside the anonymous namespace.
+void DepthK(const float* zf, const float* zb, float* zo, std::int64_t n) {
+  Depth(zf, zb, zo, n);
+}
+void ZRgba8K(const void* cf, const float* zf, const void* cb, const float* zb, void* co, float* zo,
+             std::int64_t n) {
+  ZRgba8(cf, zf, cb, zb, co, zo, n);
+}
+void ZRgba16fK(const void* cf, const float* zf, const void* cb, const float* zb, void* co,
+               float* zo, std::int64_t n) {
+  ZRgba16f(cf, zf, cb, zb, co, zo, n);
+}
+void ZRgba32fK(const void* cf, const float* zf, const void* cb, const float* zb, void* co,
+               float* zo, std::int64_t n) {
+  ZRgba32f(cf, zf, cb, zb, co, zo, n);
+}
+void Over8K(const void* f, const void* b, void* o, std::int64_t n) {
+  Over8(f, b, o, n);
+}
+void Over32K(const float* f, const float* b, float* o, std::int64_t n) {
+  Over32(f, b, o, n);
+}
+void Unorm8ToFloatsK(const std::uint8_t* s, float* d, std::size_t n) {
+  Unorm8ToFloats(s, d, n);
+}
+void FloatsToUnorm8K(const float* s, std::uint8_t* d, std::size_t n) {
+  FloatsToUnorm8(s, d, n);
+}
+std::int64_t TargetK() {
+  return HWY_TARGET;
+}
+
+}  // namespace HWY_NAMESPACE
+}  // namespace numacomp
+HWY_AFTER_NAMESPACE();
+
+#if HWY_ONCE
+namespace numacomp {
+
+HWY_EXPORT(DepthK);
+HWY_EXPORT(ZRgba8K);
+HWY_EXPORT(ZRgba16fK);
+HWY_EXPORT(ZRgba32fK);
+HWY_EXPORT(Over8K);
+HWY_EXPORT(Over32K);
+HWY_EXPORT(Unorm8ToFloatsK);
+HWY_EXPORT(FloatsToUnorm8K);
+HWY_EXPORT(TargetK);
+
+namespace {
+
+void over32_dispatch(const float* f, const float* b, float* o, std::int64_t n) {
+  HWY_DYNAMIC_DISPATCH(Over32K)(f, b, o, n);
+}
+
+}  // namespace
+
+namespace simd {
+
+void blend_over(ColorFormat fmt, const void* front, const void* back, void* out, std::int64_t n) {
+  if (n <= 0) return;
+  switch (fmt) {
+    case ColorFormat::rgba8:
+      return HWY_DYNAMIC_DISPATCH(Over8K)(front, back, out, n);
+    case ColorFormat::rgba16f:
+      return kernels_detail::over_rgba16f(front, back, out, n, over32_dispatch);
+    case ColorFormat::rgba32f:
+      return over32_dispatch(static_cast<const float*>(front), static_cast<const float*>(back),
+                             static_cast<float*>(out), n);
+  }
+}
+
+void blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, const float* zb,
+             void* cout, float* zout, std::int64_t n) {
+  if (n <= 0) return;
+  switch (fmt) {
+    case ColorFormat::rgba8:
+      return HWY_DYNAMIC_DISPATCH(ZRgba8K)(cf, zf, cb, zb, cout, zout, n);
+    case ColorFormat::rgba16f:
+      return HWY_DYNAMIC_DISPATCH(ZRgba16fK)(cf, zf, cb, zb, cout, zout, n);
+    case ColorFormat::rgba32f:
+      return HWY_DYNAMIC_DISPATCH(ZRgba32fK)(cf, zf, cb, zb, cout, zout, n);
+  }
+}
+
+void blend_depth(const float* zf, const float* zb, float* zout, std::int64_t n) {
+  if (n <= 0) return;
+  HWY_DYNAMIC_DISPATCH(DepthK)(zf, zb, zout, n);
+}
+
+void unorm8_to_floats(const std::uint8_t* src, float* dst, std::size_t n) {
+  HWY_DYNAMIC_DISPATCH(Unorm8ToFloatsK)(src, dst, n);
+}
+
+void floats_to_unorm8(const float* src, std::uint8_t* dst, std::size_t n) {
+  HWY_DYNAMIC_DISPATCH(FloatsToUnorm8K)(src, dst, n);
+}
+
+void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n) {
+  kernels_detail::convert_pixels(from, src, to, dst, n, unorm8_to_floats, floats_to_unorm8);
+}
+
+std::string target_name() {
+  return hwy::TargetName(HWY_DYNAMIC_DISPATCH(TargetK)());
+}
+
+}  // namespace simd
+
+}  // namespace numacomp
+#endif  // HWY_ONCE
