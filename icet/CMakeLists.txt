@@ -33,9 +33,10 @@ install(TARGETS numacomp_icet EXPORT numacompTargets
 install(FILES ${NUMACOMP_ICET_HEADERS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/numacomp/icet)
 
 # --- pkg-config: numacomp-icet ------------------------------------------------------------------
-# Static libraries (the default), so the file lists what numacomp itself links: hwloc, Imath when
-# the build used its library, and the MPI C++ libraries (numacomp is C++ built with MPI::MPI_CXX).
-set(NUMACOMP_ICET_PC_REQUIRES hwloc)
+# Static libraries (the default), so the file lists what numacomp itself links: hwloc, Highway,
+# Imath when the build used its library, and the MPI C++ libraries (numacomp is C++ built with
+# MPI::MPI_CXX).
+set(NUMACOMP_ICET_PC_REQUIRES hwloc libhwy)
 if(Imath_FOUND)
   list(APPEND NUMACOMP_ICET_PC_REQUIRES Imath)
 endif()
