@@ -121,6 +121,16 @@ target_compile_options(test_operators PRIVATE ${NUMACOMP_CXX_FLAGS})
 target_link_libraries(test_operators PRIVATE numacomp test_util GTest::gtest_main)
 numacomp_add_test(operators test_operators)
 
+# The vectorised kernels against the scalar ones on every instruction set this CPU runs.
+add_executable(test_kernels_simd test_kernels_simd.cpp)
+target_compile_options(test_kernels_simd PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(test_kernels_simd PRIVATE numacomp test_util hwy::hwy GTest::gtest_main)
+numacomp_add_test(kernels_simd test_kernels_simd)
+# Their speed, scalar against vectorised (not a test): build/tests/kernels_bench [pixels] [runs].
+add_executable(kernels_bench kernels_bench.cpp)
+target_compile_options(kernels_bench PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(kernels_bench PRIVATE numacomp test_util)
+
 add_executable(test_half test_half.cpp)
 target_compile_options(test_half PRIVATE ${NUMACOMP_CXX_FLAGS})
 target_link_libraries(test_half PRIVATE numacomp GTest::gtest_main)

@@ -1,0 +1,406 @@
+// The vectorised range kernels (runtime/kernels_simd.cpp) against the scalar ones, bit for bit, on
+// every instruction set Highway compiled and this CPU runs (each forced in turn): every format,
+// lengths 0 to 1000 (all vector tails), unaligned starts, outputs aliasing inputs, colour with
+// NaN, infinities, -0 and denormals, depth with ties (-0 against +0 included) and infinities.
+#include <gtest/gtest.h>
+#include <hwy/targets.h>
+
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "runtime/half.hpp"
+#include "runtime/image.hpp"
+#include "runtime/kernels.hpp"
+#include "runtime/operators.hpp"
+#include "runtime/pixel_rules.hpp"
+#include "test_util.hpp"
+
+namespace numacomp {
+namespace {
+
+using test::Rng;
+
+constexpr float kInf = std::numeric_limits<float>::infinity();
+constexpr std::int64_t kMaxLen = 1000;
+constexpr std::size_t kPad = 64;  // bytes before and after every range, checked untouched
+
+// Runs f once per instruction set the dispatch can use here, with simd:: forced to it.
+template <class F>
+void for_each_target(F&& f) {
+  hwy::SetSupportedTargetsForTest(0);
+  const std::vector<std::int64_t> targets = hwy::SupportedAndGeneratedTargets();
+  ASSERT_FALSE(targets.empty());
+  for (const std::int64_t t : targets) {
+    hwy::SetSupportedTargetsForTest(t);
+    SCOPED_TRACE(std::string("target ") + hwy::TargetName(t));
+    ASSERT_EQ(simd::target_name(), hwy::TargetName(t));
+    f();
+    if (::testing::Test::HasFatalFailure()) break;
+  }
+  hwy::SetSupportedTargetsForTest(0);
+}
+
+float special_float(Rng& rng) {
+  static const float kSpecial[] = {0.0f,
+                                   -0.0f,
+                                   1.0f,
+                                   0.5f,
+                                   kInf,
+                                   -kInf,
+                                   std::numeric_limits<float>::quiet_NaN(),
+                                   std::bit_cast<float>(0x7f800001u),  // signalling NaN
+                                   std::bit_cast<float>(0xffc12345u),  // negative NaN, payload
+                                   std::numeric_limits<float>::denorm_min(),
+                                   -std::numeric_limits<float>::denorm_min(),
+                                   1e-40f,
+                                   std::numeric_limits<float>::max(),
+                                   -1.0f,
+                                   2.0f,
+                                   std::nextafter(1.0f, 0.0f)};
+  switch (rng.below(4)) {
+    case 0:
+      return kSpecial[rng.below(static_cast<int>(std::size(kSpecial)))];
+    case 1:
+      return std::bit_cast<float>(static_cast<std::uint32_t>(rng.next()));  // any bits
+    default:
+      return static_cast<float>(rng.uniform());
+  }
+}
+
+std::uint16_t special_half(Rng& rng) {
+  static const std::uint16_t kSpecial[] = {0x0000, 0x8000, 0x3c00, 0x3800, 0x7c00, 0xfc00,
+                                           0x7e00, 0x7c01, 0xfe55, 0x0001, 0x83ff, 0x7bff};
+  switch (rng.below(3)) {
+    case 0:
+      return kSpecial[rng.below(static_cast<int>(std::size(kSpecial)))];
+    case 1:
+      return static_cast<std::uint16_t>(rng.next());
+    default:
+      return float_to_half(static_cast<float>(rng.uniform()));
+  }
+}
+
+// Random colour bytes for n pixels of fmt.
+std::vector<std::uint8_t> random_colour(ColorFormat fmt, std::int64_t n, Rng& rng) {
+  std::vector<std::uint8_t> c(static_cast<std::size_t>(n) * bytes_per_pixel(fmt));
+  switch (fmt) {
+    case ColorFormat::rgba8:
+      for (std::size_t i = 0; i < c.size(); ++i) {
+        c[i] = rng.byte();
+        // Alpha 0 and 255 often: the identities and the skip paths live there.
+        if (i % 4 == 3 && rng.below(4) == 0) c[i] = rng.below(2) ? 255 : 0;
+      }
+      break;
+    case ColorFormat::rgba16f:
+      for (std::size_t i = 0; i < c.size(); i += 2) {
+        const std::uint16_t h = special_half(rng);
+        std::memcpy(&c[i], &h, 2);
+      }
+      break;
+    case ColorFormat::rgba32f:
+      for (std::size_t i = 0; i < c.size(); i += 4) {
+        const float v = special_float(rng);
+        std::memcpy(&c[i], &v, 4);
+      }
+      break;
+  }
+  return c;
+}
+
+// NaN-free depth with many ties.
+std::vector<float> random_depth(std::int64_t n, Rng& rng) {
+  static const float kLevels[] = {0.0f, -0.0f, 0.25f, 0.5f, 1.0f, kInf, -kInf, 1e-40f};
+  std::vector<float> z(static_cast<std::size_t>(n));
+  for (auto& v : z)
+    v = rng.below(2) ? kLevels[rng.below(static_cast<int>(std::size(kLevels)))]
+                     : static_cast<float>(rng.uniform());
+  return z;
+}
+
+// A byte arena with a guard band, so a kernel writing outside its range is caught.
+struct Arena {
+  std::vector<std::uint8_t> bytes;
+  explicit Arena(std::size_t n) : bytes(n + 2 * kPad + 64, 0xa5) {}
+  std::uint8_t* at(std::size_t offset) {  // offset from a 64-byte aligned origin after the pad
+    auto p = reinterpret_cast<std::uintptr_t>(bytes.data()) + kPad;
+    p = (p + 63) & ~std::uintptr_t{63};
+    return reinterpret_cast<std::uint8_t*>(p) + offset;
+  }
+};
+
+// Whether [offset, offset + len) and the guard bands either side are equal in both arenas.
+bool same_window(Arena& a, Arena& b, std::size_t offset, std::size_t len) {
+  return std::memcmp(a.at(offset) - kPad, b.at(offset) - kPad, len + 2 * kPad) == 0;
+}
+
+enum class Alias { none, front, back, mixed };  // mixed: colour out = front, depth out = back
+const Alias kAliases[] = {Alias::none, Alias::front, Alias::back, Alias::mixed};
+
+// One blend case: the same inputs laid out the same way for scalar:: and simd::, then the arenas
+// (outputs, aliased inputs and guard bands) compared byte for byte.
+struct BlendCase {
+  ColorFormat fmt;
+  std::int64_t n;
+  std::size_t coff;  // colour start, bytes past an aligned origin
+  std::size_t zoff;  // depth start, floats past an aligned origin
+  Alias alias;
+};
+
+struct BlendBuffers {
+  Arena cf, cb, co, zf, zb, zo;
+  explicit BlendBuffers(std::size_t cbytes, std::size_t zbytes)
+      : cf(cbytes), cb(cbytes), co(cbytes), zf(zbytes), zb(zbytes), zo(zbytes) {}
+};
+
+template <class Run>
+void run_blend(const BlendCase& c, const std::vector<std::uint8_t>& f,
+               const std::vector<std::uint8_t>& b, const std::vector<float>& zf,
+               const std::vector<float>& zb, BlendBuffers& buf, Run run) {
+  const std::size_t cbytes = static_cast<std::size_t>(c.n) * bytes_per_pixel(c.fmt),
+                    zbytes = static_cast<std::size_t>(c.n) * sizeof(float);
+  std::uint8_t* pf = buf.cf.at(c.coff);
+  std::uint8_t* pb = buf.cb.at(c.coff);
+  auto* qf = reinterpret_cast<float*>(buf.zf.at(c.zoff * 4));
+  auto* qb = reinterpret_cast<float*>(buf.zb.at(c.zoff * 4));
+  if (cbytes) std::memcpy(pf, f.data(), cbytes);
+  if (cbytes) std::memcpy(pb, b.data(), cbytes);
+  if (zbytes) std::memcpy(qf, zf.data(), zbytes);
+  if (zbytes) std::memcpy(qb, zb.data(), zbytes);
+  std::uint8_t* po = buf.co.at(c.coff);
+  auto* qo = reinterpret_cast<float*>(buf.zo.at(c.zoff * 4));
+  switch (c.alias) {
+    case Alias::none:
+      break;
+    case Alias::front:
+      po = pf, qo = qf;
+      break;
+    case Alias::back:
+      po = pb, qo = qb;
+      break;
+    case Alias::mixed:
+      po = pf, qo = qb;
+      break;
+  }
+  run(pf, qf, pb, qb, po, qo);
+}
+
+std::string describe(const BlendCase& c) {
+  static const char* kAliasNames[] = {"none", "out=front", "out=back", "colour=front,depth=back"};
+  return std::string(to_string(c.fmt)) + " n=" + std::to_string(c.n) +
+         " colour offset=" + std::to_string(c.coff) + "B depth offset=" + std::to_string(c.zoff) +
+         " alias=" + kAliasNames[static_cast<int>(c.alias)];
+}
+
+// Byte offsets of the colour start: whole pixels and, below a pixel, every offset the format's
+// alignment allows (any byte for rgba8).
+std::vector<std::size_t> colour_offsets(ColorFormat fmt) {
+  const std::size_t bpp = bytes_per_pixel(fmt), step = fmt == ColorFormat::rgba8     ? 1
+                                                       : fmt == ColorFormat::rgba16f ? 2
+                                                                                     : 4;
+  return {0, step, 2 * step, 3 * step, bpp, 2 * bpp + step, 3 * bpp};
+}
+
+const ColorFormat kFormats[] = {ColorFormat::rgba8, ColorFormat::rgba16f, ColorFormat::rgba32f};
+
+enum class Kernel { z, over };
+
+void check_blends(Kernel kernel) {
+  Rng rng(kernel == Kernel::z ? 11 : 12);
+  for (const ColorFormat fmt : kFormats) {
+    const std::size_t bpp = bytes_per_pixel(fmt);
+    const auto f = random_colour(fmt, kMaxLen, rng), b = random_colour(fmt, kMaxLen, rng);
+    const auto zf = random_depth(kMaxLen, rng), zb = random_depth(kMaxLen, rng);
+    BlendBuffers want(kMaxLen * bpp + 64, kMaxLen * 4 + 64),
+        got(kMaxLen * bpp + 64, kMaxLen * 4 + 64);
+    const auto offsets = colour_offsets(fmt);
+    int bad = 0;
+    for (std::int64_t n = 0; n <= kMaxLen && bad < 5; ++n) {
+      for (std::size_t oi = 0; oi < offsets.size(); ++oi) {
+        for (const Alias alias : kAliases) {
+          const BlendCase c{fmt, n, offsets[oi], oi % 4, alias};
+          if (kernel == Kernel::z) {
+            run_blend(c, f, b, zf, zb, want,
+                      [&](auto cf, auto qf, auto cb, auto qb, auto co, auto qo) {
+                        scalar::blend_z(fmt, cf, qf, cb, qb, co, qo, n);
+                      });
+            run_blend(c, f, b, zf, zb, got,
+                      [&](auto cf, auto qf, auto cb, auto qb, auto co, auto qo) {
+                        simd::blend_z(fmt, cf, qf, cb, qb, co, qo, n);
+                      });
+          } else {
+            run_blend(c, f, b, zf, zb, want, [&](auto cf, auto, auto cb, auto, auto co, auto) {
+              scalar::blend_over(fmt, cf, cb, co, n);
+            });
+            run_blend(c, f, b, zf, zb, got, [&](auto cf, auto, auto cb, auto, auto co, auto) {
+              simd::blend_over(fmt, cf, cb, co, n);
+            });
+          }
+          const std::size_t cl = static_cast<std::size_t>(n) * bpp,
+                            zl = 4 * static_cast<std::size_t>(n);
+          const bool same = same_window(want.cf, got.cf, c.coff, cl) &&
+                            same_window(want.cb, got.cb, c.coff, cl) &&
+                            same_window(want.co, got.co, c.coff, cl) &&
+                            same_window(want.zf, got.zf, 4 * c.zoff, zl) &&
+                            same_window(want.zb, got.zb, 4 * c.zoff, zl) &&
+                            same_window(want.zo, got.zo, 4 * c.zoff, zl);
+          if (!same && ++bad <= 5) ADD_FAILURE() << "differs from scalar: " << describe(c);
+        }
+      }
+    }
+  }
+}
+
+TEST(KernelsSimd, BlendZMatchesScalar) {
+  for_each_target([] { check_blends(Kernel::z); });
+}
+
+TEST(KernelsSimd, BlendOverMatchesScalar) {
+  for_each_target([] { check_blends(Kernel::over); });
+}
+
+TEST(KernelsSimd, BlendDepthMatchesScalar) {
+  for_each_target([] {
+    Rng rng(13);
+    const auto zf = random_depth(kMaxLen, rng), zb = random_depth(kMaxLen, rng);
+    int bad = 0;
+    for (std::int64_t n = 0; n <= kMaxLen && bad < 5; ++n) {
+      for (std::size_t off = 0; off < 4; ++off) {
+        for (const Alias alias : {Alias::none, Alias::front, Alias::back}) {
+          const std::size_t len = 4 * static_cast<std::size_t>(n) + 64;
+          Arena w[3] = {Arena(len), Arena(len), Arena(len)};
+          Arena g[3] = {Arena(len), Arena(len), Arena(len)};
+          for (Arena* a : {w, g}) {
+            auto* f = reinterpret_cast<float*>(a[0].at(4 * off));
+            auto* b = reinterpret_cast<float*>(a[1].at(4 * off));
+            std::memcpy(f, zf.data(), static_cast<std::size_t>(n) * 4);
+            std::memcpy(b, zb.data(), static_cast<std::size_t>(n) * 4);
+            float* o = alias == Alias::front  ? f
+                       : alias == Alias::back ? b
+                                              : reinterpret_cast<float*>(a[2].at(4 * off));
+            if (a == w)
+              scalar::blend_depth(f, b, o, n);
+            else
+              simd::blend_depth(f, b, o, n);
+          }
+          bool same = true;
+          for (int k = 0; k < 3; ++k)
+            same = same && same_window(w[k], g[k], 4 * off, 4 * static_cast<std::size_t>(n));
+          if (!same && ++bad <= 5)
+            ADD_FAILURE() << "n=" << n << " offset=" << off << " alias=" << static_cast<int>(alias);
+        }
+      }
+    }
+  });
+}
+
+// Every pair of formats, at lengths 0 to 1000 and unaligned starts, in separate buffers and, where
+// the destination is not wider, in place with the destination at or before the source (the
+// in-place packing of collectives/sparse.cpp).
+TEST(KernelsSimd, ConvertMatchesScalar) {
+  for_each_target([] {
+    Rng rng(14);
+    for (const ColorFormat from : kFormats) {
+      const auto src = random_colour(from, kMaxLen, rng);
+      const std::size_t sb = bytes_per_pixel(from);
+      for (const ColorFormat to : kFormats) {
+        const std::size_t db = bytes_per_pixel(to);
+        int bad = 0;
+        for (std::int64_t n = 0; n <= kMaxLen && bad < 5; ++n) {
+          const std::size_t nb = static_cast<std::size_t>(n);
+          for (const std::size_t off : colour_offsets(from)) {
+            // Separate buffers; the destination offset differs from the source's.
+            Arena ws(nb * sb + 64), wd(nb * db + 64), gs(nb * sb + 64), gd(nb * db + 64);
+            std::memcpy(ws.at(off), src.data(), nb * sb);
+            std::memcpy(gs.at(off), src.data(), nb * sb);
+            const std::size_t doff = (off + db) % (2 * db);
+            scalar::convert_pixels(from, ws.at(off), to, wd.at(doff), n);
+            simd::convert_pixels(from, gs.at(off), to, gd.at(doff), n);
+            if ((!same_window(wd, gd, doff, nb * db) || !same_window(ws, gs, off, nb * sb)) &&
+                ++bad <= 5)
+              ADD_FAILURE() << to_string(from) << " -> " << to_string(to) << " n=" << n
+                            << " offset=" << off;
+            if (db > sb) continue;
+            // In place: destination at the source, and a little before it.
+            for (const std::size_t back : {std::size_t{0}, db, 3 * sb + 1}) {
+              if (back > off + 64) continue;
+              Arena wi(nb * sb + 128), gi(nb * sb + 128);
+              std::memcpy(wi.at(64 + off), src.data(), nb * sb);
+              std::memcpy(gi.at(64 + off), src.data(), nb * sb);
+              scalar::convert_pixels(from, wi.at(64 + off), to, wi.at(64 + off - back), n);
+              simd::convert_pixels(from, gi.at(64 + off), to, gi.at(64 + off - back), n);
+              // Only the destination range is defined after an in-place conversion.
+              if (std::memcmp(wi.at(64 + off - back), gi.at(64 + off - back), nb * db) != 0 &&
+                  ++bad <= 5)
+                ADD_FAILURE() << "in place " << to_string(from) << " -> " << to_string(to)
+                              << " n=" << n << " offset=" << off << " back=" << back;
+            }
+          }
+        }
+      }
+    }
+  });
+}
+
+// The unorm8 steps on their own, against the rules: a million random float bit patterns and the
+// neighbourhood of every rounding boundary (k + 1/2) / 255, and all 256 bytes the other way.
+TEST(KernelsSimd, Unorm8MatchesRules) {
+  std::vector<float> v;
+  Rng rng(15);
+  for (int i = 0; i < 1 << 20; ++i) v.push_back(special_float(rng));
+  for (int k = 0; k <= 256; ++k) {
+    float x = (static_cast<float>(k) - 0.5f) / 255.0f;
+    for (int u = 0; u < 8; ++u) x = std::nextafter(x, -1.0f);
+    for (int u = 0; u < 16; ++u, x = std::nextafter(x, 2.0f)) v.push_back(x);
+  }
+  std::vector<std::uint8_t> bytes(256);
+  for (int i = 0; i < 256; ++i) bytes[static_cast<std::size_t>(i)] = static_cast<std::uint8_t>(i);
+  for_each_target([&] {
+    std::vector<std::uint8_t> got(v.size());
+    simd::floats_to_unorm8(v.data(), got.data(), v.size());
+    int bad = 0;
+    for (std::size_t i = 0; i < v.size(); ++i)
+      if (got[i] != to_unorm8(v[i]) && ++bad <= 5)
+        ADD_FAILURE() << "to_unorm8(" << v[i] << ") = " << int(got[i]) << ", want "
+                      << int(to_unorm8(v[i]));
+    std::vector<float> w(256);
+    simd::unorm8_to_floats(bytes.data(), w.data(), 256);
+    for (std::uint32_t i = 0; i < 256; ++i)
+      ASSERT_EQ(std::bit_cast<std::uint32_t>(w[i]), std::bit_cast<std::uint32_t>(from_unorm8(i)))
+          << i;
+  });
+}
+
+// The public entry points give the scalar bits whichever implementation they use.
+TEST(KernelsSimd, EntryPointsMatchScalar) {
+  Rng rng(16);
+  constexpr std::int64_t n = 4099;
+  for (const ColorFormat fmt : kFormats) {
+    const auto f = random_colour(fmt, n, rng), b = random_colour(fmt, n, rng);
+    const auto zf = random_depth(n, rng), zb = random_depth(n, rng);
+    std::vector<std::uint8_t> c1(f.size()), c2(f.size());
+    std::vector<float> z1(n), z2(n);
+    blend_z(fmt, f.data(), zf.data(), b.data(), zb.data(), c1.data(), z1.data(), n);
+    scalar::blend_z(fmt, f.data(), zf.data(), b.data(), zb.data(), c2.data(), z2.data(), n);
+    EXPECT_EQ(c1, c2) << to_string(fmt);
+    EXPECT_EQ(std::memcmp(z1.data(), z2.data(), 4 * n), 0) << to_string(fmt);
+    blend_over(fmt, f.data(), b.data(), c1.data(), n);
+    scalar::blend_over(fmt, f.data(), b.data(), c2.data(), n);
+    EXPECT_EQ(c1, c2) << to_string(fmt);
+    blend_depth(zf.data(), zb.data(), z1.data(), n);
+    scalar::blend_depth(zf.data(), zb.data(), z2.data(), n);
+    EXPECT_EQ(std::memcmp(z1.data(), z2.data(), 4 * n), 0);
+    for (const ColorFormat to : kFormats) {
+      std::vector<std::uint8_t> d1(n * bytes_per_pixel(to)), d2(d1.size());
+      convert_pixels(fmt, f.data(), to, d1.data(), n);
+      scalar::convert_pixels(fmt, f.data(), to, d2.data(), n);
+      EXPECT_EQ(d1, d2) << to_string(fmt) << " -> " << to_string(to);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace numacomp
