@@ -48,6 +48,8 @@ struct Options {
   std::vector<double> active{1.0};  // one value for every rank, or one per rank
   std::string scene;                // scale1 | scale2: the seed paper's per-GPU active ratios
   std::vector<std::string> encodings{"dense,sparse"};
+  std::vector<std::string> inputs{"copy"};  // copy | framebuffer (lent), a list
+  std::string pattern = "rows";
   int root = 0;
   std::uint32_t seed = 1;
   std::string json;
@@ -59,6 +61,7 @@ struct Variant {
   Encoding encoding = Encoding::dense;
   Strategy strategy;
   ColorFormat precision = ColorFormat::rgba32f;
+  bool lent = false;  // the input is drawn into comp->framebuffer() before every frame
   std::unique_ptr<Compositor> comp;
   // The images in the variant's own format, as a renderer producing that format would hand them
   // over, so the time is compositing rather than format conversion.
@@ -69,7 +72,7 @@ struct Variant {
   std::string label() const {
     return (show_mode ? std::string(to_string(comp->options().mode)) + " " : std::string()) +
            std::string(comp->transport_name()) + " " + std::string(to_string(encoding)) + " " +
-           strategy.to_string() + " " + std::string(to_string(precision));
+           strategy.to_string() + " " + std::string(to_string(precision)) + (lent ? " fb" : "");
   }
 };
 
@@ -96,7 +99,13 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
   std::vector<ColorFormat> precisions;
   std::vector<std::string> transports;
   std::vector<Encoding> encodings;
+  std::vector<bool> lent;
   agree(comm, [&] {
+    for (const std::string& i : split_list(opt.inputs, "--input")) {
+      if (i != "copy" && i != "framebuffer")
+        throw Error("unknown input '" + i + "' in --input (expected copy or framebuffer)");
+      lent.push_back(i == "framebuffer");
+    }
     for (const std::string& e : split_list(opt.encodings, "--encoding"))
       encodings.push_back(parse_encoding(e));
     for (const std::string& t : split_list(opt.transports, "--transport")) {
@@ -115,25 +124,27 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
   for (const std::string& t : transports)
     for (Encoding e : encodings)
       for (const Strategy& s : strategies) {
-        for (ColorFormat p : precisions) {
-          Variant v;
-          v.show_mode = show_mode;
-          v.strategy = s;
-          v.encoding = e;
-          v.precision = p;
-          CompositeOptions co;
-          co.mode = mode;
-          co.precision = p;
-          co.strategy = s;
-          co.root = opt.root;
-          co.transport = t;
-          co.encoding = e;
-          v.comp = std::make_unique<Compositor>(comm, opt.width, opt.height, co);
-          v.input = Image(ImageDesc{opt.width, opt.height, p, mode != Mode::over});
-          convert(image, v.input.view());
-          if (comm_rank(comm) == opt.root) v.output = Image(v.input.desc());
-          variants.push_back(std::move(v));
-        }
+        for (ColorFormat p : precisions)
+          for (bool fb : lent) {
+            Variant v;
+            v.show_mode = show_mode;
+            v.lent = fb;
+            v.strategy = s;
+            v.encoding = e;
+            v.precision = p;
+            CompositeOptions co;
+            co.mode = mode;
+            co.precision = p;
+            co.strategy = s;
+            co.root = opt.root;
+            co.transport = t;
+            co.encoding = e;
+            v.comp = std::make_unique<Compositor>(comm, opt.width, opt.height, co);
+            v.input = Image(ImageDesc{opt.width, opt.height, p, mode != Mode::over});
+            convert(image, v.input.view());
+            if (comm_rank(comm) == opt.root) v.output = Image(v.input.desc());
+            variants.push_back(std::move(v));
+          }
       }
   return variants;
 }
@@ -141,9 +152,19 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
 // Times one frame of one variant: all ranks start together, and the result is reduced over ranks
 // (max time, total bytes). Collective.
 FrameStats measure(Variant& v) {
+  ConstImageView in = v.input;
+  if (v.lent) {  // the renderer's part, not timed: it draws into the lent framebuffer
+    const ImageView fb = v.comp->framebuffer();
+    const ConstImageView src = v.input;
+    if (fb.color() && src.color())
+      std::memcpy(fb.color(), src.color(), static_cast<std::size_t>(src.desc().color_bytes()));
+    if (fb.depth() && src.depth())
+      std::memcpy(fb.depth(), src.depth(), static_cast<std::size_t>(src.desc().depth_bytes()));
+    in = fb;
+  }
   MPI_Barrier(v.comp->comm());
   const ImageView out = v.output.desc().pixels() > 0 ? v.output.view() : ImageView{};
-  return reduce_stats(v.comp->comm(), v.comp->composite(v.input, out));
+  return reduce_stats(v.comp->comm(), v.comp->composite(in, out));
 }
 
 // Waits in a barrier without spinning: ranks that share cores with one that is being timed must
@@ -211,6 +232,7 @@ FrameTraffic variant_traffic(const Variant& v, const std::vector<double>& active
   o.output_depth = v.input.desc().depth;
   o.gather = c.options().gather;
   o.root = c.options().root;
+  o.lent = v.lent;
   return frame_traffic(c.plan(), active, o);
 }
 
@@ -264,10 +286,11 @@ void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
   for (const std::string& m : split_list(opt.modes, "--mode"))
     modes += (modes.empty() ? "" : ",") + m;
   std::printf(
-      "numacomp bench: %d ranks, %lldx%lld, %s mode, active %s%s%s, %d frame(s) after %d warmup\n",
+      "numacomp bench: %d ranks, %lldx%lld, %s mode, active %s%s%s (%s), %d frame(s) after %d "
+      "warmup\n",
       ranks, static_cast<long long>(opt.width), static_cast<long long>(opt.height), modes.c_str(),
       join_fractions(active).c_str(), opt.scene.empty() ? "" : " scene ", opt.scene.c_str(),
-      opt.frames, opt.warmup);
+      opt.pattern.c_str(), opt.frames, opt.warmup);
   constexpr double kGiB = 1024.0 * 1024 * 1024;
   if (bw.single > 0)
     std::printf(
@@ -302,6 +325,7 @@ void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
     j["gather_ms_min"] = minimum(s.gather_ms);
     j["ratio"] = ratio;
     j["frame_ms"] = s.frame_median();
+    j["input"] = v.lent ? "framebuffer" : "copy";
     j["touched_bytes"] = v.traffic.total();
     j["touched_max_rank_bytes"] = v.traffic.max_rank();
     if (b.ms() > 0) {  // null without a measured bandwidth
@@ -319,10 +343,10 @@ void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
     const nlohmann::json jbw{{"copy_bytes", static_cast<std::uint64_t>(opt.copy_mib) << 20},
                              {"single_bytes_per_s", bw.single},
                              {"aggregate_bytes_per_s", bw.aggregate}};
-    nlohmann::json j{{"ranks", ranks},       {"width", opt.width}, {"height", opt.height},
-                     {"mode", modes},        {"active", active},   {"frames", opt.frames},
-                     {"warmup", opt.warmup}, {"seed", opt.seed},   {"bandwidth", jbw},
-                     {"variants", jv}};
+    nlohmann::json j{{"ranks", ranks},       {"width", opt.width},   {"height", opt.height},
+                     {"mode", modes},        {"active", active},     {"pattern", opt.pattern},
+                     {"frames", opt.frames}, {"warmup", opt.warmup}, {"seed", opt.seed},
+                     {"bandwidth", jbw},     {"variants", jv}};
     write_json_atomically(opt.json, j);
   }
 }
@@ -410,7 +434,7 @@ int run(const Options& opt) {
     Image input;
     agree(comm, [&] {
       input = synthetic_part(opt.width, opt.height, mode, active[static_cast<std::size_t>(rank)],
-                             rank, ranks, opt.seed);
+                             rank, ranks, opt.seed, parse_pattern(opt.pattern));
     });
     for (Variant& v : make_variants(comm, opt, mode, input, modes.size() > 1)) {
       v.traffic = variant_traffic(v, active);
@@ -477,6 +501,15 @@ Command register_bench(CLI::App& app) {
   sub->add_option(
          "--encoding", opt->encodings,
          "Comma-separated encodings to compare: dense (every pixel), sparse (active pixels)")
+      ->capture_default_str();
+  sub->add_option("--input", opt->inputs,
+                  "Comma-separated inputs to compare: copy (the caller's buffer), framebuffer "
+                  "(drawn into the Compositor's lent framebuffer first, untimed)")
+      ->capture_default_str();
+  sub->add_option("--pattern", opt->pattern,
+                  "Where --active's pixels lie: rows (one run of rows), rects (four rectangles a "
+                  "rank), random (each pixel independently)")
+      ->check(CLI::IsMember({"rows", "rects", "random"}))
       ->capture_default_str();
   sub->add_option("--root", opt->root, "Rank that gathers the result")->capture_default_str();
   sub->add_option("--copy-mib", opt->copy_mib,

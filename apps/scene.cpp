@@ -222,8 +222,15 @@ Image render_part(const Scene& scene, std::int64_t width, std::int64_t height, i
   return img;
 }
 
+Pattern parse_pattern(std::string_view s) {
+  if (s == "rows") return Pattern::rows;
+  if (s == "rects") return Pattern::rects;
+  if (s == "random") return Pattern::random;
+  throw Error("unknown pattern '" + std::string(s) + "' (expected rows, rects or random)");
+}
+
 Image synthetic_part(std::int64_t width, std::int64_t height, Mode mode, double active, int rank,
-                     int ranks, std::uint32_t seed) {
+                     int ranks, std::uint32_t seed, Pattern pattern) {
   if (width <= 0 || height <= 0)
     throw Error("image size must be positive, got " + std::to_string(width) + "x" +
                 std::to_string(height));
@@ -233,17 +240,42 @@ Image synthetic_part(std::int64_t width, std::int64_t height, Mode mode, double 
   const bool depth = mode != Mode::over;
   Image img(ImageDesc{width, height, ColorFormat::rgba32f, depth});
   const std::int64_t n = width * height;
-  const auto count = std::clamp<std::int64_t>(std::llround(active * static_cast<double>(n)), 0, n);
-  const std::int64_t start = static_cast<std::int64_t>(rank) * n / ranks;
-  for (std::int64_t j = 0; j < count; ++j) {
-    const std::int64_t i = (start + j) % n;
-    const auto u = [&](int c) {
-      return hash01(seed, static_cast<std::uint64_t>(rank), static_cast<std::uint64_t>(4 * i + c));
-    };
+  const auto r64 = static_cast<std::uint64_t>(rank);
+  auto put = [&](std::int64_t i) {
+    const auto u = [&](int c) { return hash01(seed, r64, static_cast<std::uint64_t>(4 * i + c)); };
     const float a = depth ? 1.0f : static_cast<float>(0.25 + 0.75 * u(3));
     img.set(i, {a * static_cast<float>(u(0)), a * static_cast<float>(u(1)),
                 a * static_cast<float>(u(2)), a});
     if (depth) img.set_depth(i, static_cast<float>(1 + u(3)));
+  };
+  switch (pattern) {
+    case Pattern::rows: {
+      const auto count =
+          std::clamp<std::int64_t>(std::llround(active * static_cast<double>(n)), 0, n);
+      const std::int64_t start = static_cast<std::int64_t>(rank) * n / ranks;
+      for (std::int64_t j = 0; j < count; ++j) put((start + j) % n);
+      break;
+    }
+    case Pattern::random:
+      for (std::int64_t i = 0; i < n; ++i)
+        if (hash01(seed ^ 0x5eedu, r64, static_cast<std::uint64_t>(i)) < active) put(i);
+      break;
+    case Pattern::rects: {
+      // Four rectangles of the image's aspect, each a quarter of the area, at places drawn from
+      // (seed, rank); they may overlap each other, so together they cover about `active`.
+      const double side = std::sqrt(active / 4.0);
+      const auto rw = static_cast<std::int64_t>(std::llround(side * static_cast<double>(width)));
+      const auto rh = static_cast<std::int64_t>(std::llround(side * static_cast<double>(height)));
+      for (int q = 0; q < 4; ++q) {
+        const auto ux = hash01(seed ^ 0x7ec7u, r64, static_cast<std::uint64_t>(2 * q));
+        const auto uy = hash01(seed ^ 0x7ec7u, r64, static_cast<std::uint64_t>(2 * q + 1));
+        const auto x0 = static_cast<std::int64_t>(ux * static_cast<double>(width - rw));
+        const auto y0 = static_cast<std::int64_t>(uy * static_cast<double>(height - rh));
+        for (std::int64_t y = y0; y < y0 + rh; ++y)
+          for (std::int64_t x = x0; x < x0 + rw; ++x) put(y * width + x);
+      }
+      break;
+    }
   }
   return img;
 }

@@ -55,12 +55,20 @@ Scene make_scene(Mode mode, int objects, std::uint32_t seed);
 Image render_part(const Scene& scene, std::int64_t width, std::int64_t height, int rank, int ranks,
                   const std::vector<int>& order);
 
-// A synthetic partial image for benchmarks: round(active * width * height) active pixels in one
-// contiguous run of rows (wrapping around), starting at a rank-dependent offset so ranks overlap
+// Where a synthetic partial image's active pixels lie.
+enum class Pattern {
+  rows,    // one contiguous run of rows (wrapping around) at a rank-dependent offset
+  rects,   // four rectangles at rank-dependent places (a renderer's objects), together `active`
+  random,  // each pixel independently with probability `active` (the run-length worst case)
+};
+Pattern parse_pattern(std::string_view s);  // "rows" | "rects" | "random"
+
+// A synthetic partial image for benchmarks: about active * width * height active pixels laid out
+// by `pattern` (rows: exactly round(active * width * height)), placed per rank so ranks overlap
 // only partly; pseudo-random premultiplied colour, alpha in [0.25, 1] (1 in z and depth mode),
 // depth in [1, 2) in z and depth mode. rgba32f, with a depth plane in z and depth mode (depth mode
 // composites that alone). Deterministic in (seed, rank).
 Image synthetic_part(std::int64_t width, std::int64_t height, Mode mode, double active, int rank,
-                     int ranks, std::uint32_t seed);
+                     int ranks, std::uint32_t seed, Pattern pattern = Pattern::rows);
 
 }  // namespace numacomp::apps

@@ -75,9 +75,15 @@ FrameTraffic frame_traffic(const Plan& plan, const std::vector<double>& active,
     return v[static_cast<std::size_t>(r)];
   };
 
+  // z and depth mode need the colour of fragments only (the depth tells where they are), unless
+  // the colour is a float format, whose every value the load checks for NaN and infinity.
+  const std::size_t in_depth_bpp = w.has_depth && o.input_depth ? sizeof(float) : 0;
+  const bool fragments_only = in_depth_bpp > 0 && o.input_color == ColorFormat::rgba8;
   for (int r = 0; r < P; ++r) {
-    at(t.rank, r).input_read = bytes(n, 1.0, in_bpp);
-    at(t.rank, r).load_written = bytes(n, at(a, r), work_bpp);
+    at(t.rank, r).input_read = fragments_only ? bytes(n, 1.0, in_depth_bpp) +
+                                                    bytes(n, at(active, r), in_bpp - in_depth_bpp)
+                                              : bytes(n, 1.0, in_bpp);
+    at(t.rank, r).load_written = o.lent ? 0 : bytes(n, at(a, r), work_bpp);
   }
   // The fold: the receiver blends its partner's whole image into its own.
   for (int r = 0; r < P; ++r) {

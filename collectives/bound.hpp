@@ -5,9 +5,12 @@
 // The model. Every byte is read where it already lies (a memory peer's piece straight from its
 // exposed memory, never through a copy), and every pass reads and writes each pixel once:
 //  - load: a rank reads its whole input once (which pixels are active is only known by reading
-//    them) and writes its working image, the exposed memory its peers read. The caller's buffer
-//    is neither exposed nor to be modified, so this write is part of the data flow; sparse, only
-//    the active pixels need storing (a valid mask names the rest).
+//    them; in z and depth mode the depth says so, and background colour need not be read unless
+//    it is a float format, whose every value is checked for NaN and infinity) and
+//    writes its working image, the exposed memory its peers read. The caller's buffer is neither
+//    exposed nor to be modified, so this write is part of the data flow; sparse, only the active
+//    pixels need storing (a valid mask names the rest). A lent framebuffer (the input drawn into
+//    the working image itself) is read where it lies and not written.
 //  - fold and each round: the rank reads its accumulator (its kept piece of the working image, at
 //    the working precision) and every incoming piece at wire size, and writes the kept piece once.
 //    Sparse, only active pixels are read and written; the result's active pixels are those of any
@@ -74,6 +77,7 @@ struct TrafficOptions {
   bool output_depth = true;
   bool gather = true;  // false: the result stays distributed (each rank writes its own pixels)
   int root = 0;
+  bool lent = false;  // the input is Compositor::framebuffer(): the load writes nothing
 };
 
 // Per rank, the bytes the model above counts. `active` holds each rank's fraction of active

@@ -329,6 +329,23 @@ cli_case(bench.bound.sparse NP 4 WORKDIR ${CLI_WORK}/out.bench.bound.sparse
          JSON ${CLI_WORK}/out.bench.bound.sparse/bench.json
          JSON_EXPECT "#variants=4" variants.3.encoding=sparse variants.3.strategy=direct
                      bandwidth.copy_bytes=8388608)
+# The lent framebuffer beside the copied input: the same frame without the load's write of the
+# working image (2 x 24576 bytes less than bench.bound's 221184). Rectangles of activity.
+cli_case(bench.framebuffer NP 2 WORKDIR ${CLI_WORK}/out.bench.framebuffer
+         CMD ${mpirun2} bench --width 64 --height 48 --frames 2 --warmup 0 --precision rgba8
+             --strategy bswap --encoding dense --input copy,framebuffer --copy-mib 8
+             --json ${CLI_WORK}/out.bench.framebuffer/bench.json
+         EXPECT_OUT_ONCE "shm dense bswap rgba8 fb"
+         JSON ${CLI_WORK}/out.bench.framebuffer/bench.json
+         JSON_EXPECT "#variants=2" variants.0.input=copy variants.1.input=framebuffer
+                     variants.0.touched_bytes=221184 variants.1.touched_bytes=172032)
+cli_case(bench.pattern NP 3 WORKDIR ${CLI_WORK}/out.bench.pattern
+         CMD ${mpirun3} bench --width 40 --height 30 --frames 1 --warmup 0 --active 0.25
+             --pattern rects --encoding sparse --strategy bswap --copy-mib 0
+             --json ${CLI_WORK}/out.bench.pattern/bench.json
+         EXPECT_OUT_ONCE "(rects)"
+         JSON ${CLI_WORK}/out.bench.pattern/bench.json
+         JSON_EXPECT pattern=rects)
 # Without the measurement there is no bound: the table says so, and the JSON has null.
 cli_case(bench.no_bound NP 2 WORKDIR ${CLI_WORK}/out.bench.no_bound
          CMD ${mpirun2} bench --width 32 --height 32 --frames 1 --warmup 0 --strategy bswap

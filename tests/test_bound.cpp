@@ -36,6 +36,26 @@ TEST(Bound, OneRank) {
   EXPECT_EQ(t.max_rank(), 8000u);
 }
 
+TEST(Bound, Rgba8InputReadsTheColourOfFragmentsOnly) {
+  // rgba8 colour holds no NaN to check, so the load reads the depth of all 100 pixels (4 bytes)
+  // and the colour (4 bytes) of the 30 fragments; a float input is read whole.
+  TrafficOptions o = z32();
+  o.input_color = ColorFormat::rgba8;
+  const FrameTraffic t = frame_traffic(make_plan(1, {}, {}, 100), {0.3}, o);
+  EXPECT_EQ(t.rank[0].input_read, 400u + 30u * 4u);
+  EXPECT_EQ(frame_traffic(make_plan(1, {}, {}, 100), {0.3}, z32()).rank[0].input_read, 2000u);
+}
+
+TEST(Bound, LentFramebufferIsNotWrittenByTheLoad) {
+  TrafficOptions o = z32();
+  o.lent = true;
+  const FrameTraffic t = frame_traffic(make_plan(2, {2}, {}, 100), {1.0, 1.0}, o);
+  for (const RankTraffic& r : t.rank) {
+    EXPECT_EQ(r.input_read, 2000u);
+    EXPECT_EQ(r.load_written, 0u);
+  }
+}
+
 TEST(Bound, TwoRanksBinarySwapDense) {
   // Each rank keeps 50 pixels: it reads its own 50 and its partner's 50 (20 bytes each) and
   // writes its 50. The root (rank 0) then reads both results and writes the 100-pixel output.
