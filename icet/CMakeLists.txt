@@ -19,6 +19,7 @@ target_include_directories(numacomp_icet PUBLIC
 # IceTMPI.h includes mpi.h, so MPI is part of the interface. MPI::MPI_CXX (what the package config
 # looks up) carries the same headers and libraries a C program needs.
 target_link_libraries(numacomp_icet PUBLIC MPI::MPI_CXX PRIVATE numacomp)
+add_subdirectory(bench)
 
 set(NUMACOMP_ICET_HEADERS
   include/IceT.h
