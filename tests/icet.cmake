@@ -24,6 +24,10 @@ numacomp_add_mpi_test(icet_blend_float_ordered icet_blend_float ARGS ordered LAB
 numacomp_add_mpi_test(icet_blend_float_unordered icet_blend_float ARGS unordered LABELS icet)
 numacomp_add_mpi_test(icet_features icet_features RANKS 1 3 4 8 LABELS icet)
 numacomp_add_mpi_test(icet_errors icet_errors RANKS 1 3 LABELS icet)
+# The benchmark (icet/bench) at a toy size: both modes, sparse patterns, its own result check.
+numacomp_add_mpi_test(icet_bench_smoke icet_bench RANKS 3 LABELS icet
+                      ARGS --width 64 --height 48 --frames 2 --warmup 1 --mode z,blend
+                           --pattern rects,random)
 
 # Installs numacomp into the build tree and builds tests/icet/consumer/hello_icet.c against it,
 # with CMake (find_package(numacomp), numacomp::icet) and with pkg-config (numacomp-icet), as
