@@ -15,6 +15,6 @@ using Command = std::function<int()>;
 Command register_composite(CLI::App& app);  // apps/composite.cpp
 Command register_render(CLI::App& app);     // apps/render.cpp  (the demo renderer)
 Command register_bench(CLI::App& app);      // apps/bench.cpp
-Command register_topo(CLI::App& app);       // apps/topo.cpp   (topology issue)
+Command register_topo(CLI::App& app);       // apps/topo.cpp   (the machine's topology)
 
 }  // namespace numacomp::apps

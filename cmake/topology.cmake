@@ -1,4 +1,4 @@
-# Topology discovery (hwloc), locality scheduling and the link-traffic simulator (issue 3).
+# Topology discovery (hwloc), locality scheduling and the link-traffic simulator.
 # Included by the root CMakeLists.txt after the numacomp and numacomp_cli targets exist.
 #
 # GPU ranks find their GPU's PCI bus id through the CUDA runtime (cudaDeviceGetPCIBusId), since

@@ -114,8 +114,8 @@ std::vector<int> resolve_k(const Strategy& s, int ranks) {
     case Strategy::Kind::automatic: {
       // Binary swap for powers of two (the seed paper's Theorem 1: optimal on a PCIe tree).
       // Otherwise radix-k over the prime factors, smallest first, while they stay small; a large
-      // prime factor would make one round a wide direct send, so fold to binary swap instead. The
-      // topology issue replaces this rule with the cost model.
+      // prime factor would make one round a wide direct send, so fold to binary swap instead. With
+      // locality, the topology's cost model picks k instead (collectives/schedule.hpp).
       if (is_power_of_two(ranks)) return binary_swap_k(ranks);
       std::vector<int> f;
       int n = ranks;

@@ -1,4 +1,4 @@
-// Radix-k compositing plans as pure data (STYLE.md lesson 1): no MPI, no globals. A plan is
+// Radix-k compositing plans as pure data, checkable in one process: no MPI, no globals. A plan is
 // computed from the number of ranks P, a k-vector and a visibility order, and says for every rank
 // and round its group, the pixel range it holds, and the piece of that range each member keeps.
 //
@@ -71,7 +71,8 @@ struct Plan {
   std::vector<RankPlan> rank;      // indexed by actual rank
 
   int rounds() const { return static_cast<int>(k.size()); }
-  // Human-readable, line-oriented dump; parse_plan reads it back exactly (STYLE.md lesson 2).
+  // Human-readable, line-oriented dump; parse_plan reads it back exactly, so a plan can be diffed
+  // in a test, shown to a user and replayed.
   std::string to_text() const;
   // Checks the invariants every consumer relies on; throws Error describing the first violation.
   void validate() const;

@@ -1,8 +1,9 @@
-// Scheduling by topology (issue 3): the locality order, the bottom-up choice of the k-vector, and
+// Scheduling by topology: the locality order, the bottom-up choice of the k-vector, and
 // a simulator of the bytes a plan pushes through every link of the topology tree. Pure functions
 // of (Topology, Plan), no MPI, so every schedule can be built and checked in one process.
 //
-// Locality is a permutation (STYLE.md lesson 4). A radix-k plan groups adjacent virtual ranks in
+// Locality is a permutation of the ranks, so radix-k plans need no change of their own.
+// A radix-k plan groups adjacent virtual ranks in
 // its first round and ever longer runs later (collectives/plan.hpp). Ordering the ranks as the
 // leaves of the tree, left to right, makes those runs subtrees: round 1 groups are siblings under
 // the lowest switch, later rounds climb the tree, and the rounds crossing hosts (NET) come last,

@@ -1,4 +1,4 @@
-# numacomp's IceT 2.x compatible C API (issue 7): the headers IceT.h and IceTMPI.h and the library
+# numacomp's IceT 2.x compatible C API: the headers IceT.h and IceTMPI.h and the library
 # numacomp::icet, so an IceT code rebuilds against numacomp unchanged. A thin layer: every frame is
 # composited by numacomp's Compositor (collectives/compositor.hpp).
 add_library(numacomp_icet

@@ -23,7 +23,7 @@ namespace numacomp::icet {
 
 // --- errors
 // --------------------------------------------------------------------------------------- Inside
-// the layer errors are exceptions (STYLE.md lesson 8); guarded() at every C entry point turns them
+// the layer errors are exceptions (runtime/error.hpp); guarded() at every C entry point turns them
 // into IceT's error code and a diagnostic, so no exception crosses the C boundary.
 class IcetError : public std::runtime_error {
  public:

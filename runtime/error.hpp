@@ -1,4 +1,4 @@
-// One error model for numacomp (STYLE.md lesson 8): C++ exceptions that carry the rank that saw
+// One error model for all of numacomp: C++ exceptions that carry the rank that saw
 // the problem, and a collective agreement step so that every rank throws the same error before any
 // of them blocks on a peer.
 #pragma once

@@ -1,4 +1,4 @@
-// The machine as numacomp sees it (STYLE.md lesson 3): a small tree read once from hwloc (or from
+// The machine as numacomp sees it, as plain data: a small tree read once from hwloc (or from
 // an hwloc XML file standing for a machine we are not on), with every rank placed on a leaf, and
 // serializable as text so a topology can be diffed, shown (`numacomp topo`) and replayed.
 //
@@ -81,7 +81,7 @@ class Topology {
   PathClass path_class(int rank_a, int rank_b) const;
   PathClass node_path_class(int node_a, int node_b) const;
 
-  // Line-oriented text; from_text reads it back exactly (STYLE.md lesson 2).
+  // Line-oriented text; from_text reads it back exactly, so a topology can be diffed and replayed.
   std::string to_text() const;
   static Topology from_text(std::string_view text);
   // A tree drawing like `lstopo`, with the ranks on each leaf.

@@ -1,4 +1,4 @@
-# numacomp tests. Two tiers (STYLE.md lesson 7): fast one-process tests of plans and kernels, and
+# numacomp tests. Two tiers, so most bugs show fast: one-process tests of plans and kernels, and
 # the same kind of checks under `mpirun -n P --oversubscribe` for several P, all registered in CTest.
 #
 # Other parts of the project add their tests in tests/<part>.cmake fragments (included at the end

@@ -1,4 +1,4 @@
-# Accuracy and numerical stability (issue 6, docs/ACCURACY.md), included by tests/CMakeLists.txt:
+# Accuracy and numerical stability (docs/ACCURACY.md), included by tests/CMakeLists.txt:
 #  - accuracy.units: sanitising checks, mergeable error metrics, the bench's scenes, variants and
 #    plot, and the operators at the extremes, in one process;
 #  - accuracy.extremes.npP: the engine at the extremes (alpha/colour 0 and 1, HDR, denormals,

@@ -1,4 +1,4 @@
-# Tests of numacomp's IceT 2.x compatible API (icet/, issue 7): example programs written in C the
+# Tests of numacomp's IceT 2.x compatible API (icet/): example programs written in C the
 # way IceT applications are, compiled as C against IceT.h and linked with numacomp::icet, each
 # checking the composited tile on the display rank against a serial double reference.
 if(NOT TARGET numacomp_icet)

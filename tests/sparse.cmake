@@ -1,4 +1,4 @@
-# Sparse compositing tests (issue 5, docs/SPARSE.md): the encoding in one process, and every
+# Sparse compositing tests (docs/SPARSE.md): the encoding in one process, and every
 # collective check repeated with sparse images, valid regions, wire formats and interleaving
 # under mpirun, compared bit for bit with dense compositing.
 add_executable(test_sparse_codec ${CMAKE_CURRENT_LIST_DIR}/test_sparse_codec.cpp)

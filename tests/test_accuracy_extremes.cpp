@@ -1,4 +1,4 @@
-// The engine where compositing is numerically fragile (issue 6), under mpirun at P = 1, 2, 3, 4, 5,
+// The engine where compositing is numerically fragile, under mpirun at P = 1, 2, 3, 4, 5,
 // 8, on every strategy valid for P: alpha and colour exactly 0 and 1, HDR colour (65504 in half,
 // 1e30 in float), denormal inputs, out-of-range premultiplied colour, infinite and NaN depth, depth
 // ties and near-ties, 1x1 / 1xN / Nx1 images, and determinism across strategies, transports and

@@ -1,4 +1,4 @@
-// Many thin layers (issue 6): 64 oversubscribed ranks, each one layer of alpha 1/255 or 1e-4, on
+// Many thin layers: 64 oversubscribed ranks, each one layer of alpha 1/255 or 1e-4, on
 // 8x8 and 1x1 images; the accumulated opacity must match the float64 reference within the bound
 // derived below for each format, and 8-bit blending must not drift on generic inputs.
 //

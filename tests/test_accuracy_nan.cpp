@@ -1,4 +1,4 @@
-// NaN and infinite colour or alpha in an input (issue 6), under mpirun at P = 1, 2, 3, 4: the
+// NaN and infinite colour or alpha in an input, under mpirun at P = 1, 2, 3, 4: the
 // composite fails with a numacomp::Error on every rank, the same message naming the (lowest) bad
 // rank and its count of bad pixels, and writes nothing; unless CompositeOptions::sanitize asks
 // for a policy, which then gives the composite of the sanitised inputs (runtime/sanitize.hpp).

@@ -1,4 +1,4 @@
-// Plans in one process (STYLE.md lesson 7, fast tier): every rank's plan for P = 1..16, every
+// Plans in one process (the fast tier of tests, no MPI): every rank's plan for P = 1..16, every
 // ordered factorisation of every P' with P' <= P <= 2 P' (folding included), several visibility
 // orders and pixel counts, checked against the radix-k definition in collectives/plan.hpp by an
 // independent re-derivation, not by Plan::validate() alone.

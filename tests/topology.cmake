@@ -1,4 +1,4 @@
-# Tests of topology discovery, locality scheduling and the link-traffic simulator (issue 3).
+# Tests of topology discovery, locality scheduling and the link-traffic simulator.
 # Included by tests/CMakeLists.txt.
 set(NUMACOMP_TOPOLOGIES_DIR ${CMAKE_CURRENT_LIST_DIR}/topologies)
 

@@ -1,6 +1,6 @@
 // The GPU compositing benchmark behind `numacomp bench --device gpu`: the device engine on
 // synthetic per-rank images in device memory (4 ranks sharing one GPU, 4096x4096 rgba8+depth, is
-// the configuration), against the bytes-moved bound at the GPU's measured copy bandwidth
+// the default configuration), against the bytes-moved bound at the GPU's measured copy bandwidth
 // and against the host-staged path (copy each image to the host, composite with the CPU
 // Compositor, copy the result back). Needs no CUDA headers; exists when NUMACOMP_HAVE_CUDA=1.
 #pragma once
