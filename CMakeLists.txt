@@ -98,6 +98,9 @@ add_library(numacomp
   runtime/metrics.cpp
 )
 add_library(numacomp::numacomp ALIAS numacomp)
+# The headers need C++20 (std::span, defaulted comparisons): consumers get it with the target, and
+# numacomp::io with its link to it. numacomp::icet's headers are C.
+target_compile_features(numacomp PUBLIC cxx_std_20)
 target_compile_options(numacomp PRIVATE $<$<COMPILE_LANGUAGE:CXX>:${NUMACOMP_CXX_FLAGS}>)
 target_include_directories(numacomp PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
