@@ -193,27 +193,6 @@ bool color_nonzero(ColorFormat f, const std::byte* px) {
   return false;
 }
 
-// Whether a pixel is active once canonicalised (any channel other than +0 and -0), without
-// writing it.
-bool color_nonzero_canonical(ColorFormat f, const std::byte* px) {
-  switch (f) {
-    case ColorFormat::rgba8:
-      return color_nonzero(f, px);
-    case ColorFormat::rgba16f: {
-      std::uint64_t v;
-      std::memcpy(&v, px, 8);
-      return (v & 0x7fff7fff7fff7fffull) != 0;
-    }
-    case ColorFormat::rgba32f: {
-      std::uint64_t a, b;
-      std::memcpy(&a, px, 8);
-      std::memcpy(&b, px + 8, 8);
-      return ((a | b) & 0x7fffffff7fffffffull) != 0;
-    }
-  }
-  return false;
-}
-
 // -0 -> +0 in every channel (float formats); returns whether any channel is non-zero.
 bool canonicalise_color(ColorFormat f, std::byte* px) {
   switch (f) {
@@ -222,21 +201,57 @@ bool canonicalise_color(ColorFormat f, std::byte* px) {
     case ColorFormat::rgba16f: {
       std::uint16_t c[4];
       std::memcpy(c, px, 8);
+      bool neg = false;  // stored only when a channel changes: a lent framebuffer stays clean
       for (auto& v : c)
-        if (v == 0x8000u) v = 0;
-      std::memcpy(px, c, 8);
+        if (v == 0x8000u) v = 0, neg = true;
+      if (neg) std::memcpy(px, c, 8);
       return (c[0] | c[1] | c[2] | c[3]) != 0;
     }
     case ColorFormat::rgba32f: {
       std::uint32_t c[4];
       std::memcpy(c, px, 16);
+      bool neg = false;
       for (auto& v : c)
-        if (v == 0x80000000u) v = 0;
-      std::memcpy(px, c, 16);
+        if (v == 0x80000000u) v = 0, neg = true;
+      if (neg) std::memcpy(px, c, 16);
       return (c[0] | c[1] | c[2] | c[3]) != 0;
     }
   }
   return false;
+}
+
+// canonicalise_color over n pixels, the format chosen once: returns how many are active. A pixel
+// is stored only when a channel changes (rare: a sign bit set), so a lent framebuffer stays clean
+// and the loop stays a read.
+std::int64_t canonicalise_colors(ColorFormat f, std::byte* px, std::int64_t n) {
+  std::int64_t active = 0;
+  switch (f) {
+    case ColorFormat::rgba8:
+      for (std::int64_t i = 0; i < n; ++i) {
+        std::uint32_t v;
+        std::memcpy(&v, px + 4 * i, 4);
+        active += v != 0;
+      }
+      return active;
+    case ColorFormat::rgba16f:
+      for (std::int64_t i = 0; i < n; ++i) {
+        std::uint64_t v;
+        std::memcpy(&v, px + 8 * i, 8);
+        active += (v & 0x7fff7fff7fff7fffull) != 0;
+        if (v & 0x8000800080008000ull) canonicalise_color(f, px + 8 * i);
+      }
+      return active;
+    case ColorFormat::rgba32f:
+      for (std::int64_t i = 0; i < n; ++i) {
+        std::uint64_t a, b;
+        std::memcpy(&a, px + 16 * i, 8);
+        std::memcpy(&b, px + 16 * i + 8, 8);
+        active += ((a | b) & 0x7fffffff7fffffffull) != 0;
+        if ((a | b) & 0x8000000080000000ull) canonicalise_color(f, px + 16 * i);
+      }
+      return active;
+  }
+  return active;
 }
 
 // Activity of 64 working pixels at a time: bit j of the result says whether pixel i + j is active
@@ -464,6 +479,62 @@ void walk(const PieceView& in, Range r, F&& f, G&& g) {
 
 namespace {
 
+// Over mode's look at a chunk of working-format colour before it is loaded: whether any channel
+// is other than +0 and -0 (else the chunk is background, and nothing is written), and whether any
+// is NaN or infinite (float formats). One flat pass over the channel words, which vectorises.
+template <class W, W kAbs, W kInf>
+void scan_words(const std::byte* in, std::size_t words, bool& any, bool& bad) {
+  W o = 0, b = 0;
+  for (std::size_t j = 0; j < words; ++j) {
+    W v;
+    std::memcpy(&v, in + j * sizeof(W), sizeof v);
+    const W a = static_cast<W>(v & kAbs);
+    o |= a;
+    if constexpr (kInf != 0) b |= static_cast<W>(a >= kInf);
+  }
+  any = o != 0;
+  bad = b != 0;
+}
+
+void scan_over(ColorFormat f, const std::byte* in, std::int64_t m, bool& any, bool& bad) {
+  const auto n = static_cast<std::size_t>(m);
+  switch (f) {
+    case ColorFormat::rgba8:
+      return scan_words<std::uint32_t, 0xffffffffu, 0>(in, n, any, bad);
+    case ColorFormat::rgba16f:
+      return scan_words<std::uint16_t, 0x7fffu, 0x7c00u>(in, 4 * n, any, bad);
+    case ColorFormat::rgba32f:
+      return scan_words<std::uint32_t, 0x7fffffffu, 0x7f800000u>(in, 4 * n, any, bad);
+  }
+}
+
+// Zeroes the colour of the pixels of a chunk whose depth code is +infinity, as channel words and
+// without branches (a select per word vectorises; noisy chunks make branches mispredict).
+template <class W, int N>
+void clear_words(std::byte* c, const float* code, std::int64_t m) {
+  for (std::int64_t i = 0; i < m; ++i) {
+    const W keep = code[i] < kEmptyDepth ? ~W{0} : W{0};
+    for (int j = 0; j < N; ++j) {
+      W v;
+      std::memcpy(&v, c + (static_cast<std::size_t>(i) * N + j) * sizeof(W), sizeof v);
+      v &= keep;
+      std::memcpy(c + (static_cast<std::size_t>(i) * N + j) * sizeof(W), &v, sizeof v);
+    }
+  }
+}
+void clear_background(std::byte* c, std::size_t bpp, const float* code, std::int64_t m) {
+  switch (bpp) {
+    case 4:
+      return clear_words<std::uint32_t, 1>(c, code, m);
+    case 8:
+      return clear_words<std::uint64_t, 1>(c, code, m);
+    case 16:
+      return clear_words<std::uint64_t, 2>(c, code, m);
+  }
+  for (std::int64_t i = 0; i < m; ++i)
+    if (!(code[i] < kEmptyDepth)) std::memset(c + static_cast<std::size_t>(i) * bpp, 0, bpp);
+}
+
 // One implementation of load_pixels (valid == nullptr: every pixel written canonical) and
 // load_active (valid given: background stretches skipped).
 LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
@@ -505,83 +576,57 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   };
   for (std::int64_t k = 0; k < n; k += kChunk) {
     const std::int64_t m = std::min(kChunk, n - k);
-    if (check && !st.nonfinite) st.nonfinite = any_nonfinite(src, w.color, s + k, s + k + m);
+    // Over mode reading the working format checks in its own scan of the chunk (below).
+    const bool scans_itself = w.mode == Mode::over && sf == w.work && w.color == w.work;
+    if (check && !st.nonfinite && !scans_itself)
+      st.nonfinite = any_nonfinite(src, w.color, s + k, s + k + m);
     std::byte* c = w.has_color ? p.color + static_cast<std::size_t>(d + k) * bpp : nullptr;
     if (w.mode == Mode::over) {
       if (!valid) {
         colour(k, 0, m);
-        for (std::int64_t i = 0; i < m; ++i)
-          st.active += canonicalise_color(w.work, c + static_cast<std::size_t>(i) * bpp);
+        st.active += canonicalise_colors(w.work, c, m);
         continue;
       }
-      // Which pixels carry colour, from the canonical working colour: read from the input where it
-      // is in the working format already, else converted into a chunk buffer first.
-      const bool direct = sf == w.work && w.color == w.work;
-      const std::byte* cc = direct ? src.color() + static_cast<std::size_t>(s + k) * sbpp : tmp;
-      if (!direct) {
-        if (w.color == w.work) {
-          convert_colors(sf, src.color() + static_cast<std::size_t>(s + k) * sbpp, w.work, tmp, m);
-        } else {
-          alignas(16) std::byte wire[kChunk * sizeof(Rgba32f)];
-          convert_colors(sf, src.color() + static_cast<std::size_t>(s + k) * sbpp, w.color, wire,
-                         m);
-          convert_colors(w.color, wire, w.work, tmp, m);
-        }
+      // Input in the working format: a chunk without colour is background and is skipped (the
+      // scan is also its finite check). Otherwise the chunk loads whole, canonical, as above.
+      if (sf == w.work && w.color == w.work) {
+        bool any = false, bad = false;
+        scan_over(sf, src.color() + static_cast<std::size_t>(s + k) * sbpp, m, any, bad);
+        if (check && bad) st.nonfinite = true;
+        if (!any) continue;
       }
-      bool on[kChunk];
-      std::int64_t active = 0, stretches = 0;
-      for (std::int64_t i = 0; i < m; ++i) {
-        on[i] = color_nonzero_canonical(w.work, cc + static_cast<std::size_t>(i) * bpp);
-        active += on[i];
-        stretches += on[i] && (i == 0 || !on[i - 1]);
-      }
-      st.active += active;
-      auto place = [&](std::int64_t i, std::int64_t e) {
-        std::byte* dst = c + static_cast<std::size_t>(i) * bpp;
-        if (!(direct && same_color))
-          std::memmove(dst, cc + static_cast<std::size_t>(i) * bpp,
-                       static_cast<std::size_t>(e - i) * bpp);
-        for (std::int64_t j = i; j < e; ++j)
-          canonicalise_color(w.work, c + static_cast<std::size_t>(j) * bpp);
-      };
-      if (active == 0 || stretches <= 8) {
-        for (std::int64_t i = 0; i < m;) {
-          if (!on[i]) {
-            ++i;
-            continue;
-          }
-          std::int64_t e = i;
-          while (e < m && on[e]) ++e;
-          place(i, e);
-          valid->set(d + k + i, d + k + e);
-          i = e;
-        }
-      } else {
-        place(0, m);
-        valid->set(d + k, d + k + m);
-      }
+      colour(k, 0, m);
+      st.active += canonicalise_colors(w.work, c, m);
+      valid->set(d + k, d + k + m);
       continue;
     }
     // z and depth mode: the depth codes first, which say where the fragments are.
     const float* zin = src.depth() ? src.depth() + s + k : nullptr;
-    std::int64_t active = 0, stretches = 0;
-    bool prev = false;
-    for (std::int64_t i = 0; i < m; ++i) {
-      float v = zin ? zin[i] : kEmptyDepth;
-      if (!(v < far)) v = kEmptyDepth;  // NaN depth, or depth at the far plane: no fragment
-      if (codec.quantised() && v != kEmptyDepth) {
-        if (!(v >= codec.near && v <= codec.far))
-          throw Error("input pixel " + std::to_string(s + k + i) + " has depth " +
-                      std::to_string(v) + ", outside the stated depth range [" +
-                      std::to_string(codec.near) + ", " + std::to_string(codec.far) + "] that " +
-                      std::string(to_string(codec.wire)) + " wire depth quantises");
-        v = codec.encode(v);
+    if (!zin) {
+      std::fill_n(code, m, kEmptyDepth);
+    } else if (!codec.quantised()) {
+      for (std::int64_t i = 0; i < m; ++i)  // NaN depth, or depth at the far plane: no fragment
+        code[i] = zin[i] < far ? zin[i] : kEmptyDepth;
+    } else {
+      for (std::int64_t i = 0; i < m; ++i) {
+        float v = zin[i] < far ? zin[i] : kEmptyDepth;
+        if (v != kEmptyDepth) {
+          if (!(v >= codec.near && v <= codec.far))
+            throw Error("input pixel " + std::to_string(s + k + i) + " has depth " +
+                        std::to_string(v) + ", outside the stated depth range [" +
+                        std::to_string(codec.near) + ", " + std::to_string(codec.far) + "] that " +
+                        std::string(to_string(codec.wire)) + " wire depth quantises");
+          v = codec.encode(v);
+        }
+        code[i] = v;
       }
-      code[i] = v;
-      const bool on = v < kEmptyDepth;
+    }
+    // Fragments, and stretches of them (a fragment after background), without a carried state.
+    std::int64_t active = code[0] < kEmptyDepth, stretches = active;
+    for (std::int64_t i = 1; i < m; ++i) {
+      const bool on = code[i] < kEmptyDepth;
       active += on;
-      stretches += on && !prev;
-      prev = on;
+      stretches += on && !(code[i - 1] < kEmptyDepth);
     }
     st.active += active;
     float* z = p.depth + d + k;
@@ -611,16 +656,14 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
       }
       continue;
     }
-    // Every pixel of the chunk, canonical.
+    // Every pixel of the chunk, canonical: the colour of a pixel without a fragment is zero.
     std::memcpy(z, code, static_cast<std::size_t>(m) * sizeof(float));
     if (c) {
       colour(k, 0, m);
-      for (std::int64_t i = 0; i < m; ++i) {
-        if (code[i] == kEmptyDepth)
-          std::memset(c + static_cast<std::size_t>(i) * bpp, 0, bpp);  // no fragment
-        else
-          check_opaque(k, i);
-      }
+      clear_background(c, bpp, code, m);
+      if (opaque)
+        for (std::int64_t i = 0; i < m; ++i)
+          if (code[i] < kEmptyDepth) check_opaque(k, i);
     }
     if (valid) valid->set(d + k, d + k + m);
   }
