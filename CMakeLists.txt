@@ -23,6 +23,8 @@ find_package(Threads REQUIRED)
 # Google Highway: the vectorised kernels (runtime/kernels_simd.cpp), compiled for every instruction
 # set it targets and chosen at run time.
 find_package(hwy REQUIRED)
+# Threads inside a rank (the compositor splits large loads, blends and gathers); GCC's libgomp.
+find_package(OpenMP REQUIRED COMPONENTS CXX)
 
 # Imath's half. Debian and most distributions ship it (with OpenEXR 3). Where only the headers are
 # available (the GPU machine carries them), use them without the library's lookup table.
@@ -107,7 +109,7 @@ target_include_directories(numacomp PUBLIC
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/numacomp>)
 # Only the MPI C API is used; Open MPI's deprecated C++ bindings would only add warnings.
 target_compile_definitions(numacomp PUBLIC OMPI_SKIP_MPICXX=1 MPICH_SKIP_MPICXX=1)
-target_link_libraries(numacomp PRIVATE hwy::hwy)
+target_link_libraries(numacomp PRIVATE hwy::hwy OpenMP::OpenMP_CXX)
 target_link_libraries(numacomp PUBLIC MPI::MPI_CXX PkgConfig::HWLOC Threads::Threads
                                       $<BUILD_INTERFACE:${NUMACOMP_IMATH_TARGET}>)
 if(Imath_FOUND)

@@ -54,6 +54,7 @@ struct Options {
   std::uint32_t seed = 1;
   std::string json;
   int copy_mib = 64;  // per rank, to measure the copy bandwidth; 0 skips it (no bound)
+  int threads = 0;    // per rank; 0: NUMACOMP_THREADS, else the cores each rank has
 };
 
 struct Variant {
@@ -139,6 +140,7 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
             co.root = opt.root;
             co.transport = t;
             co.encoding = e;
+            co.threads = opt.threads;
             v.comp = std::make_unique<Compositor>(comm, opt.width, opt.height, co);
             v.input = Image(ImageDesc{opt.width, opt.height, p, mode != Mode::over});
             convert(image, v.input.view());
@@ -299,6 +301,8 @@ void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
         opt.copy_mib, bw.single / kGiB, ranks, bw.aggregate / kGiB);
   else
     std::printf("  copy bandwidth not measured (--copy-mib 0): no bound\n");
+  if (!variants.empty())
+    std::printf("  threads per rank: %d (the root's)\n", variants.front().comp->threads());
   std::printf("  times are the max over ranks of one frame; median and min over frames\n");
   std::printf(
       "  touched: bytes a frame must read and write, all ranks (model, collectives/bound.hpp)\n");
@@ -343,10 +347,18 @@ void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
     const nlohmann::json jbw{{"copy_bytes", static_cast<std::uint64_t>(opt.copy_mib) << 20},
                              {"single_bytes_per_s", bw.single},
                              {"aggregate_bytes_per_s", bw.aggregate}};
-    nlohmann::json j{{"ranks", ranks},       {"width", opt.width},   {"height", opt.height},
-                     {"mode", modes},        {"active", active},     {"pattern", opt.pattern},
-                     {"frames", opt.frames}, {"warmup", opt.warmup}, {"seed", opt.seed},
-                     {"bandwidth", jbw},     {"variants", jv}};
+    nlohmann::json j{{"ranks", ranks},
+                     {"width", opt.width},
+                     {"height", opt.height},
+                     {"mode", modes},
+                     {"active", active},
+                     {"pattern", opt.pattern},
+                     {"frames", opt.frames},
+                     {"warmup", opt.warmup},
+                     {"seed", opt.seed},
+                     {"threads", variants.empty() ? 0 : variants.front().comp->threads()},
+                     {"bandwidth", jbw},
+                     {"variants", jv}};
     write_json_atomically(opt.json, j);
   }
 }
@@ -515,6 +527,11 @@ Command register_bench(CLI::App& app) {
   sub->add_option("--copy-mib", opt->copy_mib,
                   "MiB each rank copies to measure the copy bandwidth of the bound (0: no bound)")
       ->check(CLI::Range(0, 4096))
+      ->capture_default_str();
+  sub->add_option("--threads", opt->threads,
+                  "Threads each rank composites with (0: NUMACOMP_THREADS, else the cores of its "
+                  "CPU binding shared among the ranks bound to them; 1 when oversubscribed)")
+      ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   sub->add_option("--seed", opt->seed, "Seed of the synthetic images")->capture_default_str();
   sub->add_option("--json", opt->json, "Write the results as JSON to this file (root)");

@@ -44,6 +44,7 @@ struct CompositeFlags {
   bool locality = false;
   std::string topology;  // hwloc XML or `numacomp topo --save` file; empty: NUMACOMP_TOPOLOGY
   std::string device = "cpu";
+  int threads = 0;  // 0: NUMACOMP_THREADS, else the cores each rank has
 };
 
 inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::string& mode_help) {
@@ -90,6 +91,11 @@ inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::str
                 "z mode: every fragment is opaque, so colour travels without alpha");
   sub->add_flag("--interleave", f.interleave,
                 "Deal image rows round-robin over ranks so clustered active pixels balance");
+  sub->add_option("--threads", f.threads,
+                  "Threads each rank composites with (0: NUMACOMP_THREADS, else the cores of its "
+                  "CPU binding shared among the ranks bound to them; 1 when oversubscribed)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   sub->add_option("--sanitize", f.sanitize,
                   "NaN/infinite colour in an input: off (an error), zero (replace values), empty "
                   "(drop the pixel)")
@@ -148,6 +154,7 @@ inline CompositeOptions resolve_composite_flags(MPI_Comm comm, const CompositeFl
     o.opaque = f.opaque;
     o.interleave = f.interleave;
     o.sanitize = parse_sanitize(f.sanitize);
+    o.threads = f.threads;
     o.locality = f.locality || !f.topology.empty();
     o.topology_file = f.topology;
     if (f.transport == "cuda" && f.device == "cpu")

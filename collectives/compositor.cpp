@@ -5,10 +5,12 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <exception>
 
 #include "collectives/schedule.hpp"
 #include "runtime/config.hpp"
 #include "runtime/error.hpp"
+#include "runtime/hosts.hpp"
 #include "runtime/topology.hpp"
 
 namespace numacomp {
@@ -55,6 +57,9 @@ int round_tag(int r) {
   return 8 + 4 * r;
 }
 enum Part { kHeader = 0, kRuns = 1, kColor = 2, kDepth = 3 };
+
+// Regions below this many pixels stay on one thread: a parallel region costs microseconds.
+constexpr std::int64_t kParallelPixels = 1 << 16;
 
 double now_ms() {
   return std::chrono::duration<double, std::milli>(
@@ -187,6 +192,7 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
     MPI_Comm_free(&comm_);
     throw;
   }
+  threads_ = compositing_threads(comm_, opts_.threads > 0 ? opts_.threads : env.threads);
   mapped_ = transport_->maps_any_memory();
   // The end-of-frame barrier is collective: every rank takes part when any rank maps a peer (with
   // several hosts some ranks map nobody, yet their partners on other hosts still wait in it).
@@ -332,17 +338,48 @@ std::int64_t Compositor::load_input(const ConstImageView& input, const Rect& val
   // there is some, require_finite names it (a second look, on the error path only). It is also
   // the error reported first when the data breaks another promise (opacity, depth range).
   const bool check = opts_.sanitize == Sanitize::off;
+  // Rows, and pieces of long rows, are independent loads; large regions are shared among the
+  // threads. An error in any of them makes the load run again in order, so the error reported
+  // is always the first, as with one thread.
+  constexpr std::int64_t kSegment = 1 << 14;
+  const std::int64_t segs = (valid.w + kSegment - 1) / kSegment, items = valid.h * segs;
+  auto load_item = [&](std::int64_t it, bool& nonfinite) {
+    const std::int64_t y = valid.y + it / segs, x0 = (it % segs) * kSegment;
+    const std::int64_t len = std::min(kSegment, valid.w - x0);
+    const std::int64_t row = row_of_.empty() ? y : row_of_[static_cast<std::size_t>(y)];
+    const std::int64_t src = (full ? y * width_ + valid.x : (y - valid.y) * valid.w) + x0;
+    const LoadStats st =
+        load_active(wire_, codec_, opts_.opaque, input, src, planes_, row * width_ + valid.x + x0,
+                    len, valid_, check, opts_.far_depth);
+    nonfinite = nonfinite || st.nonfinite;
+    return st.active;
+  };
+  auto serial = [&](bool& nonfinite) {
+    std::int64_t active = 0;
+    for (std::int64_t it = 0; it < items; ++it) active += load_item(it, nonfinite);
+    return active;
+  };
   std::int64_t active = 0;
   bool nonfinite = false;
   try {
-    for (std::int64_t y = valid.y; y < valid.y + valid.h; ++y) {
-      const std::int64_t row = row_of_.empty() ? y : row_of_[static_cast<std::size_t>(y)];
-      const std::int64_t src = full ? y * width_ + valid.x : (y - valid.y) * valid.w;
-      const LoadStats st =
-          load_active(wire_, codec_, opts_.opaque, input, src, planes_, row * width_ + valid.x,
-                      valid.w, valid_, check, opts_.far_depth);
-      active += st.active;
-      nonfinite = nonfinite || st.nonfinite;
+    if (threads_ > 1 && valid.w * valid.h >= kParallelPixels && items > 1) {
+      bool failed = false;
+#pragma omp parallel for num_threads(threads_) schedule(static) reduction(+ : active) \
+    reduction(|| : nonfinite, failed)
+      for (std::int64_t it = 0; it < items; ++it) {
+        try {
+          active += load_item(it, nonfinite);
+        } catch (...) {
+          failed = true;
+        }
+      }
+      if (failed) {
+        valid_.reset(width_ * height_);
+        nonfinite = false;
+        active = serial(nonfinite);
+      }
+    } else {
+      active = serial(nonfinite);
     }
   } catch (const Error&) {
     if (check && wire_.has_color) require_finite(input, wire_.color, valid);
@@ -407,6 +444,63 @@ PieceView Compositor::peer_piece(int peer, int slot, Range x, const WireFormat& 
   return piece_at(w, h, peer_planes(peer), x, peer_runs(peer) + x.begin, true);
 }
 
+// --- threads --------------------------------------------------------------------------------
+
+// Calls f(part) for parts of range r: one per thread, in parallel, when r is large, else r
+// whole. Part borders fall on multiples of 64 pixels, so threads rarely share a word of the valid
+// mask. The first exception of a part is rethrown once all parts are done.
+template <class F>
+void Compositor::for_ranges(Range r, F&& f) {
+  if (threads_ <= 1 || r.size() < kParallelPixels) return f(r);
+  const std::int64_t step = (r.size() / threads_ + 63) / 64 * 64;
+  const int parts = static_cast<int>((r.size() + step - 1) / step);
+  std::exception_ptr error;
+#pragma omp parallel for num_threads(threads_) schedule(static)
+  for (int i = 0; i < parts; ++i) {
+    try {
+      f(Range{r.begin + i * step, std::min(r.end, r.begin + (i + 1) * step)});
+    } catch (...) {
+#pragma omp critical(numacomp_part_error)
+      if (!error) error = std::current_exception();
+    }
+  }
+  if (error) std::rethrow_exception(error);
+}
+
+// Calls f(part, range) for parts of piece v over r: a dense piece split as for_ranges splits r
+// (its pixels are contiguous on the wire, and every pixel is blended or decoded on its own, so the
+// bytes do not depend on the split), a sparse one whole.
+template <class F>
+void Compositor::for_parts(const WireFormat& w, const PieceView& v, Range r, F&& f) {
+  if (!v.h.dense) return f(v, r);
+  const std::size_t cb = w.color_bytes(), db = w.depth_bytes();
+  for_ranges(r, [&](Range x) {
+    const std::size_t off = static_cast<std::size_t>(x.begin - r.begin);
+    PieceView part = v;
+    part.h = PieceHeader::dense_of(x.size());
+    if (v.color) part.color = v.color + off * cb;
+    if (v.depth) part.depth = v.depth + off * db;
+    f(part, x);
+  });
+}
+
+std::int64_t Compositor::blend(const PieceView& v, Range r, bool incoming_front) {
+  std::int64_t blended = 0;
+  for_parts(wire_, v, r, [&](const PieceView& part, Range x) {
+    const std::int64_t n = blend_piece(wire_, part, planes_, valid_, x, incoming_front);
+#pragma omp atomic
+    blended += n;
+  });
+  return blended;
+}
+
+void Compositor::decode(const WireFormat& g, const PieceView& v, Range r, const ImageView& out,
+                        bool with_depth) {
+  for_parts(g, v, r, [&](const PieceView& part, Range x) {
+    decode_piece(g, codec_, part, x, out, rows_, with_depth);
+  });
+}
+
 // --- fold and rounds ---------------------------------------------------------------------------
 
 void Compositor::run_fold() {
@@ -445,7 +539,7 @@ void Compositor::run_fold() {
     v = PieceView{h, reinterpret_cast<const RunWord*>(buf + l.runs), buf + l.color, buf + l.depth};
   }
   // The receiver is in front of its fold partner.
-  blended_ += static_cast<std::uint64_t>(blend_piece(wire_, v, planes_, valid_, all, false));
+  blended_ += static_cast<std::uint64_t>(blend(v, all, false));
   transport_->wait_all();
 }
 
@@ -514,8 +608,7 @@ void Compositor::run_round(int r) {
       v = PieceView{h, reinterpret_cast<const RunWord*>(buf + l.runs), buf + l.color,
                     buf + l.depth};
     }
-    blended_ +=
-        static_cast<std::uint64_t>(blend_piece(wire_, v, planes_, valid_, mine, m < rd.position));
+    blended_ += static_cast<std::uint64_t>(blend(v, mine, m < rd.position));
   };
   if (!mine.empty()) {
     for (int m = rd.position - 1; m >= 0; --m) take(m);
@@ -611,12 +704,12 @@ void Compositor::gather(const ImageView& output) {
   const Range own = owned();
   if (!own.empty()) {
     const PieceHeader h = encode_piece(g, planes_, valid_, own, runs_, Encoding::dense);
-    decode_piece(g, codec_, piece_at(g, h, planes_, own, nullptr), own, output, rows_, with_depth);
+    decode(g, piece_at(g, h, planes_, own, nullptr), own, output, with_depth);
   }
   for (int r : plan_.virtual_ranks) {
     const Range x = result_of(r);
     if (r == rank_ || x.empty() || !transport_->maps_memory(r)) continue;
-    decode_piece(g, codec_, peer_piece(r, gs, x, g, stage_gather()), x, output, rows_, with_depth);
+    decode(g, peer_piece(r, gs, x, g, stage_gather()), x, output, with_depth);
   }
   if (sparse)
     for (int r : plan_.virtual_ranks) {
@@ -630,9 +723,8 @@ void Compositor::gather(const ImageView& output) {
     if (!message_peer(r) || (output_as_wire && in_headers_[static_cast<std::size_t>(r)].dense))
       continue;  // received straight into the output
     const Range x = result_of(r);
-    decode_piece(g, codec_,
-                 piece_at(g, in_headers_[static_cast<std::size_t>(r)], planes_, x, runs_ + x.begin),
-                 x, output, rows_, with_depth);
+    decode(g, piece_at(g, in_headers_[static_cast<std::size_t>(r)], planes_, x, runs_ + x.begin), x,
+           output, with_depth);
   }
   if (output.desc().depth && !with_depth)
     std::fill_n(output.depth(), output.desc().pixels(), kEmptyDepth);
@@ -677,9 +769,13 @@ void Compositor::gather_dense(const ImageView& output, bool with_depth, ColorFor
       transport_->post_recv(r, kGatherTag + kDepth,
                             bytes_of(output.depth() + x.begin, len * sizeof(float)));
   }
+  // Converts (or copies) range x of an image laid out like the output into it.
   auto place = [&](const std::byte* color, const float* depth, Range x) {
-    convert_color(opts_.precision, color, out_fmt, output.color(), width_, height_, x.begin, x.end);
-    if (with_depth) std::copy(depth + x.begin, depth + x.end, output.depth() + x.begin);
+    for_ranges(x, [&](Range p) {
+      convert_color(opts_.precision, color, out_fmt, output.color(), width_, height_, p.begin,
+                    p.end);
+      if (with_depth) std::copy(depth + p.begin, depth + p.end, output.depth() + p.begin);
+    });
   };
   const Range own = owned();
   if (!own.empty()) {
@@ -701,8 +797,10 @@ void Compositor::gather_dense(const ImageView& output, bool with_depth, ColorFor
     for (int r : plan_.virtual_ranks) {
       const Range x = plan_.rank[static_cast<std::size_t>(r)].result;
       if (r != rank_ && !x.empty() && !transport_->maps_memory(r))
-        convert_color(opts_.precision, work_.color(), out_fmt, output.color(), width_, height_,
-                      x.begin, x.end);
+        for_ranges(x, [&](Range p) {
+          convert_color(opts_.precision, work_.color(), out_fmt, output.color(), width_, height_,
+                        p.begin, p.end);
+        });
     }
   if (output.desc().depth && !with_depth)
     std::fill_n(output.depth(), output.desc().pixels(), kEmptyDepth);
@@ -715,7 +813,7 @@ void Compositor::write_owned(const ImageView& output) {
   const WireFormat g = result_wire(with_depth);
   // Through the wire format, as a gathered result would be, so both agree bit for bit.
   const PieceHeader h = encode_piece(g, planes_, valid_, x, runs_, Encoding::dense);
-  decode_piece(g, codec_, piece_at(g, h, planes_, x, nullptr), x, output, rows_, with_depth);
+  decode(g, piece_at(g, h, planes_, x, nullptr), x, output, with_depth);
 }
 
 FrameStats Compositor::composite(const ConstImageView& input, const ImageView& output) {

@@ -60,6 +60,11 @@ struct CompositeOptions {
   // The result gives background depth +infinity. NaN is an error.
   float far_depth = kEmptyDepth;
 
+  // Threads this rank composites with (large loads, blends and gathers are split among them; the
+  // bytes do not depend on it). 0: NUMACOMP_THREADS, else the processing units of the process's
+  // CPU binding shared among the ranks of its host bound to them (1 when oversubscribed).
+  int threads = 0;
+
   // --- Topology (collectives/schedule.hpp). With locality, the machine's PCIe/NVLink tree (read
   // with hwloc, or topology_file / NUMACOMP_TOPOLOGY) orders the ranks as its leaves left to right
   // in z and depth mode, so the first rounds, which move the most pixels, stay under one switch,
@@ -121,6 +126,7 @@ class Compositor {
   std::vector<Range> owned_pixels() const;
   const WireFormat& wire() const { return wire_; }
   MPI_Comm comm() const { return comm_; }
+  int threads() const { return threads_; }
 
  private:
   void validate_frame(const ConstImageView& input, const ImageView& output,
@@ -131,6 +137,14 @@ class Compositor {
   void gather(const ImageView& output);
   void gather_dense(const ImageView& output, bool with_depth, ColorFormat out_fmt);
   void write_owned(const ImageView& output);
+  // blend_piece and decode_piece, a large dense piece split among the threads.
+  std::int64_t blend(const PieceView& v, Range r, bool incoming_front);
+  void decode(const WireFormat& g, const PieceView& v, Range r, const ImageView& out,
+              bool with_depth);
+  template <class F>
+  void for_ranges(Range r, F&& f);
+  template <class F>
+  void for_parts(const WireFormat& w, const PieceView& v, Range r, F&& f);
   WireFormat result_wire(bool with_depth) const;
 
   // Piece exchange (see compositor.cpp).
@@ -195,6 +209,7 @@ class Compositor {
   std::vector<PieceHeader> in_headers_;          // headers of message peers (one per rank)
   std::vector<Incoming> incoming_;               // receives in flight, one per group member or rank
   std::uint64_t pixels_sent_ = 0, blended_ = 0;  // this frame
+  int threads_ = 1;
 };
 
 // Maximum over ranks of the timing fields and max_blended_pixels, sum of the counts (collective).

@@ -1,6 +1,7 @@
 #include "collectives/sparse.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <bit>
 #include <cmath>
 #include <cstring>
@@ -92,14 +93,18 @@ void ValidMask::set(std::int64_t b, std::int64_t e) {
   for (std::int64_t i = b; i < e;) {
     const std::int64_t word = i >> 6, bit = i & 63, n = std::min<std::int64_t>(64 - bit, e - i);
     const std::uint64_t m = n == 64 ? ~std::uint64_t{0} : ((std::uint64_t{1} << n) - 1) << bit;
-    bits_[static_cast<std::size_t>(word)] |= m;
+    // Atomic: threads that load or blend neighbouring ranges may share a boundary word.
+    std::atomic_ref<std::uint64_t>(bits_[static_cast<std::size_t>(word)])
+        .fetch_or(m, std::memory_order_relaxed);
     i += n;
   }
 }
 
 std::int64_t ValidMask::find(std::int64_t i, std::int64_t end, bool value) const {
   while (i < end) {
-    const std::uint64_t w = bits_[static_cast<std::size_t>(i >> 6)];
+    const std::uint64_t w = std::atomic_ref<std::uint64_t>(
+                                const_cast<std::uint64_t&>(bits_[static_cast<std::size_t>(i >> 6)]))
+                                .load(std::memory_order_relaxed);
     const std::uint64_t m = (value ? w : ~w) >> (i & 63);
     if (m) return std::min(end, i + std::countr_zero(m));
     i = (i | 63) + 1;  // the rest of this word has no such bit

@@ -56,10 +56,11 @@ else()
 endif()
 list(JOIN NUMACOMP_ICET_PC_REQUIRES " " NUMACOMP_ICET_PC_REQUIRES)
 # The CUDA runtime, when numacomp was built with its GPU paths (cmake/cuda.cmake links it).
-set(NUMACOMP_ICET_PC_LIBS "")
+# OpenMP's runtime, which numacomp's threads use (the compiler's flag links it).
+set(NUMACOMP_ICET_PC_LIBS "${OpenMP_CXX_FLAGS}")
 if(NUMACOMP_HAVE_CUDA)
-  set(NUMACOMP_ICET_PC_LIBS
-      "-L${CUDAToolkit_LIBRARY_DIR} -Wl,-rpath,${CUDAToolkit_LIBRARY_DIR} -lcudart")
+  string(APPEND NUMACOMP_ICET_PC_LIBS
+         " -L${CUDAToolkit_LIBRARY_DIR} -Wl,-rpath,${CUDAToolkit_LIBRARY_DIR} -lcudart")
 endif()
 # Relocatable: the prefix is found from the .pc file's own directory, so an installation moved
 # or installed with `cmake --install --prefix` elsewhere still works.

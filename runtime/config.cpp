@@ -21,9 +21,13 @@ Config read_environment() {
   try {
     if (const char* v = get("NUMACOMP_VIRTUAL_HOSTS")) c.virtual_hosts = std::stoi(v);
     if (const char* v = get("NUMACOMP_TIMEOUT")) c.timeout_s = std::stod(v);
+    if (const char* v = get("NUMACOMP_THREADS")) c.threads = std::stoi(v);
   } catch (const std::exception&) {
-    throw Error("NUMACOMP_VIRTUAL_HOSTS and NUMACOMP_TIMEOUT must be numbers");
+    throw Error("NUMACOMP_VIRTUAL_HOSTS, NUMACOMP_TIMEOUT and NUMACOMP_THREADS must be numbers");
   }
+  if (c.threads < 0)
+    throw Error("NUMACOMP_THREADS must be 0 (the cores each rank has) or positive, not " +
+                std::to_string(c.threads));
   if (const char* v = get("NUMACOMP_LOG_TRANSPORT")) c.log_transport = std::string(v) != "0";
   // Unlike ours, IceT's variables count when set to the empty string (IceT rejects that value).
   if (const char* v = std::getenv("ICET_MAGIC_K")) c.icet_magic_k = v;
@@ -43,7 +47,7 @@ std::string Config::to_text() const {
          " topology=" + (topology_file.empty() ? "(this machine)" : topology_file) +
          " virtual_hosts=" + std::to_string(virtual_hosts) +
          " timeout_s=" + std::to_string(timeout_s) +
-         " log_transport=" + (log_transport ? "1" : "0");
+         " log_transport=" + (log_transport ? "1" : "0") + " threads=" + std::to_string(threads);
 }
 
 }  // namespace numacomp

@@ -15,6 +15,7 @@ struct Config {
   int virtual_hosts = 0;       // NUMACOMP_VIRTUAL_HOSTS: split one host's ranks into N hosts
   double timeout_s = 120;      // NUMACOMP_TIMEOUT: seconds a rank waits on a peer before failing
   bool log_transport = false;  // NUMACOMP_LOG_TRANSPORT=1: print the transport chosen per pair
+  int threads = 0;  // NUMACOMP_THREADS: threads a rank composites with; 0 = the cores it has
 
   // IceT's own variables, as set (an empty value included): the IceT layer parses and checks them
   // when a context is created, as IceT does, and reports a bad value as an IceT error.

@@ -1,5 +1,10 @@
 #include "runtime/hosts.hpp"
 
+#include <hwloc.h>
+
+#include <algorithm>
+#include <vector>
+
 namespace numacomp {
 
 int virtual_host_block(int node_rank, int node_size, int virtual_hosts) {
@@ -18,6 +23,58 @@ MPI_Comm split_host(MPI_Comm comm, int virtual_hosts) {
   MPI_Comm_split(node, virtual_host_block(nr, ns, virtual_hosts), nr, &part);
   MPI_Comm_free(&node);
   return part;
+}
+
+namespace {
+
+constexpr int kWords = 16;  // bindings of up to 1024 processing units a host
+
+// This process's CPU binding, read with hwloc once (loading a topology takes milliseconds, and
+// compositors are built often).
+struct Binding {
+  unsigned long set[kWords] = {};
+  int units = 1;
+};
+
+const Binding& process_binding() {
+  static const Binding b = [] {
+    Binding r;
+    hwloc_topology_t topo = nullptr;
+    if (hwloc_topology_init(&topo) != 0) return r;
+    if (hwloc_topology_load(topo) == 0) {
+      hwloc_bitmap_t set = hwloc_bitmap_alloc();
+      if (hwloc_get_cpubind(topo, set, HWLOC_CPUBIND_PROCESS) != 0)
+        hwloc_bitmap_copy(set, hwloc_topology_get_allowed_cpuset(topo));
+      r.units = std::max(1, hwloc_bitmap_weight(set));
+      hwloc_bitmap_to_ulongs(set, kWords, r.set);
+      hwloc_bitmap_free(set);
+    }
+    hwloc_topology_destroy(topo);
+    return r;
+  }();
+  return b;
+}
+
+}  // namespace
+
+int compositing_threads(MPI_Comm comm, int requested) {
+  // Every rank takes part in the collective steps, whatever it was asked for.
+  const Binding& me = process_binding();
+  MPI_Comm host = split_host(comm, 1);
+  int n = 1;
+  MPI_Comm_size(host, &n);
+  std::vector<unsigned long> all(static_cast<std::size_t>(n) * kWords);
+  MPI_Allgather(me.set, kWords, MPI_UNSIGNED_LONG, all.data(), kWords, MPI_UNSIGNED_LONG, host);
+  MPI_Comm_free(&host);
+  if (requested > 0) return requested;
+  int sharers = 0;  // ranks of this host (this one included) bound to any of this rank's units
+  for (int r = 0; r < n; ++r) {
+    bool overlap = false;
+    for (int w = 0; w < kWords; ++w)
+      overlap = overlap || (all[static_cast<std::size_t>(r) * kWords + w] & me.set[w]) != 0;
+    sharers += overlap;
+  }
+  return std::max(1, me.units / std::max(1, sharers));
 }
 
 }  // namespace numacomp

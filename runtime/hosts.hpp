@@ -19,4 +19,10 @@ int virtual_host_block(int node_rank, int node_size, int virtual_hosts);
 // the real host). Collective; the caller frees the result.
 MPI_Comm split_host(MPI_Comm comm, int virtual_hosts);
 
+// The threads a rank of comm composites with: `requested` when positive; else the processing
+// units of this process's CPU binding (hwloc), divided among the ranks of its real host whose
+// bindings overlap it, and 1 when those ranks outnumber them (oversubscribed ranks must not
+// compete with their own threads). Collective over comm.
+int compositing_threads(MPI_Comm comm, int requested);
+
 }  // namespace numacomp

@@ -252,6 +252,36 @@ TEST(Frames, FarDepthEqualsMappedInput) {
   EXPECT_THROW(Compositor(world(), 4, 4, bad), Error);
 }
 
+// Threads split large loads, blends and gathers; the bytes do not depend on how many.
+TEST(Frames, ThreadsGiveIdenticalBytes) {
+  const std::int64_t w = 601, h = 499;  // pieces of a few ranks stay above the split threshold
+  for (Mode mode : {Mode::z, Mode::over})
+    for (Encoding e : {Encoding::dense, Encoding::sparse})
+      for (const char* t : {"mpi", "shm"})
+        for (bool gather : {true, false}) {
+          FrameSetup s{mode,   mode == Mode::z ? ColorFormat::rgba8 : ColorFormat::rgba32f,
+                       e,      t,
+                       gather, std::nullopt};
+          SCOPED_TRACE(s.label());
+          const ImageDesc in_desc{w, h, ColorFormat::rgba32f, mode != Mode::over};
+          const Image input = test::make_image(in_desc, spec_of(mode, 1, rank()), rank());
+          const ImageDesc out_desc{w, h, ColorFormat::rgba16f, mode != Mode::over};
+          std::vector<Image> out;
+          for (int threads : {1, 2, 3}) {
+            CompositeOptions o = s.options();
+            o.threads = threads;
+            Compositor comp(world(), w, h, o);
+            EXPECT_EQ(comp.threads(), threads);
+            out.emplace_back(out_desc);
+            test::fill_bytes(out.back().view(), 0x33);
+            const bool has_output = !gather || rank() == o.root;
+            comp.composite(input, has_output ? out.back().view() : ImageView());
+          }
+          EXPECT_TRUE(test::same_bytes(out[0].view(), out[1].view(), {0, w * h}));
+          EXPECT_TRUE(test::same_bytes(out[0].view(), out[2].view(), {0, w * h}));
+        }
+}
+
 TEST(Frames, FramebufferRefusedWithInterleave) {
   CompositeOptions o;
   o.interleave = true;
