@@ -626,12 +626,15 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
         code[i] = v;
       }
     }
-    // Fragments, and stretches of them (a fragment after background), without a carried state.
-    std::int64_t active = code[0] < kEmptyDepth, stretches = active;
-    for (std::int64_t i = 1; i < m; ++i) {
-      const bool on = code[i] < kEmptyDepth;
-      active += on;
-      stretches += on && !(code[i - 1] < kEmptyDepth);
+    // Fragments, and stretches of them (a fragment after background), without a carried state;
+    // a chunk all background or all fragments (most, in rendered images) needs no stretch count.
+    std::int64_t active = 0;
+    for (std::int64_t i = 0; i < m; ++i) active += code[i] < kEmptyDepth;
+    std::int64_t stretches = active > 0;
+    if (active > 0 && active < m) {
+      stretches = code[0] < kEmptyDepth;
+      for (std::int64_t i = 1; i < m; ++i)
+        stretches += code[i] < kEmptyDepth && !(code[i - 1] < kEmptyDepth);
     }
     st.active += active;
     float* z = p.depth + d + k;
