@@ -40,7 +40,7 @@ double max_over(MPI_Comm comm, double v) {
 }
 
 // Device-to-device copy bandwidth of the current GPU, bytes read plus bytes written per second
-// (METHOD.md: measure the ceiling once rather than trust the datasheet).
+// (the ceiling is measured once on the card rather than taken from the datasheet).
 double measure_copy_gbs() {
   const std::size_t bytes = std::size_t{512} << 20;
   void *a = nullptr, *b = nullptr;
