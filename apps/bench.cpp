@@ -528,11 +528,7 @@ Command register_bench(CLI::App& app) {
                   "MiB each rank copies to measure the copy bandwidth of the bound (0: no bound)")
       ->check(CLI::Range(0, 4096))
       ->capture_default_str();
-  sub->add_option("--threads", opt->threads,
-                  "Threads each rank composites with (0: NUMACOMP_THREADS, else the cores of its "
-                  "CPU binding shared among the ranks bound to them; 1 when oversubscribed)")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
+  add_threads_option(sub, opt->threads);
   sub->add_option("--seed", opt->seed, "Seed of the synthetic images")->capture_default_str();
   sub->add_option("--json", opt->json, "Write the results as JSON to this file (root)");
   auto acc = std::make_shared<AccuracyOptions>();

@@ -47,6 +47,15 @@ struct CompositeFlags {
   int threads = 0;  // 0: NUMACOMP_THREADS, else the cores each rank has
 };
 
+// --threads, as composite, render and bench take it.
+inline void add_threads_option(CLI::App* sub, int& threads) {
+  sub->add_option("--threads", threads,
+                  "Threads each rank composites with (0: NUMACOMP_THREADS, else the cores of its "
+                  "CPU binding shared among the ranks bound to them; 1 when oversubscribed)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+}
+
 inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::string& mode_help) {
   sub->add_option("--mode", f.mode, mode_help)->check(CLI::IsMember({"z", "over", "depth"}));
   sub->add_option("--order", f.order,
@@ -91,11 +100,7 @@ inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::str
                 "z mode: every fragment is opaque, so colour travels without alpha");
   sub->add_flag("--interleave", f.interleave,
                 "Deal image rows round-robin over ranks so clustered active pixels balance");
-  sub->add_option("--threads", f.threads,
-                  "Threads each rank composites with (0: NUMACOMP_THREADS, else the cores of its "
-                  "CPU binding shared among the ranks bound to them; 1 when oversubscribed)")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
+  add_threads_option(sub, f.threads);
   sub->add_option("--sanitize", f.sanitize,
                   "NaN/infinite colour in an input: off (an error), zero (replace values), empty "
                   "(drop the pixel)")
