@@ -329,7 +329,7 @@ inline void FrameEngine::upload(const ConstImageView& input, const Rect& valid,
 }
 #endif
 
-// The statistics every compositing command writes (see README, `--stats`).
+// The statistics every compositing command writes (see docs/CLI.md, `--stats`).
 // `Engine`: a Compositor or a FrameEngine (which adds where it ran, "device").
 template <class Engine>
 inline nlohmann::json stats_json(const Engine& comp, const FrameSeries& s, std::int64_t width,
