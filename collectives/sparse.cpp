@@ -556,6 +556,9 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
                               p.color + static_cast<std::size_t>(d) * bpp;
   const bool same_depth = src.depth() && p.depth && src.depth() + s == p.depth + d;
   const bool check = check_finite && w.has_color && sf != ColorFormat::rgba8;
+  // Over mode with the input in the working format: each chunk is scanned before it is loaded
+  // (for colour, and for non-finite values, so no second check is needed).
+  const bool over_scan = w.mode == Mode::over && valid && sf == w.work && w.color == w.work;
   alignas(16) std::byte tmp[kChunk * sizeof(Rgba32f)];
   float code[kChunk];
   LoadStats st;
@@ -581,9 +584,7 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   };
   for (std::int64_t k = 0; k < n; k += kChunk) {
     const std::int64_t m = std::min(kChunk, n - k);
-    // Over mode reading the working format checks in its own scan of the chunk (below).
-    const bool scans_itself = w.mode == Mode::over && sf == w.work && w.color == w.work;
-    if (check && !st.nonfinite && !scans_itself)
+    if (check && !st.nonfinite && !over_scan)
       st.nonfinite = any_nonfinite(src, w.color, s + k, s + k + m);
     std::byte* c = w.has_color ? p.color + static_cast<std::size_t>(d + k) * bpp : nullptr;
     if (w.mode == Mode::over) {
@@ -592,9 +593,9 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
         st.active += canonicalise_colors(w.work, c, m);
         continue;
       }
-      // Input in the working format: a chunk without colour is background and is skipped (the
-      // scan is also its finite check). Otherwise the chunk loads whole, canonical, as above.
-      if (sf == w.work && w.color == w.work) {
+      // A chunk without colour is background and is skipped. Otherwise it loads whole,
+      // canonical, as above.
+      if (over_scan) {
         bool any = false, bad = false;
         scan_over(sf, src.color() + static_cast<std::size_t>(s + k) * sbpp, m, any, bad);
         if (check && bad) st.nonfinite = true;
