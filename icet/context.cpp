@@ -71,7 +71,9 @@ void set_defaults(Context& c) {
   for (IceTEnum e : {ICET_FLOATING_VIEWPORT, ICET_COMPOSITE_ONE_BUFFER, ICET_INTERLACE_IMAGES,
                      ICET_COLLECT_IMAGES})
     c.enabled[e - ICET_STATE_ENABLE_START] = true;
-  // IceT reads these two from the environment when a context is created; so does numacomp.
+  // IceT reads these two from the environment when a context is created; so does numacomp. This
+  // is the only place IceT checks them: an invalid value raises ICET_INVALID_VALUE and the
+  // default stays (icetStateSetInteger stores any value).
   const Config& env = Config::environment();
   if (const auto& k = env.icet_magic_k) {
     const int v = std::atoi(k->c_str());
@@ -378,6 +380,9 @@ Context& require_current() {
 }
 
 std::vector<int> radixk_factors(int n, int magic_k) {
+  // A stored ICET_MAGIC_K below 2 cannot bound a round (every round has at least 2 partners, and
+  // the search below would never end); the default is what the context had before the setting.
+  if (magic_k < 2) magic_k = ICET_MAGIC_K_DEFAULT;
   std::vector<int> f;
   while (n > 1) {
     int k = 0;
@@ -881,14 +886,11 @@ void icetStateSetIntegerv(IceTEnum pname, IceTSizeType num_entries, const IceTIn
     Context& c = require_current();
     if (num_entries != 1 || data == nullptr)
       fail(ICET_INVALID_VALUE, "icetStateSetIntegerv: " + hex(pname) + " takes one value");
+    // IceT stores whatever is set here and interprets it when it composites, and so does
+    // numacomp (radixk_factors); only the environment variables are checked, at context creation.
     if (pname == ICET_MAGIC_K) {
-      if (data[0] < 2)
-        fail(ICET_INVALID_VALUE, "ICET_MAGIC_K must be at least 2, not " + std::to_string(data[0]));
       c.magic_k = data[0];
     } else if (pname == ICET_MAX_IMAGE_SPLIT) {
-      if (data[0] < 1)
-        fail(ICET_INVALID_VALUE,
-             "ICET_MAX_IMAGE_SPLIT must be at least 1, not " + std::to_string(data[0]));
       c.max_image_split = data[0];
     } else {
       fail(ICET_INVALID_OPERATION,

@@ -123,6 +123,9 @@ struct Context {
   IceTEnum composite_mode = ICET_COMPOSITE_MODE_Z_BUFFER;
   IceTEnum strategy = kStrategyUndefined;
   IceTEnum si_strategy = ICET_SINGLE_IMAGE_STRATEGY_AUTOMATIC;
+  // Both hold whatever icetStateSetInteger stored, as in IceT; they are interpreted when a frame
+  // is composited: magic_k by radixk_factors, max_image_split not at all, since numacomp always
+  // splits the image among all of a round's partners (IceT's "no limit", a value below 1).
   IceTInt magic_k = ICET_MAGIC_K_DEFAULT;
   IceTInt max_image_split = ICET_MAX_IMAGE_SPLIT_DEFAULT;
   std::optional<Tile> tile;
@@ -179,7 +182,8 @@ struct Schedule {
 Schedule resolve_schedule(const Context& c);
 
 // Factors n into radix-k rounds of at most magic_k each (the largest such factor first); a prime
-// factor larger than magic_k becomes a round of its own, as in IceT's radix-k.
+// factor larger than magic_k becomes a round of its own, as in IceT's radix-k. magic_k below 2
+// (icetStateSetInteger stores any value, as IceT does) means ICET_MAGIC_K_DEFAULT.
 std::vector<int> radixk_factors(int n, int magic_k);
 
 }  // namespace numacomp::icet

@@ -59,15 +59,15 @@ static void test_bad_enums(void) {
   expect_error(ICET_INVALID_VALUE, "icetIsEnabled(0x9999)");
   icetGetEnumv(ICET_COMPOSITE_TIME, &e);
   expect_error(ICET_BAD_CAST, "icetGetEnumv(ICET_COMPOSITE_TIME)");
-  icetStateSetInteger(ICET_MAGIC_K, 1);
-  expect_error(ICET_INVALID_VALUE, "ICET_MAGIC_K = 1");
+  /* ICET_MAGIC_K and ICET_MAX_IMAGE_SPLIT take any value, as in IceT (state.c); the state the
+   * layer keeps itself cannot be set. */
   icetStateSetInteger(ICET_RANK, 3);
   expect_error(ICET_INVALID_OPERATION, "icetStateSetInteger(ICET_RANK)");
   /* The state is unchanged by the refused calls. */
   icetGetEnumv(ICET_COLOR_FORMAT, &e);
   if (e != ICET_IMAGE_COLOR_RGBA_UBYTE) fail_check("colour format changed to 0x%X", e);
-  icetGetIntegerv(ICET_MAGIC_K, &v);
-  if (v != ICET_MAGIC_K_DEFAULT) fail_check("ICET_MAGIC_K changed to %d", v);
+  icetGetIntegerv(ICET_RANK, &v);
+  if (v != g_rank) fail_check("ICET_RANK changed to %d", v);
 }
 
 static void test_composite_order(void) {
