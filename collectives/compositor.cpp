@@ -533,7 +533,7 @@ void Compositor::run_fold() {
     }
     std::byte* buf = inbox_[0].data();
     const BufferLayout l = BufferLayout::of(h, wire_);
-    Incoming& in = incoming_[0];
+    Incoming& in = incoming(0);
     post_payload(me.fold_peer, kFoldTag, h, wire_, buf + l.runs, buf + l.color, buf + l.depth, in);
     wait_payload(in);
     v = PieceView{h, reinterpret_cast<const RunWord*>(buf + l.runs), buf + l.color, buf + l.depth};
@@ -564,7 +564,6 @@ void Compositor::run_round(int r) {
 
   // Message peers: post every receive (of headers when sparse), then every send, so all transfers
   // are in flight together.
-  auto incoming = [&](int m) -> Incoming& { return incoming_[static_cast<std::size_t>(m)]; };
   auto post_payload_of = [&](int m) {
     std::byte* buf = inbox_[slot(m)].data();
     const PieceHeader& h = in_headers_[static_cast<std::size_t>(m)];
@@ -671,7 +670,6 @@ void Compositor::gather(const ImageView& output) {
   auto message_peer = [&](int r) {
     return r != rank_ && !result_of(r).empty() && !transport_->maps_memory(r);
   };
-  auto incoming = [&](int r) -> Incoming& { return incoming_[static_cast<std::size_t>(r)]; };
   // A dense piece whose bytes the output stores as they are (working format, float depth, rows in
   // order) lands straight in the output, as in gather_dense, and is not decoded; other pieces land
   // in the working planes and are decoded into the output below.

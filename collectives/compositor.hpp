@@ -161,6 +161,8 @@ class Compositor {
   void post_payload(int peer, int tag, const PieceHeader& h, const WireFormat& w, std::byte* runs,
                     std::byte* color, std::byte* depth, Incoming& in);
   void wait_payload(Incoming& in);
+  // The receives of group member (rounds) or rank (gather) i.
+  Incoming& incoming(int i) { return incoming_[static_cast<std::size_t>(i)]; }
   PieceView peer_piece(int peer, int slot, Range x, const WireFormat& w, std::uint64_t stage);
   void check_header(const PieceHeader& h, Range x, const WireFormat& w, int peer) const;
 
