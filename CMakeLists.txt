@@ -91,6 +91,7 @@ add_library(numacomp
   runtime/reference.cpp
   collectives/plan.cpp
   collectives/compositor.cpp
+  collectives/host_backend.cpp
   collectives/bound.cpp
   transport/mpi_transport.cpp
   transport/shm_transport.cpp

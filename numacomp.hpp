@@ -10,5 +10,4 @@
 #include "transport/transport.hpp"
 #ifdef NUMACOMP_HAVE_CUDA  // numacomp built with CUDA: images in GPU memory
 #include "collectives/cuda/device.hpp"
-#include "collectives/cuda/device_engine.hpp"
 #endif

@@ -2,7 +2,7 @@
 // the root writes the result. Every check that can fail on some ranks only (a missing file, a
 // different display window, no Z channel) is agreed on first, so all ranks report the same error
 // and exit instead of leaving the others blocked in the compositor. --device gpu or auto composites
-// on the GPU (apps/options.hpp, FrameEngine).
+// on the GPU (apps/options.hpp, make_frame_compositor).
 #include <algorithm>
 #include <array>
 #include <cstdio>
@@ -93,7 +93,9 @@ int run(const Options& opt) {
   co.mode = decide_mode(opt.flags.mode, all, opt.input);
 
   const std::int64_t width = all[0].width, height = all[0].height;
-  FrameEngine comp(comm, width, height, co, opt.flags);
+  const std::unique_ptr<Compositor> engine =
+      make_frame_compositor(comm, width, height, co, opt.flags);
+  Compositor& comp = *engine;
 
   // In over mode a Z channel in the files plays no part.
   ImageDesc in_desc = file.image.desc();
@@ -112,8 +114,9 @@ int run(const Options& opt) {
                      x1 = std::clamp<std::int64_t>(file.data_x + file.data_width, x0, width),
                      y1 = std::clamp<std::int64_t>(file.data_y + file.data_height, y0, height);
   const Rect valid{x0, y0, x1 - x0, y1 - y0};
-  const FrameSeries series = comp.composite_frames(
-      input, rank == co.root ? result.view() : ImageView{}, opt.flags.frames, valid);
+  const FrameSeries series =
+      composite_host_frames(comp, input, rank == co.root ? result.view() : ImageView{},
+                            opt.flags.frames, valid, co.sanitize);
 
   agree(comm, [&] {
     if (rank != co.root) return;
@@ -134,7 +137,7 @@ int run(const Options& opt) {
         std::string(to_string(co.mode)).c_str(), co.strategy.to_string().c_str(),
         k_to_string(comp.plan().k).c_str(), k_description(comp.plan().k, ranks).c_str(),
         std::string(to_string(co.precision)).c_str(), std::string(comp.transport_name()).c_str(),
-        comp.device_summary().c_str());
+        device_summary(comp).c_str());
     std::printf(
         "  composite %.3f ms, gather %.3f ms (max over ranks, median of %zu frame(s)), "
         "%llu bytes sent per frame\n",

@@ -20,7 +20,6 @@
 #include "runtime/sanitize.hpp"
 #ifdef NUMACOMP_HAVE_CUDA
 #include "collectives/cuda/device.hpp"
-#include "collectives/cuda/device_engine.hpp"
 #endif
 
 namespace numacomp::apps {
@@ -120,7 +119,8 @@ inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::str
       ->capture_default_str();
 }
 
-// The first flag the GPU path (collectives/cuda/device_engine.hpp) cannot honour, "" if none.
+// The first flag the GPU path (resolve_device in collectives/compositor.hpp) cannot honour, ""
+// if none.
 inline std::string gpu_unsupported_flag(const CompositeFlags& f) {
   if (f.encoding == "sparse") return "--encoding sparse";
   if (!f.wire_color.empty() && f.wire_color != f.precision) return "--wire-color " + f.wire_color;
@@ -169,6 +169,8 @@ inline CompositeOptions resolve_composite_flags(MPI_Comm comm, const CompositeFl
           "--device gpu cannot honour " + flag +
           ": the device engine composites z, over or depth mode, dense at the working precision, "
           "without --opaque, --interleave or --locality (use --device auto or cpu)");
+    // auto: what the GPU path cannot honour runs on the CPU, silently.
+    o.device = gpu_unsupported_flag(f).empty() ? parse_device(f.device) : Device::cpu;
     if (rank == o.root) {
       for (const std::string& out : root_outputs)
         if (!out.empty()) check_output_path(out, "output");
@@ -192,147 +194,68 @@ inline FrameSeries composite_frames(MPI_Comm comm, int frames,
   return series;
 }
 
-// What `numacomp composite` and `render` composite with (--device): the CPU Compositor, or the
-// device engine on a copy of the input in GPU memory, composited into the root's host image.
-// gpu and auto take the GPU when numacomp was built with CUDA, no flag needs the CPU
-// (gpu_unsupported_flag) and every rank has a usable GPU; otherwise the CPU, and for an explicit
-// --device gpu the summary says why (auto falls back silently).
-class FrameEngine {
- public:
-  // Collective; every rank decides the same.
-  FrameEngine(MPI_Comm comm, std::int64_t width, std::int64_t height, CompositeOptions o,
-              const CompositeFlags& f);
-  ~FrameEngine();
-  FrameEngine(const FrameEngine&) = delete;
-  FrameEngine& operator=(const FrameEngine&) = delete;
-
-  // Collective: composites `input` (host memory, never modified) `frames` times into `output`
-  // (host memory, the root's; ignored elsewhere). `valid` is as for Compositor::composite.
-  FrameSeries composite_frames(const ConstImageView& input, const ImageView& output, int frames,
-                               const Rect& valid);
-
-  bool gpu() const { return !cpu_; }
-  // For summaries: "device gpu", "device cpu" or "device cpu (gpu unavailable: <why>)".
-  std::string device_summary() const {
-    return std::string("device ") + (gpu() ? "gpu" : "cpu") +
-           (unavailable_.empty() ? "" : " (gpu unavailable: " + unavailable_ + ")");
+// The Compositor `numacomp composite` and `render` composite with (--device, in `o.device`): on
+// a GPU the ranks first bind one each (select_device), pieces travel dense unless --encoding says
+// otherwise (the commands' default, sparse, is the CPU's), and the input is checked or sanitised
+// on the host before its one upload (composite_host_frames), so the GPU Compositor gets sanitize
+// off.
+inline std::unique_ptr<Compositor> make_frame_compositor(MPI_Comm comm, std::int64_t width,
+                                                         std::int64_t height, CompositeOptions o,
+                                                         const CompositeFlags& f) {
+#ifdef NUMACOMP_HAVE_CUDA
+  if (o.device != Device::cpu) {
+    select_device(comm);
+    CompositeOptions g = o;
+    if (f.encoding.empty()) g.encoding = Encoding::dense;
+    g.sanitize = Sanitize::off;
+    if (resolve_device(comm, g) == Device::gpu) o = g;
   }
-  const Plan& plan() const { return plan_; }
-  const CompositeOptions& options() const { return opts_; }
-  std::string_view transport_name() const { return transport_; }
-
- private:
-#ifdef NUMACOMP_HAVE_CUDA
-  void upload(const ConstImageView& input, const Rect& valid, DeviceImage& dev) const;
-  std::unique_ptr<DeviceEngine> gpu_;
-#endif
-  std::unique_ptr<Compositor> cpu_;
-  MPI_Comm comm_ = MPI_COMM_NULL;  // the Compositor's, or the device engine's duplicate
-  Plan plan_;
-  CompositeOptions opts_;
-  std::string transport_, unavailable_;
-};
-
-inline FrameEngine::FrameEngine(MPI_Comm comm, std::int64_t width, std::int64_t height,
-                                CompositeOptions o, const CompositeFlags& f) {
-  bool gpu = false;
-  if (f.device != "cpu" && gpu_unsupported_flag(f).empty()) {
-#ifdef NUMACOMP_HAVE_CUDA
-    const bool mine = select_device(comm) >= 0 && cuda_usable();
-    int all = mine ? 1 : 0;
-    MPI_Allreduce(MPI_IN_PLACE, &all, 1, MPI_INT, MPI_MIN, comm);
-    gpu = all != 0;
-    if (!gpu) unavailable_ = mine ? "another rank has no usable GPU" : cuda_unusable_reason();
 #else
-    unavailable_ = "numacomp was built without CUDA";
+  (void)f;
 #endif
-    if (f.device == "auto") unavailable_.clear();
-  }
-  // The transport: the flag, else NUMACOMP_TRANSPORT (as the Compositor reads it). "cuda" means
-  // CUDA IPC between the GPUs; a CPU fallback takes the host's default instead.
-  const Config& env = Config::environment();
-  const std::string transport = o.transport.empty() ? env.transport : o.transport;
-  if (!gpu) {
-    if (transport == "cuda") o.transport = "auto";
-    cpu_ = std::make_unique<Compositor>(comm, width, height, o);
-    comm_ = cpu_->comm();
-    plan_ = cpu_->plan();
-    opts_ = cpu_->options();
-    transport_ = cpu_->transport_name();
-    return;
-  }
-#ifdef NUMACOMP_HAVE_CUDA
-  o.encoding = Encoding::dense;
-  const int ranks = comm_size(comm);
-  agree(comm,
-        [&] { plan_ = make_plan(ranks, resolve_k(o.strategy, ranks), o.order, width * height); });
-  o.order = plan_.order;
-  MPI_Comm_dup(comm, &comm_);  // the engine's own, freed after it
-  DeviceEngineConfig cfg;      // the environment's settings, as the Compositor takes them
-  cfg.transport = transport;
-  cfg.virtual_hosts = env.virtual_hosts;
-  cfg.timeout_s = env.timeout_s;
-  cfg.log_transport = env.log_transport;
-  try {
-    gpu_ = std::make_unique<DeviceEngine>(comm_, plan_, o, width, height, cfg);
-  } catch (...) {
-    MPI_Comm_free(&comm_);
-    throw;
-  }
-  opts_ = gpu_->options();
-  transport_ = transport == "mpi" || transport == "shm" ? "host-staged" : "cuda-ipc";
-#endif
+  return std::make_unique<Compositor>(comm, width, height, o);
 }
 
-inline FrameEngine::~FrameEngine() {
-#ifdef NUMACOMP_HAVE_CUDA
-  if (gpu_) {
-    gpu_.reset();
-    MPI_Comm_free(&comm_);
-  }
-#endif
+// For summaries: "device gpu", "device cpu" or "device cpu (gpu unavailable: <why>)".
+inline std::string device_summary(const Compositor& comp) {
+  return "device " + std::string(to_string(comp.device())) +
+         (comp.device_note().empty() ? "" : " (" + comp.device_note() + ")");
 }
 
-inline FrameSeries FrameEngine::composite_frames(const ConstImageView& input,
-                                                 const ImageView& output, int frames,
-                                                 const Rect& valid) {
-  std::function<FrameStats()> frame = [&] { return cpu_->composite(input, output, valid); };
+// Collective: composites `input` (host memory, never modified; pixels outside `valid` empty)
+// `frames` times into `output` (host memory, the root's; ignored elsewhere). On the GPU the input
+// is first checked or sanitised (`sanitize`) on the host, as the CPU Compositor would, and
+// uploaded once, full-size.
+inline FrameSeries composite_host_frames(Compositor& comp, const ConstImageView& input,
+                                         const ImageView& output, int frames, const Rect& valid,
+                                         Sanitize sanitize) {
+  std::function<FrameStats()> frame = [&] { return comp.composite(input, output, valid); };
 #ifdef NUMACOMP_HAVE_CUDA
   DeviceImage dev;
-  if (gpu_) {
-    upload(input, valid, dev);
-    frame = [&] { return gpu_->composite(dev, output); };
+  if (comp.device() == Device::gpu) {
+    agree(comp.comm(), [&] {
+      Image scratch;
+      ConstImageView in = input;
+      // Depth mode reads no colour, so none is checked (as in the CPU Compositor).
+      if (comp.options().mode != Mode::depth) {
+        if (sanitize == Sanitize::off)
+          require_finite(input, comp.options().precision, valid);
+        else
+          in = sanitized_input(input, comp.options().precision, sanitize, valid, scratch);
+      }
+      dev = DeviceImage(in.desc());
+      dev.upload(in);
+    });
+    frame = [&] { return comp.composite(dev, output); };
   }
+#else
+  (void)sanitize;
 #endif
-  return apps::composite_frames(comm_, frames, frame);
+  return composite_frames(comp.comm(), frames, frame);
 }
-
-#ifdef NUMACOMP_HAVE_CUDA
-// The Compositor checks (or sanitises a copy of) its input on every frame and the device engine
-// does neither, so the input is checked or sanitised here, the same way, before the one upload.
-// (Pixels outside `valid` are empty in a full-size input, so the device engine may read them.)
-inline void FrameEngine::upload(const ConstImageView& input, const Rect& valid,
-                                DeviceImage& dev) const {
-  agree(comm_, [&] {
-    Image scratch;
-    ConstImageView in = input;
-    // Depth mode reads no colour, so none is checked (as in the Compositor).
-    if (opts_.mode != Mode::depth) {
-      if (opts_.sanitize == Sanitize::off)
-        require_finite(input, opts_.precision, valid);
-      else
-        in = sanitized_input(input, opts_.precision, opts_.sanitize, valid, scratch);
-    }
-    dev = DeviceImage(in.desc());
-    dev.upload(in);
-  });
-}
-#endif
 
 // The statistics every compositing command writes (see docs/CLI.md, `--stats`).
-// `Engine`: a Compositor or a FrameEngine (which adds where it ran, "device").
-template <class Engine>
-inline nlohmann::json stats_json(const Engine& comp, const FrameSeries& s, std::int64_t width,
+inline nlohmann::json stats_json(const Compositor& comp, const FrameSeries& s, std::int64_t width,
                                  std::int64_t height) {
   const CompositeOptions& o = comp.options();
   nlohmann::json j;
@@ -355,7 +278,7 @@ inline nlohmann::json stats_json(const Engine& comp, const FrameSeries& s, std::
   j["bytes_sent"] = s.bytes_per_frame();
   j["composite_ms_per_frame"] = s.composite_ms;
   j["gather_ms_per_frame"] = s.gather_ms;
-  if constexpr (requires { comp.gpu(); }) j["device"] = comp.gpu() ? "gpu" : "cpu";
+  j["device"] = std::string(to_string(comp.device()));
   return j;
 }
 

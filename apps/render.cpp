@@ -2,7 +2,7 @@
 // the same scene (apps/scene.hpp), renders only its share into a partial image, and the ranks
 // composite the partial images with the Compositor. The root writes the result and checks it
 // against the serial float64 reference_composite of every rank's partial image. --device gpu or
-// auto composites on the GPU (apps/options.hpp, FrameEngine).
+// auto composites on the GPU (apps/options.hpp, make_frame_compositor).
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -123,13 +123,15 @@ int run(const Options& opt) {
     }
   }
 
-  FrameEngine comp(comm, opt.width, opt.height, co, opt.flags);
+  const std::unique_ptr<Compositor> engine =
+      make_frame_compositor(comm, opt.width, opt.height, co, opt.flags);
+  Compositor& comp = *engine;
   Image result;
   if (rank == co.root)
     result = Image(ImageDesc{opt.width, opt.height, ColorFormat::rgba32f, co.mode == Mode::z});
-  const FrameSeries series =
-      comp.composite_frames(part, rank == co.root ? result.view() : ImageView{}, opt.flags.frames,
-                            Rect::full(part.desc().width, part.desc().height));
+  const FrameSeries series = composite_host_frames(
+      comp, part, rank == co.root ? result.view() : ImageView{}, opt.flags.frames,
+      Rect::full(part.desc().width, part.desc().height), co.sanitize);
 
   ErrorStats err;
   double err_ulp = 0;  // max_abs in units of the precision (compare() uses the output's, float)
@@ -173,7 +175,7 @@ int run(const Options& opt) {
                 co.strategy.to_string().c_str(), k_to_string(comp.plan().k).c_str(),
                 k_description(comp.plan().k, ranks).c_str(),
                 std::string(to_string(co.precision)).c_str(),
-                std::string(comp.transport_name()).c_str(), comp.device_summary().c_str());
+                std::string(comp.transport_name()).c_str(), device_summary(comp).c_str());
     std::printf(
         "  render %.1f ms, composite %.3f ms, gather %.3f ms (max over ranks; median of %zu "
         "frame(s))\n",

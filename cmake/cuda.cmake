@@ -16,7 +16,7 @@ target_sources(numacomp PRIVATE
   ${CMAKE_CURRENT_LIST_DIR}/../runtime/cuda_check.cpp
   ${CMAKE_CURRENT_LIST_DIR}/../collectives/cuda/blend_kernels.cu
   ${CMAKE_CURRENT_LIST_DIR}/../collectives/cuda/device.cpp
-  ${CMAKE_CURRENT_LIST_DIR}/../collectives/cuda/device_engine.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/../collectives/cuda/device_backend.cpp
   ${CMAKE_CURRENT_LIST_DIR}/../transport/cuda_ipc.cpp
 )
 

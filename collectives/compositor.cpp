@@ -4,18 +4,28 @@
 #include <bit>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <exception>
 
+#include "collectives/backend.hpp"
 #include "collectives/schedule.hpp"
 #include "runtime/config.hpp"
 #include "runtime/error.hpp"
 #include "runtime/hosts.hpp"
 #include "runtime/topology.hpp"
+#include "transport/progress.hpp"
+#ifdef NUMACOMP_HAVE_CUDA
+#include "collectives/cuda/device.hpp"
+#include "transport/cuda_ipc.hpp"
+#endif
 
 namespace numacomp {
 
-// Execution of a plan. Each rank's working image lives in memory its transport exposes. A group
+// Execution of a plan, once for host and device images: the pixel work goes through a backend
+// (collectives/backend.hpp: host memory and SIMD kernels, or device memory and CUDA kernels), and
+// the device backend stages the bytes of message pieces through pinned host memory (MPI never
+// sees a device pointer). Each rank's working image lives in memory its transport exposes. A group
 // member is reached one of two ways, chosen per pair by the transport:
 //  - messages: this rank posts receives of its kept piece from the member and sends the member its
 //    piece, then blends the received copies;
@@ -44,8 +54,10 @@ namespace numacomp {
 // its runs; each piece has one reader, so whether it is compacted is decided per piece.) The root
 // receives a message peer's result into its own planes only once that result exists, which needs
 // every rank that took part of its range from the root to have finished that round's reading.
-// A barrier (of every rank, when any rank maps a peer) ends each frame, so no rank's next
-// load overwrites memory a peer (or the gathering root) is still reading.
+// An error agreement of every rank (a barrier), when any rank maps a peer or the pixels live on a
+// device, ends each frame, so no rank's next load overwrites memory a peer (or the gathering root)
+// is still reading, and an error on one rank (a corrupt header, a CUDA error) reaches all of them
+// there: a failing rank first releases the peers waiting for it (Transport::fail).
 
 namespace {
 
@@ -58,9 +70,6 @@ int round_tag(int r) {
 }
 enum Part { kHeader = 0, kRuns = 1, kColor = 2, kDepth = 3 };
 
-// Regions below this many pixels stay on one thread: a parallel region costs microseconds.
-constexpr std::int64_t kParallelPixels = 1 << 16;
-
 double now_ms() {
   return std::chrono::duration<double, std::milli>(
              std::chrono::steady_clock::now().time_since_epoch())
@@ -72,10 +81,6 @@ std::span<std::byte> bytes_of(void* p, std::size_t n) {
 }
 std::span<const std::byte> cbytes_of(const void* p, std::size_t n) {
   return {static_cast<const std::byte*>(p), n};
-}
-
-std::size_t up64(std::size_t x) {
-  return (x + 63) / 64 * 64;
 }
 
 // A string every rank must agree on for the compositor to be well defined.
@@ -96,6 +101,7 @@ std::string fingerprint(std::int64_t w, std::int64_t h, const CompositeOptions& 
   add(o.gather ? "gather" : "distributed");
   add("transport");
   add(o.transport);
+  add(to_string(o.device));
   add(to_string(o.encoding));
   add("wire");
   add(o.wire_color ? to_string(*o.wire_color) : "=");
@@ -114,13 +120,6 @@ std::string fingerprint(std::int64_t w, std::int64_t h, const CompositeOptions& 
   add("order");
   for (int r : o.order) add(std::to_string(r));
   return s;
-}
-
-// Copies colour only (depth planes untouched) for pixels [b, e) between two planes of one size.
-void convert_color(ColorFormat from, const std::byte* src, ColorFormat to, std::byte* dst,
-                   std::int64_t w, std::int64_t h, std::int64_t b, std::int64_t e) {
-  convert(ConstImageView(ImageDesc{w, h, from, false}, src, nullptr),
-          ImageView(ImageDesc{w, h, to, false}, dst, nullptr), b, e);
 }
 
 void check_options(const CompositeOptions& o) {
@@ -144,17 +143,80 @@ void check_options(const CompositeOptions& o) {
   }
 }
 
+// Why the device backend cannot composite with these options ("" when it can). Sanitising is
+// not among them: it is refused later, with its own message, since callers sanitise before the
+// upload.
+[[maybe_unused]] std::string gpu_refusal(const CompositeOptions& o) {
+  if (o.mode != Mode::z && o.mode != Mode::over && o.mode != Mode::depth)
+    return std::string(to_string(o.mode)) + " mode";
+  if (o.encoding != Encoding::dense) return "the sparse encoding";
+  if (o.wire_color && *o.wire_color != o.precision) return "a wire colour narrower than precision";
+  if (o.wire_depth != DepthWire::f32) return "quantised wire depth";
+  if (o.opaque) return "opaque colour";
+  if (o.interleave) return "interleaved rows";
+  if (o.far_depth != kEmptyDepth) return "a far depth other than +infinity";
+  return "";
+}
+
 }  // namespace
 
+std::string_view to_string(Device d) {
+  switch (d) {
+    case Device::cpu:
+      return "cpu";
+    case Device::gpu:
+      return "gpu";
+    case Device::automatic:
+      return "auto";
+  }
+  return "?";
+}
+
+Device parse_device(std::string_view s) {
+  if (s == "cpu") return Device::cpu;
+  if (s == "gpu") return Device::gpu;
+  if (s == "auto") return Device::automatic;
+  throw Error("unknown device '" + std::string(s) + "' (expected cpu, gpu or auto)");
+}
+
+Device resolve_device(MPI_Comm comm, const CompositeOptions& o, std::string* note) {
+  if (note) note->clear();
+  if (o.device == Device::cpu) return Device::cpu;
+  std::string why;
+#ifdef NUMACOMP_HAVE_CUDA
+  const bool mine = cuda_usable();
+  int all = mine ? 1 : 0;
+  MPI_Allreduce(MPI_IN_PLACE, &all, 1, MPI_INT, MPI_MIN, comm);
+  if (all) {
+    why = gpu_refusal(o);
+    if (why.empty()) return Device::gpu;
+    if (o.device == Device::gpu)
+      throw CollectiveError("device gpu cannot composite with " + why +
+                            " (the GPU composites z, over or depth mode, dense at the working "
+                            "precision; use device auto or cpu)");
+    return Device::cpu;
+  }
+  why = mine ? "another rank has no usable GPU" : cuda_unusable_reason();
+#else
+  why = "numacomp was built without CUDA";
+#endif
+  if (note && o.device == Device::gpu) *note = "gpu unavailable: " + why;
+  return Device::cpu;
+}
+
 Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
-                       const CompositeOptions& opts)
+                       const CompositeOptions& opts, const Config& env)
     : width_(width), height_(height), opts_(opts) {
-  const Config& env = Config::environment();
   if (opts_.transport.empty()) opts_.transport = env.transport;
+  std::byte* mem = nullptr;  // this rank's exposed memory
   MPI_Comm_dup(comm, &comm_);
   MPI_Comm_rank(comm_, &rank_);
   MPI_Comm_size(comm_, &size_);
   try {
+    opts_.device = resolve_device(comm_, opts_, &device_note_);
+    const bool gpu = opts_.device == Device::gpu;
+    // A CPU fallback of a GPU request takes the host's transports.
+    if (!gpu && opts_.transport == "cuda" && opts.device != Device::cpu) opts_.transport = "auto";
     // Locality (seed paper 4.1): the machine's tree orders the ranks and picks k bottom-up. In over
     // mode the caller's visibility order stands (correctness first) and only k follows the tree.
     std::vector<int> order = opts.order, k_topology;
@@ -173,8 +235,15 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
       if (opts.root < 0 || opts.root >= size_)
         throw Error("root " + std::to_string(opts.root) +
                     " is not a rank of this communicator (0.." + std::to_string(size_ - 1) + ")");
-      if (opts_.transport != "auto" && opts_.transport != "mpi" && opts_.transport != "shm")
-        throw Error("unknown transport '" + opts_.transport + "' (expected auto, mpi or shm)");
+      const std::string& t = opts_.transport;
+      if (gpu ? t != "auto" && t != "cuda" && t != "mpi" && t != "shm"
+              : t != "auto" && t != "mpi" && t != "shm")
+        throw Error("unknown transport '" + t + "' (expected auto, mpi or shm" +
+                    (gpu ? ", or cuda)" : ")"));
+      if (gpu && opts_.sanitize != Sanitize::off)
+        throw Error(
+            "sanitize is not done on the GPU: sanitise the input before uploading it "
+            "(sanitized_input, runtime/sanitize.hpp); the GPU checks that it is finite");
       check_options(opts_);
       plan_ = make_plan(size_, k_topology.empty() ? resolve_k(opts.strategy, size_) : k_topology,
                         order, width * height);
@@ -182,79 +251,120 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
     // Every rank passed its own checks; now make sure they all asked for the same thing.
     agree_on_value(comm_,
                    "the compositing setup (image size, mode, precision, strategy, root, gather, "
-                   "transport, encoding, wire formats, opaque, interleave, order)",
+                   "transport, device, encoding, wire formats, opaque, interleave, order)",
                    fingerprint(width, height, opts_));
     opts_.order = plan_.order;
-    transport_ =
-        make_transport(comm_, opts_.transport, env.virtual_hosts, env.timeout_s, env.log_transport);
+#ifdef NUMACOMP_HAVE_CUDA
+    if (gpu) {
+      const bool ipc = opts_.transport == "auto" || opts_.transport == "cuda";
+      auto tx = std::make_unique<CudaIpcTransport>(comm_, env.virtual_hosts, env.timeout_s, ipc);
+      CudaIpcTransport* cuda = tx.get();
+      transport_ = std::move(tx);
+      wire_ = WireFormat::of(opts_.mode, opts_.precision, opts_.precision, true, DepthWire::f32);
+      backend_ = make_device_backend(opts_, wire_, width, height);
+      layout_ = std::make_unique<ExposedLayout>(
+          ExposedLayout::of(ImageDesc{width, height, opts_.precision, opts_.mode != Mode::over},
+                            wire_.has_color, false, 0, 256));
+      mem = transport_->expose(std::max<std::size_t>(layout_->bytes, 256));
+      backend_->attach(mem, *layout_);
+      agree(comm_, [&] {
+        if (opts_.transport == "cuda")
+          for (int p = 0; p < size_; ++p)
+            if (p != rank_ && cuda->same_host(p) && !cuda->maps_memory(p))
+              throw Error("transport cuda: rank " + std::to_string(rank_) +
+                          " cannot map the memory of rank " + std::to_string(p) + ": " +
+                          cuda->path(p));
+      });
+      if (env.log_transport) {
+        const std::string text = cuda->describe_all();
+        if (rank_ == 0) std::fprintf(stderr, "numacomp: device transport:\n%s", text.c_str());
+      }
+    }
+#endif
+    if (!gpu)
+      transport_ = make_transport(comm_, opts_.transport, env.virtual_hosts, env.timeout_s,
+                                  env.log_transport);
   } catch (...) {
+    backend_.reset();
     transport_.reset();
     MPI_Comm_free(&comm_);
     throw;
   }
-  threads_ = compositing_threads(comm_, opts_.threads > 0 ? opts_.threads : env.threads);
+  const bool gpu = opts_.device == Device::gpu;
+  threads_ = gpu ? 1 : compositing_threads(comm_, opts_.threads > 0 ? opts_.threads : env.threads);
   mapped_ = transport_->maps_any_memory();
-  // The end-of-frame barrier is collective: every rank takes part when any rank maps a peer (with
-  // several hosts some ranks map nobody, yet their partners on other hosts still wait in it).
-  int any = mapped_ ? 1 : 0;
+  // The end-of-frame agreement is collective: every rank takes part when any rank maps a peer
+  // (with several hosts some ranks map nobody, yet their partners on other hosts still wait in
+  // it), and always on the device, whose errors are asynchronous.
+  int any = mapped_ || gpu ? 1 : 0;
   MPI_Allreduce(MPI_IN_PLACE, &any, 1, MPI_INT, MPI_MAX, comm_);
-  barrier_ = any != 0;
+  agreement_ = any != 0;
 
-  wire_ = WireFormat::of(opts_.mode, opts_.precision, opts_.wire_color.value_or(opts_.precision),
-                         !opts_.opaque, opts_.wire_depth);
-  codec_ = DepthCodec{opts_.wire_depth, opts_.depth_near, opts_.depth_far};
-  const int parts = static_cast<int>(plan_.virtual_ranks.size());
-  if (opts_.interleave && parts > 1 && height_ > 1) {
-    rows_ = interleaved_rows(height_, parts);
-    row_of_.resize(rows_.size());
-    for (std::size_t v = 0; v < rows_.size(); ++v)
-      row_of_[static_cast<std::size_t>(rows_[v])] = static_cast<std::int64_t>(v);
+  if (!gpu) {
+    wire_ = WireFormat::of(opts_.mode, opts_.precision, opts_.wire_color.value_or(opts_.precision),
+                           !opts_.opaque, opts_.wire_depth);
+    codec_ = DepthCodec{opts_.wire_depth, opts_.depth_near, opts_.depth_far};
+    const int parts = static_cast<int>(plan_.virtual_ranks.size());
+    if (opts_.interleave && parts > 1 && height_ > 1) {
+      rows_ = interleaved_rows(height_, parts);
+      row_of_.resize(rows_.size());
+      for (std::size_t v = 0; v < rows_.size(); ++v)
+        row_of_[static_cast<std::size_t>(rows_[v])] = static_cast<std::int64_t>(v);
+    }
   }
   for (const RankPlan& rp : plan_.rank)
     for (const Round& rd : rp.rounds) kmax_ = std::max(kmax_, static_cast<int>(rd.group.size()));
 
-  // The exposed memory: colour plane, depth plane, runs plane, header slots, each on a cache line.
-  const std::int64_t n = width * height;
-  const ImageDesc wd{width, height, opts.precision, opts.mode != Mode::over};
-  const std::size_t color_bytes = wire_.has_color ? wd.color_bytes() : 0;
-  depth_offset_ = up64(color_bytes);
-  runs_offset_ = up64(depth_offset_ + wd.depth_bytes());
-  headers_offset_ = up64(runs_offset_ + (opts_.encoding == Encoding::sparse
-                                             ? static_cast<std::size_t>(n) * sizeof(RunWord)
-                                             : 0));
-  const std::size_t slots = static_cast<std::size_t>(2 + plan_.rounds() * kmax_);
-  std::byte* mem = transport_->expose(headers_offset_ + slots * sizeof(PieceHeader));
-  work_ = ImageView(wd, mem, wd.depth ? reinterpret_cast<float*>(mem + depth_offset_) : nullptr);
-  planes_ = Planes{wire_.has_color ? mem : nullptr, work_.depth()};
-  runs_ = reinterpret_cast<RunWord*>(mem + runs_offset_);
-  headers_ = reinterpret_cast<PieceHeader*>(mem + headers_offset_);
+  const ImageDesc wd{width, height, opts_.precision, opts_.mode != Mode::over};
+  if (!gpu) {
+    // The exposed memory: colour plane, depth plane, runs plane, header slots.
+    const std::size_t slots = static_cast<std::size_t>(2 + plan_.rounds() * kmax_);
+    layout_ = std::make_unique<ExposedLayout>(
+        ExposedLayout::of(wd, wire_.has_color, opts_.encoding == Encoding::sparse, slots, 64));
+    mem = transport_->expose(layout_->bytes);
+    backend_ = make_host_backend(opts_, wire_, codec_, width, height, rows_, row_of_, threads_);
+    backend_->attach(mem, *layout_);
+    runs_ = layout_->runs_of(mem);
+    headers_ = layout_->headers_of(mem);
+  }
+  planes_ = layout_->planes(mem);
+  work_ = ImageView(wd, planes_.color, planes_.depth);
   in_headers_.resize(static_cast<std::size_t>(size_));
   incoming_.resize(static_cast<std::size_t>(std::max(size_, kmax_)));
+  outgoing_.resize(static_cast<std::size_t>(kmax_));
 
   // Receive buffers for message peers, sized once: one per other group member, each holding any
   // encoding of the largest piece this rank keeps in any round; a fold receiver needs a whole
-  // image. (The gather receives into the root's own working planes.)
+  // image. (The gather receives into the root's own working planes, or the backend's staging.)
   const RankPlan& me = plan_.rank[static_cast<std::size_t>(rank_)];
   std::size_t members = me.fold == RankPlan::Fold::receive ? 1 : 0;
   std::int64_t largest = me.fold == RankPlan::Fold::receive ? plan_.pixels : 0;
+  bool staged = me.fold != RankPlan::Fold::none && !maps(me.fold_peer);
   for (const Round& rd : me.rounds) {
     members = std::max(members, rd.group.size() - 1);
     largest = std::max(largest, rd.pieces[static_cast<std::size_t>(rd.position)].size());
+    for (int g : rd.group)
+      if (g != rank_ && !maps(g)) staged = true;
   }
-  auto needs_buffers = [&] {
-    if (me.fold == RankPlan::Fold::receive && !transport_->maps_memory(me.fold_peer)) return true;
-    for (const Round& rd : me.rounds)
-      for (int g : rd.group)
-        if (g != rank_ && !transport_->maps_memory(g)) return true;
-    return false;
-  };
-  if (!needs_buffers()) members = 0;
-  inbox_.resize(members);
-  for (auto& b : inbox_) b.resize(encoded_bound(wire_, largest) + 128);
+  // Results that travel as messages: to a root this rank cannot map, or, on the root, from ranks
+  // it cannot map.
+  bool staged_results = false;
+  if (opts_.gather) {
+    if (rank_ == opts_.root) {
+      for (int r : plan_.virtual_ranks)
+        if (r != rank_ && !maps(r) && !plan_.rank[static_cast<std::size_t>(r)].result.empty())
+          staged_results = true;
+    } else if (!me.result.empty() && !maps(opts_.root)) {
+      staged_results = true;
+    }
+  }
+  inbox_bytes_ = encoded_bound(wire_, largest) + 128;
+  backend_->reserve(staged ? members : 0, inbox_bytes_, staged || staged_results);
 }
 
 Compositor::~Compositor() {
-  transport_.reset();
+  backend_.reset();
+  transport_.reset();  // the device's: closes the peers' mappings (a barrier of the host)
   if (comm_ != MPI_COMM_NULL) MPI_Comm_free(&comm_);
 }
 
@@ -286,12 +396,13 @@ std::vector<Range> Compositor::owned_pixels() const {
 }
 
 Planes Compositor::peer_planes(int peer) const {
-  const std::byte* m = transport_->peer_memory(peer);
-  // Peers only read through these; Planes is shared with the writing kernels, hence the casts.
-  return Planes{wire_.has_color ? const_cast<std::byte*>(m) : nullptr,
-                wire_.has_depth
-                    ? reinterpret_cast<float*>(const_cast<std::byte*>(m) + depth_offset_)
-                    : nullptr};
+  return layout_->planes(transport_->peer_memory(peer));
+}
+const RunWord* Compositor::peer_runs(int peer) const {
+  return layout_->runs_of(transport_->peer_memory(peer));
+}
+const PieceHeader* Compositor::peer_headers(int peer) const {
+  return layout_->headers_of(transport_->peer_memory(peer));
 }
 
 void Compositor::validate_frame(const ConstImageView& input, const ImageView& output,
@@ -328,76 +439,28 @@ void Compositor::validate_frame(const ConstImageView& input, const ImageView& ou
     if (opts_.mode == Mode::depth && !out.depth)
       throw Error("depth mode composites depth only, but the output image has no depth plane");
   }
-}
-
-std::int64_t Compositor::load_input(const ConstImageView& input, const Rect& valid) {
-  valid_.reset(width_ * height_);
-  if (valid.empty()) return 0;
-  const bool full = input.desc().width == width_ && input.desc().height == height_;
-  // Non-finite colour is looked for while the pixels are read, not in a pass of its own; when
-  // there is some, require_finite names it (a second look, on the error path only). It is also
-  // the error reported first when the data breaks another promise (opacity, depth range).
-  const bool check = opts_.sanitize == Sanitize::off;
-  // Rows, and pieces of long rows, are independent loads; large regions are shared among the
-  // threads. An error in any of them makes the load run again in order, so the error reported
-  // is always the first, as with one thread.
-  constexpr std::int64_t kSegment = 1 << 14;
-  const std::int64_t segs = (valid.w + kSegment - 1) / kSegment, items = valid.h * segs;
-  auto load_item = [&](std::int64_t it, bool& nonfinite) {
-    const std::int64_t y = valid.y + it / segs, x0 = (it % segs) * kSegment;
-    const std::int64_t len = std::min(kSegment, valid.w - x0);
-    const std::int64_t row = row_of_.empty() ? y : row_of_[static_cast<std::size_t>(y)];
-    const std::int64_t src = (full ? y * width_ + valid.x : (y - valid.y) * valid.w) + x0;
-    const LoadStats st =
-        load_active(wire_, codec_, opts_.opaque, input, src, planes_, row * width_ + valid.x + x0,
-                    len, valid_, check, opts_.far_depth);
-    nonfinite = nonfinite || st.nonfinite;
-    return st.active;
-  };
-  auto serial = [&](bool& nonfinite) {
-    std::int64_t active = 0;
-    for (std::int64_t it = 0; it < items; ++it) active += load_item(it, nonfinite);
-    return active;
-  };
-  std::int64_t active = 0;
-  bool nonfinite = false;
-  try {
-    if (threads_ > 1 && valid.w * valid.h >= kParallelPixels && items > 1) {
-      bool failed = false;
-#pragma omp parallel for num_threads(threads_) schedule(static) reduction(+ : active) \
-    reduction(|| : nonfinite, failed)
-      for (std::int64_t it = 0; it < items; ++it) {
-        try {
-          active += load_item(it, nonfinite);
-        } catch (...) {
-          failed = true;
-        }
-      }
-      if (failed) {
-        valid_.reset(width_ * height_);
-        nonfinite = false;
-        active = serial(nonfinite);
-      }
-    } else {
-      active = serial(nonfinite);
-    }
-  } catch (const Error&) {
-    if (check && wire_.has_color) require_finite(input, wire_.color, valid);
-    throw;
-  }
-  if (nonfinite) require_finite(input, wire_.color, valid);
-  return active;
+  backend_->check_frame(input, output, wants_output);
+  if (opts_.device == Device::gpu && !(full && valid == Rect::full(width_, height_)))
+    throw Error(
+        "on the GPU the input is a full-size image without a valid region (pixels "
+        "outside it empty): got a " +
+        in.to_string() + " input with valid region " + valid.to_string());
 }
 
 // --- piece exchange ---------------------------------------------------------------------------
 
-void Compositor::send_piece(int peer, int tag, const PieceHeader& h, Range x, const WireFormat& w) {
+void Compositor::publish(std::uint64_t stage) {
+  backend_->flush();
+  transport_->publish(stage);
+}
+
+void Compositor::send_piece(int peer, int tag, const PieceView& v, const WireFormat& w) {
+  const PieceHeader& h = v.h;
   const bool sparse = opts_.encoding == Encoding::sparse;
   if (sparse) transport_->post_send(peer, tag + kHeader, cbytes_of(&h, sizeof h));
   pixels_sent_ += h.carried();
   if (sparse && h.carried() == 0) return;  // the header says it all
-  if (h.runs) transport_->post_send(peer, tag + kRuns, cbytes_of(runs_ + x.begin, h.run_bytes()));
-  const PieceView v = piece_at(w, h, planes_, x, runs_ + x.begin);
+  if (h.runs) transport_->post_send(peer, tag + kRuns, cbytes_of(v.runs, h.run_bytes()));
   if (w.has_color) transport_->post_send(peer, tag + kColor, cbytes_of(v.color, h.color_bytes(w)));
   if (w.has_depth) transport_->post_send(peer, tag + kDepth, cbytes_of(v.depth, h.depth_bytes(w)));
 }
@@ -414,6 +477,14 @@ void Compositor::post_payload(int peer, int tag, const PieceHeader& h, const Wir
   if (w.has_depth)
     in.parts[in.count++] =
         transport_->post_recv(peer, tag + kDepth, bytes_of(depth, h.depth_bytes(w)));
+}
+
+void Compositor::post_payload(int peer, int tag, const PieceView& at, const WireFormat& w,
+                              Incoming& in) {
+  // A PieceView names where the bytes lie; receiving writes them there.
+  post_payload(peer, tag, at.h, w,
+               const_cast<std::byte*>(reinterpret_cast<const std::byte*>(at.runs)),
+               const_cast<std::byte*>(at.color), const_cast<std::byte*>(at.depth), in);
 }
 
 void Compositor::wait_payload(Incoming& in) {
@@ -444,61 +515,12 @@ PieceView Compositor::peer_piece(int peer, int slot, Range x, const WireFormat& 
   return piece_at(w, h, peer_planes(peer), x, peer_runs(peer) + x.begin, true);
 }
 
-// --- threads --------------------------------------------------------------------------------
-
-// Calls f(part) for parts of range r: one per thread, in parallel, when r is large, else r
-// whole. Part borders fall on multiples of 64 pixels, so threads rarely share a word of the valid
-// mask. The first exception of a part is rethrown once all parts are done.
-template <class F>
-void Compositor::for_ranges(Range r, F&& f) {
-  if (threads_ <= 1 || r.size() < kParallelPixels) return f(r);
-  const std::int64_t step = (r.size() / threads_ + 63) / 64 * 64;
-  const int parts = static_cast<int>((r.size() + step - 1) / step);
-  std::exception_ptr error;
-#pragma omp parallel for num_threads(threads_) schedule(static)
-  for (int i = 0; i < parts; ++i) {
-    try {
-      f(Range{r.begin + i * step, std::min(r.end, r.begin + (i + 1) * step)});
-    } catch (...) {
-#pragma omp critical(numacomp_part_error)
-      if (!error) error = std::current_exception();
-    }
-  }
-  if (error) std::rethrow_exception(error);
-}
-
-// Calls f(part, range) for parts of piece v over r: a dense piece split as for_ranges splits r
-// (its pixels are contiguous on the wire, and every pixel is blended or decoded on its own, so the
-// bytes do not depend on the split), a sparse one whole.
-template <class F>
-void Compositor::for_parts(const WireFormat& w, const PieceView& v, Range r, F&& f) {
-  if (!v.h.dense) return f(v, r);
-  const std::size_t cb = w.color_bytes(), db = w.depth_bytes();
-  for_ranges(r, [&](Range x) {
-    const std::size_t off = static_cast<std::size_t>(x.begin - r.begin);
-    PieceView part = v;
-    part.h = PieceHeader::dense_of(x.size());
-    if (v.color) part.color = v.color + off * cb;
-    if (v.depth) part.depth = v.depth + off * db;
-    f(part, x);
-  });
-}
-
-std::int64_t Compositor::blend(const PieceView& v, Range r, bool incoming_front) {
-  std::int64_t blended = 0;
-  for_parts(wire_, v, r, [&](const PieceView& part, Range x) {
-    const std::int64_t n = blend_piece(wire_, part, planes_, valid_, x, incoming_front);
-#pragma omp atomic
-    blended += n;
-  });
-  return blended;
-}
-
-void Compositor::decode(const WireFormat& g, const PieceView& v, Range r, const ImageView& out,
-                        bool with_depth) {
-  for_parts(g, v, r, [&](const PieceView& part, Range x) {
-    decode_piece(g, codec_, part, x, out, rows_, with_depth);
-  });
+PieceView Compositor::inbox_piece(int slot, const PieceHeader& h, Range x) {
+  const std::byte* buf = backend_->slot(static_cast<std::size_t>(slot));
+  const BufferLayout l = BufferLayout::of(h, wire_);
+  const PieceView v{h, reinterpret_cast<const RunWord*>(buf + l.runs), buf + l.color,
+                    buf + l.depth};
+  return backend_->received(wire_, v, x, slot);
 }
 
 // --- fold and rounds ---------------------------------------------------------------------------
@@ -507,21 +529,23 @@ void Compositor::run_fold() {
   const RankPlan& me = plan_.rank[static_cast<std::size_t>(rank_)];
   const std::int64_t n = plan_.pixels;
   if (n == 0 || me.fold == RankPlan::Fold::none) return;
-  const bool mapped = transport_->maps_memory(me.fold_peer);
+  const bool mapped = maps(me.fold_peer);
   const Range all{0, n};
   if (me.fold == RankPlan::Fold::send) {
-    header_slot(0) = encode_piece(wire_, planes_, valid_, all, runs_, opts_.encoding, mapped);
+    header_slot(0) = backend_->encode(wire_, all, opts_.encoding, mapped);
     if (mapped) {
-      transport_->publish(stage_fold());  // the receiver reads our image in place
+      publish(stage_fold());  // the receiver reads our image in place
       return;
     }
-    send_piece(me.fold_peer, kFoldTag, header_slot(0), all, wire_);
+    const PieceView v = backend_->outgoing(wire_, header_slot(0), all);
+    backend_->flush();
+    send_piece(me.fold_peer, kFoldTag, v, wire_);
     transport_->wait_all();
     return;
   }
-  PieceView v;
+  backend_->blend_begin(all);
   if (mapped) {
-    v = peer_piece(me.fold_peer, 0, all, wire_, stage_fold());
+    backend_->blend_add(wire_, peer_piece(me.fold_peer, 0, all, wire_, stage_fold()), false);
   } else {
     PieceHeader& h = in_headers_[0];
     if (opts_.encoding == Encoding::sparse) {
@@ -531,15 +555,15 @@ void Compositor::run_fold() {
     } else {
       h = PieceHeader::dense_of(n);
     }
-    std::byte* buf = inbox_[0].data();
+    std::byte* buf = backend_->slot(0);
     const BufferLayout l = BufferLayout::of(h, wire_);
     Incoming& in = incoming(0);
     post_payload(me.fold_peer, kFoldTag, h, wire_, buf + l.runs, buf + l.color, buf + l.depth, in);
     wait_payload(in);
-    v = PieceView{h, reinterpret_cast<const RunWord*>(buf + l.runs), buf + l.color, buf + l.depth};
+    // The receiver is in front of its fold partner.
+    backend_->blend_add(wire_, inbox_piece(0, h, all), false);
   }
-  // The receiver is in front of its fold partner.
-  blended_ += static_cast<std::uint64_t>(blend(v, all, false));
+  blended_ += static_cast<std::uint64_t>(backend_->blend_end());
   transport_->wait_all();
 }
 
@@ -549,23 +573,33 @@ void Compositor::run_round(int r) {
   const int k = static_cast<int>(rd.group.size());
   const bool sparse = opts_.encoding == Encoding::sparse;
   const int tag = round_tag(r);
-  auto slot = [&](int m) { return static_cast<std::size_t>(m < rd.position ? m : m - 1); };
+  auto slot = [&](int m) { return m < rd.position ? m : m - 1; };
   auto peer = [&](int m) { return rd.group[static_cast<std::size_t>(m)]; };
   auto piece = [&](int m) { return rd.pieces[static_cast<std::size_t>(m)]; };
-  auto messages = [&](int m) { return m != rd.position && !transport_->maps_memory(peer(m)); };
+  auto messages = [&](int m) { return m != rd.position && !maps(peer(m)); };
 
-  // Encode the pieces the other members keep, in place, and tell memory peers they are ready.
-  for (int m = 0; m < k; ++m)
-    if (m != rd.position)
-      header_slot(round_slot(r, m)) =
-          encode_piece(wire_, planes_, valid_, piece(m), runs_ + piece(m).begin, opts_.encoding,
-                       transport_->maps_memory(peer(m)));
-  if (mapped_) transport_->publish(stage_round(r));
+  // Encode the pieces the other members keep, in place; stage the bytes of those that travel as
+  // messages; tell memory peers theirs are ready.
+  bool sends = false;
+  for (int m = 0; m < k; ++m) {
+    if (m == rd.position) continue;
+    header_slot(round_slot(r, m)) =
+        backend_->encode(wire_, piece(m), opts_.encoding, maps(peer(m)));
+    if (messages(m) && !piece(m).empty()) {
+      outgoing_[static_cast<std::size_t>(m)] =
+          backend_->outgoing(wire_, header_slot(round_slot(r, m)), piece(m));
+      sends = true;
+    }
+  }
+  if (mapped_)
+    publish(stage_round(r));
+  else if (sends)
+    backend_->flush();
 
   // Message peers: post every receive (of headers when sparse), then every send, so all transfers
   // are in flight together.
   auto post_payload_of = [&](int m) {
-    std::byte* buf = inbox_[slot(m)].data();
+    std::byte* buf = backend_->slot(static_cast<std::size_t>(slot(m)));
     const PieceHeader& h = in_headers_[static_cast<std::size_t>(m)];
     const BufferLayout l = BufferLayout::of(h, wire_);
     post_payload(peer(m), tag, h, wire_, buf + l.runs, buf + l.color, buf + l.depth, incoming(m));
@@ -581,7 +615,7 @@ void Compositor::run_round(int r) {
         post_payload_of(m);
       }
     }
-    if (!piece(m).empty()) send_piece(peer(m), tag, header_slot(round_slot(r, m)), piece(m), wire_);
+    if (!piece(m).empty()) send_piece(peer(m), tag, outgoing_[static_cast<std::size_t>(m)], wire_);
   }
   if (sparse && !mine.empty())
     for (int m = 0; m < k; ++m) {
@@ -601,17 +635,15 @@ void Compositor::run_round(int r) {
       v = peer_piece(peer(m), round_slot(r, rd.position), mine, wire_, stage_round(r));
     } else {
       wait_payload(incoming(m));
-      const std::byte* buf = inbox_[slot(m)].data();
-      const PieceHeader& h = in_headers_[static_cast<std::size_t>(m)];
-      const BufferLayout l = BufferLayout::of(h, wire_);
-      v = PieceView{h, reinterpret_cast<const RunWord*>(buf + l.runs), buf + l.color,
-                    buf + l.depth};
+      v = inbox_piece(slot(m), in_headers_[static_cast<std::size_t>(m)], mine);
     }
-    blended_ += static_cast<std::uint64_t>(blend(v, mine, m < rd.position));
+    backend_->blend_add(wire_, v, m < rd.position);
   };
   if (!mine.empty()) {
+    backend_->blend_begin(mine);
     for (int m = rd.position - 1; m >= 0; --m) take(m);
     for (int m = rd.position + 1; m < k; ++m) take(m);
+    blended_ += static_cast<std::uint64_t>(backend_->blend_end());
   }
   transport_->wait_all();
 }
@@ -630,19 +662,25 @@ WireFormat Compositor::result_wire(bool with_depth) const {
 }
 
 void Compositor::gather(const ImageView& output) {
-  // Whether the root wants depth back, and in which colour format, is known only to the root.
-  int root_info[2] = {0, 0};
+  // Whether the root wants depth back, and in which colour format and memory, is known only to
+  // the root.
+  int root_info[3] = {0, 0, 0};
   if (rank_ == opts_.root) {
     root_info[0] = output.desc().depth && opts_.mode != Mode::over;
     root_info[1] = static_cast<int>(output.desc().color);
+#ifdef NUMACOMP_HAVE_CUDA
+    if (opts_.device == Device::gpu) {
+      const void* at = output.color() ? static_cast<const void*>(output.color())
+                                      : static_cast<const void*>(output.depth());
+      root_info[2] = at && memory_space(at) == MemorySpace::device;
+    }
+#endif
   }
-  MPI_Bcast(root_info, 2, MPI_INT, opts_.root, comm_);
+  MPI_Bcast(root_info, 3, MPI_INT, opts_.root, comm_);
   const bool with_depth = root_info[0] != 0;
   const ColorFormat out_fmt = static_cast<ColorFormat>(root_info[1]);
+  const bool output_on_device = root_info[2] != 0;
   const WireFormat g = result_wire(with_depth);
-  if (opts_.encoding == Encoding::dense && g.identity() && rows_.empty() &&
-      opts_.mode != Mode::depth)
-    return gather_dense(output, with_depth, out_fmt);
 
   const bool sparse = opts_.encoding == Encoding::sparse;
   const int gs = gather_slot();
@@ -651,30 +689,31 @@ void Compositor::gather(const ImageView& output) {
     if (x.empty()) return;
     // A root that reads our memory writes every output pixel anyway, so runs would save it no
     // copy, only cost us the scan: memory roots get the dense piece.
-    const bool mapped = transport_->maps_memory(opts_.root);
-    header_slot(gs) = encode_piece(g, planes_, valid_, x, runs_ + x.begin,
-                                   mapped ? Encoding::dense : opts_.encoding, mapped);
+    const bool mapped = maps(opts_.root);
+    header_slot(gs) = backend_->encode(g, x, mapped ? Encoding::dense : opts_.encoding, mapped);
     if (mapped) {
-      transport_->publish(stage_gather());  // the root reads it in place
+      publish(stage_gather());  // the root reads it in place
       return;
     }
-    send_piece(opts_.root, kGatherTag, header_slot(gs), x, g);
+    const PieceView v = backend_->outgoing(g, header_slot(gs), x);
+    backend_->flush();
+    send_piece(opts_.root, kGatherTag, v, g);
     transport_->wait_all();
     return;
   }
 
   // Root. Message peers' results land in the root's own working planes at their range (which
-  // the root no longer needs, and which no memory peer reads any more: see the top of the file);
-  // memory peers' are read in place. Every piece is then decoded into the output.
+  // the root no longer needs, and which no memory peer reads any more: see the top of the file),
+  // or in the backend's host staging; memory peers' are read in place. Every piece is then
+  // decoded into the output.
   auto result_of = [&](int r) { return plan_.rank[static_cast<std::size_t>(r)].result; };
-  auto message_peer = [&](int r) {
-    return r != rank_ && !result_of(r).empty() && !transport_->maps_memory(r);
-  };
+  auto message_peer = [&](int r) { return r != rank_ && !result_of(r).empty() && !maps(r); };
   // A dense piece whose bytes the output stores as they are (working format, float depth, rows in
-  // order) lands straight in the output, as in gather_dense, and is not decoded; other pieces land
-  // in the working planes and are decoded into the output below.
+  // order, host memory) lands straight in the output and is not decoded; other pieces land in the
+  // working planes and are decoded into the output below.
   const bool output_as_wire = g.identity() && !codec_.quantised() && rows_.empty() &&
-                              opts_.mode != Mode::depth && out_fmt == opts_.precision;
+                              opts_.mode != Mode::depth && out_fmt == opts_.precision &&
+                              !output_on_device;
   auto post_payload_of = [&](int r) {
     const Range x = result_of(r);
     const PieceHeader& h = in_headers_[static_cast<std::size_t>(r)];
@@ -685,9 +724,7 @@ void Compositor::gather(const ImageView& output) {
                    incoming(r));
       return;
     }
-    const PieceView v = piece_at(g, h, planes_, x, runs_ + x.begin);
-    post_payload(r, kGatherTag, h, g, reinterpret_cast<std::byte*>(runs_ + x.begin),
-                 const_cast<std::byte*>(v.color), const_cast<std::byte*>(v.depth), incoming(r));
+    post_payload(r, kGatherTag, backend_->landing(g, h, x), g, incoming(r));
   };
   for (int r : plan_.virtual_ranks) {
     if (!message_peer(r)) continue;
@@ -701,13 +738,13 @@ void Compositor::gather(const ImageView& output) {
   }
   const Range own = owned();
   if (!own.empty()) {
-    const PieceHeader h = encode_piece(g, planes_, valid_, own, runs_, Encoding::dense);
-    decode(g, piece_at(g, h, planes_, own, nullptr), own, output, with_depth);
+    const PieceHeader h = backend_->encode(g, own, Encoding::dense, false);
+    backend_->decode(g, piece_at(g, h, planes_, own, nullptr), own, output, with_depth);
   }
   for (int r : plan_.virtual_ranks) {
     const Range x = result_of(r);
-    if (r == rank_ || x.empty() || !transport_->maps_memory(r)) continue;
-    decode(g, peer_piece(r, gs, x, g, stage_gather()), x, output, with_depth);
+    if (r == rank_ || x.empty() || !maps(r)) continue;
+    backend_->decode(g, peer_piece(r, gs, x, g, stage_gather()), x, output, with_depth);
   }
   if (sparse)
     for (int r : plan_.virtual_ranks) {
@@ -721,87 +758,11 @@ void Compositor::gather(const ImageView& output) {
     if (!message_peer(r) || (output_as_wire && in_headers_[static_cast<std::size_t>(r)].dense))
       continue;  // received straight into the output
     const Range x = result_of(r);
-    decode(g, piece_at(g, in_headers_[static_cast<std::size_t>(r)], planes_, x, runs_ + x.begin), x,
-           output, with_depth);
+    const PieceHeader& h = in_headers_[static_cast<std::size_t>(r)];
+    const PieceView v = backend_->received(g, backend_->landing(g, h, x), x, -1);
+    backend_->decode(g, v, x, output, with_depth);
   }
-  if (output.desc().depth && !with_depth)
-    std::fill_n(output.depth(), output.desc().pixels(), kEmptyDepth);
-}
-
-// The gather of the default options: dense pieces in the working format, received straight into
-// the output when the formats match.
-void Compositor::gather_dense(const ImageView& output, bool with_depth, ColorFormat out_fmt) {
-  const std::size_t bpp = bytes_per_pixel(opts_.precision);
-  const bool direct = out_fmt == opts_.precision;
-  if (rank_ != opts_.root) {
-    const Range x = owned();
-    if (x.empty()) return;
-    valid_.make_valid(wire_, planes_, x);
-    if (transport_->maps_memory(opts_.root)) {
-      transport_->publish(stage_gather());  // a mapped root reads in place
-      return;
-    }
-    const std::size_t len = static_cast<std::size_t>(x.size());
-    transport_->post_send(
-        opts_.root, kGatherTag + kColor,
-        bytes_of(work_.color() + static_cast<std::size_t>(x.begin) * bpp, len * bpp));
-    if (with_depth)
-      transport_->post_send(opts_.root, kGatherTag + kDepth,
-                            bytes_of(work_.depth() + x.begin, len * sizeof(float)));
-    pixels_sent_ += len;
-    transport_->wait_all();
-    return;
-  }
-
-  // Root. Message peers: receive straight into the output when formats match, else into the
-  // (full-size) working image and convert once they arrived. Memory peers: convert straight out
-  // of their working image into the output.
-  std::byte* dst_c = direct ? output.color() : work_.color();
-  for (int r : plan_.virtual_ranks) {
-    const Range x = plan_.rank[static_cast<std::size_t>(r)].result;
-    if (r == rank_ || x.empty() || transport_->maps_memory(r)) continue;
-    const std::size_t len = static_cast<std::size_t>(x.size());
-    transport_->post_recv(r, kGatherTag + kColor,
-                          bytes_of(dst_c + static_cast<std::size_t>(x.begin) * bpp, len * bpp));
-    if (with_depth)
-      transport_->post_recv(r, kGatherTag + kDepth,
-                            bytes_of(output.depth() + x.begin, len * sizeof(float)));
-  }
-  // Converts (or copies) range x of an image laid out like the output into it.
-  auto place = [&](const std::byte* color, const float* depth, Range x) {
-    for_ranges(x, [&](Range p) {
-      convert_color(opts_.precision, color, out_fmt, output.color(), width_, height_, p.begin,
-                    p.end);
-      if (with_depth) std::copy(depth + p.begin, depth + p.end, output.depth() + p.begin);
-    });
-  };
-  const Range own = owned();
-  if (!own.empty()) {
-    valid_.make_valid(wire_, planes_, own);
-    place(work_.color(), work_.depth(), own);
-  }
-  for (int r : plan_.virtual_ranks) {
-    const Range x = plan_.rank[static_cast<std::size_t>(r)].result;
-    if (r == rank_ || x.empty() || !transport_->maps_memory(r)) continue;
-    transport_->await(r, stage_gather());
-    const Planes pp = peer_planes(r);
-    place(pp.color, with_depth ? pp.depth : nullptr, x);
-    transport_->count_bytes(static_cast<std::uint64_t>(x.size()) *
-                            (bpp + (with_depth ? sizeof(float) : 0)));
-    pixels_sent_ += static_cast<std::uint64_t>(x.size());
-  }
-  transport_->wait_all();
-  if (!direct)
-    for (int r : plan_.virtual_ranks) {
-      const Range x = plan_.rank[static_cast<std::size_t>(r)].result;
-      if (r != rank_ && !x.empty() && !transport_->maps_memory(r))
-        for_ranges(x, [&](Range p) {
-          convert_color(opts_.precision, work_.color(), out_fmt, output.color(), width_, height_,
-                        p.begin, p.end);
-        });
-    }
-  if (output.desc().depth && !with_depth)
-    std::fill_n(output.depth(), output.desc().pixels(), kEmptyDepth);
+  if (output.desc().depth && !with_depth) backend_->clear_depth(output);
 }
 
 void Compositor::write_owned(const ImageView& output) {
@@ -810,8 +771,8 @@ void Compositor::write_owned(const ImageView& output) {
   const bool with_depth = output.desc().depth && opts_.mode != Mode::over;
   const WireFormat g = result_wire(with_depth);
   // Through the wire format, as a gathered result would be, so both agree bit for bit.
-  const PieceHeader h = encode_piece(g, planes_, valid_, x, runs_, Encoding::dense);
-  decode(g, piece_at(g, h, planes_, x, nullptr), x, output, with_depth);
+  const PieceHeader h = backend_->encode(g, x, Encoding::dense, false);
+  backend_->decode(g, piece_at(g, h, planes_, x, nullptr), x, output, with_depth);
 }
 
 FrameStats Compositor::composite(const ConstImageView& input, const ImageView& output) {
@@ -835,17 +796,41 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
         opts_.sanitize != Sanitize::off && wire_.has_color
             ? sanitized_input(input, wire_.color, opts_.sanitize, valid, sanitized_)
             : input;
-    active = load_input(in, valid);
+    active = backend_->load(in, valid);
   });
-  run_fold();
-  if (plan_.rank[static_cast<std::size_t>(rank_)].fold != RankPlan::Fold::send)
-    for (int r = 0; r < plan_.rounds(); ++r) run_round(r);
-  const double t1 = now_ms();
-  if (opts_.gather)
-    gather(output);
-  else
-    write_owned(output);
-  if (barrier_) MPI_Barrier(comm_);
+  double t1 = t0;
+  std::string err;
+  try {
+    run_fold();
+    if (plan_.rank[static_cast<std::size_t>(rank_)].fold != RankPlan::Fold::send)
+      for (int r = 0; r < plan_.rounds(); ++r) run_round(r);
+    backend_->flush();
+    t1 = now_ms();
+    if (opts_.gather)
+      gather(output);
+    else
+      write_owned(output);
+    backend_->flush();
+  } catch (const PeerFailed&) {
+    if (!agreement_) throw;
+    transport_->fail();  // a peer's own error is the one to report; release our waiters too
+  } catch (const std::exception& e) {
+    if (!agreement_) throw;
+    err = e.what();
+    transport_->fail();  // peers waiting for this rank stop now, not at their timeout
+  }
+  if (agreement_) {
+    // After a failed frame every rank's stage is set to this frame's last before any rank starts
+    // the next frame.
+    try {
+      agree_on_error(comm_, err);
+    } catch (...) {
+      transport_->publish(stage_gather());
+      MPI_Barrier(comm_);
+      throw;
+    }
+  }
+  if (t1 == t0) t1 = now_ms();
   st.composite_ms = t1 - t0;
   st.gather_ms = now_ms() - t1;
   st.bytes_sent = transport_->bytes_sent() - sent0;

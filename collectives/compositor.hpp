@@ -1,6 +1,9 @@
-// The engine: executes a Plan over a Transport. One Compositor per (communicator, image
-// description, options); it builds the plan and allocates every buffer once, then composites any
-// number of frames without allocating.
+// The engine: executes a Plan over a Transport, on images in host memory or, built with CUDA, in
+// GPU memory (CompositeOptions::device). One Compositor per (communicator, image description,
+// options); it builds the plan and allocates every buffer once, then composites any number of
+// frames without allocating. The plan walk (fold, rounds, gather, validation, errors) exists
+// once; where the pixels live and how they are blended is a pixel backend
+// (collectives/backend.hpp).
 #pragma once
 
 #include <mpi.h>
@@ -13,6 +16,7 @@
 
 #include "collectives/plan.hpp"
 #include "collectives/sparse.hpp"
+#include "runtime/config.hpp"
 #include "runtime/image.hpp"
 #include "runtime/operators.hpp"
 #include "runtime/region.hpp"
@@ -21,6 +25,19 @@
 
 namespace numacomp {
 
+class PixelBackend;
+struct ExposedLayout;
+
+// Where the images are and the compositing runs. cpu: host memory. gpu (built with CUDA): the
+// current CUDA device's memory, input and working image there, output in device or host memory;
+// when numacomp was built without CUDA or some rank has no usable GPU, every rank composites on
+// the CPU instead and device_note() says why. automatic: the GPU when every rank has a usable one
+// and the options allow it, else the CPU, silently. Ask Compositor::device() where to put the
+// images.
+enum class Device : std::uint8_t { cpu, gpu, automatic };
+std::string_view to_string(Device d);
+Device parse_device(std::string_view s);  // "cpu" | "gpu" | "auto"
+
 struct CompositeOptions {
   Mode mode = Mode::z;
   ColorFormat precision = ColorFormat::rgba32f;  // format composited
@@ -28,8 +45,12 @@ struct CompositeOptions {
   std::vector<int> order;  // visibility order, front to back; empty = 0, 1, ..., P-1
   int root = 0;
   bool gather = true;  // false: leave the result distributed, each rank holding owned()
-  // auto | mpi | shm; empty means Config::environment().transport (NUMACOMP_TRANSPORT).
+  // auto | mpi | shm, and on the GPU cuda; empty means the Config's transport (NUMACOMP_TRANSPORT).
+  // On the GPU, auto maps the device memory of every same-host peer whose GPU can reach ours with
+  // CUDA IPC and stages the others through host memory over MPI; cuda makes an unmappable
+  // same-host peer an error; mpi and shm stage every peer. A CPU fallback takes cuda as auto.
   std::string transport;
+  Device device = Device::cpu;
 
   // --- What travels (docs/SPARSE.md). The defaults send every pixel at the working precision.
   // sparse: a header per piece, then only its active pixels in runs (or the piece dense when that
@@ -84,18 +105,34 @@ struct FrameStats {
   std::uint64_t max_blended_pixels = 0;  // local: = blended_pixels; reduced: max over ranks
 };
 
+// Collective: the device a Compositor with these options would composite on (cpu or gpu), by the
+// rule of Device; `note` (if given) gets why an asked-for GPU is not used ("" otherwise). Every
+// rank gets the same answer. The GPU composites z, over and depth mode, dense at the working
+// precision (no sparse encoding, narrower wire formats, opaque colour or interleaving, far depth
+// +infinity, full-image valid regions); sanitising happens before the upload (sanitized_input).
+// Where every rank has a usable GPU, device gpu with other options throws CollectiveError and
+// automatic takes the CPU.
+Device resolve_device(MPI_Comm comm, const CompositeOptions& opts, std::string* note = nullptr);
+
 class Compositor {
  public:
   // Collective over comm. Every rank must pass the same options and image size; a mismatch or
-  // invalid option throws the same Error on every rank. The communicator is duplicated.
-  Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height, const CompositeOptions& opts);
+  // invalid option throws the same Error on every rank. The communicator is duplicated. The
+  // settings not in the options (transport default, virtual hosts, timeout, threads, topology
+  // file) come from `config`. On the GPU, the calling thread's current CUDA device is used
+  // (select_device in collectives/cuda/device.hpp binds the usual one per rank).
+  Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height, const CompositeOptions& opts,
+             const Config& config = Config::environment());
   ~Compositor();
   Compositor(const Compositor&) = delete;
   Compositor& operator=(const Compositor&) = delete;
 
   // Collective. `input` is this rank's partial image in any colour format, with depth in z and
-  // depth mode (depth NaN counts as empty; depth mode ignores colour, which may be null). It is
-  // never modified. `output`: with gather, a full-size image (any colour format) on the root,
+  // depth mode (depth NaN counts as empty; depth mode ignores colour, which may be null), in the
+  // memory of device(). It is never modified. On the GPU the output may be in device or host
+  // memory; the engine's work is ordered after the caller's on the legacy default stream, work on
+  // other streams that writes the input must be complete, and the call returns when the output is
+  // written. `output`: with gather, a full-size image (any colour format) on the root,
   // ignored elsewhere (pass an empty view); without gather, a full-size image on every rank of
   // which only owned_pixels() is written. Depth mode needs a depth plane in the output (its colour
   // is written empty). The output is written only after every rank has validated its arguments.
@@ -116,6 +153,9 @@ class Compositor {
 
   const Plan& plan() const { return plan_; }
   const CompositeOptions& options() const { return opts_; }
+  // Where this compositor runs (cpu or gpu) and, for a GPU asked for but not used, why.
+  Device device() const { return opts_.device; }
+  const std::string& device_note() const { return device_note_; }
   ImageDesc working_desc() const { return work_.desc(); }
   std::string_view transport_name() const { return transport_->name(); }
   // The range of the working image this rank holds after composite() (empty if folded away).
@@ -131,27 +171,19 @@ class Compositor {
  private:
   void validate_frame(const ConstImageView& input, const ImageView& output,
                       const Rect& valid) const;
-  std::int64_t load_input(const ConstImageView& input, const Rect& valid);
   void run_fold();
   void run_round(int r);
   void gather(const ImageView& output);
-  void gather_dense(const ImageView& output, bool with_depth, ColorFormat out_fmt);
   void write_owned(const ImageView& output);
-  // blend_piece and decode_piece, a large dense piece split among the threads.
-  std::int64_t blend(const PieceView& v, Range r, bool incoming_front);
-  void decode(const WireFormat& g, const PieceView& v, Range r, const ImageView& out,
-              bool with_depth);
-  template <class F>
-  void for_ranges(Range r, F&& f);
-  template <class F>
-  void for_parts(const WireFormat& w, const PieceView& v, Range r, F&& f);
   WireFormat result_wire(bool with_depth) const;
 
   // Piece exchange (see compositor.cpp).
   PieceHeader& header_slot(int slot) { return headers_[slot]; }
   int round_slot(int r, int member) const { return 1 + r * kmax_ + member; }
   int gather_slot() const { return 1 + plan_.rounds() * kmax_; }
-  void send_piece(int peer, int tag, const PieceHeader& h, Range x, const WireFormat& w);
+  bool maps(int peer) const { return transport_->maps_memory(peer); }
+  // Sends an encoded piece whose bytes the backend staged (outgoing) and flushed.
+  void send_piece(int peer, int tag, const PieceView& v, const WireFormat& w);
   // The receives of one incoming piece: its header (sparse) and up to three payload parts.
   struct Incoming {
     Transport::Request header = -1;
@@ -160,11 +192,16 @@ class Compositor {
   };
   void post_payload(int peer, int tag, const PieceHeader& h, const WireFormat& w, std::byte* runs,
                     std::byte* color, std::byte* depth, Incoming& in);
+  void post_payload(int peer, int tag, const PieceView& at, const WireFormat& w, Incoming& in);
   void wait_payload(Incoming& in);
   // The receives of group member (rounds) or rank (gather) i.
   Incoming& incoming(int i) { return incoming_[static_cast<std::size_t>(i)]; }
   PieceView peer_piece(int peer, int slot, Range x, const WireFormat& w, std::uint64_t stage);
+  // A received piece in receive buffer `slot`, made readable by the backend.
+  PieceView inbox_piece(int slot, const PieceHeader& h, Range x);
   void check_header(const PieceHeader& h, Range x, const WireFormat& w, int peer) const;
+  // Stages are published after the backend's work is complete.
+  void publish(std::uint64_t stage);
 
   // Progress stages published to memory peers, unique per frame (see compositor.cpp).
   std::uint64_t stage_base() const { return frame_ * (plan_.k.size() + 3); }
@@ -176,40 +213,37 @@ class Compositor {
 
   // A peer's exposed memory, same layout as ours.
   Planes peer_planes(int peer) const;
-  const RunWord* peer_runs(int peer) const {
-    return reinterpret_cast<const RunWord*>(transport_->peer_memory(peer) + runs_offset_);
-  }
-  const PieceHeader* peer_headers(int peer) const {
-    return reinterpret_cast<const PieceHeader*>(transport_->peer_memory(peer) + headers_offset_);
-  }
+  const RunWord* peer_runs(int peer) const;
+  const PieceHeader* peer_headers(int peer) const;
 
   MPI_Comm comm_ = MPI_COMM_NULL;
   int rank_ = 0, size_ = 1;
   std::int64_t width_ = 0, height_ = 0;
   CompositeOptions opts_;
+  std::string device_note_;
   Plan plan_;
   std::unique_ptr<Transport> transport_;
+  std::unique_ptr<PixelBackend> backend_;
+  std::unique_ptr<ExposedLayout> layout_;
   WireFormat wire_;
   DepthCodec codec_;
   // Interleaving: working row v holds image row rows_[v]; image row y is working row row_of_[y].
   // Both empty without interleaving.
   std::vector<std::int64_t> rows_, row_of_;
-  // This rank's image in the working format, inside the transport's exposed memory, which holds
-  // (each on a cache line): colour plane, depth plane, runs plane (sparse), piece headers.
+  // This rank's image in the working format, inside the transport's exposed memory (layout_).
   ImageView work_;
   Planes planes_;
   RunWord* runs_ = nullptr;
   PieceHeader* headers_ = nullptr;
-  std::size_t depth_offset_ = 0, runs_offset_ = 0, headers_offset_ = 0;
-  int kmax_ = 1;          // largest group
-  ValidMask valid_;       // which working pixels hold data this frame
-  bool mapped_ = false;   // some peer reads our memory in place
-  bool barrier_ = false;  // some rank maps a peer: frames end with a barrier
+  int kmax_ = 1;            // largest group
+  bool mapped_ = false;     // some peer reads our memory in place
+  bool agreement_ = false;  // frames end with an error agreement of every rank (a barrier)
   std::uint64_t frame_ = 0;
-  Image sanitized_;  // the sanitised copy of a bad input (CompositeOptions::sanitize)
-  std::vector<std::vector<std::byte>> inbox_;    // receive buffers, one per other group member
+  Image sanitized_;              // the sanitised copy of a bad input (CompositeOptions::sanitize)
+  std::size_t inbox_bytes_ = 0;  // size of each receive buffer
   std::vector<PieceHeader> in_headers_;          // headers of message peers (one per rank)
   std::vector<Incoming> incoming_;               // receives in flight, one per group member or rank
+  std::vector<PieceView> outgoing_;              // staged pieces of a round, one per group member
   std::uint64_t pixels_sent_ = 0, blended_ = 0;  // this frame
   int threads_ = 1;
 };

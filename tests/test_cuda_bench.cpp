@@ -52,7 +52,7 @@ int main(int argc, char** argv) {
       else if (a == "--markdown")
         markdown = value();
       else if (a == "--quick")
-        o.copy_then_blend = o.staged_mpi = false;
+        o.staged_mpi = false;
       else
         throw numacomp::Error("unknown option " + a);
     }

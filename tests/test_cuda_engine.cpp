@@ -1,15 +1,16 @@
-// The device engine under mpirun (registered at P = 1, 2, 3, 4; on a one-GPU machine every rank
-// shares the GPU, which is how CUDA IPC is tested there): every strategy valid for P, both modes,
-// every precision, several sizes, orders, roots, input and output formats, outputs in host and in
-// device memory, gathered and distributed, over CUDA IPC, over host staging ("mpi") and mixed
-// (two virtual hosts), with read-and-blend and with copy-then-blend. Each result must equal the
-// CPU Compositor's bit for bit (the device engine runs the same plan with the same roundings in
-// the same order) and match the serial float64 reference (z mode exactly, over mode within
+// The Compositor on GPU images (CompositeOptions::device = gpu) under mpirun (registered at P = 1,
+// 2, 3, 4; on a one-GPU machine every rank shares the GPU, which is how CUDA IPC is tested there):
+// every strategy valid for P, both modes, every precision, several sizes, orders, roots, input and
+// output formats, outputs in host and in device memory, gathered and distributed, over CUDA IPC,
+// over host staging ("mpi") and mixed (two virtual hosts). Each result must equal the CPU
+// Compositor's bit for bit (the device backend runs the same plan with the same roundings in the
+// same order) and match the serial float64 reference (z mode exactly, over mode within
 // test::over_tolerance, derived in test_util.hpp). Without a usable GPU every test skips.
 #include <cuda_runtime_api.h>
 #include <gtest/gtest.h>
 #include <mpi.h>
 
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <memory>
@@ -21,7 +22,6 @@
 #include "collectives/compositor.hpp"
 #include "collectives/cuda/device.hpp"
 #include "collectives/cuda/device_bench.hpp"
-#include "collectives/cuda/device_engine.hpp"
 #include "runtime/cuda_check.hpp"
 #include "runtime/error.hpp"
 #include "runtime/reference.hpp"
@@ -60,7 +60,6 @@ struct Case {
   bool gather = true;
   std::string transport = "auto";
   int virtual_hosts = 0;
-  bool copy_then_blend = false;
   Content content = Content::translucent;
   std::uint64_t seed = 1;
   int frames = 2;
@@ -72,8 +71,7 @@ struct Case {
       << (output_depth ? "+z" : "") << (output_on_device ? " (device)" : " (host)") << " strategy "
       << strategy.to_string() << " order " << (order.empty() ? "identity" : test::to_string(order))
       << " root " << root << (gather ? " gather" : " distributed") << " transport " << transport
-      << " hosts " << virtual_hosts << (copy_then_blend ? " copy-then-blend" : " read-and-blend")
-      << " content " << test::to_string(content) << " seed " << seed;
+      << " hosts " << virtual_hosts << " content " << test::to_string(content) << " seed " << seed;
     return s.str();
   }
 };
@@ -86,16 +84,21 @@ CompositeOptions options_of(const Case& c) {
   o.order = c.order;
   o.root = c.root;
   o.gather = c.gather;
-  o.transport = "mpi";  // the CPU reference engine; the device engine takes its own transport
+  o.transport = "mpi";  // the CPU reference engine; the GPU one takes the case's transport
   return o;
 }
 
-DeviceEngineConfig config_of(const Case& c) {
-  DeviceEngineConfig cfg;
-  cfg.transport = c.transport;
+CompositeOptions gpu_options_of(const Case& c) {
+  CompositeOptions o = options_of(c);
+  o.device = Device::gpu;
+  o.transport = c.transport;
+  return o;
+}
+
+Config config_of(const Case& c) {
+  Config cfg = Config::environment();
   cfg.virtual_hosts = c.virtual_hosts;
   cfg.timeout_s = 20;  // well inside the 60 s per test of scripts/gpu-check
-  cfg.copy_then_blend = c.copy_then_blend;
   return cfg;
 }
 
@@ -167,16 +170,15 @@ void run_case(const Case& c) {
     ADD_FAILURE() << "Compositor threw: " << e.what();
     return;
   }
-  MPI_Comm dc;
-  MPI_Comm_dup(world(), &dc);
-  std::unique_ptr<DeviceEngine> gpu;
+  std::unique_ptr<Compositor> gpu;
   try {
-    gpu = std::make_unique<DeviceEngine>(dc, cpu->plan(), opts, c.width, c.height, config_of(c));
+    gpu = std::make_unique<Compositor>(world(), c.width, c.height, gpu_options_of(c), config_of(c));
   } catch (const std::exception& e) {
-    ADD_FAILURE() << "DeviceEngine threw: " << e.what();
-    MPI_Comm_free(&dc);
+    ADD_FAILURE() << "the GPU Compositor threw: " << e.what();
     return;
   }
+  ASSERT_EQ(gpu->device(), Device::gpu) << gpu->device_note();
+  EXPECT_EQ(gpu->plan().to_text(), cpu->plan().to_text());
   EXPECT_EQ(gpu->owned(), cpu->owned());
   EXPECT_EQ(gpu->working_desc(), (ImageDesc{c.width, c.height, c.precision, c.mode != Mode::over}));
 
@@ -221,7 +223,7 @@ void run_case(const Case& c) {
     try {
       gs = gpu->composite(*din, has_output ? got.view() : ImageView());
     } catch (const std::exception& e) {
-      ADD_FAILURE() << "DeviceEngine::composite threw: " << e.what();
+      ADD_FAILURE() << "the GPU Compositor's composite threw: " << e.what();
       break;
     }
     if (!local_step("checking the result", [&] {
@@ -259,8 +261,6 @@ void run_case(const Case& c) {
     EXPECT_GE(gs.composite_ms, 0.0);
     EXPECT_GE(gs.gather_ms, 0.0);
   }
-  gpu.reset();
-  MPI_Comm_free(&dc);
 }
 
 TEST(DeviceEngine, EveryStrategyModeAndFormat) {
@@ -324,7 +324,7 @@ TEST(DeviceEngine, FormatConversionsAndOutputs) {
 }
 
 // The same results over every path between ranks: all staged through host memory, half the ranks
-// on another (virtual) host, copy-then-blend, and CUDA IPC required.
+// on another (virtual) host, and CUDA IPC required.
 TEST(DeviceEngine, TransportsAgree) {
   SKIP_WITHOUT_GPU();
   const int P = ranks();
@@ -332,20 +332,14 @@ TEST(DeviceEngine, TransportsAgree) {
   struct Path {
     const char* transport;
     int hosts;
-    bool copy;
   };
-  const Path paths[] = {{"mpi", 0, false},
-                        {"auto", 2, false},
-                        {"auto", 0, true},
-                        {"cuda", 0, false},
-                        {"auto", 2, true}};
+  const Path paths[] = {{"mpi", 0}, {"auto", 2}, {"auto", 0}, {"cuda", 0}, {"shm", 2}};
   for (const Path& p : paths)
     for (const Mode mode : kModes)
       for (const Strategy& s : {Strategy::parse("auto"), Strategy::parse("direct")}) {
         Case c;
         c.transport = p.transport;
         c.virtual_hosts = p.hosts;
-        c.copy_then_blend = p.copy;
         c.mode = mode;
         c.strategy = s;
         c.precision = c.input = c.output = ColorFormat::rgba8;
@@ -360,9 +354,9 @@ TEST(DeviceEngine, TransportsAgree) {
       }
 }
 
-// The ordering contract of DeviceEngine::composite: the engine's work follows the caller's work on
-// the default stream. Each frame's input arrives by an asynchronous copy from page-locked memory
-// on stream 0 into the device image that held the previous frame's input, and composite() is
+// The ordering contract of Compositor::composite on the GPU: the engine's work follows the caller's
+// work on the default stream. Each frame's input arrives by an asynchronous copy from page-locked
+// memory on stream 0 into the device image that held the previous frame's input, and composite() is
 // called without synchronising; the result must still be the CPU Compositor's. (An engine on a
 // non-blocking stream could blend part of the previous frame's input.)
 TEST(DeviceEngine, OrderedAfterDefaultStreamWork) {
@@ -374,10 +368,11 @@ TEST(DeviceEngine, OrderedAfterDefaultStreamWork) {
   o.precision = ColorFormat::rgba8;
   o.transport = "mpi";
   Compositor cpu(world(), w, h, o);
-  MPI_Comm dc;
-  MPI_Comm_dup(world(), &dc);
   {
-    DeviceEngine gpu(dc, cpu.plan(), o, w, h);
+    CompositeOptions go = o;
+    go.device = Device::gpu;
+    go.transport = "auto";
+    Compositor gpu(world(), w, h, go);
     const ImageDesc d{w, h, ColorFormat::rgba8, true};
     DeviceImage din(d);
     DeviceImage dout(d);
@@ -412,35 +407,40 @@ TEST(DeviceEngine, OrderedAfterDefaultStreamWork) {
       }));
     }
   }
-  MPI_Comm_free(&dc);
 }
 
 TEST(DeviceEngine, BadArgumentsThrowOnEveryRank) {
   SKIP_WITHOUT_GPU();
   const int P = ranks();
-  MPI_Comm dc;
-  MPI_Comm_dup(world(), &dc);
   CompositeOptions o;
   o.mode = Mode::z;
   o.precision = ColorFormat::rgba8;
-  const Plan plan = make_plan(P, resolve_k(o.strategy, P), {}, 16 * 8);
-  // A plan for another image size.
-  EXPECT_THROW(DeviceEngine(dc, plan, o, 16, 9), CollectiveError);
-  // Options the device engine does not implement.
+  o.device = Device::gpu;
+  EXPECT_THROW(Compositor(world(), -16, 8, o), CollectiveError);
+  // Options the GPU does not implement, asked for explicitly.
   CompositeOptions sparse = o;
   sparse.encoding = Encoding::sparse;
-  EXPECT_THROW(DeviceEngine(dc, plan, sparse, 16, 8), CollectiveError);
-  DeviceEngineConfig bad;
+  EXPECT_THROW(Compositor(world(), 16, 8, sparse), CollectiveError);
+  CompositeOptions bad = o;
   bad.transport = "carrier-pigeon";
-  EXPECT_THROW(DeviceEngine(dc, plan, o, 16, 8, bad), CollectiveError);
+  EXPECT_THROW(Compositor(world(), 16, 8, bad), CollectiveError);
+  CompositeOptions sanitize = o;
+  sanitize.sanitize = Sanitize::zero;
+  EXPECT_THROW(Compositor(world(), 16, 8, sanitize), CollectiveError);
+  // With auto, what the GPU cannot do runs on the CPU.
+  CompositeOptions fallback = sparse;
+  fallback.device = Device::automatic;
+  EXPECT_EQ(Compositor(world(), 16, 8, fallback).device(), Device::cpu);
   // Ranks that disagree.
   CompositeOptions odd = o;
   if (rank() == P - 1 && P > 1) odd.precision = ColorFormat::rgba16f;
   if (P > 1) {
-    EXPECT_THROW(DeviceEngine(dc, plan, odd, 16, 8), CollectiveError);
+    EXPECT_THROW(Compositor(world(), 16, 8, odd), CollectiveError);
   }
   {
-    DeviceEngine e(dc, plan, o, 16, 8);
+    Compositor e(world(), 16, 8, o);
+    ASSERT_EQ(e.device(), Device::gpu);
+    EXPECT_EQ(e.transport_name(), "cuda-ipc");
     // A host input is refused (on every rank, even if only one rank passes it).
     Image host(ImageDesc{16, 8, ColorFormat::rgba8, true});
     DeviceImage dev(host.desc());
@@ -450,14 +450,25 @@ TEST(DeviceEngine, BadArgumentsThrowOnEveryRank) {
     // z mode without depth.
     DeviceImage nodepth(ImageDesc{16, 8, ColorFormat::rgba8, false});
     EXPECT_THROW(e.composite(nodepth, rank() == 0 ? out.view() : ImageView()), CollectiveError);
+    // A valid region smaller than the image.
+    EXPECT_THROW(e.composite(dev, rank() == 0 ? out.view() : ImageView(), Rect{0, 0, 8, 8}),
+                 CollectiveError);
     // The engine still works after refusing bad frames.
     EXPECT_NO_THROW(e.composite(dev, rank() == 0 ? out.view() : ImageView()));
-    const std::string paths = e.describe_paths();
-    if (rank() == 0 && P > 1) {
-      EXPECT_NE(paths.find("cuda-ipc"), std::string::npos) << paths;
-    }
   }
-  MPI_Comm_free(&dc);
+  {
+    // Non-finite colour in a float input is an error on every rank, as on the CPU.
+    CompositeOptions f = o;
+    f.precision = ColorFormat::rgba32f;
+    Compositor e(world(), 16, 8, f);
+    Image host(ImageDesc{16, 8, ColorFormat::rgba32f, true});
+    if (rank() == P - 1) reinterpret_cast<float*>(host.view().color())[4 * 37 + 2] = NAN;
+    DeviceImage dev(host.desc());
+    dev.upload(host);
+    Image out(host.desc());
+    EXPECT_THROW(e.composite(dev, rank() == 0 ? out.view() : ImageView()), CollectiveError);
+    EXPECT_NO_THROW(e.composite(DeviceImage(host.desc()), rank() == 0 ? out.view() : ImageView()));
+  }
 }
 
 // The benchmark behind `numacomp bench --device gpu`, small: every path must give the CPU result.

@@ -54,8 +54,7 @@ class CudaIpcTransport final : public Transport {
   // that wrote the exposed memory; see the memory-ordering note in cuda_ipc.cpp.
   void publish(std::uint64_t stage) override;
   void await(int peer, std::uint64_t stage) override;
-  // This rank gives up on the frame: peers awaiting it throw PeerFailed at once (progress.hpp).
-  void fail();
+  void fail() override;
 
   // Whether peer shares this (possibly virtual) host: only such peers have progress counters.
   bool same_host(int peer) const;

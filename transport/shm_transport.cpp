@@ -99,6 +99,9 @@ class ShmTransport final : public Transport {
   }
 
   void publish(std::uint64_t stage) override { flags_->publish(stage); }
+  void fail() override {
+    if (flags_) flags_->fail();
+  }
 
   void await(int peer, std::uint64_t stage) override {
     flags_->await(host_rank_[static_cast<std::size_t>(peer)], stage, comm_, rank(), peer);

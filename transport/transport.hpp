@@ -51,6 +51,9 @@ class Transport {
   // after the transport's timeout, naming the peer and stage.
   virtual void publish(std::uint64_t stage) {}
   virtual void await(int peer, std::uint64_t stage) {}
+  // This rank gives up on the frame: peers awaiting it throw PeerFailed (transport/progress.hpp)
+  // at once instead of waiting out the timeout. The next publish ends that.
+  virtual void fail() {}
 
   // Bytes this rank moved to peers since construction: posted sends plus, for memory peers,
   // bytes read out of their memory (the bytes that cross between ranks either way).

@@ -62,6 +62,11 @@ void cuda_convert_color(ColorFormat from, const void* src, ColorFormat to, void*
 // dst[i] = isnan(src[i]) ? +infinity : src[i]  (the engine's depth input rule). May alias.
 void cuda_copy_depth(const float* src, float* dst, std::int64_t n, cudaStream_t stream);
 
+// *count = the pixels among n of `color` (device memory) with a NaN or infinite channel; rgba8
+// has none. Asynchronous: read *count after the stream is synchronised.
+void cuda_count_nonfinite(ColorFormat fmt, const void* color, std::int64_t n, int* count,
+                          cudaStream_t stream);
+
 // dst[i] = value.
 void cuda_fill_depth(float* dst, float value, std::int64_t n, cudaStream_t stream);
 

@@ -13,7 +13,6 @@
 #include "collectives/cuda/bench_kernels.hpp"
 #include "collectives/cuda/blend_kernels.hpp"
 #include "collectives/cuda/device.hpp"
-#include "collectives/cuda/device_engine.hpp"
 #include "runtime/cuda_check.hpp"
 #include "runtime/error.hpp"
 
@@ -257,37 +256,37 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     if (z) cudaHostUnregister(hv.depth());
   }
 
-  auto run_engine = [&](const std::string& name, const DeviceEngineConfig& cfg) {
-    MPI_Comm ec;
-    MPI_Comm_dup(comm, &ec);
+  auto run_engine = [&](const std::string& name, const std::string& transport) {
     DeviceBenchRow row;
     row.path = name;
-    try {
-      DeviceEngine engine(ec, plan, co, o.width, o.height, cfg);
-      std::vector<double> t, tc, tg;
-      for (int f = 0; f < o.warmup + o.frames; ++f) {
-        if (rank == 0) {  // poison (not zeros, not a valid result): the engine must write it all
-          NUMACOMP_CUDA_CHECK(cudaMemset(out_view.color(), 0xa5, out_desc.color_bytes()));
-          if (z) NUMACOMP_CUDA_CHECK(cudaMemset(out_view.depth(), 0xa5, out_desc.depth_bytes()));
-        }
-        MPI_Barrier(ec);
-        const double t0 = now_ms();
-        const FrameStats st = engine.composite(input, out_view);
-        const double dt = max_over(ec, now_ms() - t0);
-        const FrameStats rs = reduce_stats(ec, st);
-        if (f >= o.warmup)
-          t.push_back(dt), tc.push_back(rs.composite_ms), tg.push_back(rs.gather_ms);
-        row.bytes_sent = rs.bytes_sent;
+    CompositeOptions go = co;
+    go.device = Device::gpu;
+    go.transport = transport;
+    Config env = Config::environment();
+    env.virtual_hosts = o.virtual_hosts;
+    env.timeout_s = o.timeout_s;
+    Compositor engine(comm, o.width, o.height, go, env);
+    if (engine.device() != Device::gpu)
+      throw CollectiveError("the GPU benchmark needs a usable GPU on every rank: " +
+                            engine.device_note());
+    std::vector<double> t, tc, tg;
+    for (int f = 0; f < o.warmup + o.frames; ++f) {
+      if (rank == 0) {  // poison (not zeros, not a valid result): the engine must write it all
+        NUMACOMP_CUDA_CHECK(cudaMemset(out_view.color(), 0xa5, out_desc.color_bytes()));
+        if (z) NUMACOMP_CUDA_CHECK(cudaMemset(out_view.depth(), 0xa5, out_desc.depth_bytes()));
       }
-      row.median_ms = median(t);
-      row.min_ms = *std::min_element(t.begin(), t.end());
-      row.composite_ms = median(tc);
-      row.gather_ms = median(tg);
-    } catch (...) {
-      MPI_Comm_free(&ec);
-      throw;
+      MPI_Barrier(comm);
+      const double t0 = now_ms();
+      const FrameStats st = engine.composite(input, out_view);
+      const double dt = max_over(comm, now_ms() - t0);
+      const FrameStats rs = reduce_stats(comm, st);
+      if (f >= o.warmup) t.push_back(dt), tc.push_back(rs.composite_ms), tg.push_back(rs.gather_ms);
+      row.bytes_sent = rs.bytes_sent;
     }
-    MPI_Comm_free(&ec);
+    row.median_ms = median(t);
+    row.min_ms = *std::min_element(t.begin(), t.end());
+    row.composite_ms = median(tc);
+    row.gather_ms = median(tg);
     row.bytes_moved = bytes;
     row.bound_ms = bound_ms;
     if (o.verify) {
@@ -304,20 +303,8 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     res.rows.push_back(row);
   };
 
-  DeviceEngineConfig base;
-  base.virtual_hosts = o.virtual_hosts;
-  base.timeout_s = o.timeout_s;
-  run_engine("device engine, cuda-ipc (P2P read+blend, one pass)", base);
-  if (o.copy_then_blend) {
-    DeviceEngineConfig c = base;
-    c.copy_then_blend = true;
-    run_engine("device engine, cuda-ipc (copy peer piece, then blend)", c);
-  }
-  if (o.staged_mpi) {
-    DeviceEngineConfig c = base;
-    c.transport = "mpi";
-    run_engine("device engine, staged via host memory (MPI)", c);
-  }
+  run_engine("device engine, cuda-ipc (P2P read+blend, one pass)", "auto");
+  if (o.staged_mpi) run_engine("device engine, staged via host memory (MPI)", "mpi");
   return res;
 }
 

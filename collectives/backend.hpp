@@ -1,0 +1,124 @@
+// The two parameters of the plan executor (collectives/compositor.cpp): where a rank's working
+// image lives and what is done to its pixels (the pixel backend, one for host memory and one for
+// device memory), and how the exposed memory every mapped peer reads is laid out. The executor
+// walks the plan (fold, rounds, gather) once for both; a backend never decides which peer is
+// reached how (the transport does, per peer) nor in which order pieces blend (the plan does).
+//
+// Internal to the library: applications use Compositor.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "collectives/sparse.hpp"
+#include "runtime/image.hpp"
+#include "runtime/region.hpp"
+
+namespace numacomp {
+
+struct CompositeOptions;
+
+// The exposed memory of every rank, one layout for all of them: colour plane, depth plane, runs
+// plane (sparse encoding) and piece-header slots, each starting on `align` bytes. A mapped peer's
+// memory is read through the same layout at the peer's base address.
+struct ExposedLayout {
+  std::size_t color = 0, depth = 0, runs = 0, headers = 0, bytes = 0;
+  bool has_color = false, has_depth = false;
+
+  static ExposedLayout of(const ImageDesc& work, bool has_color, bool sparse,
+                          std::size_t header_slots, std::size_t align);
+  Planes planes(std::byte* base) const {
+    return Planes{has_color ? base + color : nullptr,
+                  has_depth ? reinterpret_cast<float*>(base + depth) : nullptr};
+  }
+  // A peer's memory is only read through these; Planes is shared with the writing kernels.
+  Planes planes(const std::byte* base) const { return planes(const_cast<std::byte*>(base)); }
+  RunWord* runs_of(std::byte* base) const { return reinterpret_cast<RunWord*>(base + runs); }
+  const RunWord* runs_of(const std::byte* base) const {
+    return reinterpret_cast<const RunWord*>(base + runs);
+  }
+  PieceHeader* headers_of(std::byte* base) const {
+    return reinterpret_cast<PieceHeader*>(base + headers);
+  }
+  const PieceHeader* headers_of(const std::byte* base) const {
+    return reinterpret_cast<const PieceHeader*>(base + headers);
+  }
+};
+
+// What one frame's pixels go through. Pieces are described by PieceView (collectives/sparse.hpp);
+// their bytes lie in this rank's working memory, in a mapped peer's, or in a host buffer that a
+// message was received into. Every call may be asynchronous on a device; flush() waits for all of
+// them, and the executor calls it before it publishes a stage or posts a send of staged bytes.
+class PixelBackend {
+ public:
+  virtual ~PixelBackend() = default;
+
+  // Called once, after the transport exposed this rank's memory laid out as `layout`.
+  virtual void attach(std::byte* exposed, const ExposedLayout& layout) = 0;
+  // Sizes the staging of message pieces once: `slots` buffers of `bytes` each (room for any
+  // encoding of the largest piece received), and whether whole-image staging in host memory is
+  // needed (device: sends to and results from message peers). Host: plain memory.
+  virtual void reserve(std::size_t slots, std::size_t bytes, bool whole_image) = 0;
+  // Receive buffer `slot` (host memory, `bytes` as reserved).
+  virtual std::byte* slot(std::size_t i) = 0;
+
+  // Checks of a frame's buffers that depend on where they live (throws Error).
+  virtual void check_frame(const ConstImageView& input, const ImageView& output,
+                           bool wants_output) const = 0;
+  // Loads this rank's input (pixels outside `valid` empty) into the working planes: checks its
+  // data (finite colour, the promises of opaque and quantised depth), converts and canonicalises.
+  // Returns the active pixels loaded.
+  virtual std::int64_t load(const ConstImageView& input, const Rect& valid) = 0;
+  // Encodes range x of the working planes in place for one reader (encode_piece); returns the
+  // header. The piece then lies at piece_at(w, h, planes, x, runs + x.begin, in_place).
+  virtual PieceHeader encode(const WireFormat& w, Range x, Encoding e, bool in_place) = 0;
+  // The bytes of encoded piece x of the working planes, in host memory for a message (the device
+  // copies them out; they are complete after flush()).
+  virtual PieceView outgoing(const WireFormat& w, const PieceHeader& h, Range x) = 0;
+  // Where the root receives a message peer's result x in host memory (the device stages it; the
+  // host receives into the working planes at x).
+  virtual PieceView landing(const WireFormat& w, const PieceHeader& h, Range x) = 0;
+  // A piece received into host memory (into slot `slot`, or at landing() when slot < 0) made
+  // readable by blend_add and decode (the device copies it into device memory).
+  virtual PieceView received(const WireFormat& w, const PieceView& v, Range x, int slot) = 0;
+
+  // One round's blending into the working planes' range `mine`, sources in the plan's order:
+  // each front source goes in front of the accumulator, each back source behind it. A backend may
+  // blend each source as it is added or all of them in one pass at blend_end; the result is the
+  // same bit for bit. Returns the pixels blended.
+  virtual void blend_begin(Range mine) = 0;
+  virtual void blend_add(const WireFormat& w, const PieceView& v, bool front) = 0;
+  virtual std::int64_t blend_end() = 0;
+
+  // Writes encoded piece v, covering working range x, into the output (any colour format; host
+  // or, for the device, device memory); `with_depth` as decode_piece.
+  virtual void decode(const WireFormat& w, const PieceView& v, Range x, const ImageView& out,
+                      bool with_depth) = 0;
+  // Writes empty depth (+infinity) over the whole output depth plane.
+  virtual void clear_depth(const ImageView& out) = 0;
+  // Waits until the work issued so far is complete.
+  virtual void flush() {}
+};
+
+// The host backend: working image in the transport's host memory, SIMD kernels, `threads` threads
+// per large loop (collectives/host_backend.cpp). `rows` maps working rows to image rows
+// (interleave), `row_of` back; both empty without interleaving.
+std::unique_ptr<PixelBackend> make_host_backend(const CompositeOptions& o, const WireFormat& wire,
+                                                const DepthCodec& codec, std::int64_t width,
+                                                std::int64_t height,
+                                                const std::vector<std::int64_t>& rows,
+                                                const std::vector<std::int64_t>& row_of,
+                                                int threads);
+
+#ifdef NUMACOMP_HAVE_CUDA
+// The device backend: working image in device memory of the current device, CUDA kernels, host
+// staging in pinned memory (collectives/cuda/device_backend.cpp). Dense pieces in the working
+// format only (the executor refuses other options for it).
+std::unique_ptr<PixelBackend> make_device_backend(const CompositeOptions& o, const WireFormat& wire,
+                                                  std::int64_t width, std::int64_t height);
+#endif
+
+}  // namespace numacomp

@@ -1,0 +1,298 @@
+// The device pixel backend: the working image lies in device memory that the CUDA IPC transport
+// exposes to the ranks of its host, so a round blends the pieces of mapped members straight out of
+// their device memory into this rank's piece in one fused kernel (P2P read-and-blend), and the
+// pieces of message members through pinned host memory (MPI never sees a device pointer). Every
+// operation is asynchronous on the backend's stream; flush() waits for it. The kernels round the
+// same operations the same way as the host's (collectives/cuda/blend_kernels.hpp), so results are
+// the host backend's bit for bit.
+#include <cuda_runtime_api.h>
+
+#include <algorithm>
+#include <cstring>
+#include <utility>
+#include <vector>
+
+#include "collectives/backend.hpp"
+#include "collectives/compositor.hpp"
+#include "collectives/cuda/blend_kernels.hpp"
+#include "collectives/cuda/device.hpp"
+#include "runtime/cuda_check.hpp"
+#include "runtime/error.hpp"
+
+namespace numacomp {
+
+namespace {
+
+std::size_t align_up(std::size_t n, std::size_t a) {
+  return (n + a - 1) / a * a;
+}
+
+// Owning device and pinned host allocations; empty until allocated, freed on destruction.
+template <bool kPinned>
+class Mem {
+ public:
+  Mem() = default;
+  explicit Mem(std::size_t bytes) {
+    if (!bytes) return;
+    if constexpr (kPinned)
+      NUMACOMP_CUDA_CHECK(cudaMallocHost(&p_, bytes));
+    else
+      NUMACOMP_CUDA_CHECK(cudaMalloc(&p_, bytes));
+  }
+  ~Mem() {
+    if (!p_) return;
+    if constexpr (kPinned)
+      cudaFreeHost(p_);
+    else
+      cudaFree(p_);
+  }
+  Mem(Mem&& o) noexcept : p_(std::exchange(o.p_, nullptr)) {}
+  Mem& operator=(Mem&& o) noexcept {
+    std::swap(p_, o.p_);
+    return *this;
+  }
+  std::byte* get() const { return static_cast<std::byte*>(p_); }
+
+ private:
+  void* p_ = nullptr;
+};
+using DeviceMem = Mem<false>;
+using PinnedMem = Mem<true>;
+
+class DeviceBackend final : public PixelBackend {
+ public:
+  DeviceBackend(const CompositeOptions& o, const WireFormat& wire, std::int64_t width,
+                std::int64_t height)
+      : mode_(o.mode),
+        precision_(o.precision),
+        wire_(wire),
+        pixels_(width * height),
+        z_(o.mode != Mode::over),
+        depth_only_(o.mode == Mode::depth),
+        bpp_(depth_only_ ? 0 : bytes_per_pixel(o.precision)),
+        check_finite_(o.mode != Mode::depth) {
+    // A blocking stream: the engine's work is ordered after the caller's work on the legacy
+    // default stream (a render kernel, a cudaMemcpy), as a cudaMemcpy would be.
+    NUMACOMP_CUDA_CHECK(cudaStreamCreateWithFlags(&stream_, cudaStreamDefault));
+    NUMACOMP_CUDA_CHECK(cudaMallocHost(&flag_host_, sizeof(int)));
+    flag_ = DeviceMem(sizeof(int));
+  }
+  ~DeviceBackend() override {
+    if (stream_) cudaStreamDestroy(stream_);
+    if (flag_host_) cudaFreeHost(flag_host_);
+  }
+
+  void attach(std::byte* exposed, const ExposedLayout& layout) override {
+    work_ = layout.planes(exposed);
+  }
+  void reserve(std::size_t slots, std::size_t bytes, bool whole_image) override {
+    // A slot holds a dense piece: colour, then depth on a 256-byte boundary.
+    slot_bytes_ = bytes;
+    for (std::size_t i = 0; i < slots; ++i) {
+      host_slot_.emplace_back(bytes);
+      dev_slot_.emplace_back(bytes + 256);  // colour, then depth on a 256-byte boundary
+    }
+    if (whole_image) host_image_ = PinnedMem(static_cast<std::size_t>(pixels_) * px_bytes());
+    front_.reserve(16);
+    back_.reserve(16);
+  }
+  std::byte* slot(std::size_t i) override { return host_slot_[i].get(); }
+
+  void check_frame(const ConstImageView& input, const ImageView& output,
+                   bool wants_output) const override {
+    const ImageDesc& in = input.desc();
+    if (!depth_only_ && in.pixels() > 0 && memory_space(input.color()) != MemorySpace::device)
+      throw Error(
+          "the input colour is not in device memory (upload it first, e.g. with DeviceImage, or "
+          "composite on the CPU)");
+    if (z_ && in.pixels() > 0 && memory_space(input.depth()) != MemorySpace::device)
+      throw Error("the input depth is not in device memory");
+  }
+
+  std::int64_t load(const ConstImageView& input, const Rect&) override {
+    const ColorFormat from = input.desc().color;
+    if (!depth_only_ && pixels_ > 0) {
+      // Non-finite colour is an error, as on the host; only float formats can hold it.
+      if (check_finite_ && from != ColorFormat::rgba8) {
+        cuda_count_nonfinite(from, input.color(), pixels_, reinterpret_cast<int*>(flag_.get()),
+                             stream_);
+        NUMACOMP_CUDA_CHECK(
+            cudaMemcpyAsync(flag_host_, flag_.get(), sizeof(int), cudaMemcpyDeviceToHost, stream_));
+      }
+      cuda_convert_color(from, input.color(), precision_, work_.color, pixels_, stream_);
+    }
+    // NaN depth means "no fragment": map it to +infinity so the depth test never sees NaN.
+    if (z_ && pixels_ > 0) cuda_copy_depth(input.depth(), work_.depth, pixels_, stream_);
+    if (check_finite_ && !depth_only_ && from != ColorFormat::rgba8 && pixels_ > 0) {
+      flush();
+      if (*flag_host_ != 0)
+        throw Error(std::to_string(*flag_host_) + " input pixel(s) have NaN or infinite colour " +
+                    "(sanitise the input before the upload, or fix the renderer)");
+    }
+    return 0;  // active pixels are not counted on the device
+  }
+
+  // Dense pieces in the working format are the working planes themselves.
+  PieceHeader encode(const WireFormat&, Range x, Encoding, bool) override {
+    return PieceHeader::dense_of(x.size());
+  }
+  PieceView outgoing(const WireFormat& w, const PieceHeader& h, Range x) override {
+    const std::size_t len = static_cast<std::size_t>(x.size()),
+                      off = static_cast<std::size_t>(x.begin);
+    PieceView v{h};
+    if (bpp_) {
+      NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(host_c(x.begin), work_.color + off * bpp_, len * bpp_,
+                                          cudaMemcpyDeviceToHost, stream_));
+      v.color = host_c(x.begin);
+    }
+    if (w.has_depth) {
+      NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(host_z(x.begin), work_.depth + off, len * sizeof(float),
+                                          cudaMemcpyDeviceToHost, stream_));
+      v.depth = reinterpret_cast<const std::byte*>(host_z(x.begin));
+    }
+    return v;
+  }
+  PieceView landing(const WireFormat& w, const PieceHeader& h, Range x) override {
+    PieceView v{h};
+    if (bpp_) v.color = host_c(x.begin);
+    if (w.has_depth) v.depth = reinterpret_cast<const std::byte*>(host_z(x.begin));
+    return v;
+  }
+  PieceView received(const WireFormat& w, const PieceView& v, Range x, int slot) override {
+    const std::size_t len = static_cast<std::size_t>(x.size());
+    std::byte* c = nullptr;
+    float* d = nullptr;
+    if (slot < 0) {  // a result landed in host staging: into this rank's own working planes
+      if (bpp_) c = work_.color + static_cast<std::size_t>(x.begin) * bpp_;
+      if (w.has_depth) d = work_.depth + x.begin;
+    } else {
+      std::byte* s = dev_slot_[static_cast<std::size_t>(slot)].get();
+      c = s;
+      d = reinterpret_cast<float*>(s + align_up(len * bpp_, 256));
+    }
+    PieceView out{v.h};
+    if (bpp_ && v.color) {
+      NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(c, v.color, len * bpp_, cudaMemcpyHostToDevice, stream_));
+      out.color = c;
+    }
+    if (w.has_depth && v.depth) {
+      NUMACOMP_CUDA_CHECK(
+          cudaMemcpyAsync(d, v.depth, len * sizeof(float), cudaMemcpyHostToDevice, stream_));
+      out.depth = reinterpret_cast<const std::byte*>(d);
+    }
+    return out;
+  }
+
+  void blend_begin(Range mine) override {
+    mine_ = mine;
+    front_.clear();
+    back_.clear();
+  }
+  void blend_add(const WireFormat&, const PieceView& v, bool front) override {
+    const BlendSource s{v.color, reinterpret_cast<const float*>(v.depth)};
+    (front ? front_ : back_).push_back(s);
+  }
+  std::int64_t blend_end() override {
+    if (mine_.empty() || (front_.empty() && back_.empty())) return 0;
+    const std::size_t at = static_cast<std::size_t>(mine_.begin);
+    cuda_blend_sources(precision_, mode_, front_.data(), static_cast<int>(front_.size()),
+                       back_.data(), static_cast<int>(back_.size()),
+                       bpp_ ? work_.color + at * bpp_ : nullptr,
+                       z_ ? work_.depth + mine_.begin : nullptr, mine_.size(), stream_);
+    return mine_.size() * static_cast<std::int64_t>(front_.size() + back_.size());
+  }
+
+  void decode(const WireFormat& w, const PieceView& v, Range x, const ImageView& out,
+              bool with_depth) override;
+  void clear_depth(const ImageView& out) override {
+    if (memory_space(out.depth()) == MemorySpace::device) {
+      cuda_fill_depth(out.depth(), kEmptyDepth, out.desc().pixels(), stream_);
+    } else {
+      flush();
+      std::fill_n(out.depth(), out.desc().pixels(), kEmptyDepth);
+    }
+  }
+  void flush() override { NUMACOMP_CUDA_CHECK(cudaStreamSynchronize(stream_)); }
+
+ private:
+  std::size_t px_bytes() const { return bpp_ + (z_ ? sizeof(float) : 0); }
+  std::byte* host_c(std::int64_t at) const {
+    return host_image_.get() + static_cast<std::size_t>(at) * bpp_;
+  }
+  float* host_z(std::int64_t at) const {
+    return reinterpret_cast<float*>(host_image_.get() + static_cast<std::size_t>(pixels_) * bpp_) +
+           at;
+  }
+
+  Mode mode_;
+  ColorFormat precision_;
+  WireFormat wire_;
+  std::int64_t pixels_;
+  bool z_, depth_only_;
+  std::size_t bpp_;
+  bool check_finite_;
+  cudaStream_t stream_ = nullptr;
+  Planes work_;  // device memory
+  std::size_t slot_bytes_ = 0;
+  std::vector<PinnedMem> host_slot_;  // per group member: its piece received over MPI
+  std::vector<DeviceMem> dev_slot_;   // per group member: that piece on this device
+  PinnedMem host_image_;              // a full working image in host memory: sends, gather
+  DeviceMem out_stage_;  // full-size image of the output format, for converting to host outputs
+  ColorFormat out_stage_format_ = ColorFormat::rgba8;
+  DeviceMem flag_;  // non-finite count of the input
+  int* flag_host_ = nullptr;
+  Range mine_;
+  std::vector<BlendSource> front_, back_;
+};
+
+// Writes piece v (dense, working format, covering range x of the image) into the output,
+// converting the colour format if needed; the output may be in device or host memory.
+void DeviceBackend::decode(const WireFormat& w, const PieceView& v, Range x, const ImageView& out,
+                           bool with_depth) {
+  if (x.empty()) return;
+  const ColorFormat of = out.desc().color;
+  const std::size_t obpp = bytes_per_pixel(of), len = static_cast<std::size_t>(x.size()),
+                    off = static_cast<std::size_t>(x.begin);
+  std::byte* d = out.color() ? out.color() + off * obpp : nullptr;
+  if (depth_only_) {
+    // No colour travels; the output's colour, if it has a buffer, is written empty (zero bytes).
+    if (d && memory_space(d) == MemorySpace::device) {
+      NUMACOMP_CUDA_CHECK(cudaMemsetAsync(d, 0, len * obpp, stream_));
+    } else if (d) {
+      flush();
+      std::memset(d, 0, len * obpp);
+    }
+  } else if (of == precision_) {
+    NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(d, v.color, len * bpp_, cudaMemcpyDefault, stream_));
+  } else if (memory_space(out.color()) == MemorySpace::device) {
+    cuda_convert_color(precision_, v.color, of, d, x.size(), stream_);
+  } else {
+    if (!out_stage_.get() || out_stage_format_ != of) {
+      flush();
+      out_stage_ = DeviceMem(static_cast<std::size_t>(pixels_) * obpp);
+      out_stage_format_ = of;
+    }
+    std::byte* st = out_stage_.get() + off * obpp;
+    cuda_convert_color(precision_, v.color, of, st, x.size(), stream_);
+    NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(d, st, len * obpp, cudaMemcpyDeviceToHost, stream_));
+  }
+  if (!out.depth()) return;
+  if (with_depth && w.has_depth) {
+    NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(out.depth() + off, v.depth, len * sizeof(float),
+                                        cudaMemcpyDefault, stream_));
+  } else if (memory_space(out.depth()) == MemorySpace::device) {
+    cuda_fill_depth(out.depth() + off, kEmptyDepth, x.size(), stream_);
+  } else {
+    flush();
+    std::fill(out.depth() + x.begin, out.depth() + x.end, kEmptyDepth);
+  }
+}
+
+}  // namespace
+
+std::unique_ptr<PixelBackend> make_device_backend(const CompositeOptions& o, const WireFormat& wire,
+                                                  std::int64_t width, std::int64_t height) {
+  return std::make_unique<DeviceBackend>(o, wire, width, height);
+}
+
+}  // namespace numacomp

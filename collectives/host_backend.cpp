@@ -1,0 +1,234 @@
+// The host pixel backend: the working image lies in host memory the transport exposes, pixels go
+// through the wire codec's kernels (collectives/sparse.hpp), and large loads, blends and decodes
+// are shared among the rank's threads (OpenMP). Messages are sent straight from the working
+// planes and received into plain buffers or, for the gather, into the working planes.
+#include <algorithm>
+#include <exception>
+
+#include "collectives/backend.hpp"
+#include "collectives/compositor.hpp"
+#include "runtime/error.hpp"
+#include "runtime/sanitize.hpp"
+
+namespace numacomp {
+
+namespace {
+
+// Regions below this many pixels stay on one thread: a parallel region costs microseconds.
+constexpr std::int64_t kParallelPixels = 1 << 16;
+
+class HostBackend final : public PixelBackend {
+ public:
+  HostBackend(const CompositeOptions& o, const WireFormat& wire, const DepthCodec& codec,
+              std::int64_t width, std::int64_t height, const std::vector<std::int64_t>& rows,
+              const std::vector<std::int64_t>& row_of, int threads)
+      : wire_(wire),
+        codec_(codec),
+        opaque_(o.opaque),
+        check_finite_(o.sanitize == Sanitize::off),
+        far_(o.far_depth),
+        width_(width),
+        height_(height),
+        rows_(rows),
+        row_of_(row_of),
+        threads_(threads) {}
+
+  void attach(std::byte* exposed, const ExposedLayout& layout) override {
+    planes_ = layout.planes(exposed);
+    runs_ = layout.runs_of(exposed);
+  }
+  void reserve(std::size_t slots, std::size_t bytes, bool) override {
+    inbox_.resize(slots);
+    for (auto& b : inbox_) b.resize(bytes);
+  }
+  std::byte* slot(std::size_t i) override { return inbox_[i].data(); }
+
+  void check_frame(const ConstImageView&, const ImageView&, bool) const override {}
+  std::int64_t load(const ConstImageView& input, const Rect& valid) override;
+
+  PieceHeader encode(const WireFormat& w, Range x, Encoding e, bool in_place) override {
+    return encode_piece(w, planes_, valid_, x, runs_ + x.begin, e, in_place);
+  }
+  PieceView outgoing(const WireFormat& w, const PieceHeader& h, Range x) override {
+    return piece_at(w, h, planes_, x, runs_ + x.begin);
+  }
+  PieceView landing(const WireFormat& w, const PieceHeader& h, Range x) override {
+    return piece_at(w, h, planes_, x, runs_ + x.begin);
+  }
+  PieceView received(const WireFormat&, const PieceView& v, Range, int) override { return v; }
+
+  void blend_begin(Range mine) override {
+    mine_ = mine;
+    blended_ = 0;
+  }
+  void blend_add(const WireFormat& w, const PieceView& v, bool front) override {
+    std::int64_t blended = 0;
+    for_parts(w, v, mine_, [&](const PieceView& part, Range x) {
+      const std::int64_t n = blend_piece(w, part, planes_, valid_, x, front);
+#pragma omp atomic
+      blended += n;
+    });
+    blended_ += blended;
+  }
+  std::int64_t blend_end() override {
+    return blended_;
+  }
+
+  void decode(const WireFormat& w, const PieceView& v, Range x, const ImageView& out,
+              bool with_depth) override {
+    for_parts(w, v, x, [&](const PieceView& part, Range p) {
+      decode_piece(w, codec_, part, p, out, rows_, with_depth);
+    });
+  }
+  void clear_depth(const ImageView& out) override {
+    std::fill_n(out.depth(), out.desc().pixels(), kEmptyDepth);
+  }
+
+ private:
+  template <class F>
+  void for_ranges(Range r, F&& f);
+  template <class F>
+  void for_parts(const WireFormat& w, const PieceView& v, Range r, F&& f);
+
+  WireFormat wire_;
+  DepthCodec codec_;
+  bool opaque_, check_finite_;
+  float far_;
+  std::int64_t width_, height_;
+  const std::vector<std::int64_t>& rows_;
+  const std::vector<std::int64_t>& row_of_;
+  int threads_;
+  Planes planes_;
+  RunWord* runs_ = nullptr;
+  ValidMask valid_;  // which working pixels hold data this frame
+  std::vector<std::vector<std::byte>> inbox_;
+  Range mine_;
+  std::int64_t blended_ = 0;
+};
+
+std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid) {
+  valid_.reset(width_ * height_);
+  if (valid.empty()) return 0;
+  const bool full = input.desc().width == width_ && input.desc().height == height_;
+  // Non-finite colour is looked for while the pixels are read, not in a pass of its own; when
+  // there is some, require_finite names it (a second look, on the error path only). It is also
+  // the error reported first when the data breaks another promise (opacity, depth range).
+  const bool check = check_finite_;
+  // Rows, and pieces of long rows, are independent loads; large regions are shared among the
+  // threads. An error in any of them makes the load run again in order, so the error reported
+  // is always the first, as with one thread.
+  constexpr std::int64_t kSegment = 1 << 14;
+  const std::int64_t segs = (valid.w + kSegment - 1) / kSegment, items = valid.h * segs;
+  auto load_item = [&](std::int64_t it, bool& nonfinite) {
+    const std::int64_t y = valid.y + it / segs, x0 = (it % segs) * kSegment;
+    const std::int64_t len = std::min(kSegment, valid.w - x0);
+    const std::int64_t row = row_of_.empty() ? y : row_of_[static_cast<std::size_t>(y)];
+    const std::int64_t src = (full ? y * width_ + valid.x : (y - valid.y) * valid.w) + x0;
+    const LoadStats st = load_active(wire_, codec_, opaque_, input, src, planes_,
+                                     row * width_ + valid.x + x0, len, valid_, check, far_);
+    nonfinite = nonfinite || st.nonfinite;
+    return st.active;
+  };
+  auto serial = [&](bool& nonfinite) {
+    std::int64_t active = 0;
+    for (std::int64_t it = 0; it < items; ++it) active += load_item(it, nonfinite);
+    return active;
+  };
+  std::int64_t active = 0;
+  bool nonfinite = false;
+  try {
+    if (threads_ > 1 && valid.w * valid.h >= kParallelPixels && items > 1) {
+      bool failed = false;
+#pragma omp parallel for num_threads(threads_) schedule(static) reduction(+ : active) \
+    reduction(|| : nonfinite, failed)
+      for (std::int64_t it = 0; it < items; ++it) {
+        try {
+          active += load_item(it, nonfinite);
+        } catch (...) {
+          failed = true;
+        }
+      }
+      if (failed) {
+        valid_.reset(width_ * height_);
+        nonfinite = false;
+        active = serial(nonfinite);
+      }
+    } else {
+      active = serial(nonfinite);
+    }
+  } catch (const Error&) {
+    if (check && wire_.has_color) require_finite(input, wire_.color, valid);
+    throw;
+  }
+  if (nonfinite) require_finite(input, wire_.color, valid);
+  return active;
+}
+
+// Calls f(part) for parts of range r: one per thread, in parallel, when r is large, else r
+// whole. Part borders fall on multiples of 64 pixels, so threads rarely share a word of the valid
+// mask. The first exception of a part is rethrown once all parts are done.
+template <class F>
+void HostBackend::for_ranges(Range r, F&& f) {
+  if (threads_ <= 1 || r.size() < kParallelPixels) return f(r);
+  const std::int64_t step = (r.size() / threads_ + 63) / 64 * 64;
+  const int parts = static_cast<int>((r.size() + step - 1) / step);
+  std::exception_ptr error;
+#pragma omp parallel for num_threads(threads_) schedule(static)
+  for (int i = 0; i < parts; ++i) {
+    try {
+      f(Range{r.begin + i * step, std::min(r.end, r.begin + (i + 1) * step)});
+    } catch (...) {
+#pragma omp critical(numacomp_part_error)
+      if (!error) error = std::current_exception();
+    }
+  }
+  if (error) std::rethrow_exception(error);
+}
+
+// Calls f(part, range) for parts of piece v over r: a dense piece split as for_ranges splits r
+// (its pixels are contiguous on the wire, and every pixel is blended or decoded on its own, so the
+// bytes do not depend on the split), a sparse one whole.
+template <class F>
+void HostBackend::for_parts(const WireFormat& w, const PieceView& v, Range r, F&& f) {
+  if (!v.h.dense) return f(v, r);
+  const std::size_t cb = w.color_bytes(), db = w.depth_bytes();
+  for_ranges(r, [&](Range x) {
+    const std::size_t off = static_cast<std::size_t>(x.begin - r.begin);
+    PieceView part = v;
+    part.h = PieceHeader::dense_of(x.size());
+    if (v.color) part.color = v.color + off * cb;
+    if (v.depth) part.depth = v.depth + off * db;
+    f(part, x);
+  });
+}
+
+}  // namespace
+
+static std::size_t align_to(std::size_t n, std::size_t a) {
+  return (n + a - 1) / a * a;
+}
+
+ExposedLayout ExposedLayout::of(const ImageDesc& work, bool has_color, bool sparse,
+                                std::size_t header_slots, std::size_t align) {
+  ExposedLayout l;
+  l.has_color = has_color;
+  l.has_depth = work.depth;
+  l.color = 0;
+  l.depth = align_to(has_color ? work.color_bytes() : 0, align);
+  l.runs = align_to(l.depth + work.depth_bytes(), align);
+  l.headers = align_to(
+      l.runs + (sparse ? static_cast<std::size_t>(work.pixels()) * sizeof(RunWord) : 0), align);
+  l.bytes = l.headers + header_slots * sizeof(PieceHeader);
+  return l;
+}
+
+std::unique_ptr<PixelBackend> make_host_backend(const CompositeOptions& o, const WireFormat& wire,
+                                                const DepthCodec& codec, std::int64_t width,
+                                                std::int64_t height,
+                                                const std::vector<std::int64_t>& rows,
+                                                const std::vector<std::int64_t>& row_of,
+                                                int threads) {
+  return std::make_unique<HostBackend>(o, wire, codec, width, height, rows, row_of, threads);
+}
+
+}  // namespace numacomp
