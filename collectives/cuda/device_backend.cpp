@@ -74,7 +74,7 @@ class DeviceBackend final : public PixelBackend {
     // A blocking stream: the engine's work is ordered after the caller's work on the legacy
     // default stream (a render kernel, a cudaMemcpy), as a cudaMemcpy would be.
     NUMACOMP_CUDA_CHECK(cudaStreamCreateWithFlags(&stream_, cudaStreamDefault));
-    NUMACOMP_CUDA_CHECK(cudaMallocHost(&flag_host_, sizeof(int)));
+    NUMACOMP_CUDA_CHECK(cudaMallocHost(reinterpret_cast<void**>(&flag_host_), sizeof(int)));
     flag_ = DeviceMem(sizeof(int));
   }
   ~DeviceBackend() override {
