@@ -346,6 +346,10 @@ void pack(const WireFormat& w, const Planes& p, std::int64_t s, std::byte* cdst,
     const std::byte* src = p.color + static_cast<std::size_t>(s) * bpp;
     if (w.color == w.work && w.alpha) {
       std::memmove(cdst, src, static_cast<std::size_t>(n) * bpp);
+    } else if (w.alpha) {
+      // Narrowing in place: the destination starts at or before the source and is narrower,
+      // which convert_colors allows, so no staging copy.
+      convert_colors(w.work, src, w.color, cdst, n);
     } else {
       alignas(16) std::byte tmp[kChunk * sizeof(Rgba32f)];
       const std::size_t vb = bytes_per_pixel(w.color), cb = w.color_bytes();
@@ -834,6 +838,28 @@ void decode_piece(const WireFormat& w, const DepthCodec& codec, const PieceView&
                         static_cast<std::size_t>(len) * sizeof(float));
           else
             std::fill_n(out.depth() + pos, len, kEmptyDepth);
+        },
+        empty);
+    return;
+  }
+  if (rows.empty()) {
+    // Rows in image order: each chunk is unpacked straight into the output.
+    walk(
+        in, r,
+        [&](std::int64_t pos, std::int64_t len, std::int64_t k0) {
+          for (std::int64_t j = 0; j < len; j += kChunk) {
+            const std::int64_t m = std::min(kChunk, len - j), o = pos + j;
+            std::byte* oc =
+                out.color() ? out.color() + static_cast<std::size_t>(o) * obpp : nullptr;
+            float* oz = depth_out ? out.depth() + o : nullptr;
+            unpack(w, in, k0 + j, m, of, colour ? oc : nullptr, real_depth ? oz : nullptr);
+            if (oc && !colour) std::memset(oc, 0, static_cast<std::size_t>(m) * obpp);
+            if (!oz) continue;
+            if (!real_depth)
+              std::fill_n(oz, m, kEmptyDepth);
+            else if (codec.quantised())
+              for (std::int64_t i = 0; i < m; ++i) oz[i] = codec.decode(oz[i]);
+          }
         },
         empty);
     return;
