@@ -564,6 +564,7 @@ void Compositor::run_fold() {
     backend_->blend_add(wire_, inbox_piece(0, h, all), false);
   }
   blended_ += static_cast<std::uint64_t>(backend_->blend_end());
+  backend_->flush();
   transport_->wait_all();
 }
 
@@ -645,6 +646,9 @@ void Compositor::run_round(int r) {
     for (int m = rd.position + 1; m < k; ++m) take(m);
     blended_ += static_cast<std::uint64_t>(backend_->blend_end());
   }
+  // The receive buffers are reused next round: the backend's reads of them (a device copies them
+  // asynchronously) end here.
+  backend_->flush();
   transport_->wait_all();
 }
 

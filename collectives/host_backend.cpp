@@ -9,6 +9,9 @@
 #include "collectives/compositor.hpp"
 #include "runtime/error.hpp"
 #include "runtime/sanitize.hpp"
+#ifdef NUMACOMP_HAVE_CUDA
+#include "collectives/cuda/device.hpp"
+#endif
 
 namespace numacomp {
 
@@ -43,7 +46,21 @@ class HostBackend final : public PixelBackend {
   }
   std::byte* slot(std::size_t i) override { return inbox_[i].data(); }
 
-  void check_frame(const ConstImageView&, const ImageView&, bool) const override {}
+  void check_frame(const ConstImageView& input, const ImageView& output,
+                   bool wants_output) const override {
+#ifdef NUMACOMP_HAVE_CUDA
+    // GPU memory handed to the host path would be read as host memory.
+    if (!cuda_usable()) return;
+    const void* in = input.color() ? static_cast<const void*>(input.color()) : input.depth();
+    const void* out = output.color() ? static_cast<void*>(output.color()) : output.depth();
+    if (in && memory_space(in) == MemorySpace::device)
+      throw Error("the input is in GPU memory, but this compositor runs on the CPU (device cpu)");
+    if (wants_output && out && memory_space(out) == MemorySpace::device)
+      throw Error("the output is in GPU memory, but this compositor runs on the CPU (device cpu)");
+#else
+    (void)input, (void)output, (void)wants_output;
+#endif
+  }
   std::int64_t load(const ConstImageView& input, const Rect& valid) override;
 
   PieceHeader encode(const WireFormat& w, Range x, Encoding e, bool in_place) override {
@@ -55,7 +72,9 @@ class HostBackend final : public PixelBackend {
   PieceView landing(const WireFormat& w, const PieceHeader& h, Range x) override {
     return piece_at(w, h, planes_, x, runs_ + x.begin);
   }
-  PieceView received(const WireFormat&, const PieceView& v, Range, int) override { return v; }
+  PieceView received(const WireFormat&, const PieceView& v, Range, int) override {
+    return v;
+  }
 
   void blend_begin(Range mine) override {
     mine_ = mine;

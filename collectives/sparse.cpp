@@ -637,13 +637,15 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
     for (std::int64_t i = 0; i < m; ++i) active += code[i] < kEmptyDepth;
     std::int64_t stretches = active > 0;
     if (active > 0 && active < m) {
+      // Branch-free (noise makes every branch on a pixel a misprediction), so it vectorises.
       stretches = code[0] < kEmptyDepth;
       for (std::int64_t i = 1; i < m; ++i)
-        stretches += code[i] < kEmptyDepth && !(code[i - 1] < kEmptyDepth);
+        stretches += static_cast<int>(code[i] < kEmptyDepth) &
+                     static_cast<int>(!(code[i - 1] < kEmptyDepth));
     }
     st.active += active;
     float* z = p.depth + d + k;
-    if (valid && (active == 0 || stretches <= 8)) {
+    if (valid && (active == 0 || stretches <= 2)) {
       // Few stretches: only the fragments are loaded; the background stays stale.
       for (std::int64_t i = 0; i < m;) {
         if (!(code[i] < kEmptyDepth)) {
@@ -699,6 +701,14 @@ LoadStats load_active(const WireFormat& w, const DepthCodec& codec, bool opaque,
 
 // --- encode -----------------------------------------------------------------------------------
 
+bool sparse_pays(std::uint64_t runs, std::uint64_t active, std::uint64_t pixels,
+                 std::size_t pixel_bytes) {
+  // Every run costs as much work as kRunCost dense pixels wherever it is walked (packing,
+  // blending, decoding), beyond its word on the wire; dense pieces have no such cost.
+  const std::uint64_t P = pixel_bytes;
+  return runs * (sizeof(RunWord) + kRunCost * P) + active * P < pixels * P;
+}
+
 PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid, Range r,
                          RunWord* runs, Encoding e, bool in_place) {
   const std::size_t bpp = bytes_per_pixel(w.work);
@@ -743,7 +753,7 @@ PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid,
     flush();
     const std::size_t P = w.pixel_bytes();
     const std::uint64_t n = static_cast<std::uint64_t>(r.size());
-    if (nruns * sizeof(RunWord) + active * P < n * P) {
+    if (sparse_pays(nruns, active, n, P)) {
       h = PieceHeader{n, active, nruns, 0};
       if (in_place && w.identity()) return h;  // the reader takes the runs where they lie
       // Pass 2: compact the active pixels to the start of the piece, in wire format.

@@ -9,9 +9,10 @@
 //           so a longer gap or run takes several words; trailing inactive pixels need no word);
 //   colour: the active pixels' colour, packed, in the wire colour format;
 //   depth:  the active pixels' depth, packed, in the wire depth format.
-// The encoder counts both sizes and sends whichever is smaller, so an encoded piece of n pixels
-// with a active pixels in R run words costs min(4 R + a P, n P) bytes (P: wire bytes per pixel)
-// plus a 32-byte header: never more than dense plus the header, which is the bound the tests check.
+// The encoder counts both sizes and sends runs only when they are smaller with every run charged
+// the work it costs downstream (sparse_pays), so an encoded piece of n pixels with a active pixels
+// in R run words costs 4 R + a P or n P bytes (P: wire bytes per pixel) plus a 32-byte header:
+// never more than dense plus the header, which is the bound the tests check.
 // At 100% active a piece is one run (per 65535 pixels), so it goes dense and costs the header only.
 //
 // Active pixels: in z and depth mode those with depth < +infinity; in over mode those with any
@@ -142,6 +143,15 @@ struct PieceHeader {
   }
 };
 static_assert(sizeof(PieceHeader) == 32);
+
+// Whether a piece of `pixels` pixels with `active` active ones in `runs` run words travels sparse:
+// when its run words and active pixels, with each run charged kRunCost pixels of work (the
+// per-run cost of packing, blending and decoding a run, measured against dense pieces on noise),
+// come to fewer bytes than the dense piece. Noise (runs of a few pixels) therefore goes dense,
+// rendered objects (long runs) sparse.
+inline constexpr std::uint64_t kRunCost = 64;
+bool sparse_pays(std::uint64_t runs, std::uint64_t active, std::uint64_t pixels,
+                 std::size_t pixel_bytes);
 
 // The bound of the encoding, which every piece obeys: payload <= n P (dense) and the smaller of
 // 4 R + a P and n P; with the header, at most n P + 32 bytes.

@@ -42,7 +42,7 @@ bool active_at(Pattern p, std::int64_t i, std::uint64_t seed) {
     case Pattern::random:
       return test::hash_of(seed, 7, static_cast<std::uint64_t>(i)) % 3 == 0;
     case Pattern::spans:  // long runs and long gaps, some longer than a 16-bit run word
-      return (i / 70001 + i / 37) % 3 == 0;
+      return (i / 70001 + i / 101) % 3 == 0;
   }
   return false;
 }
@@ -217,8 +217,9 @@ TEST(SparseCodec, PiecesReadInPlaceBlendAndDecodeLikeCompactedOnes) {
 }
 
 // The worst case for runs: every other pixel active, one run word per active pixel. The encoder
-// sends whichever of runs (n/2 words and n/2 pixels) and dense is smaller, so the bytes never
-// exceed dense + header whatever the pixel size.
+// sends runs (n/2 words and n/2 pixels) only where sparse_pays says they are cheaper than dense,
+// work per run included (for noise like this, never once a piece has a few runs), so the bytes
+// never exceed dense + header whatever the pixel size.
 TEST(SparseCodec, AlternatingIsTheWorstCaseAndStaysWithinTheBound) {
   for (const WireFormat& w : wire_formats()) {
     SCOPED_TRACE(label(w));
@@ -231,10 +232,23 @@ TEST(SparseCodec, AlternatingIsTheWorstCaseAndStaysWithinTheBound) {
       const std::size_t as_runs =
           static_cast<std::size_t>(n / 2) * (sizeof(RunWord) + w.pixel_bytes());
       const std::size_t dense = static_cast<std::size_t>(n) * w.pixel_bytes();
-      EXPECT_EQ(h.payload_bytes(w), std::min(as_runs, dense)) << "n " << n;
-      EXPECT_EQ(h.dense, as_runs < dense ? 0u : 1u) << "n " << n;
+      const auto half = static_cast<std::uint64_t>(n / 2);
+      const bool sparse = sparse_pays(half, half, static_cast<std::uint64_t>(n), w.pixel_bytes());
+      EXPECT_EQ(h.payload_bytes(w), sparse ? as_runs : dense) << "n " << n;
+      EXPECT_EQ(h.dense, sparse ? 0u : 1u) << "n " << n;
+      if (n >= 64) EXPECT_EQ(h.dense, 1u) << "noise must travel dense, n " << n;
     }
   }
+}
+
+// The per-run charge: one long run of active pixels in a piece goes sparse however short the
+// gaps around it, and a piece of short runs goes dense even when most pixels are background.
+TEST(SparseCodec, LongRunsGoSparseNoiseGoesDense) {
+  EXPECT_TRUE(sparse_pays(1, 500, 1000, 8));
+  EXPECT_TRUE(sparse_pays(10, 1000, 4096, 8));
+  EXPECT_FALSE(sparse_pays(100, 200, 4096, 8));  // runs of 2 pixels: noise
+  EXPECT_FALSE(sparse_pays(1, 1000, 1000, 8));   // everything active: dense is smaller
+  EXPECT_TRUE(sparse_pays(0, 0, 1, 4));          // nothing active: the header alone
 }
 
 // At 100% active a piece costs exactly dense plus the header (one run would cost 4 bytes more).
