@@ -39,8 +39,9 @@ void floats_to_unorm8(const float* src, std::uint8_t* dst, std::size_t n);
 
 namespace simd {
 
-// The same contracts as scalar::. Parts without a vector version (rgba16f over's half
-// conversions, which runtime/half.cpp already does with F16C) reuse the scalar code.
+// The same contracts as scalar::. rgba16f over is vectorised where the CPU converts halves
+// natively (F16C) and steps with NaN inputs run the scalar kernel (whose NaN payloads the hardware
+// conversions would change); elsewhere it is the scalar code.
 void blend_over(ColorFormat fmt, const void* front, const void* back, void* out, std::int64_t n);
 void blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, const float* zb,
              void* cout, float* zout, std::int64_t n);

@@ -201,6 +201,52 @@ void Over32(const float* f, const float* b, float* o, std::int64_t n) {
                      i, n);
 }
 
+// rgba16f: each pixel's halves widened to four float lanes (exact), blended as Over32 does, and
+// narrowed with round to nearest even, which is what the scalar rule does through Imath for every
+// NaN-free input (0 x infinity gives the default quiet NaN, which both narrow alike). Steps with a
+// NaN input, and the tail, run the scalar kernel itself. Only where the instruction set converts
+// halves natively (F16C: AVX2 and AVX-512 targets); elsewhere Highway emulates the conversions, so
+// the chunked scalar path runs instead.
+#undef NUMACOMP_F16_LANES
+#if NUMACOMP_VECTOR && HWY_ARCH_X86 && HWY_TARGET < HWY_SSE4 && !defined(HWY_DISABLE_F16C)
+#define NUMACOMP_F16_LANES 1
+#else
+#define NUMACOMP_F16_LANES 0
+#endif
+void Over16(const void* fv, const void* bv, void* ov, std::int64_t n) {
+#if NUMACOMP_F16_LANES
+  const auto* f = static_cast<const hwy::float16_t*>(fv);
+  const auto* b = static_cast<const hwy::float16_t*>(bv);
+  auto* o = static_cast<hwy::float16_t*>(ov);
+  const hn::ScalableTag<float> d;
+  const hn::Rebind<hwy::float16_t, decltype(d)> dh;
+  const std::int64_t N = static_cast<std::int64_t>(hn::Lanes(d));  // a multiple of 4
+  const hn::Rebind<std::int16_t, decltype(d)> di;
+  const auto one = hn::Set(d, 1.0f);
+  const auto magnitude = hn::Set(di, 0x7fff), inf = hn::Set(di, 0x7c00);
+  const auto* fi = static_cast<const std::int16_t*>(fv);
+  const auto* bi = static_cast<const std::int16_t*>(bv);
+  std::int64_t i = 0;  // pixels
+  for (; 4 * i + N <= 4 * n; i += N / 4) {
+    // A NaN half keeps its payload bits in the scalar rule, where the hardware widening quiets
+    // signalling ones: steps with a NaN input take the scalar rule (rare: inputs are finite).
+    const auto nan = hn::Or(hn::Gt(hn::And(hn::LoadU(di, fi + 4 * i), magnitude), inf),
+                            hn::Gt(hn::And(hn::LoadU(di, bi + 4 * i), magnitude), inf));
+    if (!hn::AllFalse(di, nan)) {
+      scalar::blend_over(ColorFormat::rgba16f, f + 4 * i, b + 4 * i, o + 4 * i, N / 4);
+      continue;
+    }
+    const auto F = hn::PromoteTo(d, hn::LoadU(dh, f + 4 * i));
+    const auto B = hn::PromoteTo(d, hn::LoadU(dh, b + 4 * i));
+    const auto t = hn::Sub(one, hn::Broadcast<3>(F));
+    hn::StoreU(hn::DemoteTo(dh, hn::Add(F, hn::Mul(t, B))), dh, o + 4 * i);
+  }
+  if (i < n) scalar::blend_over(ColorFormat::rgba16f, f + 4 * i, b + 4 * i, o + 4 * i, n - i);
+#else
+  kernels_detail::over_rgba16f(fv, bv, ov, n, Over32);
+#endif
+}
+
 // --- unorm8 <-> float
 // -----------------------------------------------------------------------------
 
@@ -275,6 +321,9 @@ void Over8K(const void* f, const void* b, void* o, std::int64_t n) {
 void Over32K(const float* f, const float* b, float* o, std::int64_t n) {
   Over32(f, b, o, n);
 }
+void Over16K(const void* f, const void* b, void* o, std::int64_t n) {
+  Over16(f, b, o, n);
+}
 void Unorm8ToFloatsK(const std::uint8_t* s, float* d, std::size_t n) {
   Unorm8ToFloats(s, d, n);
 }
@@ -298,6 +347,7 @@ HWY_EXPORT(ZRgba16fK);
 HWY_EXPORT(ZRgba32fK);
 HWY_EXPORT(Over8K);
 HWY_EXPORT(Over32K);
+HWY_EXPORT(Over16K);
 HWY_EXPORT(Unorm8ToFloatsK);
 HWY_EXPORT(FloatsToUnorm8K);
 HWY_EXPORT(TargetK);
@@ -318,7 +368,7 @@ void blend_over(ColorFormat fmt, const void* front, const void* back, void* out,
     case ColorFormat::rgba8:
       return HWY_DYNAMIC_DISPATCH(Over8K)(front, back, out, n);
     case ColorFormat::rgba16f:
-      return kernels_detail::over_rgba16f(front, back, out, n, over32_dispatch);
+      return HWY_DYNAMIC_DISPATCH(Over16K)(front, back, out, n);
     case ColorFormat::rgba32f:
       return over32_dispatch(static_cast<const float*>(front), static_cast<const float*>(back),
                              static_cast<float*>(out), n);
