@@ -137,7 +137,7 @@ StateValue int_list(const T& v) {
 }
 
 StateValue lookup(const Context& c, IceTEnum pname) {
-  const Tile* t = c.tile ? &*c.tile : nullptr;
+  const Display d = display_of(c.tiles, c.rank);
   switch (pname) {
     case ICET_DIAGNOSTIC_LEVEL:
       return one_int(static_cast<IceTInt>(c.diag_level));
@@ -158,19 +158,33 @@ StateValue lookup(const Context& c, IceTEnum pname) {
     case ICET_DEPTH_FORMAT:
       return enum_value(c.depth_format);
     case ICET_NUM_TILES:
-      return one_int(t ? 1 : 0);
-    case ICET_TILE_VIEWPORTS:
-      return t ? ints({t->x, t->y, t->width, t->height}) : ints({});
+      return one_int(static_cast<std::int64_t>(c.tiles.size()));
+    case ICET_TILE_VIEWPORTS: {
+      std::vector<std::int64_t> v;
+      for (const Tile& t : c.tiles) v.insert(v.end(), {t.x, t.y, t.width, t.height});
+      return ints(std::move(v));
+    }
     case ICET_GLOBAL_VIEWPORT:
-      return t ? ints({t->x, t->y, t->width, t->height}) : ints({0, 0, 0, 0});
+      return ints({d.x, d.y, d.width, d.height});
     case ICET_TILE_MAX_WIDTH:
-      return one_int(t ? t->width : 0);
+      return one_int(d.max_width);
     case ICET_TILE_MAX_HEIGHT:
-      return one_int(t ? t->height : 0);
-    case ICET_DISPLAY_NODES:
-      return t ? ints({t->display_rank}) : ints({});
+      return one_int(d.max_height);
+    case ICET_DISPLAY_NODES: {
+      std::vector<std::int64_t> v;
+      for (const Tile& t : c.tiles) v.push_back(t.display_rank);
+      return ints(std::move(v));
+    }
     case ICET_TILE_DISPLAYED:
-      return one_int(t && t->display_rank == c.rank ? 0 : -1);
+      return one_int(d.displayed);
+    case ICET_TILE_PROJECTIONS: {
+      std::vector<double> v;
+      for (const Tile& t : c.tiles) {
+        const auto m = tile_projection(d, t);
+        v.insert(v.end(), m.begin(), m.end());
+      }
+      return doubles(std::move(v));
+    }
     case ICET_GEOMETRY_BOUNDS:
       return doubles(c.bounds);
     case ICET_NUM_BOUNDING_VERTS:
@@ -219,11 +233,16 @@ StateValue lookup(const Context& c, IceTEnum pname) {
     case ICET_FAR_DEPTH:
       return doubles({c.far_depth});
     case ICET_NUM_CONTAINED_TILES:
-      return one_int(c.tile_contained ? 1 : 0);
-    case ICET_CONTAINED_TILES_LIST:
-      return c.tile_contained ? ints({0}) : ints({});
+      return one_int(std::count(c.contained_tiles.begin(), c.contained_tiles.end(), 1));
+    case ICET_CONTAINED_TILES_LIST: {
+      std::vector<std::int64_t> v;
+      for (std::size_t i = 0; i < c.contained_tiles.size(); ++i)
+        if (c.contained_tiles[i]) v.push_back(static_cast<std::int64_t>(i));
+      return ints(std::move(v));
+    }
     case ICET_CONTAINED_TILES_MASK:
-      return t ? booleans({c.tile_contained ? 1 : 0}) : booleans({});
+      return booleans(
+          std::vector<std::int64_t>(c.contained_tiles.begin(), c.contained_tiles.end()));
     case ICET_NEED_BACKGROUND_CORRECTION:
       return one_bool(c.need_background_correction);
     case ICET_TRUE_BACKGROUND_COLOR:
@@ -379,6 +398,46 @@ Context& require_current() {
   return *g_current;
 }
 
+Display display_of(const std::vector<Tile>& tiles, int rank) {
+  Display d;
+  if (tiles.empty()) return d;
+  std::int64_t x0 = tiles[0].x, y0 = tiles[0].y, x1 = x0, y1 = y0;
+  for (std::size_t i = 0; i < tiles.size(); ++i) {
+    const Tile& t = tiles[i];
+    x0 = std::min<std::int64_t>(x0, t.x);
+    y0 = std::min<std::int64_t>(y0, t.y);
+    x1 = std::max<std::int64_t>(x1, static_cast<std::int64_t>(t.x) + t.width);
+    y1 = std::max<std::int64_t>(y1, static_cast<std::int64_t>(t.y) + t.height);
+    d.max_width = std::max(d.max_width, t.width);
+    d.max_height = std::max(d.max_height, t.height);
+    if (t.display_rank == rank) d.displayed = static_cast<IceTInt>(i);
+  }
+  d.x = static_cast<IceTInt>(x0);
+  d.y = static_cast<IceTInt>(y0);
+  d.width = static_cast<IceTInt>(x1 - x0);
+  d.height = static_cast<IceTInt>(y1 - y0);
+  return d;
+}
+
+std::array<double, 16> viewport_projection(const Display& d, std::int64_t x, std::int64_t y,
+                                           std::int64_t width, std::int64_t height) {
+  // Normalised x in [-1, 1] spans the global viewport: pixel px = gx + (x + 1) gw / 2. The
+  // region's own normalised coordinate is 2 (px - x) / width - 1.
+  std::array<double, 16> m{};
+  const double gw = d.width, gh = d.height;
+  m[0] = gw / static_cast<double>(width);
+  m[5] = gh / static_cast<double>(height);
+  m[10] = 1;
+  m[12] = (gw - 2.0 * static_cast<double>(x - d.x)) / static_cast<double>(width) - 1;
+  m[13] = (gh - 2.0 * static_cast<double>(y - d.y)) / static_cast<double>(height) - 1;
+  m[15] = 1;
+  return m;
+}
+
+std::array<double, 16> tile_projection(const Display& d, const Tile& t) {
+  return viewport_projection(d, t.x, t.y, t.width, t.height);
+}
+
 std::vector<int> radixk_factors(int n, int magic_k) {
   // A stored ICET_MAGIC_K below 2 cannot bound a round (every round has at least 2 partners, and
   // the search below would never end); the default is what the context had before the setting.
@@ -472,7 +531,7 @@ void icetDestroyContext(IceTContext context) {
       fail(ICET_INVALID_VALUE, "icetDestroyContext: not a valid IceT context");
     if (g_current == c) g_current = nullptr;
     c->magic = 0;
-    c->compositor.reset();  // frees its duplicate communicator before ours goes
+    c->compositors.clear();  // frees their duplicate communicators before ours goes
     IceTCommunicator comm = c->comm;
     delete c;
     if (comm) comm->Destroy(comm);
@@ -509,7 +568,7 @@ void icetCopyState(IceTContext dest, const IceTContext src) {
     d->si_strategy = s->si_strategy;
     d->magic_k = s->magic_k;
     d->max_image_split = s->max_image_split;
-    d->tile = s->tile;
+    d->tiles = s->tiles;
     d->physical_width = s->physical_width;
     d->physical_height = s->physical_height;
     d->enabled = s->enabled;
@@ -533,7 +592,7 @@ void icetResetTiles(void) {
   guarded_void([&] {
     Context& c = require_current();
     check_not_drawing(c, "reset tiles");
-    c.tile.reset();
+    c.tiles.clear();
   });
 }
 
@@ -541,25 +600,25 @@ int icetAddTile(IceTInt x, IceTInt y, IceTSizeType width, IceTSizeType height, i
   return guarded(-1, [&] {
     Context& c = require_current();
     check_not_drawing(c, "add a tile");
-    if (c.tile)
-      fail(ICET_INVALID_OPERATION,
-           "numacomp's IceT layer supports a single tile: tile 0 (" + std::to_string(c.tile->x) +
-               "," + std::to_string(c.tile->y) + " " + std::to_string(c.tile->width) + "x" +
-               std::to_string(c.tile->height) +
-               ") is already defined; multi-tile displays are not supported "
-               "(call icetResetTiles to replace the tile)");
+    const std::string tile = "tile " + std::to_string(c.tiles.size());
     if (display_rank < 0 || display_rank >= c.size)
       fail(ICET_INVALID_VALUE, "icetAddTile: invalid display rank " + std::to_string(display_rank) +
-                                   " for tile 0 (there are " + std::to_string(c.size) +
+                                   " for " + tile + " (there are " + std::to_string(c.size) +
                                    " processes)");
+    // As in IceT: a process displays at most one tile.
+    for (std::size_t i = 0; i < c.tiles.size(); ++i)
+      if (c.tiles[i].display_rank == display_rank)
+        fail(ICET_INVALID_VALUE, "icetAddTile: rank " + std::to_string(display_rank) +
+                                     " is used for tiles " + std::to_string(i) + " and " +
+                                     std::to_string(c.tiles.size()));
     if (width <= 0 || height <= 0)
       fail(ICET_INVALID_VALUE, "icetAddTile: the tile must be at least 1x1, not " +
                                    std::to_string(width) + "x" + std::to_string(height));
-    c.tile = Tile{x, y, width, height, display_rank};
+    c.tiles.push_back(Tile{x, y, width, height, display_rank});
     // As IceT does, the physical render size grows to hold the tile.
     c.physical_width = std::max(c.physical_width, width);
     c.physical_height = std::max(c.physical_height, height);
-    return 0;
+    return static_cast<int>(c.tiles.size() - 1);
   });
 }
 
@@ -569,11 +628,12 @@ void icetPhysicalRenderSize(IceTInt width, IceTInt height) {
     check_not_drawing(c, "change the physical render size");
     c.physical_width = width;
     c.physical_height = height;
-    if (c.tile && (width < c.tile->width || height < c.tile->height))
+    const Display d = display_of(c.tiles, c.rank);
+    if (!c.tiles.empty() && (width < d.max_width || height < d.max_height))
       raise_warning(ICET_INVALID_VALUE,
                     "physical render size " + std::to_string(width) + "x" + std::to_string(height) +
-                        " is not large enough to render the " + std::to_string(c.tile->width) +
-                        "x" + std::to_string(c.tile->height) + " tile");
+                        " is not large enough to render the " + std::to_string(d.max_width) + "x" +
+                        std::to_string(d.max_height) + " tiles");
   });
 }
 

@@ -1,7 +1,8 @@
 // Internals of numacomp's IceT 2.x layer: the context (IceT's state, kept as typed fields rather
 // than IceT's table of untyped entries), the error model at the C boundary, and the mapping from
-// IceT strategies to numacomp schedules. The layer is thin: every frame is composited by one
-// numacomp::Compositor, built once per (communicator, tile size, options) and reused.
+// IceT strategies to numacomp schedules. The layer is thin: every tile of a frame is composited
+// by a numacomp::Compositor, built once per (communicator, tile size, display rank, options) and
+// reused.
 #pragma once
 
 #include <IceT.h>
@@ -99,6 +100,22 @@ struct Tile {
   int display_rank = 0;
 };
 
+// The tiled display an icetAddTile sequence defines, as IceT derives it: the global viewport
+// (the bounding box of the tiles; all zero without tiles), the largest tile width and height, and
+// the tile this rank displays (-1 for none).
+struct Display {
+  IceTInt x = 0, y = 0, width = 0, height = 0;
+  IceTInt max_width = 0, max_height = 0;
+  IceTInt displayed = -1;
+};
+Display display_of(const std::vector<Tile>& tiles, int rank);
+// IceT's icetGetViewportProject: the projection (column-major) that maps the region x, y, width,
+// height of the global viewport onto normalised device coordinates [-1, 1]^2, to be multiplied
+// in front of the application's projection. tile_projection is that of a tile's region.
+std::array<double, 16> viewport_projection(const Display& d, std::int64_t x, std::int64_t y,
+                                           std::int64_t width, std::int64_t height);
+std::array<double, 16> tile_projection(const Display& d, const Tile& t);
+
 // Per-frame times in seconds and bytes, this rank, as IceT reports them after a frame.
 struct Timing {
   double render = 0, buffer_read = 0, blend = 0, composite = 0, collect = 0, total_draw = 0;
@@ -128,7 +145,7 @@ struct Context {
   // splits the image among all of a round's partners (IceT's "no limit", a value below 1).
   IceTInt magic_k = ICET_MAGIC_K_DEFAULT;
   IceTInt max_image_split = ICET_MAX_IMAGE_SPLIT_DEFAULT;
-  std::optional<Tile> tile;
+  std::vector<Tile> tiles;  // in icetAddTile order; a tile's index is its IceT tile number
   IceTInt physical_width = 0, physical_height = 0;
   std::vector<IceTInt> composite_order;  // rank at each position, front first
   std::array<bool, kNumEnables> enabled{};
@@ -143,23 +160,26 @@ struct Context {
   std::array<double, 16> projection{}, modelview{};
   std::array<IceTInt, 4> contained_viewport{};
   double near_depth = -1, far_depth = 1;
-  bool tile_contained = false;
+  std::vector<char> contained_tiles;       // per tile: this rank's geometry projects into it
   std::vector<IceTInt> rendered_viewport;  // empty or x, y, width, height
   bool pre_rendered = false;
   bool is_drawing = false;
   IceTInt valid_tile = -1, valid_offset = 0, valid_num = 0;
   Timing timing;
 
-  // Compositing resources, allocated once and reused while the sizes stay the same.
-  std::unique_ptr<Compositor> compositor;
+  // Compositing resources, allocated once and reused while the sizes stay the same. One
+  // Compositor per distinct (tile size, display rank) of the display: the display rank is the
+  // root of the Compositor's gather, fixed when it is built. tile_compositor gives each tile's.
+  std::vector<std::unique_ptr<Compositor>> compositors;
+  std::vector<std::size_t> tile_compositor;
   std::vector<std::byte> in_color;  // staged input colour in the working format
-  std::vector<float> in_depth;      // windowed input depth (render buffers wider than the tile)
+  std::vector<float> in_depth;      // windowed input depth (a buffer wider than the tile)
   std::vector<std::byte> out_rgba;  // result in RGBA32F before packing to RGB_FLOAT
   std::vector<std::byte> dummy;     // colour stand-in for ICET_IMAGE_COLOR_NONE (always zero)
   ImageRecord result;
   std::vector<std::byte> result_color;
   std::vector<float> result_depth;
-  ImageRecord render;  // the image a draw callback renders into
+  ImageRecord render;  // the image a draw callback renders into (the physical render size)
   std::vector<std::byte> render_color;
   std::vector<float> render_depth;
   std::string schedule_name;

@@ -1,16 +1,27 @@
-// icetCompositeImage and icetDrawFrame: IceT's single-tile frame on one numacomp::Compositor.
+// icetCompositeImage and icetDrawFrame: IceT's frame, one tile after another, each tile on a
+// numacomp::Compositor whose root is the tile's display rank.
 //
-// A frame runs in four steps:
-//   1. local: read the state and arguments, project the geometry bounds, render (draw callback)
-//      and stage this rank's input with IceT's conventions mapped to numacomp's (below). Nothing
-//      here communicates.
+// A frame runs in these steps:
+//   1. local: read the state and arguments, project the geometry bounds onto the global viewport
+//      (the union of the tiles) and find the tiles they overlap. Nothing here communicates.
 //   2. agree: one MPI_Allreduce tells every rank whether any rank failed step 1 (all then raise
-//      the same error and return the null image, nobody blocks in the Compositor) and whether any
-//      rank's Compositor is stale because its options changed (all then rebuild it together).
-//   3. composite: Compositor::composite, the only compositing code.
-//   4. local, on the ranks holding result pixels: turn numacomp's result into IceT's.
+//      the same error and return the null image, nobody blocks in a Compositor), whether the
+//      ranks define the same tiles, and whether any rank lacks a Compositor for some tile because
+//      the tiles or the options changed (all then rebuild the cache together: one Compositor per
+//      distinct tile size and display rank).
+//   3. per tile, in tile order (IceT's sequential strategy: every rank takes part in every tile):
+//      render it (draw callback, with IceT's tile or floating-viewport projection) or cut it out
+//      of the pre-rendered global-viewport buffers, stage this rank's part of it, and composite
+//      it with Compositor::composite, the only compositing code. A rank whose geometry misses
+//      the tile renders nothing and passes an empty valid region.
+//   4. local, on the tile's display rank: turn numacomp's result into IceT's.
 //
 // IceT's conventions and their numacomp equivalents:
+//   * Tiles. A pre-rendered buffer is the size of the global viewport, as in IceT; tile pixel
+//     (x, y) is buffer pixel (x + tile x - global x, y + tile y - global y). A tile whose rows are
+//     whole buffer rows (it spans the global viewport's width) is passed in place, others are
+//     copied out, only their valid region. Rendered tiles are read from the render buffer the
+//     same way.
 //   * Rows. IceT buffers run bottom to top, numacomp images top to bottom. Compositing is per
 //     pixel, so an IceT buffer is handed over as it is: numacomp composites the vertically
 //     mirrored image, and its result, read in the same order, is IceT's. No flip copy is needed,
@@ -128,10 +139,10 @@ void use_background(Context& c, const IceTFloat* background) {
 // IceT's drawFindContainedViewport: the screen region (global viewport coordinates) and depth
 // range the bounding vertices project to, with vertices behind the near plane replaced by the
 // intersections of their edges with it.
-void project_bounds(Context& c, const Tile& t) {
-  const Viewport global{t.x, t.y, t.width, t.height};
+void project_bounds(Context& c, const Viewport& global) {
   if (c.bounds.empty()) {
-    c.contained_viewport = {t.x, t.y, t.width, t.height};
+    c.contained_viewport = {static_cast<IceTInt>(global.x), static_cast<IceTInt>(global.y),
+                            static_cast<IceTInt>(global.w), static_cast<IceTInt>(global.h)};
     c.near_depth = -1;
     c.far_depth = 1;
     return;
@@ -188,44 +199,69 @@ void project_bounds(Context& c, const Tile& t) {
                           static_cast<IceTInt>(right - left), static_cast<IceTInt>(top - bottom)};
 }
 
-// The pixels of the tile this rank contributes, relative to the tile (empty if none), from the
-// projected bounds and, for a pre-rendered image, the valid pixels viewport (buffer coordinates:
-// origin at the buffer's lower-left pixel).
-Viewport contributed_region(Context& c, const Tile& t, const IceTInt* valid_pixels) {
-  Viewport contained{c.contained_viewport[0], c.contained_viewport[1], c.contained_viewport[2],
-                     c.contained_viewport[3]};
+Viewport contained_of(const Context& c) {
+  return {c.contained_viewport[0], c.contained_viewport[1], c.contained_viewport[2],
+          c.contained_viewport[3]};
+}
+
+Viewport viewport_of(const Tile& t) {
+  return {t.x, t.y, t.width, t.height};
+}
+
+// IceT's drawDetermineContainedTiles: narrows the contained viewport to the valid pixels
+// viewport of a pre-rendered image (buffer coordinates: origin at the buffer's lower-left pixel,
+// which is the global viewport's) and marks the tiles it overlaps with its depth range in view.
+void find_contained_tiles(Context& c, const Viewport& global, const IceTInt* valid_pixels) {
   c.rendered_viewport.clear();
   if (valid_pixels) {
     c.rendered_viewport.assign(valid_pixels, valid_pixels + 4);
-    contained = intersect(contained, Viewport{t.x + valid_pixels[0], t.y + valid_pixels[1],
-                                              valid_pixels[2], valid_pixels[3]});
+    const Viewport contained =
+        intersect(contained_of(c), Viewport{global.x + valid_pixels[0], global.y + valid_pixels[1],
+                                            valid_pixels[2], valid_pixels[3]});
     c.contained_viewport = {static_cast<IceTInt>(contained.x), static_cast<IceTInt>(contained.y),
                             static_cast<IceTInt>(contained.w), static_cast<IceTInt>(contained.h)};
   }
-  const Viewport tile{t.x, t.y, t.width, t.height};
-  const Viewport in_tile = intersect(contained, tile);
-  c.tile_contained = c.near_depth <= 1 && c.far_depth >= -1 && !in_tile.empty();
-  if (!c.tile_contained) return {0, 0, 0, 0};
+  const bool in_depth = c.near_depth <= 1 && c.far_depth >= -1;
+  const Viewport contained = contained_of(c);
+  c.contained_tiles.assign(c.tiles.size(), 0);
+  for (std::size_t i = 0; i < c.tiles.size(); ++i)
+    c.contained_tiles[i] = in_depth && !intersect(contained, viewport_of(c.tiles[i])).empty();
+}
+
+// The pixels of tile i this rank contributes, relative to the tile (empty if none).
+Viewport tile_region(const Context& c, std::size_t i) {
+  if (!c.contained_tiles[i]) return {0, 0, 0, 0};
+  const Tile& t = c.tiles[i];
+  const Viewport in_tile = intersect(contained_of(c), viewport_of(t));
   return {in_tile.x - t.x, in_tile.y - t.y, in_tile.w, in_tile.h};
 }
 
-// What one frame composites, decided from the state alone.
+// What one frame composites, decided from the state alone. Every tile is composited with the
+// same options but the root, its display rank.
 struct FrameSetup {
-  Tile tile;
-  std::int64_t pixels = 0;
+  Display display;
+  Viewport global;
+  std::int64_t max_pixels = 0;   // of the largest tile
   bool z = true;                 // z-buffer mode (else blend)
   bool result_depth = false;     // the result image carries depth
   bool collect = true;           // gather on the display rank (else leave the result distributed)
   bool fill_background = false;  // z mode: empty result pixels get a non-zero background colour
-  CompositeOptions opts;
+  CompositeOptions opts;         // root: that of the tile composited
 };
 
+// The tile's pixels: on its display rank with ICET_COLLECT_IMAGES, else a piece on every rank.
+bool holds_result(const Context& c, const FrameSetup& f, const Tile& t) {
+  return !f.collect || c.rank == t.display_rank;
+}
+
 FrameSetup setup_frame(Context& c) {
-  if (!c.tile)
+  if (c.tiles.empty())
     fail(ICET_INVALID_OPERATION, "no tile is defined; call icetAddTile before compositing");
   FrameSetup f;
-  f.tile = *c.tile;
-  f.pixels = static_cast<std::int64_t>(f.tile.width) * f.tile.height;
+  f.display = display_of(c.tiles, c.rank);
+  f.global = {f.display.x, f.display.y, f.display.width, f.display.height};
+  for (const Tile& t : c.tiles)
+    f.max_pixels = std::max(f.max_pixels, static_cast<std::int64_t>(t.width) * t.height);
   f.z = c.composite_mode == ICET_COMPOSITE_MODE_Z_BUFFER;
   const bool has_color = c.color_format != ICET_IMAGE_COLOR_NONE;
   const bool has_depth = c.depth_format == ICET_IMAGE_DEPTH_FLOAT;
@@ -271,31 +307,74 @@ FrameSetup setup_frame(Context& c) {
   f.opts.interleave = f.collect && c.is_enabled(ICET_INTERLACE_IMAGES);
   // RGB_FLOAT colour has no alpha: opaque fragments, whose colour travels as RGB.
   f.opts.opaque = c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT;
-  f.opts.root = f.tile.display_rank;
   f.opts.gather = f.collect;
   return f;
 }
 
-bool compositor_matches(const Context& c, const FrameSetup& f) {
-  if (!c.compositor) return false;
-  const CompositeOptions& o = c.compositor->options();
-  const ImageDesc d = c.compositor->working_desc();
-  return d.width == f.tile.width && d.height == f.tile.height && o.mode == f.opts.mode &&
-         o.precision == f.opts.precision && o.strategy.kind == f.opts.strategy.kind &&
-         o.strategy.k == f.opts.strategy.k && o.order == f.opts.order && o.root == f.opts.root &&
-         o.gather == f.opts.gather && o.encoding == f.opts.encoding &&
-         o.interleave == f.opts.interleave && o.opaque == f.opts.opaque;
+CompositeOptions tile_options(const FrameSetup& f, const Tile& t) {
+  CompositeOptions o = f.opts;
+  o.root = t.display_rank;
+  return o;
+}
+
+bool compositor_matches(const Compositor& comp, const Tile& t, const CompositeOptions& want) {
+  const CompositeOptions& o = comp.options();
+  const ImageDesc d = comp.working_desc();
+  return d.width == t.width && d.height == t.height && o.mode == want.mode &&
+         o.precision == want.precision && o.strategy.kind == want.strategy.kind &&
+         o.strategy.k == want.strategy.k && o.order == want.order && o.root == want.root &&
+         o.gather == want.gather && o.encoding == want.encoding &&
+         o.interleave == want.interleave && o.opaque == want.opaque;
+}
+
+// Points every tile at a cached Compositor that fits it; false if some tile has none.
+bool assign_compositors(Context& c, const FrameSetup& f) {
+  c.tile_compositor.assign(c.tiles.size(), 0);
+  for (std::size_t i = 0; i < c.tiles.size(); ++i) {
+    const CompositeOptions want = tile_options(f, c.tiles[i]);
+    std::size_t k = 0;
+    while (k < c.compositors.size() && !compositor_matches(*c.compositors[k], c.tiles[i], want))
+      ++k;
+    if (k == c.compositors.size()) return false;
+    c.tile_compositor[i] = k;
+  }
+  return true;
+}
+
+// A digest of the tile layout, equal on ranks that define the same tiles.
+std::uint32_t layout_digest(const Context& c) {
+  std::uint64_t h = 1469598103934665603ull;
+  auto mix = [&](std::int64_t v) {
+    h ^= static_cast<std::uint64_t>(v);
+    h *= 1099511628211ull;
+  };
+  mix(static_cast<std::int64_t>(c.tiles.size()));
+  for (const Tile& t : c.tiles)
+    for (std::int64_t v : {std::int64_t{t.x}, std::int64_t{t.y}, std::int64_t{t.width},
+                           std::int64_t{t.height}, std::int64_t{t.display_rank}})
+      mix(v);
+  return static_cast<std::uint32_t>(h ^ (h >> 32)) & 0x3FFFFFFFu;
 }
 
 // Collective over the context's communicator. Every rank passes its local error (code
-// ICET_NO_ERROR for none) and whether it needs a new Compositor. If any rank failed, every rank
-// throws the error of the lowest failing rank; otherwise returns whether any rank needs a new
-// Compositor. One MPI_Allreduce when nobody failed.
-bool agree_frame(const Context& c, IceTEnum code, const std::string& message, bool rebuild) {
-  int mine[2] = {code != ICET_NO_ERROR ? c.rank : c.size, rebuild ? 0 : 1};
-  int all[2] = {0, 0};
-  MPI_Allreduce(mine, all, 2, MPI_INT, MPI_MIN, c.mpi);
-  if (all[0] == c.size) return all[1] == 0;
+// ICET_NO_ERROR for none), whether it needs new Compositors and the digest of its tiles. If any
+// rank failed, every rank throws the error of the lowest failing rank; if the ranks define
+// different tiles (which would have them composite different sequences of tiles), every rank
+// throws ICET_INVALID_VALUE; otherwise returns whether any rank needs new Compositors. One
+// MPI_Allreduce when nobody failed.
+bool agree_frame(const Context& c, IceTEnum code, const std::string& message, bool rebuild,
+                 std::uint32_t digest = 0) {
+  const int d = static_cast<int>(digest);
+  int mine[4] = {code != ICET_NO_ERROR ? c.rank : c.size, rebuild ? 0 : 1, d, -d};
+  int all[4] = {0, 0, 0, 0};
+  MPI_Allreduce(mine, all, 4, MPI_INT, MPI_MIN, c.mpi);
+  if (all[0] == c.size) {
+    if (all[2] != -all[3])
+      throw IcetError(ICET_INVALID_VALUE,
+                      "the processes define different tiles (icetAddTile must be called with the "
+                      "same arguments, in the same order, on every process)");
+    return all[1] == 0;
+  }
   const int first = all[0];
   unsigned header[2] = {code, static_cast<unsigned>(message.size())};
   MPI_Bcast(header, 2, MPI_UNSIGNED, first, c.mpi);
@@ -304,11 +383,44 @@ bool agree_frame(const Context& c, IceTEnum code, const std::string& message, bo
   throw IcetError(header[0], c.size == 1 ? text : "rank " + std::to_string(first) + ": " + text);
 }
 
-// Source buffers: `stride` pixels per row, tile pixel (x, y) at index y * stride + x.
+// Collective: replaces the cached Compositors with one per distinct (tile size, display rank),
+// built in tile order, the same on every rank. Each construction ends with an agreement, so a
+// failure after a constructor's own agreement on some ranks cannot leave others waiting in the
+// next constructor.
+void build_compositors(Context& c, const FrameSetup& f) {
+  c.compositors.clear();
+  c.tile_compositor.assign(c.tiles.size(), 0);
+  for (std::size_t i = 0; i < c.tiles.size(); ++i) {
+    const Tile& t = c.tiles[i];
+    const CompositeOptions want = tile_options(f, t);
+    std::size_t k = 0;
+    while (k < c.compositors.size() && !compositor_matches(*c.compositors[k], t, want)) ++k;
+    if (k == c.compositors.size()) {
+      std::string err;
+      IceTEnum err_code = ICET_NO_ERROR;
+      try {
+        c.compositors.push_back(std::make_unique<Compositor>(c.mpi, t.width, t.height, want));
+        debug("numacomp schedule " + want.strategy.to_string() + " for " + std::to_string(c.size) +
+              " processes, " + std::to_string(t.width) + "x" + std::to_string(t.height) +
+              " tiles displayed by rank " + std::to_string(t.display_rank));
+      } catch (const std::exception& e) {
+        err = e.what();
+        err_code = code_of(e);
+      }
+      agree_frame(c, err_code, err, false);
+    }
+    c.tile_compositor[i] = k;
+  }
+}
+
+// Source pixels of one tile: tile pixel (x, y) at index origin + y * stride + x of buffers of
+// `pixels` pixels. Only the pixels of the tile's region are read.
 struct Source {
   const std::byte* color = nullptr;
   const float* depth = nullptr;
   std::int64_t stride = 0;
+  std::int64_t origin = 0;
+  std::int64_t pixels = 0;
 };
 
 // This rank's input for Compositor::composite: the image and its valid region.
@@ -318,45 +430,52 @@ struct Staged {
 };
 
 // RGBA colour whose rows are the tile's rows goes to the Compositor in place, as a full-size
-// image; otherwise (RGB colour, or a render buffer wider than the tile) the valid region is
-// copied out as a window. Depth is always staged, and only inside the valid region.
-Staged stage_input(Context& c, const FrameSetup& f, const Source& src, const Viewport& region) {
-  const std::int64_t w = f.tile.width, h = f.tile.height;
+// image; otherwise (RGB colour, or a buffer wider than the tile) the valid region is copied out
+// as a window. Depth is always staged, and only inside the valid region.
+Staged stage_input(Context& c, const FrameSetup& f, const Tile& t, const Source& src,
+                   const Viewport& region) {
+  const std::int64_t w = t.width, h = t.height;
   const IceTEnum cf = c.color_format;
   const bool has_depth = f.opts.mode != Mode::over;
   Staged s;
   if (!region.empty()) s.valid = Rect{region.x, region.y, region.w, region.h};
-  const bool in_place = src.stride == w && cf != ICET_IMAGE_COLOR_RGB_FLOAT;
+  const bool in_place = src.stride == w && cf != ICET_IMAGE_COLOR_RGB_FLOAT && src.origin >= 0 &&
+                        src.origin + w * h <= src.pixels;
+  const std::size_t in_bpp = color_pixel_bytes(cf);
   // Destination of tile pixel (x, y): full-size (in place) or windowed.
   const std::int64_t dw = in_place ? w : region.w;
-  const std::int64_t dx = in_place ? 0 : region.x, dy = in_place ? 0 : region.y;
+  const std::int64_t dy = in_place ? 0 : region.y;
   // Depth at or beyond IceT's far plane is background: the Compositor's far_depth (1) says so, so
   // depth whose rows are the tile's rows is read in place too.
   const float* depth = nullptr;
   if (has_depth && in_place) {
-    depth = src.depth;
+    depth = src.depth + src.origin;
   } else if (has_depth) {
     for (std::int64_t y = region.y; y < region.y + region.h; ++y) {
-      const float* in = src.depth + y * src.stride;
-      float* out = c.in_depth.data() + (y - dy) * dw - dx;
-      std::copy(in + region.x, in + region.x + region.w, out + region.x);
+      const float* in = src.depth + (src.origin + y * src.stride + region.x);
+      float* out = c.in_depth.data() + (y - dy) * dw;
+      std::copy(in, in + region.w, out);
     }
     depth = c.in_depth.data();
   }
   const void* color = nullptr;
   if (cf != ICET_IMAGE_COLOR_NONE) {
     if (in_place) {
-      color = src.color;
+      color = src.color + static_cast<std::size_t>(src.origin) * in_bpp;
     } else {
-      const std::size_t in_bpp = color_pixel_bytes(cf), out_bpp = bytes_per_pixel(f.opts.precision);
+      const std::size_t out_bpp = bytes_per_pixel(f.opts.precision);
       const float one = 1.0f;  // IceT's RGB colour is opaque
       for (std::int64_t y = region.y; y < region.y + region.h; ++y) {
         const std::byte* in =
-            src.color + static_cast<std::size_t>(y * src.stride + region.x) * in_bpp;
+            src.color + static_cast<std::size_t>(src.origin + y * src.stride + region.x) * in_bpp;
         std::byte* out = c.in_color.data() + static_cast<std::size_t>((y - dy) * dw) * out_bpp;
+        if (cf != ICET_IMAGE_COLOR_RGB_FLOAT) {
+          std::memcpy(out, in, static_cast<std::size_t>(region.w) * in_bpp);
+          continue;
+        }
         for (std::int64_t x = 0; x < region.w; ++x, in += in_bpp, out += out_bpp) {
           std::memcpy(out, in, in_bpp);
-          if (cf == ICET_IMAGE_COLOR_RGB_FLOAT) std::memcpy(out + 12, &one, 4);
+          std::memcpy(out + 12, &one, 4);
         }
       }
       color = c.in_color.data();
@@ -368,18 +487,25 @@ Staged stage_input(Context& c, const FrameSetup& f, const Source& src, const Vie
 }
 
 // Allocates (or reuses) every buffer the frame needs, before the agreement, so that running out
-// of memory is an error all ranks see.
+// of memory is an error all ranks see. Staging holds one tile at a time, the result the displayed
+// tile (or, without ICET_COLLECT_IMAGES, a piece of any tile).
 void reserve_buffers(Context& c, const FrameSetup& f, bool render) {
-  const std::size_t n = static_cast<std::size_t>(f.pixels);
+  const std::size_t n = static_cast<std::size_t>(f.max_pixels);
   const std::size_t work_bpp = bytes_per_pixel(f.opts.precision);
-  const bool windowed = render || c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT;
+  bool windowed = render || c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT;
+  for (const Tile& t : c.tiles) windowed = windowed || t.width != f.global.w;
   c.in_color.resize(windowed && c.color_format != ICET_IMAGE_COLOR_NONE ? n * work_bpp : 0);
   c.in_depth.resize(windowed && f.opts.mode != Mode::over ? n : 0);
-  const bool holds_result = !f.collect || c.rank == f.tile.display_rank;
-  c.out_rgba.resize(holds_result && c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT ? n * work_bpp
-                                                                                 : 0);
-  c.result_color.resize(holds_result ? n * color_pixel_bytes(c.color_format) : 0);
-  c.result_depth.resize(holds_result && (f.result_depth || f.fill_background) ? n : 0);
+  std::size_t result = 0;
+  if (!f.collect) {
+    result = n;
+  } else if (f.display.displayed >= 0) {
+    const Tile& t = c.tiles[static_cast<std::size_t>(f.display.displayed)];
+    result = static_cast<std::size_t>(t.width) * static_cast<std::size_t>(t.height);
+  }
+  c.out_rgba.resize(c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT ? result * work_bpp : 0);
+  c.result_color.resize(result * color_pixel_bytes(c.color_format));
+  c.result_depth.resize(f.result_depth || f.fill_background ? result : 0);
   if (render) {
     const std::size_t pn =
         static_cast<std::size_t>(c.physical_width) * static_cast<std::size_t>(c.physical_height);
@@ -388,8 +514,8 @@ void reserve_buffers(Context& c, const FrameSetup& f, bool render) {
   }
 }
 
-// Turns numacomp's result over `range` (pixel indices) into IceT's result image.
-void finish_result(Context& c, const FrameSetup& f, Range range) {
+// Turns numacomp's result over `range` (pixel indices) of tile t into IceT's result image.
+void finish_result(Context& c, const FrameSetup& f, const Tile& t, Range range) {
   const IceTEnum cf = c.color_format;
   if (f.z && !c.result_depth.empty()) {
     // Empty pixels (no fragment anywhere) take the far plane and the background colour. Masks,
@@ -434,8 +560,8 @@ void finish_result(Context& c, const FrameSetup& f, Range range) {
   }
   c.result.color_format = cf;
   c.result.depth_format = f.result_depth ? ICET_IMAGE_DEPTH_FLOAT : ICET_IMAGE_DEPTH_NONE;
-  c.result.width = f.tile.width;
-  c.result.height = f.tile.height;
+  c.result.width = t.width;
+  c.result.height = t.height;
   c.result.color = cf == ICET_IMAGE_COLOR_NONE ? nullptr : c.result_color.data();
   c.result.depth = f.result_depth ? c.result_depth.data() : nullptr;
 }
@@ -460,6 +586,70 @@ struct FrameInput {
   const IceTInt* valid_pixels = nullptr;
 };
 
+// IceT's renderTile: calls the draw callback for tile i, as IceT chooses among its cases, and
+// returns where the tile's pixels are in the render buffer. `floating` tells whether the render
+// buffer holds this frame's floating viewport (rendered once, read for every tile it covers).
+Source render_tile(Context& c, const FrameSetup& f, std::size_t i, bool& floating) {
+  const Tile& t = c.tiles[i];
+  const Viewport contained = contained_of(c), tile = viewport_of(t);
+  const Viewport region = tile_region(c, i);
+  const std::int64_t pw = c.physical_width, ph = c.physical_height;
+  Source src{c.render_color.data(), c.render_depth.empty() ? nullptr : c.render_depth.data(), pw, 0,
+             pw * ph};
+  Matrix projection;
+  IceTInt readback[4] = {0, 0, 0, 0};
+  const bool inside = contained.x >= tile.x && contained.y >= tile.y &&
+                      contained.x + contained.w <= tile.x + tile.w &&
+                      contained.y + contained.h <= tile.y + tile.h;
+  const bool use_floating = c.contained_tiles[i] && !inside &&
+                            c.is_enabled(ICET_FLOATING_VIEWPORT) && contained.w <= pw &&
+                            contained.h <= ph;
+  if (use_floating) {
+    // The floating viewport: the physical render window placed at the contained viewport's
+    // lower-left corner of the display, rendered once for all the tiles it covers.
+    src.origin = (tile.y - contained.y) * pw + (tile.x - contained.x);
+    if (floating) return src;
+    c.rendered_viewport = {static_cast<IceTInt>(contained.x), static_cast<IceTInt>(contained.y),
+                           static_cast<IceTInt>(pw), static_cast<IceTInt>(ph)};
+    projection =
+        multiply(viewport_projection(f.display, contained.x, contained.y, pw, ph), c.projection);
+    readback[2] = static_cast<IceTInt>(contained.w);
+    readback[3] = static_cast<IceTInt>(contained.h);
+    floating = true;
+  } else {
+    // The tile's projection: the tile fills the lower-left corner of the physical render window
+    // (which may be larger than it).
+    if (!c.contained_tiles[i] && !c.is_enabled(ICET_RENDER_EMPTY_IMAGES)) return src;
+    Matrix fit{};
+    const double sx = static_cast<double>(t.width) / static_cast<double>(pw);
+    const double sy = static_cast<double>(t.height) / static_cast<double>(ph);
+    fit[0] = sx;
+    fit[5] = sy;
+    fit[10] = 1;
+    fit[12] = sx - 1;
+    fit[13] = sy - 1;
+    fit[15] = 1;
+    projection = multiply(fit, multiply(tile_projection(f.display, t), c.projection));
+    c.rendered_viewport = {t.x, t.y, t.width, t.height};
+    readback[0] = static_cast<IceTInt>(region.x);
+    readback[1] = static_cast<IceTInt>(region.y);
+    readback[2] = static_cast<IceTInt>(region.w);
+    readback[3] = static_cast<IceTInt>(region.h);
+    floating = false;  // the render buffer is overwritten
+  }
+  c.render.color_format = c.color_format;
+  c.render.depth_format = c.depth_format;
+  c.render.width = c.physical_width;
+  c.render.height = c.physical_height;
+  c.render.color = c.render_color.empty() ? nullptr : c.render_color.data();
+  c.render.depth = c.render_depth.empty() ? nullptr : c.render_depth.data();
+  const auto tr = Clock::now();
+  c.draw_callback(projection.data(), c.modelview.data(), c.background.data(), readback,
+                  make_image(&c.render));
+  c.timing.render += seconds_since(tr);
+  return src;
+}
+
 IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
                      const IceTDouble* modelview, const IceTFloat* background) {
   Context& c = require_current();
@@ -477,7 +667,6 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
 
   // 1. Local work; a failure is recorded, not thrown, until every rank knows about it.
   FrameSetup f;
-  Staged staged;
   IceTEnum code = ICET_NO_ERROR;
   std::string message;
   try {
@@ -493,11 +682,12 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
     if (!in.pre_rendered) {
       if (c.draw_callback == nullptr)
         fail(ICET_INVALID_OPERATION, "drawing function not set; call icetDrawCallback");
-      if (c.physical_width < f.tile.width || c.physical_height < f.tile.height)
+      if (c.physical_width < f.display.max_width || c.physical_height < f.display.max_height)
         fail(ICET_INVALID_VALUE, "physical render size " + std::to_string(c.physical_width) + "x" +
                                      std::to_string(c.physical_height) +
-                                     " is smaller than the tile (" + std::to_string(f.tile.width) +
-                                     "x" + std::to_string(f.tile.height) + ")");
+                                     " is smaller than the largest tile (" +
+                                     std::to_string(f.display.max_width) + "x" +
+                                     std::to_string(f.display.max_height) + ")");
     } else {
       if (c.color_format != ICET_IMAGE_COLOR_NONE && in.color == nullptr)
         fail(ICET_INVALID_VALUE,
@@ -508,97 +698,68 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
              "icetCompositeImage: depth_buffer is NULL but z-buffer compositing needs it");
     }
     reserve_buffers(c, f, !in.pre_rendered);
-    project_bounds(c, f.tile);
-    const Viewport region = contributed_region(c, f.tile, in.valid_pixels);
-
-    Source src;
-    if (in.pre_rendered) {
-      src = {static_cast<const std::byte*>(in.color), static_cast<const float*>(in.depth),
-             f.tile.width};
-    } else {
-      c.render.color_format = c.color_format;
-      c.render.depth_format = c.depth_format;
-      c.render.width = c.physical_width;
-      c.render.height = c.physical_height;
-      c.render.color = c.render_color.empty() ? nullptr : c.render_color.data();
-      c.render.depth = c.render_depth.empty() ? nullptr : c.render_depth.data();
-      if (c.tile_contained || c.is_enabled(ICET_RENDER_EMPTY_IMAGES)) {
-        // IceT's tile projection: the tile fills the lower-left corner of a physical render
-        // window larger than it.
-        Matrix fit{};
-        const double sx = static_cast<double>(f.tile.width) / c.physical_width;
-        const double sy = static_cast<double>(f.tile.height) / c.physical_height;
-        fit[0] = sx;
-        fit[5] = sy;
-        fit[10] = 1;
-        fit[12] = sx - 1;
-        fit[13] = sy - 1;
-        fit[15] = 1;
-        const Matrix tile_projection = multiply(fit, c.projection);
-        const IceTInt readback[4] = {static_cast<IceTInt>(region.x), static_cast<IceTInt>(region.y),
-                                     static_cast<IceTInt>(region.w),
-                                     static_cast<IceTInt>(region.h)};
-        const auto tr = Clock::now();
-        c.draw_callback(tile_projection.data(), c.modelview.data(), c.background.data(), readback,
-                        make_image(&c.render));
-        c.timing.render = seconds_since(tr);
-      }
-      src = {c.render_color.data(), c.render_depth.empty() ? nullptr : c.render_depth.data(),
-             c.physical_width};
-    }
-    const auto ts = Clock::now();
-    staged = stage_input(c, f, src, region);
-    c.timing.buffer_read = seconds_since(ts);
+    project_bounds(c, f.global);
+    find_contained_tiles(c, f.global, in.valid_pixels);
   } catch (const std::exception& e) {
     code = code_of(e);
     message = e.what();
   }
 
-  // 2. Agree on errors and on rebuilding the Compositor.
-  const bool local_stale = code == ICET_NO_ERROR && !compositor_matches(c, f);
-  if (agree_frame(c, code, message, local_stale)) {
-    c.compositor.reset();
-    std::string err;
-    IceTEnum err_code = ICET_NO_ERROR;
-    try {
-      c.compositor = std::make_unique<Compositor>(c.mpi, f.tile.width, f.tile.height, f.opts);
-      debug("numacomp schedule " + f.opts.strategy.to_string() + " for " + std::to_string(c.size) +
-            " processes");
-    } catch (const std::exception& e) {
-      err = e.what();
-      err_code = code_of(e);
-    }
-    agree_frame(c, err_code, err, false);  // the constructor agrees on bad options itself;
-                                           // this catches failures after its agreement
-  }
+  // 2. Agree on errors, the tiles and rebuilding the Compositors.
+  const bool local_stale = code == ICET_NO_ERROR && !assign_compositors(c, f);
+  if (agree_frame(c, code, message, local_stale, layout_digest(c))) build_compositors(c, f);
 
-  // 3. Composite. The result holder asks for depth when IceT returns it or when empty pixels
-  // need the background colour (numacomp gives them colour 0).
-  const bool holds_result = !f.collect || c.rank == f.tile.display_rank;
-  ImageView out;
-  if (holds_result) {
-    const bool want_depth = f.opts.mode != Mode::over && (f.result_depth || f.fill_background);
-    std::byte* colour = c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT ? c.out_rgba.data()
-                        : c.color_format == ICET_IMAGE_COLOR_NONE    ? nullptr
-                                                                     : c.result_color.data();
-    out = ImageView(ImageDesc{f.tile.width, f.tile.height, f.opts.precision, want_depth}, colour,
-                    want_depth ? c.result_depth.data() : nullptr);
-  }
-  const FrameStats st = c.compositor->composite(staged.input, out, staged.valid);
-
-  // 4. IceT's result.
+  // 3. Composite the tiles one after another, each among all ranks: render (draw callback) or
+  // cut out this rank's part of the tile, stage it, composite it onto the tile's display rank.
+  // The result holder asks for depth when IceT returns it or when empty pixels need the
+  // background colour (numacomp gives them colour 0).
   IceTImage image = icetImageNull();
-  if (holds_result) {
-    const Range range = f.collect ? Range{0, f.pixels} : c.compositor->owned();
-    finish_result(c, f, range);
-    c.valid_tile = range.empty() ? -1 : 0;
-    c.valid_offset = static_cast<IceTInt>(range.begin);
-    c.valid_num = static_cast<IceTInt>(range.size());
-    image = make_image(&c.result);
+  const std::int64_t gw = f.global.w;
+  bool floating = false;
+  for (std::size_t i = 0; i < c.tiles.size(); ++i) {
+    const Tile& t = c.tiles[i];
+    const Viewport region = tile_region(c, i);
+    Source src;
+    if (in.pre_rendered) {
+      // The buffers are the global viewport's; the tile sits at its offset in them.
+      src = {static_cast<const std::byte*>(in.color), static_cast<const float*>(in.depth), gw,
+             (t.y - f.global.y) * gw + (t.x - f.global.x), gw * f.global.h};
+    } else {
+      src = render_tile(c, f, i, floating);
+    }
+    const auto tb = Clock::now();
+    const Staged staged = stage_input(c, f, t, src, region);
+    c.timing.buffer_read += seconds_since(tb);
+
+    const bool holds = holds_result(c, f, t);
+    ImageView out;
+    if (holds) {
+      const bool want_depth = f.opts.mode != Mode::over && (f.result_depth || f.fill_background);
+      std::byte* colour = c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT ? c.out_rgba.data()
+                          : c.color_format == ICET_IMAGE_COLOR_NONE    ? nullptr
+                                                                       : c.result_color.data();
+      out = ImageView(ImageDesc{t.width, t.height, f.opts.precision, want_depth}, colour,
+                      want_depth ? c.result_depth.data() : nullptr);
+    }
+    Compositor& comp = *c.compositors[c.tile_compositor[i]];
+    const FrameStats st = comp.composite(staged.input, out, staged.valid);
+    c.timing.blend += st.composite_ms / 1000;
+    c.timing.collect += st.gather_ms / 1000;
+    c.timing.bytes_sent += st.bytes_sent;
+
+    // 4. IceT's result: the displayed tile, or without ICET_COLLECT_IMAGES this rank's piece of
+    // the last tile (IceT's sequential strategy keeps the piece of each tile in turn).
+    const bool last = i + 1 == c.tiles.size();
+    if (holds && (f.collect || last)) {
+      const std::int64_t pixels = static_cast<std::int64_t>(t.width) * t.height;
+      const Range range = f.collect ? Range{0, pixels} : comp.owned();
+      finish_result(c, f, t, range);
+      c.valid_tile = range.empty() ? -1 : static_cast<IceTInt>(i);
+      c.valid_offset = static_cast<IceTInt>(range.begin);
+      c.valid_num = static_cast<IceTInt>(range.size());
+      image = make_image(&c.result);
+    }
   }
-  c.timing.blend = st.composite_ms / 1000;
-  c.timing.collect = st.gather_ms / 1000;
-  c.timing.bytes_sent = st.bytes_sent;
   c.timing.total_draw = seconds_since(t0);
   c.timing.composite = c.timing.total_draw - c.timing.render - c.timing.buffer_read;
   return image;

@@ -26,11 +26,17 @@ static void test_tiles(void) {
   icetResetTiles();
   if (icetAddTile(0, 0, 8, 8, 0) != 0) fail_check("the first tile is not tile 0");
   expect_error(ICET_NO_ERROR, "first icetAddTile");
-  /* A second tile is a multi-tile display, which numacomp does not support. */
-  if (icetAddTile(8, 0, 8, 8, g_size - 1) != -1) fail_check("a second tile was accepted");
-  expect_error(ICET_INVALID_OPERATION, "second icetAddTile");
+  /* As in IceT, a process displays at most one tile. */
+  if (icetAddTile(8, 0, 8, 8, 0) != -1) fail_check("a second tile on display rank 0 was accepted");
+  expect_error(ICET_INVALID_VALUE, "icetAddTile with a display rank used twice");
   icetGetIntegerv(ICET_NUM_TILES, &n);
   if (n != 1) fail_check("after the refused tile there are %d tiles", n);
+  if (g_size > 1) {
+    if (icetAddTile(8, 0, 8, 8, g_size - 1) != 1) fail_check("the second tile is not tile 1");
+    expect_error(ICET_NO_ERROR, "second icetAddTile");
+    icetGetIntegerv(ICET_NUM_TILES, &n);
+    if (n != 2) fail_check("after a second tile there are %d tiles", n);
+  }
   icetResetTiles();
   if (icetAddTile(0, 0, 8, 8, g_size) != -1) fail_check("display rank out of range accepted");
   expect_error(ICET_INVALID_VALUE, "icetAddTile with an invalid display rank");
@@ -101,7 +107,7 @@ static void test_frames(void) {
                              bg);
   expect_collective_failure(image, ICET_INVALID_VALUE, "NULL colour buffer on the last rank");
 
-  /* The ranks disagree on the tile size: the Compositor's agreement refuses it on all ranks. */
+  /* The ranks disagree on the tile size: the frame's agreement refuses it on all ranks. */
   icetResetTiles();
   icetAddTile(0, 0, g_rank == 0 && g_size > 1 ? f.width - 1 : f.width, f.height, 0);
   image = icetCompositeImage(part.color, part.depth, part.has_valid ? part.valid : NULL, NULL, NULL,
@@ -110,6 +116,16 @@ static void test_frames(void) {
     expect_collective_failure(image, ICET_INVALID_VALUE, "tile sizes that differ between ranks");
   else
     expect_error(ICET_NO_ERROR, "one rank, one tile size");
+  /* The last rank defines a second tile the others lack: they would composite different
+   * sequences of tiles, so every rank fails instead of blocking. */
+  icetResetTiles();
+  icetAddTile(0, 0, f.width, f.height, 0);
+  if (g_size > 1 && g_rank == g_size - 1) icetAddTile(0, f.height, f.width, 1, g_size - 1);
+  image = icetCompositeImage(part.color, part.depth, NULL, NULL, NULL, bg);
+  if (g_size > 1)
+    expect_collective_failure(image, ICET_INVALID_VALUE, "tile counts that differ between ranks");
+  else
+    expect_error(ICET_NO_ERROR, "one rank, one tile");
   icetResetTiles();
   icetAddTile(0, 0, f.width, f.height, 0);
 
