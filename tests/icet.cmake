@@ -11,7 +11,7 @@ target_link_libraries(icet_test_util PUBLIC numacomp::icet)
 set_target_properties(icet_test_util PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON)
 target_compile_options(icet_test_util PRIVATE -Wall -Wextra)
 
-foreach(example zbuffer_ubyte zbuffer_float blend_float features errors state)
+foreach(example zbuffer_ubyte zbuffer_float blend_float features errors state tiles)
   add_executable(icet_${example} ${CMAKE_CURRENT_LIST_DIR}/icet/${example}.c)
   set_target_properties(icet_${example} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON)
   target_compile_options(icet_${example} PRIVATE -Wall -Wextra)
@@ -32,6 +32,9 @@ numacomp_add_mpi_test(icet_state_env_invalid icet_state RANKS 1 3 LABELS icet
                       ENVIRONMENT ICET_MAGIC_K=1 ICET_MAX_IMAGE_SPLIT=none)
 numacomp_add_mpi_test(icet_state_env_valid icet_state RANKS 2 LABELS icet
                       ENVIRONMENT ICET_MAGIC_K=3 ICET_MAX_IMAGE_SPLIT=4)
+# Tiled displays (1x1, 2x1, 2x2, 3x1 and overlapping tiles of 64x48): icetCompositeImage and
+# icetDrawFrame with floating viewports, every tile checked on its display rank.
+numacomp_add_mpi_test(icet_tiles icet_tiles RANKS 1 2 3 4 5 LABELS icet)
 # The benchmark (icet/bench) at a toy size: both modes, sparse patterns, its own result check.
 numacomp_add_mpi_test(icet_bench_smoke icet_bench RANKS 3 LABELS icet
                       ARGS --width 64 --height 48 --frames 2 --warmup 1 --mode z,blend
