@@ -317,12 +317,14 @@ CompositeOptions tile_options(const FrameSetup& f, const Tile& t) {
   return o;
 }
 
+// Whether `comp` composites tile t with the frame's options (no copy of them: this runs for
+// every tile of every frame, which must not allocate).
 bool compositor_matches(const Compositor& comp, const Tile& t, const CompositeOptions& want) {
   const CompositeOptions& o = comp.options();
   const ImageDesc d = comp.working_desc();
   return d.width == t.width && d.height == t.height && o.mode == want.mode &&
          o.precision == want.precision && o.strategy.kind == want.strategy.kind &&
-         o.strategy.k == want.strategy.k && o.order == want.order && o.root == want.root &&
+         o.strategy.k == want.strategy.k && o.order == want.order && o.root == t.display_rank &&
          o.gather == want.gather && o.encoding == want.encoding &&
          o.interleave == want.interleave && o.opaque == want.opaque;
 }
@@ -331,9 +333,8 @@ bool compositor_matches(const Compositor& comp, const Tile& t, const CompositeOp
 bool assign_compositors(Context& c, const FrameSetup& f) {
   c.tile_compositor.assign(c.tiles.size(), 0);
   for (std::size_t i = 0; i < c.tiles.size(); ++i) {
-    const CompositeOptions want = tile_options(f, c.tiles[i]);
     std::size_t k = 0;
-    while (k < c.compositors.size() && !compositor_matches(*c.compositors[k], c.tiles[i], want))
+    while (k < c.compositors.size() && !compositor_matches(*c.compositors[k], c.tiles[i], f.opts))
       ++k;
     if (k == c.compositors.size()) return false;
     c.tile_compositor[i] = k;
@@ -392,10 +393,10 @@ void build_compositors(Context& c, const FrameSetup& f) {
   c.tile_compositor.assign(c.tiles.size(), 0);
   for (std::size_t i = 0; i < c.tiles.size(); ++i) {
     const Tile& t = c.tiles[i];
-    const CompositeOptions want = tile_options(f, t);
     std::size_t k = 0;
-    while (k < c.compositors.size() && !compositor_matches(*c.compositors[k], t, want)) ++k;
+    while (k < c.compositors.size() && !compositor_matches(*c.compositors[k], t, f.opts)) ++k;
     if (k == c.compositors.size()) {
+      const CompositeOptions want = tile_options(f, t);
       std::string err;
       IceTEnum err_code = ICET_NO_ERROR;
       try {
