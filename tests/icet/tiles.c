@@ -7,6 +7,8 @@
  *               correction), ICET_STRATEGY_SEQUENTIAL and ICET_STRATEGY_REDUCE with several
  *               single-image strategies, DIRECT and VTREE; per-rank valid pixels viewports that
  *               cross tile borders, and one rank whose bounds miss every tile
+ *   distributed ICET_COLLECT_IMAGES off: each rank's piece of the last tile, as IceT's sequential
+ *               strategy leaves it
  *   draw        icetDrawFrame with a draw callback that renders each rank's geometry through the
  *               projection it is given: boxes that cross tile borders and fit the physical render
  *               size (IceT's floating viewport, rendered once for every tile it covers), boxes
@@ -256,6 +258,79 @@ static void test_composite(void) {
   free(valid);
 }
 
+/* ICET_COLLECT_IMAGES off: as IceT's sequential strategy, every rank keeps its piece of the last
+ * tile (ICET_VALID_PIXELS_*); the pieces cover that tile exactly once and match the reference. */
+static void test_distributed(void) {
+  const IceTFloat background[4] = {0.5f, 0.25f, 0.0f, 1.0f};
+  const Layout* l = &kLayouts[g_size >= 3 ? 3 : g_size >= 2 ? 1 : 0];
+  const int last = l->num_tiles - 1;
+  const IceTInt* v = l->viewports + 4 * last;
+  const long tn = (long)v[2] * v[3];
+  IceTInt g[4], piece[2] = {0, 0}, tile = -2, *all = malloc(sizeof(IceTInt) * 2 * (size_t)g_size);
+  TestFrame f, tf = {v[0], v[1], v[2], v[3], ICET_IMAGE_COLOR_RGBA_FLOAT, 0, 0u, 1};
+  double *rgba, *depth, *trgba = alloc_d(4 * tn), *tdepth = alloc_d(tn);
+  char* covered = calloc((size_t)tn, 1);
+  long p, n;
+  int r;
+  Partial part;
+  IceTImage image;
+  global_viewport(l, g);
+  f.tile_x = g[0];
+  f.tile_y = g[1];
+  f.width = g[2];
+  f.height = g[3];
+  f.color_format = ICET_IMAGE_COLOR_RGBA_FLOAT;
+  f.blend = 0;
+  f.seed = 8800u;
+  f.full_valid = 0;
+  n = (long)g[2] * g[3];
+  rgba = alloc_d(4 * n);
+  depth = alloc_d(n);
+  define_tiles(l, 0);
+  icetSetColorFormat(ICET_IMAGE_COLOR_RGBA_FLOAT);
+  icetSetDepthFormat(ICET_IMAGE_DEPTH_FLOAT);
+  icetCompositeMode(ICET_COMPOSITE_MODE_Z_BUFFER);
+  icetDisable(ICET_ORDERED_COMPOSITE);
+  icetStrategy(ICET_STRATEGY_SEQUENTIAL);
+  icetSingleImageStrategy(ICET_SINGLE_IMAGE_STRATEGY_RADIXK);
+  icetDisable(ICET_COLLECT_IMAGES);
+  make_partial(&f, g_rank, &part);
+  image = icetCompositeImage(part.color, part.depth, part.has_valid ? part.valid : NULL, NULL, NULL,
+                             background);
+  expect_error(ICET_NO_ERROR, "distributed");
+  icetGetIntegerv(ICET_VALID_PIXELS_TILE, &tile);
+  icetGetIntegerv(ICET_VALID_PIXELS_OFFSET, &piece[0]);
+  icetGetIntegerv(ICET_VALID_PIXELS_NUM, &piece[1]);
+  if (piece[1] > 0 && tile != last)
+    fail_check("distributed: ICET_VALID_PIXELS_TILE %d, expected %d", tile, last);
+  reference_composite(&f, g_size, NULL, NULL, background, 0, rgba, depth);
+  for (p = 0; p < tn; ++p) {
+    const long q = (p / v[2] + v[1] - g[1]) * g[2] + p % v[2] + v[0] - g[0];
+    memcpy(trgba + 4 * p, rgba + 4 * q, 4 * sizeof(double));
+    tdepth[p] = depth[q];
+  }
+  if (piece[1] > 0)
+    compare_with_reference(image, &tf, trgba, tdepth, piece[0], piece[0] + piece[1], 0.0, -1.0,
+                           "distributed, this rank's piece of the last tile");
+  MPI_Allgather(piece, 2, MPI_INT, all, 2, MPI_INT, MPI_COMM_WORLD);
+  for (r = 0; r < g_size; ++r)
+    for (p = all[2 * r]; p < all[2 * r] + all[2 * r + 1]; ++p)
+      if (p >= 0 && p < tn) ++covered[p];
+  for (p = 0; p < tn; ++p)
+    if (covered[p] != 1) {
+      fail_check("distributed: pixel %ld of the last tile is in %d pieces", p, covered[p]);
+      break;
+    }
+  icetEnable(ICET_COLLECT_IMAGES);
+  free_partial(&part);
+  free(rgba);
+  free(depth);
+  free(trgba);
+  free(tdepth);
+  free(covered);
+  free(all);
+}
+
 /* --- icetDrawFrame ---------------------------------------------------------------------------- */
 /* Rank r's geometry: the pixels [x0, x1) x [y0, y1) of the global viewport (before clipping to
  * it), as a box in normalised device coordinates. Edges stay at least 2 pixels from tile borders
@@ -465,6 +540,7 @@ int main(int argc, char** argv) {
 
   test_state();
   test_composite();
+  test_distributed();
   test_draw();
 
   icetDestroyContext(context);
