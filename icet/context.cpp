@@ -479,11 +479,11 @@ Schedule resolve_schedule(const Context& c) {
   switch (c.strategy) {
     case ICET_STRATEGY_SEQUENTIAL:
     case ICET_STRATEGY_REDUCE:
-      s.strategy = single_image();  // with one tile both hand the whole job to it
+      s.strategy = single_image();  // each tile is the single-image strategy's job
       break;
     case ICET_STRATEGY_DIRECT:
     case ICET_STRATEGY_SPLIT:
-      s.strategy = Strategy{Strategy::Kind::direct, {}};  // one round among all ranks
+      s.strategy = Strategy{Strategy::Kind::direct, {}};  // one round among all ranks, per tile
       break;
     default:  // ICET_STRATEGY_VTREE: a binary tree of pairwise exchanges
       s.strategy = Strategy{Strategy::Kind::bswap, {}};
