@@ -13,7 +13,8 @@
  *               projection it is given: boxes that cross tile borders and fit the physical render
  *               size (IceT's floating viewport, rendered once for every tile it covers), boxes
  *               larger than it (rendered once per tile with the tile's projection), a box inside
- *               one tile and a box that misses the display; ICET_FLOATING_VIEWPORT on and off
+ *               one tile and a box that misses the display; ICET_FLOATING_VIEWPORT on and off;
+ *               render windows of the tile size and larger
  *   state       icetAddTile, icetResetTiles and the tile state (ICET_NUM_TILES,
  *               ICET_TILE_VIEWPORTS, ICET_GLOBAL_VIEWPORT, ICET_DISPLAY_NODES,
  *               ICET_TILE_DISPLAYED, ICET_TILE_MAX_WIDTH/HEIGHT, contained tiles)
@@ -418,6 +419,9 @@ static void test_draw(void) {
   for (pass = 0; pass < 8; ++pass) {
     const int blend = pass % 2, floating = (pass / 2) % 2 == 0;
     const int shift = pass % g_size;
+    /* The later passes render into a window larger than the tiles: a tile's projection then puts
+     * the tile in the window's lower-left corner. */
+    const int pw = pass < 4 ? TILE_W : 80, ph = pass < 4 ? TILE_H : 60;
     const IceTEnum cf = blend ? ICET_IMAGE_COLOR_RGBA_FLOAT : ICET_IMAGE_COLOR_RGBA_UBYTE;
     TestFrame f = {
         g_global[0], g_global[1], g_global[2], g_global[3], cf, blend, 9100u + (unsigned)pass, 1};
@@ -440,6 +444,7 @@ static void test_draw(void) {
     else
       icetDisable(ICET_FLOATING_VIEWPORT);
     icetDrawCallback(draw);
+    icetPhysicalRenderSize(pw, ph);
     g_draw_blend = blend;
 
     /* Boxes clipped to the display; the bounds are the unclipped box. */
@@ -460,13 +465,13 @@ static void test_draw(void) {
     g_box[2] = valid[4 * g_rank + 1];
     g_box[3] = valid[4 * g_rank + 1] + valid[4 * g_rank + 3];
     make_partial(&f, g_rank, &g_scene);
-    snprintf(what, sizeof what, "draw %s %s floating %s shift %d", l->name, blend ? "blend" : "z",
-             floating ? "on" : "off", shift);
+    snprintf(what, sizeof what, "draw %s %s floating %s shift %d, render window %dx%d", l->name,
+             blend ? "blend" : "z", floating ? "on" : "off", shift, pw, ph);
 
     g_calls = 0;
     image = icetDrawFrame(identity, identity, background);
     expect_error(ICET_NO_ERROR, what);
-    expect = expected_calls(l, g_box, floating, TILE_W, TILE_H);
+    expect = expected_calls(l, g_box, floating, pw, ph);
     if (g_calls != expect)
       fail_check("%s: the draw callback was called %d times, expected %d", what, g_calls, expect);
 
@@ -478,6 +483,7 @@ static void test_draw(void) {
   }
   icetEnable(ICET_FLOATING_VIEWPORT);
   icetBoundingVertices(0, ICET_VOID, 0, 0, NULL);
+  icetPhysicalRenderSize(TILE_W, TILE_H);
   free(valid);
 }
 
