@@ -99,6 +99,7 @@ add_library(numacomp
   runtime/config.cpp
   runtime/sanitize.cpp
   runtime/metrics.cpp
+  runtime/watchdog.cpp
 )
 add_library(numacomp::numacomp ALIAS numacomp)
 # The headers need C++20 (std::span, defaulted comparisons): consumers get it with the target, and

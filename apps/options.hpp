@@ -18,6 +18,7 @@
 #include "runtime/error.hpp"
 #include "runtime/image.hpp"
 #include "runtime/sanitize.hpp"
+#include "runtime/watchdog.hpp"
 #ifdef NUMACOMP_HAVE_CUDA
 #include "collectives/cuda/device.hpp"
 #endif
@@ -43,7 +44,8 @@ struct CompositeFlags {
   bool locality = false;
   std::string topology;  // hwloc XML or `numacomp topo --save` file; empty: NUMACOMP_TOPOLOGY
   std::string device = "cpu";
-  int threads = 0;  // 0: NUMACOMP_THREADS, else the cores each rank has
+  int threads = 0;      // 0: NUMACOMP_THREADS, else the cores each rank has
+  double timeout = -1;  // seconds; < 0: NUMACOMP_TIMEOUT
 };
 
 // --threads, as composite, render and bench take it.
@@ -100,6 +102,10 @@ inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::str
   sub->add_flag("--interleave", f.interleave,
                 "Deal image rows round-robin over ranks so clustered active pixels balance");
   add_threads_option(sub, f.threads);
+  sub->add_option("--timeout", f.timeout,
+                  "Seconds a rank waits for a stalled peer before it reports what it waited for "
+                  "and the job ends with exit status 1 (0: wait forever; default NUMACOMP_TIMEOUT, "
+                  "else 120)");
   sub->add_option("--sanitize", f.sanitize,
                   "NaN/infinite colour in an input: off (an error), zero (replace values), empty "
                   "(drop the pixel)")
@@ -188,8 +194,13 @@ inline FrameSeries composite_frames(MPI_Comm comm, int frames,
   for (int f = 0; f < frames; ++f) {
     // Start every frame together, so a rank that arrives late does not charge its lateness to
     // the others' composite time.
-    MPI_Barrier(comm);
-    series.add(reduce_stats(comm, frame()));
+    {
+      const watchdog::Step step("waiting for every rank at the start of a frame");
+      MPI_Barrier(comm);
+    }
+    const FrameStats local = frame();
+    const watchdog::Step step("collecting the frame's statistics from every rank");
+    series.add(reduce_stats(comm, local));
   }
   return series;
 }
@@ -202,6 +213,11 @@ inline FrameSeries composite_frames(MPI_Comm comm, int frames,
 inline std::unique_ptr<Compositor> make_frame_compositor(MPI_Comm comm, std::int64_t width,
                                                          std::int64_t height, CompositeOptions o,
                                                          const CompositeFlags& f) {
+  Config env = Config::environment();
+  if (f.timeout >= 0) {
+    env.timeout_s = f.timeout > 0 ? f.timeout : 1e9;
+    watchdog::set_timeout(f.timeout);
+  }
 #ifdef NUMACOMP_HAVE_CUDA
   if (o.device != Device::cpu) {
     select_device(comm);
@@ -213,7 +229,7 @@ inline std::unique_ptr<Compositor> make_frame_compositor(MPI_Comm comm, std::int
 #else
   (void)f;
 #endif
-  return std::make_unique<Compositor>(comm, width, height, o);
+  return std::make_unique<Compositor>(comm, width, height, o, env);
 }
 
 // For summaries: "device gpu", "device cpu" or "device cpu (gpu unavailable: <why>)".

@@ -14,6 +14,7 @@
 #include "runtime/error.hpp"
 #include "runtime/hosts.hpp"
 #include "runtime/topology.hpp"
+#include "runtime/watchdog.hpp"
 #include "transport/progress.hpp"
 #ifdef NUMACOMP_HAVE_CUDA
 #include "collectives/cuda/device.hpp"
@@ -785,6 +786,7 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
 
 FrameStats Compositor::composite(const ConstImageView& input, const ImageView& output,
                                  const Rect& valid) {
+  const watchdog::Step step("compositing a frame");
   ++frame_;
   pixels_sent_ = blended_ = 0;
   FrameStats st;
@@ -830,7 +832,10 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
       agree_on_error(comm_, err);
     } catch (...) {
       transport_->publish(stage_gather());
-      MPI_Barrier(comm_);
+      {
+        const watchdog::Step wait("waiting for every rank after a failed frame");
+        MPI_Barrier(comm_);
+      }
       throw;
     }
   }

@@ -2,6 +2,8 @@
 
 #include <vector>
 
+#include "runtime/watchdog.hpp"
+
 namespace numacomp {
 
 void agree_on_error(MPI_Comm comm, const std::string& local_error) {
@@ -11,6 +13,7 @@ void agree_on_error(MPI_Comm comm, const std::string& local_error) {
   // [lowest failing rank, number of failing ranks]; MPI_MINLOC is overkill, two reductions in one.
   int mine[2] = {local_error.empty() ? size : rank, local_error.empty() ? 0 : 1};
   int first = size, count = 0;
+  const watchdog::Step step("agreeing with every rank on errors (some rank has not arrived)");
   MPI_Allreduce(&mine[0], &first, 1, MPI_INT, MPI_MIN, comm);
   if (first == size) return;
   MPI_Allreduce(&mine[1], &count, 1, MPI_INT, MPI_SUM, comm);
@@ -49,6 +52,7 @@ void agree_on_value(MPI_Comm comm, const std::string& what, const std::string& v
   int rank = 0, size = 1;
   MPI_Comm_rank(comm, &rank);
   MPI_Comm_size(comm, &size);
+  const watchdog::Step step("agreeing with every rank on a setting (some rank has not arrived)");
   const std::string first = bcast_string(comm, value, 0);
   int differing = value == first ? size : rank;
   MPI_Allreduce(MPI_IN_PLACE, &differing, 1, MPI_INT, MPI_MIN, comm);

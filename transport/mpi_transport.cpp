@@ -3,6 +3,7 @@
 #include <vector>
 
 #include "runtime/error.hpp"
+#include "runtime/watchdog.hpp"
 #include "transport/transport.hpp"
 
 namespace numacomp {
@@ -69,11 +70,13 @@ class MpiTransport final : public Transport {
 
   void wait(Request r) override {
     const Slot& s = slots_.at(static_cast<std::size_t>(r));
+    const watchdog::Step step("waiting for a message from a peer", s.peer);
     for (int i = s.first; i < s.first + s.count; ++i)
       check(MPI_Wait(&requests_[i], MPI_STATUS_IGNORE));
   }
 
   void wait_all() override {
+    const watchdog::Step step("waiting for this round's messages to complete");
     if (!requests_.empty())
       check(MPI_Waitall(static_cast<int>(requests_.size()), requests_.data(), MPI_STATUSES_IGNORE));
     requests_.clear();
@@ -82,11 +85,11 @@ class MpiTransport final : public Transport {
 
  private:
   struct Slot {
-    int first, count;
+    int first, count, peer;
   };
 
   Request post(int peer, int tag, std::byte* p, std::size_t n, bool send) {
-    Slot s{static_cast<int>(requests_.size()), 0};
+    Slot s{static_cast<int>(requests_.size()), 0, peer};
     const std::size_t chunks = n / kChunk, rest = n % kChunk;
     auto issue = [&](void* buf, int count, MPI_Datatype t) {
       MPI_Request req;
@@ -112,6 +115,7 @@ class MpiTransport final : public Transport {
   }
 
   void wait_all_nothrow() noexcept {
+    const watchdog::Step step("completing the messages of an abandoned frame");
     MPI_Waitall(static_cast<int>(requests_.size()), requests_.data(), MPI_STATUSES_IGNORE);
     requests_.clear();
     slots_.clear();
