@@ -162,15 +162,9 @@ void check_options(const CompositeOptions& o) {
 }  // namespace
 
 std::string_view to_string(Device d) {
-  switch (d) {
-    case Device::cpu:
-      return "cpu";
-    case Device::gpu:
-      return "gpu";
-    case Device::automatic:
-      return "auto";
-  }
-  return "?";
+  constexpr std::string_view kNames[] = {"cpu", "gpu", "auto"};
+  const auto i = static_cast<std::size_t>(d);
+  return i < std::size(kNames) ? kNames[i] : "?";
 }
 
 Device parse_device(std::string_view s) {

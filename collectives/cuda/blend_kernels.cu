@@ -624,29 +624,17 @@ __global__ void __launch_bounds__(kThreads) fill_depth_kernel(float* dst, float 
     dst[i] = v;
 }
 
-// Pixels with a NaN or infinite channel (exponent all ones), counted into *count.
+// Pixels with a NaN or infinite channel (exponent bits `Exp` all ones in a channel word W: float
+// or half), counted into *count.
+template <class W, W Exp>
 __global__ void __launch_bounds__(kThreads)
-    nonfinite_f32_kernel(const std::uint32_t* c, std::int64_t n, int* count) {
+    nonfinite_kernel(const W* c, std::int64_t n, int* count) {
   const std::int64_t stride = static_cast<std::int64_t>(gridDim.x) * kThreads;
   int bad = 0;
   for (std::int64_t i = static_cast<std::int64_t>(blockIdx.x) * kThreads + threadIdx.x; i < n;
        i += stride) {
-    const std::uint32_t* q = c + 4 * i;
-    const std::uint32_t e = 0x7f800000u;
-    bad += (q[0] & e) == e || (q[1] & e) == e || (q[2] & e) == e || (q[3] & e) == e;
-  }
-  if (bad) atomicAdd(count, bad);
-}
-
-__global__ void __launch_bounds__(kThreads)
-    nonfinite_f16_kernel(const std::uint16_t* c, std::int64_t n, int* count) {
-  const std::int64_t stride = static_cast<std::int64_t>(gridDim.x) * kThreads;
-  int bad = 0;
-  for (std::int64_t i = static_cast<std::int64_t>(blockIdx.x) * kThreads + threadIdx.x; i < n;
-       i += stride) {
-    const std::uint16_t* q = c + 4 * i;
-    const std::uint16_t e = 0x7c00u;
-    bad += (q[0] & e) == e || (q[1] & e) == e || (q[2] & e) == e || (q[3] & e) == e;
+    const W* q = c + 4 * i;
+    bad += (q[0] & Exp) == Exp || (q[1] & Exp) == Exp || (q[2] & Exp) == Exp || (q[3] & Exp) == Exp;
   }
   if (bad) atomicAdd(count, bad);
 }
@@ -693,11 +681,11 @@ void cuda_count_nonfinite(ColorFormat fmt, const void* color, std::int64_t n, in
   NUMACOMP_CUDA_CHECK(cudaMemsetAsync(count, 0, sizeof(int), stream));
   if (n <= 0 || fmt == ColorFormat::rgba8) return;
   if (fmt == ColorFormat::rgba32f)
-    nonfinite_f32_kernel<<<grid_for(n), kThreads, 0, stream>>>(
-        static_cast<const std::uint32_t*>(color), n, count);
+    nonfinite_kernel<std::uint32_t, 0x7f800000u>
+        <<<grid_for(n), kThreads, 0, stream>>>(static_cast<const std::uint32_t*>(color), n, count);
   else
-    nonfinite_f16_kernel<<<grid_for(n), kThreads, 0, stream>>>(
-        static_cast<const std::uint16_t*>(color), n, count);
+    nonfinite_kernel<std::uint16_t, 0x7c00>
+        <<<grid_for(n), kThreads, 0, stream>>>(static_cast<const std::uint16_t*>(color), n, count);
   check_launch("non-finite check kernel launch");
 }
 
