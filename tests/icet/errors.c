@@ -201,14 +201,9 @@ static void test_no_context(void) {
 int main(int argc, char** argv) {
   IceTCommunicator comm;
   IceTContext context;
-  int total;
-  MPI_Init(&argc, &argv);
-  comm = icetCreateMPICommunicator(MPI_COMM_WORLD);
-  context = icetCreateContext(comm);
-  icetGetIntegerv(ICET_RANK, &g_rank);
-  icetGetIntegerv(ICET_NUM_PROCESSES, &g_size);
+  start_test(&argc, &argv, ICET_DIAG_ERRORS | ICET_DIAG_ROOT_NODE, &comm, &context, &g_rank,
+             &g_size);
   /* Errors only, from rank 0: the cases below raise many on purpose. */
-  icetDiagnostics(ICET_DIAG_ERRORS | ICET_DIAG_ROOT_NODE);
   expect_error(ICET_NO_ERROR, "a new context");
 
   test_tiles();
@@ -217,9 +212,5 @@ int main(int argc, char** argv) {
   test_frames();
   test_no_context();
 
-  icetDestroyContext(context);
-  icetDestroyMPICommunicator(comm);
-  total = finish_test("icet_errors");
-  MPI_Finalize();
-  return total ? 1 : 0;
+  return end_test("icet_errors", comm, context);
 }

@@ -42,6 +42,25 @@ int finish_test(const char* name) {
   return total;
 }
 
+void start_test(int* argc, char*** argv, IceTEnum diagnostics, IceTCommunicator* comm,
+                IceTContext* context, int* rank, int* size) {
+  MPI_Init(argc, argv);
+  *comm = icetCreateMPICommunicator(MPI_COMM_WORLD);
+  *context = icetCreateContext(*comm);
+  icetGetIntegerv(ICET_RANK, rank);
+  icetGetIntegerv(ICET_NUM_PROCESSES, size);
+  icetDiagnostics(diagnostics);
+}
+
+int end_test(const char* name, IceTCommunicator comm, IceTContext context) {
+  int total;
+  icetDestroyContext(context);
+  if (comm != ICET_COMM_NULL) icetDestroyMPICommunicator(comm);
+  total = finish_test(name);
+  MPI_Finalize();
+  return total ? 1 : 0;
+}
+
 void expect_error(IceTEnum expected, const char* what) {
   const IceTEnum got = icetGetError();
   if (got != expected) fail_check("%s: icetGetError() is 0x%X, expected 0x%X", what, got, expected);

@@ -171,21 +171,12 @@ static void test_composites(void) {
 int main(int argc, char** argv) {
   IceTCommunicator comm;
   IceTContext context;
-  int total;
-  MPI_Init(&argc, &argv);
-  comm = icetCreateMPICommunicator(MPI_COMM_WORLD);
-  context = icetCreateContext(comm);
-  icetGetIntegerv(ICET_RANK, &g_rank);
-  icetGetIntegerv(ICET_NUM_PROCESSES, &g_size);
+  start_test(&argc, &argv, ICET_DIAG_ERRORS | ICET_DIAG_ROOT_NODE, &comm, &context, &g_rank,
+             &g_size);
   check_environment();
-  icetDiagnostics(ICET_DIAG_ERRORS | ICET_DIAG_ROOT_NODE);
 
   test_set_and_read_back();
   test_composites();
 
-  icetDestroyContext(context);
-  icetDestroyMPICommunicator(comm);
-  total = finish_test("icet_state");
-  MPI_Finalize();
-  return total ? 1 : 0;
+  return end_test("icet_state", comm, context);
 }

@@ -536,22 +536,13 @@ static void test_state(void) {
 int main(int argc, char** argv) {
   IceTCommunicator comm;
   IceTContext context;
-  int total;
-  MPI_Init(&argc, &argv);
-  comm = icetCreateMPICommunicator(MPI_COMM_WORLD);
-  context = icetCreateContext(comm);
-  icetGetIntegerv(ICET_RANK, &g_rank);
-  icetGetIntegerv(ICET_NUM_PROCESSES, &g_size);
-  icetDiagnostics(ICET_DIAG_ERRORS | ICET_DIAG_ALL_NODES);
+  start_test(&argc, &argv, ICET_DIAG_ERRORS | ICET_DIAG_ALL_NODES, &comm, &context, &g_rank,
+             &g_size);
 
   test_state();
   test_composite();
   test_distributed();
   test_draw();
 
-  icetDestroyContext(context);
-  icetDestroyMPICommunicator(comm);
-  total = finish_test("icet_tiles");
-  MPI_Finalize();
-  return total ? 1 : 0;
+  return end_test("icet_tiles", comm, context);
 }
