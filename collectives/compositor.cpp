@@ -13,6 +13,7 @@
 #include "runtime/config.hpp"
 #include "runtime/error.hpp"
 #include "runtime/hosts.hpp"
+#include "runtime/names.hpp"
 #include "runtime/topology.hpp"
 #include "runtime/watchdog.hpp"
 #include "transport/progress.hpp"
@@ -161,17 +162,16 @@ void check_options(const CompositeOptions& o) {
 
 }  // namespace
 
+namespace {
+constexpr std::string_view kDevices[] = {"cpu", "gpu", "auto"};
+}  // namespace
+
 std::string_view to_string(Device d) {
-  constexpr std::string_view kNames[] = {"cpu", "gpu", "auto"};
-  const auto i = static_cast<std::size_t>(d);
-  return i < std::size(kNames) ? kNames[i] : "?";
+  return name_of(d, kDevices);
 }
 
 Device parse_device(std::string_view s) {
-  if (s == "cpu") return Device::cpu;
-  if (s == "gpu") return Device::gpu;
-  if (s == "auto") return Device::automatic;
-  throw Error("unknown device '" + std::string(s) + "' (expected cpu, gpu or auto)");
+  return parse_name<Device>(s, kDevices, "device");
 }
 
 Device resolve_device(MPI_Comm comm, const CompositeOptions& o, std::string* note) {

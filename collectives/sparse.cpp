@@ -10,37 +10,30 @@
 #include "runtime/error.hpp"
 #include "runtime/half.hpp"
 #include "runtime/kernels.hpp"
+#include "runtime/names.hpp"
 #include "runtime/sanitize.hpp"
 
 namespace numacomp {
 
+namespace {
+constexpr std::string_view kEncodings[] = {"dense", "sparse"};
+constexpr std::string_view kDepthWires[] = {"f32", "u16", "u24"};
+}  // namespace
+
 std::string_view to_string(Encoding e) {
-  return e == Encoding::dense ? "dense" : "sparse";
+  return name_of(e, kEncodings);
 }
 
 Encoding parse_encoding(std::string_view s) {
-  if (s == "dense") return Encoding::dense;
-  if (s == "sparse") return Encoding::sparse;
-  throw Error("unknown encoding '" + std::string(s) + "' (expected dense or sparse)");
+  return parse_name<Encoding>(s, kEncodings, "encoding");
 }
 
 std::string_view to_string(DepthWire d) {
-  switch (d) {
-    case DepthWire::f32:
-      return "f32";
-    case DepthWire::u16:
-      return "u16";
-    case DepthWire::u24:
-      return "u24";
-  }
-  return "invalid";
+  return name_of(d, kDepthWires);
 }
 
 DepthWire parse_depth_wire(std::string_view s) {
-  if (s == "f32") return DepthWire::f32;
-  if (s == "u16") return DepthWire::u16;
-  if (s == "u24") return DepthWire::u24;
-  throw Error("unknown wire depth format '" + std::string(s) + "' (expected f32, u16 or u24)");
+  return parse_name<DepthWire>(s, kDepthWires, "wire depth format");
 }
 
 namespace {

@@ -7,6 +7,7 @@
 #include "runtime/error.hpp"
 #include "runtime/half.hpp"
 #include "runtime/kernels.hpp"
+#include "runtime/names.hpp"
 #include "runtime/pixel_rules.hpp"
 
 namespace numacomp {
@@ -23,24 +24,16 @@ std::size_t bytes_per_pixel(ColorFormat f) {
   throw Error("invalid colour format");
 }
 
+namespace {
+constexpr std::string_view kColorFormats[] = {"rgba8", "rgba16f", "rgba32f"};
+}  // namespace
+
 std::string_view to_string(ColorFormat f) {
-  switch (f) {
-    case ColorFormat::rgba8:
-      return "rgba8";
-    case ColorFormat::rgba16f:
-      return "rgba16f";
-    case ColorFormat::rgba32f:
-      return "rgba32f";
-  }
-  return "invalid";
+  return name_of(f, kColorFormats);
 }
 
 ColorFormat parse_color_format(std::string_view s) {
-  if (s == "rgba8") return ColorFormat::rgba8;
-  if (s == "rgba16f") return ColorFormat::rgba16f;
-  if (s == "rgba32f") return ColorFormat::rgba32f;
-  throw Error("unknown colour format '" + std::string(s) +
-              "' (expected rgba8, rgba16f or rgba32f)");
+  return parse_name<ColorFormat>(s, kColorFormats, "colour format");
 }
 
 std::string ImageDesc::to_string() const {

@@ -6,26 +6,20 @@
 #include "runtime/error.hpp"
 #include "runtime/half.hpp"
 #include "runtime/kernels.hpp"
+#include "runtime/names.hpp"
 
 namespace numacomp {
 
+namespace {
+constexpr std::string_view kModes[] = {"z", "over", "depth"};
+}  // namespace
+
 std::string_view to_string(Mode m) {
-  switch (m) {
-    case Mode::z:
-      return "z";
-    case Mode::over:
-      return "over";
-    case Mode::depth:
-      return "depth";
-  }
-  return "invalid";
+  return name_of(m, kModes);
 }
 
 Mode parse_mode(std::string_view s) {
-  if (s == "z") return Mode::z;
-  if (s == "over") return Mode::over;
-  if (s == "depth") return Mode::depth;
-  throw Error("unknown mode '" + std::string(s) + "' (expected z, over or depth)");
+  return parse_name<Mode>(s, kModes, "mode");
 }
 
 namespace {

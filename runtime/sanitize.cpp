@@ -7,6 +7,7 @@
 #include <cstring>
 
 #include "runtime/error.hpp"
+#include "runtime/names.hpp"
 
 namespace numacomp {
 
@@ -223,23 +224,16 @@ NonFiniteCount sanitize(const ImageView& image, ColorFormat precision, Sanitize 
   return c;
 }
 
+namespace {
+constexpr std::string_view kSanitize[] = {"off", "zero", "empty"};
+}  // namespace
+
 std::string_view to_string(Sanitize s) {
-  switch (s) {
-    case Sanitize::off:
-      return "off";
-    case Sanitize::zero:
-      return "zero";
-    case Sanitize::empty:
-      return "empty";
-  }
-  return "invalid";
+  return name_of(s, kSanitize);
 }
 
 Sanitize parse_sanitize(std::string_view s) {
-  if (s == "off") return Sanitize::off;
-  if (s == "zero") return Sanitize::zero;
-  if (s == "empty") return Sanitize::empty;
-  throw Error("unknown sanitise policy '" + std::string(s) + "' (expected off, zero or empty)");
+  return parse_name<Sanitize>(s, kSanitize, "sanitise policy");
 }
 
 NonFiniteCount sanitize(const ImageView& image, ColorFormat precision, Sanitize policy,
