@@ -162,17 +162,7 @@ void check_options(const CompositeOptions& o) {
 
 }  // namespace
 
-namespace {
-constexpr std::string_view kDevices[] = {"cpu", "gpu", "auto"};
-}  // namespace
-
-std::string_view to_string(Device d) {
-  return name_of(d, kDevices);
-}
-
-Device parse_device(std::string_view s) {
-  return parse_name<Device>(s, kDevices, "device");
-}
+NUMACOMP_ENUM_NAMES(Device, parse_device, "device", "cpu", "gpu", "auto")
 
 Device resolve_device(MPI_Comm comm, const CompositeOptions& o, std::string* note) {
   if (note) note->clear();

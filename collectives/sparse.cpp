@@ -15,26 +15,8 @@
 
 namespace numacomp {
 
-namespace {
-constexpr std::string_view kEncodings[] = {"dense", "sparse"};
-constexpr std::string_view kDepthWires[] = {"f32", "u16", "u24"};
-}  // namespace
-
-std::string_view to_string(Encoding e) {
-  return name_of(e, kEncodings);
-}
-
-Encoding parse_encoding(std::string_view s) {
-  return parse_name<Encoding>(s, kEncodings, "encoding");
-}
-
-std::string_view to_string(DepthWire d) {
-  return name_of(d, kDepthWires);
-}
-
-DepthWire parse_depth_wire(std::string_view s) {
-  return parse_name<DepthWire>(s, kDepthWires, "wire depth format");
-}
+NUMACOMP_ENUM_NAMES(Encoding, parse_encoding, "encoding", "dense", "sparse")
+NUMACOMP_ENUM_NAMES(DepthWire, parse_depth_wire, "wire depth format", "f32", "u16", "u24")
 
 namespace {
 

@@ -24,17 +24,7 @@ std::size_t bytes_per_pixel(ColorFormat f) {
   throw Error("invalid colour format");
 }
 
-namespace {
-constexpr std::string_view kColorFormats[] = {"rgba8", "rgba16f", "rgba32f"};
-}  // namespace
-
-std::string_view to_string(ColorFormat f) {
-  return name_of(f, kColorFormats);
-}
-
-ColorFormat parse_color_format(std::string_view s) {
-  return parse_name<ColorFormat>(s, kColorFormats, "colour format");
-}
+NUMACOMP_ENUM_NAMES(ColorFormat, parse_color_format, "colour format", "rgba8", "rgba16f", "rgba32f")
 
 std::string ImageDesc::to_string() const {
   return std::to_string(width) + "x" + std::to_string(height) + " " +

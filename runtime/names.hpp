@@ -31,3 +31,15 @@ E parse_name(std::string_view s, const std::string_view (&names)[N], std::string
 }
 
 }  // namespace numacomp
+
+// Defines `std::string_view to_string(E)` and `E PARSE(std::string_view)` (in the enclosing
+// namespace) from the names of E's values in order; WHAT names the kind in parse errors.
+#define NUMACOMP_ENUM_NAMES(E, PARSE, WHAT, ...)               \
+  std::string_view to_string(E e) {                            \
+    static constexpr std::string_view names[] = {__VA_ARGS__}; \
+    return ::numacomp::name_of(e, names);                      \
+  }                                                            \
+  E PARSE(std::string_view s) {                                \
+    static constexpr std::string_view names[] = {__VA_ARGS__}; \
+    return ::numacomp::parse_name<E>(s, names, WHAT);          \
+  }

@@ -10,17 +10,7 @@
 
 namespace numacomp {
 
-namespace {
-constexpr std::string_view kModes[] = {"z", "over", "depth"};
-}  // namespace
-
-std::string_view to_string(Mode m) {
-  return name_of(m, kModes);
-}
-
-Mode parse_mode(std::string_view s) {
-  return parse_name<Mode>(s, kModes, "mode");
-}
+NUMACOMP_ENUM_NAMES(Mode, parse_mode, "mode", "z", "over", "depth")
 
 namespace {
 

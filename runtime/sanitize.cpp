@@ -224,17 +224,7 @@ NonFiniteCount sanitize(const ImageView& image, ColorFormat precision, Sanitize 
   return c;
 }
 
-namespace {
-constexpr std::string_view kSanitize[] = {"off", "zero", "empty"};
-}  // namespace
-
-std::string_view to_string(Sanitize s) {
-  return name_of(s, kSanitize);
-}
-
-Sanitize parse_sanitize(std::string_view s) {
-  return parse_name<Sanitize>(s, kSanitize, "sanitise policy");
-}
+NUMACOMP_ENUM_NAMES(Sanitize, parse_sanitize, "sanitise policy", "off", "zero", "empty")
 
 NonFiniteCount sanitize(const ImageView& image, ColorFormat precision, Sanitize policy,
                         std::int64_t begin, std::int64_t end) {
