@@ -43,46 +43,26 @@ using test::rank;
 using test::ranks;
 using test::world;
 
-struct Case {
-  std::int64_t width = 1, height = 1;
-  Mode mode = Mode::z;
-  ColorFormat precision = ColorFormat::rgba32f;
-  ColorFormat input = ColorFormat::rgba32f;   // format of every rank's input
-  ColorFormat output = ColorFormat::rgba32f;  // format of the output image
-  bool input_depth = true;                    // inputs carry depth (always in z mode)
-  bool output_depth = false;                  // output carries depth
-  Strategy strategy;
-  std::vector<int> order;  // empty = identity
-  int root = 0;
-  bool gather = true;
-  std::string transport = "mpi";
+struct Case : test::CaseBase {
+  bool input_depth = true;  // inputs carry depth (always in z mode)
   std::function<ImageSpec(int)> spec_of = [](int) { return ImageSpec{}; };
   bool repeat = true;  // composite twice and require identical bits
   bool decoy = false;  // gather: non-root ranks pass a full output, which must stay untouched
 
+  Case() {
+    width = height = 1;
+    output_depth = false;
+  }
   std::string label() const {
     std::ostringstream s;
-    s << width << "x" << height << " mode " << to_string(mode) << " precision "
-      << to_string(precision) << " input " << to_string(input) << (input_depth ? "+z" : "")
-      << " output " << to_string(output) << (output_depth ? "+z" : "") << " strategy "
-      << strategy.to_string() << " order "
-      << (order.empty() ? "identity(empty)" : test::to_string(order)) << " root " << root
-      << (gather ? " gather" : " distributed") << " transport '" << transport << "' inputs:";
+    s << base_label() << (input_depth ? " input+z" : "") << " inputs:";
     for (int r = 0; r < ranks(); ++r) s << " " << spec_of(r).to_string();
     return s.str();
   }
 };
 
 CompositeOptions options_of(const Case& c) {
-  CompositeOptions o;
-  o.mode = c.mode;
-  o.precision = c.precision;
-  o.strategy = c.strategy;
-  o.order = c.order;
-  o.root = c.root;
-  o.gather = c.gather;
-  o.transport = c.transport;
-  return o;
+  return c.base_options();
 }
 
 ImageDesc input_desc(const Case& c) {

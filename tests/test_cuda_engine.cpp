@@ -46,44 +46,28 @@ using test::world;
 #define SKIP_WITHOUT_GPU() \
   if (!cuda_usable()) GTEST_SKIP() << "no usable GPU: " << cuda_unusable_reason()
 
-struct Case {
-  std::int64_t width = 61, height = 47;
-  Mode mode = Mode::z;
-  ColorFormat precision = ColorFormat::rgba32f;
-  ColorFormat input = ColorFormat::rgba32f;
-  ColorFormat output = ColorFormat::rgba32f;
-  bool output_depth = true;
+struct Case : test::CaseBase {
   bool output_on_device = true;
-  Strategy strategy;
-  std::vector<int> order;
-  int root = 0;
-  bool gather = true;
-  std::string transport = "auto";
   int virtual_hosts = 0;
   Content content = Content::translucent;
   std::uint64_t seed = 1;
   int frames = 2;
 
+  Case() {
+    width = 61;
+    height = 47;
+    transport = "auto";
+  }
   std::string label() const {
     std::ostringstream s;
-    s << width << "x" << height << " mode " << to_string(mode) << " precision "
-      << to_string(precision) << " input " << to_string(input) << " output " << to_string(output)
-      << (output_depth ? "+z" : "") << (output_on_device ? " (device)" : " (host)") << " strategy "
-      << strategy.to_string() << " order " << (order.empty() ? "identity" : test::to_string(order))
-      << " root " << root << (gather ? " gather" : " distributed") << " transport " << transport
-      << " hosts " << virtual_hosts << " content " << test::to_string(content) << " seed " << seed;
+    s << base_label() << (output_on_device ? " (device)" : " (host)") << " hosts " << virtual_hosts
+      << " content " << test::to_string(content) << " seed " << seed;
     return s.str();
   }
 };
 
 CompositeOptions options_of(const Case& c) {
-  CompositeOptions o;
-  o.mode = c.mode;
-  o.precision = c.precision;
-  o.strategy = c.strategy;
-  o.order = c.order;
-  o.root = c.root;
-  o.gather = c.gather;
+  CompositeOptions o = c.base_options();
   o.transport = "mpi";  // the CPU reference engine; the GPU one takes the case's transport
   return o;
 }

@@ -95,18 +95,7 @@ Rect region_of(Region k, int r, std::int64_t w, std::int64_t h, std::uint64_t se
   return {};
 }
 
-struct Case {
-  std::int64_t width = 16, height = 9;
-  Mode mode = Mode::z;
-  ColorFormat precision = ColorFormat::rgba32f;
-  ColorFormat input = ColorFormat::rgba32f;
-  ColorFormat output = ColorFormat::rgba32f;
-  bool output_depth = true;
-  Strategy strategy;
-  std::vector<int> order;
-  int root = 0;
-  bool gather = true;
-  std::string transport = "mpi";
+struct Case : test::CaseBase {
   std::optional<ColorFormat> wire_color;
   bool opaque = false;
   DepthWire wire_depth = DepthWire::f32;
@@ -122,14 +111,10 @@ struct Case {
 
   std::string label() const {
     std::ostringstream s;
-    s << width << "x" << height << " " << to_string(mode) << " precision " << to_string(precision)
-      << " input " << to_string(input) << " output " << to_string(output)
-      << (output_depth ? "+z" : "") << " " << strategy.to_string() << " order "
-      << (order.empty() ? "[]" : test::to_string(order)) << " root " << root
-      << (gather ? " gather" : " distributed") << " " << transport << " wire "
-      << (wire_color ? to_string(*wire_color) : "=") << (opaque ? " opaque" : "") << " depth "
-      << to_string(wire_depth) << (interleave ? " interleave" : "") << (windowed ? " windowed" : "")
-      << " region " << name(region) << " seed " << seed << " inputs:";
+    s << base_label() << " wire " << (wire_color ? to_string(*wire_color) : "=")
+      << (opaque ? " opaque" : "") << " depth " << to_string(wire_depth)
+      << (interleave ? " interleave" : "") << (windowed ? " windowed" : "") << " region "
+      << name(region) << " seed " << seed << " inputs:";
     for (int r = 0; r < ranks(); ++r) s << " " << spec_of(r).to_string();
     return s.str();
   }
@@ -137,14 +122,7 @@ struct Case {
 };
 
 CompositeOptions options_of(const Case& c, Encoding e) {
-  CompositeOptions o;
-  o.mode = c.mode;
-  o.precision = c.precision;
-  o.strategy = c.strategy;
-  o.order = c.order;
-  o.root = c.root;
-  o.gather = c.gather;
-  o.transport = c.transport;
+  CompositeOptions o = c.base_options();
   o.encoding = e;
   o.wire_color = c.wire_color;
   o.opaque = c.opaque;

@@ -13,6 +13,29 @@
 
 namespace numacomp::test {
 
+std::string CaseBase::base_label() const {
+  return std::to_string(width) + "x" + std::to_string(height) + " mode " +
+         std::string(numacomp::to_string(mode)) + " precision " +
+         std::string(numacomp::to_string(precision)) + " input " +
+         std::string(numacomp::to_string(input)) + " output " +
+         std::string(numacomp::to_string(output)) + (output_depth ? "+z" : "") + " strategy " +
+         strategy.to_string() + " order " + (order.empty() ? "identity" : to_string(order)) +
+         " root " + std::to_string(root) + (gather ? " gather" : " distributed") + " transport " +
+         transport;
+}
+
+CompositeOptions CaseBase::base_options() const {
+  CompositeOptions o;
+  o.mode = mode;
+  o.precision = precision;
+  o.strategy = strategy;
+  o.order = order;
+  o.root = root;
+  o.gather = gather;
+  o.transport = transport;
+  return o;
+}
+
 std::uint64_t mix64(std::uint64_t x) {
   x += 0x9e3779b97f4a7c15ull;
   x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;

@@ -15,6 +15,7 @@
 #include <string_view>
 #include <vector>
 
+#include "collectives/compositor.hpp"
 #include "collectives/plan.hpp"
 #include "runtime/image.hpp"
 #include "runtime/operators.hpp"
@@ -99,6 +100,29 @@ std::vector<int> random_order(int n, std::uint64_t seed);
 // [6,2], [3,4], [4,3], [2,2,3], [2,3,2], [3,2,2].
 std::vector<std::vector<int>> factorisations(int n);
 std::string to_string(const std::vector<int>& v);  // "[4,2]"
+
+// What every compositing test case states: the image, the mode, the formats in and out, the
+// schedule and where the result goes. Each test's Case adds its own fields (and defaults, in its
+// constructor).
+struct CaseBase {
+  std::int64_t width = 16, height = 9;
+  Mode mode = Mode::z;
+  ColorFormat precision = ColorFormat::rgba32f;  // format composited
+  ColorFormat input = ColorFormat::rgba32f;      // format of every rank's input
+  ColorFormat output = ColorFormat::rgba32f;     // format of the output image
+  bool output_depth = true;                      // output carries depth
+  Strategy strategy;
+  std::vector<int> order;  // empty = identity
+  int root = 0;
+  bool gather = true;
+  std::string transport = "mpi";
+
+  // "61x47 mode z precision rgba32f input rgba8 output rgba32f+z strategy auto order [2,0,1]
+  // root 0 gather transport mpi"
+  std::string base_label() const;
+  // The options these fields set (mode, precision, strategy, order, root, gather, transport).
+  CompositeOptions base_options() const;
+};
 // The strategies valid at P ranks: auto, bswap, direct and radixk for every factorisation of P.
 std::vector<Strategy> strategies_for(int ranks);
 
