@@ -147,8 +147,10 @@ class Compositor {
   // colour buffer in depth mode) and pass it to composite() as the input. Compositing then starts
   // without copying the image: loading only checks and canonicalises it where it lies. Collective
   // use rules: draw only between composite() calls (peers read this memory during one), and draw
-  // every frame anew, since composite() leaves its contents undefined. Throws Error with
-  // interleave, whose working rows are not in image order.
+  // every frame anew, since composite() leaves its contents undefined. On the GPU it is device
+  // memory (the memory peers map over CUDA IPC): a render kernel draws there, and the load only
+  // checks it and maps NaN depth to +infinity in place. Throws Error with interleave, whose
+  // working rows are not in image order.
   ImageView framebuffer();
 
   const Plan& plan() const { return plan_; }

@@ -6,7 +6,8 @@
 //       [--mode z|over] [--strategy auto|bswap|direct|radixk:...] [--frames N] [--warmup N]
 //       [--active F] [--markdown FILE] [--quick]
 //
-// --quick times only the default path (CUDA IPC, read-and-blend) and the host-staged path.
+// --quick times only the default path (CUDA IPC, read-and-blend), the same with the input drawn
+// into the lent framebuffer, and the host-staged path.
 // Exit code 1 when any path's result differs from the CPU Compositor's.
 #include <mpi.h>
 

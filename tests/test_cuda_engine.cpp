@@ -393,6 +393,52 @@ TEST(DeviceEngine, OrderedAfterDefaultStreamWork) {
   }
 }
 
+// The lent framebuffer on the GPU: drawing the input into Compositor::framebuffer() (device
+// memory, the working image peers read over CUDA IPC) gives the bytes the copied input gives, in
+// every mode, with NaN depth in the framebuffer read as no fragment.
+TEST(DeviceEngine, FramebufferEqualsCopiedInput) {
+  SKIP_WITHOUT_GPU();
+  const int me = rank(), P = ranks();
+  const std::int64_t w = 67, h = 45, N = w * h;
+  for (const Mode mode : kModes)
+    for (const ColorFormat f : kFormats) {
+      SCOPED_TRACE(std::string(to_string(mode)) + " " + std::string(to_string(f)));
+      CompositeOptions o;
+      o.mode = mode;
+      o.precision = f;
+      o.device = Device::gpu;
+      Compositor copied(world(), w, h, o), lent(world(), w, h, o);
+      const ImageDesc d{w, h, f, mode != Mode::over};
+      const std::vector<Image> inputs = test::make_images(d, P, [&](int r) {
+        return ImageSpec{test::kAllContents[static_cast<std::size_t>(r) % 5], 41, 0.4};
+      });
+      const Image& mine = inputs[static_cast<std::size_t>(me)];
+      DeviceImage din(d);
+      Image a(d), b(d);
+      DeviceImage da(d), db(d);
+      if (!local_step("uploading", [&] {
+            din.upload(mine);
+            const ImageView fb = lent.framebuffer();
+            if (mode != Mode::depth)
+              NUMACOMP_CUDA_CHECK(cudaMemcpy(fb.color(), mine.view().color(), d.color_bytes(),
+                                             cudaMemcpyHostToDevice));
+            if (d.depth)
+              NUMACOMP_CUDA_CHECK(cudaMemcpy(fb.depth(), mine.view().depth(), d.depth_bytes(),
+                                             cudaMemcpyHostToDevice));
+          }))
+        return;
+      copied.composite(din, me == 0 ? da.view() : ImageView());
+      lent.composite(lent.framebuffer(), me == 0 ? db.view() : ImageView());
+      EXPECT_TRUE(local_step("comparing", [&] {
+        if (me != 0) return;
+        da.download(a.view());
+        db.download(b.view());
+        EXPECT_TRUE(test::same_bytes(a.view(), b.view(), {0, N}))
+            << test::first_difference(a.view(), b.view(), {0, N});
+      }));
+    }
+}
+
 TEST(DeviceEngine, BadArgumentsThrowOnEveryRank) {
   SKIP_WITHOUT_GPU();
   const int P = ranks();

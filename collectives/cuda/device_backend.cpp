@@ -119,9 +119,13 @@ class DeviceBackend final : public PixelBackend {
         NUMACOMP_CUDA_CHECK(
             cudaMemcpyAsync(flag_host_, flag_.get(), sizeof(int), cudaMemcpyDeviceToHost, stream_));
       }
-      cuda_convert_color(from, input.color(), precision_, work_.color, pixels_, stream_);
+      // A lent framebuffer (the input is the working image) in the working format stays where
+      // it is: compositing starts without copying it.
+      if (input.color() != work_.color || from != precision_)
+        cuda_convert_color(from, input.color(), precision_, work_.color, pixels_, stream_);
     }
-    // NaN depth means "no fragment": map it to +infinity so the depth test never sees NaN.
+    // NaN depth means "no fragment": map it to +infinity so the depth test never sees NaN (in
+    // place for a lent framebuffer).
     if (z_ && pixels_ > 0) cuda_copy_depth(input.depth(), work_.depth, pixels_, stream_);
     if (check_finite_ && !depth_only_ && from != ColorFormat::rgba8 && pixels_ > 0) {
       flush();

@@ -79,14 +79,15 @@ double measure_copy_gbs() {
 }
 
 // The device engine's device-memory traffic for one frame, summed over ranks: load (read input,
-// write working image), the fold receiver's blend (read both, write), each round's fused blend
+// write working image: `load_px` bytes of each pixel, px when copied, the depth alone in z mode
+// for a lent framebuffer), the fold receiver's blend (read both, write), each round's fused blend
 // (read own piece and k-1 peer pieces, write own piece), and the gather (read results, write the
 // output). A lower bound on what any implementation of the plan moves on one GPU.
-double model_bytes(const Plan& plan, std::size_t px, std::size_t out_px) {
+double model_bytes(const Plan& plan, std::size_t px, std::size_t out_px, std::size_t load_px) {
   const double n = static_cast<double>(plan.pixels);
   double total = 0;
   for (const RankPlan& rp : plan.rank) {
-    total += n * 2.0 * static_cast<double>(px);
+    total += n * 2.0 * static_cast<double>(load_px);
     if (rp.fold == RankPlan::Fold::receive) total += 3.0 * n * static_cast<double>(px);
     for (const Round& rd : rp.rounds)
       total += static_cast<double>(rd.group.size() + 1) *
@@ -196,7 +197,8 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
   if (rank == 0) res.copy_gbs = measure_copy_gbs();
   MPI_Bcast(&res.copy_gbs, 1, MPI_DOUBLE, 0, comm);
   const std::size_t px = bytes_per_pixel(o.precision) + (z ? sizeof(float) : 0);
-  const double bytes = model_bytes(plan, px, px);
+  const double bytes = model_bytes(plan, px, px, px);
+  const double lent_bytes = model_bytes(plan, px, px, z ? sizeof(float) : 0);
   const double bound_ms = bytes / (res.copy_gbs * 1e9) * 1e3;
 
   const ImageDesc out_desc{o.width, o.height, o.precision, z};
@@ -256,7 +258,9 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     if (z) cudaHostUnregister(hv.depth());
   }
 
-  auto run_engine = [&](const std::string& name, const std::string& transport) {
+  // lent: each frame's input is copied into the engine's framebuffer before the frame (untimed),
+  // as a renderer drawing there would leave it, so the frame has no input load.
+  auto run_engine = [&](const std::string& name, const std::string& transport, bool lent) {
     DeviceBenchRow row;
     row.path = name;
     CompositeOptions go = co;
@@ -269,15 +273,25 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     if (engine.device() != Device::gpu)
       throw CollectiveError("the GPU benchmark needs a usable GPU on every rank: " +
                             engine.device_note());
+    const ImageView fb = lent ? engine.framebuffer() : ImageView();
     std::vector<double> t, tc, tg;
     for (int f = 0; f < o.warmup + o.frames; ++f) {
       if (rank == 0) {  // poison (not zeros, not a valid result): the engine must write it all
         NUMACOMP_CUDA_CHECK(cudaMemset(out_view.color(), 0xa5, out_desc.color_bytes()));
         if (z) NUMACOMP_CUDA_CHECK(cudaMemset(out_view.depth(), 0xa5, out_desc.depth_bytes()));
       }
+      if (lent) {
+        NUMACOMP_CUDA_CHECK(cudaMemcpy(fb.color(), input.view().color(), in_desc.color_bytes(),
+                                       cudaMemcpyDeviceToDevice));
+        if (z)
+          NUMACOMP_CUDA_CHECK(cudaMemcpy(fb.depth(), input.view().depth(), in_desc.depth_bytes(),
+                                         cudaMemcpyDeviceToDevice));
+        NUMACOMP_CUDA_CHECK(cudaDeviceSynchronize());
+      }
       MPI_Barrier(comm);
       const double t0 = now_ms();
-      const FrameStats st = engine.composite(input, out_view);
+      const FrameStats st =
+          lent ? engine.composite(fb, out_view) : engine.composite(input, out_view);
       const double dt = max_over(comm, now_ms() - t0);
       const FrameStats rs = reduce_stats(comm, st);
       if (f >= o.warmup) t.push_back(dt), tc.push_back(rs.composite_ms), tg.push_back(rs.gather_ms);
@@ -287,8 +301,8 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     row.min_ms = *std::min_element(t.begin(), t.end());
     row.composite_ms = median(tc);
     row.gather_ms = median(tg);
-    row.bytes_moved = bytes;
-    row.bound_ms = bound_ms;
+    row.bytes_moved = lent ? lent_bytes : bytes;
+    row.bound_ms = lent ? lent_bytes / (res.copy_gbs * 1e9) * 1e3 : bound_ms;
     if (o.verify) {
       int same = 1;
       if (rank == 0) {
@@ -303,8 +317,10 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     res.rows.push_back(row);
   };
 
-  run_engine("device engine, cuda-ipc (P2P read+blend, one pass)", "auto");
-  if (o.staged_mpi) run_engine("device engine, staged via host memory (MPI)", "mpi");
+  run_engine("device engine, cuda-ipc (P2P read+blend, one pass)", "auto", false);
+  if (o.framebuffer)
+    run_engine("device engine, cuda-ipc, lent framebuffer (no input load)", "auto", true);
+  if (o.staged_mpi) run_engine("device engine, staged via host memory (MPI)", "mpi", false);
   return res;
 }
 

@@ -30,6 +30,7 @@ struct DeviceBenchOptions {
   double timeout_s = 120;
   // Which paths to time besides the default one (the device engine over CUDA IPC, P2P read and
   // blend in one kernel pass).
+  bool framebuffer = true;  // device engine, input drawn into its lent framebuffer (no load)
   bool staged_mpi = true;   // device engine, every peer staged through host memory over MPI
   bool host_staged = true;  // D2H, CPU Compositor, H2D
   bool verify = true;       // every path's result must equal the CPU Compositor's, bit for bit
