@@ -11,6 +11,36 @@ endif()
 
 option(NUMACOMP_BUILD_TESTS "Build the tests" ON)
 option(NUMACOMP_WITH_CUDA "Build CUDA transports and kernels when nvcc is found" ON)
+# Reliability builds (docs/RELIABILITY.md). NUMACOMP_SANITIZE=address builds everything with
+# AddressSanitizer and UndefinedBehaviorSanitizer, =thread with ThreadSanitizer; NUMACOMP_FUZZ adds
+# the libFuzzer targets of tests/fuzz (needs clang). scripts/test --sanitize and scripts/fuzz set
+# them in build directories of their own.
+set(NUMACOMP_SANITIZE "" CACHE STRING "Sanitizers for every target: '', address or thread")
+set_property(CACHE NUMACOMP_SANITIZE PROPERTY STRINGS "" address thread)
+option(NUMACOMP_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only)" OFF)
+if(NUMACOMP_SANITIZE STREQUAL "address")
+  # Recoverable checks are made fatal so a test fails at the first report instead of printing it
+  # and passing; frame pointers give whole stacks in the reports.
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+elseif(NUMACOMP_SANITIZE STREQUAL "thread")
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=thread)
+elseif(NOT NUMACOMP_SANITIZE STREQUAL "")
+  message(FATAL_ERROR "NUMACOMP_SANITIZE must be empty, address or thread, not ${NUMACOMP_SANITIZE}")
+endif()
+if(NUMACOMP_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "NUMACOMP_FUZZ needs clang (libFuzzer): configure with CXX=clang++")
+  endif()
+  # Every library gets the coverage instrumentation the fuzzer steers by and the address and
+  # undefined-behaviour checks that turn a bad access into a finding; the targets themselves link
+  # the fuzzer's main (tests/fuzz/CMakeLists.txt).
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
@@ -190,4 +220,7 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/numacompConfig.cmake
 if(NUMACOMP_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(NUMACOMP_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()
