@@ -375,10 +375,18 @@ Plan parse_plan(std::string_view text) {
   std::istringstream in{std::string(text)};
   std::string line, word;
   auto bad = [](const std::string& why) -> Error { return Error("cannot parse plan: " + why); };
-  auto ints = [](std::istringstream& ls) {
+  // Integers that fit an int; a longer or non-numeric token is an error, not a wrapped value or
+  // an exception of the standard library's.
+  auto to_int = [&](const std::string& tok) {
+    int v = 0;
+    const auto [end, ec] = std::from_chars(tok.data(), tok.data() + tok.size(), v);
+    if (ec != std::errc() || end != tok.data() + tok.size()) throw bad("not an integer: " + tok);
+    return v;
+  };
+  auto ints = [&](std::istringstream& ls) {
     std::vector<int> v;
-    long long x;
-    while (ls >> x) v.push_back(static_cast<int>(x));
+    std::string tok;
+    while (ls >> tok) v.push_back(to_int(tok));
     return v;
   };
   if (!std::getline(in, line) || line != "numacomp-plan 1")
@@ -389,8 +397,13 @@ Plan parse_plan(std::string_view text) {
     std::istringstream ls(line);
     if (!(ls >> word)) continue;
     if (word == "ranks") {
+      // Once only: the rank lines that follow point into p.rank.
+      if (!p.rank.empty()) throw bad("second ranks line: " + line);
       ls >> p.ranks;
-      if (p.ranks < 1 || p.ranks > (1 << 24)) throw bad("rank count out of range");
+      // Every rank has a line of its own, so a text cannot describe more ranks than it has
+      // bytes: a larger count is refused before anything of its size is allocated.
+      if (p.ranks < 1 || p.ranks > (1 << 24) || static_cast<std::size_t>(p.ranks) > text.size())
+        throw bad("rank count out of range");
       p.rank.assign(static_cast<std::size_t>(p.ranks), {});
     } else if (word == "pixels") {
       ls >> p.pixels;
@@ -432,7 +445,7 @@ Plan parse_plan(std::string_view text) {
       ls >> kw;
       if (kw != "group") throw bad("malformed round line: " + line);
       std::string tok;
-      while (ls >> tok && tok != "pieces") rd.group.push_back(std::stoi(tok));
+      while (ls >> tok && tok != "pieces") rd.group.push_back(to_int(tok));
       if (tok != "pieces") throw bad("malformed round line: " + line);
       std::int64_t b, e;
       while (ls >> b >> e) rd.pieces.push_back({b, e});

@@ -73,6 +73,31 @@ std::size_t encoded_bound(const WireFormat& w, std::int64_t pixels) {
   return static_cast<std::size_t>(pixels) * w.pixel_bytes() + sizeof(PieceHeader);
 }
 
+bool valid_header(const PieceHeader& h, Range x, const WireFormat& w) {
+  if (x.size() < 0) return false;
+  const auto n = static_cast<std::uint64_t>(x.size());
+  // Each term is at most n times a small constant once the first tests pass, so nothing wraps.
+  // A dense piece has no run words: BufferLayout and the payload's size count h.runs whatever
+  // h.dense says, so words in a dense header would push the payload past the buffer's end.
+  return h.pixels == n && h.active <= n && h.runs <= n && h.dense <= 1 &&
+         (h.dense ? h.runs == 0
+                  : h.run_bytes() + h.active * w.pixel_bytes() <= n * w.pixel_bytes());
+}
+
+bool valid_runs(const PieceHeader& h, const RunWord* runs, Range x) {
+  if (h.dense) return true;
+  std::uint64_t pos = 0, active = 0;
+  const auto n = static_cast<std::uint64_t>(x.size());
+  for (std::uint64_t i = 0; i < h.runs; ++i) {
+    RunWord run;
+    std::memcpy(&run, runs + i, sizeof run);
+    pos += std::uint64_t{run.skip} + run.count;
+    active += run.count;
+    if (pos > n) return false;
+  }
+  return active == h.active;
+}
+
 BufferLayout BufferLayout::of(const PieceHeader& h, const WireFormat& w) {
   auto up = [](std::size_t x) { return (x + 63) / 64 * 64; };
   BufferLayout l;
@@ -469,15 +494,24 @@ void walk(const PieceView& in, Range r, F&& f, G&& g) {
     if (!r.empty()) f(r.begin, r.size(), std::int64_t{0});
     return;
   }
+  // The run words come from a peer: a word that would leave the range, or (compacted) name more
+  // pixels than the piece carries, is cut there and ends the walk, so no access leaves the
+  // piece's buffers or the range whatever the words say (valid_runs tells such pieces apart).
   std::int64_t pos = r.begin, k = 0;
+  const auto carried = static_cast<std::int64_t>(std::min<std::uint64_t>(
+      in.h.active, static_cast<std::uint64_t>(std::max<std::int64_t>(r.size(), 0))));
   for (std::uint64_t i = 0; i < in.h.runs; ++i) {
     RunWord run;
     std::memcpy(&run, in.runs + i, sizeof run);
-    if (run.skip) g(pos, std::int64_t{run.skip});
-    pos += run.skip;
-    if (run.count) f(pos, std::int64_t{run.count}, in.in_place ? pos - r.begin : k);
-    pos += run.count;
-    k += run.count;
+    const std::int64_t skip = std::min<std::int64_t>(run.skip, r.end - pos);
+    if (skip) g(pos, skip);
+    pos += skip;
+    std::int64_t count = std::min<std::int64_t>(run.count, r.end - pos);
+    if (!in.in_place) count = std::min(count, carried - k);
+    if (count) f(pos, count, in.in_place ? pos - r.begin : k);
+    pos += count;
+    k += count;
+    if (skip != run.skip || count != run.count) break;
   }
   if (pos < r.end) g(pos, r.end - pos);
 }

@@ -143,6 +143,18 @@ struct PieceHeader {
 };
 static_assert(sizeof(PieceHeader) == 32);
 
+// Whether a header that came from a peer describes a piece of range x that a receive buffer of
+// encoded_bound(w, x.size()) + 128 bytes holds: as many pixels as the range, active pixels and run
+// words at most that many, dense 0 or 1, no run words when dense (the layout and the payload's
+// size count them either way), and a sparse payload no larger than the dense one. A
+// receiver checks this before it posts the payload's receive (a peer's header is untrusted).
+bool valid_header(const PieceHeader& h, Range x, const WireFormat& w);
+// Whether the run words of a sparse piece with a valid header stay inside range x and name
+// exactly h.active pixels. The walk that blends and decodes a piece never leaves the range or the
+// carried pixels whatever the words say (a piece whose words overrun is cut where they do), so
+// this only tells a corrupt piece from a good one.
+bool valid_runs(const PieceHeader& h, const RunWord* runs, Range x);
+
 // The bound of the encoding, which every piece obeys: payload <= n P (dense) and the smaller of
 // 4 R + a P and n P; with the header, at most n P + 32 bytes.
 std::size_t encoded_bound(const WireFormat& w, std::int64_t pixels);

@@ -320,6 +320,25 @@ TEST(Plan, ParseRejectsJunk) {
   EXPECT_THROW(parse_plan(""), Error);
 }
 
+// Inputs the plan fuzzer (tests/fuzz/fuzz_plan.cpp) found: each gave a standard-library exception
+// or a dangling pointer instead of numacomp::Error.
+TEST(Plan, ParseRejectsMalformedNumbers) {
+  const std::string head = "numacomp-plan 1\nranks 2\npixels 4\nk 2\norder 0 1\nvirtual 0 1\n";
+  const std::string rank0 = "rank 0 virtual 0 fold none -1 result 0 2\n";
+  // A group member that is not a number (std::stoi threw std::invalid_argument).
+  EXPECT_THROW(
+      parse_plan(head + rank0 + "  round 0 input 0 4 position 0 group 0 \x01 pieces 0 2 2 4\n"),
+      Error);
+  // One beyond int (std::stoi threw std::out_of_range; ints() wrapped it silently).
+  EXPECT_THROW(
+      parse_plan(head + rank0 + "  round 0 input 0 4 position 0 group 0 4294967297 pieces 0 2\n"),
+      Error);
+  EXPECT_THROW(parse_plan("numacomp-plan 1\nranks 2\nk 4294967298\n"), Error);
+  // A second ranks line reallocated the ranks a following round line was added to.
+  EXPECT_THROW(parse_plan(head + rank0 + "ranks 64\n  round 0 input 0 4 position 0 group 0 1\n"),
+               Error);
+}
+
 // validate() must not be vacuous: each corruption of a good plan is caught.
 TEST(Plan, ValidateCatchesCorruption) {
   const Plan good = make_plan(6, {3, 2}, random_order(6, 7), 21);

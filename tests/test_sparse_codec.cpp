@@ -541,5 +541,64 @@ TEST(SparseCodec, NamesParse) {
   EXPECT_EQ(to_string(Mode::depth), "depth");
 }
 
+// A peer's header and run words are untrusted (tests/fuzz/fuzz_piece.cpp found run words that
+// overran the piece's range, and blend and decode followed them out of the planes). valid_header
+// is the receiver's rule for headers; valid_runs tells corrupt words apart; and whatever the words
+// say, blending and decoding stay inside the range and the carried pixels.
+TEST(SparseCodec, UntrustedHeadersAndRuns) {
+  const WireFormat w =
+      WireFormat::of(Mode::z, ColorFormat::rgba32f, ColorFormat::rgba32f, true, DepthWire::f32);
+  const Range r{2, 6};  // four pixels of a six-pixel image, with two more as sentinels
+  const PieceHeader good{4, 2, 1, 0};
+  EXPECT_TRUE(valid_header(good, r, w));
+  EXPECT_TRUE(valid_header(PieceHeader::dense_of(4), r, w));
+  EXPECT_FALSE(valid_header(PieceHeader{5, 2, 1, 0}, r, w));  // not the range's size
+  EXPECT_FALSE(valid_header(PieceHeader{4, 5, 1, 0}, r, w));  // more active than pixels
+  EXPECT_FALSE(valid_header(PieceHeader{4, 2, 5, 0}, r, w));  // more words than pixels
+  EXPECT_FALSE(valid_header(PieceHeader{4, 2, 1, 2}, r, w));  // dense is 0 or 1
+  // Dense with run words: the layout would put the pixels after 16 bytes of words, beyond the
+  // buffer (the fuzzer's second finding).
+  EXPECT_FALSE(valid_header(PieceHeader{4, 4, 4, 1}, r, w));
+  EXPECT_LE(BufferLayout::of(PieceHeader::dense_of(4), w).end, encoded_bound(w, 4) + 128);
+  EXPECT_FALSE(valid_header(PieceHeader{4, 4, 4, 0}, r, w));  // sparse larger than dense
+  EXPECT_FALSE(valid_header(PieceHeader{4, ~0ull, 1, 0}, r, w));
+
+  // One word {skip 3, count 2}: the second pixel would land beyond the range.
+  const RunWord over[1] = {{3, 2}};
+  const RunWord fits[1] = {{1, 2}};
+  EXPECT_FALSE(valid_runs(good, over, r));
+  EXPECT_TRUE(valid_runs(good, fits, r));
+  EXPECT_FALSE(valid_runs(PieceHeader{4, 1, 1, 0}, fits, r));  // names more than `active`
+
+  std::vector<float> zin = {0.25f, 0.5f};
+  std::vector<Rgba32f> cin = {{1, 0, 0, 1}, {0, 1, 0, 1}};
+  const PieceView v{good, over, reinterpret_cast<const std::byte*>(cin.data()),
+                    reinterpret_cast<const std::byte*>(zin.data())};
+  const Rgba32f sentinel{7, 7, 7, 7};
+  std::vector<Rgba32f> color(8, sentinel);
+  std::vector<float> depth(8, 9.0f);
+  const Planes acc{reinterpret_cast<std::byte*>(color.data()), depth.data()};
+  ValidMask valid;
+  valid.reset(8);
+  EXPECT_EQ(blend_piece(w, v, acc, valid, r, true), 1);  // the word is cut at the range's end
+  EXPECT_EQ(depth[5], 0.25f);
+  EXPECT_EQ(depth[6], 9.0f);
+  EXPECT_EQ(color[6].r, 7.0f);
+
+  Image out(ImageDesc{8, 1, ColorFormat::rgba32f, true});
+  out.set_depth(6, 3.0f);
+  decode_piece(w, DepthCodec{}, v, r, out.view(), {}, true);
+  EXPECT_EQ(out.depth(5), 0.25f);
+  EXPECT_EQ(out.depth(6), 3.0f);  // untouched beyond the range
+
+  // Compacted pieces: words naming more pixels than the piece carries stop at what it carries.
+  const RunWord many[2] = {{0, 1}, {0, 3}};
+  const PieceView v2{PieceHeader{4, 2, 2, 0}, many, reinterpret_cast<const std::byte*>(cin.data()),
+                     reinterpret_cast<const std::byte*>(zin.data())};
+  EXPECT_FALSE(valid_runs(v2.h, many, r));
+  valid.reset(8);
+  EXPECT_EQ(blend_piece(w, v2, acc, valid, r, true), 2);
+}
+
 }  // namespace
 }  // namespace numacomp

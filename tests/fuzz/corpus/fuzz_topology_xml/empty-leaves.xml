@@ -1,0 +1,69 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!DOCTYPE topology SYSTEM "hwloc2.dtd">
+<topology version="2.0">
+  <object type="Machine" os_index="0" cpuset="0x0000000f" complete_cpuset="0x0000000f" allowed_cpuset="0x0000000f" nodeset="0x00000001" complete_nodeset="0x00000001" allowed_nodeset="0x00000001" gp_index="1">
+    <info name="HostName" value="sparse"/>
+    <object type="Package" os_index="0" cpuset="0x0000000f" complete_cpuset="0x0000000f" nodeset="0x00000001" complete_nodeset="0x00000001" gp_index="2">
+      <object type="NUMANode" os_index="0" cpuset="0x0000000f" complete_cpuset="0x0000000f" nodeset="0x00000001" complete_nodeset="0x00000001" gp_index="3" local_memory="17179869184"/>
+      <object type="Core" os_index="0" cpuset="0x00000001" complete_cpuset="0x00000001" nodeset="0x00000001" complete_nodeset="0x00000001" gp_index="4">
+        <object type="PU" os_index="0" cpuset="0x00000001" complete_cpuset="0x00000001" nodeset="0x00000001" complete_nodeset="0x00000001" gp_index="5"/>
+      </object>
+      <object type="Core" os_index="1" cpuset="0x00000002" complete_cpuset="0x00000002" nodeset="0x00000001" complete_nodeset="0x00000001" gp_index="6">
+        <object type="PU" os_index="1" cpuset="0x00000002" complete_cpuset="0x00000002" nodeset="0x00000001" complete_nodeset="0x00000001" gp_index="7"/>
+      </object>
+      <object type="Core" os_index="2" cpuset="0x00000004" complete_cpuset="0x00000004" nodeset="0x00000001" complete_nodeset="0x00000001" gp_index="8">
+        <object type="PU" os_index="2" cpuset="0x00000004" complete_cpuset="0x00000004" nodeset="0x00000001" complete_nodeset="0x00000001" gp_index="9"/>
+      </object>
+      <object type="Core" os_index="3" cpuset="0x00000008" complete_cpuset="0x00000008" nodeset="0x00000001" complete_nodeset="0x00000001" gp_index="10">
+        <object type="PU" os_index="3" cpuset="0x00000008" complete_cpuset="0x00000008" nodeset="0x00000001" complete_nodeset="0x00000001" gp_index="11"/>
+      </object>
+      <object type="Bridge" gp_index="32" bridge_type="0-1" depth="0" bridge_pci="0000:[00-0f]">
+        <object type="Bridge" gp_index="23" bridge_type="1-1" depth="1" bridge_pci="0000:[01-09]" pci_busid="0000:00:01.0" pci_type="0604 [8086:3408] [0000:0000] 00" pci_link_speed="8.000000">
+          <object type="Bridge" gp_index="22" bridge_type="1-1" depth="2" bridge_pci="0000:[02-09]" pci_busid="0000:01:00.0" pci_type="0604 [10b5:8647] [0000:0000] 00" pci_link_speed="8.000000">
+            <object type="Bridge" gp_index="17" bridge_type="1-1" depth="3" bridge_pci="0000:[03-06]" pci_busid="0000:02:08.0" pci_type="0604 [10b5:8647] [0000:0000] 00" pci_link_speed="8.000000">
+              <object type="Bridge" gp_index="16" bridge_type="1-1" depth="4" bridge_pci="0000:[04-06]" pci_busid="0000:03:00.0" pci_type="0604 [10b5:8647] [0000:0000] 00" pci_link_speed="8.000000">
+                <object type="Bridge" gp_index="13" bridge_type="1-1" depth="5" bridge_pci="0000:[05-05]" pci_busid="0000:04:08.0" pci_type="0604 [10b5:8647] [0000:0000] 00" pci_link_speed="8.000000">
+                  <object type="PCIDev" gp_index="12" pci_busid="0000:05:00.0" pci_type="0300 [10de:06c0] [10de:075f] a1" pci_link_speed="8.000000">
+                    <info name="PCIDevice" value="GeForce GTX 480"/>
+                  </object>
+                </object>
+                <object type="Bridge" gp_index="15" bridge_type="1-1" depth="5" bridge_pci="0000:[06-06]" pci_busid="0000:04:09.0" pci_type="0604 [10b5:8647] [0000:0000] 00" pci_link_speed="8.000000">
+                  <object type="PCIDev" gp_index="14" pci_busid="0000:06:00.0" pci_type="0300 [10de:06c0] [10de:075f] a1" pci_link_speed="8.000000">
+                    <info name="PCIDevice" value="GeForce GTX 480"/>
+                  </object>
+                </object>
+              </object>
+            </object>
+            <object type="Bridge" gp_index="21" bridge_type="1-1" depth="3" bridge_pci="0000:[07-09]" pci_busid="0000:02:09.0" pci_type="0604 [10b5:8647] [0000:0000] 00" pci_link_speed="8.000000">
+              <object type="Bridge" gp_index="20" bridge_type="1-1" depth="4" bridge_pci="0000:[08-09]" pci_busid="0000:07:00.0" pci_type="0604 [10b5:8647] [0000:0000] 00" pci_link_speed="8.000000">
+                <object type="Bridge" gp_index="19" bridge_type="1-1" depth="5" bridge_pci="0000:[09-09]" pci_busid="0000:08:08.0" pci_type="0604 [10b5:8647] [0000:0000] 00" pci_link_speed="8.000000">
+                  <object type="PCIDev" gp_index="18" pci_busid="0000:09:00.0" pci_type="0300 [10de:06c0] [10de:075f] a1" pci_link_speed="8.000000">
+                    <info name="PCIDevice" value="GeForce GTX 480"/>
+                  </object>
+                </object>
+              </object>
+            </object>
+          </object>
+        </object>
+        <object type="Bridge" gp_index="31" bridge_type="1-1" depth="1" bridge_pci="0000:[0a-0f]" pci_busid="0000:00:02.0" pci_type="0604 [8086:3408] [0000:0000] 00" pci_link_speed="8.000000">
+          <object type="Bridge" gp_index="30" bridge_type="1-1" depth="2" bridge_pci="0000:[0b-0f]" pci_busid="0000:0a:00.0" pci_type="0604 [10b5:8647] [0000:0000] 00" pci_link_speed="8.000000">
+            <object type="Bridge" gp_index="29" bridge_type="1-1" depth="3" bridge_pci="0000:[0c-0f]" pci_busid="0000:0b:08.0" pci_type="0604 [10b5:8647] [0000:0000] 00" pci_link_speed="8.000000">
+              <object type="Bridge" gp_index="28" bridge_type="1-1" depth="4" bridge_pci="0000:[0d-0f]" pci_busid="0000:0c:00.0" pci_type="0604 [10b5:8647] [0000:0000] 00" pci_link_speed="8.000000">
+                <object type="Bridge" gp_index="25" bridge_type="1-1" depth="5" bridge_pci="0000:[0e-0e]" pci_busid="0000:0d:08.0" pci_type="0604 [10b5:8647] [0000:0000] 00" pci_link_speed="8.000000">
+                  <object type="PCIDev" gp_index="24" pci_busid="0000:0e:00.0" pci_type="0300 [10de:06c0] [10de:075f] a1" pci_link_speed="8.000000">
+                    <info name="PCIDevice" value="GeForce GTX 480"/>
+                  </object>
+                </object>
+                <object type="Bridge" gp_index="27" bridge_type="1-1" depth="5" bridge_pci="0000:[0f-0f]" pci_busid="0000:0d:09.0" pci_type="0604 [10b5:8647] [0000:0000] 00" pci_link_speed="8.000000">
+                  <object type="PCIDev" gp_index="26" pci_busid="0000:0f:00.0" pci_type="0300 [10de:06c0] [10de:075f] a1" pci_link_speed="8.000000">
+                    <info name="PCIDevice" value="GeForce GTX 480"/>
+                  </object>
+                </object>
+              </object>
+            </object>
+          </object>
+        </object>
+      </object>
+    </object>
+  </object>
+</topology>
