@@ -6,7 +6,11 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <fstream>
+#include <limits>
 #include <map>
+#include <sstream>
+#include <string_view>
 
 #include "runtime/error.hpp"
 #include "runtime/topology.hpp"
@@ -237,6 +241,35 @@ Topology load(Hwloc& h, const std::string& source, bool xml) {
   return Converter(h.t).run();
 }
 
+// hwloc's XML reader (2.9) trusts that an object with a cpuset or nodeset also has the matching
+// complete_cpuset or complete_nodeset: without it, inserting the object compares a null bitmap and
+// crashes. Such a document is refused here, before hwloc sees it. `tag` is one element's text.
+void check_object_sets(std::string_view tag, const std::string& source) {
+  auto has = [&](std::string_view attr) {
+    for (std::size_t at = tag.find(attr); at != std::string_view::npos; at = tag.find(attr, at + 1))
+      if (at > 0 &&
+          (tag[at - 1] == ' ' || tag[at - 1] == '\t' || tag[at - 1] == '\n' || tag[at - 1] == '\r'))
+        return true;
+    return false;
+  };
+  for (const char* set : {"cpuset", "nodeset"}) {
+    const std::string plain = std::string(set) + "=";
+    const std::string complete = "complete_" + plain;
+    if (has(plain) && !has(complete))
+      throw Error("cannot read hwloc XML topology " + source + ": an object has a " + set +
+                  " but no complete_" + set + " (not a valid hwloc XML topology)");
+  }
+}
+
+void check_xml(std::string_view xml, const std::string& source) {
+  for (std::size_t at = xml.find("<object"); at != std::string_view::npos;
+       at = xml.find("<object", at + 1)) {
+    const std::size_t end = xml.find('>', at);
+    check_object_sets(xml.substr(at, end == std::string_view::npos ? xml.size() - at : end - at),
+                      source);
+  }
+}
+
 }  // namespace
 
 Topology load_machine_hwloc() {
@@ -248,6 +281,14 @@ Topology load_machine_xml(const std::string& path) {
   Hwloc h;
   // hwloc_topology_set_xml fails for unreadable or malformed files; if we ignored that, load()
   // would silently read this machine instead.
+  {
+    std::ifstream in(path, std::ios::binary);
+    if (in) {
+      std::ostringstream text;
+      text << in.rdbuf();
+      check_xml(text.str(), "'" + path + "'");
+    }
+  }
   errno = 0;
   if (hwloc_topology_set_xml(h.t, path.c_str()) != 0) {
     const int e = errno;
@@ -261,6 +302,9 @@ Topology load_machine_xml(const std::string& path) {
 
 Topology load_machine_xml_text(std::string_view xml) {
   Hwloc h;
+  if (xml.size() >= static_cast<std::size_t>(std::numeric_limits<int>::max()))
+    throw Error("cannot read hwloc XML topology from memory: the document is too large");
+  check_xml(xml, "from memory");
   std::string buf(xml);
   errno = 0;
   if (hwloc_topology_set_xmlbuffer(h.t, buf.c_str(), static_cast<int>(buf.size()) + 1) != 0) {

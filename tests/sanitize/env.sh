@@ -10,6 +10,11 @@ case "$1" in
     export ASAN_OPTIONS="detect_odr_violation=0:detect_leaks=1:abort_on_error=0:exitcode=1"
     export LSAN_OPTIONS="suppressions=$dir/lsan.supp:print_suppressions=0"
     export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
+    # hwloc reads XML through a plugin built on libxml2 and unloads it when done, after which
+    # LeakSanitizer can name neither of them in a report, so libxml2's allocations that live as
+    # long as the process cannot be suppressed by name. hwloc's own XML reader reads the same
+    # documents and leaves nothing behind.
+    export HWLOC_LIBXML_IMPORT=0
     ;;
   thread)
     export TSAN_OPTIONS="suppressions=$dir/tsan.supp:halt_on_error=1:second_deadlock_stack=1"
