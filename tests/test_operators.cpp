@@ -236,6 +236,8 @@ TEST(BlendOver, MatchesScalarAndAllowsAliasing) {
       blend_over(fmt, into_front.view().color(), b.view().color(), into_front.view().color(), n);
       blend_over(fmt, f.view().color(), into_back.view().color(), into_back.view().color(), n);
       const std::size_t bytes = out.desc().color_bytes();
+      // memcmp may not be given the null pointers of empty images, even for 0 bytes.
+      if (bytes == 0) continue;
       EXPECT_EQ(std::memcmp(into_front.view().color(), out.view().color(), bytes), 0)
           << "out = front";
       EXPECT_EQ(std::memcmp(into_back.view().color(), out.view().color(), bytes), 0)

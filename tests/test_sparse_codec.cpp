@@ -163,7 +163,9 @@ TEST(SparseCodec, EncodedPiecesBlendLikeDenseOnesAndObeyTheBound) {
     blend_piece(w, v_s, acc_s.planes(), as, r, front);
     blend_piece(w, v_d, acc_d.planes(), ad, r, front);
     EXPECT_TRUE(acc_s.color == acc_d.color) << "colour differs";
-    EXPECT_EQ(std::memcmp(acc_s.depth.data(), acc_d.depth.data(), acc_s.depth.size() * 4), 0)
+    // Bit for bit; memcmp may not be given an empty vector's null pointer, even for 0 bytes.
+    EXPECT_TRUE(acc_s.depth.empty() ||
+                std::memcmp(acc_s.depth.data(), acc_d.depth.data(), acc_s.depth.size() * 4) == 0)
         << "depth differs";
   });
 }
