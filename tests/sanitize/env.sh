@@ -7,7 +7,12 @@ case "$1" in
     # twice (the same object file linked into libmpi and a component), which is Open MPI's and
     # harmless. abort_on_error=0 and the exit code 1 keep an ASan report a test failure rather
     # than a core dump.
-    export ASAN_OPTIONS="detect_odr_violation=0:detect_leaks=1:abort_on_error=0:exitcode=1"
+    # fast_unwind_on_malloc=0: Open MPI and libgomp have no frame pointers, and the suppressions
+    # below need whole stacks to see that an allocation was made inside them.
+    export ASAN_OPTIONS="detect_odr_violation=0:detect_leaks=1:abort_on_error=0:exitcode=1:fast_unwind_on_malloc=0"
+    # Open MPI unloads its components at MPI_Finalize; LeakSanitizer could then name no frame of
+    # theirs and no suppression could match. Kept loaded, they are named (mca_*).
+    export OMPI_MCA_mca_base_component_disable_dlclose=1
     export LSAN_OPTIONS="suppressions=$dir/lsan.supp:print_suppressions=0"
     export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
     # hwloc reads XML through a plugin built on libxml2 and unloads it when done, after which
