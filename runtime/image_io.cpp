@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
+#include <fstream>
 #include <functional>
 #include <limits>
 #include <string>
@@ -21,6 +22,7 @@
 #if NUMACOMP_HAVE_OPENEXR
 #include <Imath/half.h>
 #include <OpenEXR/ImfChannelList.h>
+#include <OpenEXR/ImfCompression.h>
 #include <OpenEXR/ImfFrameBuffer.h>
 #include <OpenEXR/ImfHeader.h>
 #include <OpenEXR/ImfInputFile.h>
@@ -61,6 +63,155 @@ void check_writable_image(const std::string& path, const ConstImageView& image) 
     throw Error("cannot write " + path + ": the image view has no pixel memory");
 }
 
+#if NUMACOMP_HAVE_OPENEXR
+
+constexpr std::int64_t kMaxExrPixels = std::int64_t{1} << 30;
+// A display window this large (8K UHD, 7680 x 4320, fits) is read from any file: the display
+// window is only a size, which a partial image of a small data window has to state too.
+constexpr std::int64_t kFreeDisplayPixels = std::int64_t{1} << 25;
+
+// The most a file's pixel data can shrink under its compression, bytes of pixels per byte of
+// file: none 1; RLE 64 (two bytes code a run of at most 128); ZIP and ZIPS 1032 (deflate's
+// limit); PXR24 1376 (deflate after narrowing 32-bit floats to 24 bits); B44 and B44A 11 (a
+// uniform 4x4 block of halves in 3 bytes). PIZ and DWA can do better on a uniform picture:
+// numacomp reads those up to 4096:1.
+// `c` is the header's byte as it is, which need not name a compression OpenEXR knows.
+std::uint64_t max_compression_ratio(int c) {
+  switch (c) {
+    case Imf::NO_COMPRESSION:
+      return 1;
+    case Imf::RLE_COMPRESSION:
+      return 64;
+    case Imf::ZIPS_COMPRESSION:
+    case Imf::ZIP_COMPRESSION:
+      return 1032;
+    case Imf::PXR24_COMPRESSION:
+      return 1376;
+    case Imf::B44_COMPRESSION:
+    case Imf::B44A_COMPRESSION:
+      return 11;
+    default:
+      return 4096;
+  }
+}
+
+// Refuses an EXR whose windows ask for more memory than a file of `file_bytes` can justify, before
+// anything of that size is allocated: the data window's pixels as the file stores them
+// (`pixel_bytes`, the bytes of its full-resolution channels, at least 1 per pixel) must fit in the
+// file's size times its compression's largest ratio, and the display window must be no larger
+// than that either, or than kFreeDisplayPixels.
+void check_exr_size(int compression, std::uint64_t pixel_bytes, std::uint64_t file_bytes,
+                    std::int64_t display, std::int64_t data) {
+  pixel_bytes = std::max<std::uint64_t>(pixel_bytes, 1);
+  const std::uint64_t justified = file_bytes * max_compression_ratio(compression) / pixel_bytes;
+  if (static_cast<std::uint64_t>(data) > justified)
+    throw Error("the data window (" + std::to_string(data) + " pixels) is larger than a " +
+                std::to_string(file_bytes) + "-byte file can hold");
+  if (display > kFreeDisplayPixels && static_cast<std::uint64_t>(display) > justified)
+    throw Error("the display window (" + std::to_string(display) + " pixels) is larger than a " +
+                std::to_string(file_bytes) + "-byte file can justify");
+}
+
+// A window's sides as 64-bit numbers, refused when either side or the area is not in
+// (0, kMaxExrPixels]. Each side first: a side spans up to 2^32 pixels, so the product of two could
+// wrap.
+std::int64_t window_pixels(const char* what, std::int64_t min_x, std::int64_t min_y,
+                           std::int64_t max_x, std::int64_t max_y) {
+  const std::int64_t w = max_x - min_x + 1, h = max_y - min_y + 1;
+  if (w <= 0 || h <= 0 || w > kMaxExrPixels || h > kMaxExrPixels || w * h > kMaxExrPixels)
+    throw Error(std::string("unsupported ") + what + " window " + std::to_string(w) + "x" +
+                std::to_string(h));
+  return w * h;
+}
+
+// Reads the header of an EXR file before OpenEXR does, which allocates what the header asks for
+// (an attribute of any declared size, tables as long as the data window is high) before the caller
+// can look at it. Refuses an attribute that declares more bytes than the file has left, and
+// windows, compression and channels that fail check_exr_size. A file that is not EXR at all is
+// left to OpenEXR, which says so.
+void prescan_exr(const std::string& path, std::uint64_t file_bytes) {
+  std::ifstream in(path, std::ios::binary);
+  auto get = [&](void* p, std::size_t n) {
+    if (!in.read(static_cast<char*>(p), static_cast<std::streamsize>(n)))
+      throw Error("the header is cut short");
+  };
+  auto u32 = [&] {
+    unsigned char b[4];
+    get(b, 4);
+    return std::uint32_t{b[0]} | std::uint32_t{b[1]} << 8 | std::uint32_t{b[2]} << 16 |
+           std::uint32_t{b[3]} << 24;
+  };
+  auto i32 = [&] { return static_cast<std::int32_t>(u32()); };
+  auto str = [&] {
+    std::string s;
+    for (char c; in.get(c) && c != '\0';)
+      if (s.size() < 256) s += c;
+    if (!in) throw Error("the header is cut short");
+    return s;
+  };
+  unsigned char magic[4];
+  if (!in.read(reinterpret_cast<char*>(magic), 4) || magic[0] != 0x76 || magic[1] != 0x2f ||
+      magic[2] != 0x31 || magic[3] != 0x01)
+    return;
+  const std::uint32_t version = u32();
+  const bool multipart = version & 0x1000;
+  bool have_display = false, have_data = false, have_compression = false;
+  std::int64_t display[4] = {}, data[4] = {};
+  int compression = Imf::NO_COMPRESSION;
+  std::uint64_t pixel_bytes = 0;
+  for (int part = 0;; ++part) {
+    for (;;) {
+      const std::string name = str();
+      if (name.empty()) break;
+      const std::string type = str();
+      const std::int32_t size = i32();
+      const auto at = static_cast<std::uint64_t>(in.tellg());
+      if (size < 0 || static_cast<std::uint64_t>(size) > file_bytes - std::min(at, file_bytes))
+        throw Error("attribute " + name + " declares " + std::to_string(size) +
+                    " bytes, more than the file holds");
+      if (part == 0 && type == "box2i" && size == 16 &&
+          (name == "displayWindow" || name == "dataWindow")) {
+        std::int64_t* box = name == "dataWindow" ? data : display;
+        for (int i = 0; i < 4; ++i) box[i] = i32();
+        (name == "dataWindow" ? have_data : have_display) = true;
+      } else if (part == 0 && name == "compression" && size == 1) {
+        compression = in.get();
+        have_compression = true;
+      } else if (type == "chlist") {
+        // OpenEXR reads a channel list to its empty name, whatever the attribute's size says, so
+        // the next attribute starts there: name, then pixel type, pLinear + 3 reserved bytes, x
+        // and y sampling.
+        for (;;) {
+          if (str().empty()) break;
+          const std::int32_t t = i32();
+          u32();
+          const std::int32_t xs = i32(), ys = i32();
+          if (part == 0 && xs == 1 && ys == 1) pixel_bytes += t == 1 ? 2 : 4;  // 1 is HALF
+        }
+      } else if (type == "preview") {
+        // OpenEXR allocates width x height RGBA8 pixels for a preview before reading them.
+        const std::uint64_t w = u32(), h = u32();
+        if (w != 0 && h > file_bytes / 4 / w)
+          throw Error("the preview image is larger than the file");
+        in.seekg(static_cast<std::streamoff>(w * h * 4), std::ios::cur);
+      } else {
+        in.seekg(size, std::ios::cur);
+      }
+      if (!in) throw Error("the header is cut short");
+    }
+    if (!multipart) break;
+    if (in.peek() == 0) break;  // an empty header ends a multi-part file's list
+    if (!in) throw Error("the header is cut short");
+  }
+  if (!have_display || !have_data || !have_compression) return;  // OpenEXR refuses it
+  const std::int64_t display_px =
+      window_pixels("display", display[0], display[1], display[2], display[3]);
+  const std::int64_t data_px = window_pixels("data", data[0], data[1], data[2], data[3]);
+  check_exr_size(compression, pixel_bytes, file_bytes, display_px, data_px);
+}
+
+#endif
+
 }  // namespace
 
 void write_file_atomically(const std::string& path,
@@ -90,6 +241,7 @@ ExrFile read_exr(const std::string& path) {
   std::error_code ec;
   if (!fs::exists(path, ec)) throw Error("cannot read " + path + ": no such file");
   try {
+    prescan_exr(path, static_cast<std::uint64_t>(fs::file_size(path)));
     Imf::InputFile file(path.c_str());
     const Imf::Header& header = file.header();
     const Imath::Box2i display = header.displayWindow();
@@ -98,13 +250,10 @@ ExrFile read_exr(const std::string& path) {
     const std::int64_t height = std::int64_t{display.max.y} - display.min.y + 1;
     const std::int64_t dw = std::int64_t{data.max.x} - data.min.x + 1;
     const std::int64_t dh = std::int64_t{data.max.y} - data.min.y + 1;
-    // OpenEXR accepts any window; bound both so a corrupt header cannot ask for terabytes.
-    constexpr std::int64_t kMaxPixels = std::int64_t{1} << 30;
-    if (width <= 0 || height <= 0 || width * height > kMaxPixels)
-      throw Error("unsupported display window " + std::to_string(width) + "x" +
-                  std::to_string(height));
-    if (dw <= 0 || dh <= 0 || dw * dh > kMaxPixels)
-      throw Error("unsupported data window " + std::to_string(dw) + "x" + std::to_string(dh));
+    // OpenEXR accepts any window; bound both so a corrupt header cannot ask for terabytes (the
+    // same checks as prescan_exr's, on what OpenEXR read).
+    window_pixels("display", display.min.x, display.min.y, display.max.x, display.max.y);
+    window_pixels("data", data.min.x, data.min.y, data.max.x, data.max.y);
 
     const Imf::ChannelList& channels = header.channels();
     for (auto it = channels.begin(); it != channels.end(); ++it) {
