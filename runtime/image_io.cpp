@@ -124,6 +124,40 @@ std::int64_t window_pixels(const char* what, std::int64_t min_x, std::int64_t mi
   return w * h;
 }
 
+// The bytes OpenEXR reads for an attribute of a fixed-size type, whatever size the attribute
+// declares (it reads the type's value and goes on from there); 0 for the types whose declared
+// size it follows (string, stringvector, floatvector, unknown types) or that it reads its own way
+// (chlist, preview).
+int fixed_size(const std::string& type) {
+  static const std::pair<const char*, int> sizes[] = {{"box2i", 16},
+                                                      {"box2f", 16},
+                                                      {"compression", 1},
+                                                      {"envmap", 1},
+                                                      {"lineOrder", 1},
+                                                      {"deepImageState", 1},
+                                                      {"chromaticities", 32},
+                                                      {"double", 8},
+                                                      {"float", 4},
+                                                      {"int", 4},
+                                                      {"keycode", 28},
+                                                      {"m33f", 36},
+                                                      {"m33d", 72},
+                                                      {"m44f", 64},
+                                                      {"m44d", 128},
+                                                      {"rational", 8},
+                                                      {"tiledesc", 9},
+                                                      {"timecode", 8},
+                                                      {"v2i", 8},
+                                                      {"v2f", 8},
+                                                      {"v2d", 16},
+                                                      {"v3i", 12},
+                                                      {"v3f", 12},
+                                                      {"v3d", 24}};
+  for (const auto& [name, n] : sizes)
+    if (type == name) return n;
+  return 0;
+}
+
 // Reads the header of an EXR file before OpenEXR does, which allocates what the header asks for
 // (an attribute of any declared size, tables as long as the data window is high) before the caller
 // can look at it. Refuses an attribute that declares more bytes than the file has left, and
@@ -169,12 +203,11 @@ void prescan_exr(const std::string& path, std::uint64_t file_bytes) {
       if (size < 0 || static_cast<std::uint64_t>(size) > file_bytes - std::min(at, file_bytes))
         throw Error("attribute " + name + " declares " + std::to_string(size) +
                     " bytes, more than the file holds");
-      if (part == 0 && type == "box2i" && size == 16 &&
-          (name == "displayWindow" || name == "dataWindow")) {
+      if (part == 0 && type == "box2i" && (name == "displayWindow" || name == "dataWindow")) {
         std::int64_t* box = name == "dataWindow" ? data : display;
         for (int i = 0; i < 4; ++i) box[i] = i32();
         (name == "dataWindow" ? have_data : have_display) = true;
-      } else if (part == 0 && name == "compression" && size == 1) {
+      } else if (part == 0 && type == "compression" && name == "compression") {
         compression = in.get();
         have_compression = true;
       } else if (type == "chlist") {
@@ -194,6 +227,8 @@ void prescan_exr(const std::string& path, std::uint64_t file_bytes) {
         if (w != 0 && h > file_bytes / 4 / w)
           throw Error("the preview image is larger than the file");
         in.seekg(static_cast<std::streamoff>(w * h * 4), std::ios::cur);
+      } else if (const int n = fixed_size(type); n > 0) {
+        in.seekg(n, std::ios::cur);
       } else {
         in.seekg(size, std::ios::cur);
       }

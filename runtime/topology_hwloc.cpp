@@ -19,6 +19,16 @@ namespace numacomp {
 
 namespace {
 
+// A bridge's upstream type as a plain number. hwloc's XML reader stores whatever number the
+// document's bridge_type says, and reading a value the enum does not name through the enum type
+// is undefined behaviour.
+int upstream_type(hwloc_obj_t bridge) {
+  int v = 0;
+  static_assert(sizeof bridge->attr->bridge.upstream_type == sizeof v);
+  std::memcpy(&v, &bridge->attr->bridge.upstream_type, sizeof v);
+  return v;
+}
+
 // Owns an hwloc topology; the destructor runs on every error path.
 struct Hwloc {
   hwloc_topology_t t = nullptr;
@@ -74,7 +84,7 @@ class Converter {
       numa_node_[n->os_index] = id;
     }
     for (hwloc_obj_t b = nullptr; (b = hwloc_get_next_bridge(topo_, b));) {
-      if (b->attr->bridge.upstream_type != HWLOC_OBJ_BRIDGE_HOST) continue;
+      if (upstream_type(b) != HWLOC_OBJ_BRIDGE_HOST) continue;
       // A host bridge belongs where its locality does: one NUMA node, else its package, else the
       // whole host (e.g. an I/O hub shared by both sockets).
       hwloc_obj_t local = hwloc_get_non_io_ancestor_obj(topo_, b);
@@ -119,7 +129,7 @@ class Converter {
   // bridge_depth: PCI-to-PCI bridges from the host bridge down to `obj` (0 for the host bridge).
   void pci_children(hwloc_obj_t obj, int graph_parent, int bridge_depth) {
     for (hwloc_obj_t c = obj->io_first_child; c; c = c->next_sibling) {
-      if (c->type == HWLOC_OBJ_BRIDGE && c->attr->bridge.upstream_type == HWLOC_OBJ_BRIDGE_PCI) {
+      if (c->type == HWLOC_OBJ_BRIDGE && upstream_type(c) == HWLOC_OBJ_BRIDGE_PCI) {
         const int d = bridge_depth + 1;
         if (d >= 2 && d % 2 == 0) {
           // A switch upstream port: one switch node; its downstream ports (odd depths) fold in.
