@@ -47,6 +47,12 @@ bool active_at(Pattern p, std::int64_t i, std::uint64_t seed) {
   return false;
 }
 
+// memcmp that may be given the null pointers of empty vectors (memcmp itself may not, even for 0
+// bytes).
+bool same_bytes(const void* a, const void* b, std::size_t n) {
+  return n == 0 || std::memcmp(a, b, n) == 0;
+}
+
 // A working image (planes owned by vectors) with the given pattern of active pixels, already in
 // canonical form, as load_pixels leaves it.
 struct Work {
@@ -163,9 +169,7 @@ TEST(SparseCodec, EncodedPiecesBlendLikeDenseOnesAndObeyTheBound) {
     blend_piece(w, v_s, acc_s.planes(), as, r, front);
     blend_piece(w, v_d, acc_d.planes(), ad, r, front);
     EXPECT_TRUE(acc_s.color == acc_d.color) << "colour differs";
-    // Bit for bit; memcmp may not be given an empty vector's null pointer, even for 0 bytes.
-    EXPECT_TRUE(acc_s.depth.empty() ||
-                std::memcmp(acc_s.depth.data(), acc_d.depth.data(), acc_s.depth.size() * 4) == 0)
+    EXPECT_TRUE(same_bytes(acc_s.depth.data(), acc_d.depth.data(), acc_s.depth.size() * 4))
         << "depth differs";
   });
 }
@@ -192,11 +196,11 @@ TEST(SparseCodec, PiecesReadInPlaceBlendAndDecodeLikeCompactedOnes) {
     const PieceHeader hp =
         encode_piece(w, sender_p.planes(), vp, r, runs_p.data() + r.begin, Encoding::sparse, true);
     EXPECT_EQ(std::memcmp(&hc, &hp, sizeof hc), 0) << "headers differ";
-    EXPECT_EQ(std::memcmp(runs_c.data(), runs_p.data(), hc.run_bytes()), 0);
+    EXPECT_TRUE(same_bytes(runs_c.data(), runs_p.data(), hc.run_bytes()));
     if (w.identity() && !hp.dense) {
       EXPECT_TRUE(sender_p.color == original.color) << "colour moved";
-      EXPECT_EQ(
-          std::memcmp(sender_p.depth.data(), original.depth.data(), original.depth.size() * 4), 0)
+      EXPECT_TRUE(
+          same_bytes(sender_p.depth.data(), original.depth.data(), original.depth.size() * 4))
           << "depth moved";
     }
     const PieceView v_c = piece_at(w, hc, sender_c.planes(), r, runs_c.data() + r.begin);
@@ -205,7 +209,7 @@ TEST(SparseCodec, PiecesReadInPlaceBlendAndDecodeLikeCompactedOnes) {
     blend_piece(w, v_c, acc_c.planes(), ac, r, front);
     blend_piece(w, v_p, acc_p.planes(), ap, r, front);
     EXPECT_TRUE(acc_c.color == acc_p.color) << "colour differs";
-    EXPECT_EQ(std::memcmp(acc_c.depth.data(), acc_p.depth.data(), acc_c.depth.size() * 4), 0)
+    EXPECT_TRUE(same_bytes(acc_c.depth.data(), acc_p.depth.data(), acc_c.depth.size() * 4))
         << "depth differs";
     const ImageDesc od{width, height, ColorFormat::rgba32f, true};
     Image out_c(od), out_p(od);
@@ -287,8 +291,8 @@ TEST(SparseCodec, LongRunsAndGapsSplitIntoWords) {
   test::fill_bytes(out.view(), 0x5a);
   decode_piece(w, DepthCodec{}, piece_at(w, h, s.planes(), {0, n}, runs.data()), {0, n}, out.view(),
                {}, true);
-  EXPECT_EQ(std::memcmp(out.view().color(), orig.color.data(), orig.color.size()), 0);
-  EXPECT_EQ(std::memcmp(out.view().depth(), orig.depth.data(), orig.depth.size() * 4), 0);
+  EXPECT_TRUE(same_bytes(out.view().color(), orig.color.data(), orig.color.size()));
+  EXPECT_TRUE(same_bytes(out.view().depth(), orig.depth.data(), orig.depth.size() * 4));
 }
 
 // Skipping is exact: x over empty == x and empty over x == x bit for bit, and the depth test
@@ -527,7 +531,7 @@ TEST(SparseCodec, TypedConversionsMatchConvert) {
       Image want(ImageDesc{n, 1, to, false}), got(ImageDesc{n, 1, to, false});
       convert(src->view(), want.view());
       convert_colors(src->desc().color, src->view().color(), to, got.view().color(), n);
-      EXPECT_EQ(std::memcmp(want.view().color(), got.view().color(), want.desc().color_bytes()), 0)
+      EXPECT_TRUE(same_bytes(want.view().color(), got.view().color(), want.desc().color_bytes()))
           << to_string(src->desc().color) << " -> " << to_string(to);
     }
 }
