@@ -2,6 +2,7 @@
 #include <hwloc.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -251,23 +252,52 @@ Topology load(Hwloc& h, const std::string& source, bool xml) {
   return Converter(h.t).run();
 }
 
-// hwloc's XML reader (2.9) trusts that an object with a cpuset or nodeset also has the matching
-// complete_cpuset or complete_nodeset: without it, inserting the object compares a null bitmap and
-// crashes. Such a document is refused here, before hwloc sees it. `tag` is one element's text.
+// hwloc's XML reader (2.9) trusts an object's sets: when an object has a cpuset or nodeset without
+// the matching complete_cpuset or complete_nodeset, or a set whose value is not a bitmap, the set
+// stays null and inserting the object dereferences it. Such a document is refused here, before
+// hwloc sees it. `tag` is one element's text.
 void check_object_sets(std::string_view tag, const std::string& source) {
-  auto has = [&](std::string_view attr) {
-    for (std::size_t at = tag.find(attr); at != std::string_view::npos; at = tag.find(attr, at + 1))
-      if (at > 0 &&
-          (tag[at - 1] == ' ' || tag[at - 1] == '\t' || tag[at - 1] == '\n' || tag[at - 1] == '\r'))
-        return true;
-    return false;
+  // The value of attribute `attr` (as `attr="..."`, after white space), or npos when absent.
+  auto value = [&](std::string_view attr) -> std::string_view {
+    for (std::size_t at = tag.find(attr); at != std::string_view::npos;
+         at = tag.find(attr, at + 1)) {
+      if (at == 0 || !(tag[at - 1] == ' ' || tag[at - 1] == '\t' || tag[at - 1] == '\n' ||
+                       tag[at - 1] == '\r'))
+        continue;
+      const std::size_t b = at + attr.size();
+      if (b + 1 >= tag.size() || tag[b] != '=' || tag[b + 1] != '"') continue;
+      const std::size_t e = tag.find('"', b + 2);
+      return e == std::string_view::npos ? std::string_view{} : tag.substr(b + 2, e - b - 2);
+    }
+    return std::string_view{nullptr, 0};
   };
-  for (const char* set : {"cpuset", "nodeset"}) {
-    const std::string plain = std::string(set) + "=";
-    const std::string complete = "complete_" + plain;
-    if (has(plain) && !has(complete))
-      throw Error("cannot read hwloc XML topology " + source + ": an object has a " + set +
-                  " but no complete_" + set + " (not a valid hwloc XML topology)");
+  // hwloc's bitmap syntax: comma-separated words 0x<hex>, the first possibly 0xf...f (infinite).
+  auto bitmap = [](std::string_view v) {
+    if (v.empty()) return false;
+    for (std::size_t i = 0; i <= v.size();) {
+      const std::size_t e = std::min(v.find(',', i), v.size());
+      std::string_view word = v.substr(i, e - i);
+      if (word.substr(0, 2) != "0x" || word.size() == 2) return false;
+      if (word != "0xf...f")
+        for (const char c : word.substr(2))
+          if (!std::isxdigit(static_cast<unsigned char>(c))) return false;
+      i = e + 1;
+    }
+    return true;
+  };
+  auto bad = [&](const std::string& why) {
+    return Error("cannot read hwloc XML topology " + source + ": " + why +
+                 " (not a valid hwloc XML topology)");
+  };
+  for (const std::string set : {"cpuset", "nodeset"}) {
+    for (const std::string& name : {set, "complete_" + set, "allowed_" + set}) {
+      const std::string_view v = value(name);
+      if (v.data() != nullptr && !bitmap(v))
+        throw bad("an object's " + name + " is not a bitmap: '" + std::string(v.substr(0, 40)) +
+                  "'");
+    }
+    if (value(set).data() != nullptr && value("complete_" + set).data() == nullptr)
+      throw bad("an object has a " + set + " but no complete_" + set);
   }
 }
 
