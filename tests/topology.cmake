@@ -17,7 +17,8 @@ numacomp_add_mpi_test(topology_discovery test_topology_mpi RANKS 1 4)
 
 # `numacomp topo` end to end: the paper's UD9 plans binary swap bottom-up; under mpirun with two
 # virtual hosts the path-class matrix shows NET pairs; --json is JSON; a malformed XML fails
-# cleanly (exit 1, one message).
+# cleanly (exit 1, one message: hwloc's libxml2 reader refuses the file when it is opened, its own
+# reader, which the sanitizer runs use, when it is loaded).
 set(_topo_env ${NUMACOMP_MPI_TEST_ENV})
 add_test(NAME topo.cli.ud9
          COMMAND numacomp_cli topo --topology ${NUMACOMP_TOPOLOGIES_DIR}/ud9.xml --ranks 4
@@ -31,7 +32,7 @@ set_tests_properties(topo.cli.json PROPERTIES LABELS "cli" TIMEOUT 60 ENVIRONMEN
 add_test(NAME topo.cli.bad_xml
          COMMAND numacomp_cli topo --topology ${CMAKE_CURRENT_LIST_DIR}/test_topology.cpp)
 set_tests_properties(topo.cli.bad_xml PROPERTIES LABELS "cli" TIMEOUT 60 ENVIRONMENT "${_topo_env}"
-  PASS_REGULAR_EXPRESSION "numacomp: error: .*not a valid hwloc XML file")
+  PASS_REGULAR_EXPRESSION "numacomp: error: .*not a valid hwloc XML (file|topology)")
 # --save writes the placed topology as text; --topology replays it exactly.
 add_test(NAME topo.cli.save
          COMMAND numacomp_cli topo --topology ${NUMACOMP_TOPOLOGIES_DIR}/two-socket-8gpu.xml
