@@ -479,8 +479,7 @@ void Compositor::wait_payload(Incoming& in) {
 
 void Compositor::check_header(const PieceHeader& h, Range x, const WireFormat& w, int peer) const {
   const auto n = static_cast<std::uint64_t>(x.size());
-  if (h.pixels != n || h.active > n || h.runs > n || h.dense > 1 ||
-      (!h.dense && h.run_bytes() + h.active * w.pixel_bytes() > n * w.pixel_bytes()))
+  if (!valid_header(h, x, w))
     throw Error("rank " + std::to_string(rank_) + ": corrupt piece header from rank " +
                 std::to_string(peer) + " (pixels " + std::to_string(h.pixels) + ", expected " +
                 std::to_string(n) + ", active " + std::to_string(h.active) + ", runs " +
@@ -497,7 +496,18 @@ PieceView Compositor::peer_piece(int peer, int slot, Range x, const WireFormat& 
   if (sparse) check_header(h, x, w, peer);
   transport_->count_bytes((sparse ? sizeof h : 0) + h.payload_bytes(w));
   pixels_sent_ += h.carried();
-  return piece_at(w, h, peer_planes(peer), x, peer_runs(peer) + x.begin, true);
+  const PieceView v = piece_at(w, h, peer_planes(peer), x, peer_runs(peer) + x.begin, true);
+  check_runs(v, x);
+  return v;
+}
+
+// Run words that overrun the range or name other than h.active pixels: a corrupt peer (the walk
+// that blends them would cut them safely, but composite wrong pixels without a word).
+void Compositor::check_runs(const PieceView& v, Range x) const {
+  if (v.h.dense || v.h.runs == 0 || valid_runs(v.h, v.runs, x)) return;
+  throw Error("rank " + std::to_string(rank_) + ": corrupt run words in a piece of " +
+              std::to_string(x.size()) + " pixels (" + std::to_string(v.h.runs) + " words, " +
+              std::to_string(v.h.active) + " active)");
 }
 
 PieceView Compositor::inbox_piece(int slot, const PieceHeader& h, Range x) {
@@ -505,6 +515,7 @@ PieceView Compositor::inbox_piece(int slot, const PieceHeader& h, Range x) {
   const BufferLayout l = BufferLayout::of(h, wire_);
   const PieceView v{h, reinterpret_cast<const RunWord*>(buf + l.runs), buf + l.color,
                     buf + l.depth};
+  check_runs(v, x);
   return backend_->received(wire_, v, x, slot);
 }
 

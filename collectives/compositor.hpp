@@ -202,6 +202,7 @@ class Compositor {
   // A received piece in receive buffer `slot`, made readable by the backend.
   PieceView inbox_piece(int slot, const PieceHeader& h, Range x);
   void check_header(const PieceHeader& h, Range x, const WireFormat& w, int peer) const;
+  void check_runs(const PieceView& v, Range x) const;
   // Stages are published after the backend's work is complete.
   void publish(std::uint64_t stage);
 

@@ -2,11 +2,16 @@
 #include <hwloc.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <fstream>
+#include <limits>
 #include <map>
+#include <sstream>
+#include <string_view>
 
 #include "runtime/error.hpp"
 #include "runtime/topology.hpp"
@@ -14,6 +19,16 @@
 namespace numacomp {
 
 namespace {
+
+// A bridge's upstream type as a plain number. hwloc's XML reader stores whatever number the
+// document's bridge_type says, and reading a value the enum does not name through the enum type
+// is undefined behaviour.
+int upstream_type(hwloc_obj_t bridge) {
+  int v = 0;
+  static_assert(sizeof bridge->attr->bridge.upstream_type == sizeof v);
+  std::memcpy(&v, &bridge->attr->bridge.upstream_type, sizeof v);
+  return v;
+}
 
 // Owns an hwloc topology; the destructor runs on every error path.
 struct Hwloc {
@@ -70,7 +85,7 @@ class Converter {
       numa_node_[n->os_index] = id;
     }
     for (hwloc_obj_t b = nullptr; (b = hwloc_get_next_bridge(topo_, b));) {
-      if (b->attr->bridge.upstream_type != HWLOC_OBJ_BRIDGE_HOST) continue;
+      if (upstream_type(b) != HWLOC_OBJ_BRIDGE_HOST) continue;
       // A host bridge belongs where its locality does: one NUMA node, else its package, else the
       // whole host (e.g. an I/O hub shared by both sockets).
       hwloc_obj_t local = hwloc_get_non_io_ancestor_obj(topo_, b);
@@ -115,7 +130,7 @@ class Converter {
   // bridge_depth: PCI-to-PCI bridges from the host bridge down to `obj` (0 for the host bridge).
   void pci_children(hwloc_obj_t obj, int graph_parent, int bridge_depth) {
     for (hwloc_obj_t c = obj->io_first_child; c; c = c->next_sibling) {
-      if (c->type == HWLOC_OBJ_BRIDGE && c->attr->bridge.upstream_type == HWLOC_OBJ_BRIDGE_PCI) {
+      if (c->type == HWLOC_OBJ_BRIDGE && upstream_type(c) == HWLOC_OBJ_BRIDGE_PCI) {
         const int d = bridge_depth + 1;
         if (d >= 2 && d % 2 == 0) {
           // A switch upstream port: one switch node; its downstream ports (odd depths) fold in.
@@ -237,6 +252,64 @@ Topology load(Hwloc& h, const std::string& source, bool xml) {
   return Converter(h.t).run();
 }
 
+// hwloc's XML reader (2.9) trusts an object's sets: when an object has a cpuset or nodeset without
+// the matching complete_cpuset or complete_nodeset, or a set whose value is not a bitmap, the set
+// stays null and inserting the object dereferences it. Such a document is refused here, before
+// hwloc sees it. `tag` is one element's text.
+void check_object_sets(std::string_view tag, const std::string& source) {
+  // The value of attribute `attr` (as `attr="..."`, after white space), or npos when absent.
+  auto value = [&](std::string_view attr) -> std::string_view {
+    for (std::size_t at = tag.find(attr); at != std::string_view::npos;
+         at = tag.find(attr, at + 1)) {
+      if (at == 0 || !(tag[at - 1] == ' ' || tag[at - 1] == '\t' || tag[at - 1] == '\n' ||
+                       tag[at - 1] == '\r'))
+        continue;
+      const std::size_t b = at + attr.size();
+      if (b + 1 >= tag.size() || tag[b] != '=' || tag[b + 1] != '"') continue;
+      const std::size_t e = tag.find('"', b + 2);
+      return e == std::string_view::npos ? std::string_view{} : tag.substr(b + 2, e - b - 2);
+    }
+    return std::string_view{nullptr, 0};
+  };
+  // hwloc's bitmap syntax: comma-separated words 0x<hex>, the first possibly 0xf...f (infinite).
+  auto bitmap = [](std::string_view v) {
+    if (v.empty()) return false;
+    for (std::size_t i = 0; i <= v.size();) {
+      const std::size_t e = std::min(v.find(',', i), v.size());
+      std::string_view word = v.substr(i, e - i);
+      if (word.substr(0, 2) != "0x" || word.size() == 2) return false;
+      if (word != "0xf...f")
+        for (const char c : word.substr(2))
+          if (!std::isxdigit(static_cast<unsigned char>(c))) return false;
+      i = e + 1;
+    }
+    return true;
+  };
+  auto bad = [&](const std::string& why) {
+    return Error("cannot read hwloc XML topology " + source + ": " + why +
+                 " (not a valid hwloc XML topology)");
+  };
+  for (const std::string set : {"cpuset", "nodeset"}) {
+    for (const std::string& name : {set, "complete_" + set, "allowed_" + set}) {
+      const std::string_view v = value(name);
+      if (v.data() != nullptr && !bitmap(v))
+        throw bad("an object's " + name + " is not a bitmap: '" + std::string(v.substr(0, 40)) +
+                  "'");
+    }
+    if (value(set).data() != nullptr && value("complete_" + set).data() == nullptr)
+      throw bad("an object has a " + set + " but no complete_" + set);
+  }
+}
+
+void check_xml(std::string_view xml, const std::string& source) {
+  for (std::size_t at = xml.find("<object"); at != std::string_view::npos;
+       at = xml.find("<object", at + 1)) {
+    const std::size_t end = xml.find('>', at);
+    check_object_sets(xml.substr(at, end == std::string_view::npos ? xml.size() - at : end - at),
+                      source);
+  }
+}
+
 }  // namespace
 
 Topology load_machine_hwloc() {
@@ -248,6 +321,14 @@ Topology load_machine_xml(const std::string& path) {
   Hwloc h;
   // hwloc_topology_set_xml fails for unreadable or malformed files; if we ignored that, load()
   // would silently read this machine instead.
+  {
+    std::ifstream in(path, std::ios::binary);
+    if (in) {
+      std::ostringstream text;
+      text << in.rdbuf();
+      check_xml(text.str(), "'" + path + "'");
+    }
+  }
   errno = 0;
   if (hwloc_topology_set_xml(h.t, path.c_str()) != 0) {
     const int e = errno;
@@ -261,6 +342,9 @@ Topology load_machine_xml(const std::string& path) {
 
 Topology load_machine_xml_text(std::string_view xml) {
   Hwloc h;
+  if (xml.size() >= static_cast<std::size_t>(std::numeric_limits<int>::max()))
+    throw Error("cannot read hwloc XML topology from memory: the document is too large");
+  check_xml(xml, "from memory");
   std::string buf(xml);
   errno = 0;
   if (hwloc_topology_set_xmlbuffer(h.t, buf.c_str(), static_cast<int>(buf.size()) + 1) != 0) {
