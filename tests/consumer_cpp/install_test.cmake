@@ -1,4 +1,4 @@
-# Builds and runs tests/consumer_cpp/project (README.md's C++ API example) against an installed
+# Builds and runs tests/consumer_cpp/project (docs/API.md's C++ API example) against an installed
 # numacomp with CMake's find_package(numacomp) and numacomp::numacomp, at the compiler's default
 # C++ standard: the exported target must carry numacomp's own. Run with cmake -P and:
 #   BUILD_DIR  numacomp's build directory (installed from)

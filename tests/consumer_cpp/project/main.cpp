@@ -1,4 +1,4 @@
-// README.md's C++ API example as a whole program: every rank draws a small partial image (one
+// docs/API.md's C++ API example as a whole program: every rank draws a small partial image (one
 // horizontal band nearer than the rest), numacomp composites them in z mode at half precision, and
 // the root checks the result against the serial reference. Built outside numacomp's build, against
 // an installed numacomp, at the compiler's default C++ standard by tests/consumer_cpp/*.cmake.
