@@ -162,3 +162,10 @@ list(SORT NUMACOMP_TEST_FRAGMENTS)
 foreach(fragment IN LISTS NUMACOMP_TEST_FRAGMENTS)
   include(${fragment})
 endforeach()
+
+# Long runs: resident memory, open descriptors and /dev/shm flat over many frames and rebuilt
+# compositors.
+add_executable(test_longrun test_longrun.cpp)
+target_compile_options(test_longrun PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(test_longrun PRIVATE numacomp test_util numacomp_test_main)
+numacomp_add_mpi_test(longrun test_longrun RANKS 1 3 4)
