@@ -95,18 +95,43 @@ std::uint64_t max_compression_ratio(int c) {
   }
 }
 
+// The scan lines OpenEXR compresses together, and allocates buffers for, under a compression.
+std::int64_t lines_per_block(int c) {
+  switch (c) {
+    case Imf::ZIP_COMPRESSION:
+    case Imf::PXR24_COMPRESSION:
+      return 16;
+    case Imf::PIZ_COMPRESSION:
+    case Imf::B44_COMPRESSION:
+    case Imf::B44A_COMPRESSION:
+    case Imf::DWAA_COMPRESSION:
+      return 32;
+    case Imf::DWAB_COMPRESSION:
+      return 256;
+    default:
+      return 1;
+  }
+}
+
 // Refuses an EXR whose windows ask for more memory than a file of `file_bytes` can justify, before
 // anything of that size is allocated: the data window's pixels as the file stores them
 // (`pixel_bytes`, the bytes of its full-resolution channels, at least 1 per pixel) must fit in the
-// file's size times its compression's largest ratio, and the display window must be no larger
-// than that either, or than kFreeDisplayPixels.
+// file's size times its compression's largest ratio, and so must one compressed block of the data
+// window's width (which OpenEXR's decompressor allocates whatever the window's height), and the
+// display window must be no larger than that either, or than kFreeDisplayPixels.
 void check_exr_size(int compression, std::uint64_t pixel_bytes, std::uint64_t file_bytes,
-                    std::int64_t display, std::int64_t data) {
+                    std::int64_t display, std::int64_t data, std::int64_t data_width) {
   pixel_bytes = std::max<std::uint64_t>(pixel_bytes, 1);
   const std::uint64_t justified = file_bytes * max_compression_ratio(compression) / pixel_bytes;
   if (static_cast<std::uint64_t>(data) > justified)
     throw Error("the data window (" + std::to_string(data) + " pixels) is larger than a " +
                 std::to_string(file_bytes) + "-byte file can hold");
+  // data_width is at most 2^32 (window_pixels), so the product cannot wrap.
+  const std::int64_t block = data_width * lines_per_block(compression);
+  if (static_cast<std::uint64_t>(block) > justified)
+    throw Error("a compressed block of the data window (" + std::to_string(block) +
+                " pixels) is larger than a " + std::to_string(file_bytes) +
+                "-byte file can justify");
   if (display > kFreeDisplayPixels && static_cast<std::uint64_t>(display) > justified)
     throw Error("the display window (" + std::to_string(display) + " pixels) is larger than a " +
                 std::to_string(file_bytes) + "-byte file can justify");
@@ -238,11 +263,16 @@ void prescan_exr(const std::string& path, std::uint64_t file_bytes) {
     if (in.peek() == 0) break;  // an empty header ends a multi-part file's list
     if (!in) throw Error("the header is cut short");
   }
-  if (!have_display || !have_data || !have_compression) return;  // OpenEXR refuses it
+  // Without an attribute OpenEXR reads with its default header's value: 64x64 windows at the
+  // origin, ZIP compression.
+  if (!have_display) display[0] = display[1] = 0, display[2] = display[3] = 63;
+  if (!have_data) data[0] = data[1] = 0, data[2] = data[3] = 63;
+  if (!have_compression) compression = Imf::ZIP_COMPRESSION;
   const std::int64_t display_px =
       window_pixels("display", display[0], display[1], display[2], display[3]);
   const std::int64_t data_px = window_pixels("data", data[0], data[1], data[2], data[3]);
-  check_exr_size(compression, pixel_bytes, file_bytes, display_px, data_px);
+  check_exr_size(compression, pixel_bytes, file_bytes, display_px, data_px,
+                 std::int64_t{data[2]} - data[0] + 1);
 }
 
 #endif
