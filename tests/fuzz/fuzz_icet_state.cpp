@@ -14,23 +14,11 @@
 #include <cstring>
 #include <vector>
 
+#include "fuzz_bytes.hpp"
+
 namespace {
 
-struct Bytes {
-  const std::uint8_t* p;
-  std::size_t n;
-  std::uint32_t take(int bytes) {
-    std::uint32_t v = 0;
-    for (int i = 0; i < bytes; ++i) {
-      v = v << 8;
-      if (n) {
-        v |= *p++;
-        --n;
-      }
-    }
-    return v;
-  }
-};
+using Bytes = FuzzBytes;
 
 // Mostly enums near the state ranges IceT uses, sometimes any 32-bit value.
 IceTEnum pick_enum(Bytes& in) {

@@ -15,25 +15,13 @@
 #include "collectives/sparse.hpp"
 #include "runtime/image.hpp"
 
+#include "fuzz_bytes.hpp"
+
 using namespace numacomp;
 
 namespace {
 
-struct Bytes {
-  const std::uint8_t* p;
-  std::size_t n;
-  std::uint64_t take(int bytes) {
-    std::uint64_t v = 0;
-    for (int i = 0; i < bytes; ++i) {
-      v = v << 8;
-      if (n) {
-        v |= *p++;
-        --n;
-      }
-    }
-    return v;
-  }
-};
+using Bytes = FuzzBytes;
 
 }  // namespace
 
