@@ -61,11 +61,9 @@ using PinnedMem = Mem<true>;
 
 class DeviceBackend final : public PixelBackend {
  public:
-  DeviceBackend(const CompositeOptions& o, const WireFormat& wire, std::int64_t width,
-                std::int64_t height)
+  DeviceBackend(const CompositeOptions& o, std::int64_t width, std::int64_t height)
       : mode_(o.mode),
         precision_(o.precision),
-        wire_(wire),
         pixels_(width * height),
         z_(o.mode != Mode::over),
         depth_only_(o.mode == Mode::depth),
@@ -86,8 +84,6 @@ class DeviceBackend final : public PixelBackend {
     work_ = layout.planes(exposed);
   }
   void reserve(std::size_t slots, std::size_t bytes, bool whole_image) override {
-    // A slot holds a dense piece: colour, then depth on a 256-byte boundary.
-    slot_bytes_ = bytes;
     for (std::size_t i = 0; i < slots; ++i) {
       host_slot_.emplace_back(bytes);
       dev_slot_.emplace_back(bytes + 256);  // colour, then depth on a 256-byte boundary
@@ -230,14 +226,12 @@ class DeviceBackend final : public PixelBackend {
 
   Mode mode_;
   ColorFormat precision_;
-  WireFormat wire_;
   std::int64_t pixels_;
   bool z_, depth_only_;
   std::size_t bpp_;
   bool check_finite_;
   cudaStream_t stream_ = nullptr;
-  Planes work_;  // device memory
-  std::size_t slot_bytes_ = 0;
+  Planes work_;                       // device memory
   std::vector<PinnedMem> host_slot_;  // per group member: its piece received over MPI
   std::vector<DeviceMem> dev_slot_;   // per group member: that piece on this device
   PinnedMem host_image_;              // a full working image in host memory: sends, gather
@@ -296,7 +290,8 @@ void DeviceBackend::decode(const WireFormat& w, const PieceView& v, Range x, con
 
 std::unique_ptr<PixelBackend> make_device_backend(const CompositeOptions& o, const WireFormat& wire,
                                                   std::int64_t width, std::int64_t height) {
-  return std::make_unique<DeviceBackend>(o, wire, width, height);
+  (void)wire;  // dense pieces in the working format: the wire format is the working image's
+  return std::make_unique<DeviceBackend>(o, width, height);
 }
 
 }  // namespace numacomp
