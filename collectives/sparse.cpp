@@ -92,10 +92,14 @@ void ValidMask::reset(std::int64_t pixels) {
 void ValidMask::set(std::int64_t b, std::int64_t e) {
   for (std::int64_t i = b; i < e;) {
     const std::int64_t word = i >> 6, bit = i & 63, n = std::min<std::int64_t>(64 - bit, e - i);
-    const std::uint64_t m = n == 64 ? ~std::uint64_t{0} : ((std::uint64_t{1} << n) - 1) << bit;
-    // Atomic: threads that load or blend neighbouring ranges may share a boundary word.
-    std::atomic_ref<std::uint64_t>(bits_[static_cast<std::size_t>(word)])
-        .fetch_or(m, std::memory_order_relaxed);
+    std::uint64_t& w = bits_[static_cast<std::size_t>(word)];
+    if (n == 64) {
+      w = ~std::uint64_t{0};  // the whole word is this range's: no other thread touches it
+    } else {
+      // Atomic: threads that load or blend neighbouring ranges may share a boundary word.
+      std::atomic_ref<std::uint64_t>(w).fetch_or(((std::uint64_t{1} << n) - 1) << bit,
+                                                 std::memory_order_relaxed);
+    }
     i += n;
   }
 }
@@ -656,13 +660,7 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
     float* z = p.depth + d + k;
     if (valid && (active == 0 || stretches <= 2)) {
       // Few stretches: only the fragments are loaded; the background stays stale.
-      for (std::int64_t i = 0; i < m;) {
-        if (!(code[i] < kEmptyDepth)) {
-          ++i;
-          continue;
-        }
-        std::int64_t e = i;
-        while (e < m && code[e] < kEmptyDepth) ++e;
+      auto fragments = [&](std::int64_t i, std::int64_t e) {
         if (same_depth) {
           for (std::int64_t j = i; j < e; ++j)
             if (std::bit_cast<std::uint32_t>(z[j]) != std::bit_cast<std::uint32_t>(code[j]))
@@ -676,6 +674,18 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
             for (std::int64_t j = i; j < e; ++j) check_opaque(k, j);
         }
         valid->set(d + k + i, d + k + e);
+      };
+      // The uniform chunks (most of a rendered image) without a walk over their pixels.
+      if (active == m) fragments(0, m);
+      if (active == 0 || active == m) continue;
+      for (std::int64_t i = 0; i < m;) {
+        if (!(code[i] < kEmptyDepth)) {
+          ++i;
+          continue;
+        }
+        std::int64_t e = i;
+        while (e < m && code[e] < kEmptyDepth) ++e;
+        fragments(i, e);
         i = e;
       }
       continue;
