@@ -557,6 +557,24 @@ void clear_background(std::byte* c, std::size_t bpp, const float* code, std::int
     if (!(code[i] < kEmptyDepth)) std::memset(c + static_cast<std::size_t>(i) * bpp, 0, bpp);
 }
 
+// Calls f(b, e) for each maximal stretch [b, e) of set bits among the first m of `bits`.
+template <class F>
+void for_runs(const std::uint64_t* bits, std::int64_t m, F&& f) {
+  auto next = [&](std::int64_t i, bool value) {
+    while (i < m) {
+      const std::uint64_t w = (value ? bits[i >> 6] : ~bits[i >> 6]) >> (i & 63);
+      if (w) return std::min(m, i + std::countr_zero(w));
+      i = (i | 63) + 1;
+    }
+    return m;
+  };
+  for (std::int64_t i = next(0, true); i < m; i = next(i, true)) {
+    const std::int64_t e = next(i, false);
+    f(i, e);
+    i = e;
+  }
+}
+
 // One implementation of load_pixels (valid == nullptr: every pixel written canonical) and
 // load_active (valid given: background stretches skipped).
 LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
@@ -578,6 +596,8 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   const bool over_scan = w.mode == Mode::over && valid && sf == w.work && w.color == w.work;
   alignas(16) std::byte tmp[kChunk * sizeof(Rgba32f)];
   float code[kChunk];
+  constexpr std::int64_t kWords = kChunk / 64;
+  std::uint64_t frag[kWords];  // bit i: pixel i of the chunk is a fragment
   LoadStats st;
   // Colour of pixels [i, i + m) of the chunk at k: converted (through the wire format) into the
   // working planes, or left where it is.
@@ -623,14 +643,17 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
       valid->set(d + k, d + k + m);
       continue;
     }
-    // z and depth mode: the depth codes first, which say where the fragments are.
+    // z and depth mode: the depth codes first, which say where the fragments are, with a bit per
+    // pixel that is a fragment.
     const float* zin = src.depth() ? src.depth() + s + k : nullptr;
+    std::int64_t active = 0;
     if (!zin) {
       std::fill_n(code, m, kEmptyDepth);
+      std::fill_n(frag, kWords, 0);
     } else if (!codec.quantised()) {
-      for (std::int64_t i = 0; i < m; ++i)  // NaN depth, or depth at the far plane: no fragment
-        code[i] = zin[i] < far ? zin[i] : kEmptyDepth;
+      active = depth_codes(zin, far, code, frag, m);  // NaN, or at the far plane: no fragment
     } else {
+      std::fill_n(frag, kWords, 0);
       for (std::int64_t i = 0; i < m; ++i) {
         float v = zin[i] < far ? zin[i] : kEmptyDepth;
         if (v != kEmptyDepth) {
@@ -640,21 +663,22 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
                         std::to_string(codec.near) + ", " + std::to_string(codec.far) + "] that " +
                         std::string(to_string(codec.wire)) + " wire depth quantises");
           v = codec.encode(v);
+          frag[i >> 6] |= std::uint64_t{1} << (i & 63);
+          ++active;
         }
         code[i] = v;
       }
     }
-    // Fragments, and stretches of them (a fragment after background), without a carried state;
-    // a chunk all background or all fragments (most, in rendered images) needs no stretch count.
-    std::int64_t active = 0;
-    for (std::int64_t i = 0; i < m; ++i) active += code[i] < kEmptyDepth;
+    // Stretches of fragments (a fragment after background), from the bits; a chunk all
+    // background or all fragments (most, in rendered images) needs no count.
     std::int64_t stretches = active > 0;
     if (active > 0 && active < m) {
-      // Branch-free (noise makes every branch on a pixel a misprediction), so it vectorises.
-      stretches = code[0] < kEmptyDepth;
-      for (std::int64_t i = 1; i < m; ++i)
-        stretches += static_cast<int>(code[i] < kEmptyDepth) &
-                     static_cast<int>(!(code[i - 1] < kEmptyDepth));
+      stretches = 0;
+      std::uint64_t carry = 0;  // the last bit of the previous word
+      for (std::int64_t w = 0; w < (m + 63) / 64; ++w) {
+        stretches += std::popcount(frag[w] & ~((frag[w] << 1) | carry));
+        carry = frag[w] >> 63;
+      }
     }
     st.active += active;
     float* z = p.depth + d + k;
@@ -678,16 +702,7 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
       // The uniform chunks (most of a rendered image) without a walk over their pixels.
       if (active == m) fragments(0, m);
       if (active == 0 || active == m) continue;
-      for (std::int64_t i = 0; i < m;) {
-        if (!(code[i] < kEmptyDepth)) {
-          ++i;
-          continue;
-        }
-        std::int64_t e = i;
-        while (e < m && code[e] < kEmptyDepth) ++e;
-        fragments(i, e);
-        i = e;
-      }
+      for_runs(frag, m, fragments);
       continue;
     }
     // Every pixel of the chunk, canonical: the colour of a pixel without a fragment is zero.

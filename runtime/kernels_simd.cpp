@@ -11,6 +11,7 @@
 // holds. The rgba32f -> rgba8 conversion may run in place with the destination at or before the
 // source: a step stores bytes below the next step's first source byte, so forward order is safe.
 
+#include <bit>
 #include <cstring>
 
 #include "runtime/kernels.hpp"
@@ -297,6 +298,43 @@ void FloatsToUnorm8(const float* s, std::uint8_t* d, std::size_t n) {
   }
 }
 
+// --- depth codes --------------------------------------------------------------------------------
+
+std::int64_t DepthCodes(const float* z, float far, float* code, std::uint64_t* bits,
+                        std::int64_t n) {
+  const std::int64_t words = (n + 63) / 64;
+  for (std::int64_t w = 0; w < words; ++w) bits[w] = 0;
+  std::int64_t i = 0;
+#if NUMACOMP_VECTOR
+  {
+    const hn::ScalableTag<float> d;
+    const std::int64_t N = static_cast<std::int64_t>(hn::Lanes(d));
+    if (N <= 64 && 64 % N == 0) {  // a vector's mask bits never straddle two words
+      const auto vfar = hn::Set(d, far), empty = hn::Set(d, kEmptyDepth);
+      for (; i + N <= n; i += N) {
+        const auto v = hn::LoadU(d, z + i);
+        const auto fragment = hn::Lt(v, vfar);  // false for NaN
+        hn::StoreU(hn::IfThenElse(fragment, v, empty), d, code + i);
+        std::uint8_t packed[8] = {};
+        hn::StoreMaskBits(d, fragment, packed);
+        std::uint64_t m;
+        std::memcpy(&m, packed, sizeof m);
+        if (N < 64) m &= (std::uint64_t{1} << N) - 1;
+        bits[i >> 6] |= m << (i & 63);
+      }
+    }
+  }
+#endif
+  for (; i < n; ++i) {
+    const bool fragment = z[i] < far;
+    code[i] = fragment ? z[i] : kEmptyDepth;
+    bits[i >> 6] |= static_cast<std::uint64_t>(fragment) << (i & 63);
+  }
+  std::int64_t count = 0;
+  for (std::int64_t w = 0; w < words; ++w) count += std::popcount(bits[w]);
+  return count;
+}
+
 }  // namespace
 
 // Entry points named for HWY_EXPORT, which needs functions outside the anonymous namespace.
@@ -330,6 +368,10 @@ void Unorm8ToFloatsK(const std::uint8_t* s, float* d, std::size_t n) {
 void FloatsToUnorm8K(const float* s, std::uint8_t* d, std::size_t n) {
   FloatsToUnorm8(s, d, n);
 }
+std::int64_t DepthCodesK(const float* z, float far, float* code, std::uint64_t* bits,
+                         std::int64_t n) {
+  return DepthCodes(z, far, code, bits, n);
+}
 std::int64_t TargetK() {
   return HWY_TARGET;
 }
@@ -350,6 +392,7 @@ HWY_EXPORT(Over32K);
 HWY_EXPORT(Over16K);
 HWY_EXPORT(Unorm8ToFloatsK);
 HWY_EXPORT(FloatsToUnorm8K);
+HWY_EXPORT(DepthCodesK);
 HWY_EXPORT(TargetK);
 
 namespace {
@@ -403,6 +446,11 @@ void floats_to_unorm8(const float* src, std::uint8_t* dst, std::size_t n) {
 
 void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n) {
   kernels_detail::convert_pixels(from, src, to, dst, n, unorm8_to_floats, floats_to_unorm8);
+}
+
+std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* bits,
+                         std::int64_t n) {
+  return HWY_DYNAMIC_DISPATCH(DepthCodesK)(z, far, code, bits, n);
 }
 
 std::string target_name() {

@@ -111,6 +111,19 @@ void blend_depth(const float* zf, const float* zb, float* zout, std::int64_t n) 
   for (std::int64_t i = 0; i < n; ++i) zout[i] = nearer_depth(zf[i], zb[i]);
 }
 
+std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* bits,
+                         std::int64_t n) {
+  std::int64_t count = 0;
+  for (std::int64_t w = 0; w < (n + 63) / 64; ++w) bits[w] = 0;
+  for (std::int64_t i = 0; i < n; ++i) {
+    const bool fragment = z[i] < far;
+    code[i] = fragment ? z[i] : kEmptyDepth;
+    bits[i >> 6] |= static_cast<std::uint64_t>(fragment) << (i & 63);
+    count += fragment;
+  }
+  return count;
+}
+
 }  // namespace scalar
 
 void blend_over(ColorFormat fmt, const void* front, const void* back, void* out, std::int64_t n) {
@@ -124,6 +137,11 @@ void blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, c
              void* cout, float* zout, std::int64_t n) {
   kSimdZ ? simd::blend_z(fmt, cf, zf, cb, zb, cout, zout, n)
          : scalar::blend_z(fmt, cf, zf, cb, zb, cout, zout, n);
+}
+
+std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* bits,
+                         std::int64_t n) {
+  return simd::depth_codes(z, far, code, bits, n);
 }
 
 void blend_depth(const float* zf, const float* zb, float* zout, std::int64_t n) {

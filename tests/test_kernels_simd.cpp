@@ -297,6 +297,38 @@ TEST(KernelsSimd, BlendDepthMatchesScalar) {
   });
 }
 
+// The load's depth codes and fragment bits: every length to 1000, unaligned starts, far planes
+// at +infinity, 1 and 0.5 (depths at, below and beyond them, NaN among them), stale bits and codes
+// in the outputs beforehand.
+TEST(KernelsSimd, DepthCodesMatchScalar) {
+  for_each_target([] {
+    Rng rng(17);
+    std::vector<float> z = random_depth(kMaxLen + 4, rng);
+    for (std::size_t i = 0; i < z.size(); i += 7) z[i] = special_float(rng);
+    int bad = 0;
+    for (const float far : {kInf, 1.0f, 0.5f}) {
+      for (std::int64_t n = 0; n <= kMaxLen && bad < 5; ++n) {
+        for (std::size_t off = 0; off < 4; ++off) {
+          const auto words = static_cast<std::size_t>((n + 63) / 64);
+          std::vector<float> cw(static_cast<std::size_t>(n), 7.0f), cs = cw;
+          std::vector<std::uint64_t> bw(words, ~std::uint64_t{0}), bs = bw;
+          const std::int64_t aw = scalar::depth_codes(z.data() + off, far, cw.data(), bw.data(), n);
+          const std::int64_t as = simd::depth_codes(z.data() + off, far, cs.data(), bs.data(), n);
+          bool same = aw == as && bw == bs;
+          for (std::size_t i = 0; same && i < cw.size(); ++i)
+            same = std::bit_cast<std::uint32_t>(cw[i]) == std::bit_cast<std::uint32_t>(cs[i]);
+          std::int64_t expected = 0;
+          for (std::int64_t i = 0; i < n; ++i)
+            expected += z[off + static_cast<std::size_t>(i)] < far;
+          same = same && aw == expected;
+          if (!same && ++bad <= 5)
+            ADD_FAILURE() << "far=" << far << " n=" << n << " offset=" << off;
+        }
+      }
+    }
+  });
+}
+
 // Every pair of formats, at lengths 0 to 1000 and unaligned starts, in separate buffers and, where
 // the destination is not wider, in place with the destination at or before the source (the
 // in-place packing of collectives/sparse.cpp).
