@@ -30,6 +30,7 @@ class HostBackend final : public PixelBackend {
         opaque_(o.opaque),
         check_finite_(o.sanitize == Sanitize::off),
         far_(o.far_depth),
+        track_(o.encoding == Encoding::sparse),
         width_(width),
         height_(height),
         rows_(rows),
@@ -113,6 +114,7 @@ class HostBackend final : public PixelBackend {
   DepthCodec codec_;
   bool opaque_, check_finite_;
   float far_;
+  bool track_;  // the valid mask tracks activity (for the sparse encoder)
   std::int64_t width_, height_;
   const std::vector<std::int64_t>& rows_;
   const std::vector<std::int64_t>& row_of_;
@@ -126,7 +128,7 @@ class HostBackend final : public PixelBackend {
 };
 
 std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid) {
-  valid_.reset(width_ * height_);
+  valid_.reset(width_ * height_, track_);
   if (valid.empty()) return 0;
   const bool full = input.desc().width == width_ && input.desc().height == height_;
   // Non-finite colour is looked for while the pixels are read, not in a pass of its own; when
@@ -168,7 +170,7 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid) {
         }
       }
       if (failed) {
-        valid_.reset(width_ * height_);
+        valid_.reset(width_ * height_, track_);
         nonfinite = false;
         active = serial(nonfinite);
       }

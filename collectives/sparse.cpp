@@ -85,29 +85,67 @@ BufferLayout BufferLayout::of(const PieceHeader& h, const WireFormat& w) {
 
 // --- validity --------------------------------------------------------------------------------
 
-void ValidMask::reset(std::int64_t pixels) {
-  bits_.assign(static_cast<std::size_t>((pixels + 63) / 64), 0);
+void ValidMask::reset(std::int64_t pixels, bool track_active) {
+  const auto words = static_cast<std::size_t>((pixels + 63) / 64);
+  bits_.assign(words, 0);
+  track_ = track_active;
+  if (track_)
+    active_.assign(words, 0);
+  else
+    active_.clear();
 }
 
-void ValidMask::set(std::int64_t b, std::int64_t e) {
+namespace {
+
+// ORs the bits of [b, e) into a mask. Whole words are stored plainly (no other thread works on
+// a range that shares them); words shared with a neighbouring range, which a thread loading or
+// blending it may be setting at the same time, are ORed atomically.
+void set_range(std::vector<std::uint64_t>& bits, std::int64_t b, std::int64_t e) {
   for (std::int64_t i = b; i < e;) {
     const std::int64_t word = i >> 6, bit = i & 63, n = std::min<std::int64_t>(64 - bit, e - i);
-    std::uint64_t& w = bits_[static_cast<std::size_t>(word)];
-    if (n == 64) {
-      w = ~std::uint64_t{0};  // the whole word is this range's: no other thread touches it
-    } else {
-      // Atomic: threads that load or blend neighbouring ranges may share a boundary word.
+    std::uint64_t& w = bits[static_cast<std::size_t>(word)];
+    if (n == 64)
+      w = ~std::uint64_t{0};
+    else
       std::atomic_ref<std::uint64_t>(w).fetch_or(((std::uint64_t{1} << n) - 1) << bit,
                                                  std::memory_order_relaxed);
-    }
     i += n;
   }
 }
 
-std::int64_t ValidMask::find(std::int64_t i, std::int64_t end, bool value) const {
+}  // namespace
+
+void ValidMask::set(std::int64_t b, std::int64_t e) {
+  set_range(bits_, b, e);
+}
+
+void ValidMask::set_active(std::int64_t b, std::int64_t e) {
+  set_range(bits_, b, e);
+  if (track_) set_range(active_, b, e);
+}
+
+void ValidMask::add_active(std::int64_t at, const std::uint64_t* bits, std::int64_t m) {
+  if (!track_) return;
+  // Source word j lands at bit offset `at + 64 j`: split over two mask words when unaligned.
+  const int shift = static_cast<int>(at & 63);
+  const std::int64_t base = at >> 6;
+  for (std::int64_t j = 0; j < (m + 63) / 64; ++j) {
+    std::uint64_t v = bits[j];
+    if (64 * j + 64 > m) v &= (std::uint64_t{1} << (m - 64 * j)) - 1;  // bits past m
+    if (v == 0) continue;
+    std::atomic_ref<std::uint64_t>(active_[static_cast<std::size_t>(base + j)])
+        .fetch_or(v << shift, std::memory_order_relaxed);
+    if (shift != 0 && (v >> (64 - shift)) != 0)
+      std::atomic_ref<std::uint64_t>(active_[static_cast<std::size_t>(base + j + 1)])
+          .fetch_or(v >> (64 - shift), std::memory_order_relaxed);
+  }
+}
+
+std::int64_t ValidMask::find_in(const std::vector<std::uint64_t>& bits, std::int64_t i,
+                                std::int64_t end, bool value) {
   while (i < end) {
     const std::uint64_t w = std::atomic_ref<std::uint64_t>(
-                                const_cast<std::uint64_t&>(bits_[static_cast<std::size_t>(i >> 6)]))
+                                const_cast<std::uint64_t&>(bits[static_cast<std::size_t>(i >> 6)]))
                                 .load(std::memory_order_relaxed);
     const std::uint64_t m = (value ? w : ~w) >> (i & 63);
     if (m) return std::min(end, i + std::countr_zero(m));
@@ -229,24 +267,26 @@ bool canonicalise_color(ColorFormat f, std::byte* px) {
   return false;
 }
 
-// canonicalise_color over n pixels, the format chosen once: returns how many are active. A pixel
-// is stored only when a channel changes (rare: a sign bit set), so a lent framebuffer stays clean
-// and the loop stays a read.
-std::int64_t canonicalise_colors(ColorFormat f, std::byte* px, std::int64_t n) {
+// canonicalise_color over n pixels, the format chosen once: returns how many are active and sets
+// on[i] to 1 where pixel i is, else 0. A pixel is stored only when a channel changes (rare: a
+// sign bit set), so a lent framebuffer stays clean and the loop stays a read.
+std::int64_t canonicalise_colors(ColorFormat f, std::byte* px, std::int64_t n, std::uint8_t* on) {
   std::int64_t active = 0;
   switch (f) {
     case ColorFormat::rgba8:
       for (std::int64_t i = 0; i < n; ++i) {
         std::uint32_t v;
         std::memcpy(&v, px + 4 * i, 4);
-        active += v != 0;
+        on[i] = v != 0;
+        active += on[i];
       }
       return active;
     case ColorFormat::rgba16f:
       for (std::int64_t i = 0; i < n; ++i) {
         std::uint64_t v;
         std::memcpy(&v, px + 8 * i, 8);
-        active += (v & 0x7fff7fff7fff7fffull) != 0;
+        on[i] = (v & 0x7fff7fff7fff7fffull) != 0;
+        active += on[i];
         if (v & 0x8000800080008000ull) canonicalise_color(f, px + 8 * i);
       }
       return active;
@@ -255,12 +295,24 @@ std::int64_t canonicalise_colors(ColorFormat f, std::byte* px, std::int64_t n) {
         std::uint64_t a, b;
         std::memcpy(&a, px + 16 * i, 8);
         std::memcpy(&b, px + 16 * i + 8, 8);
-        active += ((a | b) & 0x7fffffff7fffffffull) != 0;
+        on[i] = ((a | b) & 0x7fffffff7fffffffull) != 0;
+        active += on[i];
         if ((a | b) & 0x8000000080000000ull) canonicalise_color(f, px + 16 * i);
       }
       return active;
   }
   return active;
+}
+
+// Bits from flags: bit i of bits (64 a word) is on[i] (0 or 1) for i < n; the words covering n
+// are overwritten. Eight flags at a time: the multiply gathers byte k's low bit into bit 56 + k.
+void pack_flags(const std::uint8_t* on, std::int64_t n, std::uint64_t* bits) {
+  for (std::int64_t w = 0; w < (n + 63) / 64; ++w) bits[w] = 0;
+  for (std::int64_t i = 0; i < n; i += 8) {
+    std::uint64_t x = 0;
+    std::memcpy(&x, on + i, static_cast<std::size_t>(std::min<std::int64_t>(8, n - i)));
+    bits[i >> 6] |= ((x * 0x0102040810204080ull) >> 56) << (i & 63);
+  }
 }
 
 // Activity of 64 working pixels at a time: bit j of the result says whether pixel i + j is active
@@ -464,6 +516,29 @@ void blend_wire(const WireFormat& w, const PieceView& in, std::int64_t k, const 
   }
 }
 
+// Writes wire pixels k..k+n of `in` into the accumulator at working index at, as they are.
+void place_wire(const WireFormat& w, const PieceView& in, std::int64_t k, const Planes& acc,
+                std::int64_t at, std::int64_t n) {
+  const std::size_t bpp = bytes_per_pixel(w.work);
+  std::byte* ac =
+      w.has_color && acc.color ? acc.color + static_cast<std::size_t>(at) * bpp : nullptr;
+  float* az = w.has_depth && acc.depth ? acc.depth + at : nullptr;
+  if (w.identity()) {
+    if (ac)
+      std::memcpy(ac, in.color + static_cast<std::size_t>(k) * bpp,
+                  static_cast<std::size_t>(n) * bpp);
+    if (az)
+      std::memcpy(az, in.depth + static_cast<std::size_t>(k) * sizeof(float),
+                  static_cast<std::size_t>(n) * sizeof(float));
+    return;
+  }
+  for (std::int64_t j = 0; j < n; j += kChunk) {
+    const std::int64_t m = std::min(kChunk, n - j);
+    unpack(w, in, k + j, m, w.work, ac ? ac + static_cast<std::size_t>(j) * bpp : nullptr,
+           az ? az + j : nullptr);
+  }
+}
+
 // Calls f(pos, len, k) for every active stretch of an encoded piece covering range r (k: index
 // of its first pixel among the carried ones, or in the piece when in place) and g(pos, len) for
 // every inactive stretch, in order.
@@ -597,7 +672,8 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   alignas(16) std::byte tmp[kChunk * sizeof(Rgba32f)];
   float code[kChunk];
   constexpr std::int64_t kWords = kChunk / 64;
-  std::uint64_t frag[kWords];  // bit i: pixel i of the chunk is a fragment
+  std::uint64_t frag[kWords];  // bit i: pixel i of the chunk is a fragment (active)
+  std::uint8_t on[kChunk];     // the same as flags, in over mode
   LoadStats st;
   // Colour of pixels [i, i + m) of the chunk at k: converted (through the wire format) into the
   // working planes, or left where it is.
@@ -627,7 +703,7 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
     if (w.mode == Mode::over) {
       if (!valid) {
         colour(k, 0, m);
-        st.active += canonicalise_colors(w.work, c, m);
+        st.active += canonicalise_colors(w.work, c, m, on);
         continue;
       }
       // A chunk without colour is background and is skipped. Otherwise it loads whole,
@@ -639,8 +715,17 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
         if (!any) continue;
       }
       colour(k, 0, m);
-      st.active += canonicalise_colors(w.work, c, m);
-      valid->set(d + k, d + k + m);
+      const std::int64_t count = canonicalise_colors(w.work, c, m, on);
+      st.active += count;
+      if (count == m) {
+        valid->set_active(d + k, d + k + m);
+      } else {
+        valid->set(d + k, d + k + m);
+        if (count > 0 && valid->tracks_active()) {
+          pack_flags(on, m, frag);
+          valid->add_active(d + k, frag, m);
+        }
+      }
       continue;
     }
     // z and depth mode: the depth codes first, which say where the fragments are, with a bit per
@@ -697,7 +782,7 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
           if (opaque)
             for (std::int64_t j = i; j < e; ++j) check_opaque(k, j);
         }
-        valid->set(d + k + i, d + k + e);
+        valid->set_active(d + k + i, d + k + e);
       };
       // The uniform chunks (most of a rendered image) without a walk over their pixels.
       if (active == m) fragments(0, m);
@@ -714,7 +799,10 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
         for (std::int64_t i = 0; i < m; ++i)
           if (code[i] < kEmptyDepth) check_opaque(k, i);
     }
-    if (valid) valid->set(d + k, d + k + m);
+    if (valid) {
+      valid->set(d + k, d + k + m);
+      valid->add_active(d + k, frag, m);
+    }
   }
   return st;
 }
@@ -767,23 +855,32 @@ PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid,
       active += static_cast<std::uint64_t>(run_len);
       run_len = 0;
     };
-    valid.for_valid(r, [&](std::int64_t b, std::int64_t end) {
-      for (std::int64_t i = b; i < end; i += 64) {
-        std::uint64_t bits = bits_of(p, i, std::min<std::int64_t>(64, end - i));
-        while (bits) {
-          const int at = std::countr_zero(bits), len = std::countr_one(bits >> at);
-          if (run_len > 0 && run_at + run_len == i + at) {
-            run_len += len;  // continues across a word or valid-range boundary
-          } else {
-            flush();
-            run_at = i + at;
-            run_len = len;
+    if (valid.tracks_active()) {
+      // The runs are the active stretches the mask knows: no pixel is read.
+      valid.for_active(r, [&](std::int64_t b, std::int64_t end) {
+        run_at = b;
+        run_len = end - b;
+        flush();
+      });
+    } else {
+      valid.for_valid(r, [&](std::int64_t b, std::int64_t end) {
+        for (std::int64_t i = b; i < end; i += 64) {
+          std::uint64_t bits = bits_of(p, i, std::min<std::int64_t>(64, end - i));
+          while (bits) {
+            const int at = std::countr_zero(bits), len = std::countr_one(bits >> at);
+            if (run_len > 0 && run_at + run_len == i + at) {
+              run_len += len;  // continues across a word or valid-range boundary
+            } else {
+              flush();
+              run_at = i + at;
+              run_len = len;
+            }
+            if (at + len >= 64) break;
+            bits &= ~std::uint64_t{0} << (at + len);
           }
-          if (at + len >= 64) break;
-          bits &= ~std::uint64_t{0} << (at + len);
         }
-      }
-    });
+      });
+    }
     flush();
     const std::size_t P = w.pixel_bytes();
     const std::uint64_t n = static_cast<std::uint64_t>(r.size());
@@ -825,12 +922,35 @@ PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, R
 std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes& acc,
                          ValidMask& valid, Range r, bool incoming_front) {
   if (in.h.carried() == 0) return 0;
+  // Blending onto an empty pixel gives the incoming pixel, bit for bit, in z and depth mode (a
+  // selection) and in over mode when the wire does not narrow colour (0 + c * 1 is c for every c
+  // a working image holds: loads canonicalise -0, and over never makes one). There the incoming
+  // pixels are placed into stale stretches of the accumulator instead of clearing and blending.
+  const bool place = w.mode != Mode::over || w.color == w.work;
   std::int64_t blended = 0;
   walk(
       in, r,
       [&](std::int64_t pos, std::int64_t len, std::int64_t k) {
-        valid.make_valid(w, acc, {pos, pos + len});
-        blend_wire(w, in, k, acc, pos, len, incoming_front);
+        const std::int64_t end = pos + len;
+        if (!place) {
+          valid.make_valid(w, acc, {pos, end});
+          blend_wire(w, in, k, acc, pos, len, incoming_front);
+        } else {
+          for (std::int64_t i = pos; i < end;) {
+            const std::int64_t stale = valid.find(i, end, false);
+            if (stale > i) blend_wire(w, in, k + (i - pos), acc, i, stale - i, incoming_front);
+            if (stale == end) break;
+            const std::int64_t next = valid.find(stale, end, true);
+            place_wire(w, in, k + (stale - pos), acc, stale, next - stale);
+            i = next;
+          }
+          valid.set(pos, end);
+        }
+        // What the blend left active: every pixel of a run of a sparse piece (an active pixel in
+        // front of or behind anything is active), and, not read back, every pixel of a dense
+        // piece (a piece sent dense is mostly active or noise, which travels dense again; an
+        // empty pixel taken for active only travels, blending it changes nothing).
+        valid.set_active(pos, end);
         blended += len;
       },
       [](std::int64_t, std::int64_t) {});

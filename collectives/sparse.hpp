@@ -195,29 +195,55 @@ struct Planes {
 // empty by definition and their memory is stale, so an image with a small valid region is neither
 // read nor cleared outside it. Operations touch only the range they are given: pieces that share
 // a row are encoded and blended independently (a per-row interval could not say that).
+//
+// A mask that tracks activity (reset with track_active) also knows which valid pixels are active
+// (a fragment in z and depth mode, any colour in over mode), exactly: the load marks them as it
+// reads them and a blend marks what it writes, so the encoder finds the runs of a piece in these
+// bits without reading its pixels. Valid pixels not marked active are empty. Without tracking the
+// encoder reads the pixels.
 class ValidMask {
  public:
-  void reset(std::int64_t pixels);           // nothing valid
-  void set(std::int64_t b, std::int64_t e);  // [b, e) now holds data
+  void reset(std::int64_t pixels, bool track_active = false);  // nothing valid, nothing active
+  void set(std::int64_t b, std::int64_t e);                    // [b, e) now holds data
+  // [b, e) holds active pixels (and is valid); with tracking only.
+  void set_active(std::int64_t b, std::int64_t e);
+  // Pixel at + i is active where bit i % 64 of bits[i / 64] is set (i < m); with tracking only,
+  // the pixels made valid by set().
+  void add_active(std::int64_t at, const std::uint64_t* bits, std::int64_t m);
+  bool tracks_active() const { return track_; }
   // Calls f(b, e) for the maximal valid sub-ranges of r, in order.
   template <class F>
   void for_valid(Range r, F&& f) const {
-    for (std::int64_t i = r.begin; i < r.end;) {
-      const std::int64_t b = find(i, r.end, true);
-      if (b == r.end) return;
-      const std::int64_t e = find(b, r.end, false);
-      f(b, e);
-      i = e;
-    }
+    for_stretches(bits_, r, f);
+  }
+  // Calls f(b, e) for the maximal active sub-ranges of r, in order (with tracking).
+  template <class F>
+  void for_active(Range r, F&& f) const {
+    for_stretches(active_, r, f);
   }
   bool all_valid(Range r) const { return find(r.begin, r.end, false) == r.end; }
   // Makes every pixel of r valid, writing empty pixels into the part that was stale.
   void make_valid(const WireFormat& w, const Planes& p, Range r);
+  // The first index in [i, end) whose bit equals `value` (true: valid), or end.
+  std::int64_t find(std::int64_t i, std::int64_t end, bool value) const {
+    return find_in(bits_, i, end, value);
+  }
 
  private:
-  // The first index in [i, end) whose bit equals `value`, or end.
-  std::int64_t find(std::int64_t i, std::int64_t end, bool value) const;
-  std::vector<std::uint64_t> bits_;
+  static std::int64_t find_in(const std::vector<std::uint64_t>& bits, std::int64_t i,
+                              std::int64_t end, bool value);
+  template <class F>
+  static void for_stretches(const std::vector<std::uint64_t>& bits, Range r, F&& f) {
+    for (std::int64_t i = r.begin; i < r.end;) {
+      const std::int64_t b = find_in(bits, i, r.end, true);
+      if (b == r.end) return;
+      const std::int64_t e = find_in(bits, b, r.end, false);
+      f(b, e);
+      i = e;
+    }
+  }
+  std::vector<std::uint64_t> bits_, active_;
+  bool track_ = false;
 };
 
 // Converts n colour pixels between formats with exactly the rules of convert() (runtime/image.hpp),

@@ -65,14 +65,8 @@ struct Work {
   }
 };
 
-Work make_work(const WireFormat& w, std::int64_t width, std::int64_t height, Pattern p,
-               std::uint64_t seed) {
-  Work k;
-  k.w = w;
-  k.width = width;
-  k.height = height;
-  const std::int64_t n = width * height;
-  const ImageDesc d{n, 1, w.work, w.has_depth};
+// The input image of make_work: n pixels in a row, rgba32f with depth.
+Image make_source(const WireFormat& w, std::int64_t n, Pattern p, std::uint64_t seed) {
   Image src(ImageDesc{n, 1, ColorFormat::rgba32f, true});
   for (std::int64_t i = 0; i < n; ++i) {
     if (!active_at(p, i, seed)) continue;
@@ -85,6 +79,30 @@ Work make_work(const WireFormat& w, std::int64_t width, std::int64_t height, Pat
     src.set(i, {c[0], c[1], std::max(c[2], 0.5f), std::max(a, 0.5f)});
     src.set_depth(i, static_cast<float>(rng.uniform()));
   }
+  return src;
+}
+
+// Empty working planes for n pixels.
+Work empty_work(const WireFormat& w, std::int64_t width, std::int64_t height) {
+  Work k;
+  k.w = w;
+  k.width = width;
+  k.height = height;
+  const std::int64_t n = width * height;
+  k.color.resize(w.has_color ? static_cast<std::size_t>(n) * bytes_per_pixel(w.work) : 0);
+  k.depth.resize(w.has_depth ? static_cast<std::size_t>(n) : 0);
+  return k;
+}
+
+Work make_work(const WireFormat& w, std::int64_t width, std::int64_t height, Pattern p,
+               std::uint64_t seed) {
+  Work k;
+  k.w = w;
+  k.width = width;
+  k.height = height;
+  const std::int64_t n = width * height;
+  const ImageDesc d{n, 1, w.work, w.has_depth};
+  const Image src = make_source(w, n, p, seed);
   k.color.resize(w.has_color ? d.color_bytes() : 0);
   k.depth.resize(w.has_depth ? static_cast<std::size_t>(n) : 0);
   const DepthCodec codec{w.depth, 0.0, 1.0};
@@ -450,6 +468,75 @@ TEST(SparseCodec, DepthQuantisationKeepsWinnersOfSeparatedFragments) {
 
 // The validity mask: make_valid clears exactly the stale pixels of the range it is given, nothing
 // outside it (pieces that share a row must not touch each other), across word boundaries.
+// A mask that tracks activity gives the encoder the runs that reading the pixels gives, after a
+// load and after blending a sparse piece on top; after a dense piece (whose pixels it takes for
+// active unread) it may send more pixels, which blend to the same bytes.
+TEST(SparseCodec, TrackedActivityEncodesAsReadingThePixels) {
+  const std::int64_t width = 97, height = 7, n = width * height;
+  for_each_piece_case(7011, [&](const WireFormat& w, Pattern p, bool front, std::uint64_t seed) {
+    const DepthCodec codec{w.depth, 0.0, 1.0};
+    const Image src = make_source(w, n, p, seed);
+    Work a = empty_work(w, width, height), b = a;
+    ValidMask ta, tb;
+    ta.reset(n, true);
+    tb.reset(n, false);
+    load_active(w, codec, !w.alpha, src, 0, a.planes(), 0, n, ta, true);
+    load_active(w, codec, !w.alpha, src, 0, b.planes(), 0, n, tb, true);
+    const Range r{13, n - 21};
+    auto same_encoding = [&](bool exact, const char* when) {
+      SCOPED_TRACE(when);
+      Work ca = a, cb = b;  // encoding may compact in place
+      std::vector<RunWord> ra(static_cast<std::size_t>(n)), rb(ra.size());
+      const PieceHeader ha =
+          encode_piece(w, ca.planes(), ta, r, ra.data() + r.begin, Encoding::sparse, false);
+      const PieceHeader hb =
+          encode_piece(w, cb.planes(), tb, r, rb.data() + r.begin, Encoding::sparse, false);
+      if (exact) {
+        EXPECT_EQ(ha.dense, hb.dense);
+        EXPECT_EQ(ha.active, hb.active);
+        EXPECT_EQ(ha.runs, hb.runs);
+        const auto words = static_cast<std::ptrdiff_t>(std::min(ha.runs, hb.runs));
+        EXPECT_TRUE(std::equal(
+            ra.begin() + r.begin, ra.begin() + r.begin + words, rb.begin() + r.begin,
+            [](RunWord x, RunWord y) { return x.skip == y.skip && x.count == y.count; }));
+        EXPECT_TRUE(ca.color == cb.color);
+        EXPECT_TRUE(same_bytes(ca.depth.data(), cb.depth.data(), ca.depth.size() * 4));
+      } else {
+        EXPECT_GE(ha.dense ? r.size() : ha.active, hb.dense ? r.size() : hb.active);
+      }
+      // Either piece blended onto the same accumulator gives the same bytes.
+      Work xa = make_work(w, width, height, Pattern::random, seed + 7), xb = xa;
+      ValidMask va, vb;
+      va.reset(n);
+      va.set(0, n);
+      vb = va;
+      blend_piece(w, piece_at(w, ha, ca.planes(), r, ra.data() + r.begin), xa.planes(), va, r,
+                  front);
+      blend_piece(w, piece_at(w, hb, cb.planes(), r, rb.data() + r.begin), xb.planes(), vb, r,
+                  front);
+      EXPECT_TRUE(xa.color == xb.color);
+      EXPECT_TRUE(same_bytes(xa.depth.data(), xb.depth.data(), xa.depth.size() * 4));
+    };
+    same_encoding(true, "loaded");
+    for (const Encoding e : {Encoding::sparse, Encoding::dense}) {
+      Work sender = make_work(w, width, height, Pattern::spans, seed + 99);
+      ValidMask vs;
+      vs.reset(n);
+      vs.set(0, n);
+      std::vector<RunWord> runs(static_cast<std::size_t>(n));
+      const Range x{5, n - 3};
+      const PieceHeader h = encode_piece(w, sender.planes(), vs, x, runs.data() + x.begin, e);
+      const PieceView v = piece_at(w, h, sender.planes(), x, runs.data() + x.begin);
+      blend_piece(w, v, a.planes(), ta, x, front);
+      blend_piece(w, v, b.planes(), tb, x, front);
+      EXPECT_TRUE(a.color == b.color);
+      EXPECT_TRUE(same_bytes(a.depth.data(), b.depth.data(), a.depth.size() * 4));
+      same_encoding(e == Encoding::sparse,
+                    e == Encoding::sparse ? "after a sparse piece" : "after a dense piece");
+    }
+  });
+}
+
 TEST(SparseCodec, ValidMaskClearsOnlyWhatBecomesValid) {
   WireFormat w;
   w.mode = Mode::z;
