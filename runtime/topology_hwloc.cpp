@@ -12,6 +12,7 @@
 #include <map>
 #include <sstream>
 #include <string_view>
+#include <vector>
 
 #include "runtime/error.hpp"
 #include "runtime/topology.hpp"
@@ -252,23 +253,108 @@ Topology load(Hwloc& h, const std::string& source, bool xml) {
   return Converter(h.t).run();
 }
 
+// The pre-check: hwloc's XML readers (2.9) crash on some documents, which are refused here before
+// hwloc sees them. `source` names the document in messages.
+Error bad_xml(const std::string& source, const std::string& why) {
+  return Error("cannot read hwloc XML topology " + source + ": " + why +
+               " (not a valid hwloc XML topology)");
+}
+
+// Up to 40 bytes of `s` for a message, control characters and other bytes outside printable
+// ASCII escaped.
+std::string excerpt(std::string_view s) {
+  std::string out;
+  for (const char c : s.substr(0, 40)) {
+    const auto u = static_cast<unsigned char>(c);
+    if (c == '\n') {
+      out += "\\n";
+    } else if (c == '\r') {
+      out += "\\r";
+    } else if (c == '\t') {
+      out += "\\t";
+    } else if (u < 0x20 || u >= 0x7f) {
+      char buf[8];
+      std::snprintf(buf, sizeof buf, "\\x%02x", u);
+      out += buf;
+    } else {
+      out += c;
+    }
+  }
+  return s.size() > 40 ? out + "..." : out;
+}
+
+struct XmlAttribute {
+  std::string_view name, value;
+};
+
+// The attributes of one object element; `rest` is its text after "<object" up to its '>'.
+//
+// hwloc's own XML reader (topology-xml-nolibxml.c, which hwloc uses where its libxml2 plugin is
+// absent or HWLOC_LIBXML_IMPORT=0) takes an element's attributes one at a time: white space
+// (' ', '\t', '\n'), a name of the letters a-z and '_', '="', a value up to the next '"' with
+// hwloc's escapes only (&#10; &#13; &#9; &quot; &lt; &gt; &amp;). The first thing that is not such
+// an attribute silently ends the list: what follows in the element is never read. libxml2 reads
+// more (single quotes, '\r', white space around '=', names with digits or upper case, other
+// escapes), which hwloc's writer never produces. So the list is read here as hwloc's reader reads
+// it and anything left over is refused, so that the attributes checked are exactly those both
+// readers take. Searching the element's text instead found attributes hwloc never reads: one glued
+// to the previous closing quote (`os_index="0"cpuset="0x1"`), or cut into another's value
+// (`gp_index="1 complete_cpuset="0x1"`), after which hwloc's reader had a cpuset without its
+// complete_cpuset and crashed (in hwloc_insert_object_by_parent for the root object).
+std::vector<XmlAttribute> object_attributes(std::string_view rest, const std::string& source) {
+  auto space = [](char c) { return c == ' ' || c == '\t' || c == '\n'; };
+  auto name_char = [](char c) { return (c >= 'a' && c <= 'z') || c == '_'; };
+  auto malformed = [&](std::size_t at, const char* why) {
+    return bad_xml(source, "an object element's attribute list is malformed at '" +
+                               excerpt(rest.substr(at)) + "': " + why +
+                               " (hwloc's XML reader takes name=\"value\" pairs separated by white "
+                               "space, names of a-z and '_')");
+  };
+  std::vector<XmlAttribute> out;
+  std::size_t i = 0;
+  for (;;) {
+    const std::size_t gap = i;
+    while (i < rest.size() && space(rest[i])) ++i;
+    if (i == rest.size() || (rest[i] == '/' && i + 1 == rest.size())) return out;  // '>' or "/>"
+    const std::size_t name_begin = i;
+    while (i < rest.size() && name_char(rest[i])) ++i;
+    if (i == name_begin || rest.substr(i, 2) != "=\"")
+      throw malformed(name_begin, "not a name=\"value\" pair");
+    if (name_begin == gap) throw malformed(name_begin, "no white space before it");
+    const std::string_view name = rest.substr(name_begin, i - name_begin);
+    const std::size_t value_begin = i + 2;
+    const std::size_t value_end = rest.find('"', value_begin);
+    if (value_end == std::string_view::npos) throw malformed(name_begin, "no closing quote");
+    const std::string_view value = rest.substr(value_begin, value_end - value_begin);
+    if (value.find('<') != std::string_view::npos)
+      throw bad_xml(source, "an object's " + std::string(name) + " attribute holds a '<'");
+    for (std::size_t a = value.find('&'); a != std::string_view::npos; a = value.find('&', a + 1)) {
+      const std::string_view from = value.substr(a);
+      bool known = false;
+      for (const std::string_view e : {"&#10;", "&#13;", "&#9;", "&quot;", "&lt;", "&gt;", "&amp;"})
+        known = known || from.substr(0, e.size()) == e;
+      if (!known)
+        throw bad_xml(source, "an object's " + std::string(name) + " attribute holds '" +
+                                  excerpt(from.substr(0, 8)) +
+                                  "', which is not an escape hwloc's XML reader knows");
+    }
+    for (const XmlAttribute& seen : out)
+      if (seen.name == name)
+        throw bad_xml(source, "an object element has two " + std::string(name) + " attributes");
+    out.push_back({name, value});
+    i = value_end + 1;
+  }
+}
+
 // hwloc's XML reader (2.9) trusts an object's sets: when an object has a cpuset or nodeset without
 // the matching complete_cpuset or complete_nodeset, or a set whose value is not a bitmap, the set
-// stays null and inserting the object dereferences it. Such a document is refused here, before
-// hwloc sees it. `tag` is one element's text.
-void check_object_sets(std::string_view tag, const std::string& source) {
-  // The value of attribute `attr` (as `attr="..."`, after white space), or npos when absent.
-  auto value = [&](std::string_view attr) -> std::string_view {
-    for (std::size_t at = tag.find(attr); at != std::string_view::npos;
-         at = tag.find(attr, at + 1)) {
-      if (at == 0 || !(tag[at - 1] == ' ' || tag[at - 1] == '\t' || tag[at - 1] == '\n' ||
-                       tag[at - 1] == '\r'))
-        continue;
-      const std::size_t b = at + attr.size();
-      if (b + 1 >= tag.size() || tag[b] != '=' || tag[b + 1] != '"') continue;
-      const std::size_t e = tag.find('"', b + 2);
-      return e == std::string_view::npos ? std::string_view{} : tag.substr(b + 2, e - b - 2);
-    }
+// stays null and inserting the object dereferences it (the root object's complete sets take every
+// PU's and NUMA node's bit). `root`: the document's first object, hwloc's root.
+void check_object_sets(const std::vector<XmlAttribute>& attributes, bool root,
+                       const std::string& source) {
+  auto value = [&](std::string_view name) -> std::string_view {
+    for (const XmlAttribute& a : attributes)
+      if (a.name == name) return a.value;
     return std::string_view{nullptr, 0};
   };
   // hwloc's bitmap syntax: comma-separated words 0x<hex>, the first possibly 0xf...f (infinite).
@@ -285,28 +371,33 @@ void check_object_sets(std::string_view tag, const std::string& source) {
     }
     return true;
   };
-  auto bad = [&](const std::string& why) {
-    return Error("cannot read hwloc XML topology " + source + ": " + why +
-                 " (not a valid hwloc XML topology)");
-  };
   for (const std::string set : {"cpuset", "nodeset"}) {
     for (const std::string& name : {set, "complete_" + set, "allowed_" + set}) {
       const std::string_view v = value(name);
       if (v.data() != nullptr && !bitmap(v))
-        throw bad("an object's " + name + " is not a bitmap: '" + std::string(v.substr(0, 40)) +
-                  "'");
+        throw bad_xml(source, "an object's " + name + " is not a bitmap: '" + excerpt(v) + "'");
     }
     if (value(set).data() != nullptr && value("complete_" + set).data() == nullptr)
-      throw bad("an object has a " + set + " but no complete_" + set);
+      throw bad_xml(source, std::string(root ? "the root object" : "an object") + " has a " + set +
+                                " but no complete_" + set);
   }
+  if (root && value("cpuset").data() == nullptr)
+    throw bad_xml(source, "the root object has no cpuset");
 }
 
 void check_xml(std::string_view xml, const std::string& source) {
+  bool root = true;
   for (std::size_t at = xml.find("<object"); at != std::string_view::npos;
        at = xml.find("<object", at + 1)) {
-    const std::size_t end = xml.find('>', at);
-    check_object_sets(xml.substr(at, end == std::string_view::npos ? xml.size() - at : end - at),
-                      source);
+    const std::size_t begin = at + 7;
+    // Another element whose name begins with "object" is none of hwloc's objects.
+    if (begin < xml.size() && !(xml[begin] == ' ' || xml[begin] == '\t' || xml[begin] == '\n' ||
+                                xml[begin] == '\r' || xml[begin] == '>' || xml[begin] == '/'))
+      continue;
+    const std::size_t end = xml.find('>', begin);
+    if (end == std::string_view::npos) throw bad_xml(source, "an object element has no end ('>')");
+    check_object_sets(object_attributes(xml.substr(begin, end - begin), source), root, source);
+    root = false;
   }
 }
 

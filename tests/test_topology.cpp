@@ -9,6 +9,7 @@
 #include <map>
 #include <numeric>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "collectives/plan.hpp"
@@ -214,6 +215,76 @@ TEST(TopologyXml, MalformedXmlIsAClearError) {
   EXPECT_THROW(load_machine_xml(kDir + "/no-such-machine.xml"), Error);
   EXPECT_THROW(load_machine_xml_text("this is not XML"), Error);
   std::remove(path.c_str());
+}
+
+// A Machine (the root object) with one NUMA node and one PU; `machine` replaces the Machine
+// element's attributes.
+std::string one_pu_machine(const std::string& machine) {
+  const std::string sets =
+      "cpuset=\"0x00000001\" complete_cpuset=\"0x00000001\" nodeset=\"0x00000001\" "
+      "complete_nodeset=\"0x00000001\"";
+  return "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
+         "<!DOCTYPE topology SYSTEM \"hwloc2.dtd\">\n"
+         "<topology version=\"2.0\">\n"
+         "  <object type=\"Machine\" " +
+         machine +
+         ">\n"
+         "    <object type=\"NUMANode\" os_index=\"0\" " +
+         sets +
+         " gp_index=\"3\" local_memory=\"1073741824\"/>\n"
+         "    <object type=\"PU\" os_index=\"0\" " +
+         sets +
+         " gp_index=\"2\"/>\n"
+         "  </object>\n"
+         "</topology>\n";
+}
+
+// hwloc's XML reader ends an element's attribute list at the first thing that is no
+// white-space separated name="value" pair, and hwloc crashed on the Machine objects below: the
+// complete_cpuset after that point is never read, so the root's complete_cpuset stays null
+// (tests/fuzz/corpus/fuzz_topology_xml/regress-machine-attribute-*).
+TEST(TopologyXml, MangledAttributeListIsRefused) {
+  const std::string sets = "nodeset=\"0x00000001\" complete_nodeset=\"0x00000001\"";
+  EXPECT_EQ(load_machine_xml_text(one_pu_machine("os_index=\"0\" cpuset=\"0x00000001\" "
+                                                 "complete_cpuset=\"0x00000001\" " +
+                                                 sets + " gp_index=\"1\""))
+                .to_text(),
+            load_machine_xml_text(one_pu_machine("os_index=\"0\" cpuset=\"0x00000001\"\n"
+                                                 "\tcomplete_cpuset=\"0x00000001\" " +
+                                                 sets + " gp_index=\"1\" id=\"obj1\""))
+                .to_text());
+  const std::vector<std::pair<std::string, std::string>> refused = {
+      // glued to the previous closing quote
+      {"os_index=\"0\"cpuset=\"0x00000001\" " + sets + " complete_cpuset=\"0x00000001\"",
+       "malformed at 'cpuset=\"0x00000001\" nodeset=\"0x00000001\"...': no white space before it"},
+      // cut into another attribute's value
+      {"os_index=\"0\" cpuset=\"0x00000001\" " + sets + " gp_index=\"1 complete_cpuset=\"0x1\"",
+       "malformed at '0x1\"': not a name=\"value\" pair"},
+      // single quotes, which libxml2 reads and hwloc's own reader does not
+      {"os_index='0 complete_cpuset=\"0x00000001\"' cpuset=\"0x00000001\" " + sets,
+       "malformed at 'os_index='0 complete_cpuset="},
+      {"cpuset=\"0x00000001\" " + sets + "\r\n complete_cpuset=\"0x00000001\"",
+       "malformed at '\\r\\n complete_cpuset=\"0x00000001\"': not a name"},
+      {"cpuset=\"0x00000001\" " + sets + " Name=\"\" complete_cpuset=\"0x00000001\"",
+       "malformed at 'Name=\"\" complete_cpuset"},
+      {"cpuset=\"0x00000001\" " + sets + " complete_cpuset=\"0x00000001",
+       "malformed at 'complete_cpuset=\"0x00000001': no closing quote"},
+      {"cpuset=\"0x00000001\" " + sets + " name=\"&apos;\" complete_cpuset=\"0x00000001\"",
+       "name attribute holds '&apos;', which is not an escape hwloc's XML reader knows"},
+      {"cpuset=\"0x00000001\" " + sets + " complete_cpuset=\"0x1\" complete_cpuset=\"0x1\"",
+       "an object element has two complete_cpuset attributes"},
+      {"cpuset=\"0x00000001\" " + sets, "the root object has a cpuset but no complete_cpuset"},
+      {sets, "the root object has no cpuset"},
+  };
+  for (const auto& [attributes, message] : refused) {
+    try {
+      load_machine_xml_text(one_pu_machine(attributes));
+      ADD_FAILURE() << "loaded: " << attributes;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(message), std::string::npos) << attributes << "\n"
+                                                                        << e.what();
+    }
+  }
 }
 
 TEST(TopologyXml, ThisMachineHasCpuRanks) {
