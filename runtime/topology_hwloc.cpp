@@ -385,7 +385,28 @@ void check_object_sets(const std::vector<XmlAttribute>& attributes, bool root,
     throw bad_xml(source, "the root object has no cpuset");
 }
 
+// hwloc's libxml2 reader (2.9; hwloc's default where its libxml2 plugin is installed, as with
+// Debian's libhwloc-plugins) compares the document type's system identifier with "hwloc2.dtd"
+// without looking whether there is one: `<!DOCTYPE topology>` or `<!DOCTYPE topology [...]>`
+// crashes it (strcmp on a null pointer). hwloc writes `<!DOCTYPE topology SYSTEM "hwloc2.dtd">`.
+void check_doctype(std::string_view xml, const std::string& source) {
+  auto space = [](char c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r'; };
+  for (std::size_t at = xml.find("<!DOCTYPE"); at != std::string_view::npos;
+       at = xml.find("<!DOCTYPE", at + 1)) {
+    std::size_t i = at + 9;
+    while (i < xml.size() && space(xml[i])) ++i;
+    while (i < xml.size() && !space(xml[i]) && xml[i] != '>' && xml[i] != '[') ++i;  // its name
+    while (i < xml.size() && space(xml[i])) ++i;
+    const std::string_view id = xml.substr(i, 6);
+    if (id != "SYSTEM" && id != "PUBLIC")
+      throw bad_xml(source,
+                    "its document type declaration names no system identifier (hwloc "
+                    "writes <!DOCTYPE topology SYSTEM \"hwloc2.dtd\">)");
+  }
+}
+
 void check_xml(std::string_view xml, const std::string& source) {
+  check_doctype(xml, source);
   bool root = true;
   for (std::size_t at = xml.find("<object"); at != std::string_view::npos;
        at = xml.find("<object", at + 1)) {

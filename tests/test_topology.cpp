@@ -287,6 +287,33 @@ TEST(TopologyXml, MangledAttributeListIsRefused) {
   }
 }
 
+// hwloc's libxml2 reader crashed on a document type without a system identifier
+// (tests/fuzz/corpus/fuzz_topology_xml/regress-doctype-without-system-id).
+TEST(TopologyXml, DoctypeWithoutSystemIdIsRefused) {
+  const std::string machine =
+      "os_index=\"0\" cpuset=\"0x00000001\" complete_cpuset=\"0x00000001\" nodeset=\"0x00000001\" "
+      "complete_nodeset=\"0x00000001\" gp_index=\"1\"";
+  const std::string xml = one_pu_machine(machine);
+  const std::string doctype = "<!DOCTYPE topology SYSTEM \"hwloc2.dtd\">";
+  ASSERT_NE(xml.find(doctype), std::string::npos);
+  for (const std::string other :
+       {"<!DOCTYPE topology>", "<!DOCTYPE topology [<!ENTITY e \"x\">]>"}) {
+    std::string bad = xml;
+    bad.replace(bad.find(doctype), doctype.size(), other);
+    try {
+      load_machine_xml_text(bad);
+      ADD_FAILURE() << "loaded: " << other;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("document type declaration names no system identifier"),
+                std::string::npos)
+          << e.what();
+    }
+  }
+  std::string no_doctype = xml;
+  no_doctype.erase(no_doctype.find(doctype), doctype.size() + 1);
+  EXPECT_EQ(load_machine_xml_text(no_doctype).to_text(), load_machine_xml_text(xml).to_text());
+}
+
 TEST(TopologyXml, ThisMachineHasCpuRanks) {
   const Topology m = load_machine_hwloc();
   m.validate();
