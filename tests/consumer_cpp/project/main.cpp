@@ -1,12 +1,15 @@
 // docs/API.md's C++ API example as a whole program: every rank draws a small partial image (one
 // horizontal band nearer than the rest), numacomp composites them in z mode at half precision, and
-// the root checks the result against the serial reference. Built outside numacomp's build, against
-// an installed numacomp, at the compiler's default C++ standard by tests/consumer_cpp/*.cmake.
+// the root checks the result against the serial reference; built with CUDA, the same frame again
+// through the GPU example (from GPU memory where every rank has a GPU). Built outside numacomp's
+// build, against an installed numacomp, at the compiler's default C++ standard by
+// tests/consumer_cpp/*.cmake.
 #include <mpi.h>
 #include <numacomp.hpp>
 
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <exception>
 #include <vector>
 
@@ -66,11 +69,40 @@ int main(int argc, char** argv) {
           numacomp::reference_composite(inputs, opts.mode, opts.order, opts.precision);
       const numacomp::ErrorStats e = numacomp::compare(result, ref);
       bad = e.max_abs != 0 || e.depth_mismatches != 0;
-      std::printf("hello_numacomp: %d ranks, %d rounds, %llu bytes sent, max error %g, %lld depth"
-                  " mismatches\n",
-                  size, comp.plan().rounds(), static_cast<unsigned long long>(all.bytes_sent),
-                  e.max_abs, static_cast<long long>(e.depth_mismatches));
+      std::printf(
+          "hello_numacomp: %d ranks, %d rounds, %llu bytes sent, max error %g, %lld depth"
+          " mismatches\n",
+          size, comp.plan().rounds(), static_cast<unsigned long long>(all.bytes_sent), e.max_abs,
+          static_cast<long long>(e.depth_mismatches));
     }
+#ifdef NUMACOMP_HAVE_CUDA
+    // docs/API.md's GPU example: the same frame from GPU memory where every rank has a usable GPU
+    // (otherwise device automatic composites on the CPU, from host memory, and says why). The
+    // result equals the CPU's bit for bit.
+    numacomp::select_device(MPI_COMM_WORLD);  // collective
+    opts.device = numacomp::Device::automatic;
+    numacomp::Compositor gpu(MPI_COMM_WORLD, width, height, opts);  // collective
+    const bool on_gpu = gpu.device() == numacomp::Device::gpu;
+    numacomp::DeviceImage d_mine;
+    if (on_gpu) {
+      d_mine = numacomp::DeviceImage(desc);
+      d_mine.upload(mine);
+    }
+    numacomp::Image again;
+    if (rank == opts.root) again = numacomp::Image(desc);
+    gpu.composite(on_gpu ? d_mine.view() : mine,
+                  rank == opts.root ? again.view() : numacomp::ImageView{});
+    if (rank == opts.root) {
+      const numacomp::ConstImageView a = result.view(), b = again.view();
+      const bool same =
+          std::memcmp(a.color(), b.color(), desc.color_bytes()) == 0 &&
+          std::memcmp(a.depth(), b.depth(), static_cast<std::size_t>(desc.pixels()) * 4) == 0;
+      bad = bad || !same;
+      std::printf("hello_numacomp: device %s%s%s: %s\n", on_gpu ? "gpu" : "cpu",
+                  gpu.device_note().empty() ? "" : ", ", gpu.device_note().c_str(),
+                  same ? "the same bytes" : "DIFFERENT bytes");
+    }
+#endif
   } catch (const std::exception& e) {
     std::fprintf(stderr, "hello_numacomp: rank %d: %s\n", rank, e.what());
     bad = 1;
