@@ -88,6 +88,15 @@ static void test_composite_order(void) {
   free(order);
 }
 
+/* A frame whose ranks disagree fails on every rank with ICET_INVALID_VALUE; on one rank there is
+ * nobody to disagree with, and the frame succeeds. */
+static void expect_disagreement(IceTImage image, const char* what, const char* what_alone) {
+  if (g_size > 1)
+    expect_collective_failure(image, ICET_INVALID_VALUE, what);
+  else
+    expect_error(ICET_NO_ERROR, what_alone);
+}
+
 static void test_frames(void) {
   const float bg[4] = {0, 0, 0, 1};
   TestFrame f = {0, 0, 9, 7, ICET_IMAGE_COLOR_RGBA_UBYTE, 0, 21u, 0};
@@ -112,20 +121,14 @@ static void test_frames(void) {
   icetAddTile(0, 0, g_rank == 0 && g_size > 1 ? f.width - 1 : f.width, f.height, 0);
   image = icetCompositeImage(part.color, part.depth, part.has_valid ? part.valid : NULL, NULL, NULL,
                              bg);
-  if (g_size > 1)
-    expect_collective_failure(image, ICET_INVALID_VALUE, "tile sizes that differ between ranks");
-  else
-    expect_error(ICET_NO_ERROR, "one rank, one tile size");
+  expect_disagreement(image, "tile sizes that differ between ranks", "one rank, one tile size");
   /* The last rank defines a second tile the others lack: they would composite different
    * sequences of tiles, so every rank fails instead of blocking. */
   icetResetTiles();
   icetAddTile(0, 0, f.width, f.height, 0);
   if (g_size > 1 && g_rank == g_size - 1) icetAddTile(0, f.height, f.width, 1, g_size - 1);
   image = icetCompositeImage(part.color, part.depth, NULL, NULL, NULL, bg);
-  if (g_size > 1)
-    expect_collective_failure(image, ICET_INVALID_VALUE, "tile counts that differ between ranks");
-  else
-    expect_error(ICET_NO_ERROR, "one rank, one tile");
+  expect_disagreement(image, "tile counts that differ between ranks", "one rank, one tile");
   icetResetTiles();
   icetAddTile(0, 0, f.width, f.height, 0);
 
@@ -155,9 +158,6 @@ static void test_frames(void) {
                              bg);
   expect_error(ICET_NO_ERROR, "a correct frame after the errors");
   if (g_rank == 0) {
-    const long n = (long)f.width * f.height;
-    double* rgba = malloc(sizeof(double) * 4 * (size_t)n);
-    double* depth = malloc(sizeof(double) * (size_t)n);
     IceTFloat dummy[4];
     if (icetImageGetColorf(image) != NULL) fail_check("float colour of a ubyte image");
     expect_error(ICET_INVALID_OPERATION, "icetImageGetColorf on a ubyte image");
@@ -165,10 +165,8 @@ static void test_frames(void) {
     expect_error(ICET_INVALID_OPERATION, "icetImageGetDepthf without depth");
     icetImageCopyColorf(image, dummy, ICET_IMAGE_COLOR_RGBA_UBYTE);
     expect_error(ICET_INVALID_ENUM, "icetImageCopyColorf to ubyte");
-    reference_composite(&f, g_size, NULL, NULL, bg, 0, rgba, depth);
-    compare_with_reference(image, &f, rgba, depth, 0, n, 1e-12, -1.0, "frame after errors");
-    free(rgba);
-    free(depth);
+    check_against_reference(image, &f, g_size, NULL, NULL, bg, 0, 1e-12, -1.0,
+                            "frame after errors");
   }
   if (icetImageGetColorub(icetImageNull()) != NULL) fail_check("colour of the null image");
   expect_error(ICET_INVALID_OPERATION, "icetImageGetColorub(null image)");

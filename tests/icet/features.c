@@ -29,54 +29,27 @@ static double* alloc_d(long n) {
   return malloc(sizeof(double) * (size_t)(n > 0 ? n : 1));
 }
 
-/* Composites f's partial images with the current state and checks the result on the display rank
- * (the tile's display rank must be `display`). */
-static void composite_and_check(const TestFrame* f, int display, const IceTInt* order,
-                                const float bg[4], int correct, double color_tol, double depth_tol,
-                                const char* what) {
-  Partial part;
-  IceTImage image;
-  const int use_depth = !f->blend;
-  make_partial(f, g_rank, &part);
-  image = icetCompositeImage(part.color, use_depth ? part.depth : NULL,
-                             part.has_valid ? part.valid : NULL, NULL, NULL, bg);
-  expect_error(ICET_NO_ERROR, what);
-  if (g_rank == display) {
-    const long n = (long)f->width * f->height;
-    double *rgba = alloc_d(4 * n), *depth = alloc_d(n);
-    reference_composite(f, g_size, order, NULL, bg, correct, rgba, depth);
-    compare_with_reference(image, f, rgba, depth, 0, n, color_tol, depth_tol, what);
-    free(rgba);
-    free(depth);
-  }
-  free_partial(&part);
-}
-
 static void test_depth_only(void) {
   const float bg[4] = {0, 0, 0, 0};
   TestFrame f = {0, 0, 29, 13, ICET_IMAGE_COLOR_NONE, 0, 11u, 0};
-  icetSetColorFormat(ICET_IMAGE_COLOR_NONE);
-  icetSetDepthFormat(ICET_IMAGE_DEPTH_FLOAT);
-  icetCompositeMode(ICET_COMPOSITE_MODE_Z_BUFFER);
+  use_frame_formats(&f);
   icetStrategy(ICET_STRATEGY_REDUCE);
   icetSingleImageStrategy(ICET_SINGLE_IMAGE_STRATEGY_BSWAP);
   icetResetTiles();
   icetAddTile(0, 0, f.width, f.height, g_size - 1);
-  composite_and_check(&f, g_size - 1, NULL, bg, 0, 0.0, 0.0, "depth_only");
+  composite_and_check(&f, g_rank, g_size, g_size - 1, NULL, bg, 0, 0.0, 0.0, "depth_only");
 }
 
 static void test_rgb_float(void) {
   const float bg[4] = {0.5f, 0.25f, 0.125f, 1.0f};
   TestFrame f = {2, 1, 23, 17, ICET_IMAGE_COLOR_RGB_FLOAT, 0, 12u, 0};
-  icetSetColorFormat(ICET_IMAGE_COLOR_RGB_FLOAT);
-  icetSetDepthFormat(ICET_IMAGE_DEPTH_FLOAT);
-  icetCompositeMode(ICET_COMPOSITE_MODE_Z_BUFFER);
+  use_frame_formats(&f);
   icetStrategy(ICET_STRATEGY_SEQUENTIAL);
   icetSingleImageStrategy(ICET_SINGLE_IMAGE_STRATEGY_RADIXK);
   icetDisable(ICET_COMPOSITE_ONE_BUFFER);
   icetResetTiles();
   icetAddTile(f.tile_x, f.tile_y, f.width, f.height, 0);
-  composite_and_check(&f, 0, NULL, bg, 0, 0.0, 0.0, "rgb_float");
+  composite_and_check(&f, g_rank, g_size, 0, NULL, bg, 0, 0.0, 0.0, "rgb_float");
   icetEnable(ICET_COMPOSITE_ONE_BUFFER);
 }
 
@@ -85,9 +58,7 @@ static void test_blend_ubyte(void) {
   TestFrame f = {0, 0, 31, 19, ICET_IMAGE_COLOR_RGBA_UBYTE, 1, 13u, 0};
   IceTInt* order = malloc(sizeof(IceTInt) * (size_t)g_size);
   const int display = g_size / 2;
-  icetSetColorFormat(ICET_IMAGE_COLOR_RGBA_UBYTE);
-  icetSetDepthFormat(ICET_IMAGE_DEPTH_NONE);
-  icetCompositeMode(ICET_COMPOSITE_MODE_BLEND);
+  use_frame_formats(&f);
   icetStrategy(ICET_STRATEGY_REDUCE);
   icetSingleImageStrategy(ICET_SINGLE_IMAGE_STRATEGY_AUTOMATIC);
   icetEnable(ICET_ORDERED_COMPOSITE);
@@ -96,7 +67,8 @@ static void test_blend_ubyte(void) {
   icetEnable(ICET_CORRECT_COLORED_BACKGROUND);
   icetResetTiles();
   icetAddTile(0, 0, f.width, f.height, display);
-  composite_and_check(&f, display, order, bg, 1, g_size * 0.5 / 255.0 + 1e-9, -1.0, "blend_ubyte");
+  composite_and_check(&f, g_rank, g_size, display, order, bg, 1, g_size * 0.5 / 255.0 + 1e-9, -1.0,
+                      "blend_ubyte");
   icetDisable(ICET_CORRECT_COLORED_BACKGROUND);
   icetDisable(ICET_ORDERED_COMPOSITE);
   free(order);
@@ -107,9 +79,7 @@ static void test_distributed(void) {
   TestFrame f = {0, 0, 27, 11, ICET_IMAGE_COLOR_RGBA_FLOAT, 0, 14u, 0};
   const long n = (long)f.width * f.height;
   int s;
-  icetSetColorFormat(ICET_IMAGE_COLOR_RGBA_FLOAT);
-  icetSetDepthFormat(ICET_IMAGE_DEPTH_FLOAT);
-  icetCompositeMode(ICET_COMPOSITE_MODE_Z_BUFFER);
+  use_frame_formats(&f);
   icetDisable(ICET_COLLECT_IMAGES);
   icetResetTiles();
   icetAddTile(0, 0, f.width, f.height, 0);
@@ -235,9 +205,7 @@ static void test_draw_callback(void) {
   g_draw_frame = f;
   for (r = 0; r < g_size; ++r) draw_box(r, boxes + 4 * r, ndc);
   draw_box(g_rank, g_expected_readback, ndc);
-  icetSetColorFormat(ICET_IMAGE_COLOR_RGBA_UBYTE);
-  icetSetDepthFormat(ICET_IMAGE_DEPTH_FLOAT);
-  icetCompositeMode(ICET_COMPOSITE_MODE_Z_BUFFER);
+  use_frame_formats(&f);
   icetStrategy(ICET_STRATEGY_REDUCE);
   icetSingleImageStrategy(ICET_SINGLE_IMAGE_STRATEGY_RADIXK);
   icetResetTiles();
@@ -258,14 +226,8 @@ static void test_draw_callback(void) {
                  pass);
     icetGetDoublev(ICET_RENDER_TIME, &render_time);
     if (render_time < 0) fail_check("ICET_RENDER_TIME is negative");
-    if (g_rank == g_size - 1) {
-      const long n = (long)f.width * f.height;
-      double *rgba = alloc_d(4 * n), *depth = alloc_d(n);
-      reference_composite(&f, g_size, NULL, boxes, bg, 0, rgba, depth);
-      compare_with_reference(image, &f, rgba, depth, 0, n, 1e-12, -1.0, "draw_callback");
-      free(rgba);
-      free(depth);
-    }
+    if (g_rank == g_size - 1)
+      check_against_reference(image, &f, g_size, NULL, boxes, bg, 0, 1e-12, -1.0, "draw_callback");
   }
   icetDisable(ICET_RENDER_EMPTY_IMAGES);
   icetBoundingVertices(0, ICET_VOID, 0, 0, NULL);
@@ -353,12 +315,10 @@ static void test_state(void) {
   {
     const float bg[4] = {0, 0, 0, 1};
     TestFrame f = {0, 0, 64, 32, ICET_IMAGE_COLOR_RGBA_FLOAT, 0, 16u, 0};
-    icetSetColorFormat(ICET_IMAGE_COLOR_RGBA_FLOAT);
-    icetSetDepthFormat(ICET_IMAGE_DEPTH_FLOAT);
-    icetCompositeMode(ICET_COMPOSITE_MODE_Z_BUFFER);
+    use_frame_formats(&f);
     icetResetTiles();
     icetAddTile(0, 0, f.width, f.height, 0);
-    composite_and_check(&f, 0, NULL, bg, 0, 0.0, -1.0, "state frame");
+    composite_and_check(&f, g_rank, g_size, 0, NULL, bg, 0, 0.0, -1.0, "state frame");
   }
   icetGetDoublev(ICET_TOTAL_DRAW_TIME, &total);
   icetGetDoublev(ICET_COMPOSITE_TIME, &composite);
@@ -388,9 +348,7 @@ static void test_image_copies_and_contexts(void) {
   IceTContext first = icetGetContext(), second;
   IceTCommunicator comm;
   IceTEnum format;
-  icetSetColorFormat(ICET_IMAGE_COLOR_RGBA_UBYTE);
-  icetSetDepthFormat(ICET_IMAGE_DEPTH_FLOAT);
-  icetCompositeMode(ICET_COMPOSITE_MODE_Z_BUFFER);
+  use_frame_formats(&f);
   icetDisable(ICET_COMPOSITE_ONE_BUFFER);
   icetResetTiles();
   icetAddTile(0, 0, f.width, f.height, 0);

@@ -1,5 +1,7 @@
 #include "icet_test.h"
 
+#include <IceTDevState.h>
+
 #include <math.h>
 #include <mpi.h>
 #include <stdarg.h>
@@ -313,4 +315,74 @@ void shuffled_order(int n, unsigned seed, IceTInt* order) {
     order[i] = order[j];
     order[j] = t;
   }
+}
+
+void use_frame_formats(const TestFrame* f) {
+  icetSetColorFormat(f->color_format);
+  icetSetDepthFormat(f->blend ? ICET_IMAGE_DEPTH_NONE : ICET_IMAGE_DEPTH_FLOAT);
+  icetCompositeMode(f->blend ? ICET_COMPOSITE_MODE_BLEND : ICET_COMPOSITE_MODE_Z_BUFFER);
+}
+
+long check_against_reference(IceTImage image, const TestFrame* f, int ranks, const IceTInt* order,
+                             const IceTInt* valid, const float bg[4], int correct_background,
+                             double color_tol, double depth_tol, const char* what) {
+  const long n = (long)f->width * f->height;
+  /* At least one element, so that an empty tile still gets buffers to pass. */
+  double* rgba = malloc(sizeof(double) * 4 * (size_t)(n > 0 ? n : 1));
+  double* depth = malloc(sizeof(double) * (size_t)(n > 0 ? n : 1));
+  long bad;
+  reference_composite(f, ranks, order, valid, bg, correct_background, rgba, depth);
+  bad = compare_with_reference(image, f, rgba, depth, 0, n, color_tol, depth_tol, what);
+  free(rgba);
+  free(depth);
+  return bad;
+}
+
+IceTImage composite_and_check(const TestFrame* f, int rank, int ranks, int display,
+                              const IceTInt* order, const float bg[4], int correct_background,
+                              double color_tol, double depth_tol, const char* what) {
+  Partial part;
+  IceTImage image;
+  make_partial(f, rank, &part);
+  image = icetCompositeImage(part.color, f->blend ? NULL : part.depth,
+                             part.has_valid ? part.valid : NULL, NULL, NULL, bg);
+  expect_error(ICET_NO_ERROR, what);
+  if (rank == display)
+    check_against_reference(image, f, ranks, order, NULL, bg, correct_background, color_tol,
+                            depth_tol, what);
+  else if (icetIsEnabled(ICET_COLLECT_IMAGES) && !icetImageIsNull(image))
+    fail_check("%s: a rank that does not display the tile got an image", what);
+  free_partial(&part);
+  return image;
+}
+
+TestFrame start_sweep_frame(int frame, IceTEnum color_format, int blend, unsigned seed, int display,
+                            IceTInt magic_k) {
+  static const int tiles[3][4] = {{3, 5, 37, 23}, {0, 0, 1, 1}, {0, 0, 16, 9}};
+  TestFrame f = {0, 0, 0, 0, 0, 0, 0, 0};
+  int t, s, si, k = 0;
+  for (t = 0; t < 3; ++t)
+    for (s = 0; s < NUM_STRATEGIES; ++s) {
+      const int uses_si =
+          kStrategies[s] == ICET_STRATEGY_SEQUENTIAL || kStrategies[s] == ICET_STRATEGY_REDUCE;
+      for (si = 0; si < (uses_si ? NUM_SINGLE_IMAGE_STRATEGIES : 1); ++si, ++k) {
+        if (k != frame) continue;
+        f.tile_x = tiles[t][0];
+        f.tile_y = tiles[t][1];
+        f.width = tiles[t][2];
+        f.height = tiles[t][3];
+        f.color_format = color_format;
+        f.blend = blend;
+        f.seed = seed;
+        use_frame_formats(&f);
+        icetResetTiles();
+        icetAddTile(f.tile_x, f.tile_y, f.width, f.height, display);
+        icetStrategy(kStrategies[s]);
+        icetSingleImageStrategy(kSingleImageStrategies[si]);
+        icetStateSetInteger(ICET_MAGIC_K, magic_k);
+        return f;
+      }
+    }
+  fail_check("frame %d is past the sweep's %d frames", frame, k);
+  return f;
 }

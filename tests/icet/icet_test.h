@@ -53,6 +53,34 @@ long compare_with_reference(IceTImage image, const TestFrame* f, const double* r
                             const double* depth, long begin, long end, double color_tol,
                             double depth_tol, const char* what);
 
+/* Sets IceT's colour format, depth format and composite mode to f's: depth with z-buffering, none
+ * with blending. */
+void use_frame_formats(const TestFrame* f);
+
+/* Computes the reference composite (reference_composite) and compares the whole of `image` with
+ * it (compare_with_reference). Returns how many pixels differ. */
+long check_against_reference(IceTImage image, const TestFrame* f, int ranks, const IceTInt* order,
+                             const IceTInt* valid, const float bg[4], int correct_background,
+                             double color_tol, double depth_tol, const char* what);
+
+/* Composites this rank's partial image of f (with depth unless f blends) under the current IceT
+ * state, the tile's display rank being `display`, and checks the result: on the display rank
+ * against the reference of ranks 0..ranks-1 in `order` (check_against_reference), on the others,
+ * when ICET_COLLECT_IMAGES is on, that IceT returned the null image. Returns the image. */
+IceTImage composite_and_check(const TestFrame* f, int rank, int ranks, int display,
+                              const IceTInt* order, const float bg[4], int correct_background,
+                              double color_tol, double depth_tol, const char* what);
+
+/* The sweep of the single-tile examples: three tiles (one offset in the display, one of a single
+ * pixel), each under every strategy and, for the strategies that use one, every single-image
+ * strategy. SWEEP_FRAMES is its number of frames. start_sweep_frame returns frame `frame` of the
+ * sweep with the given colour format, mode and seed, after setting IceT's formats to the frame's
+ * (use_frame_formats), making its tile (displayed on `display`) IceT's only tile and setting its
+ * strategies and ICET_MAGIC_K. */
+#define SWEEP_FRAMES 45
+TestFrame start_sweep_frame(int frame, IceTEnum color_format, int blend, unsigned seed, int display,
+                            IceTInt magic_k);
+
 /* Deterministic permutation of 0..n-1 (the same on every rank for the same seed). */
 void shuffled_order(int n, unsigned seed, IceTInt* order);
 

@@ -123,15 +123,11 @@ static void test_composites(void) {
             0};
         const int display = frame % g_size;
         char what[160];
-        Partial part;
-        IceTImage image;
 
         if (blend) f.color_format = ICET_IMAGE_COLOR_RGBA_FLOAT;
         icetResetTiles();
         icetAddTile(f.tile_x, f.tile_y, f.width, f.height, display);
-        icetSetColorFormat(f.color_format);
-        icetSetDepthFormat(blend ? ICET_IMAGE_DEPTH_NONE : ICET_IMAGE_DEPTH_FLOAT);
-        icetCompositeMode(blend ? ICET_COMPOSITE_MODE_BLEND : ICET_COMPOSITE_MODE_Z_BUFFER);
+        use_frame_formats(&f);
         if (blend) {
           icetEnable(ICET_ORDERED_COMPOSITE);
           shuffled_order(g_size, 3u * (unsigned)frame + 1u, order);
@@ -149,21 +145,9 @@ static void test_composites(void) {
                  blend ? "ordered blend" : "z-buffer", kValues[a], kValues[b],
                  numacompIcetGetScheduleName());
 
-        make_partial(&f, g_rank, &part);
-        image = icetCompositeImage(part.color, blend ? NULL : part.depth,
-                                   part.has_valid ? part.valid : NULL, NULL, NULL, bg);
-        expect_error(ICET_NO_ERROR, what);
-        if (g_rank == display) {
-          const long n = (long)f.width * f.height;
-          double* rgba = malloc(sizeof(double) * 4 * (size_t)n);
-          double* depth = malloc(sizeof(double) * (size_t)n);
-          reference_composite(&f, g_size, blend ? order : NULL, NULL, bg, 0, rgba, depth);
-          /* ubyte is exact; float blending within the rounding of P - 1 blends (blend_float.c). */
-          compare_with_reference(image, &f, rgba, depth, 0, n, blend ? 1e-5 : 1e-12, -1.0, what);
-          free(rgba);
-          free(depth);
-        }
-        free_partial(&part);
+        /* ubyte is exact; float blending within the rounding of P - 1 blends (blend_float.c). */
+        composite_and_check(&f, g_rank, g_size, display, blend ? order : NULL, bg, 0,
+                            blend ? 1e-5 : 1e-12, -1.0, what);
       }
   free(order);
 }

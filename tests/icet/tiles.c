@@ -197,9 +197,7 @@ static void test_composite(void) {
         int r;
 
         define_tiles(l, shift);
-        icetSetColorFormat(cf);
-        icetSetDepthFormat(blend ? ICET_IMAGE_DEPTH_NONE : ICET_IMAGE_DEPTH_FLOAT);
-        icetCompositeMode(blend ? ICET_COMPOSITE_MODE_BLEND : ICET_COMPOSITE_MODE_Z_BUFFER);
+        use_frame_formats(&f);
         icetStrategy(kPairs[pi].strategy);
         icetSingleImageStrategy(kPairs[pi].single_image);
         if (with_depth)
@@ -288,9 +286,7 @@ static void test_distributed(void) {
   rgba = alloc_d(4 * n);
   depth = alloc_d(n);
   define_tiles(l, 0);
-  icetSetColorFormat(ICET_IMAGE_COLOR_RGBA_FLOAT);
-  icetSetDepthFormat(ICET_IMAGE_DEPTH_FLOAT);
-  icetCompositeMode(ICET_COMPOSITE_MODE_Z_BUFFER);
+  use_frame_formats(&f);
   icetDisable(ICET_ORDERED_COMPOSITE);
   icetStrategy(ICET_STRATEGY_SEQUENTIAL);
   icetSingleImageStrategy(ICET_SINGLE_IMAGE_STRATEGY_RADIXK);
@@ -432,9 +428,7 @@ static void test_draw(void) {
     char what[200];
 
     define_tiles(l, shift);
-    icetSetColorFormat(cf);
-    icetSetDepthFormat(blend ? ICET_IMAGE_DEPTH_NONE : ICET_IMAGE_DEPTH_FLOAT);
-    icetCompositeMode(blend ? ICET_COMPOSITE_MODE_BLEND : ICET_COMPOSITE_MODE_Z_BUFFER);
+    use_frame_formats(&f);
     icetDisable(ICET_ORDERED_COMPOSITE);
     icetStrategy(pass < 4 ? ICET_STRATEGY_SEQUENTIAL : ICET_STRATEGY_REDUCE);
     icetSingleImageStrategy(pass < 4 ? ICET_SINGLE_IMAGE_STRATEGY_RADIXK
