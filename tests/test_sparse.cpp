@@ -309,6 +309,24 @@ Outcome run_case(const Case& c) {
   return run_frame(c, *sparse, *dense);
 }
 
+// Composites c's inputs with `comp`, which must fail: every rank throws the same Error, and its
+// message mentions `topic`.
+void expect_agreed_error(Compositor& comp, const Case& c, const std::string& topic) {
+  const std::vector<Image> in = masked_inputs(c);
+  Image out(ImageDesc{c.width, c.height, ColorFormat::rgba32f, true});
+  std::string msg;
+  try {
+    comp.composite(in[rank()], rank() == 0 ? out.view() : ImageView());
+  } catch (const Error& e) {
+    msg = e.what();
+  }
+  const std::vector<std::string> all = test::allgather_strings(world(), msg);
+  for (const std::string& m : all) {
+    EXPECT_EQ(m, all[0]);
+    EXPECT_NE(m.find(topic), std::string::npos) << m;
+  }
+}
+
 std::vector<int> order_variant(int variant, std::uint64_t seed) {
   switch (variant % 3) {
     case 0:
@@ -488,19 +506,7 @@ TEST(Sparse, OpaqueIsChecked) {
     return ImageSpec{r == ranks() - 1 ? Content::translucent : Content::opaque, 5};
   };
   Compositor comp(world(), c.width, c.height, options_of(c, Encoding::sparse));
-  const std::vector<Image> in = masked_inputs(c);
-  Image out(ImageDesc{c.width, c.height, ColorFormat::rgba32f, true});
-  std::string msg;
-  try {
-    comp.composite(in[rank()], rank() == 0 ? out.view() : ImageView());
-  } catch (const Error& e) {
-    msg = e.what();
-  }
-  const std::vector<std::string> all = test::allgather_strings(world(), msg);
-  for (const std::string& m : all) {
-    EXPECT_EQ(m, all[0]);
-    EXPECT_NE(m.find("opaque"), std::string::npos) << m;
-  }
+  expect_agreed_error(comp, c, "opaque");
   // Options that cannot hold are rejected up front.
   CompositeOptions bad = options_of(c, Encoding::sparse);
   bad.mode = Mode::over;
@@ -589,28 +595,14 @@ TEST(Sparse, QuantisedDepthOutsideTheRangeIsAnError) {
   c.near = 0.0;
   c.far = 0.5;  // generated depths lie in [0, 1]
   Compositor comp(world(), c.width, c.height, options_of(c, Encoding::sparse));
-  const std::vector<Image> in = masked_inputs(c);
-  Image out(ImageDesc{c.width, c.height, ColorFormat::rgba32f, true});
-  std::string msg;
-  try {
-    comp.composite(in[rank()], rank() == 0 ? out.view() : ImageView());
-  } catch (const Error& e) {
-    msg = e.what();
-  }
-  const std::vector<std::string> all = test::allgather_strings(world(), msg);
-  for (const std::string& m : all) {
-    EXPECT_EQ(m, all[0]);
-    EXPECT_NE(m.find("depth range"), std::string::npos) << m;
-  }
+  expect_agreed_error(comp, c, "depth range");
   CompositeOptions bad = options_of(c, Encoding::sparse);
   bad.depth_far = bad.depth_near;
   EXPECT_THROW(Compositor(world(), 4, 4, bad), Error);
   Case ok = c;
   ok.far = 1.0;
-  std::unique_ptr<Compositor> s2 =
-      std::make_unique<Compositor>(world(), c.width, c.height, options_of(ok, Encoding::sparse));
-  std::unique_ptr<Compositor> d2 =
-      std::make_unique<Compositor>(world(), c.width, c.height, options_of(ok, Encoding::dense));
+  std::unique_ptr<Compositor> s2, d2;
+  ASSERT_TRUE(make_compositors(ok, s2, d2));
   EXPECT_TRUE(run_frame(ok, *s2, *d2).ok);
 }
 
