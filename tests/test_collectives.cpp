@@ -65,6 +65,17 @@ CompositeOptions options_of(const Case& c) {
   return c.base_options();
 }
 
+// The case's Compositor with `opts` (collective); null, with a failure, when it throws. The ranks
+// agree on the error, so all of them get null.
+std::unique_ptr<Compositor> make_compositor(const Case& c, const CompositeOptions& opts) {
+  try {
+    return std::make_unique<Compositor>(world(), c.width, c.height, opts);
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "Compositor threw: " << e.what();
+    return nullptr;
+  }
+}
+
 ImageDesc input_desc(const Case& c) {
   return {c.width, c.height, c.input, c.mode == Mode::z || c.input_depth};
 }
@@ -195,13 +206,8 @@ void run_case(const Case& c) {
   SCOPED_TRACE(c.label());
   const std::int64_t N = c.width * c.height;
   const CompositeOptions opts = options_of(c);
-  std::unique_ptr<Compositor> comp;
-  try {
-    comp = std::make_unique<Compositor>(world(), c.width, c.height, opts);
-  } catch (const std::exception& e) {
-    ADD_FAILURE() << "Compositor threw: " << e.what();
-    return;  // agreed error: every rank returns here
-  }
+  const std::unique_ptr<Compositor> comp = make_compositor(c, opts);
+  if (!comp) return;
   const int me = rank();
   EXPECT_EQ(comp->plan().k, resolve_k(c.strategy, ranks()));
   EXPECT_EQ(comp->options().order, c.order.empty() ? identity_order(ranks()) : c.order);
@@ -448,13 +454,8 @@ TEST(Collectives, FramesReuseTheCompositor) {
         c.transport = transport;
         SCOPED_TRACE(c.label());
         const CompositeOptions opts = options_of(c);
-        std::unique_ptr<Compositor> comp;
-        try {
-          comp = std::make_unique<Compositor>(world(), c.width, c.height, opts);
-        } catch (const std::exception& e) {
-          ADD_FAILURE() << "Compositor threw: " << e.what();
-          continue;
-        }
+        const std::unique_ptr<Compositor> comp = make_compositor(c, opts);
+        if (!comp) continue;
         const bool has_output = !gather || rank() == c.root;
         Image out(ImageDesc{c.width, c.height, c.output, c.output_depth});
         for (int f = 0; f < 4; ++f) {
