@@ -2,6 +2,8 @@
 // for small plans, sparse against dense, and a closed form over many k-vectors.
 #include <gtest/gtest.h>
 
+#include <array>
+#include <cstdint>
 #include <vector>
 
 #include "collectives/bound.hpp"
@@ -20,18 +22,19 @@ TrafficOptions z32(Encoding e = Encoding::dense) {
   return o;
 }
 
+// r's byte counts, phase by phase (load, blend, gather; read then written), to compare at once.
+using Phases = std::array<std::uint64_t, 6>;
+Phases phases(const RankTraffic& r) {
+  return {r.input_read,    r.load_written, r.blend_read,
+          r.blend_written, r.gather_read,  r.gather_written};
+}
+
 TEST(Bound, OneRank) {
   // Read the input, write the working image, read the result, write the output: 100 pixels of
   // 20 bytes each time.
   const FrameTraffic t = frame_traffic(make_plan(1, {}, {}, 100), {1.0}, z32());
   ASSERT_EQ(t.rank.size(), 1u);
-  const RankTraffic& r = t.rank[0];
-  EXPECT_EQ(r.input_read, 2000u);
-  EXPECT_EQ(r.load_written, 2000u);
-  EXPECT_EQ(r.blend_read, 0u);
-  EXPECT_EQ(r.blend_written, 0u);
-  EXPECT_EQ(r.gather_read, 2000u);
-  EXPECT_EQ(r.gather_written, 2000u);
+  EXPECT_EQ(phases(t.rank[0]), (Phases{2000, 2000, 0, 0, 2000, 2000}));
   EXPECT_EQ(t.total(), 8000u);
   EXPECT_EQ(t.max_rank(), 8000u);
 }
@@ -61,12 +64,7 @@ TEST(Bound, TwoRanksBinarySwapDense) {
   // writes its 50. The root (rank 0) then reads both results and writes the 100-pixel output.
   const FrameTraffic t = frame_traffic(make_plan(2, {2}, {}, 100), {0.3, 0.7}, z32());
   const RankTraffic &r0 = t.rank[0], &r1 = t.rank[1];
-  EXPECT_EQ(r0.input_read, 2000u);
-  EXPECT_EQ(r0.load_written, 2000u);
-  EXPECT_EQ(r0.blend_read, 2000u);
-  EXPECT_EQ(r0.blend_written, 1000u);
-  EXPECT_EQ(r0.gather_read, 2000u);
-  EXPECT_EQ(r0.gather_written, 2000u);
+  EXPECT_EQ(phases(r0), (Phases{2000, 2000, 2000, 1000, 2000, 2000}));
   EXPECT_EQ(r0.read(), 6000u);
   EXPECT_EQ(r0.written(), 5000u);
   EXPECT_EQ(r1.touched(), 2000u + 2000u + 2000u + 1000u);
