@@ -18,6 +18,7 @@
 #include "apps/accuracy_plot.hpp"
 #include "apps/accuracy_scenes.hpp"
 #include "runtime/error.hpp"
+#include "runtime/half.hpp"
 #include "runtime/metrics.hpp"
 #include "runtime/operators.hpp"
 #include "runtime/reference.hpp"
@@ -29,15 +30,6 @@ namespace {
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
 const float kNaN = std::numeric_limits<float>::quiet_NaN();
-
-std::uint16_t hbits(float v) {
-  return Imath::half(v).bits();
-}
-float hval(std::uint16_t b) {
-  Imath::half h;
-  h.setBits(b);
-  return static_cast<float>(h);
-}
 
 Image filled(std::int64_t w, std::int64_t h, ColorFormat f, Rgba32f c, bool depth = false) {
   Image img(ImageDesc{w, h, f, depth});
@@ -264,11 +256,12 @@ TEST(Extremes, OutOfRangePremultipliedRule) {
 
 TEST(Extremes, HdrAndDenormalsInOver) {
   // Half: 65504 is exact and survives an opaque blend; a translucent sum beyond it rounds to inf.
-  const Rgba16f big{hbits(65504.0f), hbits(65504.0f), 0, hbits(1.0f)};
-  const Rgba16f any{hbits(1000.0f), 0, 0, hbits(0.5f)};
-  EXPECT_EQ(hval(over(big, any).r), 65504.0f);
-  const Rgba16f half_big{hbits(65504.0f), 0, 0, hbits(0.5f)};
-  EXPECT_TRUE(std::isinf(hval(over(half_big, Rgba16f{hbits(65504.0f), 0, 0, hbits(1.0f)}).r)));
+  const Rgba16f big{float_to_half(65504.0f), float_to_half(65504.0f), 0, float_to_half(1.0f)};
+  const Rgba16f any{float_to_half(1000.0f), 0, 0, float_to_half(0.5f)};
+  EXPECT_EQ(half_to_float(over(big, any).r), 65504.0f);
+  const Rgba16f half_big{float_to_half(65504.0f), 0, 0, float_to_half(0.5f)};
+  EXPECT_TRUE(std::isinf(half_to_float(
+      over(half_big, Rgba16f{float_to_half(65504.0f), 0, 0, float_to_half(1.0f)}).r)));
   // Float: 1e30 colour composites like any value (relative error of one blend <= 3 u).
   const Rgba32f f{1e30f, 0, 0, 0.25f}, b{1e30f, 0, 0, 1.0f};
   const double want = 1e30 + 0.75 * static_cast<double>(1e30f);

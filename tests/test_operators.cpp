@@ -2,8 +2,6 @@
 // checked exhaustively against exact integer arithmetic; half and float `over` against double.
 #include <gtest/gtest.h>
 
-#include <Imath/half.h>
-
 #include <bit>
 #include <cmath>
 #include <cstring>
@@ -12,6 +10,7 @@
 #include <vector>
 
 #include "runtime/error.hpp"
+#include "runtime/half.hpp"
 #include "runtime/image.hpp"
 #include "runtime/operators.hpp"
 #include "runtime/reference.hpp"
@@ -24,14 +23,6 @@ using test::Rng;
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
 
-std::uint16_t hbits(float v) {
-  return Imath::half(v).bits();
-}
-float hval(std::uint16_t b) {
-  Imath::half h;
-  h.setBits(b);
-  return static_cast<float>(h);
-}
 std::uint32_t fbits(float v) {
   return std::bit_cast<std::uint32_t>(v);
 }
@@ -157,7 +148,7 @@ TEST(Over32f, Identities) {
 }
 
 Rgba16f to_half(Rgba32f p) {
-  return {hbits(p.r), hbits(p.g), hbits(p.b), hbits(p.a)};
+  return {float_to_half(p.r), float_to_half(p.g), float_to_half(p.b), float_to_half(p.a)};
 }
 
 TEST(Over16f, OneRoundingOfTheFloatBlend) {
@@ -166,19 +157,22 @@ TEST(Over16f, OneRoundingOfTheFloatBlend) {
     // Half inputs: rounding is monotonic, so colour <= alpha survives the conversion.
     const Rgba16f f = to_half(random_premultiplied(rng)), b = to_half(random_premultiplied(rng));
     const Rgba16f o = over(f, b);
-    const Rgba32f wide = over(Rgba32f{hval(f.r), hval(f.g), hval(f.b), hval(f.a)},
-                              Rgba32f{hval(b.r), hval(b.g), hval(b.b), hval(b.a)});
+    const Rgba32f wide = over(
+        Rgba32f{half_to_float(f.r), half_to_float(f.g), half_to_float(f.b), half_to_float(f.a)},
+        Rgba32f{half_to_float(b.r), half_to_float(b.g), half_to_float(b.b), half_to_float(b.a)});
     const std::uint16_t fs[4] = {f.r, f.g, f.b, f.a}, bs[4] = {b.r, b.g, b.b, b.a},
                         os[4] = {o.r, o.g, o.b, o.a};
     const float ws[4] = {wide.r, wide.g, wide.b, wide.a};
     for (int c = 0; c < 4; ++c) {
-      ASSERT_EQ(os[c], hbits(ws[c])) << "channel " << c << ": not one rounding of the float blend";
+      ASSERT_EQ(os[c], float_to_half(ws[c]))
+          << "channel " << c << ": not one rounding of the float blend";
       // Within one rounding of half (2^-11 relative, 2^-25 absolute among subnormals) plus the
       // float blend's own error.
-      const double exact = exact_over(hval(fs[c]), hval(f.a), hval(bs[c]));
-      const double err = std::fabs(hval(os[c]) - exact);
+      const double exact =
+          exact_over(half_to_float(fs[c]), half_to_float(f.a), half_to_float(bs[c]));
+      const double err = std::fabs(half_to_float(os[c]) - exact);
       ASSERT_LE(err, std::ldexp(exact, -11) + 3.01 * std::ldexp(1.0, -24) + std::ldexp(1.0, -25))
-          << "channel " << c << " exact " << exact << " got " << hval(os[c]);
+          << "channel " << c << " exact " << exact << " got " << half_to_float(os[c]);
     }
   }
 }
@@ -189,7 +183,7 @@ TEST(Over16f, Identities) {
   for (int i = 0; i < 10000; ++i) {
     const Rgba16f p = to_half(random_premultiplied(rng));
     Rgba16f opaque = to_half(random_premultiplied(rng));
-    opaque.a = hbits(1.0f);
+    opaque.a = float_to_half(1.0f);
     const Rgba16f a = over(empty, p), b = over(p, empty), c = over(opaque, p);
     ASSERT_EQ(std::memcmp(&a, &p, sizeof p), 0) << "empty over b";
     ASSERT_EQ(std::memcmp(&b, &p, sizeof p), 0) << "f over empty";
@@ -377,7 +371,8 @@ TEST(LoadPixel, ExactWidening) {
   Image h({4, 1, ColorFormat::rgba16f, false});
   const std::uint16_t bits[4] = {0x3c00, 0x0001, 0x3bff, 0x7bff};  // 1, min subnormal, <1, max
   for (int i = 0; i < 4; ++i) h.view().pixels<Rgba16f>()[i] = {bits[i], bits[i], bits[i], bits[i]};
-  for (int i = 0; i < 4; ++i) EXPECT_EQ(fbits(load_pixel(h, i).g), fbits(hval(bits[i]))) << i;
+  for (int i = 0; i < 4; ++i)
+    EXPECT_EQ(fbits(load_pixel(h, i).g), fbits(half_to_float(bits[i]))) << i;
 }
 
 Image float_image(const std::vector<float>& values, bool depth) {
@@ -434,7 +429,7 @@ TEST(Convert, ToHalfRoundsToNearestEven) {
   convert(src, dst.view());
   for (std::size_t i = 0; i < v.size(); ++i) {
     const Rgba16f p = dst.view().pixels<Rgba16f>()[i];
-    EXPECT_EQ(p.b, hbits(v[i])) << "value " << v[i];
+    EXPECT_EQ(p.b, float_to_half(v[i])) << "value " << v[i];
     if (i < 3) {
       EXPECT_EQ(p.b, fixed[i]) << "value " << v[i];
     }
@@ -543,7 +538,7 @@ TEST(Reference, QuantisesInputToThePrecision) {
   EXPECT_DOUBLE_EQ(r8.color[0][0] * 255.0, 79.0);   // 0.31 * 255 = 79.05
   EXPECT_DOUBLE_EQ(r8.color[0][3] * 255.0, 128.0);  // 127.5 + 0.5, floor
   const ReferenceImage r16 = reference_composite(in, Mode::over, {}, ColorFormat::rgba16f);
-  EXPECT_EQ(r16.color[0][0], static_cast<double>(hval(hbits(0.31f))));
+  EXPECT_EQ(r16.color[0][0], static_cast<double>(half_to_float(float_to_half(0.31f))));
 }
 
 TEST(Reference, CompareStats) {
