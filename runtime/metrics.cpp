@@ -63,30 +63,26 @@ ErrorStats ErrorSums::stats(ColorFormat units) const {
 
 namespace {
 
-void check_band(const ImageDesc& d, std::int64_t y0, std::int64_t y1) {
+// Rows [y0, y1) of v, for both view types (ConstImageView and ImageView).
+template <class View>
+View band_of(const View& v, std::int64_t y0, std::int64_t y1) {
+  const ImageDesc& d = v.desc();
   if (y0 < 0 || y1 > d.height || y0 > y1)
     throw Error("row_band: rows [" + std::to_string(y0) + ", " + std::to_string(y1) +
                 ") are outside the " + d.to_string() + " image");
+  const auto off = static_cast<std::size_t>(y0 * d.width);
+  return View(ImageDesc{d.width, y1 - y0, d.color, d.depth},
+              v.color() + off * bytes_per_pixel(d.color), v.depth() ? v.depth() + off : nullptr);
 }
 
 }  // namespace
 
 ConstImageView row_band(const ConstImageView& v, std::int64_t y0, std::int64_t y1) {
-  const ImageDesc& d = v.desc();
-  check_band(d, y0, y1);
-  const auto off = static_cast<std::size_t>(y0 * d.width);
-  return ConstImageView(ImageDesc{d.width, y1 - y0, d.color, d.depth},
-                        v.color() + off * bytes_per_pixel(d.color),
-                        v.depth() ? v.depth() + off : nullptr);
+  return band_of(v, y0, y1);
 }
 
 ImageView row_band(const ImageView& v, std::int64_t y0, std::int64_t y1) {
-  const ImageDesc& d = v.desc();
-  check_band(d, y0, y1);
-  const auto off = static_cast<std::size_t>(y0 * d.width);
-  return ImageView(ImageDesc{d.width, y1 - y0, d.color, d.depth},
-                   v.color() + off * bytes_per_pixel(d.color),
-                   v.depth() ? v.depth() + off : nullptr);
+  return band_of(v, y0, y1);
 }
 
 }  // namespace numacomp
