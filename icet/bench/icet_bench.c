@@ -311,6 +311,19 @@ static void visibility_order(uint64_t seed, int ranks, IceTInt* order) {
   }
 }
 
+/* Rank `rank`'s pixel as its generator draws it: `in` becomes that rank's input first. */
+static void rank_z_pixel(Input* in, int rank, long pixel, IceTUByte rgba[4], IceTFloat* depth) {
+  in->rank = rank;
+  make_rects(in);
+  z_pixel(in, pixel, rgba, depth);
+}
+
+static void rank_blend_pixel(Input* in, int rank, long pixel, IceTFloat rgba[4]) {
+  in->rank = rank;
+  make_rects(in);
+  blend_pixel(in, pixel, rgba);
+}
+
 /* --- the check -------------------------------------------------------------------------------- */
 
 /* Compares CHECK_PIXELS pixels of the display rank's result with the serial reference; returns
@@ -341,17 +354,13 @@ static long check_result(IceTImage image, const Input* base, const IceTInt* orde
       for (r = 0; r < base->ranks; ++r) {
         IceTUByte c[4];
         IceTFloat d;
-        in.rank = r;
-        make_rects(&in);
-        z_pixel(&in, p, c, &d);
+        rank_z_pixel(&in, r, p, c, &d);
         if (d < best) best = d;
       }
       for (r = 0; r < base->ranks; ++r) {
         IceTUByte c[4];
         IceTFloat d;
-        in.rank = r;
-        make_rects(&in);
-        z_pixel(&in, p, c, &d);
+        rank_z_pixel(&in, r, p, c, &d);
         if (d < 1.0f && d == best) {
           any = 1;
           if (!match) memcpy(want, c, 4);
@@ -370,9 +379,7 @@ static long check_result(IceTImage image, const Input* base, const IceTInt* orde
       int c, ok = 1;
       for (r = 0; r < base->ranks; ++r) {
         IceTFloat px[4];
-        in.rank = order[r];
-        make_rects(&in);
-        blend_pixel(&in, p, px);
+        rank_blend_pixel(&in, order[r], p, px);
         {
           const double t = 1.0 - acc[3];
           for (c = 0; c < 4; ++c) acc[c] += t * (double)px[c];
