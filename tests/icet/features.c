@@ -32,23 +32,19 @@ static double* alloc_d(long n) {
 static void test_depth_only(void) {
   const float bg[4] = {0, 0, 0, 0};
   TestFrame f = {0, 0, 29, 13, ICET_IMAGE_COLOR_NONE, 0, 11u, 0};
-  use_frame_formats(&f);
+  use_frame(&f, g_size - 1);
   icetStrategy(ICET_STRATEGY_REDUCE);
   icetSingleImageStrategy(ICET_SINGLE_IMAGE_STRATEGY_BSWAP);
-  icetResetTiles();
-  icetAddTile(0, 0, f.width, f.height, g_size - 1);
   composite_and_check(&f, g_rank, g_size, g_size - 1, NULL, bg, 0, 0.0, 0.0, "depth_only");
 }
 
 static void test_rgb_float(void) {
   const float bg[4] = {0.5f, 0.25f, 0.125f, 1.0f};
   TestFrame f = {2, 1, 23, 17, ICET_IMAGE_COLOR_RGB_FLOAT, 0, 12u, 0};
-  use_frame_formats(&f);
+  use_frame(&f, 0);
   icetStrategy(ICET_STRATEGY_SEQUENTIAL);
   icetSingleImageStrategy(ICET_SINGLE_IMAGE_STRATEGY_RADIXK);
   icetDisable(ICET_COMPOSITE_ONE_BUFFER);
-  icetResetTiles();
-  icetAddTile(f.tile_x, f.tile_y, f.width, f.height, 0);
   composite_and_check(&f, g_rank, g_size, 0, NULL, bg, 0, 0.0, 0.0, "rgb_float");
   icetEnable(ICET_COMPOSITE_ONE_BUFFER);
 }
@@ -58,15 +54,13 @@ static void test_blend_ubyte(void) {
   TestFrame f = {0, 0, 31, 19, ICET_IMAGE_COLOR_RGBA_UBYTE, 1, 13u, 0};
   IceTInt* order = malloc(sizeof(IceTInt) * (size_t)g_size);
   const int display = g_size / 2;
-  use_frame_formats(&f);
+  use_frame(&f, display);
   icetStrategy(ICET_STRATEGY_REDUCE);
   icetSingleImageStrategy(ICET_SINGLE_IMAGE_STRATEGY_AUTOMATIC);
   icetEnable(ICET_ORDERED_COMPOSITE);
   shuffled_order(g_size, 99u, order);
   icetCompositeOrder(order);
   icetEnable(ICET_CORRECT_COLORED_BACKGROUND);
-  icetResetTiles();
-  icetAddTile(0, 0, f.width, f.height, display);
   composite_and_check(&f, g_rank, g_size, display, order, bg, 1, g_size * 0.5 / 255.0 + 1e-9, -1.0,
                       "blend_ubyte");
   icetDisable(ICET_CORRECT_COLORED_BACKGROUND);
@@ -79,10 +73,8 @@ static void test_distributed(void) {
   TestFrame f = {0, 0, 27, 11, ICET_IMAGE_COLOR_RGBA_FLOAT, 0, 14u, 0};
   const long n = (long)f.width * f.height;
   int s;
-  use_frame_formats(&f);
+  use_frame(&f, 0);
   icetDisable(ICET_COLLECT_IMAGES);
-  icetResetTiles();
-  icetAddTile(0, 0, f.width, f.height, 0);
   for (s = 0; s < NUM_STRATEGIES; ++s) {
     IceTInt tile, offset, num;
     IceTInt* all = malloc(sizeof(IceTInt) * 2 * (size_t)g_size);
@@ -205,11 +197,9 @@ static void test_draw_callback(void) {
   g_draw_frame = f;
   for (r = 0; r < g_size; ++r) draw_box(r, boxes + 4 * r, ndc);
   draw_box(g_rank, g_expected_readback, ndc);
-  use_frame_formats(&f);
+  use_frame(&f, g_size - 1);
   icetStrategy(ICET_STRATEGY_REDUCE);
   icetSingleImageStrategy(ICET_SINGLE_IMAGE_STRATEGY_RADIXK);
-  icetResetTiles();
-  icetAddTile(f.tile_x, f.tile_y, f.width, f.height, g_size - 1);
   icetPhysicalRenderSize(40, 20);
   icetDrawCallback(draw);
   icetBoundingBoxd(ndc[0], ndc[1], ndc[2], ndc[3], -0.5, 0.5);
@@ -315,9 +305,7 @@ static void test_state(void) {
   {
     const float bg[4] = {0, 0, 0, 1};
     TestFrame f = {0, 0, 64, 32, ICET_IMAGE_COLOR_RGBA_FLOAT, 0, 16u, 0};
-    use_frame_formats(&f);
-    icetResetTiles();
-    icetAddTile(0, 0, f.width, f.height, 0);
+    use_frame(&f, 0);
     composite_and_check(&f, g_rank, g_size, 0, NULL, bg, 0, 0.0, -1.0, "state frame");
   }
   icetGetDoublev(ICET_TOTAL_DRAW_TIME, &total);
@@ -348,10 +336,8 @@ static void test_image_copies_and_contexts(void) {
   IceTContext first = icetGetContext(), second;
   IceTCommunicator comm;
   IceTEnum format;
-  use_frame_formats(&f);
+  use_frame(&f, 0);
   icetDisable(ICET_COMPOSITE_ONE_BUFFER);
-  icetResetTiles();
-  icetAddTile(0, 0, f.width, f.height, 0);
   make_partial(&f, g_rank, &part);
   image = icetCompositeImage(part.color, part.depth, part.has_valid ? part.valid : NULL, NULL, NULL,
                              bg);

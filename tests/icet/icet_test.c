@@ -323,6 +323,12 @@ void use_frame_formats(const TestFrame* f) {
   icetCompositeMode(f->blend ? ICET_COMPOSITE_MODE_BLEND : ICET_COMPOSITE_MODE_Z_BUFFER);
 }
 
+void use_frame(const TestFrame* f, int display) {
+  use_frame_formats(f);
+  icetResetTiles();
+  icetAddTile(f->tile_x, f->tile_y, f->width, f->height, display);
+}
+
 long check_against_reference(IceTImage image, const TestFrame* f, int ranks, const IceTInt* order,
                              const IceTInt* valid, const float bg[4], int correct_background,
                              double color_tol, double depth_tol, const char* what) {
@@ -374,9 +380,7 @@ TestFrame start_sweep_frame(int frame, IceTEnum color_format, int blend, unsigne
         f.color_format = color_format;
         f.blend = blend;
         f.seed = seed;
-        use_frame_formats(&f);
-        icetResetTiles();
-        icetAddTile(f.tile_x, f.tile_y, f.width, f.height, display);
+        use_frame(&f, display);
         icetStrategy(kStrategies[s]);
         icetSingleImageStrategy(kSingleImageStrategies[si]);
         icetStateSetInteger(ICET_MAGIC_K, magic_k);

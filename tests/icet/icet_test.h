@@ -56,6 +56,9 @@ long compare_with_reference(IceTImage image, const TestFrame* f, const double* r
 /* Sets IceT's colour format, depth format and composite mode to f's: depth with z-buffering, none
  * with blending. */
 void use_frame_formats(const TestFrame* f);
+/* Uses f's formats (use_frame_formats) and makes f's tile, displayed on `display`, IceT's only
+ * tile. */
+void use_frame(const TestFrame* f, int display);
 
 /* Computes the reference composite (reference_composite) and compares the whole of `image` with
  * it (compare_with_reference). Returns how many pixels differ. */
@@ -74,9 +77,8 @@ IceTImage composite_and_check(const TestFrame* f, int rank, int ranks, int displ
 /* The sweep of the single-tile examples: three tiles (one offset in the display, one of a single
  * pixel), each under every strategy and, for the strategies that use one, every single-image
  * strategy. SWEEP_FRAMES is its number of frames. start_sweep_frame returns frame `frame` of the
- * sweep with the given colour format, mode and seed, after setting IceT's formats to the frame's
- * (use_frame_formats), making its tile (displayed on `display`) IceT's only tile and setting its
- * strategies and ICET_MAGIC_K. */
+ * sweep with the given colour format, mode and seed, after making it IceT's frame (use_frame) and
+ * setting its strategies and ICET_MAGIC_K. */
 #define SWEEP_FRAMES 45
 TestFrame start_sweep_frame(int frame, IceTEnum color_format, int blend, unsigned seed, int display,
                             IceTInt magic_k);

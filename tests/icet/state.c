@@ -125,9 +125,7 @@ static void test_composites(void) {
         char what[160];
 
         if (blend) f.color_format = ICET_IMAGE_COLOR_RGBA_FLOAT;
-        icetResetTiles();
-        icetAddTile(f.tile_x, f.tile_y, f.width, f.height, display);
-        use_frame_formats(&f);
+        use_frame(&f, display);
         if (blend) {
           icetEnable(ICET_ORDERED_COMPOSITE);
           shuffled_order(g_size, 3u * (unsigned)frame + 1u, order);
