@@ -49,6 +49,14 @@ const std::byte* color_of(const IceTImage image, IceTEnum wanted, const char* wh
   return r->color;
 }
 
+// The colour buffer as T (IceT's typed accessors), or nullptr with an error when the image's format
+// is not `wanted`.
+template <class T>
+const T* color_as(const IceTImage image, IceTEnum wanted, const char* what) {
+  return guarded<const T*>(
+      nullptr, [&] { return reinterpret_cast<const T*>(color_of(image, wanted, what)); });
+}
+
 const float* depth_of(const IceTImage image) {
   const ImageRecord* r = record_of(image);
   if (r == nullptr || r->depth_format != ICET_IMAGE_DEPTH_FLOAT)
@@ -105,10 +113,7 @@ IceTSizeType icetImageGetNumPixels(const IceTImage image) {
 }
 
 const IceTUByte* icetImageGetColorcub(const IceTImage image) {
-  return guarded<const IceTUByte*>(nullptr, [&] {
-    return reinterpret_cast<const IceTUByte*>(
-        color_of(image, ICET_IMAGE_COLOR_RGBA_UBYTE, "ubyte"));
-  });
+  return color_as<IceTUByte>(image, ICET_IMAGE_COLOR_RGBA_UBYTE, "ubyte");
 }
 
 IceTUByte* icetImageGetColorub(IceTImage image) {
@@ -116,9 +121,7 @@ IceTUByte* icetImageGetColorub(IceTImage image) {
 }
 
 const IceTUInt* icetImageGetColorcui(const IceTImage image) {
-  return guarded<const IceTUInt*>(nullptr, [&] {
-    return reinterpret_cast<const IceTUInt*>(color_of(image, ICET_IMAGE_COLOR_RGBA_UBYTE, "ubyte"));
-  });
+  return color_as<IceTUInt>(image, ICET_IMAGE_COLOR_RGBA_UBYTE, "ubyte");
 }
 
 IceTUInt* icetImageGetColorui(IceTImage image) {
@@ -126,10 +129,7 @@ IceTUInt* icetImageGetColorui(IceTImage image) {
 }
 
 const IceTFloat* icetImageGetColorcf(const IceTImage image) {
-  return guarded<const IceTFloat*>(nullptr, [&] {
-    return reinterpret_cast<const IceTFloat*>(
-        color_of(image, ICET_IMAGE_COLOR_RGBA_FLOAT, "float"));
-  });
+  return color_as<IceTFloat>(image, ICET_IMAGE_COLOR_RGBA_FLOAT, "float");
 }
 
 IceTFloat* icetImageGetColorf(IceTImage image) {
