@@ -287,19 +287,23 @@ Outcome run_frame(const Case& c, Compositor& sparse, Compositor& dense) {
   return res;
 }
 
+// The case's Compositor with `encoding` (collective); null, with a failure, when it throws. The
+// ranks agree on the error, so all of them get null.
+std::unique_ptr<Compositor> make_compositor(const Case& c, Encoding encoding) {
+  try {
+    return std::make_unique<Compositor>(world(), c.width, c.height, options_of(c, encoding));
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "Compositor threw: " << e.what();
+    return nullptr;
+  }
+}
+
 // The case's sparse and dense Compositors (collective); false, with a failure, when one throws.
 bool make_compositors(const Case& c, std::unique_ptr<Compositor>& sparse,
                       std::unique_ptr<Compositor>& dense) {
-  try {
-    sparse =
-        std::make_unique<Compositor>(world(), c.width, c.height, options_of(c, Encoding::sparse));
-    dense =
-        std::make_unique<Compositor>(world(), c.width, c.height, options_of(c, Encoding::dense));
-  } catch (const std::exception& e) {
-    ADD_FAILURE() << "Compositor threw: " << e.what();
-    return false;
-  }
-  return true;
+  sparse = make_compositor(c, Encoding::sparse);
+  if (sparse) dense = make_compositor(c, Encoding::dense);
+  return sparse && dense;
 }
 
 Outcome run_case(const Case& c) {
@@ -513,8 +517,8 @@ TEST(Sparse, OpaqueIsChecked) {
   EXPECT_THROW(Compositor(world(), 4, 4, bad), Error);
   Case ok = c;
   ok.spec_of = [](int) { return ImageSpec{Content::opaque, 6}; };
-  std::unique_ptr<Compositor> dense =
-      std::make_unique<Compositor>(world(), c.width, c.height, options_of(ok, Encoding::dense));
+  const std::unique_ptr<Compositor> dense = make_compositor(ok, Encoding::dense);
+  ASSERT_TRUE(dense);
   EXPECT_TRUE(run_frame(ok, comp, *dense).ok);
 }
 
@@ -556,16 +560,9 @@ TEST(Sparse, QuantisedDepthKeepsWinners) {
         // Quantised against float depth: same colours, depth = decode(encode(float depth)).
         Case f = c;
         f.wire_depth = DepthWire::f32;
-        std::unique_ptr<Compositor> q, fl;
-        try {
-          q = std::make_unique<Compositor>(world(), c.width, c.height,
-                                           options_of(c, Encoding::sparse));
-          fl = std::make_unique<Compositor>(world(), c.width, c.height,
-                                            options_of(f, Encoding::dense));
-        } catch (const std::exception& e) {
-          ADD_FAILURE() << e.what();
-          continue;
-        }
+        const std::unique_ptr<Compositor> q = make_compositor(c, Encoding::sparse);
+        const std::unique_ptr<Compositor> fl = q ? make_compositor(f, Encoding::dense) : nullptr;
+        if (!fl) continue;
         const std::vector<Image> in = masked_inputs(c);
         const bool has_output = !gather || rank() == c.root;
         Image oq(ImageDesc{c.width, c.height, ColorFormat::rgba32f, true}), of = oq;
@@ -633,14 +630,8 @@ TEST(Sparse, DepthMode) {
         SCOPED_TRACE(c.label());
         EXPECT_TRUE(run_case(c).ok);
         // Against the nearest depth computed here.
-        std::unique_ptr<Compositor> comp;
-        try {
-          comp = std::make_unique<Compositor>(world(), c.width, c.height,
-                                              options_of(c, Encoding::sparse));
-        } catch (const std::exception& e) {
-          ADD_FAILURE() << e.what();
-          continue;
-        }
+        const std::unique_ptr<Compositor> comp = make_compositor(c, Encoding::sparse);
+        if (!comp) continue;
         const std::vector<Image> in = masked_inputs(c);
         const bool has_output = !gather || rank() == c.root;
         Image out(ImageDesc{c.width, c.height, ColorFormat::rgba16f, true});
