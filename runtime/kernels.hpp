@@ -41,9 +41,7 @@ void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst
 // src (in bytes), as the in-place packing needs.
 void unorm8_to_floats(const std::uint8_t* src, float* dst, std::size_t n);
 void floats_to_unorm8(const float* src, std::uint8_t* dst, std::size_t n);
-// Depth codes of n input depths: code[i] = z[i] < far ? z[i] : +infinity (NaN and depths at or
-// beyond `far` are no fragment), and bit i % 64 of bits[i / 64] set where code[i] is a fragment
-// (the words covering n are overwritten, bits past n clear). Returns the number of fragments.
+// depth_codes above, with the same contract.
 std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* bits,
                          std::int64_t n);
 
@@ -61,9 +59,7 @@ void blend_depth(const float* zf, const float* zb, float* zout, std::int64_t n);
 void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n);
 void unorm8_to_floats(const std::uint8_t* src, float* dst, std::size_t n);
 void floats_to_unorm8(const float* src, std::uint8_t* dst, std::size_t n);
-// Depth codes of n input depths: code[i] = z[i] < far ? z[i] : +infinity (NaN and depths at or
-// beyond `far` are no fragment), and bit i % 64 of bits[i / 64] set where code[i] is a fragment
-// (the words covering n are overwritten, bits past n clear). Returns the number of fragments.
+// depth_codes above, with the same contract.
 std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* bits,
                          std::int64_t n);
 
