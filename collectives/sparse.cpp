@@ -944,12 +944,12 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
             place_wire(w, in, k + (stale - pos), acc, stale, next - stale);
             i = next;
           }
-          valid.set(pos, end);
         }
-        // What the blend left active: every pixel of a run of a sparse piece (an active pixel in
-        // front of or behind anything is active), and, not read back, every pixel of a dense
-        // piece (a piece sent dense is mostly active or noise, which travels dense again; an
-        // empty pixel taken for active only travels, blending it changes nothing).
+        // The run is valid now (set_active marks it so), and active: every pixel of a run of a
+        // sparse piece (an active pixel in front of or behind anything is active), and, not read
+        // back, every pixel of a dense piece (a piece sent dense is mostly active or noise, which
+        // travels dense again; an empty pixel taken for active only travels, blending it changes
+        // nothing).
         valid.set_active(pos, end);
         blended += len;
       },
