@@ -70,8 +70,10 @@ class PixelBackend {
                            bool wants_output) const = 0;
   // Loads this rank's input (pixels outside `valid` empty) into the working planes: checks its
   // data (finite colour, the promises of opaque and quantised depth), converts and canonicalises.
-  // Returns the active pixels loaded.
-  virtual std::int64_t load(const ConstImageView& input, const Rect& valid) = 0;
+  // Returns the active pixels loaded. `first_blend` is the working range of this rank's first
+  // blend: the frame reads its pixels there only through that blend, so a backend may leave them
+  // in the input (which stays alive and unchanged until the frame ends) and read them from there.
+  virtual std::int64_t load(const ConstImageView& input, const Rect& valid, Range first_blend) = 0;
   // Encodes range x of the working planes in place for one reader (encode_piece); returns the
   // header. The piece then lies at piece_at(w, h, planes, x, runs + x.begin, in_place).
   virtual PieceHeader encode(const WireFormat& w, Range x, Encoding e, bool in_place) = 0;

@@ -364,6 +364,17 @@ Range Compositor::owned() const {
   return plan_.rank[static_cast<std::size_t>(rank_)].result;
 }
 
+// The working range of this rank's first blend (the whole image for a fold receiver, else its own
+// piece of round 0; empty when it blends nothing before sending): the only reader of its own
+// pixels there, since in that round its peers read the other pieces.
+Range Compositor::first_blend() const {
+  const RankPlan& me = plan_.rank[static_cast<std::size_t>(rank_)];
+  if (me.fold == RankPlan::Fold::receive) return {0, plan_.pixels};
+  if (me.fold == RankPlan::Fold::send || me.rounds.empty()) return {};
+  const Round& rd = me.rounds.front();
+  return rd.pieces[static_cast<std::size_t>(rd.position)];
+}
+
 std::vector<Range> Compositor::owned_pixels() const {
   const Range x = owned();
   if (x.empty()) return {};
@@ -797,7 +808,7 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
         opts_.sanitize != Sanitize::off && wire_.has_color
             ? sanitized_input(input, wire_.color, opts_.sanitize, valid, sanitized_)
             : input;
-    active = backend_->load(in, valid);
+    active = backend_->load(in, valid, first_blend());
   });
   double t1 = t0;
   std::string err;

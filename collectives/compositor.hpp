@@ -173,6 +173,7 @@ class Compositor {
  private:
   void validate_frame(const ConstImageView& input, const ImageView& output,
                       const Rect& valid) const;
+  Range first_blend() const;
   void run_fold();
   void run_round(int r);
   void gather(const ImageView& output);

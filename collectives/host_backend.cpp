@@ -62,12 +62,14 @@ class HostBackend final : public PixelBackend {
     (void)input, (void)output, (void)wants_output;
 #endif
   }
-  std::int64_t load(const ConstImageView& input, const Rect& valid) override;
+  std::int64_t load(const ConstImageView& input, const Rect& valid, Range first_blend) override;
 
   PieceHeader encode(const WireFormat& w, Range x, Encoding e, bool in_place) override {
+    settle(x);
     return encode_piece(w, planes_, valid_, x, runs_ + x.begin, e, in_place);
   }
   PieceView outgoing(const WireFormat& w, const PieceHeader& h, Range x) override {
+    settle(x);
     return piece_at(w, h, planes_, x, runs_ + x.begin);
   }
   PieceView landing(const WireFormat& w, const PieceHeader& h, Range x) override {
@@ -82,20 +84,30 @@ class HostBackend final : public PixelBackend {
     blended_ = 0;
   }
   void blend_add(const WireFormat& w, const PieceView& v, bool front) override {
+    // The first piece blended onto borrowed pixels reads them from the input (and settles those
+    // it does not reach): after it, nothing is borrowed.
+    const Planes* from = valid_.lends() ? &from_ : nullptr;
+    if (from) {
+      settle({lent_.begin, std::min(lent_.end, mine_.begin)});
+      settle({std::max(lent_.begin, mine_.end), lent_.end});
+    }
     std::int64_t blended = 0;
     for_parts(w, v, mine_, [&](const PieceView& part, Range x) {
-      const std::int64_t n = blend_piece(w, part, planes_, valid_, x, front);
+      const std::int64_t n = blend_piece(w, part, planes_, valid_, x, front, from);
 #pragma omp atomic
       blended += n;
     });
     blended_ += blended;
+    if (from) valid_.end_lending();
   }
   std::int64_t blend_end() override {
+    end_lending();
     return blended_;
   }
 
   void decode(const WireFormat& w, const PieceView& v, Range x, const ImageView& out,
               bool with_depth) override {
+    settle(x);
     for_parts(w, v, x, [&](const PieceView& part, Range p) {
       decode_piece(w, codec_, part, p, out, rows_, with_depth);
     });
@@ -105,6 +117,17 @@ class HostBackend final : public PixelBackend {
   }
 
  private:
+  // Copies the borrowed pixels of x into the working planes (only the first blend reads them
+  // from the input); end_lending does so for all of them and ends the lending.
+  void settle(Range x) {
+    if (!valid_.lends()) return;
+    const Range r{std::max(x.begin, lent_.begin), std::min(x.end, lent_.end)};
+    if (!r.empty()) valid_.settle(wire_, from_, planes_, r);
+  }
+  void end_lending() {
+    settle(lent_);
+    valid_.end_lending();
+  }
   template <class F>
   void for_ranges(Range r, F&& f);
   template <class F>
@@ -122,15 +145,23 @@ class HostBackend final : public PixelBackend {
   Planes planes_;
   RunWord* runs_ = nullptr;
   ValidMask valid_;  // which working pixels hold data this frame
+  Range lent_;       // where this frame's pixels may be borrowed from the input
+  Planes from_;      // the input's planes, at working indices (only read)
   std::vector<std::vector<std::byte>> inbox_;
   Range mine_;
   std::int64_t blended_ = 0;
 };
 
-std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid) {
-  valid_.reset(width_ * height_, track_);
-  if (valid.empty()) return 0;
+std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, Range first_blend) {
   const bool full = input.desc().width == width_ && input.desc().height == height_;
+  // The first blend reads this rank's pixels of its range straight from the input where that
+  // equals loading them (load_active says where): those are neither copied nor written. Only
+  // where input and working indices agree (the whole image, rows in order).
+  const bool lending = full && row_of_.empty() && !first_blend.empty();
+  lent_ = lending ? first_blend : Range{};
+  from_ = Planes{const_cast<std::byte*>(input.color()), const_cast<float*>(input.depth())};
+  valid_.reset(width_ * height_, track_, lending);
+  if (valid.empty()) return 0;
   // Non-finite colour is looked for while the pixels are read, not in a pass of its own; when
   // there is some, require_finite names it (a second look, on the error path only). It is also
   // the error reported first when the data breaks another promise (opacity, depth range).
@@ -146,7 +177,7 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid) {
     const std::int64_t row = row_of_.empty() ? y : row_of_[static_cast<std::size_t>(y)];
     const std::int64_t src = (full ? y * width_ + valid.x : (y - valid.y) * valid.w) + x0;
     const LoadStats st = load_active(wire_, codec_, opaque_, input, src, planes_,
-                                     row * width_ + valid.x + x0, len, valid_, check, far_);
+                                     row * width_ + valid.x + x0, len, valid_, check, far_, lent_);
     nonfinite = nonfinite || st.nonfinite;
     return st.active;
   };
@@ -170,7 +201,7 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid) {
         }
       }
       if (failed) {
-        valid_.reset(width_ * height_, track_);
+        valid_.reset(width_ * height_, track_, lending);
         nonfinite = false;
         active = serial(nonfinite);
       }

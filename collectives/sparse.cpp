@@ -85,7 +85,7 @@ BufferLayout BufferLayout::of(const PieceHeader& h, const WireFormat& w) {
 
 // --- validity --------------------------------------------------------------------------------
 
-void ValidMask::reset(std::int64_t pixels, bool track_active) {
+void ValidMask::reset(std::int64_t pixels, bool track_active, bool lending) {
   const auto words = static_cast<std::size_t>((pixels + 63) / 64);
   bits_.assign(words, 0);
   track_ = track_active;
@@ -93,6 +93,11 @@ void ValidMask::reset(std::int64_t pixels, bool track_active) {
     active_.assign(words, 0);
   else
     active_.clear();
+  lent_any_ = lending;
+  if (lending)
+    lent_.assign(words, 0);
+  else
+    lent_.clear();
 }
 
 namespace {
@@ -122,6 +127,24 @@ void ValidMask::set(std::int64_t b, std::int64_t e) {
 void ValidMask::set_active(std::int64_t b, std::int64_t e) {
   set_range(bits_, b, e);
   if (track_) set_range(active_, b, e);
+}
+
+void ValidMask::lend(std::int64_t b, std::int64_t e) {
+  set_range(lent_, b, e);
+}
+
+void ValidMask::settle(const WireFormat& w, const Planes& from, const Planes& p, Range r) const {
+  if (!lent_any_) return;
+  const std::size_t bpp = bytes_per_pixel(w.work);
+  for_stretches(lent_, r, [&](std::int64_t b, std::int64_t e) {
+    const auto at = static_cast<std::size_t>(b), n = static_cast<std::size_t>(e - b);
+    if (w.has_color && p.color) std::memcpy(p.color + at * bpp, from.color + at * bpp, n * bpp);
+    if (w.has_depth && p.depth) std::memcpy(p.depth + at, from.depth + at, n * sizeof(float));
+  });
+}
+
+void ValidMask::end_lending() {
+  lent_any_ = false;
 }
 
 void ValidMask::add_active(std::int64_t at, const std::uint64_t* bits, std::int64_t m) {
@@ -468,43 +491,50 @@ void unpack(const WireFormat& w, const PieceView& in, std::int64_t k, std::int64
   convert_colors(w.color, rgba, to, cout, n);
 }
 
-// Blends n pixels (working format colour c, depth z) into the accumulator at working index at.
-void blend_span(const WireFormat& w, const std::byte* c, const float* z, const Planes& acc,
-                std::int64_t at, std::int64_t n, bool incoming_front) {
-  const std::size_t bpp = bytes_per_pixel(w.work);
-  std::byte* ac = acc.color ? acc.color + static_cast<std::size_t>(at) * bpp : nullptr;
-  float* az = acc.depth ? acc.depth + at : nullptr;
+// Blends n pixels (working format colour c, depth z) with n accumulator pixels read at fc, fz and
+// written at ac, az (the same place, or the caller's input read where pixels are borrowed).
+void blend_span(const WireFormat& w, const std::byte* c, const float* z, const std::byte* fc,
+                const float* fz, std::byte* ac, float* az, std::int64_t n, bool incoming_front) {
   switch (w.mode) {
     case Mode::z:
       if (incoming_front)
-        blend_z(w.work, c, z, ac, az, ac, az, n);
+        blend_z(w.work, c, z, fc, fz, ac, az, n);
       else
-        blend_z(w.work, ac, az, c, z, ac, az, n);
+        blend_z(w.work, fc, fz, c, z, ac, az, n);
       return;
     case Mode::over:
       if (incoming_front)
-        blend_over(w.work, c, ac, ac, n);
+        blend_over(w.work, c, fc, ac, n);
       else
-        blend_over(w.work, ac, c, ac, n);
+        blend_over(w.work, fc, c, ac, n);
       return;
     case Mode::depth:
       if (incoming_front)
-        blend_depth(z, az, az, n);
+        blend_depth(z, fz, az, n);
       else
-        blend_depth(az, z, az, n);
+        blend_depth(fz, z, az, n);
       return;
   }
 }
 
-// Blends wire pixels k..k+n of `in` into the accumulator at working index at.
-void blend_wire(const WireFormat& w, const PieceView& in, std::int64_t k, const Planes& acc,
-                std::int64_t at, std::int64_t n, bool incoming_front) {
+// Blends wire pixels k..k+n of `in` with the accumulator at working index at: read from `from`
+// (the accumulator itself, or the caller's input where pixels are borrowed), written into `acc`.
+void blend_wire(const WireFormat& w, const PieceView& in, std::int64_t k, const Planes& from,
+                const Planes& acc, std::int64_t at, std::int64_t n, bool incoming_front) {
+  const std::size_t bpp = bytes_per_pixel(w.work);
+  auto fc = [&](std::int64_t i) {
+    return from.color ? from.color + static_cast<std::size_t>(at + i) * bpp : nullptr;
+  };
+  auto fz = [&](std::int64_t i) { return from.depth ? from.depth + at + i : nullptr; };
+  auto ac = [&](std::int64_t i) {
+    return acc.color ? acc.color + static_cast<std::size_t>(at + i) * bpp : nullptr;
+  };
+  auto az = [&](std::int64_t i) { return acc.depth ? acc.depth + at + i : nullptr; };
   if (w.identity()) {
-    const std::byte* c =
-        w.has_color ? in.color + static_cast<std::size_t>(k) * bytes_per_pixel(w.work) : nullptr;
+    const std::byte* c = w.has_color ? in.color + static_cast<std::size_t>(k) * bpp : nullptr;
     const float* z =
         w.has_depth ? reinterpret_cast<const float*>(in.depth) + k : nullptr;  // 4-aligned
-    blend_span(w, c, z, acc, at, n, incoming_front);
+    blend_span(w, c, z, fc(0), fz(0), ac(0), az(0), n, incoming_front);
     return;
   }
   alignas(16) std::byte ctmp[kChunk * sizeof(Rgba32f)];
@@ -512,7 +542,7 @@ void blend_wire(const WireFormat& w, const PieceView& in, std::int64_t k, const 
   for (std::int64_t j = 0; j < n; j += kChunk) {
     const std::int64_t m = std::min(kChunk, n - j);
     unpack(w, in, k + j, m, w.work, w.has_color ? ctmp : nullptr, w.has_depth ? ztmp : nullptr);
-    blend_span(w, ctmp, ztmp, acc, at + j, m, incoming_front);
+    blend_span(w, ctmp, ztmp, fc(j), fz(j), ac(j), az(j), m, incoming_front);
   }
 }
 
@@ -654,7 +684,7 @@ void for_runs(const std::uint64_t* bits, std::int64_t m, F&& f) {
 // load_active (valid given: background stretches skipped).
 LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
                     const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
-                    std::int64_t n, ValidMask* valid, bool check_finite, float far) {
+                    std::int64_t n, ValidMask* valid, bool check_finite, float far, Range lend) {
   const std::size_t bpp = bytes_per_pixel(w.work);
   const ColorFormat sf = src.desc().color;
   const std::size_t sbpp = bytes_per_pixel(sf);
@@ -669,6 +699,16 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   // Over mode with the input in the working format: each chunk is scanned before it is loaded
   // (for colour, and for non-finite values, so no second check is needed).
   const bool over_scan = w.mode == Mode::over && valid && sf == w.work && w.color == w.work;
+  // Chunks of `lend` may stay in the input when loading them is a copy: colour in the working
+  // format, not narrowed, depth not quantised, and the input is not the working image itself. Not
+  // in over mode: there a chunk would still need a pass of its own to be counted and checked for
+  // -0, and lending measured no faster.
+  const bool may_lend = valid && valid->lends() && !lend.empty() && s == d && !same_color &&
+                        !same_depth && w.mode != Mode::over && src.depth() && !codec.quantised() &&
+                        (!w.has_color || (sf == w.work && w.color == w.work));
+  auto lendable = [&](std::int64_t k, std::int64_t m) {
+    return may_lend && lend.begin <= d + k && d + k + m <= lend.end;
+  };
   alignas(16) std::byte tmp[kChunk * sizeof(Rgba32f)];
   float code[kChunk];
   constexpr std::int64_t kWords = kChunk / 64;
@@ -688,12 +728,14 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
       convert_colors(w.color, tmp, w.work, c, m);
     }
   };
-  auto check_opaque = [&](std::int64_t k, std::int64_t i) {
-    const std::byte* px = p.color + static_cast<std::size_t>(d + k + i) * bpp;
+  auto check_opaque_at = [&](const std::byte* px, std::int64_t k, std::int64_t i) {
     if (opaque && alpha_bits(w.work, px) != one)
       throw Error("the scene was declared opaque, but input pixel " + std::to_string(s + k + i) +
                   " has a fragment with alpha " +
                   std::to_string(load_pixel(cview(w.work, px, 1), 0).a) + " (it must be 1)");
+  };
+  auto check_opaque = [&](std::int64_t k, std::int64_t i) {
+    check_opaque_at(p.color + static_cast<std::size_t>(d + k + i) * bpp, k, i);
   };
   for (std::int64_t k = 0; k < n; k += kChunk) {
     const std::int64_t m = std::min(kChunk, n - k);
@@ -784,7 +826,16 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
         }
         valid->set_active(d + k + i, d + k + e);
       };
-      // The uniform chunks (most of a rendered image) without a walk over their pixels.
+      // The uniform chunks (most of a rendered image) without a walk over their pixels. One
+      // of fragments only is lent as it is (its depth codes are its depths).
+      if (active == m && lendable(k, m)) {
+        if (c && opaque)
+          for (std::int64_t j = 0; j < m; ++j)
+            check_opaque_at(src.color() + static_cast<std::size_t>(s + k + j) * sbpp, k, j);
+        valid->set_active(d + k, d + k + m);
+        valid->lend(d + k, d + k + m);
+        continue;
+      }
       if (active == m) fragments(0, m);
       if (active == 0 || active == m) continue;
       for_runs(frag, m, fragments);
@@ -812,13 +863,13 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
 std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaque,
                          const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
                          std::int64_t n) {
-  return load_impl(w, codec, opaque, src, s, p, d, n, nullptr, false, kEmptyDepth).active;
+  return load_impl(w, codec, opaque, src, s, p, d, n, nullptr, false, kEmptyDepth, {}).active;
 }
 
 LoadStats load_active(const WireFormat& w, const DepthCodec& codec, bool opaque,
                       const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
-                      std::int64_t n, ValidMask& valid, bool check_finite, float far) {
-  return load_impl(w, codec, opaque, src, s, p, d, n, &valid, check_finite, far);
+                      std::int64_t n, ValidMask& valid, bool check_finite, float far, Range lend) {
+  return load_impl(w, codec, opaque, src, s, p, d, n, &valid, check_finite, far, lend);
 }
 
 // --- encode -----------------------------------------------------------------------------------
@@ -920,13 +971,30 @@ PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, R
 // --- blend ------------------------------------------------------------------------------------
 
 std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes& acc,
-                         ValidMask& valid, Range r, bool incoming_front) {
-  if (in.h.carried() == 0) return 0;
+                         ValidMask& valid, Range r, bool incoming_front, const Planes* from) {
+  if (!from || !valid.lends()) from = nullptr;
+  if (in.h.carried() == 0) {
+    if (from) valid.settle(w, *from, acc, r);
+    return 0;
+  }
   // Blending onto an empty pixel gives the incoming pixel, bit for bit, in z and depth mode (a
   // selection) and in over mode when the wire does not narrow colour (0 + c * 1 is c for every c
   // a working image holds: loads canonicalise -0, and over never makes one). There the incoming
   // pixels are placed into stale stretches of the accumulator instead of clearing and blending.
   const bool place = w.mode != Mode::over || w.color == w.work;
+  // Valid pixels [i, e) of the accumulator, incoming wire pixels from kk on: borrowed stretches
+  // are read from the input, the others from the accumulator itself.
+  auto blend_valid = [&](std::int64_t kk, std::int64_t i, std::int64_t e) {
+    if (!from) return blend_wire(w, in, kk, acc, acc, i, e - i, incoming_front);
+    for (std::int64_t j = i; j < e;) {
+      const std::int64_t b = valid.find_borrowed(j, e, true);
+      if (b > j) blend_wire(w, in, kk + (j - i), acc, acc, j, b - j, incoming_front);
+      if (b == e) break;
+      const std::int64_t nb = valid.find_borrowed(b, e, false);
+      blend_wire(w, in, kk + (b - i), *from, acc, b, nb - b, incoming_front);
+      j = nb;
+    }
+  };
   std::int64_t blended = 0;
   walk(
       in, r,
@@ -934,11 +1002,11 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
         const std::int64_t end = pos + len;
         if (!place) {
           valid.make_valid(w, acc, {pos, end});
-          blend_wire(w, in, k, acc, pos, len, incoming_front);
+          blend_valid(k, pos, end);
         } else {
           for (std::int64_t i = pos; i < end;) {
             const std::int64_t stale = valid.find(i, end, false);
-            if (stale > i) blend_wire(w, in, k + (i - pos), acc, i, stale - i, incoming_front);
+            if (stale > i) blend_valid(k + (i - pos), i, stale);
             if (stale == end) break;
             const std::int64_t next = valid.find(stale, end, true);
             place_wire(w, in, k + (stale - pos), acc, stale, next - stale);
@@ -953,7 +1021,9 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
         valid.set_active(pos, end);
         blended += len;
       },
-      [](std::int64_t, std::int64_t) {});
+      [&](std::int64_t pos, std::int64_t len) {
+        if (from) valid.settle(w, *from, acc, {pos, pos + len});
+      });
   return blended;
 }
 

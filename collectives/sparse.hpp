@@ -201,10 +201,16 @@ struct Planes {
 // reads them and a blend marks what it writes, so the encoder finds the runs of a piece in these
 // bits without reading its pixels. Valid pixels not marked active are empty. Without tracking the
 // encoder reads the pixels.
+//
+// A valid pixel may also be borrowed: its data is still in the caller's input, at the same index,
+// bit for bit what loading would have written (load_active with a lend range). A blend reads it
+// from there (blend_piece with `from`), and settle() copies it where nothing blends onto it; no
+// other operation may see a borrowed pixel.
 class ValidMask {
  public:
-  void reset(std::int64_t pixels, bool track_active = false);  // nothing valid, nothing active
-  void set(std::int64_t b, std::int64_t e);                    // [b, e) now holds data
+  // Nothing valid, nothing active, nothing borrowed; `lending`: load_active may lend pixels.
+  void reset(std::int64_t pixels, bool track_active = false, bool lending = false);
+  void set(std::int64_t b, std::int64_t e);  // [b, e) now holds data
   // [b, e) holds active pixels (and is valid); with tracking only.
   void set_active(std::int64_t b, std::int64_t e);
   // Pixel at + i is active where bit i % 64 of bits[i / 64] is set (i < m); with tracking only,
@@ -229,6 +235,18 @@ class ValidMask {
     return find_in(bits_, i, end, value);
   }
 
+  // [b, e), valid already, is borrowed.
+  void lend(std::int64_t b, std::int64_t e);
+  bool lends() const { return lent_any_; }
+  // The first index in [i, end) whose borrowed bit equals `value`, or end.
+  std::int64_t find_borrowed(std::int64_t i, std::int64_t end, bool value) const {
+    return lent_any_ ? find_in(lent_, i, end, value) : (value ? end : i);
+  }
+  // Copies the borrowed pixels of r from `from` into the working planes p; they stay marked.
+  void settle(const WireFormat& w, const Planes& from, const Planes& p, Range r) const;
+  // Nothing is borrowed any more (every borrowed pixel was blended or settled).
+  void end_lending();
+
  private:
   static std::int64_t find_in(const std::vector<std::uint64_t>& bits, std::int64_t i,
                               std::int64_t end, bool value);
@@ -242,8 +260,8 @@ class ValidMask {
       i = e;
     }
   }
-  std::vector<std::uint64_t> bits_, active_;
-  bool track_ = false;
+  std::vector<std::uint64_t> bits_, active_, lent_;
+  bool track_ = false, lent_any_ = false;
 };
 
 // Converts n colour pixels between formats with exactly the rules of convert() (runtime/image.hpp),
@@ -276,9 +294,15 @@ struct LoadStats {
 // every pixel read is tested for non-finite values in the same pass (no error is thrown for them:
 // the caller reports them with require_finite, which names the pixels). Input depths at or
 // beyond `far` are background too, as NaN is (a renderer's cleared depth buffer: 1 in OpenGL).
+//
+// In z and depth mode, chunks of working range `lend` whose loaded bytes would equal the input's
+// (every pixel a fragment, depth not quantised, colour in the working format that the wire does
+// not narrow) are not copied but marked borrowed in `valid`; this needs the source index to equal
+// the working index there (s == d).
 LoadStats load_active(const WireFormat& w, const DepthCodec& codec, bool opaque,
                       const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
-                      std::int64_t n, ValidMask& valid, bool check_finite, float far = kEmptyDepth);
+                      std::int64_t n, ValidMask& valid, bool check_finite, float far = kEmptyDepth,
+                      Range lend = {});
 
 // Encodes piece r of the working planes in place (see the top of this file): with
 // Encoding::sparse the smaller of runs and dense, with Encoding::dense always dense. `runs` is the
@@ -295,8 +319,12 @@ PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, R
 // Blends an encoded piece into the working planes' range r (the accumulator), as the front
 // operand when `incoming_front`, else as the back one. Only active pixels are touched; stale parts
 // of the accumulator they land on are made valid first. Returns the pixels blended.
+// With `from` (the caller's input planes, at working indices), the accumulator's borrowed pixels
+// are read from there, and those the piece does not reach are settled: afterwards range r holds
+// no pixel that needs `from`.
 std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes& acc,
-                         ValidMask& valid, Range r, bool incoming_front);
+                         ValidMask& valid, Range r, bool incoming_front,
+                         const Planes* from = nullptr);
 
 // Writes an encoded piece that covers working range r into `out` (full image, any colour format):
 // active pixels converted from the wire format, inactive ones empty. `rows` maps working rows to

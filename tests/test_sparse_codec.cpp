@@ -537,6 +537,64 @@ TEST(SparseCodec, TrackedActivityEncodesAsReadingThePixels) {
   });
 }
 
+// Pixels lent by the load (left in the input for the first blend) blend to the bytes that loading
+// them would have given, for every wire format, pattern and side, with dense, sparse and empty
+// pieces and with -0 channels, background depths and a second piece after the first; the working
+// planes start as garbage, so a lent pixel read from them, or one left unsettled, shows.
+TEST(SparseCodec, BorrowedPixelsBlendAsLoadedOnes) {
+  const std::int64_t width = 301, height = 7, n = width * height;
+  const Range r{13, n - 21};
+  int lent_cases = 0;
+  for_each_piece_case(9011, [&](const WireFormat& w, Pattern p, bool front, std::uint64_t seed) {
+    const DepthCodec codec{w.depth, 0.0, 1.0};
+    // The input in the working format; in its second half, depth at the far plane and -0
+    // channels here and there (which the load must write, so those chunks are not lent).
+    const Image wide = make_source(w, n, p, seed);
+    Image src(ImageDesc{n, 1, w.work, true});
+    convert(wide, src.view());
+    for (std::int64_t i = n / 2; i < n; i += 37) src.set_depth(i, 1.0f);
+    if (w.work != ColorFormat::rgba8)
+      for (std::int64_t i = n / 2 + 5; i < n; i += 101) {
+        const Rgba32f c = src.get(i);
+        src.set(i, {-0.0f, c.g, c.b, c.a});
+      }
+    const ConstImageView in = src;
+    const Planes from{const_cast<std::byte*>(in.color()), const_cast<float*>(in.depth())};
+    for (const Encoding e : {Encoding::sparse, Encoding::dense})
+      for (const Pattern sp : {Pattern::none, Pattern::spans, Pattern::random}) {
+        SCOPED_TRACE(std::string(to_string(e)) + " sender pattern " +
+                     std::to_string(static_cast<int>(sp)));
+        Work a = empty_work(w, width, height);
+        std::fill(a.color.begin(), a.color.end(), std::byte{0xcd});
+        std::fill(a.depth.begin(), a.depth.end(), -3.0f);
+        Work b = a;
+        ValidMask ta, tb;
+        ta.reset(n, true);
+        tb.reset(n, true, true);
+        const float far = 1.0f;
+        load_active(w, codec, !w.alpha, in, 0, a.planes(), 0, n, ta, true, far);
+        load_active(w, codec, !w.alpha, in, 0, b.planes(), 0, n, tb, true, far, r);
+        if (tb.find_borrowed(0, n, true) < n) ++lent_cases;
+        Work sender = make_work(w, width, height, sp, seed + 99);
+        ValidMask vs = all_valid(width, height);
+        std::vector<RunWord> runs(static_cast<std::size_t>(n));
+        const PieceHeader h = encode_piece(w, sender.planes(), vs, r, runs.data() + r.begin, e);
+        const PieceView v = piece_at(w, h, sender.planes(), r, runs.data() + r.begin);
+        EXPECT_EQ(blend_piece(w, v, a.planes(), ta, r, front),
+                  blend_piece(w, v, b.planes(), tb, r, front, &from));
+        tb.end_lending();
+        EXPECT_EQ(tb.find_borrowed(0, n, true), n);
+        EXPECT_TRUE(a.color == b.color);
+        EXPECT_TRUE(same_bytes(a.depth.data(), b.depth.data(), a.depth.size() * 4));
+        blend_piece(w, v, a.planes(), ta, r, !front);
+        blend_piece(w, v, b.planes(), tb, r, !front, &from);
+        EXPECT_TRUE(a.color == b.color);
+        EXPECT_TRUE(same_bytes(a.depth.data(), b.depth.data(), a.depth.size() * 4));
+      }
+  });
+  EXPECT_GT(lent_cases, 60) << "lending happened in only " << lent_cases << " cases";
+}
+
 TEST(SparseCodec, ValidMaskClearsOnlyWhatBecomesValid) {
   WireFormat w;
   w.mode = Mode::z;

@@ -105,7 +105,7 @@ class DeviceBackend final : public PixelBackend {
       throw Error("the input depth is not in device memory");
   }
 
-  std::int64_t load(const ConstImageView& input, const Rect&) override {
+  std::int64_t load(const ConstImageView& input, const Rect&, Range) override {
     const ColorFormat from = input.desc().color;
     if (!depth_only_ && pixels_ > 0) {
       // Non-finite colour is an error, as on the host; only float formats can hold it.
