@@ -86,7 +86,7 @@ class HostBackend final : public PixelBackend {
   void blend_add(const WireFormat& w, const PieceView& v, bool front) override {
     // The first piece blended onto borrowed pixels reads them from the input (and settles those
     // it does not reach): after it, nothing is borrowed.
-    const Planes* from = valid_.lends() ? &from_ : nullptr;
+    const Lender* from = valid_.lends() ? &from_ : nullptr;
     if (from) {
       settle({lent_.begin, std::min(lent_.end, mine_.begin)});
       settle({std::max(lent_.begin, mine_.end), lent_.end});
@@ -146,7 +146,7 @@ class HostBackend final : public PixelBackend {
   RunWord* runs_ = nullptr;
   ValidMask valid_;  // which working pixels hold data this frame
   Range lent_;       // where this frame's pixels may be borrowed from the input
-  Planes from_;      // the input's planes, at working indices (only read)
+  Lender from_;      // where the input holds them
   std::vector<std::vector<std::byte>> inbox_;
   Range mine_;
   std::int64_t blended_ = 0;
@@ -155,11 +155,15 @@ class HostBackend final : public PixelBackend {
 std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, Range first_blend) {
   const bool full = input.desc().width == width_ && input.desc().height == height_;
   // The first blend reads this rank's pixels of its range straight from the input where that
-  // equals loading them (load_active says where): those are neither copied nor written. Only
-  // where input and working indices agree (the whole image, rows in order).
-  const bool lending = full && row_of_.empty() && !first_blend.empty();
+  // equals loading them (load_active says where): those are neither copied nor written.
+  const bool lending = !first_blend.empty();
   lent_ = lending ? first_blend : Range{};
-  from_ = Planes{const_cast<std::byte*>(input.color()), const_cast<float*>(input.depth())};
+  from_.planes = Planes{const_cast<std::byte*>(input.color()), const_cast<float*>(input.depth())};
+  from_.width = width_;
+  from_.stride = full ? width_ : valid.w;
+  from_.x0 = full ? 0 : valid.x;
+  from_.y0 = full ? 0 : valid.y;
+  from_.rows = &rows_;
   valid_.reset(width_ * height_, track_, lending);
   if (valid.empty()) return 0;
   // Non-finite colour is looked for while the pixels are read, not in a pass of its own; when

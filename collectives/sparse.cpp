@@ -133,13 +133,20 @@ void ValidMask::lend(std::int64_t b, std::int64_t e) {
   set_range(lent_, b, e);
 }
 
-void ValidMask::settle(const WireFormat& w, const Planes& from, const Planes& p, Range r) const {
+void ValidMask::settle(const WireFormat& w, const Lender& from, const Planes& p, Range r) const {
   if (!lent_any_) return;
   const std::size_t bpp = bytes_per_pixel(w.work);
   for_stretches(lent_, r, [&](std::int64_t b, std::int64_t e) {
-    const auto at = static_cast<std::size_t>(b), n = static_cast<std::size_t>(e - b);
-    if (w.has_color && p.color) std::memcpy(p.color + at * bpp, from.color + at * bpp, n * bpp);
-    if (w.has_depth && p.depth) std::memcpy(p.depth + at, from.depth + at, n * sizeof(float));
+    for (std::int64_t i = b; i < e;) {  // row by row: contiguous in the input
+      const std::int64_t end = std::min(e, from.row_end(i));
+      const auto at = static_cast<std::size_t>(i), src = static_cast<std::size_t>(from.at(i));
+      const auto n = static_cast<std::size_t>(end - i);
+      if (w.has_color && p.color)
+        std::memcpy(p.color + at * bpp, from.planes.color + src * bpp, n * bpp);
+      if (w.has_depth && p.depth)
+        std::memcpy(p.depth + at, from.planes.depth + src, n * sizeof(float));
+      i = end;
+    }
   });
 }
 
@@ -518,14 +525,16 @@ void blend_span(const WireFormat& w, const std::byte* c, const float* z, const s
 }
 
 // Blends wire pixels k..k+n of `in` with the accumulator at working index at: read from `from`
-// (the accumulator itself, or the caller's input where pixels are borrowed), written into `acc`.
+// at index from_at (the accumulator itself at `at`, or the caller's input where pixels are
+// borrowed), written into `acc`.
 void blend_wire(const WireFormat& w, const PieceView& in, std::int64_t k, const Planes& from,
-                const Planes& acc, std::int64_t at, std::int64_t n, bool incoming_front) {
+                std::int64_t from_at, const Planes& acc, std::int64_t at, std::int64_t n,
+                bool incoming_front) {
   const std::size_t bpp = bytes_per_pixel(w.work);
   auto fc = [&](std::int64_t i) {
-    return from.color ? from.color + static_cast<std::size_t>(at + i) * bpp : nullptr;
+    return from.color ? from.color + static_cast<std::size_t>(from_at + i) * bpp : nullptr;
   };
-  auto fz = [&](std::int64_t i) { return from.depth ? from.depth + at + i : nullptr; };
+  auto fz = [&](std::int64_t i) { return from.depth ? from.depth + from_at + i : nullptr; };
   auto ac = [&](std::int64_t i) {
     return acc.color ? acc.color + static_cast<std::size_t>(at + i) * bpp : nullptr;
   };
@@ -703,8 +712,8 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   // format, not narrowed, depth not quantised, and the input is not the working image itself. Not
   // in over mode: there a chunk would still need a pass of its own to be counted and checked for
   // -0, and lending measured no faster.
-  const bool may_lend = valid && valid->lends() && !lend.empty() && s == d && !same_color &&
-                        !same_depth && w.mode != Mode::over && src.depth() && !codec.quantised() &&
+  const bool may_lend = valid && valid->lends() && !lend.empty() && !same_color && !same_depth &&
+                        w.mode != Mode::over && src.depth() && !codec.quantised() &&
                         (!w.has_color || (sf == w.work && w.color == w.work));
   auto lendable = [&](std::int64_t k, std::int64_t m) {
     return may_lend && lend.begin <= d + k && d + k + m <= lend.end;
@@ -971,7 +980,7 @@ PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, R
 // --- blend ------------------------------------------------------------------------------------
 
 std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes& acc,
-                         ValidMask& valid, Range r, bool incoming_front, const Planes* from) {
+                         ValidMask& valid, Range r, bool incoming_front, const Lender* from) {
   if (!from || !valid.lends()) from = nullptr;
   if (in.h.carried() == 0) {
     if (from) valid.settle(w, *from, acc, r);
@@ -985,13 +994,13 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
   // Valid pixels [i, e) of the accumulator, incoming wire pixels from kk on: borrowed stretches
   // are read from the input, the others from the accumulator itself.
   auto blend_valid = [&](std::int64_t kk, std::int64_t i, std::int64_t e) {
-    if (!from) return blend_wire(w, in, kk, acc, acc, i, e - i, incoming_front);
+    if (!from) return blend_wire(w, in, kk, acc, i, acc, i, e - i, incoming_front);
     for (std::int64_t j = i; j < e;) {
       const std::int64_t b = valid.find_borrowed(j, e, true);
-      if (b > j) blend_wire(w, in, kk + (j - i), acc, acc, j, b - j, incoming_front);
+      if (b > j) blend_wire(w, in, kk + (j - i), acc, j, acc, j, b - j, incoming_front);
       if (b == e) break;
-      const std::int64_t nb = valid.find_borrowed(b, e, false);
-      blend_wire(w, in, kk + (b - i), *from, acc, b, nb - b, incoming_front);
+      const std::int64_t nb = valid.find_borrowed(b, std::min(e, from->row_end(b)), false);
+      blend_wire(w, in, kk + (b - i), from->planes, from->at(b), acc, b, nb - b, incoming_front);
       j = nb;
     }
   };

@@ -191,6 +191,24 @@ struct Planes {
   float* depth = nullptr;
 };
 
+// Where the pixels a working image borrows lie in the caller's input: working pixel d (row
+// d / width, column d % width) is image pixel (rows[row] or row, column), which the input holds
+// at (image row - y0) * stride + column - x0.
+struct Lender {
+  Planes planes;  // the input's, only read
+  std::int64_t width = 0, stride = 0, x0 = 0, y0 = 0;
+  const std::vector<std::int64_t>* rows = nullptr;  // working row -> image row; null or empty: same
+
+  std::int64_t at(std::int64_t d) const {
+    const std::int64_t row = d / width;
+    const std::int64_t image_row =
+        rows && !rows->empty() ? (*rows)[static_cast<std::size_t>(row)] : row;
+    return (image_row - y0) * stride + (d - row * width) - x0;
+  }
+  // The end of working pixel d's row: a borrowed stretch is contiguous in the input up to there.
+  std::int64_t row_end(std::int64_t d) const { return (d / width + 1) * width; }
+};
+
 // Which pixels of a working image hold data: one bit per pixel. Pixels whose bit is clear are
 // empty by definition and their memory is stale, so an image with a small valid region is neither
 // read nor cleared outside it. Operations touch only the range they are given: pieces that share
@@ -202,10 +220,10 @@ struct Planes {
 // bits without reading its pixels. Valid pixels not marked active are empty. Without tracking the
 // encoder reads the pixels.
 //
-// A valid pixel may also be borrowed: its data is still in the caller's input, at the same index,
-// bit for bit what loading would have written (load_active with a lend range). A blend reads it
-// from there (blend_piece with `from`), and settle() copies it where nothing blends onto it; no
-// other operation may see a borrowed pixel.
+// A valid pixel may also be borrowed: its data is still in the caller's input (where a Lender
+// says), bit for bit what loading would have written (load_active with a lend range). A blend
+// reads it from there (blend_piece with `from`), and settle() copies it where nothing blends onto
+// it; no other operation may see a borrowed pixel.
 class ValidMask {
  public:
   // Nothing valid, nothing active, nothing borrowed; `lending`: load_active may lend pixels.
@@ -243,7 +261,7 @@ class ValidMask {
     return lent_any_ ? find_in(lent_, i, end, value) : (value ? end : i);
   }
   // Copies the borrowed pixels of r from `from` into the working planes p; they stay marked.
-  void settle(const WireFormat& w, const Planes& from, const Planes& p, Range r) const;
+  void settle(const WireFormat& w, const Lender& from, const Planes& p, Range r) const;
   // Nothing is borrowed any more (every borrowed pixel was blended or settled).
   void end_lending();
 
@@ -297,8 +315,8 @@ struct LoadStats {
 //
 // In z and depth mode, chunks of working range `lend` whose loaded bytes would equal the input's
 // (every pixel a fragment, depth not quantised, colour in the working format that the wire does
-// not narrow) are not copied but marked borrowed in `valid`; this needs the source index to equal
-// the working index there (s == d).
+// not narrow) are not copied but marked borrowed in `valid`: the caller's Lender must then map
+// working pixel d + i to input pixel s + i.
 LoadStats load_active(const WireFormat& w, const DepthCodec& codec, bool opaque,
                       const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
                       std::int64_t n, ValidMask& valid, bool check_finite, float far = kEmptyDepth,
@@ -319,12 +337,12 @@ PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, R
 // Blends an encoded piece into the working planes' range r (the accumulator), as the front
 // operand when `incoming_front`, else as the back one. Only active pixels are touched; stale parts
 // of the accumulator they land on are made valid first. Returns the pixels blended.
-// With `from` (the caller's input planes, at working indices), the accumulator's borrowed pixels
-// are read from there, and those the piece does not reach are settled: afterwards range r holds
-// no pixel that needs `from`.
+// With `from` (where the input holds the borrowed pixels), the accumulator's borrowed pixels are
+// read from there, and those the piece does not reach are settled: afterwards range r holds no
+// pixel that needs `from`.
 std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes& acc,
                          ValidMask& valid, Range r, bool incoming_front,
-                         const Planes* from = nullptr);
+                         const Lender* from = nullptr);
 
 // Writes an encoded piece that covers working range r into `out` (full image, any colour format):
 // active pixels converted from the wire format, inactive ones empty. `rows` maps working rows to

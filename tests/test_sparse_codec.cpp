@@ -539,8 +539,9 @@ TEST(SparseCodec, TrackedActivityEncodesAsReadingThePixels) {
 
 // Pixels lent by the load (left in the input for the first blend) blend to the bytes that loading
 // them would have given, for every wire format, pattern and side, with dense, sparse and empty
-// pieces and with -0 channels, background depths and a second piece after the first; the working
-// planes start as garbage, so a lent pixel read from them, or one left unsettled, shows.
+// pieces and with -0 channels, background depths and a second piece after the first, with rows in
+// order and interleaved; the working planes start as garbage, so a lent pixel read from them (or
+// from the wrong input row), or one left unsettled, shows.
 TEST(SparseCodec, BorrowedPixelsBlendAsLoadedOnes) {
   const std::int64_t width = 301, height = 7, n = width * height;
   const Range r{13, n - 21};
@@ -559,38 +560,57 @@ TEST(SparseCodec, BorrowedPixelsBlendAsLoadedOnes) {
         src.set(i, {-0.0f, c.g, c.b, c.a});
       }
     const ConstImageView in = src;
-    const Planes from{const_cast<std::byte*>(in.color()), const_cast<float*>(in.depth())};
-    for (const Encoding e : {Encoding::sparse, Encoding::dense})
-      for (const Pattern sp : {Pattern::none, Pattern::spans, Pattern::random}) {
-        SCOPED_TRACE(std::string(to_string(e)) + " sender pattern " +
-                     std::to_string(static_cast<int>(sp)));
-        Work a = empty_work(w, width, height);
-        std::fill(a.color.begin(), a.color.end(), std::byte{0xcd});
-        std::fill(a.depth.begin(), a.depth.end(), -3.0f);
-        Work b = a;
-        ValidMask ta, tb;
-        ta.reset(n, true);
-        tb.reset(n, true, true);
-        const float far = 1.0f;
-        load_active(w, codec, !w.alpha, in, 0, a.planes(), 0, n, ta, true, far);
-        load_active(w, codec, !w.alpha, in, 0, b.planes(), 0, n, tb, true, far, r);
-        if (tb.find_borrowed(0, n, true) < n) ++lent_cases;
-        Work sender = make_work(w, width, height, sp, seed + 99);
-        ValidMask vs = all_valid(width, height);
-        std::vector<RunWord> runs(static_cast<std::size_t>(n));
-        const PieceHeader h = encode_piece(w, sender.planes(), vs, r, runs.data() + r.begin, e);
-        const PieceView v = piece_at(w, h, sender.planes(), r, runs.data() + r.begin);
-        EXPECT_EQ(blend_piece(w, v, a.planes(), ta, r, front),
-                  blend_piece(w, v, b.planes(), tb, r, front, &from));
-        tb.end_lending();
-        EXPECT_EQ(tb.find_borrowed(0, n, true), n);
-        EXPECT_TRUE(a.color == b.color);
-        EXPECT_TRUE(same_bytes(a.depth.data(), b.depth.data(), a.depth.size() * 4));
-        blend_piece(w, v, a.planes(), ta, r, !front);
-        blend_piece(w, v, b.planes(), tb, r, !front, &from);
-        EXPECT_TRUE(a.color == b.color);
-        EXPECT_TRUE(same_bytes(a.depth.data(), b.depth.data(), a.depth.size() * 4));
-      }
+    for (const int parts : {1, 3})
+      for (const Encoding e : {Encoding::sparse, Encoding::dense})
+        for (const Pattern sp : {Pattern::none, Pattern::spans, Pattern::random}) {
+          SCOPED_TRACE(std::string(to_string(e)) + " sender pattern " +
+                       std::to_string(static_cast<int>(sp)) + " interleave " +
+                       std::to_string(parts));
+          // Working row -> image row, and back; the load goes row by row as a compositor's does.
+          const std::vector<std::int64_t> rows =
+              parts > 1 ? interleaved_rows(height, parts) : std::vector<std::int64_t>{};
+          std::vector<std::int64_t> row_of(static_cast<std::size_t>(height));
+          for (std::int64_t y = 0; y < height; ++y)
+            row_of[static_cast<std::size_t>(rows.empty() ? y : rows[static_cast<std::size_t>(y)])] =
+                y;
+          const Lender from{{const_cast<std::byte*>(in.color()), const_cast<float*>(in.depth())},
+                            width,
+                            width,
+                            0,
+                            0,
+                            &rows};
+          auto load = [&](Work& k, ValidMask& valid, Range lend) {
+            for (std::int64_t y = 0; y < height; ++y)
+              load_active(w, codec, !w.alpha, in, y * width, k.planes(),
+                          row_of[static_cast<std::size_t>(y)] * width, width, valid, true, 1.0f,
+                          lend);
+          };
+          Work a = empty_work(w, width, height);
+          std::fill(a.color.begin(), a.color.end(), std::byte{0xcd});
+          std::fill(a.depth.begin(), a.depth.end(), -3.0f);
+          Work b = a;
+          ValidMask ta, tb;
+          ta.reset(n, true);
+          tb.reset(n, true, true);
+          load(a, ta, {});
+          load(b, tb, r);
+          if (tb.find_borrowed(0, n, true) < n) ++lent_cases;
+          Work sender = make_work(w, width, height, sp, seed + 99);
+          ValidMask vs = all_valid(width, height);
+          std::vector<RunWord> runs(static_cast<std::size_t>(n));
+          const PieceHeader h = encode_piece(w, sender.planes(), vs, r, runs.data() + r.begin, e);
+          const PieceView v = piece_at(w, h, sender.planes(), r, runs.data() + r.begin);
+          EXPECT_EQ(blend_piece(w, v, a.planes(), ta, r, front),
+                    blend_piece(w, v, b.planes(), tb, r, front, &from));
+          tb.end_lending();
+          EXPECT_EQ(tb.find_borrowed(0, n, true), n);
+          EXPECT_TRUE(a.color == b.color);
+          EXPECT_TRUE(same_bytes(a.depth.data(), b.depth.data(), a.depth.size() * 4));
+          blend_piece(w, v, a.planes(), ta, r, !front);
+          blend_piece(w, v, b.planes(), tb, r, !front, &from);
+          EXPECT_TRUE(a.color == b.color);
+          EXPECT_TRUE(same_bytes(a.depth.data(), b.depth.data(), a.depth.size() * 4));
+        }
   });
   EXPECT_GT(lent_cases, 60) << "lending happened in only " << lent_cases << " cases";
 }
