@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "runtime/error.hpp"
+#include "runtime/names.hpp"
 
 namespace numacomp::apps {
 
@@ -181,24 +182,8 @@ void render_mesh(std::uint32_t seed, int rank, int ranks, std::int64_t w, std::i
 
 }  // namespace
 
-std::string_view to_string(AccuracyScene s) {
-  switch (s) {
-    case AccuracyScene::random:
-      return "random";
-    case AccuracyScene::volume:
-      return "volume";
-    case AccuracyScene::mesh:
-      return "mesh";
-  }
-  return "invalid";
-}
-
-AccuracyScene parse_accuracy_scene(std::string_view s) {
-  if (s == "random") return AccuracyScene::random;
-  if (s == "volume") return AccuracyScene::volume;
-  if (s == "mesh") return AccuracyScene::mesh;
-  throw Error("unknown accuracy scene '" + std::string(s) + "' (expected random, volume or mesh)");
-}
+NUMACOMP_ENUM_NAMES(AccuracyScene, parse_accuracy_scene, "accuracy scene", "random", "volume",
+                    "mesh")
 
 Mode scene_mode(AccuracyScene s) {
   return s == AccuracyScene::mesh ? Mode::z : Mode::over;

@@ -29,6 +29,7 @@
 #include "collectives/plan.hpp"
 #include "collectives/sparse.hpp"
 #include "runtime/image.hpp"
+#include "runtime/names.hpp"
 #include "test_util.hpp"
 
 namespace numacomp {
@@ -50,21 +51,9 @@ struct Disc {
 
 enum class Scene { scale1, clustered, disc, full, noise, alternating };
 const char* name(Scene s) {
-  switch (s) {
-    case Scene::scale1:
-      return "scale1";
-    case Scene::clustered:
-      return "clustered";
-    case Scene::disc:
-      return "disc";
-    case Scene::full:
-      return "full 100%";
-    case Scene::noise:
-      return "noise";
-    case Scene::alternating:
-      return "alternating";
-  }
-  return "?";
+  static constexpr std::string_view names[] = {"scale1",    "clustered", "disc",
+                                               "full 100%", "noise",     "alternating"};
+  return name_of(s, names).data();  // literals: terminated
 }
 
 // scale1: 8 discs spread over the image, about 15% active per rank (the seed paper's Scale-1 scene

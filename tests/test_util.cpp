@@ -1,4 +1,5 @@
 #include "test_util.hpp"
+#include "runtime/names.hpp"
 
 #include <Imath/half.h>
 
@@ -64,19 +65,8 @@ int Rng::below(int n) {
 }
 
 std::string_view to_string(Content c) {
-  switch (c) {
-    case Content::translucent:
-      return "translucent";
-    case Content::opaque:
-      return "opaque";
-    case Content::empty:
-      return "empty";
-    case Content::sparse:
-      return "sparse";
-    case Content::ties:
-      return "ties";
-  }
-  return "?";
+  static constexpr std::string_view names[] = {"translucent", "opaque", "empty", "sparse", "ties"};
+  return name_of(c, names);
 }
 
 std::string ImageSpec::to_string() const {
