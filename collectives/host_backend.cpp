@@ -35,7 +35,10 @@ class HostBackend final : public PixelBackend {
         height_(height),
         rows_(rows),
         row_of_(row_of),
-        threads_(threads) {}
+        threads_(threads) {
+    from_.width = width;
+    from_.rows = &rows_;
+  }
 
   void attach(std::byte* exposed, const ExposedLayout& layout) override {
     planes_ = layout.planes(exposed);
@@ -146,7 +149,7 @@ class HostBackend final : public PixelBackend {
   RunWord* runs_ = nullptr;
   ValidMask valid_;  // which working pixels hold data this frame
   Range lent_;       // where this frame's pixels may be borrowed from the input
-  Lender from_;      // where the input holds them
+  Lender from_;      // where the input holds them (only read)
   std::vector<std::vector<std::byte>> inbox_;
   Range mine_;
   std::int64_t blended_ = 0;
@@ -159,12 +162,11 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, R
   // nor written.
   const bool lending = !first_blend.empty() && wire_.mode != Mode::over;
   lent_ = lending ? first_blend : Range{};
+  // The working geometry (width, row map) is the Compositor's; the input's is this frame's.
   from_.planes = Planes{const_cast<std::byte*>(input.color()), const_cast<float*>(input.depth())};
-  from_.width = width_;
   from_.stride = full ? width_ : valid.w;
   from_.x0 = full ? 0 : valid.x;
   from_.y0 = full ? 0 : valid.y;
-  from_.rows = &rows_;
   valid_.reset(width_ * height_, track_, lending);
   if (valid.empty()) return 0;
   // Non-finite colour is looked for while the pixels are read, not in a pass of its own; when
