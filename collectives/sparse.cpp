@@ -615,35 +615,6 @@ void walk(const PieceView& in, Range r, F&& f, G&& g) {
 
 namespace {
 
-// Over mode's look at a chunk of working-format colour before it is loaded: whether any channel
-// is other than +0 and -0 (else the chunk is background, and nothing is written), and whether any
-// is NaN or infinite (float formats). One flat pass over the channel words, which vectorises.
-template <class W, W kAbs, W kInf>
-void scan_words(const std::byte* in, std::size_t words, bool& any, bool& bad) {
-  W o = 0, b = 0;
-  for (std::size_t j = 0; j < words; ++j) {
-    W v;
-    std::memcpy(&v, in + j * sizeof(W), sizeof v);
-    const W a = static_cast<W>(v & kAbs);
-    o |= a;
-    if constexpr (kInf != 0) b |= static_cast<W>(a >= kInf);
-  }
-  any = o != 0;
-  bad = b != 0;
-}
-
-void scan_over(ColorFormat f, const std::byte* in, std::int64_t m, bool& any, bool& bad) {
-  const auto n = static_cast<std::size_t>(m);
-  switch (f) {
-    case ColorFormat::rgba8:
-      return scan_words<std::uint32_t, 0xffffffffu, 0>(in, n, any, bad);
-    case ColorFormat::rgba16f:
-      return scan_words<std::uint16_t, 0x7fffu, 0x7c00u>(in, 4 * n, any, bad);
-    case ColorFormat::rgba32f:
-      return scan_words<std::uint32_t, 0x7fffffffu, 0x7f800000u>(in, 4 * n, any, bad);
-  }
-}
-
 // Zeroes the colour of the pixels of a chunk whose depth code is +infinity, as channel words and
 // without branches (a select per word vectorises; noisy chunks make branches mispredict).
 template <class W, int N>
@@ -758,12 +729,25 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
         continue;
       }
       // A chunk without colour is background and is skipped. Otherwise it loads whole,
-      // canonical, as above.
+      // canonical, as above. Read in the working format, the input's activity bits (and whether
+      // a channel is -0 or not finite) come from one vectorised look before the copy; the copy
+      // then needs a pass of its own only where a -0 must become +0.
       if (over_scan) {
-        bool any = false, bad = false;
-        scan_over(sf, src.color() + static_cast<std::size_t>(s + k) * sbpp, m, any, bad);
-        if (check && bad) st.nonfinite = true;
-        if (!any) continue;
+        ColourScan scan;
+        const std::int64_t count =
+            colour_codes(sf, src.color() + static_cast<std::size_t>(s + k) * sbpp, frag, m, scan);
+        if (check && scan.nonfinite) st.nonfinite = true;
+        if (count == 0) continue;
+        colour(k, 0, m);
+        if (scan.negative_zero) canonicalise_colors(w.work, c, m, on);
+        st.active += count;
+        if (count == m) {
+          valid->set_active(d + k, d + k + m);
+        } else {
+          valid->set(d + k, d + k + m);
+          if (valid->tracks_active()) valid->add_active(d + k, frag, m);
+        }
+        continue;
       }
       colour(k, 0, m);
       const std::int64_t count = canonicalise_colors(w.work, c, m, on);

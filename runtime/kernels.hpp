@@ -11,6 +11,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <string>
 
 #include "runtime/image.hpp"
@@ -29,6 +30,18 @@ void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst
 std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* bits,
                          std::int64_t n);
 
+// Colour codes (over mode's first look at a chunk of input colour, n pixels of format f): bit i %
+// 64 of bits[i / 64] set where pixel i is active, that is has a channel other than +0 and -0 (the
+// words covering n are overwritten, bits past n clear); `negative_zero` set when some channel is
+// exactly -0 (which the load stores as +0), `nonfinite` when some channel is NaN or infinite (float
+// formats; both left alone otherwise). Returns the number of active pixels.
+struct ColourScan {
+  bool negative_zero = false;
+  bool nonfinite = false;
+};
+std::int64_t colour_codes(ColorFormat f, const void* px, std::uint64_t* bits, std::int64_t n,
+                          ColourScan& scan);
+
 namespace scalar {
 
 void blend_over(ColorFormat fmt, const void* front, const void* back, void* out, std::int64_t n);
@@ -41,9 +54,11 @@ void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst
 // src (in bytes), as the in-place packing needs.
 void unorm8_to_floats(const std::uint8_t* src, float* dst, std::size_t n);
 void floats_to_unorm8(const float* src, std::uint8_t* dst, std::size_t n);
-// depth_codes above, with the same contract.
+// depth_codes and colour_codes above, with the same contracts.
 std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* bits,
                          std::int64_t n);
+std::int64_t colour_codes(ColorFormat f, const void* px, std::uint64_t* bits, std::int64_t n,
+                          ColourScan& scan);
 
 }  // namespace scalar
 
@@ -59,9 +74,11 @@ void blend_depth(const float* zf, const float* zb, float* zout, std::int64_t n);
 void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n);
 void unorm8_to_floats(const std::uint8_t* src, float* dst, std::size_t n);
 void floats_to_unorm8(const float* src, std::uint8_t* dst, std::size_t n);
-// depth_codes above, with the same contract.
+// depth_codes and colour_codes above, with the same contracts.
 std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* bits,
                          std::int64_t n);
+std::int64_t colour_codes(ColorFormat f, const void* px, std::uint64_t* bits, std::int64_t n,
+                          ColourScan& scan);
 
 // The instruction set the dispatch chose (Highway's name of it, e.g. "AVX2").
 std::string target_name();
@@ -80,6 +97,26 @@ using ToFloats = void (*)(const std::uint8_t* src, float* dst, std::size_t n);
 using ToUnorm8 = void (*)(const float* src, std::uint8_t* dst, std::size_t n);
 void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n,
                     ToFloats to_floats, ToUnorm8 to_unorm8);
+
+// colour_codes' rule for one pixel of format f: whether it is active, noting -0 and non-finite
+// channels in `scan`.
+inline bool colour_active(ColorFormat f, const std::byte* px, ColourScan& scan) {
+  const std::size_t size = f == ColorFormat::rgba8 ? 1 : f == ColorFormat::rgba16f ? 2 : 4;
+  const std::uint32_t sign = f == ColorFormat::rgba8 ? 0 : 1u << (8 * size - 1);
+  const std::uint32_t inf = f == ColorFormat::rgba16f   ? 0x7c00u
+                            : f == ColorFormat::rgba32f ? 0x7f800000u
+                                                        : 0u;
+  bool active = false;
+  for (std::size_t c = 0; c < 4; ++c) {
+    std::uint32_t v = 0;
+    std::memcpy(&v, px + c * size, size);  // little-endian: the channel's low bytes
+    const std::uint32_t mag = sign ? v & (sign - 1) : v;
+    active = active || mag != 0;
+    if (sign && v == sign) scan.negative_zero = true;
+    if (inf && mag >= inf) scan.nonfinite = true;
+  }
+  return active;
+}
 
 }  // namespace kernels_detail
 

@@ -335,6 +335,110 @@ std::int64_t DepthCodes(const float* z, float far, float* code, std::uint64_t* b
   return count;
 }
 
+// --- colour codes -------------------------------------------------------------------------------
+
+#if NUMACOMP_VECTOR
+// Bits 0, 4, 8 and 12 of x (the first lane of each pixel's four) gathered into bits 0 to 3: the
+// multiply moves bit 4k to bit 9 + k, and no two partial products share a bit.
+std::uint64_t every_fourth(std::uint64_t x, int lanes) {
+  std::uint64_t out = 0;
+  for (int at = 0; at < lanes; at += 16) {
+    const std::uint64_t t = (x >> at) & 0x1111u;
+    out |= (((t * 0x249u) >> 9) & 0xfu) << (at / 4);
+  }
+  return out;
+}
+
+// Activity bits `m` of `pixels` pixels (at most 64, dividing 64) from pixel i on.
+void put_bits(std::uint64_t* bits, std::int64_t i, std::uint64_t m, std::int64_t pixels) {
+  if (pixels < 64) m &= (std::uint64_t{1} << pixels) - 1;
+  bits[i >> 6] |= m << (i & 63);
+}
+
+template <class D, class M>
+std::uint64_t mask_word(D d, M mask) {
+  std::uint8_t packed[8] = {};
+  hn::StoreMaskBits(d, mask, packed);
+  std::uint64_t m;
+  std::memcpy(&m, packed, sizeof m);
+  return m;
+}
+#endif
+
+std::int64_t ColourCodes(ColorFormat f, const void* px, std::uint64_t* bits, std::int64_t n,
+                         ColourScan& scan) {
+  const auto* p = static_cast<const std::byte*>(px);
+  const std::int64_t words = (n + 63) / 64;
+  for (std::int64_t w = 0; w < words; ++w) bits[w] = 0;
+  std::int64_t i = 0;
+#if NUMACOMP_VECTOR
+  switch (f) {
+    case ColorFormat::rgba8: {  // a pixel per 32-bit lane: active when the word is not 0
+      const hn::ScalableTag<std::uint32_t> d;
+      const std::int64_t N = static_cast<std::int64_t>(hn::Lanes(d));
+      if (N > 64 || 64 % N != 0) break;
+      for (; i + N <= n; i += N) {
+        const auto v = hn::LoadU(d, reinterpret_cast<const std::uint32_t*>(p + 4 * i));
+        put_bits(bits, i, mask_word(d, hn::Ne(v, hn::Zero(d))), N);
+      }
+      break;
+    }
+    case ColorFormat::rgba16f: {  // a pixel per 64-bit lane, checked as four 16-bit lanes
+      const hn::ScalableTag<std::uint64_t> d;
+      const hn::Repartition<std::uint16_t, decltype(d)> h;
+      const std::int64_t N = static_cast<std::int64_t>(hn::Lanes(d));
+      if (N > 64 || 64 % N != 0) break;
+      const auto mag = hn::Set(d, 0x7fff7fff7fff7fffull);
+      const auto sign = hn::Set(h, std::uint16_t{0x8000}),
+                 mag16 = hn::Set(h, std::uint16_t{0x7fff});
+      const auto finite_max = hn::Set(h, std::uint16_t{0x7bff});
+      auto neg = hn::Zero(h), bad = hn::Zero(h);
+      for (; i + N <= n; i += N) {
+        const auto v = hn::LoadU(d, reinterpret_cast<const std::uint64_t*>(p + 8 * i));
+        put_bits(bits, i, mask_word(d, hn::Ne(hn::And(v, mag), hn::Zero(d))), N);
+        const auto c = hn::BitCast(h, v);
+        neg = hn::Or(neg, hn::VecFromMask(h, hn::Eq(c, sign)));
+        bad = hn::Or(bad, hn::VecFromMask(h, hn::Gt(hn::And(c, mag16), finite_max)));
+      }
+      if (!hn::AllFalse(h, hn::Ne(neg, hn::Zero(h)))) scan.negative_zero = true;
+      if (!hn::AllFalse(h, hn::Ne(bad, hn::Zero(h)))) scan.nonfinite = true;
+      break;
+    }
+    case ColorFormat::rgba32f: {  // four 32-bit lanes a pixel, ORed across each 128-bit block
+      const hn::ScalableTag<std::uint32_t> d;
+      const std::int64_t N = static_cast<std::int64_t>(hn::Lanes(d));  // a multiple of 4
+      const std::int64_t P = N / 4;                                    // pixels a vector
+      if (N > 64 || 64 % P != 0) break;
+      const auto sign = hn::Set(d, 0x80000000u), mag = hn::Set(d, 0x7fffffffu);
+      const auto finite_max = hn::Set(d, 0x7f7fffffu);
+      auto neg = hn::Zero(d), bad = hn::Zero(d);
+      for (; i + P <= n; i += P) {
+        const auto v = hn::LoadU(d, reinterpret_cast<const std::uint32_t*>(p + 16 * i));
+        const auto a = hn::And(v, mag);
+        auto o = hn::Or(a, hn::Shuffle2301(a));
+        o = hn::Or(o, hn::Shuffle1032(o));
+        put_bits(bits, i, every_fourth(mask_word(d, hn::Ne(o, hn::Zero(d))), static_cast<int>(N)),
+                 P);
+        neg = hn::Or(neg, hn::VecFromMask(d, hn::Eq(v, sign)));
+        bad = hn::Or(bad, hn::VecFromMask(d, hn::Gt(a, finite_max)));
+      }
+      if (!hn::AllFalse(d, hn::Ne(neg, hn::Zero(d)))) scan.negative_zero = true;
+      if (!hn::AllFalse(d, hn::Ne(bad, hn::Zero(d)))) scan.nonfinite = true;
+      break;
+    }
+  }
+#endif
+  const std::size_t bpp = bytes_per_pixel(f);
+  for (; i < n; ++i) {
+    const bool active =
+        kernels_detail::colour_active(f, p + static_cast<std::size_t>(i) * bpp, scan);
+    bits[i >> 6] |= static_cast<std::uint64_t>(active) << (i & 63);
+  }
+  std::int64_t count = 0;
+  for (std::int64_t w = 0; w < words; ++w) count += std::popcount(bits[w]);
+  return count;
+}
+
 }  // namespace
 
 // Entry points named for HWY_EXPORT, which needs functions outside the anonymous namespace.
@@ -372,6 +476,10 @@ std::int64_t DepthCodesK(const float* z, float far, float* code, std::uint64_t* 
                          std::int64_t n) {
   return DepthCodes(z, far, code, bits, n);
 }
+std::int64_t ColourCodesK(ColorFormat f, const void* px, std::uint64_t* bits, std::int64_t n,
+                          ColourScan& scan) {
+  return ColourCodes(f, px, bits, n, scan);
+}
 std::int64_t TargetK() {
   return HWY_TARGET;
 }
@@ -393,6 +501,7 @@ HWY_EXPORT(Over16K);
 HWY_EXPORT(Unorm8ToFloatsK);
 HWY_EXPORT(FloatsToUnorm8K);
 HWY_EXPORT(DepthCodesK);
+HWY_EXPORT(ColourCodesK);
 HWY_EXPORT(TargetK);
 
 namespace {
@@ -451,6 +560,11 @@ void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst
 std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* bits,
                          std::int64_t n) {
   return HWY_DYNAMIC_DISPATCH(DepthCodesK)(z, far, code, bits, n);
+}
+
+std::int64_t colour_codes(ColorFormat f, const void* px, std::uint64_t* bits, std::int64_t n,
+                          ColourScan& scan) {
+  return HWY_DYNAMIC_DISPATCH(ColourCodesK)(f, px, bits, n, scan);
 }
 
 std::string target_name() {

@@ -124,7 +124,27 @@ std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* 
   return count;
 }
 
+std::int64_t colour_codes(ColorFormat f, const void* px, std::uint64_t* bits, std::int64_t n,
+                          ColourScan& scan) {
+  const auto* p = static_cast<const std::byte*>(px);
+  const std::size_t bpp = bytes_per_pixel(f);
+  for (std::int64_t w = 0; w < (n + 63) / 64; ++w) bits[w] = 0;
+  std::int64_t count = 0;
+  for (std::int64_t i = 0; i < n; ++i) {
+    const bool active =
+        kernels_detail::colour_active(f, p + static_cast<std::size_t>(i) * bpp, scan);
+    bits[i >> 6] |= static_cast<std::uint64_t>(active) << (i & 63);
+    count += active;
+  }
+  return count;
+}
+
 }  // namespace scalar
+
+std::int64_t colour_codes(ColorFormat f, const void* px, std::uint64_t* bits, std::int64_t n,
+                          ColourScan& scan) {
+  return simd::colour_codes(f, px, bits, n, scan);
+}
 
 void blend_over(ColorFormat fmt, const void* front, const void* back, void* out, std::int64_t n) {
   const bool vec = fmt == ColorFormat::rgba8     ? kSimdOver8

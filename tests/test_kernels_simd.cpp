@@ -329,6 +329,82 @@ TEST(KernelsSimd, DepthCodesMatchScalar) {
   });
 }
 
+// Over mode's colour codes: every format, every length to 1000, unaligned starts, stale bits in
+// the output beforehand; pixels all zero (+0 and -0 channels), active with a single channel set,
+// and NaN, infinities and -0 placed alone so that each flag is seen set and clear.
+TEST(KernelsSimd, ColourCodesMatchScalar) {
+  for_each_target([] {
+    int bad = 0;
+    for (const ColorFormat f : {ColorFormat::rgba8, ColorFormat::rgba16f, ColorFormat::rgba32f}) {
+      Rng rng(23);
+      const std::size_t bpp = bytes_per_pixel(f), size = bpp / 4;
+      const std::size_t pixels = kMaxLen + 4;
+      int saw_negative_zero = 0, saw_nonfinite = 0;
+      for (const int variant : {0, 1, 2}) {
+        // variant 0: finite values and zeros only; 1: one -0 somewhere; 2: specials anywhere
+        std::vector<std::byte> px(pixels * bpp);
+        for (std::size_t i = 0; i < pixels; ++i) {
+          const int kind = static_cast<int>(rng.below(4));  // 0: zero pixel, 1: one channel
+          for (std::size_t c = 0; c < 4; ++c) {
+            std::uint32_t v = 0;
+            if (kind == 2 || (kind == 1 && c == i % 4)) {
+              if (f == ColorFormat::rgba8)
+                v = static_cast<std::uint32_t>(rng.below(256));
+              else if (f == ColorFormat::rgba16f)
+                v = variant == 2 ? special_half(rng)
+                                 : float_to_half(static_cast<float>(rng.uniform()));
+              else
+                v = std::bit_cast<std::uint32_t>(variant == 2 ? special_float(rng)
+                                                              : static_cast<float>(rng.uniform()));
+            } else if (f != ColorFormat::rgba8 && rng.below(3) == 0 && variant == 2) {
+              v = 1u << (8 * size - 1);  // -0
+            }
+            std::memcpy(px.data() + i * bpp + c * size, &v, size);
+          }
+        }
+        if (variant == 1 && f != ColorFormat::rgba8) {
+          const std::uint32_t neg = 1u << (8 * size - 1);
+          std::memcpy(px.data() + (pixels / 2) * bpp + 2 * size, &neg, size);
+        }
+        for (std::int64_t n = 0; n <= kMaxLen && bad < 5; n += n < 160 ? 1 : 7) {
+          for (std::size_t off = 0; off < 4; ++off) {
+            const auto words = static_cast<std::size_t>((n + 63) / 64);
+            std::vector<std::uint64_t> bw(words, ~std::uint64_t{0}), bs = bw;
+            ColourScan sw, ss;
+            const std::byte* at = px.data() + off * bpp;
+            const std::int64_t aw = scalar::colour_codes(f, at, bw.data(), n, sw);
+            const std::int64_t as = simd::colour_codes(f, at, bs.data(), n, ss);
+            std::int64_t expected = 0;
+            for (std::int64_t i = 0; i < n; ++i) {
+              bool any = false;
+              for (std::size_t c = 0; c < 4; ++c) {
+                std::uint32_t v = 0;
+                std::memcpy(&v, at + static_cast<std::size_t>(i) * bpp + c * size, size);
+                if (f != ColorFormat::rgba8) v &= (1u << (8 * size - 1)) - 1;
+                any = any || v != 0;
+              }
+              expected += any;
+            }
+            saw_negative_zero += ss.negative_zero;
+            saw_nonfinite += ss.nonfinite;
+            const bool same = aw == as && aw == expected && bw == bs &&
+                              sw.negative_zero == ss.negative_zero && sw.nonfinite == ss.nonfinite;
+            if (!same && ++bad <= 5)
+              ADD_FAILURE() << to_string(f) << " variant " << variant << " n=" << n
+                            << " offset=" << off << ": count " << aw << "/" << as << "/" << expected
+                            << ", -0 " << sw.negative_zero << "/" << ss.negative_zero
+                            << ", nonfinite " << sw.nonfinite << "/" << ss.nonfinite;
+          }
+        }
+      }
+      if (f != ColorFormat::rgba8) {  // both flags were exercised, set and clear
+        EXPECT_GT(saw_negative_zero, 0) << to_string(f);
+        EXPECT_GT(saw_nonfinite, 0) << to_string(f);
+      }
+    }
+  });
+}
+
 // Every pair of formats, at lengths 0 to 1000 and unaligned starts, in separate buffers and, where
 // the destination is not wider, in place with the destination at or before the source (the
 // in-place packing of collectives/sparse.cpp).
