@@ -158,9 +158,9 @@ class HostBackend final : public PixelBackend {
 std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, Range first_blend) {
   const bool full = input.desc().width == width_ && input.desc().height == height_;
   // The first blend reads this rank's pixels of its range straight from the input where that
-  // equals loading them (load_active says where, never in over mode): those are neither copied
+  // equals loading them (load_active says where): those are neither copied
   // nor written.
-  const bool lending = !first_blend.empty() && wire_.mode != Mode::over;
+  const bool lending = !first_blend.empty();
   lent_ = lending ? first_blend : Range{};
   // The working geometry (width, row map) is the Compositor's; the input's is this frame's.
   from_.planes = Planes{const_cast<std::byte*>(input.color()), const_cast<float*>(input.depth())};

@@ -680,12 +680,12 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   // (for colour, and for non-finite values, so no second check is needed).
   const bool over_scan = w.mode == Mode::over && valid && sf == w.work && w.color == w.work;
   // Chunks of `lend` may stay in the input when loading them is a copy: colour in the working
-  // format, not narrowed, depth not quantised, and the input is not the working image itself. Not
-  // in over mode: there a chunk would still need a pass of its own to be counted and checked for
-  // -0, and lending measured no faster.
-  const bool may_lend = valid && valid->lends() && !lend.empty() && !same_color && !same_depth &&
-                        w.mode != Mode::over && src.depth() && !codec.quantised() &&
-                        (!w.has_color || (sf == w.work && w.color == w.work));
+  // format, not narrowed, depth not quantised, and the input is not the working image itself.
+  const bool may_lend =
+      valid && valid->lends() && !lend.empty() && !same_color && !same_depth &&
+      (w.mode == Mode::over ? over_scan
+                            : src.depth() && !codec.quantised() &&
+                                  (!w.has_color || (sf == w.work && w.color == w.work)));
   auto lendable = [&](std::int64_t k, std::int64_t m) {
     return may_lend && lend.begin <= d + k && d + k + m <= lend.end;
   };
@@ -738,9 +738,14 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
             colour_codes(sf, src.color() + static_cast<std::size_t>(s + k) * sbpp, frag, m, scan);
         if (check && scan.nonfinite) st.nonfinite = true;
         if (count == 0) continue;
+        st.active += count;
+        if (count == m && !scan.negative_zero && lendable(k, m)) {  // all active, canonical
+          valid->set_active(d + k, d + k + m);
+          valid->lend(d + k, d + k + m);
+          continue;
+        }
         colour(k, 0, m);
         if (scan.negative_zero) canonicalise_colors(w.work, c, m, on);
-        st.active += count;
         if (count == m) {
           valid->set_active(d + k, d + k + m);
         } else {

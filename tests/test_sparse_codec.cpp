@@ -545,7 +545,7 @@ TEST(SparseCodec, TrackedActivityEncodesAsReadingThePixels) {
 TEST(SparseCodec, BorrowedPixelsBlendAsLoadedOnes) {
   const std::int64_t width = 301, height = 7, n = width * height;
   const Range r{13, n - 21};
-  int lent_cases = 0;
+  int lent_cases = 0, lent_over = 0;
   for_each_piece_case(9011, [&](const WireFormat& w, Pattern p, bool front, std::uint64_t seed) {
     const DepthCodec codec{w.depth, 0.0, 1.0};
     // The input in the working format; in its second half, depth at the far plane and -0
@@ -580,10 +580,13 @@ TEST(SparseCodec, BorrowedPixelsBlendAsLoadedOnes) {
                             0,
                             &rows};
           auto load = [&](Work& k, ValidMask& valid, Range lend) {
+            std::int64_t active = 0;
             for (std::int64_t y = 0; y < height; ++y)
-              load_active(w, codec, !w.alpha, in, y * width, k.planes(),
-                          row_of[static_cast<std::size_t>(y)] * width, width, valid, true, 1.0f,
-                          lend);
+              active += load_active(w, codec, !w.alpha, in, y * width, k.planes(),
+                                    row_of[static_cast<std::size_t>(y)] * width, width, valid, true,
+                                    1.0f, lend)
+                            .active;
+            return active;
           };
           Work a = empty_work(w, width, height);
           std::fill(a.color.begin(), a.color.end(), std::byte{0xcd});
@@ -592,9 +595,11 @@ TEST(SparseCodec, BorrowedPixelsBlendAsLoadedOnes) {
           ValidMask ta, tb;
           ta.reset(n, true);
           tb.reset(n, true, true);
-          load(a, ta, {});
-          load(b, tb, r);
-          if (tb.find_borrowed(0, n, true) < n) ++lent_cases;
+          EXPECT_EQ(load(a, ta, {}), load(b, tb, r)) << "active pixels counted";
+          if (tb.find_borrowed(0, n, true) < n) {
+            ++lent_cases;
+            lent_over += w.mode == Mode::over;
+          }
           Work sender = make_work(w, width, height, sp, seed + 99);
           ValidMask vs = all_valid(width, height);
           std::vector<RunWord> runs(static_cast<std::size_t>(n));
@@ -613,6 +618,7 @@ TEST(SparseCodec, BorrowedPixelsBlendAsLoadedOnes) {
         }
   });
   EXPECT_GT(lent_cases, 60) << "lending happened in only " << lent_cases << " cases";
+  EXPECT_GT(lent_over, 10) << "lending happened in over mode in only " << lent_over << " cases";
 }
 
 // Over mode's frame load of colour in the working format (load_active) writes the bytes, counts
