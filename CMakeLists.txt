@@ -129,6 +129,7 @@ add_library(numacomp
   runtime/config.cpp
   runtime/sanitize.cpp
   runtime/metrics.cpp
+  runtime/resources.cpp
   runtime/watchdog.cpp
 )
 add_library(numacomp::numacomp ALIAS numacomp)

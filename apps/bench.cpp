@@ -28,6 +28,7 @@
 #include "collectives/bound.hpp"
 #include "collectives/compositor.hpp"
 #include "runtime/error.hpp"
+#include "runtime/resources.hpp"
 #ifdef NUMACOMP_HAVE_CUDA
 #include "collectives/cuda/device_bench.hpp"
 #endif
@@ -281,8 +282,25 @@ std::string join_fractions(const std::vector<double>& v) {
 }
 
 // Prints the table and writes the JSON file (root only).
+// What the measured frames added to the processes: the largest growth on any rank of resident
+// memory, open descriptors and mappings, between the end of the warm-up and the last frame. A few
+// MiB of resident memory are the MPI and C libraries' pools settling; descriptors and mappings
+// must not change at all.
+struct Growth {
+  long resident_kib = 0, descriptors = 0, mappings = 0;
+  static constexpr long kSlackKib = 4096;
+  bool flat() const { return resident_kib <= kSlackKib && descriptors == 0 && mappings == 0; }
+};
+
+Growth max_growth(MPI_Comm comm, const ProcessUsage& before, const ProcessUsage& after) {
+  long g[3] = {after.resident_kib - before.resident_kib, after.descriptors - before.descriptors,
+               after.mappings - before.mappings};
+  MPI_Allreduce(MPI_IN_PLACE, g, 3, MPI_LONG, MPI_MAX, comm);
+  return {g[0], g[1], g[2]};
+}
+
 void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
-            const std::vector<double>& active, const Bandwidth& bw) {
+            const std::vector<double>& active, const Bandwidth& bw, const Growth& growth) {
   const double base = variants.empty() ? 0 : variants[0].series.composite_median();
   std::string modes;  // "z" or "z,depth"
   for (const std::string& m : split_list(opt.modes, "--mode"))
@@ -304,6 +322,10 @@ void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
   if (!variants.empty())
     std::printf("  threads per rank: %d (the root's)\n", variants.front().comp->threads());
   std::printf("  times are the max over ranks of one frame; median and min over frames\n");
+  std::printf(
+      "  resources over the measured frames (largest growth on a rank): resident memory %ld KiB, "
+      "open descriptors %ld, mappings %ld: %s\n",
+      growth.resident_kib, growth.descriptors, growth.mappings, growth.flat() ? "flat" : "GROWING");
   std::printf(
       "  touched: bytes a frame must read and write, all ranks (model, collectives/bound.hpp)\n");
   std::printf("  x bound: median composite + gather over the larger of touched at the %d-rank\n",
@@ -358,6 +380,11 @@ void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
                      {"seed", opt.seed},
                      {"threads", variants.empty() ? 0 : variants.front().comp->threads()},
                      {"bandwidth", jbw},
+                     {"resources",
+                      {{"resident_kib_growth", growth.resident_kib},
+                       {"descriptors_growth", growth.descriptors},
+                       {"mappings_growth", growth.mappings},
+                       {"flat", growth.flat() ? 1 : 0}}},
                      {"variants", jv}};
     write_json_atomically(opt.json, j);
   }
@@ -455,7 +482,10 @@ int run(const Options& opt) {
   }
 
   const std::size_t n = variants.size();
+  for (Variant& v : variants) v.series.reserve(static_cast<std::size_t>(opt.frames));
+  ProcessUsage before = process_usage();
   for (int f = 0; f < opt.warmup + opt.frames; ++f) {
+    if (f == opt.warmup) before = process_usage();
     for (std::size_t i = 0; i < n; ++i) {
       Variant& v = variants[(i + static_cast<std::size_t>(f)) % n];
       const FrameStats s = measure(v);
@@ -463,9 +493,10 @@ int run(const Options& opt) {
     }
   }
 
+  const Growth growth = max_growth(comm, before, process_usage());
   // The root reports; agreed, so a failure to write the JSON file ends every rank the same way.
   agree(comm, [&] {
-    if (rank == opt.root) report(opt, variants, ranks, active, bw);
+    if (rank == opt.root) report(opt, variants, ranks, active, bw, growth);
   });
   return 0;
 }

@@ -283,6 +283,15 @@ cli_case(bench.depth NP 3 WORKDIR ${CLI_WORK}/out.bench.depth
          JSON ${CLI_WORK}/out.bench.depth/bench.json
          JSON_EXPECT ranks=3 mode=depth "#variants=2" variants.0.bytes_sent=12800
                      variants.1.bytes_sent=12800)
+# A long run leaves the processes as it found them after warm-up: resident memory within a few MiB,
+# no descriptor or mapping more (every variant, shm and mpi, dense and sparse, over 1000 frames).
+cli_case(bench.resources NP 3 WORKDIR ${CLI_WORK}/out.bench.resources
+         CMD ${mpirun3} bench --width 40 --height 30 --frames 1000 --warmup 100 --precision rgba8
+             --transport shm,mpi --copy-mib 0
+             --json ${CLI_WORK}/out.bench.resources/bench.json
+         EXPECT_OUT_ONCE "open descriptors 0, mappings 0: flat"
+         JSON ${CLI_WORK}/out.bench.resources/bench.json
+         JSON_EXPECT resources.flat=1 resources.descriptors_growth=0 resources.mappings_growth=0)
 # Several modes in one run: each variant's label and JSON name its mode.
 cli_case(bench.modes NP 3 WORKDIR ${CLI_WORK}/out.bench.modes
          CMD ${mpirun3} bench --width 40 --height 30 --frames 2 --warmup 0 --mode z,depth

@@ -2,7 +2,6 @@
 // with changing options (each one duplicates a communicator, creates shared-memory windows and
 // progress flags), a rank's resident memory and open file descriptors stay flat after warm-up,
 // and no shared-memory file is left in /dev/shm. Run under mpirun at several rank counts.
-#include <dirent.h>
 #include <gtest/gtest.h>
 #include <mpi.h>
 #include <unistd.h>
@@ -13,6 +12,7 @@
 #include <vector>
 
 #include "collectives/compositor.hpp"
+#include "runtime/resources.hpp"
 #include "test_util.hpp"
 
 namespace numacomp {
@@ -22,44 +22,9 @@ using test::rank;
 using test::ranks;
 using test::world;
 
-// Resident set size of this process, KiB (VmRSS in /proc/self/status).
-long resident_kib() {
-  std::FILE* f = std::fopen("/proc/self/status", "r");
-  if (!f) return -1;
-  char line[256];
-  long kib = -1;
-  while (std::fgets(line, sizeof line, f))
-    if (std::strncmp(line, "VmRSS:", 6) == 0) kib = std::strtol(line + 6, nullptr, 10);
-  std::fclose(f);
-  return kib;
-}
-
-// Entries of a directory (open descriptors in /proc/self/fd, files in /dev/shm).
-long entries(const char* dir) {
-  DIR* d = opendir(dir);
-  if (!d) return -1;
-  long n = 0;
-  while (const dirent* e = readdir(d))
-    if (e->d_name[0] != '.') ++n;
-  closedir(d);
-  return n;
-}
-
-// Lines of /proc/self/maps: a leaked shared-memory window or segment is a mapping more.
-long mappings() {
-  std::FILE* f = std::fopen("/proc/self/maps", "r");
-  if (!f) return -1;
-  long n = 0;
-  for (int c; (c = std::fgetc(f)) != EOF;) n += c == '\n';
-  std::fclose(f);
-  return n;
-}
-
-struct Usage {
-  long rss = 0, fds = 0, maps = 0;
-};
+using Usage = ProcessUsage;
 Usage usage() {
-  return {resident_kib(), entries("/proc/self/fd"), mappings()};
+  return process_usage();
 }
 
 CompositeOptions options(int variant) {
@@ -96,10 +61,10 @@ TEST(LongRun, ManyFramesKeepMemoryAndDescriptorsFlat) {
     const Usage before = usage();
     composite_frames(c, mine, out, 1000);
     const Usage after = usage();
-    EXPECT_LE(after.rss - before.rss, kRssSlackKib)
-        << "resident KiB " << before.rss << " -> " << after.rss;
-    EXPECT_EQ(after.fds, before.fds);
-    EXPECT_EQ(after.maps, before.maps);
+    EXPECT_LE(after.resident_kib - before.resident_kib, kRssSlackKib)
+        << "resident KiB " << before.resident_kib << " -> " << after.resident_kib;
+    EXPECT_EQ(after.descriptors, before.descriptors);
+    EXPECT_EQ(after.mappings, before.mappings);
   }
 }
 
@@ -118,15 +83,16 @@ TEST(LongRun, RebuiltCompositorsLeaveNothingBehind) {
   for (int v = 0; v < 10; ++v) build_and_run(v);  // warm-up: every variant once
   MPI_Barrier(world());
   const Usage before = usage();
-  const long shm_before = entries("/dev/shm");
+  const long shm_before = directory_entries("/dev/shm");
   for (int v = 0; v < 30; ++v) build_and_run(v);
   MPI_Barrier(world());
   const Usage after = usage();
-  const long shm_after = entries("/dev/shm");
-  EXPECT_LE(after.rss - before.rss, kRssSlackKib)
-      << "resident KiB " << before.rss << " -> " << after.rss;
-  EXPECT_EQ(after.fds, before.fds);
-  EXPECT_LE(after.maps, before.maps + 2) << "mappings " << before.maps << " -> " << after.maps;
+  const long shm_after = directory_entries("/dev/shm");
+  EXPECT_LE(after.resident_kib - before.resident_kib, kRssSlackKib)
+      << "resident KiB " << before.resident_kib << " -> " << after.resident_kib;
+  EXPECT_EQ(after.descriptors, before.descriptors);
+  EXPECT_LE(after.mappings, before.mappings + 2)
+      << "mappings " << before.mappings << " -> " << after.mappings;
   // Other jobs may create or remove files meanwhile; this job's windows must not pile up.
   if (shm_before >= 0) {
     EXPECT_LE(shm_after, shm_before + 2) << "files in /dev/shm";
