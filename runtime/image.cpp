@@ -126,8 +126,9 @@ constexpr bool kSimdConvert = true;
 
 namespace scalar {
 
+// dst need not be aligned for float (convert_pixels takes any byte position): stored bytewise.
 void unorm8_to_floats(const std::uint8_t* src, float* dst, std::size_t n) {
-  for (std::size_t i = 0; i < n; ++i) dst[i] = kUnorm8.v[src[i]];
+  for (std::size_t i = 0; i < n; ++i) std::memcpy(dst + i, &kUnorm8.v[src[i]], sizeof(float));
 }
 
 // Forward, one channel read before it is written: a destination at or before the source never

@@ -265,7 +265,10 @@ void Unorm8ToFloats(const std::uint8_t* s, float* d, std::size_t n) {
                  d + i);
   }
 #endif
-  for (; i < n; ++i) d[i] = from_unorm8(s[i]);
+  for (; i < n; ++i) {  // d need not be aligned for float
+    const float v = from_unorm8(s[i]);
+    std::memcpy(d + i, &v, sizeof v);
+  }
 }
 
 // Clamp with comparisons rather than Min/Max, whose NaN results differ between instruction sets:

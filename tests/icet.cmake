@@ -39,6 +39,12 @@ numacomp_add_mpi_test(icet_tiles icet_tiles RANKS 1 2 3 4 5 LABELS icet)
 numacomp_add_mpi_test(icet_bench_smoke icet_bench RANKS 3 LABELS icet
                       ARGS --width 64 --height 48 --frames 2 --warmup 1 --mode z,blend
                            --pattern rects,random)
+# The same on a 2x2 grid of tiles of an odd-sized display, with every multi-tile strategy: each
+# tile composited and displayed on its own rank, tile 0 checked.
+numacomp_add_mpi_test(icet_bench_tiles icet_bench RANKS 4 5 LABELS icet
+                      ARGS --width 65 --height 49 --frames 2 --warmup 1 --mode z,blend
+                           --pattern rects --tiles 2x2
+                           --strategy sequential,reduce,direct,split,vtree)
 
 # Installs numacomp into the build tree and builds tests/icet/consumer/hello_icet.c against it,
 # with CMake (find_package(numacomp), numacomp::icet) and with pkg-config (numacomp-icet), as

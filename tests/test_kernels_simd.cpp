@@ -1,4 +1,5 @@
-// The vectorised range kernels (runtime/kernels_simd.cpp) against the scalar ones, bit for bit, on
+// The vectorised range kernels (runtime/kernels_simd.cpp) against the scalar ones, bit for bit
+// (where over makes a NaN, any NaN: see same_blended_colour), on
 // every instruction set Highway compiled and this CPU runs (each forced in turn): every format,
 // lengths 0 to 1000 (all vector tails), unaligned starts, outputs aliasing inputs, colour with
 // NaN, infinities, -0 and denormals, depth with ties (-0 against +0 included) and infinities.
@@ -137,6 +138,30 @@ bool same_window(Arena& a, Arena& b, std::size_t offset, std::size_t len) {
   return std::memcmp(a.at(offset) - kPad, b.at(offset) - kPad, len + 2 * kPad) == 0;
 }
 
+// same_window for colour that over blended: the guard bands equal, and inside them every channel
+// equal, bit for bit, or NaN in both. IEEE 754 leaves the payload of an operation on two NaNs to
+// the implementation, and compilers may swap a product's operands (x86 keeps the first operand's
+// payload), so a NaN colour channel may carry another payload from another compilation of the
+// same rule (the sanitizer build's scalar code does). Every other bit is the rule's.
+bool same_blended_colour(ColorFormat fmt, Arena& a, Arena& b, std::size_t offset, std::size_t len) {
+  if (std::memcmp(a.at(offset) - kPad, b.at(offset) - kPad, kPad) != 0 ||
+      std::memcmp(a.at(offset) + len, b.at(offset) + len, kPad) != 0)
+    return false;
+  if (std::memcmp(a.at(offset), b.at(offset), len) == 0) return true;
+  if (fmt == ColorFormat::rgba8) return false;
+  const std::size_t size = fmt == ColorFormat::rgba16f ? 2 : 4;
+  const std::uint32_t exponent = size == 2 ? 0x7c00u : 0x7f800000u;
+  const std::uint32_t magnitude = size == 2 ? 0x7fffu : 0x7fffffffu;
+  auto is_nan = [&](std::uint32_t v) { return (v & magnitude) > exponent; };
+  for (std::size_t i = 0; i < len; i += size) {
+    std::uint32_t x = 0, y = 0;
+    std::memcpy(&x, a.at(offset) + i, size);
+    std::memcpy(&y, b.at(offset) + i, size);
+    if (x != y && !(is_nan(x) && is_nan(y))) return false;
+  }
+  return true;
+}
+
 enum class Alias { none, front, back, mixed };  // mixed: colour out = front, depth out = back
 const Alias kAliases[] = {Alias::none, Alias::front, Alias::back, Alias::mixed};
 
@@ -162,6 +187,20 @@ void run_blend(const BlendCase& c, const std::vector<std::uint8_t>& f,
                const std::vector<float>& zb, BlendBuffers& buf, Run run) {
   const std::size_t cbytes = static_cast<std::size_t>(c.n) * bytes_per_pixel(c.fmt),
                     zbytes = static_cast<std::size_t>(c.n) * sizeof(float);
+  // The guard bands and the outputs start from the arena's fill, not from an earlier case's
+  // output (which may hold NaNs whose payloads legitimately differ between the two kernels); the
+  // inputs are copied over their windows below.
+  auto refill = [](Arena& a, std::size_t offset, std::size_t len, bool window) {
+    std::memset(a.at(offset) - kPad, 0xa5, kPad);
+    std::memset(a.at(offset) + len, 0xa5, kPad);
+    if (window && len) std::memset(a.at(offset), 0xa5, len);
+  };
+  refill(buf.cf, c.coff, cbytes, false);
+  refill(buf.cb, c.coff, cbytes, false);
+  refill(buf.co, c.coff, cbytes, true);
+  refill(buf.zf, c.zoff * 4, zbytes, false);
+  refill(buf.zb, c.zoff * 4, zbytes, false);
+  refill(buf.zo, c.zoff * 4, zbytes, true);
   std::uint8_t* pf = buf.cf.at(c.coff);
   std::uint8_t* pb = buf.cb.at(c.coff);
   auto* qf = reinterpret_cast<float*>(buf.zf.at(c.zoff * 4));
@@ -241,9 +280,12 @@ void check_blends(Kernel kernel) {
           }
           const std::size_t cl = static_cast<std::size_t>(n) * bpp,
                             zl = 4 * static_cast<std::size_t>(n);
-          const bool same = same_window(want.cf, got.cf, c.coff, cl) &&
-                            same_window(want.cb, got.cb, c.coff, cl) &&
-                            same_window(want.co, got.co, c.coff, cl) &&
+          auto same_colour = [&](Arena& x, Arena& y) {
+            return kernel == Kernel::z ? same_window(x, y, c.coff, cl)
+                                       : same_blended_colour(fmt, x, y, c.coff, cl);
+          };
+          const bool same = same_colour(want.cf, got.cf) && same_colour(want.cb, got.cb) &&
+                            same_colour(want.co, got.co) &&
                             same_window(want.zf, got.zf, 4 * c.zoff, zl) &&
                             same_window(want.zb, got.zb, 4 * c.zoff, zl) &&
                             same_window(want.zo, got.zo, 4 * c.zoff, zl);

@@ -17,6 +17,12 @@
  *
  *   mpirun -n P icet_bench [--width W] [--height H] [--frames N] [--warmup N] [--mode z|blend]
  *       [--pattern rects|random|dense] [--active F] [--strategy S] [--single-image S] [--seed N]
+ *       [--tiles CxR]
+ *
+ * --tiles cuts the W x H display into a grid of C columns and R rows of tiles (the last column and
+ * row take the remainder), tile i displayed by rank i (IceT displays at most one tile a process:
+ * at most P tiles); the buffers stay the display's size, and the check reads rank 0's tile (tile
+ * 0, the lower left).
  *
  * --mode, --pattern, --active, --strategy and --single-image take comma-separated lists; the
  * program runs every combination. */
@@ -67,6 +73,7 @@ typedef struct {
   int num_actives;
   int strategies[MAX_LIST], num_strategies;
   int single_images[MAX_LIST], num_single_images;
+  int tile_cols, tile_rows;
 } Options;
 
 /* One run: what every rank composites. */
@@ -87,7 +94,7 @@ static void usage_error(const char* fmt, const char* arg) {
             "\nusage: icet_bench [--width W] [--height H] [--frames N] [--warmup N]"
             " [--mode z|blend] [--pattern rects|random|dense] [--active F]"
             " [--strategy sequential|reduce|direct|split|vtree]"
-            " [--single-image auto|bswap|tree|radixk|radixkr|fold] [--seed N]"
+            " [--single-image auto|bswap|tree|radixk|radixkr|fold] [--seed N] [--tiles CxR]"
             " (mode, pattern, active and strategies: comma-separated lists)\n");
   }
   MPI_Finalize();
@@ -145,6 +152,7 @@ static void parse_options(int argc, char** argv, Options* o) {
   o->strategies[0] = (int)ICET_STRATEGY_SEQUENTIAL;
   o->single_images[0] = (int)ICET_SINGLE_IMAGE_STRATEGY_AUTOMATIC;
   o->num_modes = o->num_patterns = o->num_actives = o->num_strategies = o->num_single_images = 1;
+  o->tile_cols = o->tile_rows = 1;
   for (i = 1; i < argc; ++i) {
     const char* opt = argv[i];
     const char* arg;
@@ -159,6 +167,18 @@ static void parse_options(int argc, char** argv, Options* o) {
       o->frames = parse_int(arg, 1);
     } else if (strcmp(opt, "--warmup") == 0) {
       o->warmup = parse_int(arg, 0);
+    } else if (strcmp(opt, "--tiles") == 0) {
+      char* end;
+      const long c = strtol(arg, &end, 10);
+      long r = 0;
+      if (end != arg && *end == 'x') {
+        const char* rows = end + 1;
+        r = strtol(rows, &end, 10);
+        if (end == rows) r = 0;
+      }
+      if (*end || c < 1 || r < 1 || c > 64 || r > 64) usage_error("--tiles wants CxR: %s", arg);
+      o->tile_cols = (int)c;
+      o->tile_rows = (int)r;
     } else if (strcmp(opt, "--seed") == 0) {
       o->seed = (unsigned long)parse_int(arg, 0);
     } else if (strcmp(opt, "--mode") == 0) {
@@ -333,20 +353,23 @@ static void rank_blend_pixel(Input* in, int rank, long pixel, IceTFloat rgba[4])
  * front to back with premultiplied over in double, and accepts 1e-5 of the value (and of full
  * scale for values below 1, so near-zero channels are not held to float rounding of larger
  * intermediate terms). */
-static long check_result(IceTImage image, const Input* base, const IceTInt* order) {
-  const long n = (long)base->width * base->height;
+static long check_result(IceTImage image, const Input* base, const IceTInt* order, int tile_w,
+                         int tile_h) {
+  const long n = (long)tile_w * tile_h;
   Input in = *base;
   long bad = 0;
   int s, r;
-  if (icetImageIsNull(image) || icetImageGetWidth(image) != base->width ||
-      icetImageGetHeight(image) != base->height) {
-    fprintf(stderr, "icet_bench: the display rank got no %dx%d image\n", base->width, base->height);
+  if (icetImageIsNull(image) || icetImageGetWidth(image) != tile_w ||
+      icetImageGetHeight(image) != tile_h) {
+    fprintf(stderr, "icet_bench: the display rank got no %dx%d image\n", tile_w, tile_h);
     return 1;
   }
   for (s = 0; s < CHECK_PIXELS; ++s) {
-    const long p = (long)(hash4(base->seed, 0xFFFFFFFEu, (uint64_t)s, 4) % (uint64_t)n);
+    /* Pixel t of tile 0 (the display's lower left) is display pixel p. */
+    const long t = (long)(hash4(base->seed, 0xFFFFFFFEu, (uint64_t)s, 4) % (uint64_t)n);
+    const long p = (t / tile_w) * base->width + t % tile_w;
     if (base->mode == MODE_Z) {
-      const IceTUByte* got = icetImageGetColorcub(image) + 4 * p;
+      const IceTUByte* got = icetImageGetColorcub(image) + 4 * t;
       IceTFloat best = 1.0f;
       int match = 0, any = 0;
       IceTUByte want[4] = {0, 0, 0, 0};
@@ -374,7 +397,7 @@ static long check_result(IceTImage image, const Input* base, const IceTInt* orde
                 p % base->width, p / base->width, got[0], got[1], got[2], got[3], want[0], want[1],
                 want[2], want[3], (double)best);
     } else {
-      const IceTFloat* got = icetImageGetColorcf(image) + 4 * p;
+      const IceTFloat* got = icetImageGetColorcf(image) + 4 * t;
       double acc[4] = {0, 0, 0, 0};
       int c, ok = 1;
       for (r = 0; r < base->ranks; ++r) {
@@ -432,7 +455,16 @@ static int run(const Options* o, int ranks, int mode, int pattern, double active
   visibility_order(in.seed, ranks, order);
 
   icetResetTiles();
-  icetAddTile(0, 0, o->width, o->height, 0);
+  {
+    const int tw = o->width / o->tile_cols, th = o->height / o->tile_rows;
+    int i, j;
+    for (j = 0; j < o->tile_rows; ++j)
+      for (i = 0; i < o->tile_cols; ++i) {
+        const int w = i + 1 < o->tile_cols ? tw : o->width - i * tw;
+        const int h = j + 1 < o->tile_rows ? th : o->height - j * th;
+        icetAddTile(i * tw, j * th, w, h, j * o->tile_cols + i);
+      }
+  }
   icetStrategy((IceTEnum)strategy);
   icetSingleImageStrategy((IceTEnum)single_image);
   if (mode == MODE_Z) {
@@ -462,15 +494,19 @@ static int run(const Options* o, int ranks, int mode, int pattern, double active
     if (f >= o->warmup) times[f - o->warmup] = frame[0];
   }
 
-  if (rank_ == 0 && !failed) bad = check_result(image, &in, order);
+  if (rank_ == 0 && !failed)
+    bad = check_result(image, &in, order,
+                       o->tile_cols > 1 ? o->width / o->tile_cols : o->width,
+                       o->tile_rows > 1 ? o->height / o->tile_rows : o->height);
   MPI_Bcast(&bad, 1, MPI_LONG, 0, MPI_COMM_WORLD);
   if (bad) failed = 1;
 
   if (rank_ == 0) {
-    char what[160];
-    snprintf(what, sizeof what, "%d ranks %dx%d %s %s active %g %s/%s", ranks, o->width, o->height,
-             name_of(kModes, mode), name_of(kPatterns, pattern), in.active,
-             name_of(kStrategies, strategy), name_of(kSingleImage, single_image));
+    char what[192];
+    snprintf(what, sizeof what, "%d ranks %dx%d %s %s active %g %s/%s tiles %dx%d", ranks,
+             o->width, o->height, name_of(kModes, mode), name_of(kPatterns, pattern), in.active,
+             name_of(kStrategies, strategy), name_of(kSingleImage, single_image), o->tile_cols,
+             o->tile_rows);
     if (failed && !bad) {
       printf("icet_bench: %s: icetCompositeImage raised an error, check FAILED\n", what);
     } else {
@@ -501,6 +537,11 @@ int main(int argc, char** argv) {
   MPI_Comm_rank(MPI_COMM_WORLD, &rank_);
   MPI_Comm_size(MPI_COMM_WORLD, &ranks);
   parse_options(argc, argv, &o);
+  if (o.tile_cols * o.tile_rows > ranks) {
+    char buf[64];
+    snprintf(buf, sizeof buf, "%dx%d", o.tile_cols, o.tile_rows);
+    usage_error("--tiles %s: IceT displays at most one tile a process, and there are fewer", buf);
+  }
 
   comm = icetCreateMPICommunicator(MPI_COMM_WORLD);
   context = icetCreateContext(comm);
