@@ -409,13 +409,19 @@ void Compositor::validate_frame(const ConstImageView& input, const ImageView& ou
                 std::to_string(width_) + "x" + std::to_string(height_) + " image");
   const bool full = in.width == width_ && in.height == height_;
   const bool windowed = in.width == valid.w && in.height == valid.h;
-  if (!full && !windowed)
+  const bool pitched = in.width > width_ && in.height == height_;  // rows at a pitch
+  if (!full && !windowed && !pitched)
     throw Error("input image is " + in.to_string() + " but the compositor was set up for " +
                 std::to_string(width_) + "x" + std::to_string(height_) +
                 (valid == Rect::full(width_, height_)
                      ? ""
                      : " (or the valid region's " + std::to_string(valid.w) + "x" +
-                           std::to_string(valid.h) + ")"));
+                           std::to_string(valid.h) + ")") +
+                " or for " + std::to_string(height_) + " rows of at least " +
+                std::to_string(width_) + " pixels");
+  if (pitched && opts_.sanitize != Sanitize::off)
+    throw Error("an input of rows wider than the " + std::to_string(width_) + "-pixel image (" +
+                in.to_string() + ") cannot be sanitised: pass it full-size or as its valid region");
   if (wire_.has_color && in.pixels() > 0 && input.color() == nullptr)
     throw Error("input colour buffer is null");
   if (opts_.mode != Mode::over && (!in.depth || (in.pixels() > 0 && input.depth() == nullptr)))

@@ -139,7 +139,11 @@ class Compositor {
   FrameStats composite(const ConstImageView& input, const ImageView& output);
   // The same, with this rank's valid region: pixels outside `valid` are empty and never read.
   // `input` is either full-size or exactly valid.w x valid.h (the region's pixels only, like an
-  // EXR data window). The rectangle may be empty, and differ per rank and per frame.
+  // EXR data window). The rectangle may be empty, and differ per rank and per frame. On the CPU
+  // and without sanitize, a full-size input may also have rows at a pitch: an input `height` rows
+  // high and wider than the image is read as rows of input.width pixels, of which the first
+  // `width` are the image's (a tile of a larger framebuffer, read in place); only those are read,
+  // so the last row may end after them.
   FrameStats composite(const ConstImageView& input, const ImageView& output, const Rect& valid);
 
   // The working image, in the memory the transport exposes to peers, lent to the caller: draw this

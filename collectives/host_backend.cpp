@@ -156,7 +156,10 @@ class HostBackend final : public PixelBackend {
 };
 
 std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, Range first_blend) {
-  const bool full = input.desc().width == width_ && input.desc().height == height_;
+  // A full-size input, possibly with rows at a pitch wider than the image, or the valid region's
+  // pixels alone.
+  const bool full = input.desc().width >= width_ && input.desc().height == height_;
+  const std::int64_t pitch = full ? input.desc().width : valid.w;
   // The first blend reads this rank's pixels of its range straight from the input where that
   // equals loading them (load_active says where): those are neither copied
   // nor written.
@@ -164,7 +167,7 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, R
   lent_ = lending ? first_blend : Range{};
   // The working geometry (width, row map) is the Compositor's; the input's is this frame's.
   from_.planes = Planes{const_cast<std::byte*>(input.color()), const_cast<float*>(input.depth())};
-  from_.stride = full ? width_ : valid.w;
+  from_.stride = pitch;
   from_.x0 = full ? 0 : valid.x;
   from_.y0 = full ? 0 : valid.y;
   valid_.reset(width_ * height_, track_, lending);
@@ -182,7 +185,7 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, R
     const std::int64_t y = valid.y + it / segs, x0 = (it % segs) * kSegment;
     const std::int64_t len = std::min(kSegment, valid.w - x0);
     const std::int64_t row = row_of_.empty() ? y : row_of_[static_cast<std::size_t>(y)];
-    const std::int64_t src = (full ? y * width_ + valid.x : (y - valid.y) * valid.w) + x0;
+    const std::int64_t src = (full ? y * pitch + valid.x : (y - valid.y) * valid.w) + x0;
     const LoadStats st = load_active(wire_, codec_, opaque_, input, src, planes_,
                                      row * width_ + valid.x + x0, len, valid_, check, far_, lent_);
     nonfinite = nonfinite || st.nonfinite;

@@ -430,9 +430,9 @@ struct Staged {
   Rect valid;
 };
 
-// RGBA colour whose rows are the tile's rows goes to the Compositor in place, as a full-size
-// image; otherwise (RGB colour, or a buffer wider than the tile) the valid region is copied out
-// as a window. Depth is always staged, and only inside the valid region.
+// RGBA colour goes to the Compositor in place, as a full-size image whose rows lie at the
+// buffer's pitch (a tile narrower than the buffer is read where it lies); RGB colour, or a tile
+// that does not lie whole in the buffer, has its valid region copied out as a window, depth too.
 Staged stage_input(Context& c, const FrameSetup& f, const Tile& t, const Source& src,
                    const Viewport& region) {
   const std::int64_t w = t.width, h = t.height;
@@ -440,8 +440,8 @@ Staged stage_input(Context& c, const FrameSetup& f, const Tile& t, const Source&
   const bool has_depth = f.opts.mode != Mode::over;
   Staged s;
   if (!region.empty()) s.valid = Rect{region.x, region.y, region.w, region.h};
-  const bool in_place = src.stride == w && cf != ICET_IMAGE_COLOR_RGB_FLOAT && src.origin >= 0 &&
-                        src.origin + w * h <= src.pixels;
+  const bool in_place = src.stride >= w && cf != ICET_IMAGE_COLOR_RGB_FLOAT && src.origin >= 0 &&
+                        (h == 0 || src.origin + (h - 1) * src.stride + w <= src.pixels);
   const std::size_t in_bpp = color_pixel_bytes(cf);
   // Destination of tile pixel (x, y): full-size (in place) or windowed.
   const std::int64_t dw = in_place ? w : region.w;
@@ -482,7 +482,9 @@ Staged stage_input(Context& c, const FrameSetup& f, const Tile& t, const Source&
       color = c.in_color.data();
     }
   }
-  const ImageDesc d{in_place ? w : region.w, in_place ? h : region.h, f.opts.precision, has_depth};
+  // In place: h rows at the buffer's pitch (the Compositor reads the first w pixels of each).
+  const ImageDesc d{in_place ? src.stride : region.w, in_place ? h : region.h, f.opts.precision,
+                    has_depth};
   s.input = ConstImageView(d, color, depth);
   return s;
 }

@@ -766,5 +766,80 @@ TEST(Sparse, FramesWithChangingRegions) {
       }
 }
 
+// An input whose rows lie at a pitch wider than the image (a tile of a larger framebuffer, read in
+// place) composites to the bytes of the same pixels passed full-size, with valid regions too; the
+// buffer ends right after the last row's image pixels (the sanitizer build sees any read past
+// them), and it is not written. Sanitising such an input is refused on every rank.
+TEST(Sparse, InputRowsAtAPitch) {
+  const std::int64_t w = 37, h = 11, pitch = 50;
+  for (Mode mode : {Mode::z, Mode::over})
+    for (const char* transport : kTransports)
+      for (const Encoding e : {Encoding::dense, Encoding::sparse}) {
+        const ColorFormat fmt = mode == Mode::z ? ColorFormat::rgba8 : ColorFormat::rgba32f;
+        const bool depth = mode != Mode::over;
+        SCOPED_TRACE(std::string(to_string(mode)) + " " + transport + " " +
+                     std::string(to_string(e)));
+        CompositeOptions o;
+        o.mode = mode;
+        o.precision = fmt;
+        o.encoding = e;
+        o.transport = transport;
+        o.root = ranks() - 1;
+        Compositor c(world(), w, h, o);
+        const std::vector<Image> inputs =
+            test::make_images(ImageDesc{w, h, fmt, depth}, ranks(), [](int r) {
+              return ImageSpec{Content::sparse, 61 + static_cast<std::uint64_t>(r), 0.5};
+            });
+        const ConstImageView mine = inputs[static_cast<std::size_t>(rank())].view();
+        const std::size_t bpp = bytes_per_pixel(fmt);
+        const std::size_t extent = static_cast<std::size_t>((h - 1) * pitch + w);
+        std::vector<std::byte> colour(extent * bpp, std::byte{0x5a});
+        std::vector<float> z(depth ? extent : 0, -7.0f);
+        for (std::int64_t y = 0; y < h; ++y) {
+          std::memcpy(colour.data() + static_cast<std::size_t>(y * pitch) * bpp,
+                      mine.color() + static_cast<std::size_t>(y * w) * bpp,
+                      static_cast<std::size_t>(w) * bpp);
+          if (depth) std::copy_n(mine.depth() + y * w, w, z.data() + y * pitch);
+        }
+        const std::vector<std::byte> colour_before = colour;
+        const std::vector<float> z_before = z;
+        const ConstImageView pitched(ImageDesc{pitch, h, fmt, depth}, colour.data(),
+                                     depth ? z.data() : nullptr);
+        const bool root = rank() == o.root;
+        for (const Rect valid : {Rect::full(w, h), Rect{3, 2, 29 - rank(), 7}}) {
+          Image a(ImageDesc{w, h, fmt, depth}), b(ImageDesc{w, h, fmt, depth});
+          c.composite(mine, root ? a.view() : ImageView(), valid);
+          c.composite(pitched, root ? b.view() : ImageView(), valid);
+          if (root) {
+            EXPECT_EQ(std::memcmp(a.view().color(), b.view().color(),
+                                  static_cast<std::size_t>(w * h) * bpp),
+                      0)
+                << "valid " << valid.to_string();
+            if (depth)
+              EXPECT_EQ(std::memcmp(a.view().depth(), b.view().depth(),
+                                    static_cast<std::size_t>(w * h) * 4),
+                        0);
+          }
+        }
+        EXPECT_TRUE(colour == colour_before) << "the input was written";
+        EXPECT_TRUE(std::equal(z.begin(), z.end(), z_before.begin(), [](float x, float y) {
+          return std::memcmp(&x, &y, sizeof x) == 0;
+        }));
+        if (mode == Mode::over) {
+          CompositeOptions so = o;
+          so.sanitize = Sanitize::zero;
+          Compositor s(world(), w, h, so);
+          Image out(ImageDesc{w, h, fmt, depth});
+          try {
+            s.composite(pitched, root ? out.view() : ImageView());
+            ADD_FAILURE() << "a pitched input was sanitised";
+          } catch (const CollectiveError& err) {
+            EXPECT_NE(std::string(err.what()).find("cannot be sanitised"), std::string::npos)
+                << err.what();
+          }
+        }
+      }
+}
+
 }  // namespace
 }  // namespace numacomp
