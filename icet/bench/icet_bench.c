@@ -8,7 +8,9 @@
  * whole tile does. Each frame starts after an MPI_Barrier; a frame's time is the largest over the
  * ranks of the time spent in icetCompositeImage, since the slowest rank is what the application
  * waits for. After the warm-up frames, the median and the minimum over the timed frames are
- * printed on the display rank (rank 0), one line per run.
+ * printed on the display rank (rank 0), one line per run, and a second line with how much the
+ * ranks' resident memory and open descriptors grew over the timed frames (Linux), so that a long
+ * run (--frames 10000 on a small image) shows whether anything leaks.
  *
  * A benchmark that composited garbage quickly would be worse than none, so every run ends with a
  * check: the display rank compares a few hundred pixels of the last frame's result with a serial
@@ -28,6 +30,7 @@
  * program runs every combination. */
 #include <IceT.h>
 #include <IceTMPI.h>
+#include <dirent.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -423,6 +426,33 @@ static long check_result(IceTImage image, const Input* base, const IceTInt* orde
   return bad;
 }
 
+/* --- resources -------------------------------------------------------------------------------- */
+
+/* Resident memory (KiB, VmRSS) and open descriptors of this process, from Linux's /proc; -1 where
+ * unreadable. A long run (--frames 10000 on a small image) must leave both flat after warm-up. */
+static void usage_now(long* kib, long* fds) {
+  char line[256];
+  FILE* f = fopen("/proc/self/status", "r");
+  *kib = -1;
+  if (f) {
+    while (fgets(line, sizeof line, f))
+      if (strncmp(line, "VmRSS:", 6) == 0) *kib = strtol(line + 6, NULL, 10);
+    fclose(f);
+  }
+  *fds = -1;
+  {
+    DIR* d = opendir("/proc/self/fd");
+    if (d) {
+      const struct dirent* e;
+      long n = 0;
+      while ((e = readdir(d)) != NULL)
+        if (e->d_name[0] != '.') ++n;
+      closedir(d);
+      *fds = n - 1; /* the listing holds the descriptor that reads it */
+    }
+  }
+}
+
 /* --- timing ----------------------------------------------------------------------------------- */
 
 static int compare_doubles(const void* a, const void* b) {
@@ -444,6 +474,7 @@ static int run(const Options* o, int ranks, int mode, int pattern, double active
   Input in;
   int f, failed = 0;
   long bad = 0;
+  long growth[2] = {0, 0}, kib0 = 0, fds0 = 0; /* resident KiB, descriptors */
 
   if (!times || !order || !color || (mode == MODE_Z && !depth)) {
     fprintf(stderr, "icet_bench: rank %d: out of memory for %dx%d buffers\n", rank_, o->width,
@@ -483,6 +514,7 @@ static int run(const Options* o, int ranks, int mode, int pattern, double active
 
   for (f = 0; f < total && !failed; ++f) {
     double t0, frame[2];
+    if (f == o->warmup) usage_now(&kib0, &fds0);
     MPI_Barrier(MPI_COMM_WORLD);
     t0 = MPI_Wtime();
     image = icetCompositeImage(color, depth, NULL, NULL, NULL, background);
@@ -494,17 +526,23 @@ static int run(const Options* o, int ranks, int mode, int pattern, double active
     if (f >= o->warmup) times[f - o->warmup] = frame[0];
   }
 
+  {
+    long kib, fds;
+    usage_now(&kib, &fds);
+    growth[0] = kib - kib0;
+    growth[1] = fds - fds0;
+    MPI_Allreduce(MPI_IN_PLACE, growth, 2, MPI_LONG, MPI_MAX, MPI_COMM_WORLD);
+  }
   if (rank_ == 0 && !failed)
-    bad = check_result(image, &in, order,
-                       o->tile_cols > 1 ? o->width / o->tile_cols : o->width,
+    bad = check_result(image, &in, order, o->tile_cols > 1 ? o->width / o->tile_cols : o->width,
                        o->tile_rows > 1 ? o->height / o->tile_rows : o->height);
   MPI_Bcast(&bad, 1, MPI_LONG, 0, MPI_COMM_WORLD);
   if (bad) failed = 1;
 
   if (rank_ == 0) {
     char what[192];
-    snprintf(what, sizeof what, "%d ranks %dx%d %s %s active %g %s/%s tiles %dx%d", ranks,
-             o->width, o->height, name_of(kModes, mode), name_of(kPatterns, pattern), in.active,
+    snprintf(what, sizeof what, "%d ranks %dx%d %s %s active %g %s/%s tiles %dx%d", ranks, o->width,
+             o->height, name_of(kModes, mode), name_of(kPatterns, pattern), in.active,
              name_of(kStrategies, strategy), name_of(kSingleImage, single_image), o->tile_cols,
              o->tile_rows);
     if (failed && !bad) {
@@ -516,6 +554,10 @@ static int run(const Options* o, int ranks, int mode, int pattern, double active
                              : 0.5 * (times[o->frames / 2 - 1] + times[o->frames / 2]);
       printf("icet_bench: %s: median %.3f ms min %.3f ms (%d frames) check %s\n", what,
              1e3 * median, 1e3 * times[0], o->frames, bad ? "FAILED" : "ok");
+      printf(
+          "icet_bench: %s: over the timed frames resident memory grew by %ld KiB, open "
+          "descriptors by %ld (largest on a rank)\n",
+          what, growth[0], growth[1]);
       if (bad) printf("icet_bench: %ld of %d checked pixels differ\n", bad, CHECK_PIXELS);
     }
     fflush(stdout);
