@@ -731,10 +731,12 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
       // A chunk without colour is background and is skipped. Otherwise it loads whole,
       // canonical, as above. Read in the working format, the input's activity bits (and whether
       // a channel is -0 or not finite) come from one vectorised look before the copy; the copy
-      // then needs a pass of its own only where a -0 must become +0.
+      // then needs a pass of its own only where a -0 must become +0. Other inputs are copied
+      // (converted) first and counted in the working image.
+      std::int64_t count = 0;
       if (over_scan) {
         ColourScan scan;
-        const std::int64_t count =
+        count =
             colour_codes(sf, src.color() + static_cast<std::size_t>(s + k) * sbpp, frag, m, scan);
         if (check && scan.nonfinite) st.nonfinite = true;
         if (count == 0) continue;
@@ -746,25 +748,17 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
         }
         colour(k, 0, m);
         if (scan.negative_zero) canonicalise_colors(w.work, c, m, on);
-        if (count == m) {
-          valid->set_active(d + k, d + k + m);
-        } else {
-          valid->set(d + k, d + k + m);
-          if (valid->tracks_active()) valid->add_active(d + k, frag, m);
-        }
-        continue;
+      } else {
+        colour(k, 0, m);
+        count = canonicalise_colors(w.work, c, m, on);
+        st.active += count;
+        if (count > 0 && count < m && valid->tracks_active()) pack_flags(on, m, frag);
       }
-      colour(k, 0, m);
-      const std::int64_t count = canonicalise_colors(w.work, c, m, on);
-      st.active += count;
       if (count == m) {
         valid->set_active(d + k, d + k + m);
       } else {
         valid->set(d + k, d + k + m);
-        if (count > 0 && valid->tracks_active()) {
-          pack_flags(on, m, frag);
-          valid->add_active(d + k, frag, m);
-        }
+        if (count > 0 && valid->tracks_active()) valid->add_active(d + k, frag, m);
       }
       continue;
     }

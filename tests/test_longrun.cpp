@@ -22,11 +22,6 @@ using test::rank;
 using test::ranks;
 using test::world;
 
-using Usage = ProcessUsage;
-Usage usage() {
-  return process_usage();
-}
-
 CompositeOptions options(int variant) {
   CompositeOptions o;
   o.mode = variant % 3 == 2 ? Mode::over : Mode::z;
@@ -58,9 +53,9 @@ TEST(LongRun, ManyFramesKeepMemoryAndDescriptorsFlat) {
     const Image& mine = inputs[static_cast<std::size_t>(rank())];
     Image out(ImageDesc{w, h, ColorFormat::rgba32f, o.mode != Mode::over});
     composite_frames(c, mine, out, 200);  // warm-up
-    const Usage before = usage();
+    const ProcessUsage before = process_usage();
     composite_frames(c, mine, out, 1000);
-    const Usage after = usage();
+    const ProcessUsage after = process_usage();
     EXPECT_LE(after.resident_kib - before.resident_kib, kRssSlackKib)
         << "resident KiB " << before.resident_kib << " -> " << after.resident_kib;
     EXPECT_EQ(after.descriptors, before.descriptors);
@@ -82,11 +77,11 @@ TEST(LongRun, RebuiltCompositorsLeaveNothingBehind) {
   };
   for (int v = 0; v < 10; ++v) build_and_run(v);  // warm-up: every variant once
   MPI_Barrier(world());
-  const Usage before = usage();
+  const ProcessUsage before = process_usage();
   const long shm_before = directory_entries("/dev/shm");
   for (int v = 0; v < 30; ++v) build_and_run(v);
   MPI_Barrier(world());
-  const Usage after = usage();
+  const ProcessUsage after = process_usage();
   const long shm_after = directory_entries("/dev/shm");
   EXPECT_LE(after.resident_kib - before.resident_kib, kRssSlackKib)
       << "resident KiB " << before.resident_kib << " -> " << after.resident_kib;

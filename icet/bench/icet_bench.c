@@ -534,8 +534,7 @@ static int run(const Options* o, int ranks, int mode, int pattern, double active
     MPI_Allreduce(MPI_IN_PLACE, growth, 2, MPI_LONG, MPI_MAX, MPI_COMM_WORLD);
   }
   if (rank_ == 0 && !failed)
-    bad = check_result(image, &in, order, o->tile_cols > 1 ? o->width / o->tile_cols : o->width,
-                       o->tile_rows > 1 ? o->height / o->tile_rows : o->height);
+    bad = check_result(image, &in, order, o->width / o->tile_cols, o->height / o->tile_rows);
   MPI_Bcast(&bad, 1, MPI_LONG, 0, MPI_COMM_WORLD);
   if (bad) failed = 1;
 
