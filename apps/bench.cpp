@@ -49,7 +49,8 @@ struct Options {
   std::vector<double> active{1.0};  // one value for every rank, or one per rank
   std::string scene;                // scale1 | scale2: the seed paper's per-GPU active ratios
   std::vector<std::string> encodings{"dense,sparse"};
-  std::vector<std::string> inputs{"copy"};  // copy | framebuffer (lent), a list
+  std::vector<std::string> inputs{"copy"};     // copy | framebuffer (lent), a list
+  std::vector<std::string> outputs{"caller"};  // caller | lent (the root's result buffer), a list
   std::string pattern = "rows";
   int root = 0;
   std::uint32_t seed = 1;
@@ -63,7 +64,8 @@ struct Variant {
   Encoding encoding = Encoding::dense;
   Strategy strategy;
   ColorFormat precision = ColorFormat::rgba32f;
-  bool lent = false;  // the input is drawn into comp->framebuffer() before every frame
+  bool lent = false;         // the input is drawn into comp->framebuffer() before every frame
+  bool lent_result = false;  // the root's output is comp->result_buffer()
   std::unique_ptr<Compositor> comp;
   // The images in the variant's own format, as a renderer producing that format would hand them
   // over, so the time is compositing rather than format conversion.
@@ -74,7 +76,8 @@ struct Variant {
   std::string label() const {
     return (show_mode ? std::string(to_string(comp->options().mode)) + " " : std::string()) +
            std::string(comp->transport_name()) + " " + std::string(to_string(encoding)) + " " +
-           strategy.to_string() + " " + std::string(to_string(precision)) + (lent ? " fb" : "");
+           strategy.to_string() + " " + std::string(to_string(precision)) + (lent ? " fb" : "") +
+           (lent_result ? " lr" : "");
   }
 };
 
@@ -101,8 +104,13 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
   std::vector<ColorFormat> precisions;
   std::vector<std::string> transports;
   std::vector<Encoding> encodings;
-  std::vector<bool> lent;
+  std::vector<bool> lent, lent_results;
   agree(comm, [&] {
+    for (const std::string& o : split_list(opt.outputs, "--output")) {
+      if (o != "caller" && o != "lent")
+        throw Error("unknown output '" + o + "' in --output (expected caller or lent)");
+      lent_results.push_back(o == "lent");
+    }
     for (const std::string& i : split_list(opt.inputs, "--input")) {
       if (i != "copy" && i != "framebuffer")
         throw Error("unknown input '" + i + "' in --input (expected copy or framebuffer)");
@@ -127,27 +135,30 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
     for (Encoding e : encodings)
       for (const Strategy& s : strategies) {
         for (ColorFormat p : precisions)
-          for (bool fb : lent) {
-            Variant v;
-            v.show_mode = show_mode;
-            v.lent = fb;
-            v.strategy = s;
-            v.encoding = e;
-            v.precision = p;
-            CompositeOptions co;
-            co.mode = mode;
-            co.precision = p;
-            co.strategy = s;
-            co.root = opt.root;
-            co.transport = t;
-            co.encoding = e;
-            co.threads = opt.threads;
-            v.comp = std::make_unique<Compositor>(comm, opt.width, opt.height, co);
-            v.input = Image(ImageDesc{opt.width, opt.height, p, mode != Mode::over});
-            convert(image, v.input.view());
-            if (comm_rank(comm) == opt.root) v.output = Image(v.input.desc());
-            variants.push_back(std::move(v));
-          }
+          for (bool fb : lent)
+            for (bool lr : lent_results) {
+              Variant v;
+              v.show_mode = show_mode;
+              v.lent = fb;
+              v.lent_result = lr;
+              v.strategy = s;
+              v.encoding = e;
+              v.precision = p;
+              CompositeOptions co;
+              co.mode = mode;
+              co.precision = p;
+              co.strategy = s;
+              co.root = opt.root;
+              co.transport = t;
+              co.encoding = e;
+              co.threads = opt.threads;
+              co.lend_result = lr;
+              v.comp = std::make_unique<Compositor>(comm, opt.width, opt.height, co);
+              v.input = Image(ImageDesc{opt.width, opt.height, p, mode != Mode::over});
+              convert(image, v.input.view());
+              if (comm_rank(comm) == opt.root && !lr) v.output = Image(v.input.desc());
+              variants.push_back(std::move(v));
+            }
       }
   return variants;
 }
@@ -166,7 +177,9 @@ FrameStats measure(Variant& v) {
     in = fb;
   }
   MPI_Barrier(v.comp->comm());
-  const ImageView out = v.output.desc().pixels() > 0 ? v.output.view() : ImageView{};
+  const ImageView out = v.lent_result                  ? v.comp->result_buffer()
+                        : v.output.desc().pixels() > 0 ? v.output.view()
+                                                       : ImageView{};
   return reduce_stats(v.comp->comm(), v.comp->composite(in, out));
 }
 
@@ -236,6 +249,8 @@ FrameTraffic variant_traffic(const Variant& v, const std::vector<double>& active
   o.gather = c.options().gather;
   o.root = c.options().root;
   o.lent = v.lent;
+  // Every rank writes its own part only where all of them map the root's memory.
+  o.lent_result = v.lent_result && c.transport_name() == "shm";
   return frame_traffic(c.plan(), active, o);
 }
 
@@ -352,6 +367,7 @@ void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
     j["ratio"] = ratio;
     j["frame_ms"] = s.frame_median();
     j["input"] = v.lent ? "framebuffer" : "copy";
+    j["output"] = v.lent_result ? "lent" : "caller";
     j["touched_bytes"] = v.traffic.total();
     j["touched_max_rank_bytes"] = v.traffic.max_rank();
     if (b.ms() > 0) {  // null without a measured bandwidth
@@ -548,6 +564,10 @@ Command register_bench(CLI::App& app) {
   sub->add_option("--input", opt->inputs,
                   "Comma-separated inputs to compare: copy (the caller's buffer), framebuffer "
                   "(drawn into the Compositor's lent framebuffer first, untimed)")
+      ->capture_default_str();
+  sub->add_option("--output", opt->outputs,
+                  "Comma-separated outputs to compare: caller (the root's own image), lent (the "
+                  "Compositor's result buffer, which mapped ranks write their parts into)")
       ->capture_default_str();
   sub->add_option("--pattern", opt->pattern,
                   "Where --active's pixels lie: rows (one run of rows), rects (four rectangles a "

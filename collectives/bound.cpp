@@ -120,11 +120,12 @@ FrameTraffic frame_traffic(const Plan& plan, const std::vector<double>& active,
   for (int r = 0; r < P; ++r) {
     const std::int64_t m = at(plan.rank, r).result.size();
     if (m == 0) continue;
-    RankTraffic& reader = at(t.rank, o.gather ? o.root : r);
+    const bool own = !o.gather || o.lent_result;  // the holder writes its part itself
+    RankTraffic& reader = at(t.rank, own ? r : o.root);
     reader.gather_read += bytes(m, at(a, r), result_bpp);
-    if (!o.gather) reader.gather_written += bytes(m, 1.0, out_bpp);
+    if (own) reader.gather_written += bytes(m, 1.0, out_bpp);
   }
-  if (o.gather) at(t.rank, o.root).gather_written += bytes(n, 1.0, out_bpp);
+  if (o.gather && !o.lent_result) at(t.rank, o.root).gather_written += bytes(n, 1.0, out_bpp);
   return t;
 }
 

@@ -78,6 +78,9 @@ struct TrafficOptions {
   bool gather = true;  // false: the result stays distributed (each rank writes its own pixels)
   int root = 0;
   bool lent = false;  // the input is Compositor::framebuffer(): the load writes nothing
+  // The output is the root's lent result (CompositeOptions::lend_result) and every rank maps the
+  // root: each holder reads and writes its own part of the gather, none of it falls on the root.
+  bool lent_result = false;
 };
 
 // Per rank, the bytes the model above counts. `active` holds each rank's fraction of active

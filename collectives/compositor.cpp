@@ -47,7 +47,8 @@ namespace numacomp {
 //
 // Memory peers synchronise through progress stages (Transport::publish/await). Within a frame,
 // stage_fold: a fold sender's image is encoded; stage_round(r): the member's round-r pieces are
-// encoded (and its header slots written); stage_gather: its result is encoded for the root. A
+// encoded (and its header slots written); stage_gather: its result is encoded for the root (or,
+// when the root's output is its lent result, written into it by this rank). A
 // reader of round r awaits the member's stage_round(r). The ranges are safe without further
 // locking: in round r a rank writes (encodes) only the pieces it gives away and, while blending,
 // only its kept piece; peers read only their own kept pieces from it, which are disjoint from
@@ -113,6 +114,7 @@ std::string fingerprint(std::int64_t w, std::int64_t h, const CompositeOptions& 
   add(std::to_string(std::bit_cast<std::uint64_t>(o.depth_far)));
   add(o.opaque ? "opaque" : "-");
   add(o.interleave ? "interleave" : "-");
+  add(o.lend_result ? "lend-result" : "-");
   add(o.locality ? "locality" : "-");
   add(o.topology_file);
   add("sanitize");
@@ -131,6 +133,8 @@ void check_options(const CompositeOptions& o) {
     throw Error("wire colour format " + std::string(to_string(*o.wire_color)) +
                 " is wider than the compositing precision " + std::string(to_string(o.precision)) +
                 "; it would only add bytes");
+  if (o.lend_result && !o.gather)
+    throw Error("lend_result lends the root's output of a gather; without gather there is none");
   if (o.opaque && o.mode != Mode::z)
     throw Error("opaque applies to z mode (colour without alpha, next to depth); mode is " +
                 std::string(to_string(o.mode)));
@@ -157,6 +161,7 @@ void check_options(const CompositeOptions& o) {
   if (o.opaque) return "opaque colour";
   if (o.interleave) return "interleaved rows";
   if (o.far_depth != kEmptyDepth) return "a far depth other than +infinity";
+  if (o.lend_result) return "a lent result buffer";
   return "";
 }
 
@@ -306,7 +311,19 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
     const std::size_t slots = static_cast<std::size_t>(2 + plan_.rounds() * kmax_);
     layout_ = std::make_unique<ExposedLayout>(
         ExposedLayout::of(wd, wire_.has_color, opts_.encoding == Encoding::sparse, slots, 64));
-    mem = transport_->expose(layout_->bytes);
+    // The lent result follows the layout in the root's memory only (every rank knows where).
+    const ImageDesc rd{width, height, opts_.precision, opts_.mode != Mode::over};
+    const std::size_t color_room = (rd.color_bytes() + 63) / 64 * 64;
+    result_offset_ = (layout_->bytes + 63) / 64 * 64;
+    const bool lends = opts_.lend_result && rank_ == opts_.root;
+    mem =
+        transport_->expose(lends ? result_offset_ + color_room + rd.depth_bytes() : layout_->bytes);
+    if (lends) {
+      std::byte* r = mem + result_offset_;
+      // Written once here, so its pages are the root's (first touch) before any frame.
+      std::memset(r, 0, color_room + rd.depth_bytes());
+      result_ = ImageView(rd, r, rd.depth ? reinterpret_cast<float*>(r + color_room) : nullptr);
+    }
     backend_ = make_host_backend(opts_, wire_, codec_, width, height, rows_, row_of_, threads_);
     backend_->attach(mem, *layout_);
     runs_ = layout_->runs_of(mem);
@@ -681,10 +698,11 @@ WireFormat Compositor::result_wire(bool with_depth) const {
 void Compositor::gather(const ImageView& output) {
   // Whether the root wants depth back, and in which colour format and memory, is known only to
   // the root.
-  int root_info[3] = {0, 0, 0};
+  int root_info[4] = {0, 0, 0, 0};
   if (rank_ == opts_.root) {
     root_info[0] = output.desc().depth && opts_.mode != Mode::over;
     root_info[1] = static_cast<int>(output.desc().color);
+    root_info[3] = !lent_output(output) ? 0 : output.color() ? 1 : 2;  // 2: no colour wanted
 #ifdef NUMACOMP_HAVE_CUDA
     if (opts_.device == Device::gpu) {
       const void* at = output.color() ? static_cast<const void*>(output.color())
@@ -693,10 +711,12 @@ void Compositor::gather(const ImageView& output) {
     }
 #endif
   }
-  MPI_Bcast(root_info, 3, MPI_INT, opts_.root, comm_);
+  MPI_Bcast(root_info, 4, MPI_INT, opts_.root, comm_);
   const bool with_depth = root_info[0] != 0;
   const ColorFormat out_fmt = static_cast<ColorFormat>(root_info[1]);
   const bool output_on_device = root_info[2] != 0;
+  // The root's output is its lent result: every rank that maps the root writes its own part.
+  const bool lent = root_info[3] != 0;
   const WireFormat g = result_wire(with_depth);
 
   const bool sparse = opts_.encoding == Encoding::sparse;
@@ -704,6 +724,16 @@ void Compositor::gather(const ImageView& output) {
   if (rank_ != opts_.root) {
     const Range x = owned();
     if (x.empty()) return;
+    if (lent && maps(opts_.root)) {
+      // Decoded as the root would decode it, into the root's memory; published when written.
+      const PieceHeader h = backend_->encode(g, x, Encoding::dense, false);
+      backend_->decode(g, piece_at(g, h, planes_, x, nullptr), x,
+                       root_result(root_info[3] == 1, with_depth), with_depth);
+      transport_->count_bytes(h.payload_bytes(g));
+      pixels_sent_ += h.carried();
+      publish(stage_gather());
+      return;
+    }
     // A root that reads our memory writes every output pixel anyway, so runs would save it no
     // copy, only cost us the scan: memory roots get the dense piece.
     const bool mapped = maps(opts_.root);
@@ -760,7 +790,7 @@ void Compositor::gather(const ImageView& output) {
   }
   for (int r : plan_.virtual_ranks) {
     const Range x = result_of(r);
-    if (r == rank_ || x.empty() || !maps(r)) continue;
+    if (r == rank_ || x.empty() || !maps(r) || lent) continue;
     backend_->decode(g, peer_piece(r, gs, x, g, stage_gather()), x, output, with_depth);
   }
   if (sparse)
@@ -779,7 +809,28 @@ void Compositor::gather(const ImageView& output) {
     const PieceView v = backend_->received(g, backend_->landing(g, h, x), x, -1);
     backend_->decode(g, v, x, output, with_depth);
   }
+  // The parts the mapped ranks wrote themselves.
+  if (lent)
+    for (int r : plan_.virtual_ranks)
+      if (r != rank_ && !result_of(r).empty() && maps(r)) transport_->await(r, stage_gather());
   if (output.desc().depth && !with_depth) backend_->clear_depth(output);
+}
+
+bool Compositor::lent_output(const ImageView& output) const {
+  if (result_.desc().pixels() == 0 || output.desc().color != result_.desc().color) return false;
+  if (output.color() != nullptr)
+    return output.color() == result_.color() &&
+           (output.depth() == nullptr || output.depth() == result_.depth());
+  return output.depth() != nullptr && output.depth() == result_.depth();
+}
+
+ImageView Compositor::root_result(bool with_colour, bool with_depth) const {
+  const ImageDesc d{width_, height_, opts_.precision, opts_.mode != Mode::over};
+  std::byte* r = transport_->peer_memory_for_write(opts_.root) + result_offset_;
+  const std::size_t color_room = (d.color_bytes() + 63) / 64 * 64;
+  return ImageView(ImageDesc{width_, height_, opts_.precision, with_depth},
+                   with_colour ? r : nullptr,
+                   with_depth ? reinterpret_cast<float*>(r + color_room) : nullptr);
 }
 
 void Compositor::write_owned(const ImageView& output) {

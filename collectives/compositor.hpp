@@ -81,6 +81,13 @@ struct CompositeOptions {
   // The result gives background depth +infinity. NaN is an error.
   float far_depth = kEmptyDepth;
 
+  // With gather: the root's output lives in the memory the transport exposes, lent to the caller
+  // (Compositor::result_buffer), so that each rank that maps the root writes its own part of the
+  // result there itself, all of them at once, instead of the root copying every part in turn. The
+  // root must then pass that buffer (or its colour or depth plane alone) as the output. Host memory
+  // only; without gather it is an error.
+  bool lend_result = false;
+
   // Threads this rank composites with (large loads, blends and gathers are split among them; the
   // bytes do not depend on it). 0: NUMACOMP_THREADS, else the processing units of the process's
   // CPU binding shared among the ranks of its host bound to them (1 when oversubscribed).
@@ -157,6 +164,14 @@ class Compositor {
   // working rows are not in image order.
   ImageView framebuffer();
 
+  // With CompositeOptions::lend_result, on the root: the output image in exposed memory (the
+  // working precision, with a depth plane in z and depth mode), allocated once. Passed to
+  // composite() as the output (whole, or without its depth plane, or its depth plane alone in
+  // depth mode), every rank that maps the root writes its own part of the result into it; other
+  // outputs are gathered as usual. It holds the result from the return of composite() until the
+  // next composite() call. Empty on other ranks and without lend_result.
+  ImageView result_buffer() const { return result_; }
+
   const Plan& plan() const { return plan_; }
   const CompositeOptions& options() const { return opts_; }
   // Where this compositor runs (cpu or gpu) and, for a GPU asked for but not used, why.
@@ -181,6 +196,10 @@ class Compositor {
   void run_fold();
   void run_round(int r);
   void gather(const ImageView& output);
+  // Whether `output` (on the root) is result_buffer(), whole or in part.
+  bool lent_output(const ImageView& output) const;
+  // The root's result_buffer() as this rank maps it (a mapped peer writes its part there).
+  ImageView root_result(bool with_colour, bool with_depth) const;
   void write_owned(const ImageView& output);
   WireFormat result_wire(bool with_depth) const;
 
@@ -242,6 +261,8 @@ class Compositor {
   ImageView work_;
   Planes planes_;
   RunWord* runs_ = nullptr;
+  ImageView result_;               // the lent result (root, lend_result)
+  std::size_t result_offset_ = 0;  // where it starts in the root's exposed memory
   PieceHeader* headers_ = nullptr;
   int kmax_ = 1;            // largest group
   bool mapped_ = false;     // some peer reads our memory in place

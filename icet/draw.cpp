@@ -308,6 +308,10 @@ FrameSetup setup_frame(Context& c) {
   // RGB_FLOAT colour has no alpha: opaque fragments, whose colour travels as RGB.
   f.opts.opaque = c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT;
   f.opts.gather = f.collect;
+  // The display rank's result lives in the Compositor's exposed memory, where every rank that
+  // maps it writes its own part at once (CompositeOptions::lend_result); IceT's result image is
+  // valid until the next frame, which is as long as that buffer holds it.
+  f.opts.lend_result = f.collect;
   return f;
 }
 
@@ -326,7 +330,8 @@ bool compositor_matches(const Compositor& comp, const Tile& t, const CompositeOp
          o.precision == want.precision && o.strategy.kind == want.strategy.kind &&
          o.strategy.k == want.strategy.k && o.order == want.order && o.root == t.display_rank &&
          o.gather == want.gather && o.encoding == want.encoding &&
-         o.interleave == want.interleave && o.opaque == want.opaque;
+         o.interleave == want.interleave && o.opaque == want.opaque &&
+         o.lend_result == want.lend_result;
 }
 
 // Points every tile at a cached Compositor that fits it; false if some tile has none.
@@ -506,9 +511,14 @@ void reserve_buffers(Context& c, const FrameSetup& f, bool render) {
     const Tile& t = c.tiles[static_cast<std::size_t>(f.display.displayed)];
     result = static_cast<std::size_t>(t.width) * static_cast<std::size_t>(t.height);
   }
-  c.out_rgba.resize(c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT ? result * work_bpp : 0);
-  c.result_color.resize(result * color_pixel_bytes(c.color_format));
-  c.result_depth.resize(f.result_depth || f.fill_background ? result : 0);
+  // Gathered results land in the Compositor's lent result (its working format, and depth in z
+  // and depth mode); only RGB float colour and blend mode's depth (all 1) need buffers here.
+  const bool lent = f.collect;
+  const bool rgb = c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT;
+  c.out_rgba.resize(rgb && !lent ? result * work_bpp : 0);
+  c.result_color.resize(!lent || rgb ? result * color_pixel_bytes(c.color_format) : 0);
+  c.result_depth.resize(
+      (f.result_depth || f.fill_background) && (!lent || f.opts.mode == Mode::over) ? result : 0);
   if (render) {
     const std::size_t pn =
         static_cast<std::size_t>(c.physical_width) * static_cast<std::size_t>(c.physical_height);
@@ -517,15 +527,19 @@ void reserve_buffers(Context& c, const FrameSetup& f, bool render) {
   }
 }
 
-// Turns numacomp's result over `range` (pixel indices) of tile t into IceT's result image.
-void finish_result(Context& c, const FrameSetup& f, const Tile& t, Range range) {
+// Turns numacomp's result over `range` (pixel indices) of tile t, composited into `out` (colour
+// in the working format, depth where the frame needs it), into IceT's result image.
+void finish_result(Context& c, const FrameSetup& f, const Tile& t, Range range,
+                   const ImageView& out) {
   const IceTEnum cf = c.color_format;
-  if (f.z && !c.result_depth.empty()) {
+  // Blend mode has no depth plane in `out`; IceT's result depth is then all 1 (below).
+  float* const depth = out.depth() ? out.depth() : c.result_depth.data();
+  if (f.z && out.depth()) {
     // Empty pixels (no fragment anywhere) take the far plane and the background colour. Masks,
     // not branches: which pixels are empty is data, and mispredicted branches cost more than the
     // stores. Active depths are below 1 (staging kept only those), so min(z, 1) maps exactly the
     // empty +infinity to the far plane.
-    float* __restrict z = c.result_depth.data();
+    float* __restrict z = out.depth();
     const std::int64_t b = range.begin, e = range.end;
     if (f.fill_background) {
       const bool ubyte = cf == ICET_IMAGE_COLOR_RGBA_UBYTE;
@@ -534,8 +548,7 @@ void finish_result(Context& c, const FrameSetup& f, const Tile& t, Range range) 
                   ubyte ? 4 : 16);
       // Colour as 32-bit words: one per pixel (RGBA8) or four (RGBA32F).
       const int words = ubyte ? 1 : 4;
-      auto* __restrict px = reinterpret_cast<std::uint32_t*>(
-          cf == ICET_IMAGE_COLOR_RGB_FLOAT ? c.out_rgba.data() : c.result_color.data());
+      auto* __restrict px = reinterpret_cast<std::uint32_t*>(out.color());
       for (std::int64_t i = b; i < e; ++i) {
         const std::uint32_t m = 0u - static_cast<std::uint32_t>(z[i] == kEmptyDepth);
         for (int w = 0; w < words; ++w) px[words * i + w] = (px[words * i + w] & ~m) | (bg[w] & m);
@@ -544,20 +557,23 @@ void finish_result(Context& c, const FrameSetup& f, const Tile& t, Range range) 
     for (std::int64_t i = b; i < e; ++i) z[i] = std::min(z[i], 1.0f);
   }
   if (!f.z && f.result_depth)  // IceT warned: blend mode has no meaningful depth
-    std::fill(c.result_depth.begin() + range.begin, c.result_depth.begin() + range.end, 1.0f);
-  if (cf == ICET_IMAGE_COLOR_RGB_FLOAT)
+    std::fill(depth + range.begin, depth + range.end, 1.0f);
+  std::byte* colour = out.color();
+  if (cf == ICET_IMAGE_COLOR_RGB_FLOAT) {
     for (std::int64_t i = range.begin; i < range.end; ++i)
-      std::memcpy(c.result_color.data() + 12 * i, c.out_rgba.data() + 16 * i, 12);
+      std::memcpy(c.result_color.data() + 12 * i, out.color() + 16 * i, 12);
+    colour = c.result_color.data();
+  }
   if (c.need_background_correction) {
     if (cf == ICET_IMAGE_COLOR_RGBA_UBYTE) {
       Rgba8 bg;
       std::memcpy(&bg, &c.true_background_word, 4);
-      auto* px = reinterpret_cast<Rgba8*>(c.result_color.data());
+      auto* px = reinterpret_cast<Rgba8*>(colour);
       for (std::int64_t i = range.begin; i < range.end; ++i) px[i] = over(px[i], bg);
     } else {
       const Rgba32f bg{c.true_background[0], c.true_background[1], c.true_background[2],
                        c.true_background[3]};
-      auto* px = reinterpret_cast<Rgba32f*>(c.result_color.data());
+      auto* px = reinterpret_cast<Rgba32f*>(colour);
       for (std::int64_t i = range.begin; i < range.end; ++i) px[i] = over(px[i], bg);
     }
   }
@@ -565,8 +581,8 @@ void finish_result(Context& c, const FrameSetup& f, const Tile& t, Range range) 
   c.result.depth_format = f.result_depth ? ICET_IMAGE_DEPTH_FLOAT : ICET_IMAGE_DEPTH_NONE;
   c.result.width = t.width;
   c.result.height = t.height;
-  c.result.color = cf == ICET_IMAGE_COLOR_NONE ? nullptr : c.result_color.data();
-  c.result.depth = f.result_depth ? c.result_depth.data() : nullptr;
+  c.result.color = cf == ICET_IMAGE_COLOR_NONE ? nullptr : colour;
+  c.result.depth = f.result_depth ? depth : nullptr;
 }
 
 // Marks the context as drawing for the duration of a frame, whatever way the frame ends.
@@ -735,16 +751,20 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
     c.timing.buffer_read += seconds_since(tb);
 
     const bool holds = holds_result(c, f, t);
+    Compositor& comp = *c.compositors[c.tile_compositor[i]];
     ImageView out;
     if (holds) {
       const bool want_depth = f.opts.mode != Mode::over && (f.result_depth || f.fill_background);
-      std::byte* colour = c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT ? c.out_rgba.data()
-                          : c.color_format == ICET_IMAGE_COLOR_NONE    ? nullptr
-                                                                       : c.result_color.data();
-      out = ImageView(ImageDesc{t.width, t.height, f.opts.precision, want_depth}, colour,
-                      want_depth ? c.result_depth.data() : nullptr);
+      // Gathered: into the Compositor's lent result (RGBA in the working format; RGB float is
+      // composited as RGBA and narrowed by finish_result).
+      const ImageView lent = f.collect ? comp.result_buffer() : ImageView{};
+      std::byte* colour = c.color_format == ICET_IMAGE_COLOR_NONE        ? nullptr
+                          : f.collect                                    ? lent.color()
+                          : c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT ? c.out_rgba.data()
+                                                                         : c.result_color.data();
+      float* depth = !want_depth ? nullptr : f.collect ? lent.depth() : c.result_depth.data();
+      out = ImageView(ImageDesc{t.width, t.height, f.opts.precision, want_depth}, colour, depth);
     }
-    Compositor& comp = *c.compositors[c.tile_compositor[i]];
     const FrameStats st = comp.composite(staged.input, out, staged.valid);
     c.timing.blend += st.composite_ms / 1000;
     c.timing.collect += st.gather_ms / 1000;
@@ -756,7 +776,7 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
     if (holds && (f.collect || last)) {
       const std::int64_t pixels = static_cast<std::int64_t>(t.width) * t.height;
       const Range range = f.collect ? Range{0, pixels} : comp.owned();
-      finish_result(c, f, t, range);
+      finish_result(c, f, t, range, out);
       c.valid_tile = range.empty() ? -1 : static_cast<IceTInt>(i);
       c.valid_offset = static_cast<IceTInt>(range.begin);
       c.valid_num = static_cast<IceTInt>(range.size());

@@ -270,10 +270,12 @@ cli_case(bench.z NP 4 WORKDIR ${CLI_WORK}/out.bench.z
                      variants.5.frames=3)
 cli_case(bench.over.sparse NP 3 WORKDIR ${CLI_WORK}/out.bench.over
          CMD ${mpirun3} bench --width 40 --height 30 --frames 2 --warmup 0 --mode over
-             --active 0.3,0.1,0.5 --strategy auto,direct --encoding sparse
+             --active 0.3,0.1,0.5 --strategy auto,direct --encoding sparse --output caller,lent
              --json ${CLI_WORK}/out.bench.over/bench.json
+         EXPECT_OUT_ONCE "direct rgba32f lr"
          JSON ${CLI_WORK}/out.bench.over/bench.json
-         JSON_EXPECT ranks=3 mode=over "#variants=2" variants.1.k.0=3 variants.0.encoding=sparse)
+         JSON_EXPECT ranks=3 mode=over "#variants=4" variants.2.k.0=3 variants.0.encoding=sparse
+                     variants.0.output=caller variants.3.output=lent)
 # Depth mode: depth alone travels, 4 bytes a pixel whatever the colour precision. Direct send at 3
 # ranks moves 2 of 3 pieces of 1200 pixels from every rank, and the gather 2 pieces: 3200 pixels.
 cli_case(bench.depth NP 3 WORKDIR ${CLI_WORK}/out.bench.depth

@@ -59,6 +59,20 @@ TEST(Bound, LentFramebufferIsNotWrittenByTheLoad) {
   }
 }
 
+TEST(Bound, LentResultGathersOnEveryHolder) {
+  // As TwoRanksBinarySwapDense, but each rank reads its own 50-pixel result (1000 bytes) and
+  // writes it into the root's output (1000 bytes) itself: the same total, half on each rank.
+  TrafficOptions o = z32();
+  o.lent_result = true;
+  const FrameTraffic t = frame_traffic(make_plan(2, {2}, {}, 100), {0.3, 0.7}, o);
+  for (const RankTraffic& r : t.rank) {
+    EXPECT_EQ(r.gather_read, 1000u);
+    EXPECT_EQ(r.gather_written, 1000u);
+  }
+  EXPECT_EQ(t.total(), 18000u);
+  EXPECT_EQ(t.max_rank(), 9000u);
+}
+
 TEST(Bound, TwoRanksBinarySwapDense) {
   // Each rank keeps 50 pixels: it reads its own 50 and its partner's 50 (20 bytes each) and
   // writes its 50. The root (rank 0) then reads both results and writes the 100-pixel output.

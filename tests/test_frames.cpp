@@ -128,6 +128,15 @@ test::ImageSpec spec_of(Mode mode, int frame, int r) {
                          static_cast<std::uint64_t>(300 + 7 * frame + r), 0.3};
 }
 
+// The renderer's part: the image drawn into a lent framebuffer of its size and format.
+void draw_into(const ImageView& fb, const Image& image) {
+  const ConstImageView in = image.view();
+  if (fb.color())
+    std::memcpy(fb.color(), in.color(), static_cast<std::size_t>(in.desc().color_bytes()));
+  if (fb.depth())
+    std::memcpy(fb.depth(), in.depth(), static_cast<std::size_t>(in.desc().depth_bytes()));
+}
+
 // 100 frames after a warm-up allocate nothing, on every rank.
 TEST(Frames, NoAllocationPerFrame) {
   {  // the counter itself sees an allocation
@@ -184,12 +193,7 @@ TEST(Frames, FramebufferEqualsCopiedInput) {
         ASSERT_EQ(fb.desc().width, w);
         ASSERT_EQ(fb.desc().height, h);
         ASSERT_EQ(fb.desc().color, s.precision);
-        if (fb.color())
-          std::memcpy(fb.color(), input.view().color(),
-                      static_cast<std::size_t>(in_desc.color_bytes()));
-        if (fb.depth())
-          std::memcpy(fb.depth(), input.view().depth(),
-                      static_cast<std::size_t>(in_desc.depth_bytes()));
+        draw_into(fb, input);
         lent.composite(fb, has_output ? b.view() : ImageView());
         EXPECT_TRUE(test::same_bytes(input.view(), before.view(), {0, w * h}))
             << "the copied input changed";
@@ -212,6 +216,88 @@ TEST(Frames, FramebufferEqualsCopiedInput) {
         }
       }
     }
+}
+
+// The root's lent result (lend_result), whole, without its depth plane, or its depth plane alone,
+// holds the bytes a gather into the caller's own image writes, every frame, whether the other
+// ranks write their parts into it themselves (shared memory), send them (MPI, or another
+// pretend host) or the input is the lent framebuffer too. The buffer is overwritten with garbage
+// before every frame, so a part left unwritten shows.
+TEST(Frames, LentResultEqualsCallerOutput) {
+  const auto [w, h] = std::pair<std::int64_t, std::int64_t>{43, 27};
+  for (int hosts : {1, 2})
+    for (const FrameSetup& s : setups()) {
+      if (!s.gather) continue;
+      for (bool interleave : {false, true}) {
+        SCOPED_TRACE(s.label() + (interleave ? " interleave" : "") + " hosts " +
+                     std::to_string(hosts));
+        CompositeOptions opts = s.options();
+        opts.interleave = interleave;
+        CompositeOptions lends = opts;
+        lends.lend_result = true;
+        Config cfg = Config::environment();
+        cfg.virtual_hosts = hosts;
+        Compositor plain(world(), w, h, opts, cfg), lent(world(), w, h, lends, cfg);
+        const bool root = rank() == opts.root;
+        const ImageView buf = lent.result_buffer();
+        if (!root) {
+          EXPECT_EQ(buf.desc().pixels(), 0);
+          EXPECT_EQ(buf.color(), nullptr);
+        } else {
+          ASSERT_EQ(buf.desc().width, w);
+          ASSERT_EQ(buf.desc().height, h);
+          ASSERT_EQ(buf.desc().color, s.precision);
+          ASSERT_EQ(buf.desc().depth, s.mode != Mode::over);
+        }
+        const ImageDesc d{w, h, s.precision, s.mode != Mode::over};
+        Image a(d);
+        // Whole; without depth (z mode); depth alone (depth mode).
+        const int ways = s.mode == Mode::over ? 1 : 2;
+        for (int f = 0; f < 3 * ways; ++f) {
+          SCOPED_TRACE("frame " + std::to_string(f));
+          const Image input = test::make_image(d, spec_of(s.mode, f, rank()), rank());
+          const bool part = f % ways == 1;
+          ImageView out;
+          if (root) {
+            test::fill_bytes(buf, static_cast<unsigned char>(0x5a + f));
+            out = !part ? buf
+                  : s.mode == Mode::depth
+                      ? ImageView(d, nullptr, buf.depth())
+                      : ImageView(ImageDesc{w, h, s.precision, false}, buf.color(), nullptr);
+          }
+          const bool lent_input = f == 2 && !interleave;
+          ConstImageView in = input;
+          if (lent_input) {
+            const ImageView fb = lent.framebuffer();
+            draw_into(fb, input);
+            in = fb;
+          }
+          plain.composite(input,
+                          root ? ImageView(out.desc(), out.color() ? a.view().color() : nullptr,
+                                           out.depth() ? a.view().depth() : nullptr)
+                               : ImageView());
+          lent.composite(in, out);
+          if (!root) continue;
+          const std::size_t bpp = bytes_per_pixel(s.precision);
+          if (out.color()) {
+            EXPECT_EQ(
+                std::memcmp(a.view().color(), out.color(), static_cast<std::size_t>(w * h) * bpp),
+                0)
+                << "colour differs";
+          }
+          if (out.depth()) {
+            EXPECT_EQ(std::memcmp(a.view().depth(), out.depth(),
+                                  static_cast<std::size_t>(w * h) * sizeof(float)),
+                      0)
+                << "depth differs";
+          }
+        }
+      }
+    }
+  CompositeOptions bad;
+  bad.gather = false;
+  bad.lend_result = true;
+  EXPECT_THROW(Compositor(world(), 4, 4, bad), Error);
 }
 
 // far_depth: depths at or beyond it are background while loading, exactly as if the caller had

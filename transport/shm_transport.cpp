@@ -3,8 +3,9 @@
 // over the MPI point-to-point transport this one wraps.
 //
 // Memory ordering: the progress counters of transport/progress.hpp (a release store after this
-// rank's writes, an acquire load before a peer's reads). Readers never write a peer's memory, and
-// the engine never writes a range a peer may still read in the same stage (see
+// rank's writes, an acquire load before a peer's reads). Readers never write a peer's memory
+// (except the root's lent result, which each writer fills with its own range and then publishes),
+// and the engine never writes a range a peer may still read in the same stage (see
 // collectives/compositor.cpp); it ends each frame with a barrier so no rank overwrites its memory
 // while a peer still reads it.
 

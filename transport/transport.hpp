@@ -46,6 +46,12 @@ class Transport {
   // mapped peers can read, and returns it (64-byte aligned). Default: plain memory, no peers.
   virtual std::byte* expose(std::size_t bytes);
   virtual const std::byte* peer_memory(int peer) const;
+  // The same memory for writing (every transport that maps memory maps it read-write). The engine
+  // writes a peer's memory only where that peer lent it for the purpose (the root's lent result,
+  // CompositeOptions::lend_result), at a stage when the peer neither reads nor writes it itself.
+  std::byte* peer_memory_for_write(int peer) const {
+    return const_cast<std::byte*>(peer_memory(peer));
+  }
   // Progress flags. publish(s): every write this rank made before the call is visible to a peer
   // whose await(this rank, s') with s' <= s has returned. Stages only grow. await throws Error
   // after the transport's timeout, naming the peer and stage.
