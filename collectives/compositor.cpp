@@ -726,18 +726,16 @@ void Compositor::gather(const ImageView& output) {
     if (x.empty()) return;
     if (lent && maps(opts_.root)) {
       // Decoded as the root would decode it, into the root's memory; published when written.
-      const PieceHeader h = backend_->encode(g, x, Encoding::dense, false);
-      backend_->decode(g, piece_at(g, h, planes_, x, nullptr), x,
-                       root_result(root_info[3] == 1, with_depth), with_depth);
-      transport_->count_bytes(h.payload_bytes(g));
-      pixels_sent_ += h.carried();
+      const PieceView v = own_piece(g, x);
+      backend_->decode(g, v, x, root_result(root_info[3] == 1, with_depth), with_depth);
+      transport_->count_bytes(v.h.payload_bytes(g));
+      pixels_sent_ += v.h.carried();
       publish(stage_gather());
       return;
     }
-    // A root that reads our memory writes every output pixel anyway, so runs would save it no
-    // copy, only cost us the scan: memory roots get the dense piece.
+    // A root that reads our memory reads the piece in place: with runs, only its active pixels.
     const bool mapped = maps(opts_.root);
-    header_slot(gs) = backend_->encode(g, x, mapped ? Encoding::dense : opts_.encoding, mapped);
+    header_slot(gs) = backend_->encode(g, x, opts_.encoding, mapped);
     if (mapped) {
       publish(stage_gather());  // the root reads it in place
       return;
@@ -784,10 +782,7 @@ void Compositor::gather(const ImageView& output) {
     }
   }
   const Range own = owned();
-  if (!own.empty()) {
-    const PieceHeader h = backend_->encode(g, own, Encoding::dense, false);
-    backend_->decode(g, piece_at(g, h, planes_, own, nullptr), own, output, with_depth);
-  }
+  if (!own.empty()) backend_->decode(g, own_piece(g, own), own, output, with_depth);
   for (int r : plan_.virtual_ranks) {
     const Range x = result_of(r);
     if (r == rank_ || x.empty() || !maps(r) || lent) continue;
@@ -839,8 +834,14 @@ void Compositor::write_owned(const ImageView& output) {
   const bool with_depth = output.desc().depth && opts_.mode != Mode::over;
   const WireFormat g = result_wire(with_depth);
   // Through the wire format, as a gathered result would be, so both agree bit for bit.
-  const PieceHeader h = backend_->encode(g, x, Encoding::dense, false);
-  backend_->decode(g, piece_at(g, h, planes_, x, nullptr), x, output, with_depth);
+  backend_->decode(g, own_piece(g, x), x, output, with_depth);
+}
+
+PieceView Compositor::own_piece(const WireFormat& g, Range x) {
+  // In place: with runs (sparse), decoding reads only the active pixels and writes the others
+  // empty, so stale pixels of the working planes are neither cleared nor copied.
+  const PieceHeader h = backend_->encode(g, x, opts_.encoding, true);
+  return piece_at(g, h, planes_, x, runs_ ? runs_ + x.begin : nullptr, true);
 }
 
 FrameStats Compositor::composite(const ConstImageView& input, const ImageView& output) {
