@@ -99,6 +99,11 @@ class PixelBackend {
   // or, for the device, device memory); `with_depth` as decode_piece.
   virtual void decode(const WireFormat& w, const PieceView& v, Range x, const ImageView& out,
                       bool with_depth) = 0;
+  // Writes this rank's own range x of the working planes into the output through wire format w,
+  // the bytes that encoding it and decoding the piece would write, without moving it first.
+  // Returns the pixels that carry data (the others are written empty).
+  virtual std::int64_t decode_own(const WireFormat& w, Range x, const ImageView& out,
+                                  bool with_depth) = 0;
   // Writes empty depth (+infinity) over the whole output depth plane.
   virtual void clear_depth(const ImageView& out) = 0;
   // Waits until the work issued so far is complete.

@@ -726,10 +726,10 @@ void Compositor::gather(const ImageView& output) {
     if (x.empty()) return;
     if (lent && maps(opts_.root)) {
       // Decoded as the root would decode it, into the root's memory; published when written.
-      const PieceView v = own_piece(g, x);
-      backend_->decode(g, v, x, root_result(root_info[3] == 1, with_depth), with_depth);
-      transport_->count_bytes(v.h.payload_bytes(g));
-      pixels_sent_ += v.h.carried();
+      const std::int64_t n =
+          backend_->decode_own(g, x, root_result(root_info[3] == 1, with_depth), with_depth);
+      transport_->count_bytes(static_cast<std::uint64_t>(n) * g.pixel_bytes());
+      pixels_sent_ += static_cast<std::uint64_t>(n);
       publish(stage_gather());
       return;
     }
@@ -782,7 +782,7 @@ void Compositor::gather(const ImageView& output) {
     }
   }
   const Range own = owned();
-  if (!own.empty()) backend_->decode(g, own_piece(g, own), own, output, with_depth);
+  if (!own.empty()) backend_->decode_own(g, own, output, with_depth);
   for (int r : plan_.virtual_ranks) {
     const Range x = result_of(r);
     if (r == rank_ || x.empty() || !maps(r) || lent) continue;
@@ -834,14 +834,7 @@ void Compositor::write_owned(const ImageView& output) {
   const bool with_depth = output.desc().depth && opts_.mode != Mode::over;
   const WireFormat g = result_wire(with_depth);
   // Through the wire format, as a gathered result would be, so both agree bit for bit.
-  backend_->decode(g, own_piece(g, x), x, output, with_depth);
-}
-
-PieceView Compositor::own_piece(const WireFormat& g, Range x) {
-  // In place: with runs (sparse), decoding reads only the active pixels and writes the others
-  // empty, so stale pixels of the working planes are neither cleared nor copied.
-  const PieceHeader h = backend_->encode(g, x, opts_.encoding, true);
-  return piece_at(g, h, planes_, x, runs_ ? runs_ + x.begin : nullptr, true);
+  backend_->decode_own(g, x, output, with_depth);
 }
 
 FrameStats Compositor::composite(const ConstImageView& input, const ImageView& output) {

@@ -196,8 +196,6 @@ class Compositor {
   void run_fold();
   void run_round(int r);
   void gather(const ImageView& output);
-  // This rank's result range x encoded in place for its own decode into an output.
-  PieceView own_piece(const WireFormat& g, Range x);
   // Whether `output` (on the root) is result_buffer(), whole or in part.
   bool lent_output(const ImageView& output) const;
   // The root's result_buffer() as this rank maps it (a mapped peer writes its part there).

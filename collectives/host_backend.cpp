@@ -115,6 +115,18 @@ class HostBackend final : public PixelBackend {
       decode_piece(w, codec_, part, p, out, rows_, with_depth);
     });
   }
+  std::int64_t decode_own(const WireFormat& w, Range x, const ImageView& out,
+                          bool with_depth) override {
+    settle(x);
+    std::int64_t carried = 0;
+    for_ranges(x, [&](Range p) {
+      const std::int64_t n =
+          numacomp::decode_own(w, codec_, planes_, valid_, p, out, rows_, with_depth);
+#pragma omp atomic
+      carried += n;
+    });
+    return carried;
+  }
   void clear_depth(const ImageView& out) override {
     std::fill_n(out.depth(), out.desc().pixels(), kEmptyDepth);
   }

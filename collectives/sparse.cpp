@@ -717,9 +717,15 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   auto check_opaque = [&](std::int64_t k, std::int64_t i) {
     check_opaque_at(p.color + static_cast<std::size_t>(d + k + i) * bpp, k, i);
   };
+  // Over mode's other inputs are looked at after conversion through the wire format: a float
+  // wire format holds a NaN or infinity exactly where the input is not finite at its precision
+  // (sanitize.cpp's overflow limit is the rounding's), so that look checks them too; an rgba8 wire
+  // has neither, and the input is scanned for them first.
+  const bool codes_check =
+      w.mode == Mode::over && valid && !over_scan && w.color != ColorFormat::rgba8;
   for (std::int64_t k = 0; k < n; k += kChunk) {
     const std::int64_t m = std::min(kChunk, n - k);
-    if (check && !st.nonfinite && !over_scan)
+    if (check && !st.nonfinite && !over_scan && !codes_check)
       st.nonfinite = any_nonfinite(src, w.color, s + k, s + k + m);
     std::byte* c = w.has_color ? p.color + static_cast<std::size_t>(d + k) * bpp : nullptr;
     if (w.mode == Mode::over) {
@@ -749,10 +755,14 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
         colour(k, 0, m);
         if (scan.negative_zero) canonicalise_colors(w.work, c, m, on);
       } else {
+        // Converted (or rounded through the wire format) first, then looked at once in the
+        // working format, where the chunk is still in cache.
         colour(k, 0, m);
-        count = canonicalise_colors(w.work, c, m, on);
+        ColourScan scan;
+        count = colour_codes(w.work, c, frag, m, scan);
+        if (check && codes_check && scan.nonfinite) st.nonfinite = true;
+        if (scan.negative_zero) canonicalise_colors(w.work, c, m, on);
         st.active += count;
-        if (count > 0 && count < m && valid->tracks_active()) pack_flags(on, m, frag);
       }
       if (count == m) {
         valid->set_active(d + k, d + k + m);
@@ -1121,6 +1131,50 @@ void decode_piece(const WireFormat& w, const DepthCodec& codec, const PieceView&
       [&](std::int64_t pos, std::int64_t len) {
         mapped(pos, len, [&](std::int64_t o, std::int64_t cnt, std::int64_t) { empty(o, cnt); });
       });
+}
+
+std::int64_t decode_own(const WireFormat& w, const DepthCodec& codec, const Planes& p,
+                        const ValidMask& valid, Range r, const ImageView& out,
+                        const std::vector<std::int64_t>& rows, bool with_depth) {
+  const std::size_t bpp = bytes_per_pixel(w.work);
+  // Stale pixels: a sparse piece without runs decodes as empty pixels over its range.
+  auto empty = [&](std::int64_t b, std::int64_t e) {
+    if (e <= b) return;
+    PieceView none;
+    none.h = PieceHeader{static_cast<std::uint64_t>(e - b), 0, 0, 0};
+    decode_piece(w, codec, none, Range{b, e}, out, rows, with_depth);
+  };
+  // Valid pixels: in place when they travel as stored, else packed block by block.
+  constexpr std::int64_t kBlock = 4 * kChunk;
+  alignas(64) std::byte ctmp[kBlock * sizeof(Rgba32f)];
+  alignas(64) std::byte ztmp[kBlock * sizeof(float)];
+  auto data = [&](std::int64_t b, std::int64_t e) {
+    PieceView v;
+    if (w.identity()) {
+      v.h = PieceHeader::dense_of(e - b);
+      if (w.has_color) v.color = p.color + static_cast<std::size_t>(b) * bpp;
+      if (w.has_depth) v.depth = reinterpret_cast<const std::byte*>(p.depth + b);
+      decode_piece(w, codec, v, Range{b, e}, out, rows, with_depth);
+      return;
+    }
+    for (std::int64_t k = b; k < e; k += kBlock) {
+      const std::int64_t m = std::min(kBlock, e - k);
+      pack(w, p, k, w.has_color ? ctmp : nullptr, w.has_depth ? ztmp : nullptr, m);
+      v.h = PieceHeader::dense_of(m);
+      v.color = w.has_color ? ctmp : nullptr;
+      v.depth = w.has_depth ? ztmp : nullptr;
+      decode_piece(w, codec, v, Range{k, k + m}, out, rows, with_depth);
+    }
+  };
+  std::int64_t pos = r.begin, carried = 0;
+  valid.for_valid(r, [&](std::int64_t b, std::int64_t e) {
+    empty(pos, b);
+    data(b, e);
+    carried += e - b;
+    pos = e;
+  });
+  empty(pos, r.end);
+  return carried;
 }
 
 std::vector<std::int64_t> interleaved_rows(std::int64_t height, int parts) {

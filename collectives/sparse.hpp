@@ -352,6 +352,14 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
 void decode_piece(const WireFormat& w, const DepthCodec& codec, const PieceView& in, Range r,
                   const ImageView& out, const std::vector<std::int64_t>& rows, bool with_depth);
 
+// Writes working range r of planes p into `out` as encode_piece followed by decode_piece would (the
+// same bytes), without moving the pixels first: each valid stretch goes through the wire format
+// in blocks on the stack (when the wire is not the identity), every stale pixel is written empty.
+// Returns the valid pixels of r. Rules for `rows`, `with_depth` and depth mode as decode_piece.
+std::int64_t decode_own(const WireFormat& w, const DepthCodec& codec, const Planes& p,
+                        const ValidMask& valid, Range r, const ImageView& out,
+                        const std::vector<std::int64_t>& rows, bool with_depth);
+
 // Row interleaving for load balance: working row v holds image row rows[v]. Rows are dealt
 // round-robin to `parts` classes (row y to class y mod parts) and the classes laid out one after
 // another, so every contiguous part of the working image, and so every radix-k piece, samples the

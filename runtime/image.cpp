@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 
 #include "runtime/error.hpp"
@@ -168,6 +169,18 @@ void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst
   if (from == ColorFormat::rgba32f && to == ColorFormat::rgba8)
     return to_unorm8(reinterpret_cast<const float*>(s), reinterpret_cast<std::uint8_t*>(d),
                      channels);
+  // rgba32f <-> rgba16f directly, when the channels are aligned as their type (the bulk
+  // converters read and write them as floats and halves). Narrowing in place is safe: each block of
+  // halves is written below the floats still to be read, as for rgba8 above.
+  const auto aligned = [](const void* p, std::size_t a) {
+    return reinterpret_cast<std::uintptr_t>(p) % a == 0;
+  };
+  if (from == ColorFormat::rgba32f && to == ColorFormat::rgba16f && aligned(s, 4) && aligned(d, 2))
+    return floats_to_halves(reinterpret_cast<const float*>(s), reinterpret_cast<std::uint16_t*>(d),
+                            channels);
+  if (from == ColorFormat::rgba16f && to == ColorFormat::rgba32f && aligned(s, 2) && aligned(d, 4))
+    return halves_to_floats(reinterpret_cast<const std::uint16_t*>(s), reinterpret_cast<float*>(d),
+                            channels);
   // Half on either side: chunk by chunk through float, the halves converted in bulk (F16C where
   // the CPU has it; the same bits as Imath pixel by pixel). Each chunk is read whole into the
   // stack before it is written, and a destination not after the source and not wider never

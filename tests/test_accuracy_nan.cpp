@@ -115,6 +115,39 @@ TEST(NonFinite, SeveralBadRanksAndHalfOverflow) {
   }
 }
 
+// A float wire narrower than the working precision rounds each input first; a value is bad
+// exactly where that rounding makes it infinite (65520 and above in half), whichever sparse or
+// dense encoding and transport, and an rgba8 wire (which would turn NaN into 0) still reports NaN.
+TEST(NonFinite, WireRoundingDecidesOverflow) {
+  for (Encoding e : {Encoding::dense, Encoding::sparse})
+    for (const char* t : {"mpi", "shm"}) {
+      SCOPED_TRACE(std::string(to_string(e)) + " " + t);
+      std::vector<Image> in = clean_inputs(false);
+      poke(in[0], 5, 2, 65519.0f);  // rounds to 65504: an ordinary value
+      CompositeOptions o;
+      o.mode = Mode::over;
+      o.precision = ColorFormat::rgba32f;
+      o.wire_color = ColorFormat::rgba16f;
+      o.encoding = e;
+      o.transport = t;
+      Outcome r = run(o, in[static_cast<std::size_t>(rank())]);
+      EXPECT_EQ(r.error, "");
+      const int bad = ranks() - 1;
+      poke(in[bad], 8, 1, -65520.0f);  // rounds to -infinity
+      r = run(o, in[static_cast<std::size_t>(rank())]);
+      EXPECT_NE(r.error.find("rank " + std::to_string(bad) + ": "), std::string::npos) << r.error;
+      EXPECT_NE(r.error.find("too large for rgba16f"), std::string::npos) << r.error;
+      EXPECT_TRUE(r.untouched) << "output written despite the error";
+      expect_same_everywhere(r.error, "wire rgba16f");
+      poke(in[bad], 8, 1, 0.5f);
+      poke(in[bad], 9, 3, kNaN);
+      o.wire_color = ColorFormat::rgba8;
+      r = run(o, in[static_cast<std::size_t>(rank())]);
+      EXPECT_NE(r.error.find("1 NaN"), std::string::npos) << r.error;
+      expect_same_everywhere(r.error, "wire rgba8");
+    }
+}
+
 TEST(NonFinite, CompositorStaysUsableAfterTheError) {
   std::vector<Image> in = clean_inputs(true);
   Image bad = in[static_cast<std::size_t>(rank())];

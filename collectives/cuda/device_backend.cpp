@@ -204,6 +204,12 @@ class DeviceBackend final : public PixelBackend {
 
   void decode(const WireFormat& w, const PieceView& v, Range x, const ImageView& out,
               bool with_depth) override;
+  std::int64_t decode_own(const WireFormat& w, Range x, const ImageView& out,
+                          bool with_depth) override {
+    const PieceHeader h = encode(w, x, Encoding::dense, false);
+    decode(w, piece_at(w, h, work_, x, nullptr), x, out, with_depth);
+    return x.size();
+  }
   void clear_depth(const ImageView& out) override {
     if (memory_space(out.depth()) == MemorySpace::device) {
       cuda_fill_depth(out.depth(), kEmptyDepth, out.desc().pixels(), stream_);
