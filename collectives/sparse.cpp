@@ -334,17 +334,6 @@ std::int64_t canonicalise_colors(ColorFormat f, std::byte* px, std::int64_t n, s
   return active;
 }
 
-// Bits from flags: bit i of bits (64 a word) is on[i] (0 or 1) for i < n; the words covering n
-// are overwritten. Eight flags at a time: the multiply gathers byte k's low bit into bit 56 + k.
-void pack_flags(const std::uint8_t* on, std::int64_t n, std::uint64_t* bits) {
-  for (std::int64_t w = 0; w < (n + 63) / 64; ++w) bits[w] = 0;
-  for (std::int64_t i = 0; i < n; i += 8) {
-    std::uint64_t x = 0;
-    std::memcpy(&x, on + i, static_cast<std::size_t>(std::min<std::int64_t>(8, n - i)));
-    bits[i >> 6] |= ((x * 0x0102040810204080ull) >> 56) << (i & 63);
-  }
-}
-
 // Activity of 64 working pixels at a time: bit j of the result says whether pixel i + j is active
 // (j < m <= 64). Building a word branch-free and walking its runs with bit scans keeps the
 // encoder fast on long runs and on noisy images alike.
