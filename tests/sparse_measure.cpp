@@ -157,19 +157,14 @@ struct Format {
 
 std::vector<Format> formats() {
   constexpr auto f = &WireFormat::of;
+  using CF = ColorFormat;
   return {
-      {"z rgba32f+f32 (20 B)",
-       f(Mode::z, ColorFormat::rgba32f, ColorFormat::rgba32f, true, DepthWire::f32)},
-      {"z rgba8+f32 (8 B)",
-       f(Mode::z, ColorFormat::rgba8, ColorFormat::rgba8, true, DepthWire::f32)},
-      {"z opaque rgb8+u16 (5 B)",
-       f(Mode::z, ColorFormat::rgba32f, ColorFormat::rgba8, false, DepthWire::u16)},
-      {"over rgba16f (8 B)",
-       f(Mode::over, ColorFormat::rgba32f, ColorFormat::rgba16f, true, DepthWire::f32)},
-      {"over rgba8 (4 B)",
-       f(Mode::over, ColorFormat::rgba8, ColorFormat::rgba8, true, DepthWire::f32)},
-      {"depth u16 (2 B)",
-       f(Mode::depth, ColorFormat::rgba32f, ColorFormat::rgba32f, true, DepthWire::u16)},
+      {"z rgba32f+f32 (20 B)", f(Mode::z, CF::rgba32f, CF::rgba32f, true, DepthWire::f32)},
+      {"z rgba8+f32 (8 B)", f(Mode::z, CF::rgba8, CF::rgba8, true, DepthWire::f32)},
+      {"z opaque rgb8+u16 (5 B)", f(Mode::z, CF::rgba32f, CF::rgba8, false, DepthWire::u16)},
+      {"over rgba16f (8 B)", f(Mode::over, CF::rgba32f, CF::rgba16f, true, DepthWire::f32)},
+      {"over rgba8 (4 B)", f(Mode::over, CF::rgba8, CF::rgba8, true, DepthWire::f32)},
+      {"depth u16 (2 B)", f(Mode::depth, CF::rgba32f, CF::rgba32f, true, DepthWire::u16)},
   };
 }
 

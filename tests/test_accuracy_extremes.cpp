@@ -55,6 +55,10 @@ using test::world;
 bool is_root() {
   return rank() == 0;
 }
+// This rank's image of the per-rank inputs `in`.
+ConstImageView own(const std::vector<Image>& in) {
+  return in[static_cast<std::size_t>(rank())].view();
+}
 
 // Composites this rank's `input` with `o` (root 0); returns the root's result in format `out`
 // (with depth when `out_depth`), an empty image elsewhere. Collective.
@@ -190,9 +194,9 @@ TEST(Extremes, AlphaAndColourZeroAndOne) {
     const Image want_z = expected_z(in, order);
     for (const Strategy& s : test::strategies_for(ranks())) {
       const CompositeOptions o = options(Mode::over, f, s, order);
-      const Image out = composite(o, in[static_cast<std::size_t>(rank())].view(), f, false);
+      const Image out = composite(o, own(in), f, false);
       const CompositeOptions oz = options(Mode::z, f, s, order);
-      const Image outz = composite(oz, in[static_cast<std::size_t>(rank())].view(), f, true);
+      const Image outz = composite(oz, own(in), f, true);
       if (!is_root()) continue;
       EXPECT_TRUE(test::matches_reference(out.view(), ref_over, {0, w * h}, Mode::over, f, ranks()))
           << what(o);
@@ -255,9 +259,9 @@ TEST(Extremes, HdrColourInHalfAndFloat) {
     const double tol = test::over_tolerance(P, c.f) * std::exp2(std::ceil(std::log2(M)));
     for (const Strategy& s : test::strategies_for(P)) {
       const CompositeOptions o = options(Mode::over, c.f, s, order);
-      const Image out = composite(o, in[static_cast<std::size_t>(rank())].view(), c.f, false);
+      const Image out = composite(o, own(in), c.f, false);
       const CompositeOptions oz = options(Mode::z, c.f, s, order);
-      const Image outz = composite(oz, in[static_cast<std::size_t>(rank())].view(), c.f, true);
+      const Image outz = composite(oz, own(in), c.f, true);
       if (!is_root()) continue;
       const test::Comparison cmp = test::compare_within(out.view(), ref, {0, w * h}, tol);
       EXPECT_TRUE(cmp.ok()) << what(o) << " tol " << tol << "\n" << cmp.summary();
@@ -286,8 +290,7 @@ TEST(Extremes, OutOfRangeColourSaturatesInRgba8) {
       reference_composite(test::views(in), Mode::over, {}, ColorFormat::rgba8);
   for (const Strategy& s : test::strategies_for(ranks())) {
     const CompositeOptions o = options(Mode::over, ColorFormat::rgba8, s);
-    const Image out =
-        composite(o, in[static_cast<std::size_t>(rank())].view(), ColorFormat::rgba8, false);
+    const Image out = composite(o, own(in), ColorFormat::rgba8, false);
     if (!is_root()) continue;
     const double tol = test::over_tolerance(ranks(), ColorFormat::rgba8);
     int bad = 0;
@@ -329,14 +332,11 @@ TEST(Extremes, DenormalInputsCompositeExactly) {
       reference_composite(test::views(inf), Mode::over, {}, ColorFormat::rgba32f);
   for (const Strategy& s : test::strategies_for(ranks())) {
     const CompositeOptions of = options(Mode::over, ColorFormat::rgba32f, s);
-    const Image outf =
-        composite(of, inf[static_cast<std::size_t>(rank())].view(), ColorFormat::rgba32f, false);
+    const Image outf = composite(of, own(inf), ColorFormat::rgba32f, false);
     const CompositeOptions oh = options(Mode::over, ColorFormat::rgba16f, s);
-    const Image outh =
-        composite(oh, inh[static_cast<std::size_t>(rank())].view(), ColorFormat::rgba16f, false);
+    const Image outh = composite(oh, own(inh), ColorFormat::rgba16f, false);
     const CompositeOptions o8 = options(Mode::over, ColorFormat::rgba8, s);
-    const Image out8 =
-        composite(o8, inf[static_cast<std::size_t>(rank())].view(), ColorFormat::rgba8, false);
+    const Image out8 = composite(o8, own(inf), ColorFormat::rgba8, false);
     if (!is_root()) continue;
     const test::Comparison cmp = test::compare_within(outf.view(), reff, {0, w * h}, 0.0, 0.0);
     EXPECT_TRUE(cmp.ok()) << what(of) << "\n" << cmp.summary();
@@ -375,7 +375,7 @@ TEST(Depth, InfinityAndNanDepth) {
     const Image want = expected_z(in, order);
     for (const Strategy& s : test::strategies_for(ranks())) {
       const CompositeOptions o = options(Mode::z, f, s, order);
-      const Image out = composite(o, in[static_cast<std::size_t>(rank())].view(), f, true);
+      const Image out = composite(o, own(in), f, true);
       if (!is_root()) continue;
       EXPECT_EQ(bit_differences(out, want), "") << what(o);
     }
@@ -416,8 +416,7 @@ TEST(Depth, TiesAndNearTiesResolveByVisibilityOrder) {
     for (const Strategy& s : test::strategies_for(ranks()))
       for (const char* transport : {"mpi", "shm"}) {
         const CompositeOptions o = options(Mode::z, ColorFormat::rgba32f, s, order, transport);
-        const Image out =
-            composite(o, in[static_cast<std::size_t>(rank())].view(), ColorFormat::rgba32f, true);
+        const Image out = composite(o, own(in), ColorFormat::rgba32f, true);
         if (!is_root()) continue;
         EXPECT_EQ(bit_differences(out, want), "") << what(o);
         EXPECT_TRUE(test::matches_reference(out.view(), ref, {0, w * h}, Mode::z,
@@ -489,9 +488,9 @@ TEST(Determinism, OverModeRepeatsBitExactlyAndStrategiesAgreeWithinBound) {
       for (int t = 0; t < 2; ++t) {
         const CompositeOptions o = options(Mode::over, f, s, order, t == 0 ? "mpi" : "shm");
         Compositor comp(world(), w, h, o);
-        const Image a = composite(o, in[static_cast<std::size_t>(rank())].view(), f, false, &comp);
-        const Image b = composite(o, in[static_cast<std::size_t>(rank())].view(), f, false, &comp);
-        const Image c = composite(o, in[static_cast<std::size_t>(rank())].view(), f, false);
+        const Image a = composite(o, own(in), f, false, &comp);
+        const Image b = composite(o, own(in), f, false, &comp);
+        const Image c = composite(o, own(in), f, false);
         if (!is_root()) continue;
         EXPECT_EQ(bit_differences(b, a), "") << "repeated frame: " << what(o);
         EXPECT_EQ(bit_differences(c, a), "") << "fresh compositor: " << what(o);
@@ -540,8 +539,7 @@ TEST(Extremes, TinyAndThinImages) {
         const ReferenceImage ref = reference_composite(test::views(in), m, order, f);
         for (const Strategy& s : test::strategies_for(ranks())) {
           const CompositeOptions o = options(m, f, s, order);
-          const Image out =
-              composite(o, in[static_cast<std::size_t>(rank())].view(), f, m == Mode::z);
+          const Image out = composite(o, own(in), f, m == Mode::z);
           if (!is_root()) continue;
           EXPECT_TRUE(test::matches_reference(out.view(), ref, {0, sz.w * sz.h}, m, f, ranks()))
               << sz.w << "x" << sz.h << " " << what(o);

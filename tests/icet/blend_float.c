@@ -25,16 +25,12 @@
 
 int main(int argc, char** argv) {
   const IceTFloat background[4] = {0.1f, 0.3f, 0.5f, 1.0f};
-  IceTCommunicator comm;
-  IceTContext context;
   IceTInt rank, num_proc;
-  IceTInt* order;
-  int ordered, frame;
-
-  start_test(&argc, &argv, ICET_DIAG_ALL_NODES | ICET_DIAG_WARNINGS, &comm, &context, &rank,
-             &num_proc);
-  ordered = argc > 1 && strcmp(argv[1], "ordered") == 0;
-  order = malloc(sizeof(IceTInt) * (size_t)num_proc);
+  const TestSession session =
+      start_test(&argc, &argv, ICET_DIAG_ALL_NODES | ICET_DIAG_WARNINGS, &rank, &num_proc);
+  const int ordered = argc > 1 && strcmp(argv[1], "ordered") == 0;
+  IceTInt* order = malloc(sizeof(IceTInt) * (size_t)num_proc);
+  int frame;
 
   if (ordered)
     icetEnable(ICET_ORDERED_COMPOSITE);
@@ -64,6 +60,5 @@ int main(int argc, char** argv) {
   }
 
   free(order);
-  return end_test(ordered ? "icet_blend_float ordered" : "icet_blend_float unordered", comm,
-                  context);
+  return end_test(ordered ? "icet_blend_float ordered" : "icet_blend_float unordered", session);
 }

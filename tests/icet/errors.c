@@ -197,18 +197,15 @@ static void test_no_context(void) {
 }
 
 int main(int argc, char** argv) {
-  IceTCommunicator comm;
-  IceTContext context;
-  start_test(&argc, &argv, ICET_DIAG_ERRORS | ICET_DIAG_ROOT_NODE, &comm, &context, &g_rank,
-             &g_size);
+  const TestSession session =
+      start_test(&argc, &argv, ICET_DIAG_ERRORS | ICET_DIAG_ROOT_NODE, &g_rank, &g_size);
   /* Errors only, from rank 0: the cases below raise many on purpose. */
   expect_error(ICET_NO_ERROR, "a new context");
-
   test_tiles();
   test_bad_enums();
   test_composite_order();
   test_frames();
   test_no_context();
 
-  return end_test("icet_errors", comm, context);
+  return end_test("icet_errors", session);
 }

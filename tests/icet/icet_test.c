@@ -44,20 +44,21 @@ int finish_test(const char* name) {
   return total;
 }
 
-void start_test(int* argc, char*** argv, IceTEnum diagnostics, IceTCommunicator* comm,
-                IceTContext* context, int* rank, int* size) {
+TestSession start_test(int* argc, char*** argv, IceTEnum diagnostics, int* rank, int* size) {
+  TestSession s;
   MPI_Init(argc, argv);
-  *comm = icetCreateMPICommunicator(MPI_COMM_WORLD);
-  *context = icetCreateContext(*comm);
+  s.comm = icetCreateMPICommunicator(MPI_COMM_WORLD);
+  s.context = icetCreateContext(s.comm);
   icetGetIntegerv(ICET_RANK, rank);
   icetGetIntegerv(ICET_NUM_PROCESSES, size);
   icetDiagnostics(diagnostics);
+  return s;
 }
 
-int end_test(const char* name, IceTCommunicator comm, IceTContext context) {
+int end_test(const char* name, TestSession session) {
   int total;
-  icetDestroyContext(context);
-  if (comm != ICET_COMM_NULL) icetDestroyMPICommunicator(comm);
+  icetDestroyContext(session.context);
+  if (session.comm != ICET_COMM_NULL) icetDestroyMPICommunicator(session.comm);
   total = finish_test(name);
   MPI_Finalize();
   return total ? 1 : 0;

@@ -93,13 +93,19 @@ int failures(void);
 /* Collective: every rank returns the total number of failures, and rank 0 prints a summary. */
 int finish_test(const char* name);
 
+/* What start_test opens and end_test closes: an IceT communicator of MPI_COMM_WORLD and a context
+ * on it. */
+typedef struct {
+  IceTCommunicator comm;
+  IceTContext context;
+} TestSession;
+
 /* The start of a test program: MPI, an IceT communicator of MPI_COMM_WORLD and a context on it,
  * this rank and the number of ranks (from IceT's state), and the given diagnostics. */
-void start_test(int* argc, char*** argv, IceTEnum diagnostics, IceTCommunicator* comm,
-                IceTContext* context, int* rank, int* size);
+TestSession start_test(int* argc, char*** argv, IceTEnum diagnostics, int* rank, int* size);
 /* The end: destroys the context and the communicator (unless ICET_COMM_NULL), prints the
  * summary (finish_test) and finalises MPI. Returns the program's exit status. */
-int end_test(const char* name, IceTCommunicator comm, IceTContext context);
+int end_test(const char* name, TestSession session);
 
 /* Checks icetGetError() returns `expected`; `what` names the call. */
 void expect_error(IceTEnum expected, const char* what);

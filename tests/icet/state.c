@@ -151,14 +151,11 @@ static void test_composites(void) {
 }
 
 int main(int argc, char** argv) {
-  IceTCommunicator comm;
-  IceTContext context;
-  start_test(&argc, &argv, ICET_DIAG_ERRORS | ICET_DIAG_ROOT_NODE, &comm, &context, &g_rank,
-             &g_size);
+  const TestSession session =
+      start_test(&argc, &argv, ICET_DIAG_ERRORS | ICET_DIAG_ROOT_NODE, &g_rank, &g_size);
   check_environment();
-
   test_set_and_read_back();
   test_composites();
 
-  return end_test("icet_state", comm, context);
+  return end_test("icet_state", session);
 }

@@ -528,15 +528,12 @@ static void test_state(void) {
 }
 
 int main(int argc, char** argv) {
-  IceTCommunicator comm;
-  IceTContext context;
-  start_test(&argc, &argv, ICET_DIAG_ERRORS | ICET_DIAG_ALL_NODES, &comm, &context, &g_rank,
-             &g_size);
-
+  const TestSession session =
+      start_test(&argc, &argv, ICET_DIAG_ERRORS | ICET_DIAG_ALL_NODES, &g_rank, &g_size);
   test_state();
   test_composite();
   test_distributed();
   test_draw();
 
-  return end_test("icet_tiles", comm, context);
+  return end_test("icet_tiles", session);
 }

@@ -15,15 +15,10 @@
 
 int main(int argc, char** argv) {
   const IceTFloat background[4] = {0.25f, 0.5f, 0.75f, 0.5f};
-  IceTCommunicator comm;
-  IceTContext context;
-  IceTInt rank, num_proc;
-  IceTInt* order;
-  int frame;
-
-  start_test(&argc, &argv, ICET_DIAG_ALL_NODES | ICET_DIAG_WARNINGS, &comm, &context, &rank,
-             &num_proc);
-  order = malloc(sizeof(IceTInt) * (size_t)num_proc);
+  IceTInt rank, num_proc, frame;
+  const TestSession session =
+      start_test(&argc, &argv, ICET_DIAG_ALL_NODES | ICET_DIAG_WARNINGS, &rank, &num_proc);
+  IceTInt* order = malloc(sizeof(IceTInt) * (size_t)num_proc);
 
   for (frame = 0; frame < SWEEP_FRAMES; ++frame) {
     const int display = (num_proc - 1 + frame) % num_proc;
@@ -49,5 +44,5 @@ int main(int argc, char** argv) {
   }
 
   free(order);
-  return end_test("icet_zbuffer_float", comm, context);
+  return end_test("icet_zbuffer_float", session);
 }

@@ -18,13 +18,10 @@
 
 int main(int argc, char** argv) {
   const IceTFloat background[4] = {0.2f, 0.4f, 0.6f, 1.0f};
-  IceTCommunicator comm;
-  IceTContext context;
   IceTInt rank, num_proc;
   int frame;
-
-  start_test(&argc, &argv, ICET_DIAG_ALL_NODES | ICET_DIAG_WARNINGS, &comm, &context, &rank,
-             &num_proc);
+  const TestSession session =
+      start_test(&argc, &argv, ICET_DIAG_ALL_NODES | ICET_DIAG_WARNINGS, &rank, &num_proc);
 
   icetDisable(ICET_ORDERED_COMPOSITE);
 
@@ -44,5 +41,5 @@ int main(int argc, char** argv) {
       fail_check("%s: ICET_COMPOSITE_ONE_BUFFER is on, yet the image has depth", what);
   }
 
-  return end_test("icet_zbuffer_ubyte", comm, context);
+  return end_test("icet_zbuffer_ubyte", session);
 }
