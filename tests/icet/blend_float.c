@@ -26,7 +26,7 @@
 int main(int argc, char** argv) {
   const IceTFloat background[4] = {0.1f, 0.3f, 0.5f, 1.0f};
   IceTInt rank, num_proc;
-  const TestSession session =
+  const TestHandles handles =
       start_test(&argc, &argv, ICET_DIAG_ALL_NODES | ICET_DIAG_WARNINGS, &rank, &num_proc);
   const int ordered = argc > 1 && strcmp(argv[1], "ordered") == 0;
   IceTInt* order = malloc(sizeof(IceTInt) * (size_t)num_proc);
@@ -60,5 +60,5 @@ int main(int argc, char** argv) {
   }
 
   free(order);
-  return end_test(ordered ? "icet_blend_float ordered" : "icet_blend_float unordered", session);
+  return end_test(ordered ? "icet_blend_float ordered" : "icet_blend_float unordered", handles);
 }

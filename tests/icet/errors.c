@@ -197,7 +197,7 @@ static void test_no_context(void) {
 }
 
 int main(int argc, char** argv) {
-  const TestSession session =
+  const TestHandles handles =
       start_test(&argc, &argv, ICET_DIAG_ERRORS | ICET_DIAG_ROOT_NODE, &g_rank, &g_size);
   /* Errors only, from rank 0: the cases below raise many on purpose. */
   expect_error(ICET_NO_ERROR, "a new context");
@@ -207,5 +207,5 @@ int main(int argc, char** argv) {
   test_frames();
   test_no_context();
 
-  return end_test("icet_errors", session);
+  return end_test("icet_errors", handles);
 }

@@ -44,8 +44,8 @@ int finish_test(const char* name) {
   return total;
 }
 
-TestSession start_test(int* argc, char*** argv, IceTEnum diagnostics, int* rank, int* size) {
-  TestSession s;
+TestHandles start_test(int* argc, char*** argv, IceTEnum diagnostics, int* rank, int* size) {
+  TestHandles s;
   MPI_Init(argc, argv);
   s.comm = icetCreateMPICommunicator(MPI_COMM_WORLD);
   s.context = icetCreateContext(s.comm);
@@ -55,10 +55,10 @@ TestSession start_test(int* argc, char*** argv, IceTEnum diagnostics, int* rank,
   return s;
 }
 
-int end_test(const char* name, TestSession session) {
+int end_test(const char* name, TestHandles handles) {
   int total;
-  icetDestroyContext(session.context);
-  if (session.comm != ICET_COMM_NULL) icetDestroyMPICommunicator(session.comm);
+  icetDestroyContext(handles.context);
+  if (handles.comm != ICET_COMM_NULL) icetDestroyMPICommunicator(handles.comm);
   total = finish_test(name);
   MPI_Finalize();
   return total ? 1 : 0;

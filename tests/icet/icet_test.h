@@ -98,14 +98,14 @@ int finish_test(const char* name);
 typedef struct {
   IceTCommunicator comm;
   IceTContext context;
-} TestSession;
+} TestHandles;
 
 /* The start of a test program: MPI, an IceT communicator of MPI_COMM_WORLD and a context on it,
  * this rank and the number of ranks (from IceT's state), and the given diagnostics. */
-TestSession start_test(int* argc, char*** argv, IceTEnum diagnostics, int* rank, int* size);
+TestHandles start_test(int* argc, char*** argv, IceTEnum diagnostics, int* rank, int* size);
 /* The end: destroys the context and the communicator (unless ICET_COMM_NULL), prints the
  * summary (finish_test) and finalises MPI. Returns the program's exit status. */
-int end_test(const char* name, TestSession session);
+int end_test(const char* name, TestHandles handles);
 
 /* Checks icetGetError() returns `expected`; `what` names the call. */
 void expect_error(IceTEnum expected, const char* what);

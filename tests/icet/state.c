@@ -151,11 +151,11 @@ static void test_composites(void) {
 }
 
 int main(int argc, char** argv) {
-  const TestSession session =
+  const TestHandles handles =
       start_test(&argc, &argv, ICET_DIAG_ERRORS | ICET_DIAG_ROOT_NODE, &g_rank, &g_size);
   check_environment();
   test_set_and_read_back();
   test_composites();
 
-  return end_test("icet_state", session);
+  return end_test("icet_state", handles);
 }

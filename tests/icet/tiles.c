@@ -528,12 +528,12 @@ static void test_state(void) {
 }
 
 int main(int argc, char** argv) {
-  const TestSession session =
+  const TestHandles handles =
       start_test(&argc, &argv, ICET_DIAG_ERRORS | ICET_DIAG_ALL_NODES, &g_rank, &g_size);
   test_state();
   test_composite();
   test_distributed();
   test_draw();
 
-  return end_test("icet_tiles", session);
+  return end_test("icet_tiles", handles);
 }

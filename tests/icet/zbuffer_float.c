@@ -16,7 +16,7 @@
 int main(int argc, char** argv) {
   const IceTFloat background[4] = {0.25f, 0.5f, 0.75f, 0.5f};
   IceTInt rank, num_proc, frame;
-  const TestSession session =
+  const TestHandles handles =
       start_test(&argc, &argv, ICET_DIAG_ALL_NODES | ICET_DIAG_WARNINGS, &rank, &num_proc);
   IceTInt* order = malloc(sizeof(IceTInt) * (size_t)num_proc);
 
@@ -44,5 +44,5 @@ int main(int argc, char** argv) {
   }
 
   free(order);
-  return end_test("icet_zbuffer_float", session);
+  return end_test("icet_zbuffer_float", handles);
 }

@@ -20,7 +20,7 @@ int main(int argc, char** argv) {
   const IceTFloat background[4] = {0.2f, 0.4f, 0.6f, 1.0f};
   IceTInt rank, num_proc;
   int frame;
-  const TestSession session =
+  const TestHandles handles =
       start_test(&argc, &argv, ICET_DIAG_ALL_NODES | ICET_DIAG_WARNINGS, &rank, &num_proc);
 
   icetDisable(ICET_ORDERED_COMPOSITE);
@@ -41,5 +41,5 @@ int main(int argc, char** argv) {
       fail_check("%s: ICET_COMPOSITE_ONE_BUFFER is on, yet the image has depth", what);
   }
 
-  return end_test("icet_zbuffer_ubyte", session);
+  return end_test("icet_zbuffer_ubyte", handles);
 }
