@@ -23,9 +23,12 @@ struct CompositeOptions;
 
 // The exposed memory of every rank, one layout for all of them: colour plane, depth plane, runs
 // plane (sparse encoding) and piece-header slots, each starting on `align` bytes. A mapped peer's
-// memory is read through the same layout at the peer's base address.
+// memory is read through the same layout at the peer's base address. The root of a lent result
+// (CompositeOptions::lend_result) exposes `with_result` bytes: after them, the result's colour at
+// `result_color` and its depth (z and depth mode) at `result_depth`, in the working format.
 struct ExposedLayout {
   std::size_t color = 0, depth = 0, runs = 0, headers = 0, bytes = 0;
+  std::size_t result_color = 0, result_depth = 0, with_result = 0;
   bool has_color = false, has_depth = false;
 
   static ExposedLayout of(const ImageDesc& work, bool has_color, bool sparse,

@@ -312,17 +312,13 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
     layout_ = std::make_unique<ExposedLayout>(
         ExposedLayout::of(wd, wire_.has_color, opts_.encoding == Encoding::sparse, slots, 64));
     // The lent result follows the layout in the root's memory only (every rank knows where).
-    const ImageDesc rd{width, height, opts_.precision, opts_.mode != Mode::over};
-    const std::size_t color_room = (rd.color_bytes() + 63) / 64 * 64;
-    result_offset_ = (layout_->bytes + 63) / 64 * 64;
+    const ExposedLayout& l = *layout_;
     const bool lends = opts_.lend_result && rank_ == opts_.root;
-    mem =
-        transport_->expose(lends ? result_offset_ + color_room + rd.depth_bytes() : layout_->bytes);
+    mem = transport_->expose(lends ? l.with_result : l.bytes);
     if (lends) {
-      std::byte* r = mem + result_offset_;
       // Written once here, so its pages are the root's (first touch) before any frame.
-      std::memset(r, 0, color_room + rd.depth_bytes());
-      result_ = ImageView(rd, r, rd.depth ? reinterpret_cast<float*>(r + color_room) : nullptr);
+      std::memset(mem + l.result_color, 0, l.with_result - l.result_color);
+      result_ = result_at(mem, true, wd.depth);
     }
     backend_ = make_host_backend(opts_, wire_, codec_, width, height, rows_, row_of_, threads_);
     backend_->attach(mem, *layout_);
@@ -726,8 +722,10 @@ void Compositor::gather(const ImageView& output) {
     if (x.empty()) return;
     if (lent && maps(opts_.root)) {
       // Decoded as the root would decode it, into the root's memory; published when written.
-      const std::int64_t n =
-          backend_->decode_own(g, x, root_result(root_info[3] == 1, with_depth), with_depth);
+      const std::int64_t n = backend_->decode_own(
+          g, x,
+          result_at(transport_->peer_memory_for_write(opts_.root), root_info[3] == 1, with_depth),
+          with_depth);
       transport_->count_bytes(static_cast<std::uint64_t>(n) * g.pixel_bytes());
       pixels_sent_ += static_cast<std::uint64_t>(n);
       publish(stage_gather());
@@ -819,13 +817,10 @@ bool Compositor::lent_output(const ImageView& output) const {
   return output.depth() != nullptr && output.depth() == result_.depth();
 }
 
-ImageView Compositor::root_result(bool with_colour, bool with_depth) const {
-  const ImageDesc d{width_, height_, opts_.precision, opts_.mode != Mode::over};
-  std::byte* r = transport_->peer_memory_for_write(opts_.root) + result_offset_;
-  const std::size_t color_room = (d.color_bytes() + 63) / 64 * 64;
+ImageView Compositor::result_at(std::byte* base, bool with_colour, bool with_depth) const {
   return ImageView(ImageDesc{width_, height_, opts_.precision, with_depth},
-                   with_colour ? r : nullptr,
-                   with_depth ? reinterpret_cast<float*>(r + color_room) : nullptr);
+                   with_colour ? base + layout_->result_color : nullptr,
+                   with_depth ? reinterpret_cast<float*>(base + layout_->result_depth) : nullptr);
 }
 
 void Compositor::write_owned(const ImageView& output) {

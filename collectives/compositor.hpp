@@ -198,8 +198,9 @@ class Compositor {
   void gather(const ImageView& output);
   // Whether `output` (on the root) is result_buffer(), whole or in part.
   bool lent_output(const ImageView& output) const;
-  // The root's result_buffer() as this rank maps it (a mapped peer writes its part there).
-  ImageView root_result(bool with_colour, bool with_depth) const;
+  // The lent result in the exposed memory at `base` (the root's own, or the root's as a mapped
+  // peer maps it, to write its part there), with or without each plane.
+  ImageView result_at(std::byte* base, bool with_colour, bool with_depth) const;
   void write_owned(const ImageView& output);
   WireFormat result_wire(bool with_depth) const;
 
@@ -261,8 +262,7 @@ class Compositor {
   ImageView work_;
   Planes planes_;
   RunWord* runs_ = nullptr;
-  ImageView result_;               // the lent result (root, lend_result)
-  std::size_t result_offset_ = 0;  // where it starts in the root's exposed memory
+  ImageView result_;  // the lent result (root, lend_result)
   PieceHeader* headers_ = nullptr;
   int kmax_ = 1;            // largest group
   bool mapped_ = false;     // some peer reads our memory in place

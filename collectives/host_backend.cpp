@@ -293,6 +293,9 @@ ExposedLayout ExposedLayout::of(const ImageDesc& work, bool has_color, bool spar
   l.headers = align_to(
       l.runs + (sparse ? static_cast<std::size_t>(work.pixels()) * sizeof(RunWord) : 0), align);
   l.bytes = l.headers + header_slots * sizeof(PieceHeader);
+  l.result_color = align_to(l.bytes, align);
+  l.result_depth = align_to(l.result_color + work.color_bytes(), align);
+  l.with_result = l.result_depth + work.depth_bytes();
   return l;
 }
 
