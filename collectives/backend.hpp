@@ -10,6 +10,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -21,21 +22,25 @@ namespace numacomp {
 
 struct CompositeOptions;
 
-// The exposed memory of every rank, one layout for all of them: colour plane, depth plane, runs
-// plane (sparse encoding) and piece-header slots, each starting on `align` bytes. A mapped peer's
+// The exposed memory of every rank, one layout for all of them: colour plane, depth plane, wire
+// planes (a wire format that is not the identity: collectives/sparse.hpp), runs plane (sparse
+// encoding) and piece-header slots, each starting on `align` bytes. A mapped peer's
 // memory is read through the same layout at the peer's base address. The root of a lent result
 // (CompositeOptions::lend_result) exposes `with_result` bytes: after them, the result's colour at
 // `result_color` and its depth (z and depth mode) at `result_depth`, in the working format.
 struct ExposedLayout {
-  std::size_t color = 0, depth = 0, runs = 0, headers = 0, bytes = 0;
+  std::size_t color = 0, depth = 0, wire_color = 0, wire_depth = 0, runs = 0, headers = 0,
+              bytes = 0;
   std::size_t result_color = 0, result_depth = 0, with_result = 0;
-  bool has_color = false, has_depth = false;
+  bool has_color = false, has_depth = false, has_wire_color = false, has_wire_depth = false;
 
-  static ExposedLayout of(const ImageDesc& work, bool has_color, bool sparse,
+  static ExposedLayout of(const ImageDesc& work, const WireFormat& wire, bool sparse,
                           std::size_t header_slots, std::size_t align);
   Planes planes(std::byte* base) const {
     return Planes{has_color ? base + color : nullptr,
-                  has_depth ? reinterpret_cast<float*>(base + depth) : nullptr};
+                  has_depth ? reinterpret_cast<float*>(base + depth) : nullptr,
+                  has_wire_color ? base + wire_color : nullptr,
+                  has_wire_depth ? base + wire_depth : nullptr};
   }
   // A peer's memory is only read through these; Planes is shared with the writing kernels.
   Planes planes(const std::byte* base) const { return planes(const_cast<std::byte*>(base)); }
@@ -76,7 +81,11 @@ class PixelBackend {
   // Returns the active pixels loaded. `first_blend` is the working range of this rank's first
   // blend: the frame reads its pixels there only through that blend, so a backend may leave them
   // in the input (which stays alive and unchanged until the frame ends) and read them from there.
-  virtual std::int64_t load(const ConstImageView& input, const Rect& valid, Range first_blend) = 0;
+  // `keep` (given with a wire format that is not the identity, when the stage after the load
+  // encodes every loaded pixel outside working range *keep in that format): those pixels may be
+  // written packed (collectives/sparse.hpp), and encode() then finds them so.
+  virtual std::int64_t load(const ConstImageView& input, const Rect& valid, Range first_blend,
+                            std::optional<Range> keep) = 0;
   // Encodes range x of the working planes in place for one reader (encode_piece); returns the
   // header. The piece then lies at piece_at(w, h, planes, x, runs + x.begin, in_place).
   virtual PieceHeader encode(const WireFormat& w, Range x, Encoding e, bool in_place) = 0;
@@ -93,8 +102,9 @@ class PixelBackend {
   // One round's blending into the working planes' range `mine`, sources in the plan's order:
   // each front source goes in front of the accumulator, each back source behind it. A backend may
   // blend each source as it is added or all of them in one pass at blend_end; the result is the
-  // same bit for bit. Returns the pixels blended.
-  virtual void blend_begin(Range mine) = 0;
+  // same bit for bit. Returns the pixels blended. `sources`: how many blend_add calls follow;
+  // `keep` as load's, for the stage after this blend.
+  virtual void blend_begin(Range mine, int sources, std::optional<Range> keep) = 0;
   virtual void blend_add(const WireFormat& w, const PieceView& v, bool front) = 0;
   virtual std::int64_t blend_end() = 0;
 

@@ -254,7 +254,7 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
       backend_ = make_device_backend(opts_, wire_, width, height);
       layout_ = std::make_unique<ExposedLayout>(
           ExposedLayout::of(ImageDesc{width, height, opts_.precision, opts_.mode != Mode::over},
-                            wire_.has_color, false, 0, 256));
+                            wire_, false, 0, 256));
       mem = transport_->expose(std::max<std::size_t>(layout_->bytes, 256));
       backend_->attach(mem, *layout_);
       agree(comm_, [&] {
@@ -307,10 +307,10 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
 
   const ImageDesc wd{width, height, opts_.precision, opts_.mode != Mode::over};
   if (!gpu) {
-    // The exposed memory: colour plane, depth plane, runs plane, header slots.
+    // The exposed memory: colour plane, depth plane, wire planes, runs plane, header slots.
     const std::size_t slots = static_cast<std::size_t>(2 + plan_.rounds() * kmax_);
     layout_ = std::make_unique<ExposedLayout>(
-        ExposedLayout::of(wd, wire_.has_color, opts_.encoding == Encoding::sparse, slots, 64));
+        ExposedLayout::of(wd, wire_, opts_.encoding == Encoding::sparse, slots, 64));
     // The lent result follows the layout in the root's memory only (every rank knows where).
     const ExposedLayout& l = *layout_;
     const bool lends = opts_.lend_result && rank_ == opts_.root;
@@ -385,6 +385,19 @@ Range Compositor::first_blend() const {
   if (me.fold == RankPlan::Fold::receive) return {0, plan_.pixels};
   if (me.fold == RankPlan::Fold::send || me.rounds.empty()) return {};
   const Round& rd = me.rounds.front();
+  return rd.pieces[static_cast<std::size_t>(rd.position)];
+}
+
+// What a write stage just before round r (-1: the fold) leaves unpacked: the range this rank keeps
+// in that round (nothing for the fold, whose sender sends everything); every other pixel it writes
+// is sent in that round, so with a narrower wire it is written in the wire format at once. None
+// without such a wire, or after the last round (the gather's wire is known only then).
+std::optional<Range> Compositor::packed_before(int r) const {
+  const RankPlan& me = plan_.rank[static_cast<std::size_t>(rank_)];
+  if (wire_.identity() || plan_.pixels == 0) return std::nullopt;
+  if (r < 0) return me.fold == RankPlan::Fold::send ? std::optional<Range>(Range{}) : std::nullopt;
+  if (r >= static_cast<int>(me.rounds.size())) return std::nullopt;
+  const Round& rd = me.rounds[static_cast<std::size_t>(r)];
   return rd.pieces[static_cast<std::size_t>(rd.position)];
 }
 
@@ -569,7 +582,7 @@ void Compositor::run_fold() {
     transport_->wait_all();
     return;
   }
-  backend_->blend_begin(all);
+  backend_->blend_begin(all, 1, packed_before(0));
   if (mapped) {
     backend_->blend_add(wire_, peer_piece(me.fold_peer, 0, all, wire_, stage_fold()), false);
   } else {
@@ -667,7 +680,7 @@ void Compositor::run_round(int r) {
     backend_->blend_add(wire_, v, m < rd.position);
   };
   if (!mine.empty()) {
-    backend_->blend_begin(mine);
+    backend_->blend_begin(mine, k - 1, packed_before(r + 1));
     for (int m = rd.position - 1; m >= 0; --m) take(m);
     for (int m = rd.position + 1; m < k; ++m) take(m);
     blended_ += static_cast<std::uint64_t>(backend_->blend_end());
@@ -854,7 +867,11 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
         opts_.sanitize != Sanitize::off && wire_.has_color
             ? sanitized_input(input, wire_.color, opts_.sanitize, valid, sanitized_)
             : input;
-    active = backend_->load(in, valid, first_blend());
+    const RankPlan& me = plan_.rank[static_cast<std::size_t>(rank_)];
+    active = backend_->load(in, valid, first_blend(),
+                            me.fold == RankPlan::Fold::send   ? packed_before(-1)
+                            : me.fold == RankPlan::Fold::none ? packed_before(0)
+                                                              : std::nullopt);
   });
   double t1 = t0;
   std::string err;

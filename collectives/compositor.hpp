@@ -193,6 +193,7 @@ class Compositor {
   void validate_frame(const ConstImageView& input, const ImageView& output,
                       const Rect& valid) const;
   Range first_blend() const;
+  std::optional<Range> packed_before(int r) const;
   void run_fold();
   void run_round(int r);
   void gather(const ImageView& output);

@@ -4,6 +4,8 @@
 // planes and received into plain buffers or, for the gather, into the working planes.
 #include <algorithm>
 #include <exception>
+#include <optional>
+#include <stdexcept>
 
 #include "collectives/backend.hpp"
 #include "collectives/compositor.hpp"
@@ -65,11 +67,12 @@ class HostBackend final : public PixelBackend {
     (void)input, (void)output, (void)wants_output;
 #endif
   }
-  std::int64_t load(const ConstImageView& input, const Rect& valid, Range first_blend) override;
+  std::int64_t load(const ConstImageView& input, const Rect& valid, Range first_blend,
+                    std::optional<Range> keep) override;
 
   PieceHeader encode(const WireFormat& w, Range x, Encoding e, bool in_place) override {
     settle(x);
-    return encode_piece(w, planes_, valid_, x, runs_ + x.begin, e, in_place);
+    return encode_piece(w, planes_, valid_, x, runs_ + x.begin, e, in_place, packed(w, x));
   }
   PieceView outgoing(const WireFormat& w, const PieceHeader& h, Range x) override {
     settle(x);
@@ -82,9 +85,12 @@ class HostBackend final : public PixelBackend {
     return v;
   }
 
-  void blend_begin(Range mine) override {
+  void blend_begin(Range mine, int sources, std::optional<Range> keep) override {
     mine_ = mine;
     blended_ = 0;
+    sources_ = sources;
+    added_ = 0;
+    packing(mine, keep);
   }
   void blend_add(const WireFormat& w, const PieceView& v, bool front) override {
     // The first piece blended onto borrowed pixels reads them from the input (and settles those
@@ -94,9 +100,11 @@ class HostBackend final : public PixelBackend {
       settle({lent_.begin, std::min(lent_.end, mine_.begin)});
       settle({std::max(lent_.begin, mine_.end), lent_.end});
     }
+    // The last piece blended writes what the next stage sends packed.
+    const std::optional<Range> keep = ++added_ == sources_ ? keep_ : std::nullopt;
     std::int64_t blended = 0;
     for_parts(w, v, mine_, [&](const PieceView& part, Range x) {
-      const std::int64_t n = blend_piece(w, part, planes_, valid_, x, front, from);
+      const std::int64_t n = blend_piece(w, part, planes_, valid_, x, front, from, keep);
 #pragma omp atomic
       blended += n;
     });
@@ -143,6 +151,22 @@ class HostBackend final : public PixelBackend {
     settle(lent_);
     valid_.end_lending();
   }
+  // The write stage now starting (the load, or a blend) covers `written`; with `keep`, it packs
+  // the pixels outside it.
+  void packing(Range written, std::optional<Range> keep) {
+    written_ = written;
+    keep_ = wire_.identity() ? std::nullopt : keep;
+  }
+  // Whether piece x, encoded in format w, was written packed by the last write stage. Pieces lie
+  // wholly inside or outside the kept range (a round's pieces tile the range held before it).
+  bool packed(const WireFormat& w, Range x) const {
+    if (!keep_ || !(w == wire_) || x.empty() || x.begin < written_.begin || x.end > written_.end)
+      return false;
+    const bool inside = std::max(x.begin, keep_->begin) < std::min(x.end, keep_->end);
+    if (inside && (x.begin < keep_->begin || x.end > keep_->end))
+      throw std::logic_error("a piece straddles the range kept by the stage before it");
+    return !inside;
+  }
   template <class F>
   void for_ranges(Range r, F&& f);
   template <class F>
@@ -165,9 +189,14 @@ class HostBackend final : public PixelBackend {
   std::vector<std::vector<std::byte>> inbox_;
   Range mine_;
   std::int64_t blended_ = 0;
+  int sources_ = 0, added_ = 0;
+  Range written_;              // what the last write stage (load or blend) covered
+  std::optional<Range> keep_;  // what it did not pack (none: it packed nothing)
 };
 
-std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, Range first_blend) {
+std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, Range first_blend,
+                               std::optional<Range> keep) {
+  packing(Range{0, width_ * height_}, keep);
   // A full-size input, possibly with rows at a pitch wider than the image, or the valid region's
   // pixels alone.
   const bool full = input.desc().width >= width_ && input.desc().height == height_;
@@ -198,8 +227,9 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, R
     const std::int64_t len = std::min(kSegment, valid.w - x0);
     const std::int64_t row = row_of_.empty() ? y : row_of_[static_cast<std::size_t>(y)];
     const std::int64_t src = (full ? y * pitch + valid.x : (y - valid.y) * valid.w) + x0;
-    const LoadStats st = load_active(wire_, codec_, opaque_, input, src, planes_,
-                                     row * width_ + valid.x + x0, len, valid_, check, far_, lent_);
+    const LoadStats st =
+        load_active(wire_, codec_, opaque_, input, src, planes_, row * width_ + valid.x + x0, len,
+                    valid_, check, far_, lent_, keep_);
     nonfinite = nonfinite || st.nonfinite;
     return st.active;
   };
@@ -282,16 +312,23 @@ static std::size_t align_to(std::size_t n, std::size_t a) {
   return (n + a - 1) / a * a;
 }
 
-ExposedLayout ExposedLayout::of(const ImageDesc& work, bool has_color, bool sparse,
+ExposedLayout ExposedLayout::of(const ImageDesc& work, const WireFormat& wire, bool sparse,
                                 std::size_t header_slots, std::size_t align) {
   ExposedLayout l;
-  l.has_color = has_color;
+  const auto pixels = static_cast<std::size_t>(work.pixels());
+  l.has_color = wire.has_color;
   l.has_depth = work.depth;
+  l.has_wire_color = !wire.identity() && wire.has_color;
+  l.has_wire_depth = !wire.identity() && wire.has_depth;
   l.color = 0;
-  l.depth = align_to(has_color ? work.color_bytes() : 0, align);
-  l.runs = align_to(l.depth + work.depth_bytes(), align);
-  l.headers = align_to(
-      l.runs + (sparse ? static_cast<std::size_t>(work.pixels()) * sizeof(RunWord) : 0), align);
+  l.depth = align_to(wire.has_color ? work.color_bytes() : 0, align);
+  l.wire_color = align_to(l.depth + work.depth_bytes(), align);
+  // A wire colour slot holds every channel of the wire format: the gather's wire restores alpha
+  // that an opaque scene's rounds leave out (Compositor::result_wire).
+  l.wire_depth =
+      align_to(l.wire_color + (l.has_wire_color ? pixels * bytes_per_pixel(wire.color) : 0), align);
+  l.runs = align_to(l.wire_depth + (l.has_wire_depth ? pixels * wire.depth_bytes() : 0), align);
+  l.headers = align_to(l.runs + (sparse ? pixels * sizeof(RunWord) : 0), align);
   l.bytes = l.headers + header_slots * sizeof(PieceHeader);
   l.result_color = align_to(l.bytes, align);
   l.result_depth = align_to(l.result_color + work.color_bytes(), align);

@@ -5,6 +5,7 @@
 #include <bit>
 #include <cmath>
 #include <cstring>
+#include <stdexcept>
 #include <type_traits>
 
 #include "runtime/error.hpp"
@@ -194,13 +195,7 @@ void clear_pixels(const WireFormat& w, const Planes& p, std::int64_t b, std::int
 }
 
 void ValidMask::make_valid(const WireFormat& w, const Planes& p, Range r) {
-  for (std::int64_t i = r.begin; i < r.end;) {
-    const std::int64_t b = find(i, r.end, false);
-    if (b == r.end) break;
-    const std::int64_t e = find(b, r.end, true);
-    clear_pixels(w, p, b, e);
-    i = e;
-  }
+  for_stale(r, [&](std::int64_t b, std::int64_t e) { clear_pixels(w, p, b, e); });
   set(r.begin, r.end);
 }
 
@@ -410,14 +405,15 @@ float get_depth(const WireFormat& w, const std::byte* src) {
   return v == top ? kEmptyDepth : static_cast<float>(v);
 }
 
-// Working pixels [s, s + n) -> wire slots starting at cdst / ddst. The destination may overlap the
-// source as long as it does not start after it (the in-place compaction): each chunk is read into
-// a stack buffer before its bytes are written, and a wire pixel is never wider than a working one.
+// Working pixels [s, s + n) -> wire slots starting at cdst / ddst (a null one is left out). The
+// destination may overlap the source as long as it does not start after it (the in-place
+// compaction): each chunk is read into a stack buffer before its bytes are written, and a wire
+// pixel is never wider than a working one.
 void pack(const WireFormat& w, const Planes& p, std::int64_t s, std::byte* cdst, std::byte* ddst,
           std::int64_t n) {
   if (n <= 0) return;
   const std::size_t bpp = bytes_per_pixel(w.work);
-  if (w.has_color) {
+  if (w.has_color && cdst) {
     const std::byte* src = p.color + static_cast<std::size_t>(s) * bpp;
     if (w.color == w.work && w.alpha) {
       std::memmove(cdst, src, static_cast<std::size_t>(n) * bpp);
@@ -441,7 +437,7 @@ void pack(const WireFormat& w, const Planes& p, std::int64_t s, std::byte* cdst,
       }
     }
   }
-  if (w.has_depth) {
+  if (w.has_depth && ddst) {
     if (w.depth == DepthWire::f32) {
       std::memmove(ddst, p.depth + s, static_cast<std::size_t>(n) * 4);
     } else {
@@ -451,6 +447,18 @@ void pack(const WireFormat& w, const Planes& p, std::int64_t s, std::byte* cdst,
         put_depth(w, ddst + static_cast<std::size_t>(i) * db, code);
       }
     }
+  }
+}
+
+// n empty pixels (colour 0, depth +infinity) in the wire format, at wire slots cdst / ddst
+// (either may be null).
+void pack_empty(const WireFormat& w, std::byte* cdst, std::byte* ddst, std::int64_t n) {
+  if (n <= 0) return;
+  if (w.has_color && cdst) std::memset(cdst, 0, static_cast<std::size_t>(n) * w.color_bytes());
+  if (w.has_depth && ddst) {
+    const std::size_t db = w.depth_bytes();
+    for (std::int64_t i = 0; i < n; ++i)
+      put_depth(w, ddst + static_cast<std::size_t>(i) * db, kEmptyDepth);
   }
 }
 
@@ -515,10 +523,10 @@ void blend_span(const WireFormat& w, const std::byte* c, const float* z, const s
 
 // Blends wire pixels k..k+n of `in` with the accumulator at working index at: read from `from`
 // at index from_at (the accumulator itself at `at`, or the caller's input where pixels are
-// borrowed), written into `acc`.
+// borrowed), written into `acc`, or with `to_wire` (not the identity) into acc's wire planes.
 void blend_wire(const WireFormat& w, const PieceView& in, std::int64_t k, const Planes& from,
                 std::int64_t from_at, const Planes& acc, std::int64_t at, std::int64_t n,
-                bool incoming_front) {
+                bool incoming_front, bool to_wire) {
   const std::size_t bpp = bytes_per_pixel(w.work);
   auto fc = [&](std::int64_t i) {
     return from.color ? from.color + static_cast<std::size_t>(from_at + i) * bpp : nullptr;
@@ -537,16 +545,36 @@ void blend_wire(const WireFormat& w, const PieceView& in, std::int64_t k, const 
   }
   alignas(16) std::byte ctmp[kChunk * sizeof(Rgba32f)];
   float ztmp[kChunk];
+  alignas(16) std::byte otmp[kChunk * sizeof(Rgba32f)];
+  float oztmp[kChunk];
+  const std::size_t cb = w.color_bytes(), db = w.depth_bytes();
   for (std::int64_t j = 0; j < n; j += kChunk) {
     const std::int64_t m = std::min(kChunk, n - j);
     unpack(w, in, k + j, m, w.work, w.has_color ? ctmp : nullptr, w.has_depth ? ztmp : nullptr);
-    blend_span(w, ctmp, ztmp, fc(j), fz(j), ac(j), az(j), m, incoming_front);
+    if (!to_wire) {
+      blend_span(w, ctmp, ztmp, fc(j), fz(j), ac(j), az(j), m, incoming_front);
+      continue;
+    }
+    blend_span(w, ctmp, ztmp, fc(j), fz(j), acc.color ? otmp : nullptr, acc.depth ? oztmp : nullptr,
+               m, incoming_front);
+    const auto o = static_cast<std::size_t>(at + j);
+    pack(w, Planes{otmp, oztmp}, 0, w.has_color ? acc.wire_color + o * cb : nullptr,
+         w.has_depth ? acc.wire_depth + o * db : nullptr, m);
   }
 }
 
-// Writes wire pixels k..k+n of `in` into the accumulator at working index at, as they are.
+// Writes wire pixels k..k+n of `in` into the accumulator at working index at, as they are, or
+// with `to_wire` (not the identity) into acc's wire planes.
 void place_wire(const WireFormat& w, const PieceView& in, std::int64_t k, const Planes& acc,
-                std::int64_t at, std::int64_t n) {
+                std::int64_t at, std::int64_t n, bool to_wire) {
+  if (to_wire) {
+    const std::size_t cb = w.color_bytes(), db = w.depth_bytes();
+    const auto o = static_cast<std::size_t>(at), i = static_cast<std::size_t>(k);
+    const auto len = static_cast<std::size_t>(n);
+    if (w.has_color) std::memcpy(acc.wire_color + o * cb, in.color + i * cb, len * cb);
+    if (w.has_depth) std::memcpy(acc.wire_depth + o * db, in.depth + i * db, len * db);
+    return;
+  }
   const std::size_t bpp = bytes_per_pixel(w.work);
   std::byte* ac =
       w.has_color && acc.color ? acc.color + static_cast<std::size_t>(at) * bpp : nullptr;
@@ -653,7 +681,8 @@ void for_runs(const std::uint64_t* bits, std::int64_t m, F&& f) {
 // load_active (valid given: background stretches skipped).
 LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
                     const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
-                    std::int64_t n, ValidMask* valid, bool check_finite, float far, Range lend) {
+                    std::int64_t n, ValidMask* valid, bool check_finite, float far, Range lend,
+                    std::optional<Range> keep) {
   const std::size_t bpp = bytes_per_pixel(w.work);
   const ColorFormat sf = src.desc().color;
   const std::size_t sbpp = bytes_per_pixel(sf);
@@ -664,19 +693,35 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
                           src.color() + static_cast<std::size_t>(s) * sbpp ==
                               p.color + static_cast<std::size_t>(d) * bpp;
   const bool same_depth = src.depth() && p.depth && src.depth() + s == p.depth + d;
+  // Pixels outside `keep` go to the wire planes. A chunk of them is converted straight into the
+  // wire colour format there and looked at in it (one conversion; activity, -0 and, for a float
+  // wire, non-finite values are the same there as widened), or, when the wire leaves alpha out,
+  // loaded into stack buffers as into the working planes and packed from there.
+  const bool packing = valid && keep && !w.identity();
+  alignas(16) std::byte packed_color[kChunk * sizeof(Rgba32f)];
+  float packed_depth[kChunk];
+  // The chunk being loaded: where its colour and depth go, in which colour format, and whether
+  // they are already there.
+  std::byte* cdst = nullptr;
+  float* zdst = nullptr;
+  ColorFormat cf = w.work;
+  std::size_t cbpp = bpp;
+  bool same_c = same_color, same_z = same_depth, packed_chunk = false;
   const bool check = check_finite && w.has_color && sf != ColorFormat::rgba8;
   // Over mode with the input in the working format: each chunk is scanned before it is loaded
   // (for colour, and for non-finite values, so no second check is needed).
   const bool over_scan = w.mode == Mode::over && valid && sf == w.work && w.color == w.work;
   // Chunks of `lend` may stay in the input when loading them is a copy: colour in the working
   // format, not narrowed, depth not quantised, and the input is not the working image itself.
+  // (Rounding a chunk through a narrower wire format twice, to look at it here and where it is
+  // read, measured slower than writing it once.)
   const bool may_lend =
       valid && valid->lends() && !lend.empty() && !same_color && !same_depth &&
       (w.mode == Mode::over ? over_scan
                             : src.depth() && !codec.quantised() &&
                                   (!w.has_color || (sf == w.work && w.color == w.work)));
   auto lendable = [&](std::int64_t k, std::int64_t m) {
-    return may_lend && lend.begin <= d + k && d + k + m <= lend.end;
+    return may_lend && !packed_chunk && lend.begin <= d + k && d + k + m <= lend.end;
   };
   alignas(16) std::byte tmp[kChunk * sizeof(Rgba32f)];
   float code[kChunk];
@@ -687,11 +732,11 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   // Colour of pixels [i, i + m) of the chunk at k: converted (through the wire format) into the
   // working planes, or left where it is.
   auto colour = [&](std::int64_t k, std::int64_t i, std::int64_t m) {
-    if (same_color || m <= 0) return;
-    std::byte* c = p.color + static_cast<std::size_t>(d + k + i) * bpp;
+    if (same_c || m <= 0) return;
+    std::byte* c = cdst + static_cast<std::size_t>(i) * cbpp;
     const std::byte* in = src.color() + static_cast<std::size_t>(s + k + i) * sbpp;
-    if (w.color == w.work) {
-      convert_colors(sf, in, w.work, c, m);
+    if (w.color == w.work || cf == w.color) {
+      convert_colors(sf, in, cf, c, m);
     } else {  // round to the wire precision once, then widen (exact) to the working format
       convert_colors(sf, in, w.color, tmp, m);
       convert_colors(w.color, tmp, w.work, c, m);
@@ -704,7 +749,7 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
                   std::to_string(load_pixel(cview(w.work, px, 1), 0).a) + " (it must be 1)");
   };
   auto check_opaque = [&](std::int64_t k, std::int64_t i) {
-    check_opaque_at(p.color + static_cast<std::size_t>(d + k + i) * bpp, k, i);
+    check_opaque_at(cdst + static_cast<std::size_t>(i) * cbpp, k, i);
   };
   // Over mode's other inputs are looked at after conversion through the wire format: a float
   // wire format holds a NaN or infinity exactly where the input is not finite at its precision
@@ -712,16 +757,17 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   // has neither, and the input is scanned for them first.
   const bool codes_check =
       w.mode == Mode::over && valid && !over_scan && w.color != ColorFormat::rgba8;
-  for (std::int64_t k = 0; k < n; k += kChunk) {
-    const std::int64_t m = std::min(kChunk, n - k);
+  // Loads chunk [k, k + m) into cdst / zdst; returns whether it wrote them (false: the chunk
+  // is stale, or borrowed).
+  auto load_chunk = [&](std::int64_t k, std::int64_t m) -> bool {
     if (check && !st.nonfinite && !over_scan && !codes_check)
       st.nonfinite = any_nonfinite(src, w.color, s + k, s + k + m);
-    std::byte* c = w.has_color ? p.color + static_cast<std::size_t>(d + k) * bpp : nullptr;
+    std::byte* c = cdst;
     if (w.mode == Mode::over) {
       if (!valid) {
         colour(k, 0, m);
         st.active += canonicalise_colors(w.work, c, m, on);
-        continue;
+        return true;
       }
       // A chunk without colour is background and is skipped. Otherwise it loads whole,
       // canonical, as above. Read in the working format, the input's activity bits (and whether
@@ -734,23 +780,23 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
         count =
             colour_codes(sf, src.color() + static_cast<std::size_t>(s + k) * sbpp, frag, m, scan);
         if (check && scan.nonfinite) st.nonfinite = true;
-        if (count == 0) continue;
+        if (count == 0) return false;
         st.active += count;
         if (count == m && !scan.negative_zero && lendable(k, m)) {  // all active, canonical
           valid->set_active(d + k, d + k + m);
           valid->lend(d + k, d + k + m);
-          continue;
+          return false;
         }
         colour(k, 0, m);
         if (scan.negative_zero) canonicalise_colors(w.work, c, m, on);
       } else {
         // Converted (or rounded through the wire format) first, then looked at once in the
-        // working format, where the chunk is still in cache.
+        // working format (or the wire's, packed), where the chunk is still in cache.
         colour(k, 0, m);
         ColourScan scan;
-        count = colour_codes(w.work, c, frag, m, scan);
+        count = colour_codes(cf, c, frag, m, scan);
         if (check && codes_check && scan.nonfinite) st.nonfinite = true;
-        if (scan.negative_zero) canonicalise_colors(w.work, c, m, on);
+        if (scan.negative_zero) canonicalise_colors(cf, c, m, on);
         st.active += count;
       }
       if (count == m) {
@@ -759,7 +805,7 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
         valid->set(d + k, d + k + m);
         if (count > 0 && valid->tracks_active()) valid->add_active(d + k, frag, m);
       }
-      continue;
+      return true;
     }
     // z and depth mode: the depth codes first, which say where the fragments are, with a bit per
     // pixel that is a fragment.
@@ -799,11 +845,12 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
       }
     }
     st.active += active;
-    float* z = p.depth + d + k;
-    if (valid && (active == 0 || stretches <= 2)) {
+    float* z = zdst;
+    // (A packed chunk with fragments is loaded whole: its wire slots are written in one pack.)
+    if (valid && (active == 0 || (stretches <= 2 && !packed_chunk))) {
       // Few stretches: only the fragments are loaded; the background stays stale.
       auto fragments = [&](std::int64_t i, std::int64_t e) {
-        if (same_depth) {
+        if (same_z) {
           for (std::int64_t j = i; j < e; ++j)
             if (std::bit_cast<std::uint32_t>(z[j]) != std::bit_cast<std::uint32_t>(code[j]))
               z[j] = code[j];
@@ -825,18 +872,18 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
             check_opaque_at(src.color() + static_cast<std::size_t>(s + k + j) * sbpp, k, j);
         valid->set_active(d + k, d + k + m);
         valid->lend(d + k, d + k + m);
-        continue;
+        return false;
       }
       if (active == m) fragments(0, m);
-      if (active == 0 || active == m) continue;
-      for_runs(frag, m, fragments);
-      continue;
+      if (active == 0) return false;
+      if (active < m) for_runs(frag, m, fragments);
+      return true;
     }
     // Every pixel of the chunk, canonical: the colour of a pixel without a fragment is zero.
     std::memcpy(z, code, static_cast<std::size_t>(m) * sizeof(float));
     if (c) {
       colour(k, 0, m);
-      clear_background(c, bpp, code, m);
+      clear_background(c, cbpp, code, m);
       if (opaque)
         for (std::int64_t i = 0; i < m; ++i)
           if (code[i] < kEmptyDepth) check_opaque(k, i);
@@ -845,6 +892,41 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
       valid->set(d + k, d + k + m);
       valid->add_active(d + k, frag, m);
     }
+    return true;
+  };
+  const std::size_t cb = w.color_bytes(), db = w.depth_bytes();
+  for (std::int64_t k = 0; k < n;) {
+    std::int64_t m = std::min(kChunk, n - k);
+    packed_chunk = false;
+    if (packing) {  // chunks end where `keep` begins and ends
+      const std::int64_t at = d + k;
+      if (at < keep->begin) {
+        m = std::min(m, keep->begin - at);
+        packed_chunk = true;
+      } else if (at >= keep->end) {
+        packed_chunk = true;
+      } else {
+        m = std::min(m, keep->end - at);
+      }
+    }
+    same_c = same_color && !packed_chunk;
+    same_z = same_depth && !packed_chunk;
+    const bool direct = packed_chunk && w.has_color && w.alpha;
+    cf = direct ? w.color : w.work;
+    cbpp = bytes_per_pixel(cf);
+    const auto at = static_cast<std::size_t>(d + k);
+    if (packed_chunk) {
+      cdst = direct ? p.wire_color + at * cb : w.has_color ? packed_color : nullptr;
+      zdst = p.depth ? packed_depth : nullptr;
+    } else {
+      cdst = w.has_color ? p.color + static_cast<std::size_t>(d + k) * bpp : nullptr;
+      zdst = p.depth ? p.depth + d + k : nullptr;
+    }
+    if (load_chunk(k, m) && packed_chunk)
+      pack(w, Planes{packed_color, packed_depth}, 0,
+           w.has_color && !direct ? p.wire_color + at * cb : nullptr,
+           w.has_depth ? p.wire_depth + at * db : nullptr, m);
+    k += m;
   }
   return st;
 }
@@ -854,13 +936,14 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
 std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaque,
                          const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
                          std::int64_t n) {
-  return load_impl(w, codec, opaque, src, s, p, d, n, nullptr, false, kEmptyDepth, {}).active;
+  return load_impl(w, codec, opaque, src, s, p, d, n, nullptr, false, kEmptyDepth, {}, {}).active;
 }
 
 LoadStats load_active(const WireFormat& w, const DepthCodec& codec, bool opaque,
                       const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
-                      std::int64_t n, ValidMask& valid, bool check_finite, float far, Range lend) {
-  return load_impl(w, codec, opaque, src, s, p, d, n, &valid, check_finite, far, lend);
+                      std::int64_t n, ValidMask& valid, bool check_finite, float far, Range lend,
+                      std::optional<Range> keep) {
+  return load_impl(w, codec, opaque, src, s, p, d, n, &valid, check_finite, far, lend, keep);
 }
 
 // --- encode -----------------------------------------------------------------------------------
@@ -874,10 +957,20 @@ bool sparse_pays(std::uint64_t runs, std::uint64_t active, std::uint64_t pixels,
 }
 
 PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid, Range r,
-                         RunWord* runs, Encoding e, bool in_place) {
-  const std::size_t bpp = bytes_per_pixel(w.work);
-  std::byte* cbase = w.has_color ? p.color + static_cast<std::size_t>(r.begin) * bpp : nullptr;
-  std::byte* dbase = w.has_depth ? reinterpret_cast<std::byte*>(p.depth + r.begin) : nullptr;
+                         RunWord* runs, Encoding e, bool in_place, bool packed) {
+  const bool narrow = !w.identity();
+  packed = packed && narrow;
+  const std::size_t bpp = bytes_per_pixel(w.work), cb = w.color_bytes(), db = w.depth_bytes();
+  // The piece's home: its range of the working planes, or of the wire planes.
+  std::byte* cbase = nullptr;
+  std::byte* dbase = nullptr;
+  if (narrow) {
+    if (w.has_color) cbase = p.wire_color + static_cast<std::size_t>(r.begin) * cb;
+    if (w.has_depth) dbase = p.wire_depth + static_cast<std::size_t>(r.begin) * db;
+  } else {
+    if (w.has_color) cbase = p.color + static_cast<std::size_t>(r.begin) * bpp;
+    if (w.has_depth) dbase = reinterpret_cast<std::byte*>(p.depth + r.begin);
+  }
   PieceHeader h = PieceHeader::dense_of(r.size());
   if (e == Encoding::sparse && !r.empty()) {
     // Pass 1: run words and the active count, reading only the valid parts of r.
@@ -905,6 +998,7 @@ PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid,
         flush();
       });
     } else {
+      if (packed) throw std::logic_error("a packed sparse piece needs the activity of its mask");
       valid.for_valid(r, [&](std::int64_t b, std::int64_t end) {
         for (std::int64_t i = b; i < end; i += 64) {
           std::uint64_t bits = bits_of(p, i, std::min<std::int64_t>(64, end - i));
@@ -924,27 +1018,43 @@ PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid,
       });
     }
     flush();
-    const std::size_t P = w.pixel_bytes();
     const std::uint64_t n = static_cast<std::uint64_t>(r.size());
-    if (sparse_pays(nruns, active, n, P)) {
+    if (sparse_pays(nruns, active, n, w.pixel_bytes())) {
       h = PieceHeader{n, active, nruns, 0};
-      if (in_place && w.identity()) return h;  // the reader takes the runs where they lie
-      // Pass 2: compact the active pixels to the start of the piece, in wire format.
+      if (in_place && !narrow) return h;  // the reader takes the runs where they lie
+      // Pass 2: compact the active pixels to the start of the piece, in wire format: from the
+      // working planes, or within the wire planes when packed (each run moves towards the start).
       std::int64_t pos = r.begin, k = 0;
-      const std::size_t cb = w.color_bytes(), db = w.depth_bytes();
       for (std::uint64_t i = 0; i < nruns; ++i) {
         pos += runs[i].skip;
         const std::int64_t m = runs[i].count;
-        pack(w, p, pos, cbase ? cbase + static_cast<std::size_t>(k) * cb : nullptr,
-             dbase ? dbase + static_cast<std::size_t>(k) * db : nullptr, m);
+        std::byte* cd = cbase ? cbase + static_cast<std::size_t>(k) * cb : nullptr;
+        std::byte* dd = dbase ? dbase + static_cast<std::size_t>(k) * db : nullptr;
+        if (packed) {
+          const auto off = static_cast<std::size_t>(pos - r.begin),
+                     len = static_cast<std::size_t>(m);
+          if (cd) std::memmove(cd, cbase + off * cb, len * cb);
+          if (dd) std::memmove(dd, dbase + off * db, len * db);
+        } else {
+          pack(w, p, pos, cd, dd, m);
+        }
         pos += m;
         k += m;
       }
       return h;
     }
   }
+  if (packed) {
+    // Only the stale pixels are not in the wire planes yet: written there empty.
+    valid.for_stale(r, [&](std::int64_t b, std::int64_t end) {
+      pack_empty(w, cbase ? cbase + static_cast<std::size_t>(b - r.begin) * cb : nullptr,
+                 dbase ? dbase + static_cast<std::size_t>(b - r.begin) * db : nullptr, end - b);
+    });
+    valid.set(r.begin, r.end);
+    return h;
+  }
   valid.make_valid(w, p, r);
-  if (!w.identity()) pack(w, p, r.begin, cbase, dbase, r.size());
+  if (narrow) pack(w, p, r.begin, cbase, dbase, r.size());
   return h;
 }
 
@@ -953,19 +1063,49 @@ PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, R
   PieceView v;
   v.h = h;
   v.runs = runs;
-  v.in_place = in_place && w.identity();
-  if (w.has_color) v.color = p.color + static_cast<std::size_t>(r.begin) * bytes_per_pixel(w.work);
-  if (w.has_depth) v.depth = reinterpret_cast<const std::byte*>(p.depth + r.begin);
+  if (w.identity()) {
+    v.in_place = in_place;
+    if (w.has_color)
+      v.color = p.color + static_cast<std::size_t>(r.begin) * bytes_per_pixel(w.work);
+    if (w.has_depth) v.depth = reinterpret_cast<const std::byte*>(p.depth + r.begin);
+  } else {
+    if (w.has_color) v.color = p.wire_color + static_cast<std::size_t>(r.begin) * w.color_bytes();
+    if (w.has_depth) v.depth = p.wire_depth + static_cast<std::size_t>(r.begin) * w.depth_bytes();
+  }
   return v;
 }
 
 // --- blend ------------------------------------------------------------------------------------
 
 std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes& acc,
-                         ValidMask& valid, Range r, bool incoming_front, const Lender* from) {
+                         ValidMask& valid, Range r, bool incoming_front, const Lender* from,
+                         std::optional<Range> keep) {
   if (!from || !valid.lends()) from = nullptr;
+  // Calls f(b, e, to_wire) for the parts of [b, e) inside keep (to_wire false) and outside it.
+  const bool packing = keep && !w.identity();
+  auto parts = [&](std::int64_t b, std::int64_t e, auto&& f) {
+    if (!packing) return f(b, e, false);
+    const std::int64_t kb = std::clamp(keep->begin, b, e), ke = std::clamp(keep->end, b, e);
+    if (b < kb) f(b, kb, true);
+    if (kb < ke) f(kb, ke, false);
+    if (ke < e) f(ke, e, true);
+  };
+  // Pixels of [b, e) that no incoming pixel reaches: borrowed ones settled, and outside keep the
+  // valid ones narrowed from the accumulator into the wire planes.
+  auto untouched = [&](std::int64_t b, std::int64_t e) {
+    if (from) valid.settle(w, *from, acc, {b, e});
+    parts(b, e, [&](std::int64_t pb, std::int64_t pe, bool to_wire) {
+      if (!to_wire) return;
+      const std::size_t cb = w.color_bytes(), db = w.depth_bytes();
+      valid.for_valid({pb, pe}, [&](std::int64_t vb, std::int64_t ve) {
+        const auto o = static_cast<std::size_t>(vb);
+        pack(w, acc, vb, w.has_color ? acc.wire_color + o * cb : nullptr,
+             w.has_depth ? acc.wire_depth + o * db : nullptr, ve - vb);
+      });
+    });
+  };
   if (in.h.carried() == 0) {
-    if (from) valid.settle(w, *from, acc, r);
+    untouched(r.begin, r.end);
     return 0;
   }
   // Blending onto an empty pixel gives the incoming pixel, bit for bit, in z and depth mode (a
@@ -975,14 +1115,15 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
   const bool place = w.mode != Mode::over || w.color == w.work;
   // Valid pixels [i, e) of the accumulator, incoming wire pixels from kk on: borrowed stretches
   // are read from the input, the others from the accumulator itself.
-  auto blend_valid = [&](std::int64_t kk, std::int64_t i, std::int64_t e) {
-    if (!from) return blend_wire(w, in, kk, acc, i, acc, i, e - i, incoming_front);
+  auto blend_valid = [&](std::int64_t kk, std::int64_t i, std::int64_t e, bool to_wire) {
+    if (!from) return blend_wire(w, in, kk, acc, i, acc, i, e - i, incoming_front, to_wire);
     for (std::int64_t j = i; j < e;) {
       const std::int64_t b = valid.find_borrowed(j, e, true);
-      if (b > j) blend_wire(w, in, kk + (j - i), acc, j, acc, j, b - j, incoming_front);
+      if (b > j) blend_wire(w, in, kk + (j - i), acc, j, acc, j, b - j, incoming_front, to_wire);
       if (b == e) break;
       const std::int64_t nb = valid.find_borrowed(b, std::min(e, from->row_end(b)), false);
-      blend_wire(w, in, kk + (b - i), from->planes, from->at(b), acc, b, nb - b, incoming_front);
+      blend_wire(w, in, kk + (b - i), from->planes, from->at(b), acc, b, nb - b, incoming_front,
+                 to_wire);
       j = nb;
     }
   };
@@ -991,19 +1132,22 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
       in, r,
       [&](std::int64_t pos, std::int64_t len, std::int64_t k) {
         const std::int64_t end = pos + len;
-        if (!place) {
-          valid.make_valid(w, acc, {pos, end});
-          blend_valid(k, pos, end);
-        } else {
-          for (std::int64_t i = pos; i < end;) {
-            const std::int64_t stale = valid.find(i, end, false);
-            if (stale > i) blend_valid(k + (i - pos), i, stale);
-            if (stale == end) break;
-            const std::int64_t next = valid.find(stale, end, true);
-            place_wire(w, in, k + (stale - pos), acc, stale, next - stale);
+        parts(pos, end, [&](std::int64_t b, std::int64_t e, bool to_wire) {
+          const std::int64_t kb = k + (b - pos);
+          if (!place) {
+            valid.make_valid(w, acc, {b, e});
+            blend_valid(kb, b, e, to_wire);
+            return;
+          }
+          for (std::int64_t i = b; i < e;) {
+            const std::int64_t stale = valid.find(i, e, false);
+            if (stale > i) blend_valid(kb + (i - b), i, stale, to_wire);
+            if (stale == e) break;
+            const std::int64_t next = valid.find(stale, e, true);
+            place_wire(w, in, kb + (stale - b), acc, stale, next - stale, to_wire);
             i = next;
           }
-        }
+        });
         // The run is valid now (set_active marks it so), and active: every pixel of a run of a
         // sparse piece (an active pixel in front of or behind anything is active), and, not read
         // back, every pixel of a dense piece (a piece sent dense is mostly active or noise, which
@@ -1012,9 +1156,7 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
         valid.set_active(pos, end);
         blended += len;
       },
-      [&](std::int64_t pos, std::int64_t len) {
-        if (from) valid.settle(w, *from, acc, {pos, pos + len});
-      });
+      [&](std::int64_t pos, std::int64_t len) { untouched(pos, pos + len); });
   return blended;
 }
 

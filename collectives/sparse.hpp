@@ -21,19 +21,24 @@
 // every x: x over empty == empty over x == x bit for bit, and the depth test between x and an
 // empty pixel returns x.
 //
-// In place. The working image is the scratch space: a piece a rank sends is never read again by
-// that rank in the same frame, so its active pixels are compacted (and narrowed to the wire
-// format) to the start of the piece's own range in the working planes, and the run words go to a
-// runs plane at the piece's offset. Every piece therefore has a fixed home whose size is its dense
-// size, which is what lets shared-memory peers read encoded pieces straight out of the sender's
-// exposed memory, and keeps the pieces of one round, which are disjoint, from overlapping.
-// A piece read in place whose wire format is the working format (identity()) is not compacted at
-// all: only its run words are written, and the reader finds each run's pixels at their own
-// positions (PieceView::in_place).
+// In place. A piece has a fixed home whose size is its dense size, which is what lets
+// shared-memory peers read encoded pieces straight out of the sender's exposed memory, and keeps
+// the pieces of one round, which are disjoint, from overlapping. In the working format
+// (identity()) that home is the piece's own range of the working planes: a piece a rank sends is
+// never read again by that rank in the same frame, so its active pixels are compacted to the
+// start of the range; a piece read in place is not compacted at all: only its run words are
+// written, and the reader finds each run's pixels at their own positions (PieceView::in_place).
+// A narrower wire format has planes of its own (Planes::wire_color, wire_depth), pixel i at slot
+// i, and a piece's home is its range's slots there. A pixel that a rank is only going to send
+// can then be written there in the wire format when it is produced (loaded, or blended in the
+// round before), never as a working pixel first: such a piece is "packed", and encoding it
+// writes only what is stale (and compacts it when sparse). The run words go to a runs plane at
+// the piece's offset in both cases.
 #pragma once
 
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -109,6 +114,7 @@ struct WireFormat {
   std::size_t color_bytes() const;  // per pixel
   std::size_t depth_bytes() const;  // per pixel
   std::size_t pixel_bytes() const { return color_bytes() + depth_bytes(); }
+  bool operator==(const WireFormat&) const = default;
   // Pixels travel exactly as they are stored in the working planes (no conversion).
   bool identity() const {
     return (!has_color || (color == work && alpha)) && (!has_depth || depth == DepthWire::f32);
@@ -185,10 +191,15 @@ struct BufferLayout {
   static BufferLayout of(const PieceHeader& h, const WireFormat& w);
 };
 
-// Working planes: colour (working format, null in depth mode) and depth (null in over mode).
+// Working planes: colour (working format, null in depth mode) and depth (null in over mode), and,
+// for a wire format that is not the identity, the wire planes where pieces lie narrowed: the wire
+// colour and depth of working pixel i at wire_color + i * color_bytes() and wire_depth + i *
+// depth_bytes() (a piece of range r is compacted to start at r.begin's slots).
 struct Planes {
   std::byte* color = nullptr;
   float* depth = nullptr;
+  std::byte* wire_color = nullptr;
+  std::byte* wire_depth = nullptr;
 };
 
 // Where the pixels a working image borrows lie in the caller's input: working pixel d (row
@@ -244,6 +255,17 @@ class ValidMask {
   template <class F>
   void for_active(Range r, F&& f) const {
     for_stretches(active_, r, f);
+  }
+  // Calls f(b, e) for the maximal stale (not valid) sub-ranges of r, in order.
+  template <class F>
+  void for_stale(Range r, F&& f) const {
+    for (std::int64_t i = r.begin; i < r.end;) {
+      const std::int64_t b = find(i, r.end, false);
+      if (b == r.end) return;
+      const std::int64_t e = find(b, r.end, true);
+      f(b, e);
+      i = e;
+    }
   }
   bool all_valid(Range r) const { return find(r.begin, r.end, false) == r.end; }
   // Makes every pixel of r valid, writing empty pixels into the part that was stale.
@@ -313,14 +335,18 @@ struct LoadStats {
 // the caller reports them with require_finite, which names the pixels). Input depths at or
 // beyond `far` are background too, as NaN is (a renderer's cleared depth buffer: 1 in OpenGL).
 //
-// In z and depth mode, chunks of working range `lend` whose loaded bytes would equal the input's
-// (every pixel a fragment, depth not quantised, colour in the working format that the wire does
-// not narrow) are not copied but marked borrowed in `valid`: the caller's Lender must then map
-// working pixel d + i to input pixel s + i.
+// Chunks of working range `lend` whose loaded bytes would equal the input's (in z and depth mode
+// every pixel a fragment, depth not quantised; in over mode every pixel active and canonical;
+// colour in the working format that the wire does not narrow) are not copied but marked borrowed
+// in `valid`: the caller's Lender must then map working pixel d + i to input pixel s + i.
+//
+// With `keep` (a wire format that is not the identity), the pixels outside working range *keep
+// are packed: written into the wire planes in the wire format (the bytes encode_piece would write
+// there), not into the working planes. Stale pixels stay stale in both.
 LoadStats load_active(const WireFormat& w, const DepthCodec& codec, bool opaque,
                       const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
                       std::int64_t n, ValidMask& valid, bool check_finite, float far = kEmptyDepth,
-                      Range lend = {});
+                      Range lend = {}, std::optional<Range> keep = std::nullopt);
 
 // Encodes piece r of the working planes in place (see the top of this file): with
 // Encoding::sparse the smaller of runs and dense, with Encoding::dense always dense. `runs` is the
@@ -328,8 +354,11 @@ LoadStats load_active(const WireFormat& w, const DepthCodec& codec, bool opaque,
 // memory never travels. With `in_place` (the reader maps these planes) and an identity wire
 // format, sparse pieces write the run words only and leave every pixel where it is. Returns the
 // header; the piece then lies at piece_at(..., in_place) with the same `in_place`.
+// `packed`: every valid pixel of r is in the wire planes already (load_active or blend_piece
+// with a `keep` that r lies outside), and only stale pixels are written (and a sparse piece
+// compacted, from the mask's activity, which must be tracked).
 PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid, Range r,
-                         RunWord* runs, Encoding e, bool in_place = false);
+                         RunWord* runs, Encoding e, bool in_place = false, bool packed = false);
 // The encoded piece r of planes `p` (whose runs plane at r.begin is `runs`).
 PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, Range r,
                    const RunWord* runs, bool in_place = false);
@@ -340,9 +369,12 @@ PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, R
 // With `from` (where the input holds the borrowed pixels), the accumulator's borrowed pixels are
 // read from there, and those the piece does not reach are settled: afterwards range r holds no
 // pixel that needs `from`.
+// With `keep` (a wire format that is not the identity; the last piece blended into r this
+// round), the valid pixels of r outside *keep are packed as load_active packs them: blended ones
+// written straight into the wire planes, the others narrowed there from the accumulator.
 std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes& acc,
                          ValidMask& valid, Range r, bool incoming_front,
-                         const Lender* from = nullptr);
+                         const Lender* from = nullptr, std::optional<Range> keep = std::nullopt);
 
 // Writes an encoded piece that covers working range r into `out` (full image, any colour format):
 // active pixels converted from the wire format, inactive ones empty. `rows` maps working rows to

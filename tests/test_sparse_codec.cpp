@@ -60,8 +60,20 @@ struct Work {
   std::int64_t width = 0, height = 0;
   std::vector<std::byte> color;
   std::vector<float> depth;
+  std::vector<std::byte> wire_color, wire_depth;  // a narrower wire format's planes
   Planes planes() {
-    return Planes{w.has_color ? color.data() : nullptr, w.has_depth ? depth.data() : nullptr};
+    Planes p{w.has_color ? color.data() : nullptr, w.has_depth ? depth.data() : nullptr};
+    if (w.identity()) return p;
+    const auto n = static_cast<std::size_t>(width * height);
+    if (w.has_color) {
+      wire_color.resize(n * bytes_per_pixel(w.color));
+      p.wire_color = wire_color.data();
+    }
+    if (w.has_depth) {
+      wire_depth.resize(n * w.depth_bytes());
+      p.wire_depth = wire_depth.data();
+    }
+    return p;
   }
 };
 

@@ -105,7 +105,8 @@ class DeviceBackend final : public PixelBackend {
       throw Error("the input depth is not in device memory");
   }
 
-  std::int64_t load(const ConstImageView& input, const Rect&, Range) override {
+  std::int64_t load(const ConstImageView& input, const Rect&, Range,
+                    std::optional<Range>) override {
     const ColorFormat from = input.desc().color;
     if (!depth_only_ && pixels_ > 0) {
       // Non-finite colour is an error, as on the host; only float formats can hold it.
@@ -183,7 +184,7 @@ class DeviceBackend final : public PixelBackend {
     return out;
   }
 
-  void blend_begin(Range mine) override {
+  void blend_begin(Range mine, int, std::optional<Range>) override {
     mine_ = mine;
     front_.clear();
     back_.clear();
