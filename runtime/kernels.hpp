@@ -80,6 +80,11 @@ std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* 
 std::int64_t colour_codes(ColorFormat f, const void* px, std::uint64_t* bits, std::int64_t n,
                           ColourScan& scan);
 
+// Whether any of n float (half) bit patterns, sign cleared, is at least `limit` (0 < limit <=
+// 0x7fffffff, 0x7fff): the non-finite and overflow scans of runtime/sanitize.cpp.
+bool any_abs_at_least(const std::uint32_t* words, std::size_t n, std::uint32_t limit);
+bool any_abs_at_least(const std::uint16_t* words, std::size_t n, std::uint16_t limit);
+
 // The instruction set the dispatch chose (Highway's name of it, e.g. "AVX2").
 std::string target_name();
 

@@ -13,6 +13,7 @@
 
 #include <bit>
 #include <cstring>
+#include <limits>
 
 #include "runtime/kernels.hpp"
 #include "runtime/operators.hpp"
@@ -260,9 +261,20 @@ void Unorm8ToFloats(const std::uint8_t* s, float* d, std::size_t n) {
     const hn::Rebind<std::uint8_t, decltype(df)> d8;
     const std::size_t N = hn::Lanes(df);
     const auto k255 = hn::Set(df, 255.0f);
+#if HWY_NATIVE_FMA
+    // v / 255 correctly rounded without a division: q = v * (1/255) corrected once by its fused
+    // residual, which equals the quotient for every v in 0..255 (the kernel tests check all 256).
+    const auto r = hn::Set(df, 1.0f / 255.0f);
+    for (; i + N <= n; i += N) {
+      const auto v = hn::ConvertTo(df, hn::PromoteTo(di, hn::LoadU(d8, s + i)));
+      const auto q = hn::Mul(v, r);
+      hn::StoreU(hn::MulAdd(hn::NegMulAdd(q, k255, v), r, q), df, d + i);
+    }
+#else
     for (; i + N <= n; i += N)
       hn::StoreU(hn::Div(hn::ConvertTo(df, hn::PromoteTo(di, hn::LoadU(d8, s + i))), k255), df,
                  d + i);
+#endif
   }
 #endif
   for (; i < n; ++i) {  // d need not be aligned for float
@@ -299,6 +311,38 @@ void FloatsToUnorm8(const float* s, std::uint8_t* d, std::size_t n) {
     const std::uint8_t u = to_unorm8(v);
     std::memcpy(d + i, &u, 1);
   }
+}
+
+// --- magnitudes ---------------------------------------------------------------------------------
+
+// Whether any of n words, sign bit cleared, is at least `limit` (a float or half whose magnitude
+// reaches it is what the non-finite checks look for). T: the signed word type (int32_t, int16_t);
+// cleared of its sign, every word compares the same signed as unsigned.
+template <class T>
+bool AnyAbsAtLeast(const void* pv, std::size_t n, T limit) {
+  const auto* p = static_cast<const T*>(pv);
+  constexpr T kAbs = std::numeric_limits<T>::max();
+  std::size_t i = 0;
+  bool any = false;
+#if NUMACOMP_VECTOR
+  {
+    const hn::ScalableTag<T> d;
+    const std::size_t N = hn::Lanes(d);
+    const auto abs = hn::Set(d, kAbs), below = hn::Set(d, static_cast<T>(limit - 1));
+    auto acc = hn::Zero(d);
+    for (; i + N <= n; i += N)
+      acc = hn::Or(acc, hn::VecFromMask(d, hn::Gt(hn::And(hn::LoadU(d, p + i), abs), below)));
+    any = !hn::AllFalse(d, hn::MaskFromVec(acc));
+  }
+#endif
+  for (; i < n; ++i) any |= static_cast<T>(p[i] & kAbs) >= limit;
+  return any;
+}
+bool AnyAbsAtLeast32K(const void* p, std::size_t n, std::uint32_t limit) {
+  return AnyAbsAtLeast<std::int32_t>(p, n, static_cast<std::int32_t>(limit));
+}
+bool AnyAbsAtLeast16K(const void* p, std::size_t n, std::uint16_t limit) {
+  return AnyAbsAtLeast<std::int16_t>(p, n, static_cast<std::int16_t>(limit));
 }
 
 // --- depth codes --------------------------------------------------------------------------------
@@ -505,6 +549,8 @@ HWY_EXPORT(Unorm8ToFloatsK);
 HWY_EXPORT(FloatsToUnorm8K);
 HWY_EXPORT(DepthCodesK);
 HWY_EXPORT(ColourCodesK);
+HWY_EXPORT(AnyAbsAtLeast32K);
+HWY_EXPORT(AnyAbsAtLeast16K);
 HWY_EXPORT(TargetK);
 
 namespace {
@@ -568,6 +614,13 @@ std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* 
 std::int64_t colour_codes(ColorFormat f, const void* px, std::uint64_t* bits, std::int64_t n,
                           ColourScan& scan) {
   return HWY_DYNAMIC_DISPATCH(ColourCodesK)(f, px, bits, n, scan);
+}
+
+bool any_abs_at_least(const std::uint32_t* words, std::size_t n, std::uint32_t limit) {
+  return HWY_DYNAMIC_DISPATCH(AnyAbsAtLeast32K)(words, n, limit);
+}
+bool any_abs_at_least(const std::uint16_t* words, std::size_t n, std::uint16_t limit) {
+  return HWY_DYNAMIC_DISPATCH(AnyAbsAtLeast16K)(words, n, limit);
 }
 
 std::string target_name() {

@@ -7,6 +7,7 @@
 #include <cstring>
 
 #include "runtime/error.hpp"
+#include "runtime/kernels.hpp"
 #include "runtime/names.hpp"
 
 namespace numacomp {
@@ -85,9 +86,7 @@ void scan(const ConstImageView& v, ColorFormat precision, std::int64_t begin, st
       for (std::int64_t b = begin; b < end; b += kBlock) {
         const std::int64_t e = std::min(end, b + kBlock);
         const std::uint32_t* p = bits + 4 * b;
-        unsigned any = 0;  // the vectorised part: one compare per channel, no branch
-        for (std::int64_t j = 0, n = 4 * (e - b); j < n; ++j) any |= (p[j] & kF32Abs) >= limit;
-        if (!any) continue;
+        if (!simd::any_abs_at_least(p, static_cast<std::size_t>(4 * (e - b)), limit)) continue;
         for (std::int64_t i = b; i < e; ++i)
           if (const Kind k = pixel_f32(bits + 4 * i, limit); k != Kind::good) bad(i, k);
       }
@@ -98,9 +97,7 @@ void scan(const ConstImageView& v, ColorFormat precision, std::int64_t begin, st
       for (std::int64_t b = begin; b < end; b += kBlock) {
         const std::int64_t e = std::min(end, b + kBlock);
         const std::uint16_t* p = bits + 4 * b;
-        unsigned any = 0;
-        for (std::int64_t j = 0, n = 4 * (e - b); j < n; ++j) any |= (p[j] & kF16Abs) >= kF16Inf;
-        if (!any) continue;
+        if (!simd::any_abs_at_least(p, static_cast<std::size_t>(4 * (e - b)), kF16Inf)) continue;
         for (std::int64_t i = b; i < e; ++i)
           if (const Kind k = pixel_f16(bits + 4 * i); k != Kind::good) bad(i, k);
       }
@@ -162,23 +159,18 @@ std::string NonFiniteCount::describe(std::int64_t width, ColorFormat precision) 
 bool any_nonfinite(const ConstImageView& input, ColorFormat precision, std::int64_t begin,
                    std::int64_t end) {
   const std::size_t n = static_cast<std::size_t>(std::max<std::int64_t>(end - begin, 0)) * 4;
-  unsigned any = 0;
   switch (input.desc().color) {
     case ColorFormat::rgba8:
       return false;
-    case ColorFormat::rgba32f: {
-      const std::uint32_t limit = f32_limit(precision);
-      const auto* p = reinterpret_cast<const std::uint32_t*>(input.color()) + 4 * begin;
-      for (std::size_t j = 0; j < n; ++j) any |= (p[j] & kF32Abs) >= limit;
-      break;
-    }
-    case ColorFormat::rgba16f: {
-      const auto* p = reinterpret_cast<const std::uint16_t*>(input.color()) + 4 * begin;
-      for (std::size_t j = 0; j < n; ++j) any |= (p[j] & kF16Abs) >= kF16Inf;
-      break;
-    }
+    case ColorFormat::rgba32f:
+      return simd::any_abs_at_least(
+          reinterpret_cast<const std::uint32_t*>(input.color()) + 4 * begin, n,
+          f32_limit(precision));
+    case ColorFormat::rgba16f:
+      return simd::any_abs_at_least(
+          reinterpret_cast<const std::uint16_t*>(input.color()) + 4 * begin, n, kF16Inf);
   }
-  return any != 0;
+  return false;
 }
 
 NonFiniteCount count_nonfinite(const ConstImageView& input, ColorFormat precision,

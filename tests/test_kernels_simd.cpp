@@ -495,6 +495,42 @@ TEST(KernelsSimd, ConvertMatchesScalar) {
   });
 }
 
+// The magnitude scan of the non-finite checks against a plain loop: every length 0 to 1000 at
+// every start 0 to 3, words mostly below the limit, with one word at, just below or just above it
+// (sign set or not) at every position of short runs, for 32- and 16-bit words.
+TEST(KernelsSimd, AnyAbsAtLeastMatchesLoop) {
+  Rng rng(19);
+  auto check = [&](auto word, auto limit) {
+    using W = decltype(word);
+    constexpr W sign = W{1} << (8 * sizeof(W) - 1);
+    std::vector<W> v(1004);
+    auto plain = [&](const W* p, std::size_t n) {
+      for (std::size_t i = 0; i < n; ++i)
+        if (static_cast<W>(p[i] & ~sign) >= limit) return true;
+      return false;
+    };
+    for (auto& x : v) x = static_cast<W>(rng.next() % limit) | (rng.next() % 2 ? sign : 0);
+    for (std::size_t start = 0; start < 4; ++start)
+      for (std::size_t n = 0; n <= 1000; ++n)
+        ASSERT_EQ(simd::any_abs_at_least(v.data() + start, n, limit), plain(v.data() + start, n))
+            << "start " << start << " n " << n;
+    for (std::size_t n = 1; n <= 40; ++n)
+      for (std::size_t at = 0; at < n; ++at)
+        for (const W bad : {W(limit), W(limit - 1), W(limit + 1), W(limit | sign), W(~W{0})}) {
+          const W keep = v[at + 1];
+          v[at + 1] = bad;
+          ASSERT_EQ(simd::any_abs_at_least(v.data() + 1, n, limit), plain(v.data() + 1, n))
+              << "n " << n << " at " << at << " word " << std::uint64_t{bad};
+          v[at + 1] = keep;
+        }
+  };
+  for_each_target([&] {
+    check(std::uint32_t{0}, std::uint32_t{0x7f800000u});
+    check(std::uint32_t{0}, std::uint32_t{0x477ff000u});
+    check(std::uint16_t{0}, std::uint16_t{0x7c00u});
+  });
+}
+
 // The unorm8 steps on their own, against the rules: a million random float bit patterns and the
 // neighbourhood of every rounding boundary (k + 1/2) / 255, and all 256 bytes the other way.
 TEST(KernelsSimd, Unorm8MatchesRules) {
