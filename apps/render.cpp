@@ -123,15 +123,34 @@ int run(const Options& opt) {
     }
   }
 
+  // On the CPU the result lands in the Compositor's lent result buffer, into which the mapped
+  // ranks write their parts themselves (a GPU Compositor has none: `--device auto` would fall
+  // back to the CPU for it).
+  if (co.device == Device::cpu && co.gather) co.lend_result = true;
   const std::unique_ptr<Compositor> engine =
       make_frame_compositor(comm, opt.width, opt.height, co, opt.flags);
   Compositor& comp = *engine;
   Image result;
   if (rank == co.root)
     result = Image(ImageDesc{opt.width, opt.height, ColorFormat::rgba32f, co.mode == Mode::z});
-  const FrameSeries series = composite_host_frames(
-      comp, part, rank == co.root ? result.view() : ImageView{}, opt.flags.frames,
-      Rect::full(part.desc().width, part.desc().height), co.sanitize);
+  const Rect whole = Rect::full(part.desc().width, part.desc().height);
+  FrameSeries series;
+  if (comp.device() == Device::cpu && !comp.options().interleave) {
+    // The renderer's last pass writes its part into the Compositor's lent framebuffer (memory
+    // the peers read in place) before every frame, so compositing starts without copying it.
+    const ImageView fb = comp.framebuffer();
+    const ImageView out = rank != co.root  ? ImageView{}
+                          : co.lend_result ? comp.result_buffer()
+                                           : result.view();
+    series = composite_frames(comm, opt.flags.frames, [&] {
+      convert(part, fb);
+      return comp.composite(fb, out, whole);
+    });
+    if (rank == co.root && co.lend_result) convert(comp.result_buffer(), result.view());
+  } else {
+    series = composite_host_frames(comp, part, rank == co.root ? result.view() : ImageView{},
+                                   opt.flags.frames, whole, co.sanitize);
+  }
 
   ErrorStats err;
   double err_ulp = 0;  // max_abs in units of the precision (compare() uses the output's, float)
