@@ -973,9 +973,13 @@ PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid,
   }
   PieceHeader h = PieceHeader::dense_of(r.size());
   if (e == Encoding::sparse && !r.empty()) {
-    // Pass 1: run words and the active count, reading only the valid parts of r.
+    // Pass 1: run words and the active count, reading only the valid parts of r. It stops as
+    // soon as the runs so far cost more than the dense piece (noise), since they only add up.
     const ActiveBits bits_of = active_bits_for(w);
+    const std::uint64_t n = static_cast<std::uint64_t>(r.size());
+    const std::size_t P = w.pixel_bytes();
     std::uint64_t nruns = 0, active = 0;
+    bool dense = false;                     // runs cannot pay any more
     std::int64_t cursor = r.begin;          // pixels before it are described by words
     std::int64_t run_at = -1, run_len = 0;  // the active run being collected
     auto flush = [&] {
@@ -989,6 +993,7 @@ PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid,
       cursor = run_at + run_len;
       active += static_cast<std::uint64_t>(run_len);
       run_len = 0;
+      dense = !sparse_pays(nruns, active, n, P);
     };
     if (valid.tracks_active()) {
       // The runs are the active stretches the mask knows: no pixel is read.
@@ -996,11 +1001,12 @@ PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid,
         run_at = b;
         run_len = end - b;
         flush();
+        return !dense;
       });
     } else {
       if (packed) throw std::logic_error("a packed sparse piece needs the activity of its mask");
       valid.for_valid(r, [&](std::int64_t b, std::int64_t end) {
-        for (std::int64_t i = b; i < end; i += 64) {
+        for (std::int64_t i = b; i < end && !dense; i += 64) {
           std::uint64_t bits = bits_of(p, i, std::min<std::int64_t>(64, end - i));
           while (bits) {
             const int at = std::countr_zero(bits), len = std::countr_one(bits >> at);
@@ -1015,11 +1021,11 @@ PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid,
             bits &= ~std::uint64_t{0} << (at + len);
           }
         }
+        return !dense;
       });
     }
-    flush();
-    const std::uint64_t n = static_cast<std::uint64_t>(r.size());
-    if (sparse_pays(nruns, active, n, w.pixel_bytes())) {
+    if (!dense) flush();
+    if (!dense && sparse_pays(nruns, active, n, P)) {
       h = PieceHeader{n, active, nruns, 0};
       if (in_place && !narrow) return h;  // the reader takes the runs where they lie
       // Pass 2: compact the active pixels to the start of the piece, in wire format: from the

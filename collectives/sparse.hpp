@@ -41,6 +41,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <type_traits>
 #include <vector>
 
 #include "collectives/plan.hpp"
@@ -251,7 +252,8 @@ class ValidMask {
   void for_valid(Range r, F&& f) const {
     for_stretches(bits_, r, f);
   }
-  // Calls f(b, e) for the maximal active sub-ranges of r, in order (with tracking).
+  // Calls f(b, e) for the maximal active sub-ranges of r, in order (with tracking); an f that
+  // returns bool stops the walk by returning false.
   template <class F>
   void for_active(Range r, F&& f) const {
     for_stretches(active_, r, f);
@@ -296,7 +298,11 @@ class ValidMask {
       const std::int64_t b = find_in(bits, i, r.end, true);
       if (b == r.end) return;
       const std::int64_t e = find_in(bits, b, r.end, false);
-      f(b, e);
+      if constexpr (std::is_same_v<decltype(f(b, e)), bool>) {
+        if (!f(b, e)) return;  // f asked to stop
+      } else {
+        f(b, e);
+      }
       i = e;
     }
   }
