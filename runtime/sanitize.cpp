@@ -73,36 +73,32 @@ Kind pixel_f16(const std::uint16_t* ch) {
   return k;
 }
 
-// Calls bad(i, kind) for every bad pixel of [begin, end), scanning block by block.
+// Calls bad(i, kind) for every bad pixel of [begin, end), scanning block by block: a block whose
+// channels all lie below the limit (one vectorised look) is skipped, the others are looked at
+// pixel by pixel.
 template <class F>
 void scan(const ConstImageView& v, ColorFormat precision, std::int64_t begin, std::int64_t end,
           F&& bad) {
+  auto blocks = [&](const auto* bits, auto limit, auto kind_of) {
+    for (std::int64_t b = begin; b < end; b += kBlock) {
+      const std::int64_t e = std::min(end, b + kBlock);
+      if (!simd::any_abs_at_least(bits + 4 * b, static_cast<std::size_t>(4 * (e - b)), limit))
+        continue;
+      for (std::int64_t i = b; i < e; ++i)
+        if (const Kind k = kind_of(bits + 4 * i); k != Kind::good) bad(i, k);
+    }
+  };
   switch (v.desc().color) {
     case ColorFormat::rgba8:
       return;  // every value of every channel is a valid number in [0, 1]
     case ColorFormat::rgba32f: {
       const std::uint32_t limit = f32_limit(precision);
-      const auto* bits = reinterpret_cast<const std::uint32_t*>(v.color());
-      for (std::int64_t b = begin; b < end; b += kBlock) {
-        const std::int64_t e = std::min(end, b + kBlock);
-        const std::uint32_t* p = bits + 4 * b;
-        if (!simd::any_abs_at_least(p, static_cast<std::size_t>(4 * (e - b)), limit)) continue;
-        for (std::int64_t i = b; i < e; ++i)
-          if (const Kind k = pixel_f32(bits + 4 * i, limit); k != Kind::good) bad(i, k);
-      }
-      return;
+      return blocks(reinterpret_cast<const std::uint32_t*>(v.color()), limit,
+                    [&](const std::uint32_t* ch) { return pixel_f32(ch, limit); });
     }
-    case ColorFormat::rgba16f: {
-      const auto* bits = reinterpret_cast<const std::uint16_t*>(v.color());
-      for (std::int64_t b = begin; b < end; b += kBlock) {
-        const std::int64_t e = std::min(end, b + kBlock);
-        const std::uint16_t* p = bits + 4 * b;
-        if (!simd::any_abs_at_least(p, static_cast<std::size_t>(4 * (e - b)), kF16Inf)) continue;
-        for (std::int64_t i = b; i < e; ++i)
-          if (const Kind k = pixel_f16(bits + 4 * i); k != Kind::good) bad(i, k);
-      }
-      return;
-    }
+    case ColorFormat::rgba16f:
+      return blocks(reinterpret_cast<const std::uint16_t*>(v.color()), kF16Inf,
+                    [](const std::uint16_t* ch) { return pixel_f16(ch); });
   }
 }
 

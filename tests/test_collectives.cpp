@@ -313,11 +313,7 @@ TEST(Collectives, EveryStrategyModeAndPrecision) {
       for (ColorFormat prec : kFormats)
         for (auto [w, h] : sizes) {
           Case c;
-          c.width = w;
-          c.height = h;
-          c.mode = mode;
-          c.precision = prec;
-          c.output = prec;
+          c.image(w, h, mode, prec);
           c.output_depth = mode == Mode::z && n % 5 != 0;
           c.input = n % 3 == 0 ? prec : kFormats[(n / 3) % 3];
           c.input_depth = mode == Mode::z || n % 2 == 0;
@@ -344,11 +340,7 @@ TEST(Collectives, LargeImage) {
   for (Mode mode : kModes)
     for (ColorFormat prec : kFormats) {
       Case c;
-      c.width = 509;
-      c.height = 503;
-      c.mode = mode;
-      c.precision = prec;
-      c.output = prec;
+      c.image(509, 503, mode, prec);
       c.input = ColorFormat::rgba32f;
       c.output_depth = mode == Mode::z;
       c.strategy = strategies[(n * 3 + 1) % strategies.size()];
@@ -374,11 +366,7 @@ TEST(Collectives, UniformContent) {
     for (Mode mode : kModes)
       for (ColorFormat prec : {ColorFormat::rgba8, ColorFormat::rgba32f}) {
         Case c;
-        c.width = 64;
-        c.height = 48;
-        c.mode = mode;
-        c.precision = prec;
-        c.output = prec;
+        c.image(64, 48, mode, prec);
         c.output_depth = mode == Mode::z;
         c.input = prec;
         c.strategy = n % 2 ? Strategy{Strategy::Kind::bswap, {}} : Strategy{};
@@ -441,11 +429,7 @@ TEST(Collectives, FramesReuseTheCompositor) {
     for (bool gather : {true, false})
       for (const char* transport : {"mpi", "shm"}) {
         Case c;
-        c.width = 33;
-        c.height = 17;
-        c.mode = mode;
-        c.precision = mode == Mode::z ? ColorFormat::rgba8 : ColorFormat::rgba16f;
-        c.output = c.precision;
+        c.image(33, 17, mode, mode == Mode::z ? ColorFormat::rgba8 : ColorFormat::rgba16f);
         c.output_depth = mode == Mode::z;
         c.input = ColorFormat::rgba32f;
         c.order = test::random_order(ranks(), 4242);

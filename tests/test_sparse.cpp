@@ -388,11 +388,7 @@ TEST(Sparse, ValidRegions) {
     for (Mode mode : {Mode::z, Mode::over})
       for (const char* transport : kTransports) {
         Case c;
-        c.width = 29;
-        c.height = 17;
-        c.mode = mode;
-        c.precision = n % 2 ? ColorFormat::rgba8 : ColorFormat::rgba32f;
-        c.output = c.precision;
+        c.image(29, 17, mode, n % 2 ? ColorFormat::rgba8 : ColorFormat::rgba32f);
         c.output_depth = mode == Mode::z;
         c.strategy = n % 3 == 0 ? Strategy{Strategy::Kind::bswap, {}}
                                 : (n % 3 == 1 ? Strategy{Strategy::Kind::direct, {}} : Strategy{});
@@ -737,11 +733,7 @@ TEST(Sparse, FramesWithChangingRegions) {
     for (const char* transport : kTransports)
       for (bool interleave : {false, true}) {
         Case c;
-        c.width = 33;
-        c.height = 17;
-        c.mode = mode;
-        c.precision = mode == Mode::z ? ColorFormat::rgba8 : ColorFormat::rgba16f;
-        c.output = c.precision;
+        c.image(33, 17, mode, mode == Mode::z ? ColorFormat::rgba8 : ColorFormat::rgba16f);
         c.output_depth = mode == Mode::z;
         c.order = test::random_order(ranks(), 4243);
         c.gather = !interleave;

@@ -117,6 +117,15 @@ struct CaseBase {
   bool gather = true;
   std::string transport = "mpi";
 
+  // The image and how it composites: width x height, mode, precision, output in that precision.
+  void image(std::int64_t w, std::int64_t h, Mode m, ColorFormat prec) {
+    width = w;
+    height = h;
+    mode = m;
+    precision = prec;
+    output = prec;
+  }
+
   // "61x47 mode z precision rgba32f input rgba8 output rgba32f+z strategy auto order [2,0,1]
   // root 0 gather transport mpi"
   std::string base_label() const;
