@@ -1195,24 +1195,29 @@ void decode_piece(const WireFormat& w, const DepthCodec& codec, const PieceView&
                   static_cast<std::size_t>(m) * obpp);
     if (depth_out) std::fill_n(out.depth() + o, m, kEmptyDepth);
   };
-  if (w.identity() && !codec.quantised() && rows.empty() && w.mode != Mode::depth) {
-    // The common case, pieces in the working format laid out as the output: each run goes
-    // straight from the piece into the output, without the chunked staging below.
+  if (w.identity() && !codec.quantised() && w.mode != Mode::depth) {
+    // The common case, pieces in the working format: each run goes straight from the piece into
+    // the output (row by row where rows are interleaved), without the chunked staging below.
     const std::size_t bpp = bytes_per_pixel(w.work);
     walk(
         in, r,
         [&](std::int64_t pos, std::int64_t len, std::int64_t k0) {
-          if (out.color())
-            convert_colors(w.work, in.color + static_cast<std::size_t>(k0) * bpp, of,
-                           out.color() + static_cast<std::size_t>(pos) * obpp, len);
-          if (!depth_out) return;
-          if (real_depth)
-            std::memcpy(out.depth() + pos, in.depth + static_cast<std::size_t>(k0) * sizeof(float),
-                        static_cast<std::size_t>(len) * sizeof(float));
-          else
-            std::fill_n(out.depth() + pos, len, kEmptyDepth);
+          mapped(pos, len, [&](std::int64_t o, std::int64_t cnt, std::int64_t off) {
+            const auto k = static_cast<std::size_t>(k0 + off);
+            if (out.color())
+              convert_colors(w.work, in.color + k * bpp, of,
+                             out.color() + static_cast<std::size_t>(o) * obpp, cnt);
+            if (!depth_out) return;
+            if (real_depth)
+              std::memcpy(out.depth() + o, in.depth + k * sizeof(float),
+                          static_cast<std::size_t>(cnt) * sizeof(float));
+            else
+              std::fill_n(out.depth() + o, cnt, kEmptyDepth);
+          });
         },
-        empty);
+        [&](std::int64_t pos, std::int64_t len) {
+          mapped(pos, len, [&](std::int64_t o, std::int64_t cnt, std::int64_t) { empty(o, cnt); });
+        });
     return;
   }
   if (rows.empty()) {
