@@ -1220,17 +1220,18 @@ void decode_piece(const WireFormat& w, const DepthCodec& codec, const PieceView&
         });
     return;
   }
-  if (rows.empty()) {
-    // Rows in image order: each chunk is unpacked straight into the output.
-    walk(
-        in, r,
-        [&](std::int64_t pos, std::int64_t len, std::int64_t k0) {
-          for (std::int64_t j = 0; j < len; j += kChunk) {
-            const std::int64_t m = std::min(kChunk, len - j), o = pos + j;
+  // Every other format: each chunk of a run (of a row piece, where rows are interleaved) is
+  // unpacked straight into the output.
+  walk(
+      in, r,
+      [&](std::int64_t pos, std::int64_t len, std::int64_t k0) {
+        mapped(pos, len, [&](std::int64_t o0, std::int64_t cnt, std::int64_t off) {
+          for (std::int64_t j = 0; j < cnt; j += kChunk) {
+            const std::int64_t m = std::min(kChunk, cnt - j), o = o0 + j;
             std::byte* oc =
                 out.color() ? out.color() + static_cast<std::size_t>(o) * obpp : nullptr;
             float* oz = depth_out ? out.depth() + o : nullptr;
-            unpack(w, in, k0 + j, m, of, colour ? oc : nullptr, real_depth ? oz : nullptr);
+            unpack(w, in, k0 + off + j, m, of, colour ? oc : nullptr, real_depth ? oz : nullptr);
             if (oc && !colour) std::memset(oc, 0, static_cast<std::size_t>(m) * obpp);
             if (!oz) continue;
             if (!real_depth)
@@ -1238,37 +1239,7 @@ void decode_piece(const WireFormat& w, const DepthCodec& codec, const PieceView&
             else if (codec.quantised())
               for (std::int64_t i = 0; i < m; ++i) oz[i] = codec.decode(oz[i]);
           }
-        },
-        empty);
-    return;
-  }
-  alignas(16) std::byte ctmp[kChunk * sizeof(Rgba32f)];
-  float ztmp[kChunk];
-  walk(
-      in, r,
-      [&](std::int64_t pos, std::int64_t len, std::int64_t k0) {
-        for (std::int64_t j = 0; j < len; j += kChunk) {
-          const std::int64_t m = std::min(kChunk, len - j);
-          unpack(w, in, k0 + j, m, of, colour ? ctmp : nullptr,
-                 real_depth && depth_out ? ztmp : nullptr);
-          mapped(pos + j, m, [&](std::int64_t o, std::int64_t cnt, std::int64_t off) {
-            if (out.color()) {
-              if (colour)
-                std::memcpy(out.color() + static_cast<std::size_t>(o) * obpp,
-                            ctmp + static_cast<std::size_t>(off) * obpp,
-                            static_cast<std::size_t>(cnt) * obpp);
-              else
-                std::memset(out.color() + static_cast<std::size_t>(o) * obpp, 0,
-                            static_cast<std::size_t>(cnt) * obpp);
-            }
-            if (!depth_out) return;
-            if (real_depth)
-              for (std::int64_t i = 0; i < cnt; ++i)
-                out.depth()[o + i] = codec.decode(ztmp[off + i]);
-            else
-              std::fill_n(out.depth() + o, cnt, kEmptyDepth);
-          });
-        }
+        });
       },
       [&](std::int64_t pos, std::int64_t len) {
         mapped(pos, len, [&](std::int64_t o, std::int64_t cnt, std::int64_t) { empty(o, cnt); });
