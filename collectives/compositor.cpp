@@ -388,17 +388,30 @@ Range Compositor::first_blend() const {
   return rd.pieces[static_cast<std::size_t>(rd.position)];
 }
 
-// What a write stage just before round r (-1: the fold) leaves unpacked: the range this rank keeps
-// in that round (nothing for the fold, whose sender sends everything); every other pixel it writes
-// is sent in that round, so with a narrower wire it is written in the wire format at once. None
-// without such a wire, or after the last round (the gather's wire is known only then).
+// What a write stage just before round r leaves unpacked: the range this rank keeps in that
+// round; every other pixel it writes is sent in that round, so with a narrower wire it is written
+// in the wire format at once. None without such a wire, or after the last round (the gather's
+// wire is known only then).
 std::optional<Range> Compositor::packed_before(int r) const {
   const RankPlan& me = plan_.rank[static_cast<std::size_t>(rank_)];
-  if (wire_.identity() || plan_.pixels == 0) return std::nullopt;
-  if (r < 0) return me.fold == RankPlan::Fold::send ? std::optional<Range>(Range{}) : std::nullopt;
-  if (r >= static_cast<int>(me.rounds.size())) return std::nullopt;
+  if (wire_.identity() || plan_.pixels == 0 || r >= static_cast<int>(me.rounds.size()))
+    return std::nullopt;
   const Round& rd = me.rounds[static_cast<std::size_t>(r)];
   return rd.pieces[static_cast<std::size_t>(rd.position)];
+}
+
+// What the load leaves unpacked: a fold sender sends everything it loads (nothing kept), a fold
+// receiver blends its partner's image next (nothing packed), any other rank encodes round 0.
+std::optional<Range> Compositor::packed_by_load() const {
+  switch (plan_.rank[static_cast<std::size_t>(rank_)].fold) {
+    case RankPlan::Fold::send:
+      return wire_.identity() || plan_.pixels == 0 ? std::nullopt : std::optional<Range>(Range{});
+    case RankPlan::Fold::receive:
+      return std::nullopt;
+    case RankPlan::Fold::none:
+      break;
+  }
+  return packed_before(0);
 }
 
 std::vector<Range> Compositor::owned_pixels() const {
@@ -867,11 +880,7 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
         opts_.sanitize != Sanitize::off && wire_.has_color
             ? sanitized_input(input, wire_.color, opts_.sanitize, valid, sanitized_)
             : input;
-    const RankPlan& me = plan_.rank[static_cast<std::size_t>(rank_)];
-    active = backend_->load(in, valid, first_blend(),
-                            me.fold == RankPlan::Fold::send   ? packed_before(-1)
-                            : me.fold == RankPlan::Fold::none ? packed_before(0)
-                                                              : std::nullopt);
+    active = backend_->load(in, valid, first_blend(), packed_by_load());
   });
   double t1 = t0;
   std::string err;

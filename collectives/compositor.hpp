@@ -194,6 +194,7 @@ class Compositor {
                       const Rect& valid) const;
   Range first_blend() const;
   std::optional<Range> packed_before(int r) const;
+  std::optional<Range> packed_by_load() const;
   void run_fold();
   void run_round(int r);
   void gather(const ImageView& output);

@@ -155,7 +155,7 @@ class HostBackend final : public PixelBackend {
   // the pixels outside it.
   void packing(Range written, std::optional<Range> keep) {
     written_ = written;
-    keep_ = wire_.identity() ? std::nullopt : keep;
+    keep_ = keep;
   }
   // Whether piece x, encoded in format w, was written packed by the last write stage. Pieces lie
   // wholly inside or outside the kept range (a round's pieces tile the range held before it).

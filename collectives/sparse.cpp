@@ -405,6 +405,18 @@ float get_depth(const WireFormat& w, const std::byte* src) {
   return v == top ? kEmptyDepth : static_cast<float>(v);
 }
 
+// The slots of working pixel i in the wire planes of p (a wire format that is not the identity):
+// colour and depth, null where the format carries none.
+struct WireSlots {
+  std::byte* color = nullptr;
+  std::byte* depth = nullptr;
+};
+WireSlots wire_slots(const WireFormat& w, const Planes& p, std::int64_t i) {
+  const auto at = static_cast<std::size_t>(i);
+  return {w.has_color ? p.wire_color + at * w.color_bytes() : nullptr,
+          w.has_depth ? p.wire_depth + at * w.depth_bytes() : nullptr};
+}
+
 // Working pixels [s, s + n) -> wire slots starting at cdst / ddst (a null one is left out). The
 // destination may overlap the source as long as it does not start after it (the in-place
 // compaction): each chunk is read into a stack buffer before its bytes are written, and a wire
@@ -547,7 +559,6 @@ void blend_wire(const WireFormat& w, const PieceView& in, std::int64_t k, const 
   float ztmp[kChunk];
   alignas(16) std::byte otmp[kChunk * sizeof(Rgba32f)];
   float oztmp[kChunk];
-  const std::size_t cb = w.color_bytes(), db = w.depth_bytes();
   for (std::int64_t j = 0; j < n; j += kChunk) {
     const std::int64_t m = std::min(kChunk, n - j);
     unpack(w, in, k + j, m, w.work, w.has_color ? ctmp : nullptr, w.has_depth ? ztmp : nullptr);
@@ -557,9 +568,8 @@ void blend_wire(const WireFormat& w, const PieceView& in, std::int64_t k, const 
     }
     blend_span(w, ctmp, ztmp, fc(j), fz(j), acc.color ? otmp : nullptr, acc.depth ? oztmp : nullptr,
                m, incoming_front);
-    const auto o = static_cast<std::size_t>(at + j);
-    pack(w, Planes{otmp, oztmp}, 0, w.has_color ? acc.wire_color + o * cb : nullptr,
-         w.has_depth ? acc.wire_depth + o * db : nullptr, m);
+    const WireSlots to = wire_slots(w, acc, at + j);
+    pack(w, Planes{otmp, oztmp}, 0, to.color, to.depth, m);
   }
 }
 
@@ -569,10 +579,10 @@ void place_wire(const WireFormat& w, const PieceView& in, std::int64_t k, const 
                 std::int64_t at, std::int64_t n, bool to_wire) {
   if (to_wire) {
     const std::size_t cb = w.color_bytes(), db = w.depth_bytes();
-    const auto o = static_cast<std::size_t>(at), i = static_cast<std::size_t>(k);
-    const auto len = static_cast<std::size_t>(n);
-    if (w.has_color) std::memcpy(acc.wire_color + o * cb, in.color + i * cb, len * cb);
-    if (w.has_depth) std::memcpy(acc.wire_depth + o * db, in.depth + i * db, len * db);
+    const auto i = static_cast<std::size_t>(k), len = static_cast<std::size_t>(n);
+    const WireSlots to = wire_slots(w, acc, at);
+    if (to.color) std::memcpy(to.color, in.color + i * cb, len * cb);
+    if (to.depth) std::memcpy(to.depth, in.depth + i * db, len * db);
     return;
   }
   const std::size_t bpp = bytes_per_pixel(w.work);
@@ -894,7 +904,6 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
     }
     return true;
   };
-  const std::size_t cb = w.color_bytes(), db = w.depth_bytes();
   for (std::int64_t k = 0; k < n;) {
     std::int64_t m = std::min(kChunk, n - k);
     packed_chunk = false;
@@ -914,18 +923,16 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
     const bool direct = packed_chunk && w.has_color && w.alpha;
     cf = direct ? w.color : w.work;
     cbpp = bytes_per_pixel(cf);
-    const auto at = static_cast<std::size_t>(d + k);
+    const WireSlots to = packed_chunk ? wire_slots(w, p, d + k) : WireSlots{};
     if (packed_chunk) {
-      cdst = direct ? p.wire_color + at * cb : w.has_color ? packed_color : nullptr;
+      cdst = direct ? to.color : w.has_color ? packed_color : nullptr;
       zdst = p.depth ? packed_depth : nullptr;
     } else {
       cdst = w.has_color ? p.color + static_cast<std::size_t>(d + k) * bpp : nullptr;
       zdst = p.depth ? p.depth + d + k : nullptr;
     }
     if (load_chunk(k, m) && packed_chunk)
-      pack(w, Planes{packed_color, packed_depth}, 0,
-           w.has_color && !direct ? p.wire_color + at * cb : nullptr,
-           w.has_depth ? p.wire_depth + at * db : nullptr, m);
+      pack(w, Planes{packed_color, packed_depth}, 0, direct ? nullptr : to.color, to.depth, m);
     k += m;
   }
   return st;
@@ -965,8 +972,9 @@ PieceHeader encode_piece(const WireFormat& w, const Planes& p, ValidMask& valid,
   std::byte* cbase = nullptr;
   std::byte* dbase = nullptr;
   if (narrow) {
-    if (w.has_color) cbase = p.wire_color + static_cast<std::size_t>(r.begin) * cb;
-    if (w.has_depth) dbase = p.wire_depth + static_cast<std::size_t>(r.begin) * db;
+    const WireSlots home = wire_slots(w, p, r.begin);
+    cbase = home.color;
+    dbase = home.depth;
   } else {
     if (w.has_color) cbase = p.color + static_cast<std::size_t>(r.begin) * bpp;
     if (w.has_depth) dbase = reinterpret_cast<std::byte*>(p.depth + r.begin);
@@ -1075,8 +1083,9 @@ PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, R
       v.color = p.color + static_cast<std::size_t>(r.begin) * bytes_per_pixel(w.work);
     if (w.has_depth) v.depth = reinterpret_cast<const std::byte*>(p.depth + r.begin);
   } else {
-    if (w.has_color) v.color = p.wire_color + static_cast<std::size_t>(r.begin) * w.color_bytes();
-    if (w.has_depth) v.depth = p.wire_depth + static_cast<std::size_t>(r.begin) * w.depth_bytes();
+    const WireSlots home = wire_slots(w, p, r.begin);
+    v.color = home.color;
+    v.depth = home.depth;
   }
   return v;
 }
@@ -1102,11 +1111,9 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
     if (from) valid.settle(w, *from, acc, {b, e});
     parts(b, e, [&](std::int64_t pb, std::int64_t pe, bool to_wire) {
       if (!to_wire) return;
-      const std::size_t cb = w.color_bytes(), db = w.depth_bytes();
       valid.for_valid({pb, pe}, [&](std::int64_t vb, std::int64_t ve) {
-        const auto o = static_cast<std::size_t>(vb);
-        pack(w, acc, vb, w.has_color ? acc.wire_color + o * cb : nullptr,
-             w.has_depth ? acc.wire_depth + o * db : nullptr, ve - vb);
+        const WireSlots to = wire_slots(w, acc, vb);
+        pack(w, acc, vb, to.color, to.depth, ve - vb);
       });
     });
   };
@@ -1195,50 +1202,45 @@ void decode_piece(const WireFormat& w, const DepthCodec& codec, const PieceView&
                   static_cast<std::size_t>(m) * obpp);
     if (depth_out) std::fill_n(out.depth() + o, m, kEmptyDepth);
   };
-  if (w.identity() && !codec.quantised() && w.mode != Mode::depth) {
-    // The common case, pieces in the working format: each run goes straight from the piece into
-    // the output (row by row where rows are interleaved), without the chunked staging below.
-    const std::size_t bpp = bytes_per_pixel(w.work);
-    walk(
-        in, r,
-        [&](std::int64_t pos, std::int64_t len, std::int64_t k0) {
-          mapped(pos, len, [&](std::int64_t o, std::int64_t cnt, std::int64_t off) {
-            const auto k = static_cast<std::size_t>(k0 + off);
-            if (out.color())
-              convert_colors(w.work, in.color + k * bpp, of,
-                             out.color() + static_cast<std::size_t>(o) * obpp, cnt);
-            if (!depth_out) return;
-            if (real_depth)
-              std::memcpy(out.depth() + o, in.depth + k * sizeof(float),
-                          static_cast<std::size_t>(cnt) * sizeof(float));
-            else
-              std::fill_n(out.depth() + o, cnt, kEmptyDepth);
-          });
-        },
-        [&](std::int64_t pos, std::int64_t len) {
-          mapped(pos, len, [&](std::int64_t o, std::int64_t cnt, std::int64_t) { empty(o, cnt); });
-        });
-    return;
-  }
-  // Every other format: each chunk of a run (of a row piece, where rows are interleaved) is
-  // unpacked straight into the output.
+  // Pieces in the working format (the common case) are copied or converted run by run; every
+  // other format is unpacked chunk by chunk. Either way each run of the piece (each row piece of
+  // it, where rows are interleaved) goes straight into the output.
+  const bool as_stored = w.identity() && !codec.quantised() && w.mode != Mode::depth;
+  const std::size_t bpp = bytes_per_pixel(w.work);
+  auto stored = [&](std::int64_t k0, std::int64_t o, std::int64_t cnt) {
+    const auto k = static_cast<std::size_t>(k0);
+    if (out.color())
+      convert_colors(w.work, in.color + k * bpp, of,
+                     out.color() + static_cast<std::size_t>(o) * obpp, cnt);
+    if (!depth_out) return;
+    if (real_depth)
+      std::memcpy(out.depth() + o, in.depth + k * sizeof(float),
+                  static_cast<std::size_t>(cnt) * sizeof(float));
+    else
+      std::fill_n(out.depth() + o, cnt, kEmptyDepth);
+  };
+  auto unpacked = [&](std::int64_t k0, std::int64_t o0, std::int64_t cnt) {
+    for (std::int64_t j = 0; j < cnt; j += kChunk) {
+      const std::int64_t m = std::min(kChunk, cnt - j), o = o0 + j;
+      std::byte* oc = out.color() ? out.color() + static_cast<std::size_t>(o) * obpp : nullptr;
+      float* oz = depth_out ? out.depth() + o : nullptr;
+      unpack(w, in, k0 + j, m, of, colour ? oc : nullptr, real_depth ? oz : nullptr);
+      if (oc && !colour) std::memset(oc, 0, static_cast<std::size_t>(m) * obpp);
+      if (!oz) continue;
+      if (!real_depth)
+        std::fill_n(oz, m, kEmptyDepth);
+      else if (codec.quantised())
+        for (std::int64_t i = 0; i < m; ++i) oz[i] = codec.decode(oz[i]);
+    }
+  };
   walk(
       in, r,
       [&](std::int64_t pos, std::int64_t len, std::int64_t k0) {
-        mapped(pos, len, [&](std::int64_t o0, std::int64_t cnt, std::int64_t off) {
-          for (std::int64_t j = 0; j < cnt; j += kChunk) {
-            const std::int64_t m = std::min(kChunk, cnt - j), o = o0 + j;
-            std::byte* oc =
-                out.color() ? out.color() + static_cast<std::size_t>(o) * obpp : nullptr;
-            float* oz = depth_out ? out.depth() + o : nullptr;
-            unpack(w, in, k0 + off + j, m, of, colour ? oc : nullptr, real_depth ? oz : nullptr);
-            if (oc && !colour) std::memset(oc, 0, static_cast<std::size_t>(m) * obpp);
-            if (!oz) continue;
-            if (!real_depth)
-              std::fill_n(oz, m, kEmptyDepth);
-            else if (codec.quantised())
-              for (std::int64_t i = 0; i < m; ++i) oz[i] = codec.decode(oz[i]);
-          }
+        mapped(pos, len, [&](std::int64_t o, std::int64_t cnt, std::int64_t off) {
+          if (as_stored)
+            stored(k0 + off, o, cnt);
+          else
+            unpacked(k0 + off, o, cnt);
         });
       },
       [&](std::int64_t pos, std::int64_t len) {
@@ -1249,7 +1251,6 @@ void decode_piece(const WireFormat& w, const DepthCodec& codec, const PieceView&
 std::int64_t decode_own(const WireFormat& w, const DepthCodec& codec, const Planes& p,
                         const ValidMask& valid, Range r, const ImageView& out,
                         const std::vector<std::int64_t>& rows, bool with_depth) {
-  const std::size_t bpp = bytes_per_pixel(w.work);
   // Stale pixels: a sparse piece without runs decodes as empty pixels over its range.
   auto empty = [&](std::int64_t b, std::int64_t e) {
     if (e <= b) return;
@@ -1262,14 +1263,13 @@ std::int64_t decode_own(const WireFormat& w, const DepthCodec& codec, const Plan
   alignas(64) std::byte ctmp[kBlock * sizeof(Rgba32f)];
   alignas(64) std::byte ztmp[kBlock * sizeof(float)];
   auto data = [&](std::int64_t b, std::int64_t e) {
-    PieceView v;
     if (w.identity()) {
-      v.h = PieceHeader::dense_of(e - b);
-      if (w.has_color) v.color = p.color + static_cast<std::size_t>(b) * bpp;
-      if (w.has_depth) v.depth = reinterpret_cast<const std::byte*>(p.depth + b);
-      decode_piece(w, codec, v, Range{b, e}, out, rows, with_depth);
+      const Range x{b, e};
+      decode_piece(w, codec, piece_at(w, PieceHeader::dense_of(e - b), p, x, nullptr), x, out, rows,
+                   with_depth);
       return;
     }
+    PieceView v;
     for (std::int64_t k = b; k < e; k += kBlock) {
       const std::int64_t m = std::min(kBlock, e - k);
       pack(w, p, k, w.has_color ? ctmp : nullptr, w.has_depth ? ztmp : nullptr, m);
