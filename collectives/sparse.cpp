@@ -739,16 +739,30 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   std::uint64_t frag[kWords];  // bit i: pixel i of the chunk is a fragment (active)
   std::uint8_t on[kChunk];     // the same as flags, in over mode
   LoadStats st;
+  // Float colour into an rgba8 wire (or working format) in over mode, where a chunk's colour is
+  // converted whole: the conversion's one read of the input also finds non-finite values, which
+  // rgba8 cannot carry (instead of a scan of their own before it).
+  const bool convert_checks =
+      check && w.mode == Mode::over && sf == ColorFormat::rgba32f && w.color == ColorFormat::rgba8;
+  // Input colour at `in` into the wire format at `out`.
+  auto to_wire = [&](const std::byte* in, void* out, std::int64_t m) {
+    if (!convert_checks) return convert_colors(sf, in, w.color, out, m);
+    if (simd::floats_to_unorm8_checked(
+            reinterpret_cast<const float*>(in), static_cast<std::uint8_t*>(out),
+            4 * static_cast<std::size_t>(m),
+            std::bit_cast<std::uint32_t>(std::numeric_limits<float>::infinity())))
+      st.nonfinite = true;
+  };
   // Colour of pixels [i, i + m) of the chunk at k: converted (through the wire format) into the
   // working planes, or left where it is.
   auto colour = [&](std::int64_t k, std::int64_t i, std::int64_t m) {
     if (same_c || m <= 0) return;
     std::byte* c = cdst + static_cast<std::size_t>(i) * cbpp;
     const std::byte* in = src.color() + static_cast<std::size_t>(s + k + i) * sbpp;
-    if (w.color == w.work || cf == w.color) {
-      convert_colors(sf, in, cf, c, m);
+    if (cf == w.color) {  // the wire format (or the working format, not narrowed)
+      to_wire(in, c, m);
     } else {  // round to the wire precision once, then widen (exact) to the working format
-      convert_colors(sf, in, w.color, tmp, m);
+      to_wire(in, tmp, m);
       convert_colors(w.color, tmp, w.work, c, m);
     }
   };
@@ -770,7 +784,7 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   // Loads chunk [k, k + m) into cdst / zdst; returns whether it wrote them (false: the chunk
   // is stale, or borrowed).
   auto load_chunk = [&](std::int64_t k, std::int64_t m) -> bool {
-    if (check && !st.nonfinite && !over_scan && !codes_check)
+    if (check && !st.nonfinite && !over_scan && !codes_check && !convert_checks)
       st.nonfinite = any_nonfinite(src, w.color, s + k, s + k + m);
     std::byte* c = cdst;
     if (w.mode == Mode::over) {

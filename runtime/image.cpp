@@ -1,6 +1,7 @@
 #include "runtime/image.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -141,6 +142,19 @@ void floats_to_unorm8(const float* src, std::uint8_t* dst, std::size_t n) {
     const std::uint8_t u = to_unorm8(v);
     std::memcpy(dst + i, &u, 1);
   }
+}
+
+bool floats_to_unorm8_checked(const float* src, std::uint8_t* dst, std::size_t n,
+                              std::uint32_t limit) {
+  bool any = false;
+  for (std::size_t i = 0; i < n; ++i) {
+    std::uint32_t bits;
+    std::memcpy(&bits, src + i, sizeof bits);
+    any |= (bits & 0x7fffffffu) >= limit;
+    const std::uint8_t u = to_unorm8(std::bit_cast<float>(bits));
+    std::memcpy(dst + i, &u, 1);
+  }
+  return any;
 }
 
 void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n) {

@@ -54,6 +54,10 @@ void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst
 // src (in bytes), as the in-place packing needs.
 void unorm8_to_floats(const std::uint8_t* src, float* dst, std::size_t n);
 void floats_to_unorm8(const float* src, std::uint8_t* dst, std::size_t n);
+// floats_to_unorm8, returning whether some source bit pattern, sign cleared, is at least `limit`
+// (0 < limit, as any_abs_at_least below): the conversion's one read of the source also checks it.
+bool floats_to_unorm8_checked(const float* src, std::uint8_t* dst, std::size_t n,
+                              std::uint32_t limit);
 // depth_codes and colour_codes above, with the same contracts.
 std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* bits,
                          std::int64_t n);
@@ -74,6 +78,8 @@ void blend_depth(const float* zf, const float* zb, float* zout, std::int64_t n);
 void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n);
 void unorm8_to_floats(const std::uint8_t* src, float* dst, std::size_t n);
 void floats_to_unorm8(const float* src, std::uint8_t* dst, std::size_t n);
+bool floats_to_unorm8_checked(const float* src, std::uint8_t* dst, std::size_t n,
+                              std::uint32_t limit);
 // depth_codes and colour_codes above, with the same contracts.
 std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* bits,
                          std::int64_t n);

@@ -286,8 +286,12 @@ void Unorm8ToFloats(const std::uint8_t* s, float* d, std::size_t n) {
 // Clamp with comparisons rather than Min/Max, whose NaN results differ between instruction sets:
 // NaN fails `v > 0` and becomes 0, as in to_unorm8. The truncating conversion cannot overflow
 // (0.5 <= v * 255 + 0.5 <= 255.5).
-void FloatsToUnorm8(const float* s, std::uint8_t* d, std::size_t n) {
+// With kCheck, also whether some source bit pattern, sign cleared, is at least `limit`, from the
+// same loads.
+template <bool kCheck>
+bool FloatsToUnorm8Impl(const float* s, std::uint8_t* d, std::size_t n, std::uint32_t limit) {
   std::size_t i = 0;
+  bool any = false;
 #if NUMACOMP_VECTOR
   {
     const hn::ScalableTag<float> df;
@@ -296,21 +300,34 @@ void FloatsToUnorm8(const float* s, std::uint8_t* d, std::size_t n) {
     const std::size_t N = hn::Lanes(df);
     const auto zero = hn::Zero(df), one = hn::Set(df, 1.0f), k255 = hn::Set(df, 255.0f),
                half = hn::Set(df, 0.5f);
+    // Cleared of its sign, every pattern compares the same signed as unsigned.
+    const auto abs = hn::Set(di, 0x7fffffff),
+               below = hn::Set(di, static_cast<std::int32_t>(limit - 1));
+    auto acc = hn::Zero(di);
     for (; i + N <= n; i += N) {
       auto v = hn::LoadU(df, s + i);
+      if constexpr (kCheck)
+        acc = hn::Or(acc, hn::VecFromMask(di, hn::Gt(hn::And(hn::BitCast(di, v), abs), below)));
       v = hn::IfThenElse(v > zero, v, zero);
       v = hn::IfThenElse(v < one, v, one);
       const auto q = hn::ConvertTo(di, hn::Add(hn::Mul(v, k255), half));
       hn::StoreU(hn::DemoteTo(d8, q), d8, d + i);
     }
+    if constexpr (kCheck) any = !hn::AllFalse(di, hn::Ne(acc, hn::Zero(di)));
   }
 #endif
   for (; i < n; ++i) {
     float v;
     std::memcpy(&v, s + i, sizeof v);
+    if constexpr (kCheck) any |= (std::bit_cast<std::uint32_t>(v) & 0x7fffffffu) >= limit;
     const std::uint8_t u = to_unorm8(v);
     std::memcpy(d + i, &u, 1);
   }
+  return any;
+}
+
+void FloatsToUnorm8(const float* s, std::uint8_t* d, std::size_t n) {
+  FloatsToUnorm8Impl<false>(s, d, n, 1);
 }
 
 // --- magnitudes ---------------------------------------------------------------------------------
@@ -519,6 +536,9 @@ void Unorm8ToFloatsK(const std::uint8_t* s, float* d, std::size_t n) {
 void FloatsToUnorm8K(const float* s, std::uint8_t* d, std::size_t n) {
   FloatsToUnorm8(s, d, n);
 }
+bool FloatsToUnorm8CheckedK(const float* s, std::uint8_t* d, std::size_t n, std::uint32_t limit) {
+  return FloatsToUnorm8Impl<true>(s, d, n, limit);
+}
 std::int64_t DepthCodesK(const float* z, float far, float* code, std::uint64_t* bits,
                          std::int64_t n) {
   return DepthCodes(z, far, code, bits, n);
@@ -547,6 +567,7 @@ HWY_EXPORT(Over32K);
 HWY_EXPORT(Over16K);
 HWY_EXPORT(Unorm8ToFloatsK);
 HWY_EXPORT(FloatsToUnorm8K);
+HWY_EXPORT(FloatsToUnorm8CheckedK);
 HWY_EXPORT(DepthCodesK);
 HWY_EXPORT(ColourCodesK);
 HWY_EXPORT(AnyAbsAtLeast32K);
@@ -600,6 +621,11 @@ void unorm8_to_floats(const std::uint8_t* src, float* dst, std::size_t n) {
 
 void floats_to_unorm8(const float* src, std::uint8_t* dst, std::size_t n) {
   HWY_DYNAMIC_DISPATCH(FloatsToUnorm8K)(src, dst, n);
+}
+
+bool floats_to_unorm8_checked(const float* src, std::uint8_t* dst, std::size_t n,
+                              std::uint32_t limit) {
+  return HWY_DYNAMIC_DISPATCH(FloatsToUnorm8CheckedK)(src, dst, n, limit);
 }
 
 void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n) {

@@ -531,6 +531,53 @@ TEST(KernelsSimd, AnyAbsAtLeastMatchesLoop) {
   });
 }
 
+// The conversion into unorm8 that also checks its source: the same bytes as floats_to_unorm8 and
+// the same answer as any_abs_at_least, on every target, lengths 0 to 1000 from unaligned starts,
+// with a bad word (at, just below and above the limit, negative, NaN) at every position of short
+// runs, and converting in place (destination at the source).
+TEST(KernelsSimd, CheckedUnorm8MatchesConversionAndScan) {
+  Rng rng(23);
+  std::vector<float> v(1004);
+  for (auto& x : v) x = special_float(rng);
+  for (auto& x : v)
+    if (!std::isfinite(x)) x = 0.25f;  // the bad words come below, one at a time
+  for_each_target([&] {
+    for (const std::uint32_t limit : {0x7f800000u, 0x477ff000u}) {
+      auto same = [&](const float* p, std::size_t n, const std::string& what) {
+        std::vector<std::uint8_t> want(n + 1, 7), got(n + 1, 7);
+        simd::floats_to_unorm8(p, want.data(), n);
+        const bool bad = simd::floats_to_unorm8_checked(p, got.data(), n, limit);
+        ASSERT_EQ(got, want) << what;
+        ASSERT_EQ(bad, simd::any_abs_at_least(reinterpret_cast<const std::uint32_t*>(p), n, limit))
+            << what;
+        ASSERT_EQ(scalar::floats_to_unorm8_checked(p, got.data(), n, limit), bad) << what;
+        ASSERT_EQ(got, want) << what;
+      };
+      for (std::size_t start = 0; start < 4; ++start)
+        for (std::size_t n = 0; n <= 1000; ++n)
+          same(v.data() + start, n, "start " + std::to_string(start) + " n " + std::to_string(n));
+      for (std::size_t n = 1; n <= 40; ++n)
+        for (std::size_t at = 0; at < n; ++at)
+          for (const std::uint32_t bad :
+               {limit, limit - 1, limit + 1, limit | 0x80000000u, 0x7fc00000u, ~0u}) {
+            const float keep = v[at + 1];
+            v[at + 1] = std::bit_cast<float>(bad);
+            same(v.data() + 1, n, "n " + std::to_string(n) + " at " + std::to_string(at));
+            v[at + 1] = keep;
+          }
+      // In place: the bytes land over the floats they come from.
+      std::vector<float> w(v.begin(), v.begin() + 333), copy = w;
+      w[100] = std::bit_cast<float>(limit);
+      copy[100] = w[100];
+      std::vector<std::uint8_t> want(copy.size());
+      simd::floats_to_unorm8(copy.data(), want.data(), copy.size());
+      ASSERT_TRUE(simd::floats_to_unorm8_checked(
+          w.data(), reinterpret_cast<std::uint8_t*>(w.data()), w.size(), limit));
+      ASSERT_EQ(0, std::memcmp(w.data(), want.data(), want.size()));
+    }
+  });
+}
+
 // The unorm8 steps on their own, against the rules: a million random float bit patterns and the
 // neighbourhood of every rounding boundary (k + 1/2) / 255, and all 256 bytes the other way.
 TEST(KernelsSimd, Unorm8MatchesRules) {
