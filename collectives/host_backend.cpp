@@ -211,7 +211,7 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, R
   from_.stride = pitch;
   from_.x0 = full ? 0 : valid.x;
   from_.y0 = full ? 0 : valid.y;
-  valid_.reset(width_ * height_, track_, lending);
+  valid_.reset(width_ * height_, track_, lending, threads_ > 1);
   if (valid.empty()) return 0;
   // Non-finite colour is looked for while the pixels are read, not in a pass of its own; when
   // there is some, require_finite names it (a second look, on the error path only). It is also
@@ -253,7 +253,7 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, R
         }
       }
       if (failed) {
-        valid_.reset(width_ * height_, track_, lending);
+        valid_.reset(width_ * height_, track_, lending, threads_ > 1);
         nonfinite = false;
         active = serial(nonfinite);
       }

@@ -86,10 +86,11 @@ BufferLayout BufferLayout::of(const PieceHeader& h, const WireFormat& w) {
 
 // --- validity --------------------------------------------------------------------------------
 
-void ValidMask::reset(std::int64_t pixels, bool track_active, bool lending) {
+void ValidMask::reset(std::int64_t pixels, bool track_active, bool lending, bool concurrent) {
   const auto words = static_cast<std::size_t>((pixels + 63) / 64);
   bits_.assign(words, 0);
   track_ = track_active;
+  concurrent_ = concurrent;
   if (track_)
     active_.assign(words, 0);
   else
@@ -103,18 +104,25 @@ void ValidMask::reset(std::int64_t pixels, bool track_active, bool lending) {
 
 namespace {
 
+// ORs v into a mask word: atomically when `concurrent` (a thread loading or blending a
+// neighbouring range may be setting other bits of it at the same time).
+void or_word(std::uint64_t& w, std::uint64_t v, bool concurrent) {
+  if (concurrent)
+    std::atomic_ref<std::uint64_t>(w).fetch_or(v, std::memory_order_relaxed);
+  else
+    w |= v;
+}
+
 // ORs the bits of [b, e) into a mask. Whole words are stored plainly (no other thread works on
-// a range that shares them); words shared with a neighbouring range, which a thread loading or
-// blending it may be setting at the same time, are ORed atomically.
-void set_range(std::vector<std::uint64_t>& bits, std::int64_t b, std::int64_t e) {
+// a range that shares them); words shared with a neighbouring range are ORed (or_word).
+void set_range(std::vector<std::uint64_t>& bits, std::int64_t b, std::int64_t e, bool concurrent) {
   for (std::int64_t i = b; i < e;) {
     const std::int64_t word = i >> 6, bit = i & 63, n = std::min<std::int64_t>(64 - bit, e - i);
     std::uint64_t& w = bits[static_cast<std::size_t>(word)];
     if (n == 64)
       w = ~std::uint64_t{0};
     else
-      std::atomic_ref<std::uint64_t>(w).fetch_or(((std::uint64_t{1} << n) - 1) << bit,
-                                                 std::memory_order_relaxed);
+      or_word(w, ((std::uint64_t{1} << n) - 1) << bit, concurrent);
     i += n;
   }
 }
@@ -122,16 +130,16 @@ void set_range(std::vector<std::uint64_t>& bits, std::int64_t b, std::int64_t e)
 }  // namespace
 
 void ValidMask::set(std::int64_t b, std::int64_t e) {
-  set_range(bits_, b, e);
+  set_range(bits_, b, e, concurrent_);
 }
 
 void ValidMask::set_active(std::int64_t b, std::int64_t e) {
-  set_range(bits_, b, e);
-  if (track_) set_range(active_, b, e);
+  set_range(bits_, b, e, concurrent_);
+  if (track_) set_range(active_, b, e, concurrent_);
 }
 
 void ValidMask::lend(std::int64_t b, std::int64_t e) {
-  set_range(lent_, b, e);
+  set_range(lent_, b, e, concurrent_);
 }
 
 void ValidMask::settle(const WireFormat& w, const Lender& from, const Planes& p, Range r) const {
@@ -164,11 +172,9 @@ void ValidMask::add_active(std::int64_t at, const std::uint64_t* bits, std::int6
     std::uint64_t v = bits[j];
     if (64 * j + 64 > m) v &= (std::uint64_t{1} << (m - 64 * j)) - 1;  // bits past m
     if (v == 0) continue;
-    std::atomic_ref<std::uint64_t>(active_[static_cast<std::size_t>(base + j)])
-        .fetch_or(v << shift, std::memory_order_relaxed);
+    or_word(active_[static_cast<std::size_t>(base + j)], v << shift, concurrent_);
     if (shift != 0 && (v >> (64 - shift)) != 0)
-      std::atomic_ref<std::uint64_t>(active_[static_cast<std::size_t>(base + j + 1)])
-          .fetch_or(v >> (64 - shift), std::memory_order_relaxed);
+      or_word(active_[static_cast<std::size_t>(base + j + 1)], v >> (64 - shift), concurrent_);
   }
 }
 

@@ -239,7 +239,11 @@ struct Lender {
 class ValidMask {
  public:
   // Nothing valid, nothing active, nothing borrowed; `lending`: load_active may lend pixels.
-  void reset(std::int64_t pixels, bool track_active = false, bool lending = false);
+  // `concurrent`: threads may mark disjoint ranges at once, so a word two ranges share is ORed
+  // atomically (otherwise plainly: an atomic OR waits for every store before it, such as the
+  // copy of the pixels it marks).
+  void reset(std::int64_t pixels, bool track_active = false, bool lending = false,
+             bool concurrent = false);
   void set(std::int64_t b, std::int64_t e);  // [b, e) now holds data
   // [b, e) holds active pixels (and is valid); with tracking only.
   void set_active(std::int64_t b, std::int64_t e);
@@ -307,7 +311,7 @@ class ValidMask {
     }
   }
   std::vector<std::uint64_t> bits_, active_, lent_;
-  bool track_ = false, lent_any_ = false;
+  bool track_ = false, lent_any_ = false, concurrent_ = false;
 };
 
 // Converts n colour pixels between formats with exactly the rules of convert() (runtime/image.hpp),
