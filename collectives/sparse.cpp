@@ -880,6 +880,14 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
     if (valid && (active == 0 || (stretches <= 2 && !packed_chunk))) {
       // Few stretches: only the fragments are loaded; the background stays stale.
       auto fragments = [&](std::int64_t i, std::int64_t e) {
+        if (lendable(k + i, e - i)) {  // left in the input, as a chunk of fragments only (below)
+          if (c && opaque)
+            for (std::int64_t j = i; j < e; ++j)
+              check_opaque_at(src.color() + static_cast<std::size_t>(s + k + j) * sbpp, k, j);
+          valid->set_active(d + k + i, d + k + e);
+          valid->lend(d + k + i, d + k + e);
+          return;
+        }
         if (same_z) {
           for (std::int64_t j = i; j < e; ++j)
             if (std::bit_cast<std::uint32_t>(z[j]) != std::bit_cast<std::uint32_t>(code[j]))
