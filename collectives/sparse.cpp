@@ -744,6 +744,17 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   constexpr std::int64_t kWords = kChunk / 64;
   std::uint64_t frag[kWords];  // bit i: pixel i of the chunk is a fragment (active)
   std::uint8_t on[kChunk];     // the same as flags, in over mode
+  // Stretches of active pixels (an active pixel after an inactive one) among the first m bits of
+  // frag (those past m clear).
+  auto stretches_of = [&](std::int64_t m) {
+    std::int64_t n = 0;
+    std::uint64_t carry = 0;  // the last bit of the previous word
+    for (std::int64_t w = 0; w < (m + 63) / 64; ++w) {
+      n += std::popcount(frag[w] & ~((frag[w] << 1) | carry));
+      carry = frag[w] >> 63;
+    }
+    return n;
+  };
   LoadStats st;
   // Float colour into an rgba8 wire (or working format) in over mode, where a chunk's colour is
   // converted whole: the conversion's one read of the input also finds non-finite values, which
@@ -817,6 +828,17 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
           valid->lend(d + k, d + k + m);
           return false;
         }
+        // One or two stretches of active pixels (a rectangle's row cut by the chunk): only they
+        // are loaded, or lent as above; the background around them stays stale.
+        if (!scan.negative_zero && count < m && stretches_of(m) <= 2) {
+          const bool lent = lendable(k, m);
+          for_runs(frag, m, [&](std::int64_t i, std::int64_t e) {
+            if (!lent) colour(k, i, e - i);
+            valid->set_active(d + k + i, d + k + e);
+            if (lent) valid->lend(d + k + i, d + k + e);
+          });
+          return !lent;
+        }
         colour(k, 0, m);
         if (scan.negative_zero) canonicalise_colors(w.work, c, m, on);
       } else {
@@ -863,17 +885,8 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
         code[i] = v;
       }
     }
-    // Stretches of fragments (a fragment after background), from the bits; a chunk all
-    // background or all fragments (most, in rendered images) needs no count.
-    std::int64_t stretches = active > 0;
-    if (active > 0 && active < m) {
-      stretches = 0;
-      std::uint64_t carry = 0;  // the last bit of the previous word
-      for (std::int64_t w = 0; w < (m + 63) / 64; ++w) {
-        stretches += std::popcount(frag[w] & ~((frag[w] << 1) | carry));
-        carry = frag[w] >> 63;
-      }
-    }
+    // A chunk all background or all fragments (most, in rendered images) needs no count.
+    const std::int64_t stretches = active > 0 && active < m ? stretches_of(m) : active > 0;
     st.active += active;
     float* z = zdst;
     // (A packed chunk with fragments is loaded whole: its wire slots are written in one pack.)
