@@ -223,29 +223,19 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, R
   constexpr std::int64_t kSegment = 1 << 14;
   const std::int64_t segs = (valid.w + kSegment - 1) / kSegment, items = valid.h * segs;
   // Rows read at a pitch (a tile of a wider framebuffer, or a valid region) are separate streams
-  // of memory: the first lines of the next one are asked for before a row is loaded, as the
-  // hardware's prefetcher would only find that stream after missing on it.
+  // of memory, which the hardware's prefetcher finds only after missing on each: the load asks
+  // for their pixels ahead, and for the start of the next row before it loads a row.
   const bool pitched = full && pitch > valid.w;
-  const std::size_t sbpp = bytes_per_pixel(input.desc().color);
-  auto prefetch_row = [&](std::int64_t at) {
-    const std::byte* c =
-        input.color() ? input.color() + static_cast<std::size_t>(at) * sbpp : nullptr;
-    const auto* z =
-        input.depth() ? reinterpret_cast<const std::byte*>(input.depth() + at) : nullptr;
-    for (int line = 0; line < 8; ++line) {
-      if (c) __builtin_prefetch(c + 64 * line);
-      if (z) __builtin_prefetch(z + 64 * line);
-    }
-  };
   auto load_item = [&](std::int64_t it, bool& nonfinite) {
     const std::int64_t y = valid.y + it / segs, x0 = (it % segs) * kSegment;
     const std::int64_t len = std::min(kSegment, valid.w - x0);
     const std::int64_t row = row_of_.empty() ? y : row_of_[static_cast<std::size_t>(y)];
     const std::int64_t src = (full ? y * pitch + valid.x : (y - valid.y) * valid.w) + x0;
-    if (pitched && x0 == 0 && y + 1 < valid.y + valid.h) prefetch_row(src + pitch);
+    if (pitched && x0 == 0 && y + 1 < valid.y + valid.h)
+      prefetch_pixels(input, src + pitch, std::min(kLoadAhead, valid.w));
     const LoadStats st =
         load_active(wire_, codec_, opaque_, input, src, planes_, row * width_ + valid.x + x0, len,
-                    valid_, check, far_, lent_, keep_);
+                    valid_, check, far_, lent_, keep_, pitched);
     nonfinite = nonfinite || st.nonfinite;
     return st.active;
   };

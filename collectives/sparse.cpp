@@ -698,7 +698,7 @@ void for_runs(const std::uint64_t* bits, std::int64_t m, F&& f) {
 LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
                     const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
                     std::int64_t n, ValidMask* valid, bool check_finite, float far, Range lend,
-                    std::optional<Range> keep) {
+                    std::optional<Range> keep, bool ahead = false) {
   const std::size_t bpp = bytes_per_pixel(w.work);
   const ColorFormat sf = src.desc().color;
   const std::size_t sbpp = bytes_per_pixel(sf);
@@ -945,8 +945,12 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
     }
     return true;
   };
+  constexpr std::int64_t kAhead = kLoadAhead;
+  static_assert(kAhead % kChunk == 0);
+  if (ahead) prefetch_pixels(src, s, std::min(kAhead, n));
   for (std::int64_t k = 0; k < n;) {
     std::int64_t m = std::min(kChunk, n - k);
+    if (ahead && k + kAhead < n) prefetch_pixels(src, s + k + kAhead, std::min(m, n - k - kAhead));
     packed_chunk = false;
     if (packing) {  // chunks end where `keep` begins and ends
       const std::int64_t at = d + k;
@@ -990,8 +994,21 @@ std::int64_t load_pixels(const WireFormat& w, const DepthCodec& codec, bool opaq
 LoadStats load_active(const WireFormat& w, const DepthCodec& codec, bool opaque,
                       const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
                       std::int64_t n, ValidMask& valid, bool check_finite, float far, Range lend,
-                      std::optional<Range> keep) {
-  return load_impl(w, codec, opaque, src, s, p, d, n, &valid, check_finite, far, lend, keep);
+                      std::optional<Range> keep, bool ahead) {
+  return load_impl(w, codec, opaque, src, s, p, d, n, &valid, check_finite, far, lend, keep, ahead);
+}
+
+void prefetch_pixels(const ConstImageView& src, std::int64_t at, std::int64_t n) {
+  constexpr std::size_t kLine = 64;
+  if (n <= 0) return;
+  auto lines = [&](const void* base, std::size_t bytes) {
+    const auto* p = static_cast<const std::byte*>(base);
+    for (std::size_t o = 0; o < bytes; o += kLine) __builtin_prefetch(p + o);
+  };
+  const std::size_t bpp = bytes_per_pixel(src.desc().color);
+  if (src.color())
+    lines(src.color() + static_cast<std::size_t>(at) * bpp, static_cast<std::size_t>(n) * bpp);
+  if (src.depth()) lines(src.depth() + at, static_cast<std::size_t>(n) * sizeof(float));
 }
 
 // --- encode -----------------------------------------------------------------------------------

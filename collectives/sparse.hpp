@@ -353,10 +353,20 @@ struct LoadStats {
 // With `keep` (a wire format that is not the identity), the pixels outside working range *keep
 // are packed: written into the wire planes in the wire format (the bytes encode_piece would write
 // there), not into the working planes. Stale pixels stay stale in both.
+//
+// `ahead`: the input pixels are asked for kLoadAhead pixels before they are read (for rows read at
+// a pitch, which the hardware prefetcher does not stream; contiguous rows it does, better alone).
 LoadStats load_active(const WireFormat& w, const DepthCodec& codec, bool opaque,
                       const ConstImageView& src, std::int64_t s, const Planes& p, std::int64_t d,
                       std::int64_t n, ValidMask& valid, bool check_finite, float far = kEmptyDepth,
-                      Range lend = {}, std::optional<Range> keep = std::nullopt);
+                      Range lend = {}, std::optional<Range> keep = std::nullopt,
+                      bool ahead = false);
+
+// Asks for input pixels [at, at + n) of `src` (colour and depth) to be brought into the cache.
+void prefetch_pixels(const ConstImageView& src, std::int64_t at, std::int64_t n);
+// How far ahead load_active asks (two of its chunks: the distance that measured best for rows at
+// a pitch), and how much of the next such row a caller should ask for before loading a row.
+inline constexpr std::int64_t kLoadAhead = 512;
 
 // Encodes piece r of the working planes in place (see the top of this file): with
 // Encoding::sparse the smaller of runs and dense, with Encoding::dense always dense. `runs` is the
