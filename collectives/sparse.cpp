@@ -948,8 +948,25 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   constexpr std::int64_t kAhead = kLoadAhead;
   static_assert(kAhead % kChunk == 0);
   if (ahead) prefetch_pixels(src, s, std::min(kAhead, n));
+  // Chunks start where the plane the chunk is first read from (colour in over mode, else depth)
+  // is aligned to 64 bytes, the first one shorter: a caller's buffer is rarely aligned so, and
+  // the scan's vectors would each straddle two cache lines (the colour codes of a buffer 16 bytes
+  // off took 1.5x the time of an aligned one).
+  const std::int64_t phase = [&]() -> std::int64_t {
+    constexpr std::uintptr_t kLine = 64;
+    const bool by_colour = w.mode == Mode::over || !src.depth();
+    if (by_colour && !src.color()) return 0;
+    const std::size_t size = by_colour ? sbpp : sizeof(float);
+    const auto at =
+        by_colour
+            ? reinterpret_cast<std::uintptr_t>(src.color() + static_cast<std::size_t>(s) * sbpp)
+            : reinterpret_cast<std::uintptr_t>(src.depth() + s);
+    if (at % size != 0 || kLine % size != 0) return 0;
+    return static_cast<std::int64_t>((kLine - at % kLine) % kLine / size);
+  }();
   for (std::int64_t k = 0; k < n;) {
-    std::int64_t m = std::min(kChunk, n - k);
+    // Up to the next chunk boundary (k = phase modulo kChunk).
+    std::int64_t m = std::min(kChunk - ((k - phase) % kChunk + kChunk) % kChunk, n - k);
     if (ahead && k + kAhead < n) prefetch_pixels(src, s + k + kAhead, std::min(m, n - k - kAhead));
     packed_chunk = false;
     if (packing) {  // chunks end where `keep` begins and ends

@@ -468,26 +468,52 @@ std::int64_t ColourCodes(ColorFormat f, const void* px, std::uint64_t* bits, std
       if (!hn::AllFalse(h, hn::Ne(bad, hn::Zero(h)))) scan.nonfinite = true;
       break;
     }
-    case ColorFormat::rgba32f: {  // four 32-bit lanes a pixel, ORed across each 128-bit block
+    case ColorFormat::rgba32f: {
+      // Four 32-bit lanes a pixel, looked at as two 64-bit lanes (R|G and B|A with the signs
+      // cleared): a pixel is active when either is not zero. The mask bits of 32 pixels (two a
+      // pixel) gather in one word, which is then folded to one bit a pixel. -0 is the least
+      // 32-bit integer (no other float's bits are as low), so a running signed minimum finds it,
+      // and a running maximum of the magnitudes the non-finite channels: a vector costs a load
+      // and four operations besides its mask bits.
       const hn::ScalableTag<std::uint32_t> d;
+      const hn::Repartition<std::int32_t, decltype(d)> di;
+      const hn::Repartition<std::uint64_t, decltype(d)> d64;
       const std::int64_t N = static_cast<std::int64_t>(hn::Lanes(d));  // a multiple of 4
       const std::int64_t P = N / 4;                                    // pixels a vector
-      if (N > 64 || 64 % P != 0) break;
-      const auto sign = hn::Set(d, 0x80000000u), mag = hn::Set(d, 0x7fffffffu);
-      const auto finite_max = hn::Set(d, 0x7f7fffffu);
-      auto neg = hn::Zero(d), bad = hn::Zero(d);
-      for (; i + P <= n; i += P) {
-        const auto v = hn::LoadU(d, reinterpret_cast<const std::uint32_t*>(p + 16 * i));
+      if (P > 32 || 32 % P != 0) break;
+      const auto mag = hn::Set(d, 0x7fffffffu);
+      auto low = hn::Zero(di);
+      auto high = hn::Zero(d);
+      // Mask bits 2j and 2j + 1 (the halves of pixel j) folded to bit j.
+      auto fold = [](std::uint64_t m) {
+        std::uint64_t t = (m | (m >> 1)) & 0x5555555555555555ull;
+        t = (t | (t >> 1)) & 0x3333333333333333ull;
+        t = (t | (t >> 2)) & 0x0f0f0f0f0f0f0f0full;
+        t = (t | (t >> 4)) & 0x00ff00ff00ff00ffull;
+        t = (t | (t >> 8)) & 0x0000ffff0000ffffull;
+        return (t | (t >> 16)) & 0x00000000ffffffffull;
+      };
+      // The bits of pixels from i on (i a multiple of 32, or of P past the last 32: never across
+      // a word).
+      auto put = [&](std::uint64_t t, std::int64_t at) { bits[at >> 6] |= t << (at & 63); };
+      auto halves = [&](std::int64_t j) {  // the mask bits of the vector at pixel j
+        const auto v = hn::LoadU(d, reinterpret_cast<const std::uint32_t*>(p + 16 * j));
         const auto a = hn::And(v, mag);
-        auto o = hn::Or(a, hn::Shuffle2301(a));
-        o = hn::Or(o, hn::Shuffle1032(o));
-        put_bits(bits, i, every_fourth(mask_word(d, hn::Ne(o, hn::Zero(d))), static_cast<int>(N)),
-                 P);
-        neg = hn::Or(neg, hn::VecFromMask(d, hn::Eq(v, sign)));
-        bad = hn::Or(bad, hn::VecFromMask(d, hn::Gt(a, finite_max)));
+        low = hn::Min(low, hn::BitCast(di, v));
+        high = hn::Max(high, a);
+        std::uint8_t b = 0;
+        hn::StoreMaskBits(d64, hn::Ne(hn::BitCast(d64, a), hn::Zero(d64)), &b);
+        return static_cast<std::uint64_t>(b);
+      };
+      for (; i + 32 <= n; i += 32) {
+        std::uint64_t m = 0;
+        for (std::int64_t j = 0; j < 32; j += P) m |= halves(i + j) << (2 * j);
+        put(fold(m), i);
       }
-      if (!hn::AllFalse(d, hn::Ne(neg, hn::Zero(d)))) scan.negative_zero = true;
-      if (!hn::AllFalse(d, hn::Ne(bad, hn::Zero(d)))) scan.nonfinite = true;
+      for (; i + P <= n; i += P) put(fold(halves(i)), i);
+      if (!hn::AllFalse(di, hn::Eq(low, hn::Set(di, std::numeric_limits<std::int32_t>::min()))))
+        scan.negative_zero = true;
+      if (!hn::AllFalse(d, hn::Gt(high, hn::Set(d, 0x7f7fffffu)))) scan.nonfinite = true;
       break;
     }
   }

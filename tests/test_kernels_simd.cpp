@@ -447,6 +447,58 @@ TEST(KernelsSimd, ColourCodesMatchScalar) {
   });
 }
 
+// Each special channel value alone among finite pixels, at every position of lengths up to 80
+// and every start: the flags say exactly what it is (infinity alone is non-finite, -0 alone is
+// -0, the largest finite value and a negative denormal are neither), as the scalar rule does.
+TEST(KernelsSimd, ColourCodesFlagEachSpecialAlone) {
+  for_each_target([] {
+    int bad = 0;
+    for (const ColorFormat f : {ColorFormat::rgba16f, ColorFormat::rgba32f}) {
+      const std::size_t bpp = bytes_per_pixel(f), size = bpp / 4;
+      const bool half = f == ColorFormat::rgba16f;
+      struct Special {
+        std::uint32_t bits;
+        bool negative_zero, nonfinite;
+      };
+      const std::vector<Special> specials =
+          half ? std::vector<Special>{{0x7c00, false, true},  {0xfc00, false, true},
+                                      {0x7e00, false, true},  {0x8000, true, false},
+                                      {0x7bff, false, false}, {0x8001, false, false}}
+               : std::vector<Special>{{0x7f800000u, false, true},  {0xff800000u, false, true},
+                                      {0x7fc00000u, false, true},  {0x80000000u, true, false},
+                                      {0x7f7fffffu, false, false}, {0x80000001u, false, false}};
+      const std::uint32_t quarter = half ? 0x3400u : std::bit_cast<std::uint32_t>(0.25f), zero = 0;
+      const std::size_t pixels = 84;
+      std::vector<std::byte> px(pixels * bpp);
+      for (std::size_t i = 0; i < pixels * 4; ++i)
+        std::memcpy(px.data() + i * size, i % 3 ? &quarter : &zero, size);
+      for (const Special& sp : specials)
+        for (std::int64_t n = 1; n <= 80 && bad < 5; ++n)
+          for (std::size_t off = 0; off < 4; ++off)
+            for (std::int64_t at = 0; at < n; ++at) {
+              std::vector<std::byte> buf = px;
+              const std::size_t channel = static_cast<std::size_t>(at) % 4;
+              std::memcpy(buf.data() + (off + static_cast<std::size_t>(at)) * bpp + channel * size,
+                          &sp.bits, size);
+              const auto words = static_cast<std::size_t>((n + 63) / 64);
+              std::vector<std::uint64_t> bw(words), bs(words);
+              ColourScan sw, ss;
+              const std::byte* p = buf.data() + off * bpp;
+              const std::int64_t aw = scalar::colour_codes(f, p, bw.data(), n, sw);
+              const std::int64_t as = simd::colour_codes(f, p, bs.data(), n, ss);
+              const bool same = aw == as && bw == bs && ss.negative_zero == sp.negative_zero &&
+                                ss.nonfinite == sp.nonfinite &&
+                                sw.negative_zero == sp.negative_zero &&
+                                sw.nonfinite == sp.nonfinite;
+              if (!same && ++bad <= 5)
+                ADD_FAILURE() << to_string(f) << " special 0x" << std::hex << sp.bits << std::dec
+                              << " n=" << n << " offset=" << off << " at " << at << ": -0 "
+                              << ss.negative_zero << ", nonfinite " << ss.nonfinite;
+            }
+    }
+  });
+}
+
 // Every pair of formats, at lengths 0 to 1000 and unaligned starts, in separate buffers and, where
 // the destination is not wider, in place with the destination at or before the source (the
 // in-place packing of collectives/sparse.cpp).
