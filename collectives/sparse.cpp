@@ -823,14 +823,10 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
         if (check && scan.nonfinite) st.nonfinite = true;
         if (count == 0) return false;
         st.active += count;
-        if (count == m && !scan.negative_zero && lendable(k, m)) {  // all active, canonical
-          valid->set_active(d + k, d + k + m);
-          valid->lend(d + k, d + k + m);
-          return false;
-        }
-        // One or two stretches of active pixels (a rectangle's row cut by the chunk): only they
-        // are loaded, or lent as above; the background around them stays stale.
-        if (!scan.negative_zero && count < m && stretches_of(m) <= 2) {
+        // All active, or one or two stretches of active pixels (a rectangle's row cut by the
+        // chunk), canonical: only they are loaded, or left in the input where the chunk may be
+        // lent; the background around them stays stale.
+        if (!scan.negative_zero && (count == m || stretches_of(m) <= 2)) {
           const bool lent = lendable(k, m);
           for_runs(frag, m, [&](std::int64_t i, std::int64_t e) {
             if (!lent) colour(k, i, e - i);
@@ -893,7 +889,7 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
     if (valid && (active == 0 || (stretches <= 2 && !packed_chunk))) {
       // Few stretches: only the fragments are loaded; the background stays stale.
       auto fragments = [&](std::int64_t i, std::int64_t e) {
-        if (lendable(k + i, e - i)) {  // left in the input, as a chunk of fragments only (below)
+        if (lendable(k + i, e - i)) {  // left in the input: its depth codes are its depths
           if (c && opaque)
             for (std::int64_t j = i; j < e; ++j)
               check_opaque_at(src.color() + static_cast<std::size_t>(s + k + j) * sbpp, k, j);
@@ -902,9 +898,11 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
           return;
         }
         if (same_z) {
-          for (std::int64_t j = i; j < e; ++j)
-            if (std::bit_cast<std::uint32_t>(z[j]) != std::bit_cast<std::uint32_t>(code[j]))
-              z[j] = code[j];
+          // A fragment's code is its depth unless the codec quantises: nothing to write then.
+          if (codec.quantised())
+            for (std::int64_t j = i; j < e; ++j)
+              if (std::bit_cast<std::uint32_t>(z[j]) != std::bit_cast<std::uint32_t>(code[j]))
+                z[j] = code[j];
         } else {
           std::memcpy(z + i, code + i, static_cast<std::size_t>(e - i) * sizeof(float));
         }
@@ -915,16 +913,7 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
         }
         valid->set_active(d + k + i, d + k + e);
       };
-      // The uniform chunks (most of a rendered image) without a walk over their pixels. One
-      // of fragments only is lent as it is (its depth codes are its depths).
-      if (active == m && lendable(k, m)) {
-        if (c && opaque)
-          for (std::int64_t j = 0; j < m; ++j)
-            check_opaque_at(src.color() + static_cast<std::size_t>(s + k + j) * sbpp, k, j);
-        valid->set_active(d + k, d + k + m);
-        valid->lend(d + k, d + k + m);
-        return false;
-      }
+      // The uniform chunks (most of a rendered image) without a walk over their pixels.
       if (active == m) fragments(0, m);
       if (active == 0) return false;
       if (active < m) for_runs(frag, m, fragments);

@@ -81,12 +81,14 @@ struct FrameSetup {
   const char* transport;
   bool gather;
   std::optional<ColorFormat> wire;
+  DepthWire depth_wire = DepthWire::f32;  // quantised: over [0, 1], where the tests' depths lie
 
   std::string label() const {
     return std::string(to_string(mode)) + " " + std::string(to_string(precision)) + " " +
            std::string(to_string(encoding)) + " " + transport +
            (gather ? " gather" : " distributed") +
-           (wire ? " wire " + std::string(to_string(*wire)) : "");
+           (wire ? " wire " + std::string(to_string(*wire)) : "") +
+           (depth_wire != DepthWire::f32 ? " depth " + std::string(to_string(depth_wire)) : "");
   }
   CompositeOptions options() const {
     CompositeOptions o;
@@ -96,6 +98,11 @@ struct FrameSetup {
     o.transport = transport;
     o.gather = gather;
     o.wire_color = wire;
+    o.wire_depth = depth_wire;
+    if (depth_wire != DepthWire::f32) {
+      o.depth_near = 0;
+      o.depth_far = 1;
+    }
     o.order = test::random_order(ranks(), 17);
     o.root = ranks() - 1;
     return o;
@@ -116,6 +123,9 @@ std::vector<FrameSetup> setups() {
   out.push_back({Mode::z, ColorFormat::rgba32f, Encoding::sparse, "shm", true, ColorFormat::rgba8});
   out.push_back(
       {Mode::over, ColorFormat::rgba32f, Encoding::dense, "mpi", true, ColorFormat::rgba16f});
+  // Quantised depth: the load writes the codes over the framebuffer's depths in place.
+  out.push_back(
+      {Mode::z, ColorFormat::rgba8, Encoding::sparse, "shm", true, std::nullopt, DepthWire::u16});
   return out;
 }
 
