@@ -605,6 +605,22 @@ struct FrameInput {
   const IceTInt* valid_pixels = nullptr;
 };
 
+// Whether the draw callback can draw tile t into its Compositor's lent framebuffer (the working
+// image, in the memory peers read): the render image is exactly the tile, its rows in image order
+// (no interlacing), colour in the working format (RGBA ubyte or float, or none in depth mode) and
+// depth only where the working image has it (not in blend mode). The Compositor reads only the
+// tile's valid region of it, as it reads a render buffer; what the callback draws elsewhere is
+// ignored either way.
+bool lends_framebuffer(const Context& c, const FrameSetup& f, const Tile& t) {
+  const bool colour_fits = c.color_format == ICET_IMAGE_COLOR_RGBA_UBYTE ||
+                           c.color_format == ICET_IMAGE_COLOR_RGBA_FLOAT ||
+                           (c.color_format == ICET_IMAGE_COLOR_NONE && f.opts.mode == Mode::depth);
+  const bool depth_fits = f.opts.mode == Mode::over ? c.depth_format == ICET_IMAGE_DEPTH_NONE
+                                                    : c.depth_format == ICET_IMAGE_DEPTH_FLOAT;
+  return !f.opts.interleave && colour_fits && depth_fits && c.physical_width == t.width &&
+         c.physical_height == t.height;
+}
+
 // IceT's renderTile: calls the draw callback for tile i, as IceT chooses among its cases, and
 // returns where the tile's pixels are in the render buffer. `floating` tells whether the render
 // buffer holds this frame's floating viewport (rendered once, read for every tile it covers).
@@ -662,6 +678,14 @@ Source render_tile(Context& c, const FrameSetup& f, std::size_t i, bool& floatin
   c.render.height = c.physical_height;
   c.render.color = c.render_color.empty() ? nullptr : c.render_color.data();
   c.render.depth = c.render_depth.empty() ? nullptr : c.render_depth.data();
+  if (!floating && lends_framebuffer(c, f, t)) {
+    // The tile is drawn straight into the working image of its Compositor, which then only
+    // checks it where it lies.
+    const ImageView fb = c.compositors[c.tile_compositor[i]]->framebuffer();
+    c.render.color = fb.color();
+    c.render.depth = fb.depth();
+    src = Source{fb.color(), fb.depth(), pw, 0, pw * ph};
+  }
   const auto tr = Clock::now();
   c.draw_callback(projection.data(), c.modelview.data(), c.background.data(), readback,
                   make_image(&c.render));

@@ -39,6 +39,14 @@ numacomp_add_mpi_test(icet_tiles icet_tiles RANKS 1 2 3 4 5 LABELS icet)
 numacomp_add_mpi_test(icet_bench_smoke icet_bench RANKS 3 LABELS icet
                       ARGS --width 64 --height 48 --frames 2 --warmup 1 --mode z,blend
                            --pattern rects,random)
+# Through icetDrawFrame, the callback drawing into the render image numacomp lends without
+# interlacing (its Compositor's working image) and into IceT's own render buffer with it.
+numacomp_add_mpi_test(icet_bench_draw icet_bench RANKS 3 LABELS icet
+                      ARGS --width 64 --height 48 --frames 2 --warmup 1 --mode z,blend
+                           --pattern rects,dense --draw 1 --interlace 0)
+numacomp_add_mpi_test(icet_bench_draw_interlaced icet_bench RANKS 2 LABELS icet
+                      ARGS --width 63 --height 47 --frames 2 --warmup 1 --mode z,blend
+                           --pattern random --draw 1)
 # The same on a 2x2 grid of tiles of an odd-sized display, with every multi-tile strategy: each
 # tile composited and displayed on its own rank, tile 0 checked.
 numacomp_add_mpi_test(icet_bench_tiles icet_bench RANKS 4 5 LABELS icet
@@ -48,14 +56,18 @@ numacomp_add_mpi_test(icet_bench_tiles icet_bench RANKS 4 5 LABELS icet
 
 # Installs numacomp into the build tree and builds tests/icet/consumer/hello_icet.c against it,
 # with CMake (find_package(numacomp), numacomp::icet) and with pkg-config (numacomp-icet), as
-# docs/ICET.md describes; runs both.
-get_filename_component(_icet_mpi_bin ${MPIEXEC_EXECUTABLE} DIRECTORY)
-find_program(NUMACOMP_MPICC NAMES mpicc HINTS ${_icet_mpi_bin})
-add_test(NAME icet_install
-         COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR}
-                 -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/icet_install
-                 -DSOURCE_DIR=${CMAKE_CURRENT_LIST_DIR}/icet/consumer
-                 -DMPIEXEC=${MPIEXEC_EXECUTABLE} -DMPICC=${NUMACOMP_MPICC}
-                 -P ${CMAKE_CURRENT_LIST_DIR}/icet/install_test.cmake)
-set_tests_properties(icet_install PROPERTIES LABELS "icet;install" TIMEOUT ${NUMACOMP_TEST_TIMEOUT}
-                     ENVIRONMENT "${NUMACOMP_MPI_TEST_ENV}" PROCESSORS 2)
+# docs/ICET.md describes; runs both. Not in sanitizer builds, whose instrumented libraries an
+# ordinary program cannot link (tests/consumer.cmake).
+if(NUMACOMP_SANITIZE STREQUAL "")
+  get_filename_component(_icet_mpi_bin ${MPIEXEC_EXECUTABLE} DIRECTORY)
+  find_program(NUMACOMP_MPICC NAMES mpicc HINTS ${_icet_mpi_bin})
+  add_test(NAME icet_install
+           COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR}
+                   -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/icet_install
+                   -DSOURCE_DIR=${CMAKE_CURRENT_LIST_DIR}/icet/consumer
+                   -DMPIEXEC=${MPIEXEC_EXECUTABLE} -DMPICC=${NUMACOMP_MPICC}
+                   -P ${CMAKE_CURRENT_LIST_DIR}/icet/install_test.cmake)
+  set_tests_properties(icet_install PROPERTIES LABELS "icet;install"
+                       TIMEOUT ${NUMACOMP_TEST_TIMEOUT} ENVIRONMENT "${NUMACOMP_MPI_TEST_ENV}"
+                       PROCESSORS 2)
+endif()

@@ -19,7 +19,12 @@
  *
  *   mpirun -n P icet_bench [--width W] [--height H] [--frames N] [--warmup N] [--mode z|blend]
  *       [--pattern rects|random|dense] [--active F] [--strategy S] [--single-image S] [--seed N]
- *       [--tiles CxR]
+ *       [--tiles CxR] [--draw 0|1] [--interlace 0|1]
+ *
+ * --draw 1 composites with icetDrawFrame instead: the draw callback copies the rank's buffers
+ * into the render image IceT hands it (as a renderer's readback would), the render window is the
+ * tile's size, and a frame's time leaves out the callback's (ICET_RENDER_TIME). One tile only.
+ * --interlace 0 disables ICET_INTERLACE_IMAGES (enabled by default, as in IceT).
  *
  * --tiles cuts the W x H display into a grid of C columns and R rows of tiles (the last column and
  * row take the remainder), tile i displayed by rank i (IceT displays at most one tile a process:
@@ -77,6 +82,7 @@ typedef struct {
   int strategies[MAX_LIST], num_strategies;
   int single_images[MAX_LIST], num_single_images;
   int tile_cols, tile_rows;
+  int draw, interlace;
 } Options;
 
 /* One run: what every rank composites. */
@@ -156,6 +162,8 @@ static void parse_options(int argc, char** argv, Options* o) {
   o->single_images[0] = (int)ICET_SINGLE_IMAGE_STRATEGY_AUTOMATIC;
   o->num_modes = o->num_patterns = o->num_actives = o->num_strategies = o->num_single_images = 1;
   o->tile_cols = o->tile_rows = 1;
+  o->draw = 0;
+  o->interlace = 1;
   for (i = 1; i < argc; ++i) {
     const char* opt = argv[i];
     const char* arg;
@@ -182,6 +190,10 @@ static void parse_options(int argc, char** argv, Options* o) {
       if (*end || c < 1 || r < 1 || c > 64 || r > 64) usage_error("--tiles wants CxR: %s", arg);
       o->tile_cols = (int)c;
       o->tile_rows = (int)r;
+    } else if (strcmp(opt, "--draw") == 0) {
+      o->draw = parse_int(arg, 0) != 0;
+    } else if (strcmp(opt, "--interlace") == 0) {
+      o->interlace = parse_int(arg, 0) != 0;
     } else if (strcmp(opt, "--seed") == 0) {
       o->seed = (unsigned long)parse_int(arg, 0);
     } else if (strcmp(opt, "--mode") == 0) {
@@ -460,6 +472,33 @@ static int compare_doubles(const void* a, const void* b) {
   return x < y ? -1 : x > y;
 }
 
+/* --draw: what the draw callback copies (the rank's buffers, the size of the one tile). */
+static struct {
+  const void* color;
+  const IceTFloat* depth;
+  int width, mode;
+} draw_;
+
+/* Copies the readback viewport of the rank's buffers into the render image, row by row. */
+static void draw_callback(const IceTDouble* projection, const IceTDouble* modelview,
+                          const IceTFloat* background, const IceTInt* readback, IceTImage result) {
+  const size_t bpp = draw_.mode == MODE_Z ? 4 : 4 * sizeof(IceTFloat);
+  const long pw = (long)icetImageGetWidth(result);
+  unsigned char* color = draw_.mode == MODE_Z ? (unsigned char*)icetImageGetColorub(result)
+                                              : (unsigned char*)icetImageGetColorf(result);
+  IceTFloat* depth = draw_.mode == MODE_Z ? icetImageGetDepthf(result) : NULL;
+  long y;
+  (void)projection;
+  (void)modelview;
+  (void)background;
+  for (y = readback[1]; y < readback[1] + readback[3]; ++y) {
+    const long in = y * draw_.width + readback[0], out = y * pw + readback[0];
+    memcpy(color + (size_t)out * bpp, (const unsigned char*)draw_.color + (size_t)in * bpp,
+           (size_t)readback[2] * bpp);
+    if (depth) memcpy(depth + out, draw_.depth + in, sizeof(IceTFloat) * (size_t)readback[2]);
+  }
+}
+
 /* One run; returns 0 when the check passed. Collective. */
 static int run(const Options* o, int ranks, int mode, int pattern, double active, int strategy,
                int single_image) {
@@ -510,6 +549,18 @@ static int run(const Options* o, int ranks, int mode, int pattern, double active
     icetEnable(ICET_ORDERED_COMPOSITE);
     icetCompositeOrder(order);
   }
+  if (o->interlace)
+    icetEnable(ICET_INTERLACE_IMAGES);
+  else
+    icetDisable(ICET_INTERLACE_IMAGES);
+  if (o->draw) {
+    draw_.color = color;
+    draw_.depth = depth;
+    draw_.width = o->width;
+    draw_.mode = mode;
+    icetDrawCallback(draw_callback);
+    icetPhysicalRenderSize(o->width, o->height);
+  }
   if (icetGetError() != ICET_NO_ERROR) failed = 1;
 
   for (f = 0; f < total && !failed; ++f) {
@@ -517,9 +568,17 @@ static int run(const Options* o, int ranks, int mode, int pattern, double active
     if (f == o->warmup) usage_now(&kib0, &fds0);
     MPI_Barrier(MPI_COMM_WORLD);
     t0 = MPI_Wtime();
-    image = icetCompositeImage(color, depth, NULL, NULL, NULL, background);
+    if (o->draw) {
+      static const IceTDouble identity[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+      IceTDouble render = 0;
+      image = icetDrawFrame(identity, identity, background);
+      icetGetDoublev(ICET_RENDER_TIME, &render);
+      frame[0] = MPI_Wtime() - t0 - render;
+    } else {
+      image = icetCompositeImage(color, depth, NULL, NULL, NULL, background);
+      frame[0] = MPI_Wtime() - t0;
+    }
     /* {time, error}: one reduction gives the slowest rank and whether any rank failed. */
-    frame[0] = MPI_Wtime() - t0;
     frame[1] = icetGetError() != ICET_NO_ERROR;
     MPI_Allreduce(MPI_IN_PLACE, frame, 2, MPI_DOUBLE, MPI_MAX, MPI_COMM_WORLD);
     if (frame[1] > 0.0) failed = 1;
@@ -540,10 +599,10 @@ static int run(const Options* o, int ranks, int mode, int pattern, double active
 
   if (rank_ == 0) {
     char what[192];
-    snprintf(what, sizeof what, "%d ranks %dx%d %s %s active %g %s/%s tiles %dx%d", ranks, o->width,
-             o->height, name_of(kModes, mode), name_of(kPatterns, pattern), in.active,
+    snprintf(what, sizeof what, "%d ranks %dx%d %s %s active %g %s/%s tiles %dx%d%s%s", ranks,
+             o->width, o->height, name_of(kModes, mode), name_of(kPatterns, pattern), in.active,
              name_of(kStrategies, strategy), name_of(kSingleImage, single_image), o->tile_cols,
-             o->tile_rows);
+             o->tile_rows, o->draw ? " draw" : "", o->interlace ? "" : " no-interlace");
     if (failed && !bad) {
       printf("icet_bench: %s: icetCompositeImage raised an error, check FAILED\n", what);
     } else {
@@ -578,6 +637,7 @@ int main(int argc, char** argv) {
   MPI_Comm_rank(MPI_COMM_WORLD, &rank_);
   MPI_Comm_size(MPI_COMM_WORLD, &ranks);
   parse_options(argc, argv, &o);
+  if (o.draw && o.tile_cols * o.tile_rows != 1) usage_error("--draw composites one tile%s", "");
   if (o.tile_cols * o.tile_rows > ranks) {
     char buf[64];
     snprintf(buf, sizeof buf, "%dx%d", o.tile_cols, o.tile_rows);

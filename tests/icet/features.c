@@ -124,6 +124,7 @@ static void test_distributed(void) {
 static TestFrame g_draw_frame;
 static int g_calls;
 static IceTInt g_expected_readback[4];
+static int g_physical_w = 40, g_physical_h = 20; /* the render window the callback expects */
 
 static void draw(const IceTDouble* projection, const IceTDouble* modelview,
                  const IceTFloat* background, const IceTInt* readback, IceTImage result) {
@@ -137,10 +138,13 @@ static void draw(const IceTDouble* projection, const IceTDouble* modelview,
   ++g_calls;
   icetGetBooleanv(ICET_IS_DRAWING_FRAME, &drawing);
   if (!drawing) fail_check("draw callback: ICET_IS_DRAWING_FRAME is false");
-  if (pw != 40 || ph != 20) fail_check("draw callback: render image %dx%d, expected 40x20", pw, ph);
-  /* The tile (32x16) fills the lower-left of the 40x20 render window: x' = 0.8 x - 0.2. */
-  if (fabs(projection[0] - 0.8) > 1e-12 || fabs(projection[12] + 0.2) > 1e-12 ||
-      fabs(projection[5] - 0.8) > 1e-12 || fabs(projection[13] + 0.2) > 1e-12 ||
+  if (pw != g_physical_w || ph != g_physical_h)
+    fail_check("draw callback: render image %dx%d, expected %dx%d", pw, ph, g_physical_w,
+               g_physical_h);
+  /* The tile (32x16) fills the lower-left of the render window: x' = sx x + sx - 1 with
+   * sx = 32 / pw (0.8 in a 40x20 window, 1 in a window of the tile's size). */
+  if (fabs(projection[0] - 32.0 / pw) > 1e-12 || fabs(projection[12] - (32.0 / pw - 1)) > 1e-12 ||
+      fabs(projection[5] - 16.0 / ph) > 1e-12 || fabs(projection[13] - (16.0 / ph - 1)) > 1e-12 ||
       projection[10] != 1.0 || projection[15] != 1.0)
     fail_check("draw callback: unexpected tile projection (%g %g %g %g)", projection[0],
                projection[12], projection[5], projection[13]);
@@ -220,8 +224,25 @@ static void test_draw_callback(void) {
       check_against_reference(image, &f, g_size, NULL, boxes, bg, 0, 1e-12, -1.0, "draw_callback");
   }
   icetDisable(ICET_RENDER_EMPTY_IMAGES);
-  icetBoundingVertices(0, ICET_VOID, 0, 0, NULL);
+  /* A render window of exactly the tile, rows not interlaced: numacomp lends the callback its
+   * Compositor's working image, of which only the readback viewport may count (the callback
+   * writes garbage around it). Two frames, so that the first frame's compositing, which leaves
+   * that memory undefined, cannot show in the second. */
   icetPhysicalRenderSize(f.width, f.height);
+  icetDisable(ICET_INTERLACE_IMAGES);
+  g_physical_w = f.width;
+  g_physical_h = f.height;
+  for (pass = 0; pass < 2; ++pass) {
+    const IceTImage image = icetDrawFrame(identity, identity, bg);
+    expect_error(ICET_NO_ERROR, "icetDrawFrame (render window of the tile's size)");
+    if (g_rank == g_size - 1)
+      check_against_reference(image, &f, g_size, NULL, boxes, bg, 0, 1e-12, -1.0,
+                              "draw_callback, render window of the tile's size");
+  }
+  icetEnable(ICET_INTERLACE_IMAGES);
+  g_physical_w = 40;
+  g_physical_h = 20;
+  icetBoundingVertices(0, ICET_VOID, 0, 0, NULL);
   free(boxes);
 }
 
