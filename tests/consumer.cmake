@@ -1,5 +1,10 @@
 # Installs numacomp into the build tree and builds tests/consumer_cpp/project (README.md's C++ API
 # example) against it with find_package(numacomp), at the compiler's default C++ standard; runs it.
+# Not in sanitizer builds: the consumer is an ordinary program, which cannot link libraries built
+# with a sanitizer's instrumentation (the install is what it tests, and the plain build tests it).
+if(NOT NUMACOMP_SANITIZE STREQUAL "")
+  return()
+endif()
 add_test(NAME consumer_cpp_install
          COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR}
                  -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_cpp_install

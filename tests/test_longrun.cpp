@@ -39,6 +39,20 @@ void composite_frames(Compositor& c, const Image& in, Image& out, int frames) {
 
 // A few MiB of slack: the MPI library and the C library keep pools that settle after warm-up.
 constexpr long kRssSlackKib = 4096;
+// Resident memory and mappings are the C library's allocator's to keep flat; a sanitizer replaces
+// that allocator with one that holds freed blocks back (AddressSanitizer's quarantine) and maps
+// its own shadow, so under one only descriptors and /dev/shm are checked.
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+constexpr bool kOwnAllocator = false;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+constexpr bool kOwnAllocator = false;
+#else
+constexpr bool kOwnAllocator = true;
+#endif
+#else
+constexpr bool kOwnAllocator = true;
+#endif
 
 TEST(LongRun, ManyFramesKeepMemoryAndDescriptorsFlat) {
   const std::int64_t w = 96, h = 64;
@@ -56,10 +70,12 @@ TEST(LongRun, ManyFramesKeepMemoryAndDescriptorsFlat) {
     const ProcessUsage before = process_usage();
     composite_frames(c, mine, out, 1000);
     const ProcessUsage after = process_usage();
-    EXPECT_LE(after.resident_kib - before.resident_kib, kRssSlackKib)
-        << "resident KiB " << before.resident_kib << " -> " << after.resident_kib;
+    if (kOwnAllocator) {
+      EXPECT_LE(after.resident_kib - before.resident_kib, kRssSlackKib)
+          << "resident KiB " << before.resident_kib << " -> " << after.resident_kib;
+      EXPECT_EQ(after.mappings, before.mappings);
+    }
     EXPECT_EQ(after.descriptors, before.descriptors);
-    EXPECT_EQ(after.mappings, before.mappings);
   }
 }
 
@@ -83,11 +99,13 @@ TEST(LongRun, RebuiltCompositorsLeaveNothingBehind) {
   MPI_Barrier(world());
   const ProcessUsage after = process_usage();
   const long shm_after = directory_entries("/dev/shm");
-  EXPECT_LE(after.resident_kib - before.resident_kib, kRssSlackKib)
-      << "resident KiB " << before.resident_kib << " -> " << after.resident_kib;
+  if (kOwnAllocator) {
+    EXPECT_LE(after.resident_kib - before.resident_kib, kRssSlackKib)
+        << "resident KiB " << before.resident_kib << " -> " << after.resident_kib;
+    EXPECT_LE(after.mappings, before.mappings + 2)
+        << "mappings " << before.mappings << " -> " << after.mappings;
+  }
   EXPECT_EQ(after.descriptors, before.descriptors);
-  EXPECT_LE(after.mappings, before.mappings + 2)
-      << "mappings " << before.mappings << " -> " << after.mappings;
   // Other jobs may create or remove files meanwhile; this job's windows must not pile up.
   if (shm_before >= 0) {
     EXPECT_LE(shm_after, shm_before + 2) << "files in /dev/shm";

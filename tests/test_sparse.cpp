@@ -807,10 +807,11 @@ TEST(Sparse, InputRowsAtAPitch) {
                                   static_cast<std::size_t>(w * h) * bpp),
                       0)
                 << "valid " << valid.to_string();
-            if (depth)
+            if (depth) {
               EXPECT_EQ(std::memcmp(a.view().depth(), b.view().depth(),
                                     static_cast<std::size_t>(w * h) * 4),
                         0);
+            }
           }
         }
         EXPECT_TRUE(colour == colour_before) << "the input was written";
