@@ -156,6 +156,22 @@ target_compile_options(test_frames PRIVATE ${NUMACOMP_CXX_FLAGS})
 target_link_libraries(test_frames PRIVATE numacomp test_util numacomp_test_main)
 numacomp_add_mpi_test(frames test_frames RANKS 1 2 3 4 5 8)
 
+# An install test: `script` (cmake -P) installs numacomp into the build tree and builds the
+# consumer project `source` against it, with the extra -D definitions given; runs it. Not in
+# sanitizer builds: a consumer is an ordinary program, which cannot link libraries built with a
+# sanitizer's instrumentation (the install is what these test, and the plain build tests it).
+function(numacomp_add_install_test name source script labels)
+  if(NOT NUMACOMP_SANITIZE STREQUAL "")
+    return()
+  endif()
+  add_test(NAME ${name}
+           COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR}
+                   -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/${name} -DSOURCE_DIR=${source}
+                   -DMPIEXEC=${MPIEXEC_EXECUTABLE} ${ARGN} -P ${script})
+  set_tests_properties(${name} PROPERTIES LABELS "${labels}" TIMEOUT ${NUMACOMP_TEST_TIMEOUT}
+                       ENVIRONMENT "${NUMACOMP_MPI_TEST_ENV}" PROCESSORS 2)
+endfunction()
+
 # --- fragments of the other parts (tests/cli.cmake, tests/topology.cmake, tests/icet.cmake, ...) ----
 file(GLOB NUMACOMP_TEST_FRAGMENTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cmake)
 list(SORT NUMACOMP_TEST_FRAGMENTS)

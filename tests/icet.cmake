@@ -56,18 +56,9 @@ numacomp_add_mpi_test(icet_bench_tiles icet_bench RANKS 4 5 LABELS icet
 
 # Installs numacomp into the build tree and builds tests/icet/consumer/hello_icet.c against it,
 # with CMake (find_package(numacomp), numacomp::icet) and with pkg-config (numacomp-icet), as
-# docs/ICET.md describes; runs both. Not in sanitizer builds, whose instrumented libraries an
-# ordinary program cannot link (tests/consumer.cmake).
-if(NUMACOMP_SANITIZE STREQUAL "")
-  get_filename_component(_icet_mpi_bin ${MPIEXEC_EXECUTABLE} DIRECTORY)
-  find_program(NUMACOMP_MPICC NAMES mpicc HINTS ${_icet_mpi_bin})
-  add_test(NAME icet_install
-           COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR}
-                   -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/icet_install
-                   -DSOURCE_DIR=${CMAKE_CURRENT_LIST_DIR}/icet/consumer
-                   -DMPIEXEC=${MPIEXEC_EXECUTABLE} -DMPICC=${NUMACOMP_MPICC}
-                   -P ${CMAKE_CURRENT_LIST_DIR}/icet/install_test.cmake)
-  set_tests_properties(icet_install PROPERTIES LABELS "icet;install"
-                       TIMEOUT ${NUMACOMP_TEST_TIMEOUT} ENVIRONMENT "${NUMACOMP_MPI_TEST_ENV}"
-                       PROCESSORS 2)
-endif()
+# docs/ICET.md describes; runs both.
+get_filename_component(_icet_mpi_bin ${MPIEXEC_EXECUTABLE} DIRECTORY)
+find_program(NUMACOMP_MPICC NAMES mpicc HINTS ${_icet_mpi_bin})
+numacomp_add_install_test(icet_install ${CMAKE_CURRENT_LIST_DIR}/icet/consumer
+                          ${CMAKE_CURRENT_LIST_DIR}/icet/install_test.cmake "icet;install"
+                          -DMPICC=${NUMACOMP_MPICC})
