@@ -375,17 +375,25 @@ std::int64_t DepthCodes(const float* z, float far, float* code, std::uint64_t* b
     const std::int64_t N = static_cast<std::int64_t>(hn::Lanes(d));
     if (N <= 64 && 64 % N == 0) {  // a vector's mask bits never straddle two words
       const auto vfar = hn::Set(d, far), empty = hn::Set(d, kEmptyDepth);
-      for (; i + N <= n; i += N) {
-        const auto v = hn::LoadU(d, z + i);
+      // The mask bits of the vector at pixel j (reading back only the bytes the store wrote, so
+      // that the load is served from the store).
+      auto fragments = [&](std::int64_t j) {
+        const auto v = hn::LoadU(d, z + j);
         const auto fragment = hn::Lt(v, vfar);  // false for NaN
-        hn::StoreU(hn::IfThenElse(fragment, v, empty), d, code + i);
+        hn::StoreU(hn::IfThenElse(fragment, v, empty), d, code + j);
         std::uint8_t packed[8] = {};
         hn::StoreMaskBits(d, fragment, packed);
-        std::uint64_t m;
-        std::memcpy(&m, packed, sizeof m);
-        if (N < 64) m &= (std::uint64_t{1} << N) - 1;
-        bits[i >> 6] |= m << (i & 63);
+        std::uint64_t m = 0;
+        std::memcpy(&m, packed, static_cast<std::size_t>((N + 7) / 8));
+        return N < 64 ? m & ((std::uint64_t{1} << N) - 1) : m;
+      };
+      // 64 pixels a word, whole; then single vectors.
+      for (; i + 64 <= n; i += 64) {
+        std::uint64_t m = 0;
+        for (std::int64_t j = 0; j < 64; j += N) m |= fragments(i + j) << j;
+        bits[i >> 6] = m;
       }
+      for (; i + N <= n; i += N) bits[i >> 6] |= fragments(i) << (i & 63);
     }
   }
 #endif
