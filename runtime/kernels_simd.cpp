@@ -410,29 +410,20 @@ std::int64_t DepthCodes(const float* z, float far, float* code, std::uint64_t* b
 // --- colour codes -------------------------------------------------------------------------------
 
 #if NUMACOMP_VECTOR
-// Bits 0, 4, 8 and 12 of x (the first lane of each pixel's four) gathered into bits 0 to 3: the
-// multiply moves bit 4k to bit 9 + k, and no two partial products share a bit.
-std::uint64_t every_fourth(std::uint64_t x, int lanes) {
-  std::uint64_t out = 0;
-  for (int at = 0; at < lanes; at += 16) {
-    const std::uint64_t t = (x >> at) & 0x1111u;
-    out |= (((t * 0x249u) >> 9) & 0xfu) << (at / 4);
-  }
-  return out;
-}
-
 // Activity bits `m` of `pixels` pixels (at most 64, dividing 64) from pixel i on.
 void put_bits(std::uint64_t* bits, std::int64_t i, std::uint64_t m, std::int64_t pixels) {
   if (pixels < 64) m &= (std::uint64_t{1} << pixels) - 1;
   bits[i >> 6] |= m << (i & 63);
 }
 
+// The mask bits of a vector of d (at most 64 lanes), read back only as far as the store wrote
+// them: a wider load cannot be served from the store.
 template <class D, class M>
 std::uint64_t mask_word(D d, M mask) {
   std::uint8_t packed[8] = {};
   hn::StoreMaskBits(d, mask, packed);
-  std::uint64_t m;
-  std::memcpy(&m, packed, sizeof m);
+  std::uint64_t m = 0;
+  std::memcpy(&m, packed, (hn::Lanes(d) + 7) / 8);
   return m;
 }
 #endif
@@ -509,9 +500,7 @@ std::int64_t ColourCodes(ColorFormat f, const void* px, std::uint64_t* bits, std
         const auto a = hn::And(v, mag);
         low = hn::Min(low, hn::BitCast(di, v));
         high = hn::Max(high, a);
-        std::uint8_t b = 0;
-        hn::StoreMaskBits(d64, hn::Ne(hn::BitCast(d64, a), hn::Zero(d64)), &b);
-        return static_cast<std::uint64_t>(b);
+        return mask_word(d64, hn::Ne(hn::BitCast(d64, a), hn::Zero(d64)));  // 2P bits
       };
       for (; i + 32 <= n; i += 32) {
         std::uint64_t m = 0;
