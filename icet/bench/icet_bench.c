@@ -604,7 +604,8 @@ static int run(const Options* o, int ranks, int mode, int pattern, double active
              name_of(kStrategies, strategy), name_of(kSingleImage, single_image), o->tile_cols,
              o->tile_rows, o->draw ? " draw" : "", o->interlace ? "" : " no-interlace");
     if (failed && !bad) {
-      printf("icet_bench: %s: icetCompositeImage raised an error, check FAILED\n", what);
+      printf("icet_bench: %s: %s raised an error, check FAILED\n", what,
+             o->draw ? "icetDrawFrame" : "icetCompositeImage");
     } else {
       double median;
       qsort(times, (size_t)o->frames, sizeof(double), compare_doubles);
