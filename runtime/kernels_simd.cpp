@@ -416,14 +416,12 @@ void put_bits(std::uint64_t* bits, std::int64_t i, std::uint64_t m, std::int64_t
   bits[i >> 6] |= m << (i & 63);
 }
 
-// The mask bits of a vector of d (at most 64 lanes), read back only as far as the store wrote
-// them: a wider load cannot be served from the store.
 template <class D, class M>
 std::uint64_t mask_word(D d, M mask) {
   std::uint8_t packed[8] = {};
   hn::StoreMaskBits(d, mask, packed);
-  std::uint64_t m = 0;
-  std::memcpy(&m, packed, (hn::Lanes(d) + 7) / 8);
+  std::uint64_t m;
+  std::memcpy(&m, packed, sizeof m);
   return m;
 }
 #endif
@@ -440,10 +438,17 @@ std::int64_t ColourCodes(ColorFormat f, const void* px, std::uint64_t* bits, std
       const hn::ScalableTag<std::uint32_t> d;
       const std::int64_t N = static_cast<std::int64_t>(hn::Lanes(d));
       if (N > 64 || 64 % N != 0) break;
-      for (; i + N <= n; i += N) {
-        const auto v = hn::LoadU(d, reinterpret_cast<const std::uint32_t*>(p + 4 * i));
-        put_bits(bits, i, mask_word(d, hn::Ne(v, hn::Zero(d))), N);
+      auto mask_at = [&](std::int64_t j) {
+        const auto v = hn::LoadU(d, reinterpret_cast<const std::uint32_t*>(p + 4 * j));
+        return mask_word(d, hn::Ne(v, hn::Zero(d)));
+      };
+      // The bits of 64 pixels gathered before their word is stored; then single vectors.
+      for (; i + 64 <= n; i += 64) {
+        std::uint64_t m = 0;
+        for (std::int64_t j = 0; j < 64; j += N) m |= mask_at(i + j) << j;
+        bits[i >> 6] = m;
       }
+      for (; i + N <= n; i += N) put_bits(bits, i, mask_at(i), N);
       break;
     }
     case ColorFormat::rgba16f: {  // a pixel per 64-bit lane, checked as four 16-bit lanes
@@ -456,13 +461,20 @@ std::int64_t ColourCodes(ColorFormat f, const void* px, std::uint64_t* bits, std
                  mag16 = hn::Set(h, std::uint16_t{0x7fff});
       const auto finite_max = hn::Set(h, std::uint16_t{0x7bff});
       auto neg = hn::Zero(h), bad = hn::Zero(h);
-      for (; i + N <= n; i += N) {
-        const auto v = hn::LoadU(d, reinterpret_cast<const std::uint64_t*>(p + 8 * i));
-        put_bits(bits, i, mask_word(d, hn::Ne(hn::And(v, mag), hn::Zero(d))), N);
+      auto mask_at = [&](std::int64_t j) {
+        const auto v = hn::LoadU(d, reinterpret_cast<const std::uint64_t*>(p + 8 * j));
         const auto c = hn::BitCast(h, v);
         neg = hn::Or(neg, hn::VecFromMask(h, hn::Eq(c, sign)));
         bad = hn::Or(bad, hn::VecFromMask(h, hn::Gt(hn::And(c, mag16), finite_max)));
+        return mask_word(d, hn::Ne(hn::And(v, mag), hn::Zero(d)));
+      };
+      // As for rgba8.
+      for (; i + 64 <= n; i += 64) {
+        std::uint64_t m = 0;
+        for (std::int64_t j = 0; j < 64; j += N) m |= mask_at(i + j) << j;
+        bits[i >> 6] = m;
       }
+      for (; i + N <= n; i += N) put_bits(bits, i, mask_at(i), N);
       if (!hn::AllFalse(h, hn::Ne(neg, hn::Zero(h)))) scan.negative_zero = true;
       if (!hn::AllFalse(h, hn::Ne(bad, hn::Zero(h)))) scan.nonfinite = true;
       break;
@@ -500,7 +512,15 @@ std::int64_t ColourCodes(ColorFormat f, const void* px, std::uint64_t* bits, std
         const auto a = hn::And(v, mag);
         low = hn::Min(low, hn::BitCast(di, v));
         high = hn::Max(high, a);
-        return mask_word(d64, hn::Ne(hn::BitCast(d64, a), hn::Zero(d64)));  // 2P bits
+        const auto nonzero = hn::Ne(hn::BitCast(d64, a), hn::Zero(d64));
+        if constexpr (HWY_MAX_BYTES <= 64) {  // at most eight 64-bit lanes: one byte of bits
+          // (into a byte of its own: through mask_word's buffer the engine ran 1.2-1.4x slower)
+          std::uint8_t b = 0;
+          hn::StoreMaskBits(d64, nonzero, &b);
+          return static_cast<std::uint64_t>(b);
+        } else {
+          return mask_word(d64, nonzero);
+        }
       };
       for (; i + 32 <= n; i += 32) {
         std::uint64_t m = 0;
