@@ -362,52 +362,7 @@ bool AnyAbsAtLeast16K(const void* p, std::size_t n, std::uint16_t limit) {
   return AnyAbsAtLeast<std::int16_t>(p, n, static_cast<std::int16_t>(limit));
 }
 
-// --- depth codes --------------------------------------------------------------------------------
-
-std::int64_t DepthCodes(const float* z, float far, float* code, std::uint64_t* bits,
-                        std::int64_t n) {
-  const std::int64_t words = (n + 63) / 64;
-  for (std::int64_t w = 0; w < words; ++w) bits[w] = 0;
-  std::int64_t i = 0;
-#if NUMACOMP_VECTOR
-  {
-    const hn::ScalableTag<float> d;
-    const std::int64_t N = static_cast<std::int64_t>(hn::Lanes(d));
-    if (N <= 64 && 64 % N == 0) {  // a vector's mask bits never straddle two words
-      const auto vfar = hn::Set(d, far), empty = hn::Set(d, kEmptyDepth);
-      // The mask bits of the vector at pixel j (reading back only the bytes the store wrote, so
-      // that the load is served from the store).
-      auto fragments = [&](std::int64_t j) {
-        const auto v = hn::LoadU(d, z + j);
-        const auto fragment = hn::Lt(v, vfar);  // false for NaN
-        hn::StoreU(hn::IfThenElse(fragment, v, empty), d, code + j);
-        std::uint8_t packed[8] = {};
-        hn::StoreMaskBits(d, fragment, packed);
-        std::uint64_t m = 0;
-        std::memcpy(&m, packed, static_cast<std::size_t>((N + 7) / 8));
-        return N < 64 ? m & ((std::uint64_t{1} << N) - 1) : m;
-      };
-      // 64 pixels a word, whole; then single vectors.
-      for (; i + 64 <= n; i += 64) {
-        std::uint64_t m = 0;
-        for (std::int64_t j = 0; j < 64; j += N) m |= fragments(i + j) << j;
-        bits[i >> 6] = m;
-      }
-      for (; i + N <= n; i += N) bits[i >> 6] |= fragments(i) << (i & 63);
-    }
-  }
-#endif
-  for (; i < n; ++i) {
-    const bool fragment = z[i] < far;
-    code[i] = fragment ? z[i] : kEmptyDepth;
-    bits[i >> 6] |= static_cast<std::uint64_t>(fragment) << (i & 63);
-  }
-  std::int64_t count = 0;
-  for (std::int64_t w = 0; w < words; ++w) count += std::popcount(bits[w]);
-  return count;
-}
-
-// --- colour codes -------------------------------------------------------------------------------
+// --- activity bits ------------------------------------------------------------------------------
 
 #if NUMACOMP_VECTOR
 // Activity bits `m` of `pixels` pixels (at most 64, dividing 64) from pixel i on.
@@ -424,7 +379,56 @@ std::uint64_t mask_word(D d, M mask) {
   std::memcpy(&m, packed, sizeof m);
   return m;
 }
+
+// The activity bits of pixels [i, n) in vectors of N pixels (N dividing 64), `mask(j)` giving the
+// mask bits of the vector at pixel j: the bits of 64 pixels gathered before their word is stored,
+// then single vectors. Returns the first pixel left for the scalar tail.
+template <class F>
+std::int64_t gather_bits(std::uint64_t* bits, std::int64_t i, std::int64_t n, std::int64_t N,
+                         F&& mask) {
+  for (; i + 64 <= n; i += 64) {
+    std::uint64_t m = 0;
+    for (std::int64_t j = 0; j < 64; j += N) m |= mask(i + j) << j;
+    bits[i >> 6] = m;
+  }
+  for (; i + N <= n; i += N) put_bits(bits, i, mask(i), N);
+  return i;
+}
 #endif
+
+// --- depth codes --------------------------------------------------------------------------------
+
+std::int64_t DepthCodes(const float* z, float far, float* code, std::uint64_t* bits,
+                        std::int64_t n) {
+  const std::int64_t words = (n + 63) / 64;
+  for (std::int64_t w = 0; w < words; ++w) bits[w] = 0;
+  std::int64_t i = 0;
+#if NUMACOMP_VECTOR
+  {
+    const hn::ScalableTag<float> d;
+    const std::int64_t N = static_cast<std::int64_t>(hn::Lanes(d));
+    if (N <= 64 && 64 % N == 0) {  // a vector's mask bits never straddle two words
+      const auto vfar = hn::Set(d, far), empty = hn::Set(d, kEmptyDepth);
+      i = gather_bits(bits, i, n, N, [&](std::int64_t j) {
+        const auto v = hn::LoadU(d, z + j);
+        const auto fragment = hn::Lt(v, vfar);  // false for NaN
+        hn::StoreU(hn::IfThenElse(fragment, v, empty), d, code + j);
+        return mask_word(d, fragment);
+      });
+    }
+  }
+#endif
+  for (; i < n; ++i) {
+    const bool fragment = z[i] < far;
+    code[i] = fragment ? z[i] : kEmptyDepth;
+    bits[i >> 6] |= static_cast<std::uint64_t>(fragment) << (i & 63);
+  }
+  std::int64_t count = 0;
+  for (std::int64_t w = 0; w < words; ++w) count += std::popcount(bits[w]);
+  return count;
+}
+
+// --- colour codes -------------------------------------------------------------------------------
 
 std::int64_t ColourCodes(ColorFormat f, const void* px, std::uint64_t* bits, std::int64_t n,
                          ColourScan& scan) {
@@ -438,17 +442,10 @@ std::int64_t ColourCodes(ColorFormat f, const void* px, std::uint64_t* bits, std
       const hn::ScalableTag<std::uint32_t> d;
       const std::int64_t N = static_cast<std::int64_t>(hn::Lanes(d));
       if (N > 64 || 64 % N != 0) break;
-      auto mask_at = [&](std::int64_t j) {
+      i = gather_bits(bits, i, n, N, [&](std::int64_t j) {
         const auto v = hn::LoadU(d, reinterpret_cast<const std::uint32_t*>(p + 4 * j));
         return mask_word(d, hn::Ne(v, hn::Zero(d)));
-      };
-      // The bits of 64 pixels gathered before their word is stored; then single vectors.
-      for (; i + 64 <= n; i += 64) {
-        std::uint64_t m = 0;
-        for (std::int64_t j = 0; j < 64; j += N) m |= mask_at(i + j) << j;
-        bits[i >> 6] = m;
-      }
-      for (; i + N <= n; i += N) put_bits(bits, i, mask_at(i), N);
+      });
       break;
     }
     case ColorFormat::rgba16f: {  // a pixel per 64-bit lane, checked as four 16-bit lanes
@@ -461,20 +458,13 @@ std::int64_t ColourCodes(ColorFormat f, const void* px, std::uint64_t* bits, std
                  mag16 = hn::Set(h, std::uint16_t{0x7fff});
       const auto finite_max = hn::Set(h, std::uint16_t{0x7bff});
       auto neg = hn::Zero(h), bad = hn::Zero(h);
-      auto mask_at = [&](std::int64_t j) {
+      i = gather_bits(bits, i, n, N, [&](std::int64_t j) {
         const auto v = hn::LoadU(d, reinterpret_cast<const std::uint64_t*>(p + 8 * j));
         const auto c = hn::BitCast(h, v);
         neg = hn::Or(neg, hn::VecFromMask(h, hn::Eq(c, sign)));
         bad = hn::Or(bad, hn::VecFromMask(h, hn::Gt(hn::And(c, mag16), finite_max)));
         return mask_word(d, hn::Ne(hn::And(v, mag), hn::Zero(d)));
-      };
-      // As for rgba8.
-      for (; i + 64 <= n; i += 64) {
-        std::uint64_t m = 0;
-        for (std::int64_t j = 0; j < 64; j += N) m |= mask_at(i + j) << j;
-        bits[i >> 6] = m;
-      }
-      for (; i + N <= n; i += N) put_bits(bits, i, mask_at(i), N);
+      });
       if (!hn::AllFalse(h, hn::Ne(neg, hn::Zero(h)))) scan.negative_zero = true;
       if (!hn::AllFalse(h, hn::Ne(bad, hn::Zero(h)))) scan.nonfinite = true;
       break;
