@@ -934,9 +934,8 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
     }
     return true;
   };
-  constexpr std::int64_t kAhead = kLoadAhead;
-  static_assert(kAhead % kChunk == 0);
-  if (ahead) prefetch_pixels(src, s, std::min(kAhead, n));
+  static_assert(kLoadAhead % kChunk == 0);
+  if (ahead) prefetch_pixels(src, s, std::min(kLoadAhead, n));
   // Chunks start where the plane the chunk is first read from (colour in over mode, else depth)
   // is aligned to 64 bytes, the first one shorter: a caller's buffer is rarely aligned so, and
   // the scan's vectors would each straddle two cache lines (the colour codes of a buffer 16 bytes
@@ -956,7 +955,8 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   for (std::int64_t k = 0; k < n;) {
     // Up to the next chunk boundary (k = phase modulo kChunk).
     std::int64_t m = std::min(kChunk - ((k - phase) % kChunk + kChunk) % kChunk, n - k);
-    if (ahead && k + kAhead < n) prefetch_pixels(src, s + k + kAhead, std::min(m, n - k - kAhead));
+    if (ahead && k + kLoadAhead < n)
+      prefetch_pixels(src, s + k + kLoadAhead, std::min(m, n - k - kLoadAhead));
     packed_chunk = false;
     if (packing) {  // chunks end where `keep` begins and ends
       const std::int64_t at = d + k;
