@@ -635,48 +635,57 @@ TEST(SparseCodec, BorrowedPixelsBlendAsLoadedOnes) {
 
 // Over mode's frame load of colour in the working format (load_active) writes the bytes, counts
 // and marks the pixels that load_pixels gives, for channels that are 0, -0, negative, tiny and
-// ordinary, and rgba8 words with alpha alone, with and without tracking.
+// ordinary, and rgba8 words with alpha alone, with and without tracking. The pixels it leaves
+// stale are background in load_pixels' output. The load is started at every offset of a cache
+// line (its chunks begin where the input is aligned, so the first chunk's length follows where
+// the allocator put the buffer).
 TEST(SparseCodec, OverLoadCopiesCanonicalColour) {
   const std::int64_t n = 1000;
   for (const ColorFormat f : kFormats)
-    for (const bool track : {false, true}) {
-      SCOPED_TRACE(std::string(to_string(f)) + (track ? " tracked" : ""));
-      const WireFormat w = WireFormat::of(Mode::over, f, f, true, DepthWire::f32);
-      const std::size_t bpp = bytes_per_pixel(f);
-      Image src(ImageDesc{n, 1, f, false});
-      auto* px = reinterpret_cast<std::byte*>(src.view().color());
-      Rng rng(17);
-      const float specials[] = {0.0f, -0.0f, -0.25f, 1e-30f, 0.5f, 1.0f};
-      for (std::int64_t i = 0; i < n; ++i) {
-        if (f == ColorFormat::rgba8) {
-          const std::uint32_t words[] = {0u, 0x80000000u, 0x00000080u, 0x80808080u, 0xffffffffu};
-          const std::uint32_t v = words[rng.below(5)];
-          std::memcpy(px + static_cast<std::size_t>(i) * 4, &v, 4);
-          continue;
+    for (const bool track : {false, true})
+      for (std::int64_t s = 0; s < 16; ++s) {
+        SCOPED_TRACE(std::string(to_string(f)) + (track ? " tracked" : "") + " from " +
+                     std::to_string(s));
+        const WireFormat w = WireFormat::of(Mode::over, f, f, true, DepthWire::f32);
+        const std::size_t bpp = bytes_per_pixel(f);
+        Image src(ImageDesc{n + s, 1, f, false});
+        auto* px = reinterpret_cast<std::byte*>(src.view().color());
+        Rng rng(17);
+        const float specials[] = {0.0f, -0.0f, -0.25f, 1e-30f, 0.5f, 1.0f};
+        for (std::int64_t i = 0; i < n + s; ++i) {
+          if (f == ColorFormat::rgba8) {
+            const std::uint32_t words[] = {0u, 0x80000000u, 0x00000080u, 0x80808080u, 0xffffffffu};
+            const std::uint32_t v = words[rng.below(5)];
+            std::memcpy(px + static_cast<std::size_t>(i) * 4, &v, 4);
+            continue;
+          }
+          Rgba32f c;
+          float* ch[] = {&c.r, &c.g, &c.b, &c.a};
+          for (float* v : ch) *v = specials[rng.below(6)];
+          if ((i - s) % 7 == 0) c = {-0.0f, -0.0f, -0.0f, -0.0f};
+          src.set(i, c);
         }
-        Rgba32f c;
-        float* ch[] = {&c.r, &c.g, &c.b, &c.a};
-        for (float* v : ch) *v = specials[rng.below(6)];
-        if (i % 7 == 0) c = {-0.0f, -0.0f, -0.0f, -0.0f};
-        src.set(i, c);
+        Work a = empty_work(w, n, 1), b = a;
+        ValidMask vb;
+        vb.reset(n, track);
+        const DepthCodec codec{w.depth, 0.0, 1.0};
+        const std::int64_t want = load_pixels(w, codec, false, src, s, a.planes(), 0, n);
+        const LoadStats got = load_active(w, codec, false, src, s, b.planes(), 0, n, vb, true);
+        EXPECT_EQ(got.active, want);
+        std::int64_t stale_active = 0;
+        vb.for_stale({0, n}, [&](std::int64_t x, std::int64_t y) {
+          for (std::int64_t i = x; i < y; ++i)
+            for (std::size_t j = 0; j < bpp; ++j)
+              stale_active += a.color[static_cast<std::size_t>(i) * bpp + j] != std::byte{0};
+        });
+        EXPECT_EQ(stale_active, 0) << "load_active left pixels stale that are not background";
+        EXPECT_TRUE(same_bytes(a.color.data(), b.color.data(), static_cast<std::size_t>(n) * bpp));
+        if (track) {
+          std::int64_t marked = 0;
+          vb.for_active({0, n}, [&](std::int64_t x, std::int64_t y) { marked += y - x; });
+          EXPECT_EQ(marked, want);
+        }
       }
-      Work a = empty_work(w, n, 1), b = a;
-      ValidMask va, vb;
-      va.reset(n, track);
-      vb.reset(n, track);
-      const DepthCodec codec{w.depth, 0.0, 1.0};
-      const std::int64_t want = load_pixels(w, codec, false, src, 0, a.planes(), 0, n);
-      va.set(0, n);
-      const LoadStats got = load_active(w, codec, false, src, 0, b.planes(), 0, n, vb, true);
-      EXPECT_EQ(got.active, want);
-      EXPECT_TRUE(vb.all_valid({0, n}));
-      EXPECT_TRUE(same_bytes(a.color.data(), b.color.data(), static_cast<std::size_t>(n) * bpp));
-      if (track) {
-        std::int64_t marked = 0;
-        vb.for_active({0, n}, [&](std::int64_t x, std::int64_t y) { marked += y - x; });
-        EXPECT_EQ(marked, want);
-      }
-    }
 }
 
 TEST(SparseCodec, ValidMaskClearsOnlyWhatBecomesValid) {
