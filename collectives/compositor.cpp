@@ -123,6 +123,18 @@ std::string fingerprint(std::int64_t w, std::int64_t h, const CompositeOptions& 
   add(std::to_string(std::bit_cast<std::uint32_t>(o.far_depth)));
   add("order");
   for (int r : o.order) add(std::to_string(r));
+  add("parts");
+  for (const CompositeOptions::Part& part : o.parts) {
+    add(std::to_string(part.rows));
+    add(std::to_string(part.root));
+  }
+  // The row order by a digest (FNV-1a): it has a value per image row.
+  std::uint64_t digest = 1469598103934665603ull;
+  for (std::int64_t v : o.row_order)
+    digest = (digest ^ static_cast<std::uint64_t>(v)) * 1099511628211ull;
+  add("rows");
+  add(std::to_string(o.row_order.size()));
+  add(std::to_string(digest));
   return s;
 }
 
@@ -162,7 +174,53 @@ void check_options(const CompositeOptions& o) {
   if (o.interleave) return "interleaved rows";
   if (o.far_depth != kEmptyDepth) return "a far depth other than +infinity";
   if (o.lend_result) return "a lent result buffer";
+  if (!o.parts.empty()) return "several result parts";
+  if (!o.row_order.empty()) return "a row order";
   return "";
+}
+
+Range intersect(Range a, Range b) {
+  const std::int64_t begin = std::max(a.begin, b.begin);
+  return {begin, std::max(begin, std::min(a.end, b.end))};
+}
+
+// The result parts and the row order against the image's height and the communicator's size.
+void check_parts(const CompositeOptions& o, std::int64_t height, int size) {
+  if (!o.row_order.empty()) {
+    if (o.interleave)
+      throw Error("a row order and interleave both order the working rows: choose one");
+    if (static_cast<std::int64_t>(o.row_order.size()) != height)
+      throw Error("the row order has " + std::to_string(o.row_order.size()) +
+                  " rows, but the image has " + std::to_string(height));
+    std::vector<char> seen(static_cast<std::size_t>(height), 0);
+    for (std::int64_t v : o.row_order) {
+      if (v < 0 || v >= height || seen[static_cast<std::size_t>(v)])
+        throw Error("the row order is not a permutation of the image's " + std::to_string(height) +
+                    " rows (row " + std::to_string(v) + ")");
+      seen[static_cast<std::size_t>(v)] = 1;
+    }
+  }
+  if (o.parts.empty()) return;
+  if (!o.gather) throw Error("result parts are gathered onto their roots: they need gather");
+  if (o.interleave)
+    throw Error("result parts are bands of working rows, which interleave deals round-robin");
+  std::int64_t rows = 0;
+  std::vector<char> root(static_cast<std::size_t>(size), 0);
+  for (std::size_t i = 0; i < o.parts.size(); ++i) {
+    const CompositeOptions::Part& p = o.parts[i];
+    if (p.rows < 0)
+      throw Error("result part " + std::to_string(i) + " has " + std::to_string(p.rows) + " rows");
+    if (p.root < 0 || p.root >= size)
+      throw Error("result part " + std::to_string(i) + "'s root " + std::to_string(p.root) +
+                  " is not a rank of this communicator (0.." + std::to_string(size - 1) + ")");
+    if (root[static_cast<std::size_t>(p.root)])
+      throw Error("rank " + std::to_string(p.root) + " is the root of two result parts");
+    root[static_cast<std::size_t>(p.root)] = 1;
+    rows += p.rows;
+  }
+  if (rows != height)
+    throw Error("the result parts have " + std::to_string(rows) +
+                " rows in all, but the image has " + std::to_string(height));
 }
 
 }  // namespace
@@ -235,6 +293,7 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
             "sanitize is not done on the GPU: sanitise the input before uploading it "
             "(sanitized_input, runtime/sanitize.hpp); the GPU checks that it is finite");
       check_options(opts_);
+      check_parts(opts_, height, size_);
       plan_ = make_plan(size_, k_topology.empty() ? resolve_k(opts.strategy, size_) : k_topology,
                         order, width * height);
     });
@@ -295,32 +354,50 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
                            !opts_.opaque, opts_.wire_depth);
     codec_ = DepthCodec{opts_.wire_depth, opts_.depth_near, opts_.depth_far};
     const int parts = static_cast<int>(plan_.virtual_ranks.size());
-    if (opts_.interleave && parts > 1 && height_ > 1) {
-      rows_ = interleaved_rows(height_, parts);
+    if (opts_.interleave && parts > 1 && height_ > 1) rows_ = interleaved_rows(height_, parts);
+    if (!opts_.row_order.empty()) rows_ = opts_.row_order;
+    if (!rows_.empty()) {
       row_of_.resize(rows_.size());
       for (std::size_t v = 0; v < rows_.size(); ++v)
         row_of_[static_cast<std::size_t>(rows_[v])] = static_cast<std::int64_t>(v);
     }
+    out_rows_ = rows_;
   }
+  // The result parts: bands of working rows, each written from its first row on.
+  const int nparts = opts_.parts.empty() ? 1 : static_cast<int>(opts_.parts.size());
+  std::int64_t row = 0;
+  for (int p = 0; p < nparts; ++p) {
+    const std::int64_t rows = part_rows(p);
+    part_ranges_.push_back(Range{row * width, (row + rows) * width});
+    if (part_root(p) == rank_) my_part_ = p;
+    if (!opts_.parts.empty())
+      for (std::int64_t j = 0; j < rows; ++j) {
+        if (out_rows_.empty()) out_rows_.resize(static_cast<std::size_t>(height_));
+        out_rows_[static_cast<std::size_t>(row + j)] = j;
+      }
+    row += rows;
+  }
+  if (!opts_.parts.empty()) root_info_.resize(4 * static_cast<std::size_t>(size_));
   for (const RankPlan& rp : plan_.rank)
     for (const Round& rd : rp.rounds) kmax_ = std::max(kmax_, static_cast<int>(rd.group.size()));
 
   const ImageDesc wd{width, height, opts_.precision, opts_.mode != Mode::over};
   if (!gpu) {
     // The exposed memory: colour plane, depth plane, wire planes, runs plane, header slots.
-    const std::size_t slots = static_cast<std::size_t>(2 + plan_.rounds() * kmax_);
+    const std::size_t slots = static_cast<std::size_t>(1 + plan_.rounds() * kmax_ + nparts);
     layout_ = std::make_unique<ExposedLayout>(
         ExposedLayout::of(wd, wire_, opts_.encoding == Encoding::sparse, slots, 64));
     // The lent result follows the layout in the root's memory only (every rank knows where).
     const ExposedLayout& l = *layout_;
-    const bool lends = opts_.lend_result && rank_ == opts_.root;
+    const bool lends = opts_.lend_result && my_part_ >= 0;
     mem = transport_->expose(lends ? l.with_result : l.bytes);
     if (lends) {
       // Written once here, so its pages are the root's (first touch) before any frame.
       std::memset(mem + l.result_color, 0, l.with_result - l.result_color);
-      result_ = result_at(mem, true, wd.depth);
+      result_ = result_at(mem, my_part_, true, wd.depth);
     }
-    backend_ = make_host_backend(opts_, wire_, codec_, width, height, rows_, row_of_, threads_);
+    backend_ =
+        make_host_backend(opts_, wire_, codec_, width, height, rows_, row_of_, out_rows_, threads_);
     backend_->attach(mem, *layout_);
     runs_ = layout_->runs_of(mem);
     headers_ = layout_->headers_of(mem);
@@ -347,15 +424,18 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
   // Results that travel as messages: to a root this rank cannot map, or, on the root, from ranks
   // it cannot map.
   bool staged_results = false;
-  if (opts_.gather) {
-    if (rank_ == opts_.root) {
-      for (int r : plan_.virtual_ranks)
-        if (r != rank_ && !maps(r) && !plan_.rank[static_cast<std::size_t>(r)].result.empty())
-          staged_results = true;
-    } else if (!me.result.empty() && !maps(opts_.root)) {
-      staged_results = true;
+  if (opts_.gather)
+    for (int p = 0; p < nparts; ++p) {
+      const Range band = part_ranges_[static_cast<std::size_t>(p)];
+      if (part_root(p) == rank_) {
+        for (int r : plan_.virtual_ranks)
+          if (r != rank_ && !maps(r) &&
+              !intersect(plan_.rank[static_cast<std::size_t>(r)].result, band).empty())
+            staged_results = true;
+      } else if (!intersect(me.result, band).empty() && !maps(part_root(p))) {
+        staged_results = true;
+      }
     }
-  }
   inbox_bytes_ = encoded_bound(wire_, largest) + 128;
   backend_->reserve(staged ? members : 0, inbox_bytes_, staged || staged_results);
 }
@@ -368,7 +448,9 @@ Compositor::~Compositor() {
 
 ImageView Compositor::framebuffer() {
   if (!rows_.empty())
-    throw Error("the framebuffer is not lent with interleave: its rows are not in image order");
+    throw Error(
+        "the framebuffer is not lent with interleave or a row order: its rows are not in image "
+        "order");
   const ImageDesc d = work_.desc();
   return ImageView(d, wire_.has_color ? work_.color() : nullptr, work_.depth());
 }
@@ -466,13 +548,17 @@ void Compositor::validate_frame(const ConstImageView& input, const ImageView& ou
   if (opts_.mode != Mode::over && (!in.depth || (in.pixels() > 0 && input.depth() == nullptr)))
     throw Error(std::string(to_string(opts_.mode)) +
                 " mode needs a depth buffer, but the input image has none");
-  const bool wants_output = opts_.gather ? rank_ == opts_.root : true;
+  const bool wants_output = opts_.gather ? my_part_ >= 0 : true;
   if (wants_output) {
     const ImageDesc& out = output.desc();
-    if (out.width != width_ || out.height != height_)
+    const std::int64_t rows = opts_.gather ? part_rows(my_part_) : height_;
+    if (out.width != width_ || out.height != rows)
       throw Error("output image is " + out.to_string() + " but the composite is " +
                   std::to_string(width_) + "x" + std::to_string(height_) +
-                  (opts_.gather ? " (the root needs a full-size output)" : ""));
+                  (opts_.parts.empty()
+                       ? (opts_.gather ? " (the root needs a full-size output)" : "")
+                       : " (result part " + std::to_string(my_part_) + " is " +
+                             std::to_string(width_) + "x" + std::to_string(rows) + ")"));
     if (wire_.has_color && out.pixels() > 0 && output.color() == nullptr)
       throw Error("output colour buffer is null");
     if (out.depth && out.pixels() > 0 && output.depth() == nullptr)
@@ -718,76 +804,101 @@ WireFormat Compositor::result_wire(bool with_depth) const {
 }
 
 void Compositor::gather(const ImageView& output) {
-  // Whether the root wants depth back, and in which colour format and memory, is known only to
-  // the root.
-  int root_info[4] = {0, 0, 0, 0};
-  if (rank_ == opts_.root) {
-    root_info[0] = output.desc().depth && opts_.mode != Mode::over;
-    root_info[1] = static_cast<int>(output.desc().color);
-    root_info[3] = !lent_output(output) ? 0 : output.color() ? 1 : 2;  // 2: no colour wanted
+  // Whether a root wants depth back, and in which colour format and memory, is known only to that
+  // root: one root broadcasts it, several exchange it.
+  int mine[4] = {0, 0, 0, 0};
+  if (my_part_ >= 0) {
+    mine[0] = output.desc().depth && opts_.mode != Mode::over;
+    mine[1] = static_cast<int>(output.desc().color);
+    mine[3] = !lent_output(output) ? 0 : output.color() ? 1 : 2;  // 2: no colour wanted
 #ifdef NUMACOMP_HAVE_CUDA
     if (opts_.device == Device::gpu) {
       const void* at = output.color() ? static_cast<const void*>(output.color())
                                       : static_cast<const void*>(output.depth());
-      root_info[2] = at && memory_space(at) == MemorySpace::device;
+      mine[2] = at && memory_space(at) == MemorySpace::device;
     }
 #endif
   }
-  MPI_Bcast(root_info, 4, MPI_INT, opts_.root, comm_);
-  const bool with_depth = root_info[0] != 0;
-  const ColorFormat out_fmt = static_cast<ColorFormat>(root_info[1]);
-  const bool output_on_device = root_info[2] != 0;
-  // The root's output is its lent result: every rank that maps the root writes its own part.
-  const bool lent = root_info[3] != 0;
-  const WireFormat g = result_wire(with_depth);
+  const int nparts = static_cast<int>(part_ranges_.size());
+  // Per part, from its root (root_info_: sized once, 4 values a rank).
+  const int* info = mine;
+  if (opts_.parts.empty()) {
+    MPI_Bcast(mine, 4, MPI_INT, opts_.root, comm_);
+  } else {
+    MPI_Allgather(mine, 4, MPI_INT, root_info_.data(), 4, MPI_INT, comm_);
+    info = root_info_.data();
+  }
+  auto info_of = [&](int p) { return opts_.parts.empty() ? info : info + 4 * part_root(p); };
 
-  const bool sparse = opts_.encoding == Encoding::sparse;
-  const int gs = gather_slot();
-  if (rank_ != opts_.root) {
-    const Range x = owned();
-    if (x.empty()) return;
-    if (lent && maps(opts_.root)) {
+  // This rank's part of each other root's result. Sends are posted here and completed at the end
+  // (a root's own receives come first, so two roots sending to each other never wait on each
+  // other); parts written into or read from mapped memory are published once, before the root's
+  // side below.
+  bool publish_parts = false, sends = false;
+  for (int p = 0; p < nparts; ++p) {
+    const int root = part_root(p);
+    const Range x = intersect(owned(), part_ranges_[static_cast<std::size_t>(p)]);
+    if (root == rank_ || x.empty()) continue;
+    const int* pi = info_of(p);
+    const bool with_depth = pi[0] != 0;
+    const WireFormat g = result_wire(with_depth);
+    if (pi[3] != 0 && maps(root)) {
       // Decoded as the root would decode it, into the root's memory; published when written.
       const std::int64_t n = backend_->decode_own(
-          g, x,
-          result_at(transport_->peer_memory_for_write(opts_.root), root_info[3] == 1, with_depth),
+          g, x, result_at(transport_->peer_memory_for_write(root), p, pi[3] == 1, with_depth),
           with_depth);
       transport_->count_bytes(static_cast<std::uint64_t>(n) * g.pixel_bytes());
       pixels_sent_ += static_cast<std::uint64_t>(n);
-      publish(stage_gather());
-      return;
+      publish_parts = true;
+      continue;
     }
     // A root that reads our memory reads the piece in place: with runs, only its active pixels.
-    const bool mapped = maps(opts_.root);
-    header_slot(gs) = backend_->encode(g, x, opts_.encoding, mapped);
+    const bool mapped = maps(root);
+    header_slot(gather_slot(p)) = backend_->encode(g, x, opts_.encoding, mapped);
     if (mapped) {
-      publish(stage_gather());  // the root reads it in place
-      return;
+      publish_parts = true;  // the root reads it in place
+      continue;
     }
-    const PieceView v = backend_->outgoing(g, header_slot(gs), x);
+    const PieceView v = backend_->outgoing(g, header_slot(gather_slot(p)), x);
     backend_->flush();
-    send_piece(opts_.root, kGatherTag, v, g);
-    transport_->wait_all();
-    return;
+    send_piece(root, kGatherTag, v, g);
+    sends = true;
   }
+  if (publish_parts) publish(stage_gather());
+  if (my_part_ >= 0) gather_root(my_part_, output, info_of(my_part_));
+  if (sends) transport_->wait_all();
+}
 
-  // Root. Message peers' results land in the root's own working planes at their range (which
-  // the root no longer needs, and which no memory peer reads any more: see the top of the file),
-  // or in the backend's host staging; memory peers' are read in place. Every piece is then
-  // decoded into the output.
-  auto result_of = [&](int r) { return plan_.rank[static_cast<std::size_t>(r)].result; };
+void Compositor::gather_root(int p, const ImageView& output, const int* info) {
+  const bool with_depth = info[0] != 0;
+  const ColorFormat out_fmt = static_cast<ColorFormat>(info[1]);
+  const bool output_on_device = info[2] != 0;
+  // The root's output is its lent result: every rank that maps the root writes its own part.
+  const bool lent = info[3] != 0;
+  const WireFormat g = result_wire(with_depth);
+  const Range band = part_ranges_[static_cast<std::size_t>(p)];
+  const bool sparse = opts_.encoding == Encoding::sparse;
+  const int gs = gather_slot(p);
+
+  // Message peers' results land in the root's own working planes at their range (which the root
+  // no longer needs, and which no memory peer reads any more: see the top of the file), or in the
+  // backend's host staging; memory peers' are read in place. Every piece is then decoded into the
+  // output.
+  auto result_of = [&](int r) {
+    return intersect(plan_.rank[static_cast<std::size_t>(r)].result, band);
+  };
   auto message_peer = [&](int r) { return r != rank_ && !result_of(r).empty() && !maps(r); };
   // A dense piece whose bytes the output stores as they are (working format, float depth, rows in
   // order, host memory) lands straight in the output and is not decoded; other pieces land in the
   // working planes and are decoded into the output below.
-  const bool output_as_wire = g.identity() && !codec_.quantised() && rows_.empty() &&
+  const bool output_as_wire = g.identity() && !codec_.quantised() && out_rows_.empty() &&
                               opts_.mode != Mode::depth && out_fmt == opts_.precision &&
                               !output_on_device;
   auto post_payload_of = [&](int r) {
     const Range x = result_of(r);
     const PieceHeader& h = in_headers_[static_cast<std::size_t>(r)];
     if (output_as_wire && h.dense) {
-      const auto at = static_cast<std::size_t>(x.begin);
+      const auto at = static_cast<std::size_t>(x.begin - band.begin);
       post_payload(r, kGatherTag, h, g, nullptr, output.color() + at * bytes_per_pixel(out_fmt),
                    with_depth ? reinterpret_cast<std::byte*>(output.depth() + at) : nullptr,
                    incoming(r));
@@ -805,7 +916,7 @@ void Compositor::gather(const ImageView& output) {
       post_payload_of(r);
     }
   }
-  const Range own = owned();
+  const Range own = intersect(owned(), band);
   if (!own.empty()) backend_->decode_own(g, own, output, with_depth);
   for (int r : plan_.virtual_ranks) {
     const Range x = result_of(r);
@@ -843,8 +954,8 @@ bool Compositor::lent_output(const ImageView& output) const {
   return output.depth() != nullptr && output.depth() == result_.depth();
 }
 
-ImageView Compositor::result_at(std::byte* base, bool with_colour, bool with_depth) const {
-  return ImageView(ImageDesc{width_, height_, opts_.precision, with_depth},
+ImageView Compositor::result_at(std::byte* base, int p, bool with_colour, bool with_depth) const {
+  return ImageView(ImageDesc{width_, part_rows(p), opts_.precision, with_depth},
                    with_colour ? base + layout_->result_color : nullptr,
                    with_depth ? reinterpret_cast<float*>(base + layout_->result_depth) : nullptr);
 }

@@ -88,6 +88,23 @@ struct CompositeOptions {
   // only; without gather it is an error.
   bool lend_result = false;
 
+  // Several results, each gathered onto a root of its own (a tiled display): the working rows are
+  // dealt, in order, into consecutive bands of parts[i].rows rows, and band i lands on
+  // parts[i].root as an image of width x parts[i].rows (the output passed there, or its
+  // result_buffer() with lend_result), in one collective for all of them. A rank roots at most
+  // one part, and the parts' rows add up to the image's height. Empty: one result, on `root`.
+  // With gather, on the CPU, not with interleave.
+  struct Part {
+    std::int64_t rows = 0;
+    int root = 0;
+  };
+  std::vector<Part> parts;
+  // Working row v holds image row row_order[v] (a permutation of the image's rows; empty: row v),
+  // so that a part can collect rows from anywhere in the input: a tile of a framebuffer C tiles
+  // wide is a band when the framebuffer is read as an image C times as high, of one tile's width.
+  // Without parts the gathered result is in image order again. On the CPU, not with interleave.
+  std::vector<std::int64_t> row_order;
+
   // Threads this rank composites with (large loads, blends and gathers are split among them; the
   // bytes do not depend on it). 0: NUMACOMP_THREADS, else the processing units of the process's
   // CPU binding shared among the ranks of its host bound to them (1 when oversubscribed).
@@ -198,18 +215,27 @@ class Compositor {
   void run_fold();
   void run_round(int r);
   void gather(const ImageView& output);
+  // The root's side of the gather of part p (this rank's) into `output`.
+  void gather_root(int p, const ImageView& output, const int* info);
   // Whether `output` (on the root) is result_buffer(), whole or in part.
   bool lent_output(const ImageView& output) const;
-  // The lent result in the exposed memory at `base` (the root's own, or the root's as a mapped
-  // peer maps it, to write its part there), with or without each plane.
-  ImageView result_at(std::byte* base, bool with_colour, bool with_depth) const;
+  // The lent result of part p in the exposed memory at `base` (the root's own, or the root's as a
+  // mapped peer maps it, to write its part there), with or without each plane.
+  ImageView result_at(std::byte* base, int p, bool with_colour, bool with_depth) const;
+  // The results: part p is working range part_ranges_[p], gathered onto part_root(p).
+  int part_root(int p) const {
+    return opts_.parts.empty() ? opts_.root : opts_.parts[static_cast<std::size_t>(p)].root;
+  }
+  std::int64_t part_rows(int p) const {
+    return opts_.parts.empty() ? height_ : opts_.parts[static_cast<std::size_t>(p)].rows;
+  }
   void write_owned(const ImageView& output);
   WireFormat result_wire(bool with_depth) const;
 
   // Piece exchange (see compositor.cpp).
   PieceHeader& header_slot(int slot) { return headers_[slot]; }
   int round_slot(int r, int member) const { return 1 + r * kmax_ + member; }
-  int gather_slot() const { return 1 + plan_.rounds() * kmax_; }
+  int gather_slot(int part = 0) const { return 1 + plan_.rounds() * kmax_ + part; }
   bool maps(int peer) const { return transport_->maps_memory(peer); }
   // Sends an encoded piece whose bytes the backend staged (outgoing) and flushed.
   void send_piece(int peer, int tag, const PieceView& v, const WireFormat& w);
@@ -257,14 +283,18 @@ class Compositor {
   std::unique_ptr<ExposedLayout> layout_;
   WireFormat wire_;
   DepthCodec codec_;
-  // Interleaving: working row v holds image row rows_[v]; image row y is working row row_of_[y].
-  // Both empty without interleaving.
-  std::vector<std::int64_t> rows_, row_of_;
+  // Interleaving or a row order: working row v holds image row rows_[v]; image row y is working
+  // row row_of_[y]. Both empty without either. out_rows_: the row of its result that working row
+  // v is written to (rows_ with one result, the row within its band with parts; empty: v).
+  std::vector<std::int64_t> rows_, row_of_, out_rows_;
+  std::vector<Range> part_ranges_;  // the working pixels of each result part
+  int my_part_ = -1;                // the part this rank is the root of, or -1
+  std::vector<int> root_info_;      // with parts: what each rank's gather_root needs, per rank
   // This rank's image in the working format, inside the transport's exposed memory (layout_).
   ImageView work_;
   Planes planes_;
   RunWord* runs_ = nullptr;
-  ImageView result_;  // the lent result (root, lend_result)
+  ImageView result_;  // the lent result (a part's root, lend_result)
   PieceHeader* headers_ = nullptr;
   int kmax_ = 1;            // largest group
   bool mapped_ = false;     // some peer reads our memory in place

@@ -26,7 +26,8 @@ class HostBackend final : public PixelBackend {
  public:
   HostBackend(const CompositeOptions& o, const WireFormat& wire, const DepthCodec& codec,
               std::int64_t width, std::int64_t height, const std::vector<std::int64_t>& rows,
-              const std::vector<std::int64_t>& row_of, int threads)
+              const std::vector<std::int64_t>& row_of, const std::vector<std::int64_t>& out_rows,
+              int threads)
       : wire_(wire),
         codec_(codec),
         opaque_(o.opaque),
@@ -37,6 +38,7 @@ class HostBackend final : public PixelBackend {
         height_(height),
         rows_(rows),
         row_of_(row_of),
+        out_rows_(out_rows),
         threads_(threads) {
     from_.width = width;
     from_.rows = &rows_;
@@ -120,7 +122,7 @@ class HostBackend final : public PixelBackend {
               bool with_depth) override {
     settle(x);
     for_parts(w, v, x, [&](const PieceView& part, Range p) {
-      decode_piece(w, codec_, part, p, out, rows_, with_depth);
+      decode_piece(w, codec_, part, p, out, out_rows_, with_depth);
     });
   }
   std::int64_t decode_own(const WireFormat& w, Range x, const ImageView& out,
@@ -129,7 +131,7 @@ class HostBackend final : public PixelBackend {
     std::int64_t carried = 0;
     for_ranges(x, [&](Range p) {
       const std::int64_t n =
-          numacomp::decode_own(w, codec_, planes_, valid_, p, out, rows_, with_depth);
+          numacomp::decode_own(w, codec_, planes_, valid_, p, out, out_rows_, with_depth);
 #pragma omp atomic
       carried += n;
     });
@@ -180,6 +182,7 @@ class HostBackend final : public PixelBackend {
   std::int64_t width_, height_;
   const std::vector<std::int64_t>& rows_;
   const std::vector<std::int64_t>& row_of_;
+  const std::vector<std::int64_t>& out_rows_;
   int threads_;
   Planes planes_;
   RunWord* runs_ = nullptr;
@@ -347,8 +350,10 @@ std::unique_ptr<PixelBackend> make_host_backend(const CompositeOptions& o, const
                                                 std::int64_t height,
                                                 const std::vector<std::int64_t>& rows,
                                                 const std::vector<std::int64_t>& row_of,
+                                                const std::vector<std::int64_t>& out_rows,
                                                 int threads) {
-  return std::make_unique<HostBackend>(o, wire, codec, width, height, rows, row_of, threads);
+  return std::make_unique<HostBackend>(o, wire, codec, width, height, rows, row_of, out_rows,
+                                       threads);
 }
 
 }  // namespace numacomp

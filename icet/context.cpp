@@ -532,6 +532,7 @@ void icetDestroyContext(IceTContext context) {
     if (g_current == c) g_current = nullptr;
     c->magic = 0;
     c->compositors.clear();  // frees their duplicate communicators before ours goes
+    c->display_compositor.reset();
     IceTCommunicator comm = c->comm;
     delete c;
     if (comm) comm->Destroy(comm);

@@ -42,6 +42,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <optional>
 
 #include "icet/context.hpp"
 #include "runtime/error.hpp"
@@ -368,17 +369,29 @@ std::uint32_t layout_digest(const Context& c) {
 // different tiles (which would have them composite different sequences of tiles), every rank
 // throws ICET_INVALID_VALUE; otherwise returns whether any rank needs new Compositors. One
 // MPI_Allreduce when nobody failed.
+// `display` (optional), in: whether this rank can composite the display in one collective and
+// whether its display Compositor is current; out: whether every rank can, and whether every
+// rank's is current.
 bool agree_frame(const Context& c, IceTEnum code, const std::string& message, bool rebuild,
-                 std::uint32_t digest = 0) {
+                 std::uint32_t digest = 0, bool* display = nullptr) {
   const int d = static_cast<int>(digest);
-  int mine[4] = {code != ICET_NO_ERROR ? c.rank : c.size, rebuild ? 0 : 1, d, -d};
-  int all[4] = {0, 0, 0, 0};
-  MPI_Allreduce(mine, all, 4, MPI_INT, MPI_MIN, c.mpi);
+  int mine[6] = {code != ICET_NO_ERROR ? c.rank : c.size,
+                 rebuild ? 0 : 1,
+                 d,
+                 -d,
+                 display && display[0] ? 1 : 0,
+                 display && display[1] ? 1 : 0};
+  int all[6] = {0, 0, 0, 0, 0, 0};
+  MPI_Allreduce(mine, all, 6, MPI_INT, MPI_MIN, c.mpi);
   if (all[0] == c.size) {
     if (all[2] != -all[3])
       throw IcetError(ICET_INVALID_VALUE,
                       "the processes define different tiles (icetAddTile must be called with the "
                       "same arguments, in the same order, on every process)");
+    if (display) {
+      display[0] = all[4] != 0;
+      display[1] = all[5] != 0;
+    }
     return all[1] == 0;
   }
   const int first = all[0];
@@ -417,6 +430,109 @@ void build_compositors(Context& c, const FrameSetup& f) {
     }
     c.tile_compositor[i] = k;
   }
+}
+
+struct FrameInput {
+  // Pre-rendered (icetCompositeImage): the buffers and optional valid pixels viewport.
+  bool pre_rendered = false;
+  const IceTVoid* color = nullptr;
+  const IceTVoid* depth = nullptr;
+  const IceTInt* valid_pixels = nullptr;
+};
+
+// --- the display in one collective ------------------------------------------------------------
+//
+// Tiles that form a grid of columns of one width w, covering the global viewport exactly, are
+// composited in one collective instead of one after another: the global viewport's buffers, W
+// pixels wide, are read as an image of w-pixel rows, W / w of them per buffer row (the same
+// memory, in order), and each tile is a band of those rows (CompositeOptions::row_order), a
+// result part gathered onto its display rank (CompositeOptions::parts). Every rank takes part in
+// every tile, as in the sequential strategy, and each tile's pixels are blended in the same order
+// and by the same schedule as when composited alone, so the results are the same bytes; the
+// schedule runs once for the display instead of once per tile.
+
+// The number of columns of such a grid, or 0 when the tiles form none (or there is one tile).
+std::int64_t grid_columns(const Context& c, const FrameSetup& f) {
+  if (c.tiles.size() < 2) return 0;
+  const std::int64_t w = c.tiles[0].width;
+  if (w <= 0 || f.global.w % w != 0) return 0;
+  std::int64_t area = 0;
+  for (const Tile& t : c.tiles) {
+    if (t.width != w || (t.x - f.global.x) % w != 0) return 0;
+    area += w * t.height;
+  }
+  // Tiles inside the global viewport (their bounding box) that do not overlap and whose areas add
+  // up to it cover it exactly.
+  if (area != f.global.w * f.global.h) return 0;
+  for (std::size_t i = 0; i < c.tiles.size(); ++i)
+    for (std::size_t j = i + 1; j < c.tiles.size(); ++j)
+      if (!intersect(viewport_of(c.tiles[i]), viewport_of(c.tiles[j])).empty()) return 0;
+  return f.global.w / w;
+}
+
+// This rank's valid region in the display image of `columns` columns, when it is one rectangle
+// there: none, or the contained viewport when it spans the display's width (or there is one
+// column).
+std::optional<Rect> display_valid(const Context& c, const FrameSetup& f, std::int64_t columns) {
+  if (std::none_of(c.contained_tiles.begin(), c.contained_tiles.end(), [](char t) { return t; }))
+    return Rect{};
+  const Viewport v = intersect(contained_of(c), f.global);
+  const std::int64_t w = f.global.w / columns;
+  if (columns == 1) return Rect{v.x - f.global.x, v.y - f.global.y, v.w, v.h};
+  if (v.x != f.global.x || v.w != f.global.w) return std::nullopt;
+  return Rect{0, (v.y - f.global.y) * columns, w, v.h * columns};
+}
+
+// Whether this rank can composite the frame as one display: pre-rendered RGBA buffers, results
+// collected, a grid of tiles and a valid region that is one rectangle of the display image.
+bool display_eligible(const Context& c, const FrameSetup& f, const FrameInput& in,
+                      std::int64_t columns) {
+  const bool rgba = c.color_format == ICET_IMAGE_COLOR_RGBA_UBYTE ||
+                    c.color_format == ICET_IMAGE_COLOR_RGBA_FLOAT;
+  return in.pre_rendered && f.collect && rgba && columns > 0 &&
+         display_valid(c, f, columns).has_value();
+}
+
+bool display_matches(const Context& c, const FrameSetup& f, std::int64_t columns) {
+  if (!c.display_compositor || c.display_digest != layout_digest(c)) return false;
+  const Compositor& comp = *c.display_compositor;
+  const CompositeOptions& o = comp.options();
+  const CompositeOptions& want = f.opts;
+  const ImageDesc d = comp.working_desc();
+  return d.width == f.global.w / columns && d.height == f.global.h * columns &&
+         o.mode == want.mode && o.precision == want.precision &&
+         o.strategy.kind == want.strategy.kind && o.strategy.k == want.strategy.k &&
+         o.order == want.order && o.gather == want.gather && o.encoding == want.encoding &&
+         o.opaque == want.opaque && o.lend_result == want.lend_result;
+}
+
+// Collective: the display Compositor for the frame's tiles and options.
+void build_display_compositor(Context& c, const FrameSetup& f, std::int64_t columns) {
+  c.display_compositor.reset();
+  const std::int64_t w = f.global.w / columns;
+  CompositeOptions o = f.opts;
+  o.interleave = false;  // the parts are bands of rows; the results do not depend on it
+  o.root = c.tiles[0].display_rank;
+  o.row_order.reserve(static_cast<std::size_t>(f.global.h * columns));
+  for (const Tile& t : c.tiles) {
+    const std::int64_t column = (t.x - f.global.x) / w;
+    for (std::int64_t j = 0; j < t.height; ++j)
+      o.row_order.push_back((t.y - f.global.y + j) * columns + column);
+    o.parts.push_back({t.height, t.display_rank});
+  }
+  std::string err;
+  IceTEnum err_code = ICET_NO_ERROR;
+  try {
+    c.display_compositor = std::make_unique<Compositor>(c.mpi, w, f.global.h * columns, o);
+    c.display_digest = layout_digest(c);
+    debug("numacomp schedule " + o.strategy.to_string() + " for " + std::to_string(c.size) +
+          " processes, " + std::to_string(c.tiles.size()) + " tiles of width " + std::to_string(w) +
+          " composited as one display");
+  } catch (const std::exception& e) {
+    err = e.what();
+    err_code = code_of(e);
+  }
+  agree_frame(c, err_code, err, false);
 }
 
 // Source pixels of one tile: tile pixel (x, y) at index origin + y * stride + x of buffers of
@@ -597,14 +713,6 @@ class DrawingScope {
   Context& c_;
 };
 
-struct FrameInput {
-  // Pre-rendered (icetCompositeImage): the buffers and optional valid pixels viewport.
-  bool pre_rendered = false;
-  const IceTVoid* color = nullptr;
-  const IceTVoid* depth = nullptr;
-  const IceTInt* valid_pixels = nullptr;
-};
-
 // Whether the draw callback can draw tile t into its Compositor's lent framebuffer (the working
 // image, in the memory peers read): the render image is exactly the tile, its rows in image order
 // (no interlacing), colour in the working format (RGBA ubyte or float, or none in depth mode) and
@@ -693,6 +801,40 @@ Source render_tile(Context& c, const FrameSetup& f, std::size_t i, bool& floatin
   return src;
 }
 
+// The frame as one display (see above): every rank's buffers read in place, each tile's result
+// on its display rank, in the display Compositor's lent result.
+void composite_display(Context& c, const FrameSetup& f, const FrameInput& in, std::int64_t columns,
+                       IceTImage& image) {
+  Compositor& comp = *c.display_compositor;
+  const std::int64_t w = f.global.w / columns, rows = f.global.h * columns;
+  const bool has_depth = f.opts.mode != Mode::over;
+  const ConstImageView input(ImageDesc{w, rows, f.opts.precision, has_depth},
+                             static_cast<const std::byte*>(in.color),
+                             has_depth ? static_cast<const float*>(in.depth) : nullptr);
+  const Rect valid = *display_valid(c, f, columns);
+  const IceTInt shown = f.display.displayed;
+  ImageView out;
+  if (shown >= 0) {
+    const Tile& t = c.tiles[static_cast<std::size_t>(shown)];
+    const bool want_depth = has_depth && (f.result_depth || f.fill_background);
+    const ImageView lent = comp.result_buffer();
+    out = ImageView(ImageDesc{t.width, t.height, f.opts.precision, want_depth}, lent.color(),
+                    want_depth ? lent.depth() : nullptr);
+  }
+  const FrameStats st = comp.composite(input, out, valid);
+  c.timing.blend += st.composite_ms / 1000;
+  c.timing.collect += st.gather_ms / 1000;
+  c.timing.bytes_sent += st.bytes_sent;
+  if (shown < 0) return;
+  const Tile& t = c.tiles[static_cast<std::size_t>(shown)];
+  const std::int64_t pixels = static_cast<std::int64_t>(t.width) * t.height;
+  finish_result(c, f, t, Range{0, pixels}, out);
+  c.valid_tile = pixels == 0 ? -1 : shown;
+  c.valid_offset = 0;
+  c.valid_num = static_cast<IceTInt>(pixels);
+  image = make_image(&c.result);
+}
+
 IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
                      const IceTDouble* modelview, const IceTFloat* background) {
   Context& c = require_current();
@@ -748,15 +890,27 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
     message = e.what();
   }
 
-  // 2. Agree on errors, the tiles and rebuilding the Compositors.
+  // 2. Agree on errors, the tiles, whether the display composites in one collective, and
+  // rebuilding the Compositors.
+  const std::int64_t columns = code == ICET_NO_ERROR ? grid_columns(c, f) : 0;
+  bool display[2] = {code == ICET_NO_ERROR && display_eligible(c, f, in, columns), false};
+  display[1] = !display[0] || display_matches(c, f, columns);
   const bool local_stale = code == ICET_NO_ERROR && !assign_compositors(c, f);
-  if (agree_frame(c, code, message, local_stale, layout_digest(c))) build_compositors(c, f);
+  const bool rebuild = agree_frame(c, code, message, local_stale, layout_digest(c), display);
+  IceTImage image = icetImageNull();
+  if (display[0]) {
+    if (!display[1]) build_display_compositor(c, f, columns);
+    composite_display(c, f, in, columns, image);
+    c.timing.total_draw = seconds_since(t0);
+    c.timing.composite = c.timing.total_draw - c.timing.render - c.timing.buffer_read;
+    return image;
+  }
+  if (rebuild) build_compositors(c, f);
 
   // 3. Composite the tiles one after another, each among all ranks: render (draw callback) or
   // cut out this rank's part of the tile, stage it, composite it onto the tile's display rank.
   // The result holder asks for depth when IceT returns it or when empty pixels need the
   // background colour (numacomp gives them colour 0).
-  IceTImage image = icetImageNull();
   const std::int64_t gw = f.global.w;
   bool floating = false;
   for (std::size_t i = 0; i < c.tiles.size(); ++i) {

@@ -19,6 +19,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <memory>
 #include <numeric>
 #include <sstream>
@@ -517,6 +518,162 @@ TEST(Collectives, InterleavedCompositors) {
       comp.composite(input_of(*c, rank()), rank() == 0 ? out.view() : ImageView());
       if (rank() == 0) check_result(*c, comp, out.view(), ref);
     }
+}
+
+// Result parts: each band of working rows lands on its own root, in one collective. A part's
+// output row j holds working row (band start + j), which is image row row_order[band start + j];
+// the same composite gathered whole on one root (checked against the reference) gives the bytes
+// every part must equal, z and over mode alike (the same plan blends the same pixels). Rotates
+// through transports, encodings, lent results and part layouts: one part, parts with no rows, more
+// parts than the plan has pieces, and a random row order.
+TEST(Collectives, PartsGatherBandsOntoTheirRoots) {
+  const int P = ranks(), me = rank();
+  const std::pair<int, int> sizes[] = {{13, 17}, {40, 24}};
+  int n = 0;
+  for (const auto& [w, h] : sizes)
+    for (const Mode mode : kModes)
+      for (int layout = 0; layout < 4; ++layout, ++n) {
+        const ColorFormat prec = n % 2 ? ColorFormat::rgba8 : ColorFormat::rgba32f;
+        Case c;
+        c.image(w, h, mode, prec);
+        c.output_depth = mode == Mode::z;
+        c.transport = kTransports[n % 3];
+        c.order = order_variant(n, 7 + n);
+        c.spec_of = [n](int r) {
+          return ImageSpec{r % 2 ? Content::sparse : Content::translucent,
+                           static_cast<std::uint64_t>(n + 3), 0.4};
+        };
+        CompositeOptions base = options_of(c);
+        base.encoding = n % 2 ? Encoding::sparse : Encoding::dense;
+        test::Rng rng(100 + n);
+        if (layout >= 2) {  // a random row order
+          base.row_order.resize(static_cast<std::size_t>(h));
+          std::iota(base.row_order.begin(), base.row_order.end(), 0);
+          for (int i = h - 1; i > 0; --i)
+            std::swap(base.row_order[i], base.row_order[rng.below(i + 1)]);
+        }
+        CompositeOptions opts = base;
+        opts.lend_result = n % 3 == 1;
+        // Parts: their rows and roots (distinct ranks, from the last down).
+        std::vector<std::int64_t> rows;
+        switch (layout) {
+          case 0:
+            rows = {h};
+            break;
+          case 1:
+            rows = {h / 3, 0, h - h / 3};
+            break;
+          default: {
+            const int parts = std::min(P, 1 + layout);
+            for (int i = 0, left = h; i < parts; ++i) {
+              const int r = i + 1 == parts ? left : std::min(left, 1 + rng.below(h / parts + 1));
+              rows.push_back(r);
+              left -= r;
+            }
+          }
+        }
+        if (static_cast<int>(rows.size()) > P) rows = {h};
+        for (std::size_t i = 0; i < rows.size(); ++i)
+          opts.parts.push_back({rows[i], P - 1 - static_cast<int>(i)});
+        SCOPED_TRACE(c.label() + " parts " + std::to_string(opts.parts.size()) + " layout " +
+                     std::to_string(layout) + (opts.lend_result ? " lent" : "") +
+                     (base.encoding == Encoding::sparse ? " sparse" : " dense"));
+
+        // The whole result on rank 0, against the reference.
+        Compositor whole(world(), w, h, base);
+        const Image input = input_of(c, me);
+        const ImageDesc od{w, h, c.output, c.output_depth};
+        Image all(od);
+        whole.composite(input, me == 0 ? all.view() : ImageView());
+        if (me == 0) {
+          const ReferenceImage ref = reference_of(c, {0, w * h});
+          EXPECT_TRUE(test::matches_reference(test::crop(all.view(), {0, w * h}), ref, {0, w * h},
+                                              mode, prec, P));
+        }
+        // Rank 0 sends the whole result to every rank, which checks its part against it.
+        const std::size_t cbytes = static_cast<std::size_t>(w * h) * bytes_per_pixel(c.output);
+        MPI_Bcast(all.view().color(), static_cast<int>(cbytes), MPI_BYTE, 0, world());
+        if (c.output_depth) MPI_Bcast(all.view().depth(), w * h, MPI_FLOAT, 0, world());
+
+        Compositor comp(world(), w, h, opts);
+        int mine = -1;
+        std::int64_t start = 0;
+        for (std::size_t i = 0, at = 0; i < opts.parts.size(); at += opts.parts[i].rows, ++i)
+          if (opts.parts[i].root == me) {
+            mine = static_cast<int>(i);
+            start = static_cast<std::int64_t>(at);
+          }
+        const std::int64_t my_rows = mine >= 0 ? opts.parts[mine].rows : 0;
+        const ImageDesc pd{w, my_rows, c.output, c.output_depth};
+        Image own(pd), decoy(od);
+        test::fill_bytes(own.view(), kSentinel);
+        test::fill_bytes(decoy.view(), kSentinel);
+        for (int frame = 0; frame < 2; ++frame) {
+          ImageView out = mine < 0 ? decoy.view() : own.view();
+          if (mine >= 0 && opts.lend_result) {
+            out = comp.result_buffer();
+            EXPECT_EQ(out.desc().height, my_rows);
+            if (!c.output_depth)
+              out = ImageView(ImageDesc{w, my_rows, prec, false}, out.color(), nullptr);
+          }
+          comp.composite(input, out);
+          if (mine < 0) {
+            EXPECT_TRUE(test::all_bytes(decoy, {0, w * h}, kSentinel))
+                << "a rank that roots no part had its output written";
+            continue;
+          }
+          const std::size_t bpp = bytes_per_pixel(c.output);
+          std::int64_t wrong = 0;
+          for (std::int64_t j = 0; j < my_rows; ++j) {
+            const std::int64_t v = start + j;
+            const std::int64_t y = base.row_order.empty() ? v : base.row_order[v];
+            wrong += std::memcmp(out.color() + j * w * bpp, all.view().color() + y * w * bpp,
+                                 w * bpp) != 0;
+            if (c.output_depth)
+              wrong += std::memcmp(out.depth() + j * w, all.view().depth() + y * w,
+                                   w * sizeof(float)) != 0;
+          }
+          EXPECT_EQ(wrong, 0) << "rows of part " << mine << " differ from the whole result (frame "
+                              << frame << ")";
+        }
+      }
+}
+
+// Bad parts and row orders: the same error on every rank.
+TEST(Collectives, PartsAndRowOrdersAreChecked) {
+  const int P = ranks();
+  auto error_of = [&](const CompositeOptions& o) -> std::string {
+    try {
+      Compositor comp(world(), 8, 6, o);
+    } catch (const std::exception& e) {
+      return e.what();
+    }
+    return "";
+  };
+  auto expect_error = [&](const CompositeOptions& o, const std::string& part) {
+    const std::string e = error_of(o);
+    EXPECT_NE(e.find(part), std::string::npos) << "got '" << e << "'";
+  };
+  CompositeOptions o;
+  o.parts = {{5, 0}};
+  expect_error(o, "5 rows in all");
+  o.parts = {{3, 0}, {3, 0}};
+  expect_error(o, "root of two result parts");
+  o.parts = {{6, P}};
+  expect_error(o, "is not a rank");
+  o.parts = {{6, 0}};
+  o.gather = false;
+  expect_error(o, "need gather");
+  o.gather = true;
+  o.interleave = true;
+  expect_error(o, "interleave");
+  o = CompositeOptions{};
+  o.row_order = {0, 1, 2, 3, 4, 4};
+  expect_error(o, "not a permutation");
+  o.row_order = {0, 1, 2};
+  expect_error(o, "has 3 rows");
+  o.row_order = {5, 4, 3, 2, 1, 0};
+  EXPECT_EQ(error_of(o), "");
 }
 
 }  // namespace

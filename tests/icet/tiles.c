@@ -181,7 +181,9 @@ static void test_composite(void) {
         const int blend = mode == 2;
         const IceTEnum cf = mode == 0 ? ICET_IMAGE_COLOR_RGBA_UBYTE : ICET_IMAGE_COLOR_RGBA_FLOAT;
         /* The display: one frame over the global viewport (buffer coordinates). */
-        TestFrame f = {g[0], g[1], g[2], g[3], cf, blend, 7000u + (unsigned)frame, 0};
+        /* Two frames in four without valid pixels viewports, so that a grid of tiles can be
+         * composited as one display. */
+        TestFrame f = {g[0], g[1], g[2], g[3], cf, blend, 7000u + (unsigned)frame, (frame / 2) % 2};
         const int shift = frame % g_size;
         /* A rank whose bounds project outside the display (not rank 0 at one rank). */
         const int missing = g_size > 1 ? 1 + frame % (g_size - 1) : -1;
