@@ -177,8 +177,8 @@ class Compositor {
   // use rules: draw only between composite() calls (peers read this memory during one), and draw
   // every frame anew, since composite() leaves its contents undefined. On the GPU it is device
   // memory (the memory peers map over CUDA IPC): a render kernel draws there, and the load only
-  // checks it and maps NaN depth to +infinity in place. Throws Error with interleave, whose
-  // working rows are not in image order.
+  // checks it and maps NaN depth to +infinity in place. Throws Error with interleave or a row
+  // order, whose working rows are not in image order.
   ImageView framebuffer();
 
   // With CompositeOptions::lend_result, on the root: the output image in exposed memory (the
@@ -186,7 +186,8 @@ class Compositor {
   // composite() as the output (whole, or without its depth plane, or its depth plane alone in
   // depth mode), every rank that maps the root writes its own part of the result into it; other
   // outputs are gathered as usual. It holds the result from the return of composite() until the
-  // next composite() call. Empty on other ranks and without lend_result.
+  // next composite() call. With parts, on each part's root, that part's width x rows. Empty on
+  // other ranks and without lend_result.
   ImageView result_buffer() const { return result_; }
 
   const Plan& plan() const { return plan_; }
