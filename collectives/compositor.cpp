@@ -179,11 +179,6 @@ void check_options(const CompositeOptions& o) {
   return "";
 }
 
-Range intersect(Range a, Range b) {
-  const std::int64_t begin = std::max(a.begin, b.begin);
-  return {begin, std::max(begin, std::min(a.end, b.end))};
-}
-
 // The result parts and the row order against the image's height and the communicator's size.
 void check_parts(const CompositeOptions& o, std::int64_t height, int size) {
   if (!o.row_order.empty()) {
@@ -365,16 +360,14 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
   }
   // The result parts: bands of working rows, each written from its first row on.
   const int nparts = opts_.parts.empty() ? 1 : static_cast<int>(opts_.parts.size());
+  if (!opts_.parts.empty()) out_rows_.assign(static_cast<std::size_t>(height_), 0);
   std::int64_t row = 0;
   for (int p = 0; p < nparts; ++p) {
     const std::int64_t rows = part_rows(p);
     part_ranges_.push_back(Range{row * width, (row + rows) * width});
     if (part_root(p) == rank_) my_part_ = p;
     if (!opts_.parts.empty())
-      for (std::int64_t j = 0; j < rows; ++j) {
-        if (out_rows_.empty()) out_rows_.resize(static_cast<std::size_t>(height_));
-        out_rows_[static_cast<std::size_t>(row + j)] = j;
-      }
+      for (std::int64_t j = 0; j < rows; ++j) out_rows_[static_cast<std::size_t>(row + j)] = j;
     row += rows;
   }
   if (!opts_.parts.empty()) root_info_.resize(4 * static_cast<std::size_t>(size_));

@@ -146,7 +146,7 @@ class HostBackend final : public PixelBackend {
   // from the input); end_lending does so for all of them and ends the lending.
   void settle(Range x) {
     if (!valid_.lends()) return;
-    const Range r{std::max(x.begin, lent_.begin), std::min(x.end, lent_.end)};
+    const Range r = intersect(x, lent_);
     if (!r.empty()) valid_.settle(wire_, from_, planes_, r);
   }
   void end_lending() {
@@ -164,7 +164,7 @@ class HostBackend final : public PixelBackend {
   bool packed(const WireFormat& w, Range x) const {
     if (!keep_ || !(w == wire_) || x.empty() || x.begin < written_.begin || x.end > written_.end)
       return false;
-    const bool inside = std::max(x.begin, keep_->begin) < std::min(x.end, keep_->end);
+    const bool inside = !intersect(x, *keep_).empty();
     if (inside && (x.begin < keep_->begin || x.end > keep_->end))
       throw std::logic_error("a piece straddles the range kept by the stage before it");
     return !inside;

@@ -16,6 +16,7 @@
 // topology neighbours.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <string>
 #include <string_view>
@@ -30,6 +31,12 @@ struct Range {
   bool empty() const { return end <= begin; }
   bool operator==(const Range&) const = default;
 };
+
+// The pixels a and b share (empty, at the later begin, when they share none).
+inline Range intersect(Range a, Range b) {
+  const std::int64_t begin = std::max(a.begin, b.begin);
+  return {begin, std::max(begin, std::min(a.end, b.end))};
+}
 
 // The strategy a user asks for. `auto` and `bswap` may fold; an explicit radixk k-vector must
 // multiply to P exactly.

@@ -483,18 +483,21 @@ std::optional<Rect> display_valid(const Context& c, const FrameSetup& f, std::in
   return Rect{0, (v.y - f.global.y) * columns, w, v.h * columns};
 }
 
-// Whether this rank can composite the frame as one display: pre-rendered RGBA buffers, results
-// collected, a grid of tiles and a valid region that is one rectangle of the display image.
-bool display_eligible(const Context& c, const FrameSetup& f, const FrameInput& in,
-                      std::int64_t columns) {
+// This rank's valid region in the display image when it can composite the frame as one display
+// (pre-rendered RGBA buffers, results collected, a grid of tiles and a valid region that is one
+// rectangle there), else none.
+std::optional<Rect> display_region(const Context& c, const FrameSetup& f, const FrameInput& in,
+                                   std::int64_t columns) {
   const bool rgba = c.color_format == ICET_IMAGE_COLOR_RGBA_UBYTE ||
                     c.color_format == ICET_IMAGE_COLOR_RGBA_FLOAT;
-  return in.pre_rendered && f.collect && rgba && columns > 0 &&
-         display_valid(c, f, columns).has_value();
+  if (!in.pre_rendered || !f.collect || !rgba || columns <= 0) return std::nullopt;
+  return display_valid(c, f, columns);
 }
 
-bool display_matches(const Context& c, const FrameSetup& f, std::int64_t columns) {
-  if (!c.display_compositor || c.display_digest != layout_digest(c)) return false;
+// Whether the display Compositor was built for tiles of digest `digest` and the frame's options.
+bool display_matches(const Context& c, const FrameSetup& f, std::int64_t columns,
+                     std::uint32_t digest) {
+  if (!c.display_compositor || c.display_digest != digest) return false;
   const Compositor& comp = *c.display_compositor;
   const CompositeOptions& o = comp.options();
   const CompositeOptions& want = f.opts;
@@ -506,8 +509,9 @@ bool display_matches(const Context& c, const FrameSetup& f, std::int64_t columns
          o.opaque == want.opaque && o.lend_result == want.lend_result;
 }
 
-// Collective: the display Compositor for the frame's tiles and options.
-void build_display_compositor(Context& c, const FrameSetup& f, std::int64_t columns) {
+// Collective: the display Compositor for the frame's tiles (of digest `digest`) and options.
+void build_display_compositor(Context& c, const FrameSetup& f, std::int64_t columns,
+                              std::uint32_t digest) {
   c.display_compositor.reset();
   const std::int64_t w = f.global.w / columns;
   CompositeOptions o = f.opts;
@@ -524,7 +528,7 @@ void build_display_compositor(Context& c, const FrameSetup& f, std::int64_t colu
   IceTEnum err_code = ICET_NO_ERROR;
   try {
     c.display_compositor = std::make_unique<Compositor>(c.mpi, w, f.global.h * columns, o);
-    c.display_digest = layout_digest(c);
+    c.display_digest = digest;
     debug("numacomp schedule " + o.strategy.to_string() + " for " + std::to_string(c.size) +
           " processes, " + std::to_string(c.tiles.size()) + " tiles of width " + std::to_string(w) +
           " composited as one display");
@@ -804,14 +808,13 @@ Source render_tile(Context& c, const FrameSetup& f, std::size_t i, bool& floatin
 // The frame as one display (see above): every rank's buffers read in place, each tile's result
 // on its display rank, in the display Compositor's lent result.
 void composite_display(Context& c, const FrameSetup& f, const FrameInput& in, std::int64_t columns,
-                       IceTImage& image) {
+                       const Rect& valid, IceTImage& image) {
   Compositor& comp = *c.display_compositor;
   const std::int64_t w = f.global.w / columns, rows = f.global.h * columns;
   const bool has_depth = f.opts.mode != Mode::over;
   const ConstImageView input(ImageDesc{w, rows, f.opts.precision, has_depth},
                              static_cast<const std::byte*>(in.color),
                              has_depth ? static_cast<const float*>(in.depth) : nullptr);
-  const Rect valid = *display_valid(c, f, columns);
   const IceTInt shown = f.display.displayed;
   ImageView out;
   if (shown >= 0) {
@@ -892,15 +895,17 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
 
   // 2. Agree on errors, the tiles, whether the display composites in one collective, and
   // rebuilding the Compositors.
+  const std::uint32_t digest = layout_digest(c);
   const std::int64_t columns = code == ICET_NO_ERROR ? grid_columns(c, f) : 0;
-  bool display[2] = {code == ICET_NO_ERROR && display_eligible(c, f, in, columns), false};
-  display[1] = !display[0] || display_matches(c, f, columns);
+  const std::optional<Rect> region =
+      code == ICET_NO_ERROR ? display_region(c, f, in, columns) : std::nullopt;
+  bool display[2] = {region.has_value(), !region || display_matches(c, f, columns, digest)};
   const bool local_stale = code == ICET_NO_ERROR && !assign_compositors(c, f);
-  const bool rebuild = agree_frame(c, code, message, local_stale, layout_digest(c), display);
+  const bool rebuild = agree_frame(c, code, message, local_stale, digest, display);
   IceTImage image = icetImageNull();
   if (display[0]) {
-    if (!display[1]) build_display_compositor(c, f, columns);
-    composite_display(c, f, in, columns, image);
+    if (!display[1]) build_display_compositor(c, f, columns, digest);
+    composite_display(c, f, in, columns, *region, image);
     c.timing.total_draw = seconds_since(t0);
     c.timing.composite = c.timing.total_draw - c.timing.render - c.timing.buffer_read;
     return image;

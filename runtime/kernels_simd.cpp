@@ -494,9 +494,6 @@ std::int64_t ColourCodes(ColorFormat f, const void* px, std::uint64_t* bits, std
         t = (t | (t >> 8)) & 0x0000ffff0000ffffull;
         return (t | (t >> 16)) & 0x00000000ffffffffull;
       };
-      // The bits of pixels from i on (i a multiple of 32, or of P past the last 32: never across
-      // a word).
-      auto put = [&](std::uint64_t t, std::int64_t at) { bits[at >> 6] |= t << (at & 63); };
       auto halves = [&](std::int64_t j) {  // the mask bits of the vector at pixel j
         const auto v = hn::LoadU(d, reinterpret_cast<const std::uint32_t*>(p + 16 * j));
         const auto a = hn::And(v, mag);
@@ -515,9 +512,9 @@ std::int64_t ColourCodes(ColorFormat f, const void* px, std::uint64_t* bits, std
       for (; i + 32 <= n; i += 32) {
         std::uint64_t m = 0;
         for (std::int64_t j = 0; j < 32; j += P) m |= halves(i + j) << (2 * j);
-        put(fold(m), i);
+        put_bits(bits, i, fold(m), 32);
       }
-      for (; i + P <= n; i += P) put(fold(halves(i)), i);
+      for (; i + P <= n; i += P) put_bits(bits, i, fold(halves(i)), P);
       if (!hn::AllFalse(di, hn::Eq(low, hn::Set(di, std::numeric_limits<std::int32_t>::min()))))
         scan.negative_zero = true;
       if (!hn::AllFalse(d, hn::Gt(high, hn::Set(d, 0x7f7fffffu)))) scan.nonfinite = true;
