@@ -34,7 +34,7 @@ numacomp_add_mpi_test(icet_state_env_valid icet_state RANKS 2 LABELS icet
                       ENVIRONMENT ICET_MAGIC_K=3 ICET_MAX_IMAGE_SPLIT=4)
 # Tiled displays (1x1, 2x1, 2x2, 3x1 and overlapping tiles of 64x48): icetCompositeImage and
 # icetDrawFrame with floating viewports, every tile checked on its display rank.
-numacomp_add_mpi_test(icet_tiles icet_tiles RANKS 1 2 3 4 5 LABELS icet)
+numacomp_add_mpi_test(icet_tiles icet_tiles RANKS 1 2 3 4 5 6 7 8 LABELS icet)
 # The benchmark (icet/bench) at a toy size: both modes, sparse patterns, its own result check.
 numacomp_add_mpi_test(icet_bench_smoke icet_bench RANKS 3 LABELS icet
                       ARGS --width 64 --height 48 --frames 2 --warmup 1 --mode z,blend
