@@ -172,12 +172,14 @@ struct Context {
   // root of the Compositor's gather, fixed when it is built. tile_compositor gives each tile's.
   std::vector<std::unique_ptr<Compositor>> compositors;
   std::vector<std::size_t> tile_compositor;
-  // A display whose tiles form a grid of equal-width columns, composited in one collective: one
-  // Compositor over the global viewport's buffers read as rows of one tile's width, each tile a
-  // result part on its display rank (draw.cpp). Built for the tile layout of digest
-  // display_digest, with the frame's options.
+  // A display composited in one collective (draw.cpp), each tile a result part on its display
+  // rank: tiles that form a grid of equal-width columns, one Compositor over the global
+  // viewport's buffers read as rows of one tile's width (display_kind 1), or tiles of one size
+  // drawn one after another into one Compositor's framebuffer (display_kind 2). Built for the
+  // tile layout of digest display_digest, with the frame's options.
   std::unique_ptr<Compositor> display_compositor;
   std::uint32_t display_digest = 0;
+  int display_kind = 0;
   std::vector<std::byte> in_color;  // staged input colour in the working format
   std::vector<float> in_depth;      // windowed input depth (a buffer wider than the tile)
   std::vector<std::byte> out_rgba;  // result in RGBA32F before packing to RGB_FLOAT

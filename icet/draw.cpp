@@ -369,28 +369,29 @@ std::uint32_t layout_digest(const Context& c) {
 // different tiles (which would have them composite different sequences of tiles), every rank
 // throws ICET_INVALID_VALUE; otherwise returns whether any rank needs new Compositors. One
 // MPI_Allreduce when nobody failed.
-// `display` (optional), in: whether this rank can composite the display in one collective and
-// whether its display Compositor is current; out: whether every rank can, and whether every
-// rank's is current.
+// `display` (optional), in: how this rank can composite the display in one collective (0: it
+// cannot, else a DisplayKind) and whether its display Compositor is current; out: the kind when
+// every rank has the same one (else 0), and whether every rank's Compositor is current.
 bool agree_frame(const Context& c, IceTEnum code, const std::string& message, bool rebuild,
-                 std::uint32_t digest = 0, bool* display = nullptr) {
+                 std::uint32_t digest = 0, int* display = nullptr) {
   const int d = static_cast<int>(digest);
-  int mine[6] = {code != ICET_NO_ERROR ? c.rank : c.size,
+  int mine[7] = {code != ICET_NO_ERROR ? c.rank : c.size,
                  rebuild ? 0 : 1,
                  d,
                  -d,
-                 display && display[0] ? 1 : 0,
+                 display ? display[0] : 0,
+                 display ? -display[0] : 0,
                  display && display[1] ? 1 : 0};
-  int all[6] = {0, 0, 0, 0, 0, 0};
-  MPI_Allreduce(mine, all, 6, MPI_INT, MPI_MIN, c.mpi);
+  int all[7] = {0, 0, 0, 0, 0, 0, 0};
+  MPI_Allreduce(mine, all, 7, MPI_INT, MPI_MIN, c.mpi);
   if (all[0] == c.size) {
     if (all[2] != -all[3])
       throw IcetError(ICET_INVALID_VALUE,
                       "the processes define different tiles (icetAddTile must be called with the "
                       "same arguments, in the same order, on every process)");
     if (display) {
-      display[0] = all[4] != 0;
-      display[1] = all[5] != 0;
+      display[0] = all[4] == -all[5] ? all[4] : 0;
+      display[1] = all[6] != 0;
     }
     return all[1] == 0;
   }
@@ -494,49 +495,68 @@ std::optional<Rect> display_region(const Context& c, const FrameSetup& f, const 
   return display_valid(c, f, columns);
 }
 
-// Whether the display Compositor was built for tiles of digest `digest` and the frame's options.
-bool display_matches(const Context& c, const FrameSetup& f, std::int64_t columns,
-                     std::uint32_t digest) {
-  if (!c.display_compositor || c.display_digest != digest) return false;
+// How a display is composited in one collective: a grid of columns of the pre-rendered buffers
+// (above), or a stack of tiles drawn into one framebuffer (below).
+enum DisplayKind : int { kNoDisplay = 0, kGrid = 1, kStack = 2 };
+
+// Whether the display Compositor was built as `kind` for tiles of digest `digest`, a working
+// image of width x height, and the frame's options.
+bool display_matches(const Context& c, const FrameSetup& f, int kind, std::int64_t width,
+                     std::int64_t height, std::uint32_t digest) {
+  if (!c.display_compositor || c.display_digest != digest || c.display_kind != kind) return false;
   const Compositor& comp = *c.display_compositor;
   const CompositeOptions& o = comp.options();
   const CompositeOptions& want = f.opts;
   const ImageDesc d = comp.working_desc();
-  return d.width == f.global.w / columns && d.height == f.global.h * columns &&
-         o.mode == want.mode && o.precision == want.precision &&
-         o.strategy.kind == want.strategy.kind && o.strategy.k == want.strategy.k &&
-         o.order == want.order && o.gather == want.gather && o.encoding == want.encoding &&
-         o.opaque == want.opaque && o.lend_result == want.lend_result;
+  return d.width == width && d.height == height && o.mode == want.mode &&
+         o.precision == want.precision && o.strategy.kind == want.strategy.kind &&
+         o.strategy.k == want.strategy.k && o.order == want.order && o.gather == want.gather &&
+         o.encoding == want.encoding && o.opaque == want.opaque &&
+         o.lend_result == want.lend_result;
 }
 
-// Collective: the display Compositor for the frame's tiles (of digest `digest`) and options.
-void build_display_compositor(Context& c, const FrameSetup& f, std::int64_t columns,
+// Collective: the display Compositor of `kind` for the frame's tiles (of digest `digest`): a
+// working image of width x height whose working rows (row_order: the image rows they hold) are
+// dealt to the tiles in tile order, each tile a result part on its display rank.
+void build_display_compositor(Context& c, const FrameSetup& f, int kind, std::int64_t width,
+                              std::int64_t height, std::vector<std::int64_t> row_order,
                               std::uint32_t digest) {
   c.display_compositor.reset();
-  const std::int64_t w = f.global.w / columns;
+  c.display_kind = kNoDisplay;
   CompositeOptions o = f.opts;
   o.interleave = false;  // the parts are bands of rows; the results do not depend on it
   o.root = c.tiles[0].display_rank;
-  o.row_order.reserve(static_cast<std::size_t>(f.global.h * columns));
-  for (const Tile& t : c.tiles) {
-    const std::int64_t column = (t.x - f.global.x) / w;
-    for (std::int64_t j = 0; j < t.height; ++j)
-      o.row_order.push_back((t.y - f.global.y + j) * columns + column);
-    o.parts.push_back({t.height, t.display_rank});
-  }
+  o.row_order = std::move(row_order);
+  for (const Tile& t : c.tiles) o.parts.push_back({t.height, t.display_rank});
   std::string err;
   IceTEnum err_code = ICET_NO_ERROR;
   try {
-    c.display_compositor = std::make_unique<Compositor>(c.mpi, w, f.global.h * columns, o);
+    c.display_compositor = std::make_unique<Compositor>(c.mpi, width, height, o);
     c.display_digest = digest;
+    c.display_kind = kind;
     debug("numacomp schedule " + o.strategy.to_string() + " for " + std::to_string(c.size) +
-          " processes, " + std::to_string(c.tiles.size()) + " tiles of width " + std::to_string(w) +
+          " processes, " + std::to_string(c.tiles.size()) + " tiles of width " +
+          std::to_string(width) + (kind == kStack ? " drawn into one framebuffer" : "") +
           " composited as one display");
   } catch (const std::exception& e) {
     err = e.what();
     err_code = code_of(e);
   }
   agree_frame(c, err_code, err, false);
+}
+
+// The grid's display Compositor: tile rows gathered from the buffers read as w-pixel rows.
+void build_grid_compositor(Context& c, const FrameSetup& f, std::int64_t columns,
+                           std::uint32_t digest) {
+  const std::int64_t w = f.global.w / columns;
+  std::vector<std::int64_t> row_order;
+  row_order.reserve(static_cast<std::size_t>(f.global.h * columns));
+  for (const Tile& t : c.tiles) {
+    const std::int64_t column = (t.x - f.global.x) / w;
+    for (std::int64_t j = 0; j < t.height; ++j)
+      row_order.push_back((t.y - f.global.y + j) * columns + column);
+  }
+  build_display_compositor(c, f, kGrid, w, f.global.h * columns, std::move(row_order), digest);
 }
 
 // Source pixels of one tile: tile pixel (x, y) at index origin + y * stride + x of buffers of
@@ -736,7 +756,21 @@ bool lends_framebuffer(const Context& c, const FrameSetup& f, const Tile& t) {
 // IceT's renderTile: calls the draw callback for tile i, as IceT chooses among its cases, and
 // returns where the tile's pixels are in the render buffer. `floating` tells whether the render
 // buffer holds this frame's floating viewport (rendered once, read for every tile it covers).
-Source render_tile(Context& c, const FrameSetup& f, std::size_t i, bool& floating) {
+// Whether IceT renders tile i through the floating viewport: the tile does not hold all of the
+// contained viewport, which fits the physical render window.
+bool uses_floating(const Context& c, std::size_t i) {
+  const Viewport contained = contained_of(c), tile = viewport_of(c.tiles[i]);
+  const bool inside = contained.x >= tile.x && contained.y >= tile.y &&
+                      contained.x + contained.w <= tile.x + tile.w &&
+                      contained.y + contained.h <= tile.y + tile.h;
+  return c.contained_tiles[i] && !inside && c.is_enabled(ICET_FLOATING_VIEWPORT) &&
+         contained.w <= c.physical_width && contained.h <= c.physical_height;
+}
+
+// With `band` (a render window of the tile's size that is not the floating viewport), the tile is
+// drawn into it.
+Source render_tile(Context& c, const FrameSetup& f, std::size_t i, bool& floating,
+                   const ImageView* band = nullptr) {
   const Tile& t = c.tiles[i];
   const Viewport contained = contained_of(c), tile = viewport_of(t);
   const Viewport region = tile_region(c, i);
@@ -745,13 +779,7 @@ Source render_tile(Context& c, const FrameSetup& f, std::size_t i, bool& floatin
              pw * ph};
   Matrix projection;
   IceTInt readback[4] = {0, 0, 0, 0};
-  const bool inside = contained.x >= tile.x && contained.y >= tile.y &&
-                      contained.x + contained.w <= tile.x + tile.w &&
-                      contained.y + contained.h <= tile.y + tile.h;
-  const bool use_floating = c.contained_tiles[i] && !inside &&
-                            c.is_enabled(ICET_FLOATING_VIEWPORT) && contained.w <= pw &&
-                            contained.h <= ph;
-  if (use_floating) {
+  if (uses_floating(c, i)) {
     // The floating viewport: the physical render window placed at the contained viewport's
     // lower-left corner of the display, rendered once for all the tiles it covers.
     src.origin = (tile.y - contained.y) * pw + (tile.x - contained.x);
@@ -790,10 +818,10 @@ Source render_tile(Context& c, const FrameSetup& f, std::size_t i, bool& floatin
   c.render.height = c.physical_height;
   c.render.color = c.render_color.empty() ? nullptr : c.render_color.data();
   c.render.depth = c.render_depth.empty() ? nullptr : c.render_depth.data();
-  if (!floating && lends_framebuffer(c, f, t)) {
+  if (!floating && (band || lends_framebuffer(c, f, t))) {
     // The tile is drawn straight into the working image of its Compositor, which then only
     // checks it where it lies.
-    const ImageView fb = c.compositors[c.tile_compositor[i]]->framebuffer();
+    const ImageView fb = band ? *band : c.compositors[c.tile_compositor[i]]->framebuffer();
     c.render.color = fb.color();
     c.render.depth = fb.depth();
     src = Source{fb.color(), fb.depth(), pw, 0, pw * ph};
@@ -805,16 +833,12 @@ Source render_tile(Context& c, const FrameSetup& f, std::size_t i, bool& floatin
   return src;
 }
 
-// The frame as one display (see above): every rank's buffers read in place, each tile's result
-// on its display rank, in the display Compositor's lent result.
-void composite_display(Context& c, const FrameSetup& f, const FrameInput& in, std::int64_t columns,
-                       const Rect& valid, IceTImage& image) {
+// Composites the display Compositor's frame from `input` (valid region `valid`) and, on a display
+// rank, turns its tile's part of the lent result into IceT's result image.
+void composite_parts(Context& c, const FrameSetup& f, const ConstImageView& input,
+                     const Rect& valid, IceTImage& image) {
   Compositor& comp = *c.display_compositor;
-  const std::int64_t w = f.global.w / columns, rows = f.global.h * columns;
   const bool has_depth = f.opts.mode != Mode::over;
-  const ConstImageView input(ImageDesc{w, rows, f.opts.precision, has_depth},
-                             static_cast<const std::byte*>(in.color),
-                             has_depth ? static_cast<const float*>(in.depth) : nullptr);
   const IceTInt shown = f.display.displayed;
   ImageView out;
   if (shown >= 0) {
@@ -836,6 +860,113 @@ void composite_display(Context& c, const FrameSetup& f, const FrameInput& in, st
   c.valid_offset = 0;
   c.valid_num = static_cast<IceTInt>(pixels);
   image = make_image(&c.result);
+}
+
+// The frame as one display (see above): every rank's buffers read in place, each tile's result
+// on its display rank, in the display Compositor's lent result.
+void composite_display(Context& c, const FrameSetup& f, const FrameInput& in, std::int64_t columns,
+                       const Rect& valid, IceTImage& image) {
+  const std::int64_t w = f.global.w / columns, rows = f.global.h * columns;
+  const bool has_depth = f.opts.mode != Mode::over;
+  const ConstImageView input(ImageDesc{w, rows, f.opts.precision, has_depth},
+                             static_cast<const std::byte*>(in.color),
+                             has_depth ? static_cast<const float*>(in.depth) : nullptr);
+  composite_parts(c, f, input, valid, image);
+}
+
+// --- tiles drawn as one stack -------------------------------------------------------------------
+//
+// icetDrawFrame renders every tile with its own projection. When the tiles have one size w x h and
+// the physical render window is that size, tile i is drawn straight into band i of one
+// Compositor's framebuffer (w pixels wide, h rows a tile, in tile order), and the tiles are
+// composited in one collective, each band a result part gathered onto the tile's display rank:
+// the same bytes as one tile after another, with one schedule for all of them. A tile drawn
+// through the floating viewport (rendered once for several tiles) is not: such frames composite
+// tile after tile.
+
+// Whether this rank can draw the frame's tiles as a stack.
+bool stack_fits(const Context& c, const FrameSetup& f) {
+  if (c.tiles.size() < 2 || !f.collect) return false;
+  const Tile& first = c.tiles[0];
+  for (const Tile& t : c.tiles)
+    if (t.width != first.width || t.height != first.height) return false;
+  const bool colour_fits = c.color_format == ICET_IMAGE_COLOR_RGBA_UBYTE ||
+                           c.color_format == ICET_IMAGE_COLOR_RGBA_FLOAT ||
+                           (c.color_format == ICET_IMAGE_COLOR_NONE && f.opts.mode == Mode::depth);
+  const bool depth_fits = f.opts.mode == Mode::over ? c.depth_format == ICET_IMAGE_DEPTH_NONE
+                                                    : c.depth_format == ICET_IMAGE_DEPTH_FLOAT;
+  if (!colour_fits || !depth_fits || c.physical_width != first.width ||
+      c.physical_height != first.height)
+    return false;
+  for (std::size_t i = 0; i < c.tiles.size(); ++i)
+    if (uses_floating(c, i)) return false;
+  return true;
+}
+
+// This rank's valid region of the stack: the smallest rectangle that holds its region of every
+// tile (empty when its geometry misses them all).
+Rect stack_valid(const Context& c) {
+  const std::int64_t h = c.tiles[0].height;
+  std::int64_t x0 = 0, x1 = 0, y0 = 0, y1 = 0;
+  bool any = false;
+  for (std::size_t i = 0; i < c.tiles.size(); ++i) {
+    const Viewport r = tile_region(c, i);
+    if (r.empty()) continue;
+    const std::int64_t top = static_cast<std::int64_t>(i) * h + r.y;
+    x0 = any ? std::min(x0, r.x) : r.x;
+    x1 = any ? std::max(x1, r.x + r.w) : r.x + r.w;
+    y0 = any ? std::min(y0, top) : top;
+    y1 = any ? std::max(y1, top + r.h) : top + r.h;
+    any = true;
+  }
+  return any ? Rect{x0, y0, x1 - x0, y1 - y0} : Rect{};
+}
+
+// Clears the pixels of `valid` in the stack `fb` that lie outside this rank's region of their
+// tile (IceT reads only a tile's readback viewport; the callback may have drawn elsewhere, or not
+// at all): colour 0, depth at the far plane.
+void clear_outside_regions(const Context& c, const ImageView& fb, const Rect& valid) {
+  const std::int64_t w = fb.desc().width, h = c.tiles[0].height;
+  const std::size_t bpp = fb.color() ? bytes_per_pixel(fb.desc().color) : 0;
+  auto clear = [&](std::int64_t row, std::int64_t b, std::int64_t e) {
+    if (e <= b) return;
+    const std::int64_t at = row * w + b;
+    if (fb.color())
+      std::memset(fb.color() + static_cast<std::size_t>(at) * bpp, 0,
+                  static_cast<std::size_t>(e - b) * bpp);
+    if (fb.depth()) std::fill_n(fb.depth() + at, e - b, 1.0f);
+  };
+  const std::int64_t x0 = valid.x, x1 = valid.x + valid.w;
+  for (std::int64_t row = valid.y; row < valid.y + valid.h; ++row) {
+    const std::size_t i = static_cast<std::size_t>(row / h);
+    const Viewport r = tile_region(c, i);
+    const std::int64_t y = row % h;
+    if (r.empty() || y < r.y || y >= r.y + r.h) {
+      clear(row, x0, x1);
+      continue;
+    }
+    clear(row, x0, r.x);
+    clear(row, r.x + r.w, x1);
+  }
+}
+
+// Draws every tile into its band of the display Compositor's framebuffer and composites them.
+void composite_stack(Context& c, const FrameSetup& f, const Rect& valid, IceTImage& image) {
+  const ImageView fb = c.display_compositor->framebuffer();
+  const std::int64_t w = c.tiles[0].width, h = c.tiles[0].height;
+  const std::size_t bpp = fb.color() ? bytes_per_pixel(fb.desc().color) : 0;
+  bool floating = false;
+  for (std::size_t i = 0; i < c.tiles.size(); ++i) {
+    const std::int64_t at = static_cast<std::int64_t>(i) * w * h;
+    const ImageView band(ImageDesc{w, h, fb.desc().color, fb.desc().depth},
+                         fb.color() ? fb.color() + static_cast<std::size_t>(at) * bpp : nullptr,
+                         fb.depth() ? fb.depth() + at : nullptr);
+    render_tile(c, f, i, floating, &band);
+  }
+  const auto tb = Clock::now();
+  clear_outside_regions(c, fb, valid);
+  c.timing.buffer_read += seconds_since(tb);
+  composite_parts(c, f, ConstImageView(fb), valid, image);
 }
 
 IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
@@ -896,16 +1027,33 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
   // 2. Agree on errors, the tiles, whether the display composites in one collective, and
   // rebuilding the Compositors.
   const std::uint32_t digest = layout_digest(c);
-  const std::int64_t columns = code == ICET_NO_ERROR ? grid_columns(c, f) : 0;
-  const std::optional<Rect> region =
-      code == ICET_NO_ERROR ? display_region(c, f, in, columns) : std::nullopt;
-  bool display[2] = {region.has_value(), !region || display_matches(c, f, columns, digest)};
-  const bool local_stale = code == ICET_NO_ERROR && !assign_compositors(c, f);
+  const bool ok = code == ICET_NO_ERROR;
+  const std::int64_t columns = ok ? grid_columns(c, f) : 0;
+  std::optional<Rect> region = ok ? display_region(c, f, in, columns) : std::nullopt;
+  int kind = region ? kGrid : kNoDisplay;
+  if (ok && !region && !in.pre_rendered && stack_fits(c, f)) {
+    region = stack_valid(c);
+    kind = kStack;
+  }
+  const std::int64_t tiles = static_cast<std::int64_t>(c.tiles.size());
+  const std::int64_t width = kind == kGrid    ? f.global.w / columns
+                             : kind == kStack ? c.tiles[0].width
+                                              : 0;
+  const std::int64_t height = kind == kGrid    ? f.global.h * columns
+                              : kind == kStack ? c.tiles[0].height * tiles
+                                               : 0;
+  int display[2] = {kind, kind == kNoDisplay || display_matches(c, f, kind, width, height, digest)};
+  const bool local_stale = ok && !assign_compositors(c, f);
   const bool rebuild = agree_frame(c, code, message, local_stale, digest, display);
   IceTImage image = icetImageNull();
-  if (display[0]) {
-    if (!display[1]) build_display_compositor(c, f, columns, digest);
-    composite_display(c, f, in, columns, *region, image);
+  if (display[0] != kNoDisplay) {
+    if (kind == kGrid) {
+      if (!display[1]) build_grid_compositor(c, f, columns, digest);
+      composite_display(c, f, in, columns, *region, image);
+    } else {
+      if (!display[1]) build_display_compositor(c, f, kStack, width, height, {}, digest);
+      composite_stack(c, f, *region, image);
+    }
     c.timing.total_draw = seconds_since(t0);
     c.timing.composite = c.timing.total_draw - c.timing.render - c.timing.buffer_read;
     return image;

@@ -21,9 +21,11 @@
  *       [--pattern rects|random|dense] [--active F] [--strategy S] [--single-image S] [--seed N]
  *       [--tiles CxR] [--draw 0|1] [--interlace 0|1]
  *
- * --draw 1 composites with icetDrawFrame instead: the draw callback copies the rank's buffers
- * into the render image IceT hands it (as a renderer's readback would), the render window is the
- * tile's size, and a frame's time leaves out the callback's (ICET_RENDER_TIME). One tile only.
+ * --draw 1 composites with icetDrawFrame instead: the draw callback copies the part of the rank's
+ * display-sized buffers that IceT renders (ICET_RENDERED_VIEWPORT in the global viewport) into the
+ * render image IceT hands it, its readback viewport only (as a renderer's readback would); the
+ * render window is the largest tile's size, and a frame's time leaves out the callback's
+ * (ICET_RENDER_TIME).
  * --interlace 0 disables ICET_INTERLACE_IMAGES (enabled by default, as in IceT).
  *
  * --tiles cuts the W x H display into a grid of C columns and R rows of tiles (the last column and
@@ -472,7 +474,7 @@ static int compare_doubles(const void* a, const void* b) {
   return x < y ? -1 : x > y;
 }
 
-/* --draw: what the draw callback copies (the rank's buffers, the size of the one tile). */
+/* --draw: what the draw callback copies (the rank's buffers, the size of the display). */
 static struct {
   const void* color;
   const IceTFloat* depth;
@@ -487,12 +489,16 @@ static void draw_callback(const IceTDouble* projection, const IceTDouble* modelv
   unsigned char* color = draw_.mode == MODE_Z ? (unsigned char*)icetImageGetColorub(result)
                                               : (unsigned char*)icetImageGetColorf(result);
   IceTFloat* depth = draw_.mode == MODE_Z ? icetImageGetDepthf(result) : NULL;
-  long y;
+  IceTInt rendered[4], global[4];
+  long y, origin;
   (void)projection;
   (void)modelview;
   (void)background;
+  icetGetIntegerv(ICET_RENDERED_VIEWPORT, rendered);
+  icetGetIntegerv(ICET_GLOBAL_VIEWPORT, global);
+  origin = (long)(rendered[1] - global[1]) * draw_.width + (rendered[0] - global[0]);
   for (y = readback[1]; y < readback[1] + readback[3]; ++y) {
-    const long in = y * draw_.width + readback[0], out = y * pw + readback[0];
+    const long in = origin + y * draw_.width + readback[0], out = y * pw + readback[0];
     memcpy(color + (size_t)out * bpp, (const unsigned char*)draw_.color + (size_t)in * bpp,
            (size_t)readback[2] * bpp);
     if (depth) memcpy(depth + out, draw_.depth + in, sizeof(IceTFloat) * (size_t)readback[2]);
@@ -559,7 +565,9 @@ static int run(const Options* o, int ranks, int mode, int pattern, double active
     draw_.width = o->width;
     draw_.mode = mode;
     icetDrawCallback(draw_callback);
-    icetPhysicalRenderSize(o->width, o->height);
+    /* The largest tile: the last column and row take the remainder. */
+    icetPhysicalRenderSize(o->width - (o->tile_cols - 1) * (o->width / o->tile_cols),
+                           o->height - (o->tile_rows - 1) * (o->height / o->tile_rows));
   }
   if (icetGetError() != ICET_NO_ERROR) failed = 1;
 
@@ -638,7 +646,6 @@ int main(int argc, char** argv) {
   MPI_Comm_rank(MPI_COMM_WORLD, &rank_);
   MPI_Comm_size(MPI_COMM_WORLD, &ranks);
   parse_options(argc, argv, &o);
-  if (o.draw && o.tile_cols * o.tile_rows != 1) usage_error("--draw composites one tile%s", "");
   if (o.tile_cols * o.tile_rows > ranks) {
     char buf[64];
     snprintf(buf, sizeof buf, "%dx%d", o.tile_cols, o.tile_rows);
