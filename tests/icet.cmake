@@ -47,6 +47,11 @@ numacomp_add_mpi_test(icet_bench_draw icet_bench RANKS 3 LABELS icet
 numacomp_add_mpi_test(icet_bench_draw_interlaced icet_bench RANKS 2 LABELS icet
                       ARGS --width 63 --height 47 --frames 2 --warmup 1 --mode z,blend
                            --pattern random --draw 1)
+# icetDrawFrame on a 2x2 grid of tiles of one size: the tiles drawn into one framebuffer and
+# composited in one collective, tile 0 checked.
+numacomp_add_mpi_test(icet_bench_draw_tiles icet_bench RANKS 4 LABELS icet
+                      ARGS --width 64 --height 48 --frames 2 --warmup 1 --mode z,blend
+                           --pattern rects,dense --tiles 2x2 --draw 1 --interlace 0)
 # The same on a 2x2 grid of tiles of an odd-sized display, with every multi-tile strategy: each
 # tile composited and displayed on its own rank, tile 0 checked.
 numacomp_add_mpi_test(icet_bench_tiles icet_bench RANKS 4 5 LABELS icet
