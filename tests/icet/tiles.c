@@ -14,7 +14,8 @@
  *               size (IceT's floating viewport, rendered once for every tile it covers), boxes
  *               larger than it (rendered once per tile with the tile's projection), a box inside
  *               one tile and a box that misses the display; ICET_FLOATING_VIEWPORT on and off;
- *               render windows of the tile size and larger
+ *               render windows of the tile size and larger; ICET_RENDER_EMPTY_IMAGES (every tile
+ *               drawn, garbage left where the readback viewport is empty)
  *   state       icetAddTile, icetResetTiles and the tile state (ICET_NUM_TILES,
  *               ICET_TILE_VIEWPORTS, ICET_GLOBAL_VIEWPORT, ICET_DISPLAY_NODES,
  *               ICET_TILE_DISPLAYED, ICET_TILE_MAX_WIDTH/HEIGHT, contained tiles)
@@ -414,12 +415,16 @@ static void test_draw(void) {
   IceTInt* valid = malloc(sizeof(IceTInt) * 4 * (size_t)g_size);
   int pass;
   global_viewport(l, g_global);
-  for (pass = 0; pass < 8; ++pass) {
-    const int blend = pass % 2, floating = (pass / 2) % 2 == 0;
+  for (pass = 0; pass < 10; ++pass) {
+    /* The last passes render every tile, also those a rank's box misses
+     * (ICET_RENDER_EMPTY_IMAGES): the callback gets an empty readback viewport there and leaves
+     * garbage in the whole buffer, which must not be read. */
+    const int empty = pass >= 8;
+    const int blend = pass % 2, floating = !empty && (pass / 2) % 2 == 0;
     const int shift = pass % g_size;
-    /* The later passes render into a window larger than the tiles: a tile's projection then puts
+    /* Passes 4 to 7 render into a window larger than the tiles: a tile's projection then puts
      * the tile in the window's lower-left corner. */
-    const int pw = pass < 4 ? TILE_W : 80, ph = pass < 4 ? TILE_H : 60;
+    const int pw = pass < 4 || empty ? TILE_W : 80, ph = pass < 4 || empty ? TILE_H : 60;
     const IceTEnum cf = blend ? ICET_IMAGE_COLOR_RGBA_FLOAT : ICET_IMAGE_COLOR_RGBA_UBYTE;
     TestFrame f = {
         g_global[0], g_global[1], g_global[2], g_global[3], cf, blend, 9100u + (unsigned)pass, 1};
@@ -439,6 +444,10 @@ static void test_draw(void) {
       icetEnable(ICET_FLOATING_VIEWPORT);
     else
       icetDisable(ICET_FLOATING_VIEWPORT);
+    if (empty)
+      icetEnable(ICET_RENDER_EMPTY_IMAGES);
+    else
+      icetDisable(ICET_RENDER_EMPTY_IMAGES);
     icetDrawCallback(draw);
     icetPhysicalRenderSize(pw, ph);
     g_draw_blend = blend;
@@ -461,13 +470,14 @@ static void test_draw(void) {
     g_box[2] = valid[4 * g_rank + 1];
     g_box[3] = valid[4 * g_rank + 1] + valid[4 * g_rank + 3];
     make_partial(&f, g_rank, &g_scene);
-    snprintf(what, sizeof what, "draw %s %s floating %s shift %d, render window %dx%d", l->name,
-             blend ? "blend" : "z", floating ? "on" : "off", shift, pw, ph);
+    snprintf(what, sizeof what, "draw %s %s floating %s shift %d, render window %dx%d%s", l->name,
+             blend ? "blend" : "z", floating ? "on" : "off", shift, pw, ph,
+             empty ? ", empty images rendered" : "");
 
     g_calls = 0;
     image = icetDrawFrame(identity, identity, background);
     expect_error(ICET_NO_ERROR, what);
-    expect = expected_calls(l, g_box, floating, pw, ph);
+    expect = empty ? l->num_tiles : expected_calls(l, g_box, floating, pw, ph);
     if (g_calls != expect)
       fail_check("%s: the draw callback was called %d times, expected %d", what, g_calls, expect);
 
@@ -478,6 +488,7 @@ static void test_draw(void) {
     free_partial(&g_scene);
   }
   icetEnable(ICET_FLOATING_VIEWPORT);
+  icetDisable(ICET_RENDER_EMPTY_IMAGES);
   icetBoundingVertices(0, ICET_VOID, 0, 0, NULL);
   icetPhysicalRenderSize(TILE_W, TILE_H);
   free(valid);
