@@ -9,7 +9,9 @@
 //      ranks define the same tiles, and whether any rank lacks a Compositor for some tile because
 //      the tiles or the options changed (all then rebuild the cache together: one Compositor per
 //      distinct tile size and display rank).
-//   3. per tile, in tile order (IceT's sequential strategy: every rank takes part in every tile):
+//   3. per tile, in tile order (IceT's sequential strategy: every rank takes part in every tile;
+//      a grid of pre-rendered tiles, or tiles of one size drawn into one framebuffer, are one
+//      collective instead, see "the display in one collective" and "tiles drawn as one stack"):
 //      render it (draw callback, with IceT's tile or floating-viewport projection) or cut it out
 //      of the pre-rendered global-viewport buffers, stage this rank's part of it, and composite
 //      it with Compositor::composite, the only compositing code. A rank whose geometry misses
@@ -753,9 +755,6 @@ bool lends_framebuffer(const Context& c, const FrameSetup& f, const Tile& t) {
          c.physical_height == t.height;
 }
 
-// IceT's renderTile: calls the draw callback for tile i, as IceT chooses among its cases, and
-// returns where the tile's pixels are in the render buffer. `floating` tells whether the render
-// buffer holds this frame's floating viewport (rendered once, read for every tile it covers).
 // Whether IceT renders tile i through the floating viewport: the tile does not hold all of the
 // contained viewport, which fits the physical render window.
 bool uses_floating(const Context& c, std::size_t i) {
@@ -767,8 +766,11 @@ bool uses_floating(const Context& c, std::size_t i) {
          contained.w <= c.physical_width && contained.h <= c.physical_height;
 }
 
-// With `band` (a render window of the tile's size that is not the floating viewport), the tile is
-// drawn into it.
+// IceT's renderTile: calls the draw callback for tile i, as IceT chooses among its cases, and
+// returns where the tile's pixels are in the render buffer. `floating` tells whether the render
+// buffer holds this frame's floating viewport (rendered once, read for every tile it covers).
+// With `band` (a render window of the tile's size, for a tile not rendered through the floating
+// viewport), the tile is drawn into it.
 Source render_tile(Context& c, const FrameSetup& f, std::size_t i, bool& floating,
                    const ImageView* band = nullptr) {
   const Tile& t = c.tiles[i];
