@@ -13,7 +13,9 @@
  *               projection it is given: boxes that cross tile borders and fit the physical render
  *               size (IceT's floating viewport, rendered once for every tile it covers), boxes
  *               larger than it (rendered once per tile with the tile's projection), a box inside
- *               one tile and a box that misses the display; ICET_FLOATING_VIEWPORT on and off;
+ *               one tile and a box that misses the display, on the largest of the 1x1, 2x1 and
+ *               2x2 layouts the ranks allow, the 3x1 display offset from the origin and the
+ *               overlapping tiles; ICET_FLOATING_VIEWPORT on and off;
  *               render windows of the tile size and larger; ICET_RENDER_EMPTY_IMAGES (every tile
  *               drawn, garbage left where the readback viewport is empty)
  *   state       icetAddTile, icetResetTiles and the tile state (ICET_NUM_TILES,
@@ -407,11 +409,9 @@ static int expected_calls(const Layout* l, const int b[4], int floating, int pw,
   return overlapped; /* the tile's projection, per tile */
 }
 
-static void test_draw(void) {
+static void test_draw(const Layout* l) {
   const IceTDouble identity[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
   const IceTFloat background[4] = {0.0f, 0.0f, 0.0f, 0.0f};
-  /* 2x2 where there are ranks for it, else 2x1, else 1x1. */
-  const Layout* l = &kLayouts[g_size >= 4 ? 2 : g_size >= 2 ? 1 : 0];
   IceTInt* valid = malloc(sizeof(IceTInt) * 4 * (size_t)g_size);
   int pass;
   global_viewport(l, g_global);
@@ -546,7 +546,11 @@ int main(int argc, char** argv) {
   test_state();
   test_composite();
   test_distributed();
-  test_draw();
+  /* 2x2 where there are ranks for it, else 2x1, else 1x1; then the display offset from the
+   * origin and the overlapping tiles. */
+  test_draw(&kLayouts[g_size >= 4 ? 2 : g_size >= 2 ? 1 : 0]);
+  if (g_size >= 3) test_draw(&kLayouts[3]);
+  if (g_size >= 2) test_draw(&kLayouts[4]);
 
   return end_test("icet_tiles", handles);
 }
