@@ -324,17 +324,22 @@ CompositeOptions tile_options(const FrameSetup& f, const Tile& t) {
   return o;
 }
 
-// Whether `comp` composites tile t with the frame's options (no copy of them: this runs for
-// every tile of every frame, which must not allocate).
+// Whether a Compositor's options `o` composite as the frame's `want` do, leaving out what a cache
+// fixes per Compositor (root, interleave, parts, row order). No copy of them: this runs for every
+// tile of every frame, which must not allocate.
+bool same_frame_options(const CompositeOptions& o, const CompositeOptions& want) {
+  return o.mode == want.mode && o.precision == want.precision &&
+         o.strategy.kind == want.strategy.kind && o.strategy.k == want.strategy.k &&
+         o.order == want.order && o.gather == want.gather && o.encoding == want.encoding &&
+         o.opaque == want.opaque && o.lend_result == want.lend_result;
+}
+
+// Whether `comp` composites tile t with the frame's options.
 bool compositor_matches(const Compositor& comp, const Tile& t, const CompositeOptions& want) {
   const CompositeOptions& o = comp.options();
   const ImageDesc d = comp.working_desc();
-  return d.width == t.width && d.height == t.height && o.mode == want.mode &&
-         o.precision == want.precision && o.strategy.kind == want.strategy.kind &&
-         o.strategy.k == want.strategy.k && o.order == want.order && o.root == t.display_rank &&
-         o.gather == want.gather && o.encoding == want.encoding &&
-         o.interleave == want.interleave && o.opaque == want.opaque &&
-         o.lend_result == want.lend_result;
+  return d.width == t.width && d.height == t.height && o.root == t.display_rank &&
+         o.interleave == want.interleave && same_frame_options(o, want);
 }
 
 // Points every tile at a cached Compositor that fits it; false if some tile has none.
@@ -506,15 +511,9 @@ enum DisplayKind : int { kNoDisplay = 0, kGrid = 1, kStack = 2 };
 bool display_matches(const Context& c, const FrameSetup& f, int kind, std::int64_t width,
                      std::int64_t height, std::uint32_t digest) {
   if (!c.display_compositor || c.display_digest != digest || c.display_kind != kind) return false;
-  const Compositor& comp = *c.display_compositor;
-  const CompositeOptions& o = comp.options();
-  const CompositeOptions& want = f.opts;
-  const ImageDesc d = comp.working_desc();
-  return d.width == width && d.height == height && o.mode == want.mode &&
-         o.precision == want.precision && o.strategy.kind == want.strategy.kind &&
-         o.strategy.k == want.strategy.k && o.order == want.order && o.gather == want.gather &&
-         o.encoding == want.encoding && o.opaque == want.opaque &&
-         o.lend_result == want.lend_result;
+  const ImageDesc d = c.display_compositor->working_desc();
+  return d.width == width && d.height == height &&
+         same_frame_options(c.display_compositor->options(), f.opts);
 }
 
 // Collective: the display Compositor of `kind` for the frame's tiles (of digest `digest`): a
@@ -739,20 +738,24 @@ class DrawingScope {
   Context& c_;
 };
 
-// Whether the draw callback can draw tile t into its Compositor's lent framebuffer (the working
-// image, in the memory peers read): the render image is exactly the tile, its rows in image order
-// (no interlacing), colour in the working format (RGBA ubyte or float, or none in depth mode) and
-// depth only where the working image has it (not in blend mode). The Compositor reads only the
-// tile's valid region of it, as it reads a render buffer; what the callback draws elsewhere is
-// ignored either way.
-bool lends_framebuffer(const Context& c, const FrameSetup& f, const Tile& t) {
+// Whether the render image can be a Compositor's working image of tile t: exactly the tile's size,
+// colour in the working format (RGBA ubyte or float, or none in depth mode) and depth only where
+// the working image has it (not in blend mode).
+bool renders_as_working(const Context& c, const FrameSetup& f, const Tile& t) {
   const bool colour_fits = c.color_format == ICET_IMAGE_COLOR_RGBA_UBYTE ||
                            c.color_format == ICET_IMAGE_COLOR_RGBA_FLOAT ||
                            (c.color_format == ICET_IMAGE_COLOR_NONE && f.opts.mode == Mode::depth);
   const bool depth_fits = f.opts.mode == Mode::over ? c.depth_format == ICET_IMAGE_DEPTH_NONE
                                                     : c.depth_format == ICET_IMAGE_DEPTH_FLOAT;
-  return !f.opts.interleave && colour_fits && depth_fits && c.physical_width == t.width &&
-         c.physical_height == t.height;
+  return colour_fits && depth_fits && c.physical_width == t.width && c.physical_height == t.height;
+}
+
+// Whether the draw callback can draw tile t into its Compositor's lent framebuffer (the working
+// image, in the memory peers read): renders_as_working, and its rows in image order (no
+// interlacing). The Compositor reads only the tile's valid region of it, as it reads a render
+// buffer; what the callback draws elsewhere is ignored either way.
+bool lends_framebuffer(const Context& c, const FrameSetup& f, const Tile& t) {
+  return !f.opts.interleave && renders_as_working(c, f, t);
 }
 
 // Whether IceT renders tile i through the floating viewport: the tile does not hold all of the
@@ -892,14 +895,7 @@ bool stack_fits(const Context& c, const FrameSetup& f) {
   const Tile& first = c.tiles[0];
   for (const Tile& t : c.tiles)
     if (t.width != first.width || t.height != first.height) return false;
-  const bool colour_fits = c.color_format == ICET_IMAGE_COLOR_RGBA_UBYTE ||
-                           c.color_format == ICET_IMAGE_COLOR_RGBA_FLOAT ||
-                           (c.color_format == ICET_IMAGE_COLOR_NONE && f.opts.mode == Mode::depth);
-  const bool depth_fits = f.opts.mode == Mode::over ? c.depth_format == ICET_IMAGE_DEPTH_NONE
-                                                    : c.depth_format == ICET_IMAGE_DEPTH_FLOAT;
-  if (!colour_fits || !depth_fits || c.physical_width != first.width ||
-      c.physical_height != first.height)
-    return false;
+  if (!renders_as_working(c, f, first)) return false;
   for (std::size_t i = 0; i < c.tiles.size(); ++i)
     if (uses_floating(c, i)) return false;
   return true;
