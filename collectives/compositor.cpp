@@ -348,6 +348,22 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
     wire_ = WireFormat::of(opts_.mode, opts_.precision, opts_.wire_color.value_or(opts_.precision),
                            !opts_.opaque, opts_.wire_depth);
     codec_ = DepthCodec{opts_.wire_depth, opts_.depth_near, opts_.depth_far};
+    // Where every rank reads every other's pieces in place (one shared-memory host), a wire that
+    // narrows only depth or leaves out alpha carries the bits the working planes already hold:
+    // depth codes are whole numbers in floats, and an opaque scene's alpha is 1 on every fragment
+    // and 0 elsewhere (the load checks it). Packing them would cost a pass on each side and save
+    // no byte that moves, so pieces are then read as they are stored. The codec still quantises
+    // and the opaque promise is still checked; a narrower colour is rounding and stays.
+    if (wire_.has_color ? wire_.color == wire_.work : true) {
+      int all = 1;
+      for (int p = 0; p < size_; ++p)
+        if (p != rank_ && !transport_->maps_memory(p)) all = 0;
+      MPI_Allreduce(MPI_IN_PLACE, &all, 1, MPI_INT, MPI_MIN, comm_);
+      if (all != 0) {
+        wire_.alpha = true;
+        wire_.depth = DepthWire::f32;
+      }
+    }
     const int parts = static_cast<int>(plan_.virtual_ranks.size());
     if (opts_.interleave && parts > 1 && height_ > 1) rows_ = interleaved_rows(height_, parts);
     if (!opts_.row_order.empty()) rows_ = opts_.row_order;

@@ -152,7 +152,7 @@ void ValidMask::settle(const WireFormat& w, const Lender& from, const Planes& p,
       const auto n = static_cast<std::size_t>(end - i);
       if (w.has_color && p.color)
         std::memcpy(p.color + at * bpp, from.planes.color + src * bpp, n * bpp);
-      if (w.has_depth && p.depth)
+      if (w.has_depth && p.depth && !from.depth_loaded)
         std::memcpy(p.depth + at, from.planes.depth + src, n * sizeof(float));
       i = end;
     }
@@ -244,11 +244,6 @@ std::uint32_t alpha_bits(ColorFormat f, const std::byte* px) {
   const std::size_t cb = channel_bytes(f);
   std::memcpy(&v, px + 3 * cb, cb);
   return v;
-}
-
-void set_alpha_bits(ColorFormat f, std::byte* px, std::uint32_t v) {
-  const std::size_t cb = channel_bytes(f);
-  std::memcpy(px + 3 * cb, &v, cb);
 }
 
 // Over mode's activity test on canonical colour: any bit set.
@@ -388,27 +383,112 @@ ActiveBits active_bits_for(const WireFormat& w) {
   return depth_bits;
 }
 
-// Depth codes on the wire: f32 as is; u16/u24 the integer code, top code for +infinity.
-void put_depth(const WireFormat& w, std::byte* dst, float code) {
-  if (w.depth == DepthWire::f32) {
-    std::memcpy(dst, &code, 4);
+// Depth codes on the wire: f32 as is; u16/u24 the integer code (little-endian low bytes), the top
+// code (every bit set) for +infinity. Codes are whole numbers below 2^24, exact in a float.
+
+// n codes -> wire slots at dst, in chunks read whole before any byte of them is written, so dst may
+// overlap the codes as the in-place compaction does (dst not after them; a slot is never wider
+// than a code). Each loop has one shape per wire, which the compiler vectorises.
+void put_depths(DepthWire d, const float* code, std::byte* dst, std::int64_t n) {
+  if (d == DepthWire::f32) {
+    std::memmove(dst, code, static_cast<std::size_t>(n) * sizeof(float));
     return;
   }
-  const std::uint32_t top = w.depth == DepthWire::u16 ? 0xffffu : 0xffffffu;
-  const std::uint32_t v = code == kEmptyDepth ? top : static_cast<std::uint32_t>(code);
-  std::memcpy(dst, &v, w.depth == DepthWire::u16 ? 2 : 3);  // little-endian low bytes
+  const std::uint32_t top = d == DepthWire::u16 ? 0xffffu : 0xffffffu;
+  for (std::int64_t k = 0; k < n; k += kChunk) {
+    const std::int64_t m = std::min(kChunk, n - k);
+    const float* c = code + k;
+    if (d == DepthWire::u16) {
+      std::uint16_t v[kChunk];
+      for (std::int64_t i = 0; i < m; ++i)
+        v[i] = static_cast<std::uint16_t>(c[i] == kEmptyDepth ? top
+                                                              : static_cast<std::uint32_t>(c[i]));
+      std::memcpy(dst + static_cast<std::size_t>(k) * 2, v, static_cast<std::size_t>(m) * 2);
+    } else {
+      // Four bytes a slot, each overwriting the spare byte of the one before; +1 byte of slack.
+      std::byte v[kChunk * 3 + 1];
+      for (std::int64_t i = 0; i < m; ++i) {
+        const std::uint32_t x = c[i] == kEmptyDepth ? top : static_cast<std::uint32_t>(c[i]);
+        std::memcpy(v + 3 * i, &x, 4);
+      }
+      std::memcpy(dst + static_cast<std::size_t>(k) * 3, v, static_cast<std::size_t>(m) * 3);
+    }
+  }
 }
 
-float get_depth(const WireFormat& w, const std::byte* src) {
-  if (w.depth == DepthWire::f32) {
-    float z;
-    std::memcpy(&z, src, 4);
-    return z;
+// n wire slots at src -> codes (+infinity for the top code). No overlap.
+void get_depths(DepthWire d, const std::byte* src, float* code, std::int64_t n) {
+  if (d == DepthWire::f32) {
+    std::memcpy(code, src, static_cast<std::size_t>(n) * sizeof(float));
+    return;
   }
-  std::uint32_t v = 0;
-  const std::uint32_t top = w.depth == DepthWire::u16 ? 0xffffu : 0xffffffu;
-  std::memcpy(&v, src, w.depth == DepthWire::u16 ? 2 : 3);
-  return v == top ? kEmptyDepth : static_cast<float>(v);
+  if (d == DepthWire::u16) {
+    for (std::int64_t i = 0; i < n; ++i) {
+      std::uint16_t v;
+      std::memcpy(&v, src + 2 * i, 2);
+      code[i] = v == 0xffffu ? kEmptyDepth : static_cast<float>(v);
+    }
+    return;
+  }
+  // u24: four bytes read a slot but the last (whose fourth byte may lie past the buffer).
+  auto at = [&](std::int64_t i, std::uint32_t v) {
+    v &= 0xffffffu;
+    code[i] = v == 0xffffffu ? kEmptyDepth : static_cast<float>(v);
+  };
+  for (std::int64_t i = 0; i + 1 < n; ++i) {
+    std::uint32_t v;
+    std::memcpy(&v, src + 3 * i, 4);
+    at(i, v);
+  }
+  if (n > 0) {
+    std::uint32_t v = 0;
+    std::memcpy(&v, src + 3 * (n - 1), 3);
+    at(n - 1, v);
+  }
+}
+
+// Opaque wire colour (three channels of T a pixel) <-> rgba pixels of T, in loops of one shape
+// per channel size. Widening sets alpha to `one` where z holds a fragment, else 0. Narrowing may
+// run in place (dst not after src).
+template <class T>
+void widen_opaque(const std::byte* src, const float* z, std::uint32_t one, std::byte* dst,
+                  std::int64_t n) {
+  const T a = static_cast<T>(one);
+  for (std::int64_t i = 0; i < n; ++i) {
+    T px[4];
+    std::memcpy(px, src + static_cast<std::size_t>(i) * 3 * sizeof(T), 3 * sizeof(T));
+    px[3] = z[i] < kEmptyDepth ? a : T{0};
+    std::memcpy(dst + static_cast<std::size_t>(i) * 4 * sizeof(T), px, sizeof px);
+  }
+}
+template <class T>
+void drop_alpha(const std::byte* src, std::byte* dst, std::int64_t n) {
+  for (std::int64_t i = 0; i < n; ++i) {
+    T px[3];
+    std::memcpy(px, src + static_cast<std::size_t>(i) * 4 * sizeof(T), sizeof px);
+    std::memcpy(dst + static_cast<std::size_t>(i) * 3 * sizeof(T), px, sizeof px);
+  }
+}
+void widen_opaque(ColorFormat f, const std::byte* src, const float* z, std::byte* dst,
+                  std::int64_t n) {
+  switch (channel_bytes(f)) {
+    case 1:
+      return widen_opaque<std::uint8_t>(src, z, one_bits(f), dst, n);
+    case 2:
+      return widen_opaque<std::uint16_t>(src, z, one_bits(f), dst, n);
+    default:
+      return widen_opaque<std::uint32_t>(src, z, one_bits(f), dst, n);
+  }
+}
+void drop_alpha(ColorFormat f, const std::byte* src, std::byte* dst, std::int64_t n) {
+  switch (channel_bytes(f)) {
+    case 1:
+      return drop_alpha<std::uint8_t>(src, dst, n);
+    case 2:
+      return drop_alpha<std::uint16_t>(src, dst, n);
+    default:
+      return drop_alpha<std::uint32_t>(src, dst, n);
+  }
 }
 
 // The slots of working pixel i in the wire planes of p (a wire format that is not the identity):
@@ -441,30 +521,16 @@ void pack(const WireFormat& w, const Planes& p, std::int64_t s, std::byte* cdst,
       convert_colors(w.work, src, w.color, cdst, n);
     } else {
       alignas(16) std::byte tmp[kChunk * sizeof(Rgba32f)];
-      const std::size_t vb = bytes_per_pixel(w.color), cb = w.color_bytes();
+      const std::size_t cb = w.color_bytes();
       for (std::int64_t k = 0; k < n; k += kChunk) {
         const std::int64_t m = std::min(kChunk, n - k);
         convert_colors(w.work, src + static_cast<std::size_t>(k) * bpp, w.color, tmp, m);
-        std::byte* d = cdst + static_cast<std::size_t>(k) * cb;
-        if (w.alpha)
-          std::memcpy(d, tmp, static_cast<std::size_t>(m) * vb);
-        else
-          for (std::int64_t i = 0; i < m; ++i)
-            std::memcpy(d + static_cast<std::size_t>(i) * cb,
-                        tmp + static_cast<std::size_t>(i) * vb, cb);
+        drop_alpha(w.color, tmp, cdst + static_cast<std::size_t>(k) * cb, m);
       }
     }
   }
   if (w.has_depth && ddst) {
-    if (w.depth == DepthWire::f32) {
-      std::memmove(ddst, p.depth + s, static_cast<std::size_t>(n) * 4);
-    } else {
-      const std::size_t db = w.depth_bytes();
-      for (std::int64_t i = 0; i < n; ++i) {
-        const float code = p.depth[s + i];  // read before the (possibly overlapping) write
-        put_depth(w, ddst + static_cast<std::size_t>(i) * db, code);
-      }
-    }
+    put_depths(w.depth, p.depth + s, ddst, n);
   }
 }
 
@@ -474,9 +540,10 @@ void pack_empty(const WireFormat& w, std::byte* cdst, std::byte* ddst, std::int6
   if (n <= 0) return;
   if (w.has_color && cdst) std::memset(cdst, 0, static_cast<std::size_t>(n) * w.color_bytes());
   if (w.has_depth && ddst) {
-    const std::size_t db = w.depth_bytes();
-    for (std::int64_t i = 0; i < n; ++i)
-      put_depth(w, ddst + static_cast<std::size_t>(i) * db, kEmptyDepth);
+    if (w.depth == DepthWire::f32)
+      for (std::int64_t i = 0; i < n; ++i) std::memcpy(ddst + 4 * i, &kEmptyDepth, 4);
+    else  // the top code, every bit set
+      std::memset(ddst, 0xff, static_cast<std::size_t>(n) * w.depth_bytes());
   }
 }
 
@@ -488,29 +555,17 @@ void unpack(const WireFormat& w, const PieceView& in, std::int64_t k, std::int64
   const std::size_t db = w.depth_bytes();
   if (w.has_depth && (zout || !w.alpha)) {
     float* z = zout ? zout : ztmp;
-    if (w.depth == DepthWire::f32)
-      std::memcpy(z, in.depth + static_cast<std::size_t>(k) * 4, static_cast<std::size_t>(n) * 4);
-    else
-      for (std::int64_t i = 0; i < n; ++i)
-        z[i] = get_depth(w, in.depth + static_cast<std::size_t>(k + i) * db);
+    get_depths(w.depth, in.depth + static_cast<std::size_t>(k) * db, z, n);
     if (!zout) zout = ztmp;
   }
   if (!w.has_color || !cout) return;
-  const std::size_t cb = w.color_bytes(), vb = bytes_per_pixel(w.color);
-  const std::byte* src = in.color + static_cast<std::size_t>(k) * cb;
+  const std::byte* src = in.color + static_cast<std::size_t>(k) * w.color_bytes();
+  if (w.alpha) return convert_colors(w.color, src, to, cout, n);
+  // Opaque: alpha is 1 where there is a fragment, 0 where the pixel is empty (dense pieces).
+  if (w.color == to) return widen_opaque(w.color, src, zout, cout, n);
   alignas(16) std::byte tmp[kChunk * sizeof(Rgba32f)];
-  const std::byte* rgba = src;
-  if (!w.alpha) {
-    // Opaque: alpha is 1 where there is a fragment, 0 where the pixel is empty (dense pieces).
-    const std::uint32_t one = one_bits(w.color);
-    for (std::int64_t i = 0; i < n; ++i) {
-      std::byte* px = tmp + static_cast<std::size_t>(i) * vb;
-      std::memcpy(px, src + static_cast<std::size_t>(i) * cb, cb);
-      set_alpha_bits(w.color, px, zout[i] < kEmptyDepth ? one : 0);
-    }
-    rgba = tmp;
-  }
-  convert_colors(w.color, rgba, to, cout, n);
+  widen_opaque(w.color, src, zout, tmp, n);
+  convert_colors(w.color, tmp, to, cout, n);
 }
 
 // Blends n pixels (working format colour c, depth z) with n accumulator pixels read at fc, fz and
@@ -540,16 +595,17 @@ void blend_span(const WireFormat& w, const std::byte* c, const float* z, const s
 }
 
 // Blends wire pixels k..k+n of `in` with the accumulator at working index at: read from `from`
-// at index from_at (the accumulator itself at `at`, or the caller's input where pixels are
-// borrowed), written into `acc`, or with `to_wire` (not the identity) into acc's wire planes.
+// at index from_at, depth at from_z_at (the accumulator itself at `at`, or the caller's input
+// where pixels are borrowed), written into `acc`, or with `to_wire` (not the identity) into acc's
+// wire planes.
 void blend_wire(const WireFormat& w, const PieceView& in, std::int64_t k, const Planes& from,
-                std::int64_t from_at, const Planes& acc, std::int64_t at, std::int64_t n,
-                bool incoming_front, bool to_wire) {
+                std::int64_t from_at, std::int64_t from_z_at, const Planes& acc, std::int64_t at,
+                std::int64_t n, bool incoming_front, bool to_wire) {
   const std::size_t bpp = bytes_per_pixel(w.work);
   auto fc = [&](std::int64_t i) {
     return from.color ? from.color + static_cast<std::size_t>(from_at + i) * bpp : nullptr;
   };
-  auto fz = [&](std::int64_t i) { return from.depth ? from.depth + from_at + i : nullptr; };
+  auto fz = [&](std::int64_t i) { return from.depth ? from.depth + from_z_at + i : nullptr; };
   auto ac = [&](std::int64_t i) {
     return acc.color ? acc.color + static_cast<std::size_t>(at + i) * bpp : nullptr;
   };
@@ -728,14 +784,14 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   // (for colour, and for non-finite values, so no second check is needed).
   const bool over_scan = w.mode == Mode::over && valid && sf == w.work && w.color == w.work;
   // Chunks of `lend` may stay in the input when loading them is a copy: colour in the working
-  // format, not narrowed, depth not quantised, and the input is not the working image itself.
+  // format, not narrowed, and the input is not the working image itself. Quantised depth codes
+  // are written (Lender::depth_loaded); the colour beside them stays in the input.
   // (Rounding a chunk through a narrower wire format twice, to look at it here and where it is
   // read, measured slower than writing it once.)
   const bool may_lend =
       valid && valid->lends() && !lend.empty() && !same_color && !same_depth &&
       (w.mode == Mode::over ? over_scan
-                            : src.depth() && !codec.quantised() &&
-                                  (!w.has_color || (sf == w.work && w.color == w.work)));
+                            : src.depth() && (!w.has_color || (sf == w.work && w.color == w.work)));
   auto lendable = [&](std::int64_t k, std::int64_t m) {
     return may_lend && !packed_chunk && lend.begin <= d + k && d + k + m <= lend.end;
   };
@@ -865,20 +921,15 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
     } else if (!codec.quantised()) {
       active = depth_codes(zin, far, code, frag, m);  // NaN, or at the far plane: no fragment
     } else {
-      std::fill_n(frag, kWords, 0);
-      for (std::int64_t i = 0; i < m; ++i) {
-        float v = zin[i] < far ? zin[i] : kEmptyDepth;
-        if (v != kEmptyDepth) {
-          if (!(v >= codec.near && v <= codec.far))
-            throw Error("input pixel " + std::to_string(s + k + i) + " has depth " +
-                        std::to_string(v) + ", outside the stated depth range [" +
-                        std::to_string(codec.near) + ", " + std::to_string(codec.far) + "] that " +
-                        std::string(to_string(codec.wire)) + " wire depth quantises");
-          v = codec.encode(v);
-          frag[i >> 6] |= std::uint64_t{1} << (i & 63);
-          ++active;
-        }
-        code[i] = v;
+      // The fragments as above, then their range checked and their codes computed in bulk.
+      active = depth_codes(zin, far, code, frag, m);
+      if (active > 0) {
+        if (const std::int64_t i = codec.first_outside(code, m); i < m)
+          throw Error("input pixel " + std::to_string(s + k + i) + " has depth " +
+                      std::to_string(code[i]) + ", outside the stated depth range [" +
+                      std::to_string(codec.near) + ", " + std::to_string(codec.far) + "] that " +
+                      std::string(to_string(codec.wire)) + " wire depth quantises");
+        codec.encode(code, m);
       }
     }
     // A chunk all background or all fragments (most, in rendered images) needs no count.
@@ -890,6 +941,8 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
       // Few stretches: only the fragments are loaded; the background stays stale.
       auto fragments = [&](std::int64_t i, std::int64_t e) {
         if (lendable(k + i, e - i)) {  // left in the input: its depth codes are its depths
+          if (codec.quantised())       // or written, where they are not
+            std::memcpy(z + i, code + i, static_cast<std::size_t>(e - i) * sizeof(float));
           if (c && opaque)
             for (std::int64_t j = i; j < e; ++j)
               check_opaque_at(src.color() + static_cast<std::size_t>(s + k + j) * sbpp, k, j);
@@ -1193,14 +1246,17 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
   // Valid pixels [i, e) of the accumulator, incoming wire pixels from kk on: borrowed stretches
   // are read from the input, the others from the accumulator itself.
   auto blend_valid = [&](std::int64_t kk, std::int64_t i, std::int64_t e, bool to_wire) {
-    if (!from) return blend_wire(w, in, kk, acc, i, acc, i, e - i, incoming_front, to_wire);
+    if (!from) return blend_wire(w, in, kk, acc, i, i, acc, i, e - i, incoming_front, to_wire);
+    // Borrowed pixels' colour (and depth, unless the load wrote their codes) from the input.
+    const Planes lent{from->planes.color, from->depth_loaded ? acc.depth : from->planes.depth};
     for (std::int64_t j = i; j < e;) {
       const std::int64_t b = valid.find_borrowed(j, e, true);
-      if (b > j) blend_wire(w, in, kk + (j - i), acc, j, acc, j, b - j, incoming_front, to_wire);
+      if (b > j) blend_wire(w, in, kk + (j - i), acc, j, j, acc, j, b - j, incoming_front, to_wire);
       if (b == e) break;
       const std::int64_t nb = valid.find_borrowed(b, std::min(e, from->row_end(b)), false);
-      blend_wire(w, in, kk + (b - i), from->planes, from->at(b), acc, b, nb - b, incoming_front,
-                 to_wire);
+      const std::int64_t src = from->at(b);
+      blend_wire(w, in, kk + (b - i), lent, src, from->depth_loaded ? b : src, acc, b, nb - b,
+                 incoming_front, to_wire);
       j = nb;
     }
   };
@@ -1293,8 +1349,8 @@ void decode_piece(const WireFormat& w, const DepthCodec& codec, const PieceView&
       if (!oz) continue;
       if (!real_depth)
         std::fill_n(oz, m, kEmptyDepth);
-      else if (codec.quantised())
-        for (std::int64_t i = 0; i < m; ++i) oz[i] = codec.decode(oz[i]);
+      else
+        codec.decode(oz, m);
     }
   };
   walk(

@@ -36,6 +36,7 @@
 // the piece's offset in both cases.
 #pragma once
 
+#include <bit>
 #include <cstddef>
 #include <cstdint>
 #include <optional>
@@ -89,10 +90,56 @@ struct DepthCodec {
     const double u = (static_cast<double>(z) - near) * (steps() / (far - near));
     return static_cast<float>(static_cast<std::int64_t>(u + 0.5));
   }
+  // encode() of n depths or +infinity in place (the caller checked the range: a code is then below
+  // 2^24, and an int32 holds it as the int64 above does). +infinity is kept by a select on bits,
+  // not a branch, and stands in for near meanwhile, so the loop vectorises.
+  void encode(float* z, std::int64_t n) const {
+    if (!quantised()) return;
+    const double scale = steps() / (far - near);
+    const std::uint64_t near_bits = std::bit_cast<std::uint64_t>(near);
+    for (std::int64_t i = 0; i < n; ++i) {
+      const std::uint32_t b = std::bit_cast<std::uint32_t>(z[i]);
+      const std::uint32_t keep = b == std::bit_cast<std::uint32_t>(kEmptyDepth) ? ~0u : 0u;
+      const std::uint64_t wide = std::bit_cast<std::uint64_t>(static_cast<double>(z[i]));
+      const double v =
+          std::bit_cast<double>((wide & ~std::uint64_t{keep}) | (near_bits & std::uint64_t{keep}));
+      const double u = (v - near) * scale;
+      const float code = static_cast<float>(static_cast<std::int32_t>(u + 0.5));
+      z[i] = std::bit_cast<float>((std::bit_cast<std::uint32_t>(code) & ~keep) | (b & keep));
+    }
+  }
+  // The first of n depths or +infinity that is neither +infinity nor in [near, far] (n if none).
+  std::int64_t first_outside(const float* z, std::int64_t n) const {
+    // Whether there is one, in a loop of bitwise operations on the comparisons (it vectorises).
+    unsigned any = 0;
+    for (std::int64_t i = 0; i < n; ++i) {
+      const double v = z[i];
+      const unsigned inside = static_cast<unsigned>(v >= near) & static_cast<unsigned>(v <= far);
+      const unsigned empty =
+          std::bit_cast<std::uint32_t>(z[i]) == std::bit_cast<std::uint32_t>(kEmptyDepth);
+      any |= ~(inside | empty) & 1u;
+    }
+    if (any == 0) return n;
+    for (std::int64_t i = 0; i < n; ++i)
+      if (z[i] != kEmptyDepth && !(z[i] >= near && z[i] <= far)) return i;
+    return n;
+  }
   // A code (or +infinity) back to a depth: near + code * (far - near) / steps, rounded once.
   float decode(float code) const {
     if (!quantised() || code == kEmptyDepth) return code;
     return static_cast<float>(near + static_cast<double>(code) * ((far - near) / steps()));
+  }
+  // decode() of n codes in place, +infinity kept by a select on bits as in encode().
+  void decode(float* code, std::int64_t n) const {
+    if (!quantised()) return;
+    const double scale = (far - near) / steps();
+    for (std::int64_t i = 0; i < n; ++i) {
+      const std::uint32_t b = std::bit_cast<std::uint32_t>(code[i]);
+      const std::uint32_t keep = b == std::bit_cast<std::uint32_t>(kEmptyDepth) ? ~0u : 0u;
+      const float c = std::bit_cast<float>(b & ~keep);
+      const float z = static_cast<float>(near + static_cast<double>(c) * scale);
+      code[i] = std::bit_cast<float>((std::bit_cast<std::uint32_t>(z) & ~keep) | (b & keep));
+    }
   }
 };
 
@@ -210,6 +257,9 @@ struct Lender {
   Planes planes;  // the input's, only read
   std::int64_t width = 0, stride = 0, x0 = 0, y0 = 0;
   const std::vector<std::int64_t>* rows = nullptr;  // working row -> image row; null or empty: same
+  // The depth of borrowed pixels is in the working planes (quantised codes the load wrote): only
+  // their colour stays in the input.
+  bool depth_loaded = false;
 
   std::int64_t at(std::int64_t d) const {
     const std::int64_t row = d / width;
