@@ -814,15 +814,21 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   LoadStats st;
   // Float colour into an rgba8 wire (or working format) in over mode, where a chunk's colour is
   // converted whole: the conversion's one read of the input also finds non-finite values, which
-  // rgba8 cannot carry (instead of a scan of their own before it).
+  // rgba8 cannot carry (instead of a scan of their own before it). Half colour goes through float
+  // on its way (a half is NaN or infinite exactly where its float is).
   const bool convert_checks =
-      check && w.mode == Mode::over && sf == ColorFormat::rgba32f && w.color == ColorFormat::rgba8;
-  // Input colour at `in` into the wire format at `out`.
+      check && w.mode == Mode::over && sf != ColorFormat::rgba8 && w.color == ColorFormat::rgba8;
+  alignas(64) float wide[kChunk * 4];
+  // Input colour at `in` into the wire format at `out` (m pixels, at most a chunk).
   auto to_wire = [&](const std::byte* in, void* out, std::int64_t m) {
     if (!convert_checks) return convert_colors(sf, in, w.color, out, m);
+    const float* f = reinterpret_cast<const float*>(in);
+    if (sf == ColorFormat::rgba16f) {
+      convert_colors(sf, in, ColorFormat::rgba32f, wide, m);
+      f = wide;
+    }
     if (simd::floats_to_unorm8_checked(
-            reinterpret_cast<const float*>(in), static_cast<std::uint8_t*>(out),
-            4 * static_cast<std::size_t>(m),
+            f, static_cast<std::uint8_t*>(out), 4 * static_cast<std::size_t>(m),
             std::bit_cast<std::uint32_t>(std::numeric_limits<float>::infinity())))
       st.nonfinite = true;
   };

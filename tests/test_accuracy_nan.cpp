@@ -148,6 +148,34 @@ TEST(NonFinite, WireRoundingDecidesOverflow) {
     }
 }
 
+// Half input into an rgba8 wire (which would turn NaN and infinity into numbers): the conversion
+// that reads the input reports them, in every working precision, encoding and transport.
+TEST(NonFinite, HalfInputIntoAnRgba8Wire) {
+  for (ColorFormat p : {ColorFormat::rgba16f, ColorFormat::rgba32f})
+    for (Encoding e : {Encoding::dense, Encoding::sparse})
+      for (const char* t : {"mpi", "shm"}) {
+        SCOPED_TRACE(std::string(to_string(p)) + " " + std::string(to_string(e)) + " " + t);
+        std::vector<Image> in = clean_inputs(false);
+        const int bad = ranks() - 1;
+        poke(in[bad], 12, 0, kNaN);
+        poke(in[bad], 50, 3, -kInf);
+        Image half(ImageDesc{kW, kH, ColorFormat::rgba16f, false});
+        convert(in[static_cast<std::size_t>(rank())], half.view());
+        CompositeOptions o;
+        o.mode = Mode::over;
+        o.precision = p;
+        o.wire_color = ColorFormat::rgba8;
+        o.encoding = e;
+        o.transport = t;
+        const Outcome r = run(o, half);
+        EXPECT_NE(r.error.find("rank " + std::to_string(bad) + ": "), std::string::npos) << r.error;
+        EXPECT_NE(r.error.find("1 NaN, 1 infinite"), std::string::npos) << r.error;
+        EXPECT_NE(r.error.find("pixel 12 (x 3, y 1)"), std::string::npos) << r.error;
+        EXPECT_TRUE(r.untouched) << "output written despite the error";
+        expect_same_everywhere(r.error, "half into rgba8");
+      }
+}
+
 TEST(NonFinite, CompositorStaysUsableAfterTheError) {
   std::vector<Image> in = clean_inputs(true);
   Image bad = in[static_cast<std::size_t>(rank())];
