@@ -207,32 +207,36 @@ void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst
     const std::size_t m = static_cast<std::size_t>(std::min(kC, n - i0));
     const std::byte* sp = s + static_cast<std::size_t>(i0) * sb;
     std::byte* dp = d + static_cast<std::size_t>(i0) * db;
+    // Halves and bytes are read and written where they lie when aligned as their type (no
+    // staging copy); the chunk's floats are all read before any byte of it is written.
     switch (from) {
       case ColorFormat::rgba16f:
-        std::memcpy(h, sp, m * sb);
-        halves_to_floats(h, w, 4 * m);
+        if (aligned(sp, 2)) {
+          halves_to_floats(reinterpret_cast<const std::uint16_t*>(sp), w, 4 * m);
+        } else {
+          std::memcpy(h, sp, m * sb);
+          halves_to_floats(h, w, 4 * m);
+        }
         break;
-      case ColorFormat::rgba8: {
-        std::uint8_t u[kC * 4];
-        std::memcpy(u, sp, m * sb);
-        to_floats(u, w, 4 * m);
+      case ColorFormat::rgba8:
+        to_floats(reinterpret_cast<const std::uint8_t*>(sp), w, 4 * m);
         break;
-      }
       case ColorFormat::rgba32f:
         std::memcpy(w, sp, m * sb);
         break;
     }
     switch (to) {
       case ColorFormat::rgba16f:
-        floats_to_halves(w, h, 4 * m);
-        std::memcpy(dp, h, m * db);
+        if (aligned(dp, 2)) {
+          floats_to_halves(w, reinterpret_cast<std::uint16_t*>(dp), 4 * m);
+        } else {
+          floats_to_halves(w, h, 4 * m);
+          std::memcpy(dp, h, m * db);
+        }
         break;
-      case ColorFormat::rgba8: {
-        std::uint8_t u[kC * 4];
-        to_unorm8(w, u, 4 * m);
-        std::memcpy(dp, u, m * db);
+      case ColorFormat::rgba8:
+        to_unorm8(w, reinterpret_cast<std::uint8_t*>(dp), 4 * m);
         break;
-      }
       case ColorFormat::rgba32f:
         std::memcpy(dp, w, m * db);
         break;
