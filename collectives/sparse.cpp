@@ -731,6 +731,41 @@ void clear_background(std::byte* c, std::size_t bpp, const float* code, std::int
     if (!(code[i] < kEmptyDepth)) std::memset(c + static_cast<std::size_t>(i) * bpp, 0, bpp);
 }
 
+// The first of n pixels of format f at px whose alpha bits are not those of 1, among those whose
+// depth code is a fragment (all of them without codes); n if none. A loop without branches looks
+// first, so the common case (every fragment opaque) vectorises.
+template <class T>
+std::int64_t first_not_opaque(const std::byte* px, const float* code, std::uint32_t one_bits,
+                              std::int64_t n) {
+  const T one = static_cast<T>(one_bits);
+  auto alpha = [&](std::int64_t i) {
+    T a;
+    std::memcpy(&a, px + (static_cast<std::size_t>(i) * 4 + 3) * sizeof(T), sizeof a);
+    return a;
+  };
+  unsigned bad = 0;
+  if (code)
+    for (std::int64_t i = 0; i < n; ++i)
+      bad |= static_cast<unsigned>(alpha(i) != one) & static_cast<unsigned>(code[i] < kEmptyDepth);
+  else
+    for (std::int64_t i = 0; i < n; ++i) bad |= static_cast<unsigned>(alpha(i) != one);
+  if (bad == 0) return n;
+  for (std::int64_t i = 0; i < n; ++i)
+    if (alpha(i) != one && (!code || code[i] < kEmptyDepth)) return i;
+  return n;
+}
+std::int64_t first_not_opaque(ColorFormat f, const std::byte* px, const float* code,
+                              std::int64_t n) {
+  switch (channel_bytes(f)) {
+    case 1:
+      return first_not_opaque<std::uint8_t>(px, code, one_bits(f), n);
+    case 2:
+      return first_not_opaque<std::uint16_t>(px, code, one_bits(f), n);
+    default:
+      return first_not_opaque<std::uint32_t>(px, code, one_bits(f), n);
+  }
+}
+
 // Calls f(b, e) for each maximal stretch [b, e) of set bits among the first m of `bits`.
 template <class F>
 void for_runs(const std::uint64_t* bits, std::int64_t m, F&& f) {
@@ -851,8 +886,12 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
                   " has a fragment with alpha " +
                   std::to_string(load_pixel(cview(w.work, px, 1), 0).a) + " (it must be 1)");
   };
-  auto check_opaque = [&](std::int64_t k, std::int64_t i) {
-    check_opaque_at(cdst + static_cast<std::size_t>(i) * cbpp, k, i);
+  // The opaque promise for pixels [i, e) of the chunk at k, at px (those whose code is a fragment,
+  // with codes): the error names the first that breaks it.
+  auto check_opaque_in = [&](const std::byte* px, const float* codes, std::int64_t k,
+                             std::int64_t i, std::int64_t e) {
+    const std::int64_t j = first_not_opaque(w.work, px, codes, e - i);
+    if (j < e - i) check_opaque_at(px + static_cast<std::size_t>(j) * bpp, k, i + j);
   };
   // Over mode's other inputs are looked at after conversion through the wire format: a float
   // wire format holds a NaN or infinity exactly where the input is not finite at its precision
@@ -950,8 +989,8 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
           if (codec.quantised())       // or written, where they are not
             std::memcpy(z + i, code + i, static_cast<std::size_t>(e - i) * sizeof(float));
           if (c && opaque)
-            for (std::int64_t j = i; j < e; ++j)
-              check_opaque_at(src.color() + static_cast<std::size_t>(s + k + j) * sbpp, k, j);
+            check_opaque_in(src.color() + static_cast<std::size_t>(s + k + i) * sbpp, nullptr, k, i,
+                            e);
           valid->set_active(d + k + i, d + k + e);
           valid->lend(d + k + i, d + k + e);
           return;
@@ -967,8 +1006,7 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
         }
         if (c) {
           colour(k, i, e - i);
-          if (opaque)
-            for (std::int64_t j = i; j < e; ++j) check_opaque(k, j);
+          if (opaque) check_opaque_in(cdst + static_cast<std::size_t>(i) * cbpp, nullptr, k, i, e);
         }
         valid->set_active(d + k + i, d + k + e);
       };
@@ -983,9 +1021,7 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
     if (c) {
       colour(k, 0, m);
       clear_background(c, cbpp, code, m);
-      if (opaque)
-        for (std::int64_t i = 0; i < m; ++i)
-          if (code[i] < kEmptyDepth) check_opaque(k, i);
+      if (opaque) check_opaque_in(cdst, code, k, 0, m);
     }
     if (valid) {
       valid->set(d + k, d + k + m);
