@@ -47,6 +47,7 @@
 
 #include "collectives/plan.hpp"
 #include "runtime/image.hpp"
+#include "runtime/kernels.hpp"
 #include "runtime/operators.hpp"
 #include "runtime/region.hpp"
 
@@ -90,23 +91,10 @@ struct DepthCodec {
     const double u = (static_cast<double>(z) - near) * (steps() / (far - near));
     return static_cast<float>(static_cast<std::int64_t>(u + 0.5));
   }
-  // encode() of n depths or +infinity in place (the caller checked the range: a code is then below
-  // 2^24, and an int32 holds it as the int64 above does). +infinity is kept by a select on bits,
-  // not a branch, and stands in for near meanwhile, so the loop vectorises.
+  // encode() of n depths or +infinity in place (the caller checked the range; a code is then
+  // below 2^24, and an int32 holds it as the int64 above does), vectorised.
   void encode(float* z, std::int64_t n) const {
-    if (!quantised()) return;
-    const double scale = steps() / (far - near);
-    const std::uint64_t near_bits = std::bit_cast<std::uint64_t>(near);
-    for (std::int64_t i = 0; i < n; ++i) {
-      const std::uint32_t b = std::bit_cast<std::uint32_t>(z[i]);
-      const std::uint32_t keep = b == std::bit_cast<std::uint32_t>(kEmptyDepth) ? ~0u : 0u;
-      const std::uint64_t wide = std::bit_cast<std::uint64_t>(static_cast<double>(z[i]));
-      const double v =
-          std::bit_cast<double>((wide & ~std::uint64_t{keep}) | (near_bits & std::uint64_t{keep}));
-      const double u = (v - near) * scale;
-      const float code = static_cast<float>(static_cast<std::int32_t>(u + 0.5));
-      z[i] = std::bit_cast<float>((std::bit_cast<std::uint32_t>(code) & ~keep) | (b & keep));
-    }
+    if (quantised()) quantise_depths(z, n, near, steps() / (far - near));
   }
   // The first of n depths or +infinity that is neither +infinity nor in [near, far] (n if none).
   std::int64_t first_outside(const float* z, std::int64_t n) const {
@@ -129,17 +117,9 @@ struct DepthCodec {
     if (!quantised() || code == kEmptyDepth) return code;
     return static_cast<float>(near + static_cast<double>(code) * ((far - near) / steps()));
   }
-  // decode() of n codes in place, +infinity kept by a select on bits as in encode().
+  // decode() of n codes in place, vectorised.
   void decode(float* code, std::int64_t n) const {
-    if (!quantised()) return;
-    const double scale = (far - near) / steps();
-    for (std::int64_t i = 0; i < n; ++i) {
-      const std::uint32_t b = std::bit_cast<std::uint32_t>(code[i]);
-      const std::uint32_t keep = b == std::bit_cast<std::uint32_t>(kEmptyDepth) ? ~0u : 0u;
-      const float c = std::bit_cast<float>(b & ~keep);
-      const float z = static_cast<float>(near + static_cast<double>(c) * scale);
-      code[i] = std::bit_cast<float>((std::bit_cast<std::uint32_t>(z) & ~keep) | (b & keep));
-    }
+    if (quantised()) dequantise_depths(code, n, near, (far - near) / steps());
   }
 };
 

@@ -30,6 +30,14 @@ void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst
 std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* bits,
                          std::int64_t n);
 
+// Depth quantisation in bulk, in place (the DepthCodec of collectives/sparse.hpp). quantise_depths:
+// each z, in the codec's range or +infinity, becomes floor((z - near) * scale + 1/2) as a float
+// (the caller checked the range, so the code fits an int32); dequantise_depths: each code becomes
+// near + code * scale rounded to float. +infinity stays. Double arithmetic, one rounding per
+// operation, as DepthCodec::encode and decode of one value.
+void quantise_depths(float* z, std::int64_t n, double near, double scale);
+void dequantise_depths(float* code, std::int64_t n, double near, double scale);
+
 // Colour codes (over mode's first look at a chunk of input colour, n pixels of format f): bit i %
 // 64 of bits[i / 64] set where pixel i is active, that is has a channel other than +0 and -0 (the
 // words covering n are overwritten, bits past n clear); `negative_zero` set when some channel is
@@ -63,6 +71,8 @@ std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* 
                          std::int64_t n);
 std::int64_t colour_codes(ColorFormat f, const void* px, std::uint64_t* bits, std::int64_t n,
                           ColourScan& scan);
+void quantise_depths(float* z, std::int64_t n, double near, double scale);
+void dequantise_depths(float* code, std::int64_t n, double near, double scale);
 
 }  // namespace scalar
 
@@ -85,6 +95,8 @@ std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* 
                          std::int64_t n);
 std::int64_t colour_codes(ColorFormat f, const void* px, std::uint64_t* bits, std::int64_t n,
                           ColourScan& scan);
+void quantise_depths(float* z, std::int64_t n, double near, double scale);
+void dequantise_depths(float* code, std::int64_t n, double near, double scale);
 
 // Whether any of n float (half) bit patterns, sign cleared, is at least `limit` (0 < limit <=
 // 0x7fffffff, 0x7fff): the non-finite and overflow scans of runtime/sanitize.cpp.

@@ -535,6 +535,39 @@ std::int64_t ColourCodes(ColorFormat f, const void* px, std::uint64_t* bits, std
 
 }  // namespace
 
+// --- depth quantisation -------------------------------------------------------------------------
+
+// scalar::quantise_depths and dequantise_depths lane by lane: floats promoted to doubles, the
+// same operations in the same order, truncation toward zero (DemoteTo to int32, like the scalar
+// cast for every code a checked depth gives), rounding to nearest back to float. Lanes holding
+// +infinity compute from 0 and are replaced by +infinity.
+void QuantiseDepths(float* z, std::int64_t n, double near, double scale, bool dequantise) {
+  std::int64_t i = 0;
+#if NUMACOMP_VECTOR && HWY_HAVE_FLOAT64
+  const hn::ScalableTag<double> dd;
+  const hn::Rebind<float, decltype(dd)> df;
+  const hn::Rebind<std::int32_t, decltype(dd)> di;
+  const hn::RebindToUnsigned<decltype(df)> du;
+  const auto lanes = static_cast<std::int64_t>(hn::Lanes(dd));
+  const auto vnear = hn::Set(dd, near), vscale = hn::Set(dd, scale), half = hn::Set(dd, 0.5);
+  const auto inf = hn::Set(du, std::bit_cast<std::uint32_t>(kEmptyDepth));
+  for (; i + lanes <= n; i += lanes) {
+    const auto v = hn::LoadU(df, z + i);
+    const auto empty = hn::RebindMask(df, hn::Eq(hn::BitCast(du, v), inf));
+    const auto x = hn::PromoteTo(dd, hn::IfThenZeroElse(empty, v));
+    const auto out =
+        dequantise ? hn::DemoteTo(df, hn::Add(vnear, hn::Mul(x, vscale)))
+                   : hn::ConvertTo(
+                         df, hn::DemoteTo(di, hn::Add(hn::Mul(hn::Sub(x, vnear), vscale), half)));
+    hn::StoreU(hn::IfThenElse(empty, v, out), df, z + i);
+  }
+#endif
+  if (dequantise)
+    scalar::dequantise_depths(z + i, n - i, near, scale);
+  else
+    scalar::quantise_depths(z + i, n - i, near, scale);
+}
+
 // Entry points named for HWY_EXPORT, which needs functions outside the anonymous namespace.
 void DepthK(const float* zf, const float* zb, float* zo, std::int64_t n) {
   Depth(zf, zb, zo, n);
@@ -577,6 +610,9 @@ std::int64_t ColourCodesK(ColorFormat f, const void* px, std::uint64_t* bits, st
                           ColourScan& scan) {
   return ColourCodes(f, px, bits, n, scan);
 }
+void QuantiseDepthsK(float* z, std::int64_t n, double near, double scale, bool dequantise) {
+  QuantiseDepths(z, n, near, scale, dequantise);
+}
 std::int64_t TargetK() {
   return HWY_TARGET;
 }
@@ -602,6 +638,7 @@ HWY_EXPORT(DepthCodesK);
 HWY_EXPORT(ColourCodesK);
 HWY_EXPORT(AnyAbsAtLeast32K);
 HWY_EXPORT(AnyAbsAtLeast16K);
+HWY_EXPORT(QuantiseDepthsK);
 HWY_EXPORT(TargetK);
 
 namespace {
@@ -670,6 +707,13 @@ std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* 
 std::int64_t colour_codes(ColorFormat f, const void* px, std::uint64_t* bits, std::int64_t n,
                           ColourScan& scan) {
   return HWY_DYNAMIC_DISPATCH(ColourCodesK)(f, px, bits, n, scan);
+}
+
+void quantise_depths(float* z, std::int64_t n, double near, double scale) {
+  if (n > 0) HWY_DYNAMIC_DISPATCH(QuantiseDepthsK)(z, n, near, scale, false);
+}
+void dequantise_depths(float* code, std::int64_t n, double near, double scale) {
+  if (n > 0) HWY_DYNAMIC_DISPATCH(QuantiseDepthsK)(code, n, near, scale, true);
 }
 
 bool any_abs_at_least(const std::uint32_t* words, std::size_t n, std::uint32_t limit) {

@@ -1,6 +1,7 @@
 #include "runtime/operators.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cstring>
 
 #include "runtime/error.hpp"
@@ -111,6 +112,32 @@ void blend_depth(const float* zf, const float* zb, float* zout, std::int64_t n) 
   for (std::int64_t i = 0; i < n; ++i) zout[i] = nearer_depth(zf[i], zb[i]);
 }
 
+// +infinity is kept by a select on bits and stands in for near (quantising) or 0 (dequantising)
+// meanwhile, so these loops have no branch.
+void quantise_depths(float* z, std::int64_t n, double near, double scale) {
+  const std::uint64_t near_bits = std::bit_cast<std::uint64_t>(near);
+  for (std::int64_t i = 0; i < n; ++i) {
+    const std::uint32_t b = std::bit_cast<std::uint32_t>(z[i]);
+    const std::uint32_t keep = b == std::bit_cast<std::uint32_t>(kEmptyDepth) ? ~0u : 0u;
+    const std::uint64_t wide = std::bit_cast<std::uint64_t>(static_cast<double>(z[i]));
+    const double v =
+        std::bit_cast<double>((wide & ~std::uint64_t{keep}) | (near_bits & std::uint64_t{keep}));
+    const double u = (v - near) * scale;
+    const float code = static_cast<float>(static_cast<std::int32_t>(u + 0.5));
+    z[i] = std::bit_cast<float>((std::bit_cast<std::uint32_t>(code) & ~keep) | (b & keep));
+  }
+}
+
+void dequantise_depths(float* code, std::int64_t n, double near, double scale) {
+  for (std::int64_t i = 0; i < n; ++i) {
+    const std::uint32_t b = std::bit_cast<std::uint32_t>(code[i]);
+    const std::uint32_t keep = b == std::bit_cast<std::uint32_t>(kEmptyDepth) ? ~0u : 0u;
+    const float c = std::bit_cast<float>(b & ~keep);
+    const float z = static_cast<float>(near + static_cast<double>(c) * scale);
+    code[i] = std::bit_cast<float>((std::bit_cast<std::uint32_t>(z) & ~keep) | (b & keep));
+  }
+}
+
 std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* bits,
                          std::int64_t n) {
   std::int64_t count = 0;
@@ -162,6 +189,14 @@ void blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, c
 std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* bits,
                          std::int64_t n) {
   return simd::depth_codes(z, far, code, bits, n);
+}
+
+void quantise_depths(float* z, std::int64_t n, double near, double scale) {
+  simd::quantise_depths(z, n, near, scale);
+}
+
+void dequantise_depths(float* code, std::int64_t n, double near, double scale) {
+  simd::dequantise_depths(code, n, near, scale);
 }
 
 void blend_depth(const float* zf, const float* zb, float* zout, std::int64_t n) {

@@ -371,6 +371,67 @@ TEST(KernelsSimd, DepthCodesMatchScalar) {
   });
 }
 
+// Depth quantisation and its inverse: every length to 1000, unaligned starts, u16 and u24 steps
+// over depth ranges from [0, 1] to one far from 0, depths at both ends of the range and +infinity
+// among them; both against the scalar loops bit for bit, and the codes against DepthCodec's rule
+// of one value (floor in double, as an int64).
+TEST(KernelsSimd, DepthQuantisationMatchesScalar) {
+  struct Range {
+    double near, far, steps;
+  };
+  const Range ranges[] = {{0.0, 1.0, 65534.0},
+                          {0.0, 1.0, 16777214.0},
+                          {-3.5, 1e4, 16777214.0},
+                          {1e6, 1e6 + 7.25, 65534.0}};
+  for_each_target([&] {
+    Rng rng(23);
+    int bad = 0;
+    for (const Range& r : ranges) {
+      const double scale = r.steps / (r.far - r.near), inverse = (r.far - r.near) / r.steps;
+      std::vector<float> z(kMaxLen + 4);
+      for (std::size_t i = 0; i < z.size(); ++i) {
+        const double u = rng.uniform();
+        float v = static_cast<float>(r.near + u * (r.far - r.near));
+        v = std::min(std::max(v, static_cast<float>(r.near)), static_cast<float>(r.far));
+        if (v < r.near) v = std::nextafter(v, kInf);  // the float nearest near may lie below it
+        if (v > r.far) v = std::nextafter(v, -kInf);
+        z[i] = i % 9 == 0 ? kInf : v;
+      }
+      for (std::int64_t n = 0; n <= kMaxLen && bad < 5; ++n) {
+        for (std::size_t off = 0; off < 4; ++off) {
+          std::vector<float> qs(z.begin() + static_cast<std::ptrdiff_t>(off),
+                                z.begin() + static_cast<std::ptrdiff_t>(off + n));
+          std::vector<float> qv = qs;
+          scalar::quantise_depths(qs.data(), n, r.near, scale);
+          simd::quantise_depths(qv.data(), n, r.near, scale);
+          bool same = true;
+          for (std::int64_t i = 0; same && i < n; ++i) {
+            const float in = z[off + static_cast<std::size_t>(i)];
+            const float want = in == kInf ? kInf
+                                          : static_cast<float>(static_cast<std::int64_t>(
+                                                (static_cast<double>(in) - r.near) * scale + 0.5));
+            same = std::bit_cast<std::uint32_t>(qs[i]) == std::bit_cast<std::uint32_t>(qv[i]) &&
+                   std::bit_cast<std::uint32_t>(qs[i]) == std::bit_cast<std::uint32_t>(want);
+          }
+          std::vector<float> ds = qs, dv = qs;
+          scalar::dequantise_depths(ds.data(), n, r.near, inverse);
+          simd::dequantise_depths(dv.data(), n, r.near, inverse);
+          for (std::int64_t i = 0; same && i < n; ++i) {
+            const float want =
+                qs[i] == kInf ? kInf
+                              : static_cast<float>(r.near + static_cast<double>(qs[i]) * inverse);
+            same = std::bit_cast<std::uint32_t>(ds[i]) == std::bit_cast<std::uint32_t>(dv[i]) &&
+                   std::bit_cast<std::uint32_t>(ds[i]) == std::bit_cast<std::uint32_t>(want);
+          }
+          if (!same && ++bad <= 5)
+            ADD_FAILURE() << "near=" << r.near << " far=" << r.far << " n=" << n
+                          << " offset=" << off;
+        }
+      }
+    }
+  });
+}
+
 // Over mode's colour codes: every format, every length to 1000, unaligned starts, stale bits in
 // the output beforehand; pixels all zero (+0 and -0 channels), active with a single channel set,
 // and NaN, infinities and -0 placed alone so that each flag is seen set and clear.
