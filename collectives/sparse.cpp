@@ -766,6 +766,21 @@ std::int64_t first_not_opaque(ColorFormat f, const std::byte* px, const float* c
   }
 }
 
+// m pixels of float (half) colour at `in` to rgba8 at `out`, returning whether some channel is
+// NaN or infinite. The half one goes through float in a buffer of its own frame (not inlined into
+// the load, whose other paths measured slower with the larger stack frame).
+bool floats_to_unorm8_checked(const std::byte* in, void* out, std::int64_t m) {
+  return simd::floats_to_unorm8_checked(
+      reinterpret_cast<const float*>(in), static_cast<std::uint8_t*>(out),
+      4 * static_cast<std::size_t>(m),
+      std::bit_cast<std::uint32_t>(std::numeric_limits<float>::infinity()));
+}
+[[gnu::noinline]] bool halves_to_unorm8_checked(const std::byte* in, void* out, std::int64_t m) {
+  alignas(64) float wide[kChunk * 4];
+  convert_colors(ColorFormat::rgba16f, in, ColorFormat::rgba32f, wide, m);
+  return floats_to_unorm8_checked(reinterpret_cast<const std::byte*>(wide), out, m);
+}
+
 // Calls f(b, e) for each maximal stretch [b, e) of set bits among the first m of `bits`.
 template <class F>
 void for_runs(const std::uint64_t* bits, std::int64_t m, F&& f) {
@@ -853,18 +868,11 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   // on its way (a half is NaN or infinite exactly where its float is).
   const bool convert_checks =
       check && w.mode == Mode::over && sf != ColorFormat::rgba8 && w.color == ColorFormat::rgba8;
-  alignas(64) float wide[kChunk * 4];
   // Input colour at `in` into the wire format at `out` (m pixels, at most a chunk).
   auto to_wire = [&](const std::byte* in, void* out, std::int64_t m) {
     if (!convert_checks) return convert_colors(sf, in, w.color, out, m);
-    const float* f = reinterpret_cast<const float*>(in);
-    if (sf == ColorFormat::rgba16f) {
-      convert_colors(sf, in, ColorFormat::rgba32f, wide, m);
-      f = wide;
-    }
-    if (simd::floats_to_unorm8_checked(
-            f, static_cast<std::uint8_t*>(out), 4 * static_cast<std::size_t>(m),
-            std::bit_cast<std::uint32_t>(std::numeric_limits<float>::infinity())))
+    if (sf == ColorFormat::rgba16f ? halves_to_unorm8_checked(in, out, m)
+                                   : floats_to_unorm8_checked(in, out, m))
       st.nonfinite = true;
   };
   // Colour of pixels [i, i + m) of the chunk at k: converted (through the wire format) into the
