@@ -42,7 +42,6 @@ class HostBackend final : public PixelBackend {
         threads_(threads) {
     from_.width = width;
     from_.rows = &rows_;
-    from_.depth_loaded = codec.quantised();
   }
 
   void attach(std::byte* exposed, const ExposedLayout& layout) override {

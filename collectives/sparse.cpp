@@ -152,7 +152,7 @@ void ValidMask::settle(const WireFormat& w, const Lender& from, const Planes& p,
       const auto n = static_cast<std::size_t>(end - i);
       if (w.has_color && p.color)
         std::memcpy(p.color + at * bpp, from.planes.color + src * bpp, n * bpp);
-      if (w.has_depth && p.depth && !from.depth_loaded)
+      if (w.has_depth && p.depth)
         std::memcpy(p.depth + at, from.planes.depth + src, n * sizeof(float));
       i = end;
     }
@@ -595,17 +595,16 @@ void blend_span(const WireFormat& w, const std::byte* c, const float* z, const s
 }
 
 // Blends wire pixels k..k+n of `in` with the accumulator at working index at: read from `from`
-// at index from_at, depth at from_z_at (the accumulator itself at `at`, or the caller's input
-// where pixels are borrowed), written into `acc`, or with `to_wire` (not the identity) into acc's
-// wire planes.
+// at index from_at (the accumulator itself at `at`, or the caller's input where pixels are
+// borrowed), written into `acc`, or with `to_wire` (not the identity) into acc's wire planes.
 void blend_wire(const WireFormat& w, const PieceView& in, std::int64_t k, const Planes& from,
-                std::int64_t from_at, std::int64_t from_z_at, const Planes& acc, std::int64_t at,
-                std::int64_t n, bool incoming_front, bool to_wire) {
+                std::int64_t from_at, const Planes& acc, std::int64_t at, std::int64_t n,
+                bool incoming_front, bool to_wire) {
   const std::size_t bpp = bytes_per_pixel(w.work);
   auto fc = [&](std::int64_t i) {
     return from.color ? from.color + static_cast<std::size_t>(from_at + i) * bpp : nullptr;
   };
-  auto fz = [&](std::int64_t i) { return from.depth ? from.depth + from_z_at + i : nullptr; };
+  auto fz = [&](std::int64_t i) { return from.depth ? from.depth + from_at + i : nullptr; };
   auto ac = [&](std::int64_t i) {
     return acc.color ? acc.color + static_cast<std::size_t>(at + i) * bpp : nullptr;
   };
@@ -834,14 +833,14 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
   // (for colour, and for non-finite values, so no second check is needed).
   const bool over_scan = w.mode == Mode::over && valid && sf == w.work && w.color == w.work;
   // Chunks of `lend` may stay in the input when loading them is a copy: colour in the working
-  // format, not narrowed, and the input is not the working image itself. Quantised depth codes
-  // are written (Lender::depth_loaded); the colour beside them stays in the input.
+  // format, not narrowed, depth not quantised, and the input is not the working image itself.
   // (Rounding a chunk through a narrower wire format twice, to look at it here and where it is
   // read, measured slower than writing it once.)
   const bool may_lend =
       valid && valid->lends() && !lend.empty() && !same_color && !same_depth &&
       (w.mode == Mode::over ? over_scan
-                            : src.depth() && (!w.has_color || (sf == w.work && w.color == w.work)));
+                            : src.depth() && !codec.quantised() &&
+                                  (!w.has_color || (sf == w.work && w.color == w.work)));
   auto lendable = [&](std::int64_t k, std::int64_t m) {
     return may_lend && !packed_chunk && lend.begin <= d + k && d + k + m <= lend.end;
   };
@@ -994,8 +993,6 @@ LoadStats load_impl(const WireFormat& w, const DepthCodec& codec, bool opaque,
       // Few stretches: only the fragments are loaded; the background stays stale.
       auto fragments = [&](std::int64_t i, std::int64_t e) {
         if (lendable(k + i, e - i)) {  // left in the input: its depth codes are its depths
-          if (codec.quantised())       // or written, where they are not
-            std::memcpy(z + i, code + i, static_cast<std::size_t>(e - i) * sizeof(float));
           if (c && opaque)
             check_opaque_in(src.color() + static_cast<std::size_t>(s + k + i) * sbpp, nullptr, k, i,
                             e);
@@ -1296,17 +1293,14 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
   // Valid pixels [i, e) of the accumulator, incoming wire pixels from kk on: borrowed stretches
   // are read from the input, the others from the accumulator itself.
   auto blend_valid = [&](std::int64_t kk, std::int64_t i, std::int64_t e, bool to_wire) {
-    if (!from) return blend_wire(w, in, kk, acc, i, i, acc, i, e - i, incoming_front, to_wire);
-    // Borrowed pixels' colour (and depth, unless the load wrote their codes) from the input.
-    const Planes lent{from->planes.color, from->depth_loaded ? acc.depth : from->planes.depth};
+    if (!from) return blend_wire(w, in, kk, acc, i, acc, i, e - i, incoming_front, to_wire);
     for (std::int64_t j = i; j < e;) {
       const std::int64_t b = valid.find_borrowed(j, e, true);
-      if (b > j) blend_wire(w, in, kk + (j - i), acc, j, j, acc, j, b - j, incoming_front, to_wire);
+      if (b > j) blend_wire(w, in, kk + (j - i), acc, j, acc, j, b - j, incoming_front, to_wire);
       if (b == e) break;
       const std::int64_t nb = valid.find_borrowed(b, std::min(e, from->row_end(b)), false);
-      const std::int64_t src = from->at(b);
-      blend_wire(w, in, kk + (b - i), lent, src, from->depth_loaded ? b : src, acc, b, nb - b,
-                 incoming_front, to_wire);
+      blend_wire(w, in, kk + (b - i), from->planes, from->at(b), acc, b, nb - b, incoming_front,
+                 to_wire);
       j = nb;
     }
   };

@@ -237,9 +237,6 @@ struct Lender {
   Planes planes;  // the input's, only read
   std::int64_t width = 0, stride = 0, x0 = 0, y0 = 0;
   const std::vector<std::int64_t>* rows = nullptr;  // working row -> image row; null or empty: same
-  // The depth of borrowed pixels is in the working planes (quantised codes the load wrote): only
-  // their colour stays in the input.
-  bool depth_loaded = false;
 
   std::int64_t at(std::int64_t d) const {
     const std::int64_t row = d / width;

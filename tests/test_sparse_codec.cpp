@@ -585,14 +585,12 @@ TEST(SparseCodec, BorrowedPixelsBlendAsLoadedOnes) {
           for (std::int64_t y = 0; y < height; ++y)
             row_of[static_cast<std::size_t>(rows.empty() ? y : rows[static_cast<std::size_t>(y)])] =
                 y;
-          // Quantised depth codes are written by the load; only colour is borrowed then.
           const Lender from{{const_cast<std::byte*>(in.color()), const_cast<float*>(in.depth())},
                             width,
                             width,
                             0,
                             0,
-                            &rows,
-                            codec.quantised()};
+                            &rows};
           auto load = [&](Work& k, ValidMask& valid, Range lend) {
             std::int64_t active = 0;
             for (std::int64_t y = 0; y < height; ++y)
