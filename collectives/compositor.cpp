@@ -340,9 +340,11 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
   // The end-of-frame agreement is collective: every rank takes part when any rank maps a peer
   // (with several hosts some ranks map nobody, yet their partners on other hosts still wait in
   // it), and always on the device, whose errors are asynchronous.
-  int any = mapped_ || gpu ? 1 : 0;
-  MPI_Allreduce(MPI_IN_PLACE, &any, 1, MPI_INT, MPI_MAX, comm_);
-  agreement_ = any != 0;
+  // The same reduction also tells whether every rank maps every other (one shared-memory host).
+  int any[2] = {mapped_ || gpu ? 1 : 0, transport_->maps_all_memory() ? 0 : 1};
+  MPI_Allreduce(MPI_IN_PLACE, any, 2, MPI_INT, MPI_MAX, comm_);
+  agreement_ = any[0] != 0;
+  const bool all_mapped = any[1] == 0;
 
   if (!gpu) {
     wire_ = WireFormat::of(opts_.mode, opts_.precision, opts_.wire_color.value_or(opts_.precision),
@@ -354,15 +356,9 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
     // and 0 elsewhere (the load checks it). Packing them would cost a pass on each side and save
     // no byte that moves, so pieces are then read as they are stored. The codec still quantises
     // and the opaque promise is still checked; a narrower colour is rounding and stays.
-    if (wire_.has_color ? wire_.color == wire_.work : true) {
-      int all = 1;
-      for (int p = 0; p < size_; ++p)
-        if (p != rank_ && !transport_->maps_memory(p)) all = 0;
-      MPI_Allreduce(MPI_IN_PLACE, &all, 1, MPI_INT, MPI_MIN, comm_);
-      if (all != 0) {
-        wire_.alpha = true;
-        wire_.depth = DepthWire::f32;
-      }
+    if (all_mapped && (!wire_.has_color || wire_.color == wire_.work)) {
+      wire_.alpha = true;
+      wire_.depth = DepthWire::f32;
     }
     const int parts = static_cast<int>(plan_.virtual_ranks.size());
     if (opts_.interleave && parts > 1 && height_ > 1) rows_ = interleaved_rows(height_, parts);

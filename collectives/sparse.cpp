@@ -469,26 +469,24 @@ void drop_alpha(const std::byte* src, std::byte* dst, std::int64_t n) {
     std::memcpy(dst + static_cast<std::size_t>(i) * 3 * sizeof(T), px, sizeof px);
   }
 }
-void widen_opaque(ColorFormat f, const std::byte* src, const float* z, std::byte* dst,
-                  std::int64_t n) {
+// Calls fn with a value of the unsigned type of one channel of format f (its bits).
+template <class F>
+decltype(auto) with_channel_word(ColorFormat f, F&& fn) {
   switch (channel_bytes(f)) {
     case 1:
-      return widen_opaque<std::uint8_t>(src, z, one_bits(f), dst, n);
+      return fn(std::uint8_t{});
     case 2:
-      return widen_opaque<std::uint16_t>(src, z, one_bits(f), dst, n);
+      return fn(std::uint16_t{});
     default:
-      return widen_opaque<std::uint32_t>(src, z, one_bits(f), dst, n);
+      return fn(std::uint32_t{});
   }
 }
+void widen_opaque(ColorFormat f, const std::byte* src, const float* z, std::byte* dst,
+                  std::int64_t n) {
+  with_channel_word(f, [&](auto t) { widen_opaque<decltype(t)>(src, z, one_bits(f), dst, n); });
+}
 void drop_alpha(ColorFormat f, const std::byte* src, std::byte* dst, std::int64_t n) {
-  switch (channel_bytes(f)) {
-    case 1:
-      return drop_alpha<std::uint8_t>(src, dst, n);
-    case 2:
-      return drop_alpha<std::uint16_t>(src, dst, n);
-    default:
-      return drop_alpha<std::uint32_t>(src, dst, n);
-  }
+  with_channel_word(f, [&](auto t) { drop_alpha<decltype(t)>(src, dst, n); });
 }
 
 // The slots of working pixel i in the wire planes of p (a wire format that is not the identity):
@@ -755,14 +753,8 @@ std::int64_t first_not_opaque(const std::byte* px, const float* code, std::uint3
 }
 std::int64_t first_not_opaque(ColorFormat f, const std::byte* px, const float* code,
                               std::int64_t n) {
-  switch (channel_bytes(f)) {
-    case 1:
-      return first_not_opaque<std::uint8_t>(px, code, one_bits(f), n);
-    case 2:
-      return first_not_opaque<std::uint16_t>(px, code, one_bits(f), n);
-    default:
-      return first_not_opaque<std::uint32_t>(px, code, one_bits(f), n);
-  }
+  return with_channel_word(
+      f, [&](auto t) { return first_not_opaque<decltype(t)>(px, code, one_bits(f), n); });
 }
 
 // m pixels of float (half) colour at `in` to rgba8 at `out`, returning whether some channel is

@@ -27,6 +27,13 @@ bool Transport::maps_any_memory() const {
   return false;
 }
 
+bool Transport::maps_all_memory() const {
+  const int me = rank(), n = size();
+  for (int p = 0; p < n; ++p)
+    if (p != me && !maps_memory(p)) return false;
+  return true;
+}
+
 std::byte* Transport::expose(std::size_t bytes) {
   plain_.assign(bytes + 64, std::byte{0});
   void* p = plain_.data();

@@ -42,6 +42,7 @@ class Transport {
   // symmetric: maps_memory(q) on p equals maps_memory(p) on q.
   virtual bool maps_memory(int peer) const { return false; }
   bool maps_any_memory() const;
+  bool maps_all_memory() const;  // every other rank's (true alone)
   // Collective over the communicator, called once: allocates `bytes` of this rank's memory that
   // mapped peers can read, and returns it (64-byte aligned). Default: plain memory, no peers.
   virtual std::byte* expose(std::size_t bytes);
