@@ -758,8 +758,8 @@ std::int64_t first_not_opaque(ColorFormat f, const std::byte* px, const float* c
 }
 
 // m pixels of float (half) colour at `in` to rgba8 at `out`, returning whether some channel is
-// NaN or infinite. The half one goes through float in a buffer of its own frame (not inlined into
-// the load, whose other paths measured slower with the larger stack frame).
+// NaN or infinite. Halves not aligned as their type go through float in a buffer of its own frame
+// (not inlined into the load, whose other paths measured slower with the larger stack frame).
 bool floats_to_unorm8_checked(const std::byte* in, void* out, std::int64_t m) {
   return simd::floats_to_unorm8_checked(
       reinterpret_cast<const float*>(in), static_cast<std::uint8_t*>(out),
@@ -767,6 +767,10 @@ bool floats_to_unorm8_checked(const std::byte* in, void* out, std::int64_t m) {
       std::bit_cast<std::uint32_t>(std::numeric_limits<float>::infinity()));
 }
 [[gnu::noinline]] bool halves_to_unorm8_checked(const std::byte* in, void* out, std::int64_t m) {
+  if (reinterpret_cast<std::uintptr_t>(in) % alignof(std::uint16_t) == 0)
+    return simd::halves_to_unorm8_checked(reinterpret_cast<const std::uint16_t*>(in),
+                                          static_cast<std::uint8_t*>(out),
+                                          4 * static_cast<std::size_t>(m), 0x7c00);
   alignas(64) float wide[kChunk * 4];
   convert_colors(ColorFormat::rgba16f, in, ColorFormat::rgba32f, wide, m);
   return floats_to_unorm8_checked(reinterpret_cast<const std::byte*>(wide), out, m);

@@ -90,6 +90,11 @@ void unorm8_to_floats(const std::uint8_t* src, float* dst, std::size_t n);
 void floats_to_unorm8(const float* src, std::uint8_t* dst, std::size_t n);
 bool floats_to_unorm8_checked(const float* src, std::uint8_t* dst, std::size_t n,
                               std::uint32_t limit);
+// n half channels to unorm8 (what converting them to float and that to unorm8 gives), returning
+// whether some half, sign cleared, is at least `limit` (0 < limit <= 0x7fff): the conversion's one
+// read also finds NaN and infinity (limit 0x7c00). dst may start at or before src, in bytes.
+bool halves_to_unorm8_checked(const std::uint16_t* src, std::uint8_t* dst, std::size_t n,
+                              std::uint16_t limit);
 // depth_codes and colour_codes above, with the same contracts.
 std::int64_t depth_codes(const float* z, float far, float* code, std::uint64_t* bits,
                          std::int64_t n);

@@ -15,6 +15,7 @@
 #include <cstring>
 #include <limits>
 
+#include "runtime/half.hpp"
 #include "runtime/kernels.hpp"
 #include "runtime/operators.hpp"
 #include "runtime/pixel_rules.hpp"
@@ -252,6 +253,22 @@ void Over16(const void* fv, const void* bv, void* ov, std::int64_t n) {
 // --- unorm8 <-> float
 // -----------------------------------------------------------------------------
 
+// v / 255 in float lanes for bytes widened to int32 lanes, correctly rounded: with FMA without a
+// division, q = v * (1/255) corrected once by its fused residual, which equals the quotient for
+// every v in 0..255 (the kernel tests check all 256).
+template <class DF, class VI>
+HWY_INLINE hn::Vec<DF> Unorm8Quotient(DF df, VI bytes) {
+  const auto v = hn::ConvertTo(df, bytes);
+  const auto k255 = hn::Set(df, 255.0f);
+#if HWY_NATIVE_FMA
+  const auto r = hn::Set(df, 1.0f / 255.0f);
+  const auto q = hn::Mul(v, r);
+  return hn::MulAdd(hn::NegMulAdd(q, k255, v), r, q);
+#else
+  return hn::Div(v, k255);
+#endif
+}
+
 void Unorm8ToFloats(const std::uint8_t* s, float* d, std::size_t n) {
   std::size_t i = 0;
 #if NUMACOMP_VECTOR
@@ -260,21 +277,8 @@ void Unorm8ToFloats(const std::uint8_t* s, float* d, std::size_t n) {
     const hn::Rebind<std::int32_t, decltype(df)> di;
     const hn::Rebind<std::uint8_t, decltype(df)> d8;
     const std::size_t N = hn::Lanes(df);
-    const auto k255 = hn::Set(df, 255.0f);
-#if HWY_NATIVE_FMA
-    // v / 255 correctly rounded without a division: q = v * (1/255) corrected once by its fused
-    // residual, which equals the quotient for every v in 0..255 (the kernel tests check all 256).
-    const auto r = hn::Set(df, 1.0f / 255.0f);
-    for (; i + N <= n; i += N) {
-      const auto v = hn::ConvertTo(df, hn::PromoteTo(di, hn::LoadU(d8, s + i)));
-      const auto q = hn::Mul(v, r);
-      hn::StoreU(hn::MulAdd(hn::NegMulAdd(q, k255, v), r, q), df, d + i);
-    }
-#else
     for (; i + N <= n; i += N)
-      hn::StoreU(hn::Div(hn::ConvertTo(df, hn::PromoteTo(di, hn::LoadU(d8, s + i))), k255), df,
-                 d + i);
-#endif
+      hn::StoreU(Unorm8Quotient(df, hn::PromoteTo(di, hn::LoadU(d8, s + i))), df, d + i);
   }
 #endif
   for (; i < n; ++i) {  // d need not be aligned for float
@@ -283,11 +287,43 @@ void Unorm8ToFloats(const std::uint8_t* s, float* d, std::size_t n) {
   }
 }
 
-// Clamp with comparisons rather than Min/Max, whose NaN results differ between instruction sets:
-// NaN fails `v > 0` and becomes 0, as in to_unorm8. The truncating conversion cannot overflow
-// (0.5 <= v * 255 + 0.5 <= 255.5).
-// With kCheck, also whether some source bit pattern, sign cleared, is at least `limit`, from the
-// same loads.
+// rgba8 -> rgba16f channels: the quotient above narrowed with round to nearest even, as
+// float_to_half does for every finite float. Where the instruction set converts halves natively;
+// elsewhere channel by channel through the scalar rules.
+void Unorm8ToHalves(const std::uint8_t* s, std::uint16_t* d, std::size_t n) {
+  std::size_t i = 0;
+#if NUMACOMP_F16_LANES
+  {
+    const hn::ScalableTag<float> df;
+    const hn::Rebind<std::int32_t, decltype(df)> di;
+    const hn::Rebind<std::uint8_t, decltype(df)> d8;
+    const hn::Rebind<hwy::float16_t, decltype(df)> dh;
+    const std::size_t N = hn::Lanes(df);
+    auto* h = reinterpret_cast<hwy::float16_t*>(d);
+    for (; i + N <= n; i += N)
+      hn::StoreU(hn::DemoteTo(dh, Unorm8Quotient(df, hn::PromoteTo(di, hn::LoadU(d8, s + i)))), dh,
+                 h + i);
+  }
+#endif
+  for (; i < n; ++i) d[i] = float_to_half(from_unorm8(s[i]));
+}
+
+// Float lanes to unorm8 bytes (stored at d): clamped with comparisons rather than Min/Max, whose
+// NaN results differ between instruction sets (NaN fails `v > 0` and becomes 0, as in to_unorm8);
+// the truncating conversion cannot overflow (0.5 <= v * 255 + 0.5 <= 255.5).
+template <class DF>
+HWY_INLINE void StoreUnorm8(DF df, hn::Vec<DF> v, std::uint8_t* d) {
+  const hn::Rebind<std::int32_t, DF> di;
+  const hn::Rebind<std::uint8_t, DF> d8;
+  const auto zero = hn::Zero(df), one = hn::Set(df, 1.0f);
+  v = hn::IfThenElse(v > zero, v, zero);
+  v = hn::IfThenElse(v < one, v, one);
+  const auto q = hn::ConvertTo(di, hn::Add(hn::Mul(v, hn::Set(df, 255.0f)), hn::Set(df, 0.5f)));
+  hn::StoreU(hn::DemoteTo(d8, q), d8, d);
+}
+
+// Floats to unorm8 through StoreUnorm8. With kCheck, also whether some source bit pattern, sign
+// cleared, is at least `limit`, from the same loads.
 template <bool kCheck>
 bool FloatsToUnorm8Impl(const float* s, std::uint8_t* d, std::size_t n, std::uint32_t limit) {
   std::size_t i = 0;
@@ -296,10 +332,7 @@ bool FloatsToUnorm8Impl(const float* s, std::uint8_t* d, std::size_t n, std::uin
   {
     const hn::ScalableTag<float> df;
     const hn::Rebind<std::int32_t, decltype(df)> di;
-    const hn::Rebind<std::uint8_t, decltype(df)> d8;
     const std::size_t N = hn::Lanes(df);
-    const auto zero = hn::Zero(df), one = hn::Set(df, 1.0f), k255 = hn::Set(df, 255.0f),
-               half = hn::Set(df, 0.5f);
     // Cleared of its sign, every pattern compares the same signed as unsigned.
     const auto abs = hn::Set(di, 0x7fffffff),
                below = hn::Set(di, static_cast<std::int32_t>(limit - 1));
@@ -308,10 +341,7 @@ bool FloatsToUnorm8Impl(const float* s, std::uint8_t* d, std::size_t n, std::uin
       auto v = hn::LoadU(df, s + i);
       if constexpr (kCheck)
         acc = hn::Or(acc, hn::VecFromMask(di, hn::Gt(hn::And(hn::BitCast(di, v), abs), below)));
-      v = hn::IfThenElse(v > zero, v, zero);
-      v = hn::IfThenElse(v < one, v, one);
-      const auto q = hn::ConvertTo(di, hn::Add(hn::Mul(v, k255), half));
-      hn::StoreU(hn::DemoteTo(d8, q), d8, d + i);
+      StoreUnorm8(df, v, d + i);
     }
     if constexpr (kCheck) any = !hn::AllFalse(di, hn::Ne(acc, hn::Zero(di)));
   }
@@ -328,6 +358,41 @@ bool FloatsToUnorm8Impl(const float* s, std::uint8_t* d, std::size_t n, std::uin
 
 void FloatsToUnorm8(const float* s, std::uint8_t* d, std::size_t n) {
   FloatsToUnorm8Impl<false>(s, d, n, 1);
+}
+
+// rgba16f -> rgba8 channels: each half widened (exact) and converted as FloatsToUnorm8Impl does
+// (a NaN half widens to a NaN, which becomes 0 there as in the scalar rule, whatever its payload).
+// With kCheck, also whether some half, sign cleared, is at least `limit`, from the same loads. In
+// place with d at or before s (in bytes) as above: a step stores below the next step's loads.
+template <bool kCheck>
+bool HalvesToUnorm8Impl(const std::uint16_t* s, std::uint8_t* d, std::size_t n,
+                        std::uint16_t limit) {
+  std::size_t i = 0;
+  bool any = false;
+#if NUMACOMP_F16_LANES
+  {
+    const hn::ScalableTag<float> df;
+    const hn::Rebind<std::int16_t, decltype(df)> dw;
+    const hn::Rebind<hwy::float16_t, decltype(df)> dh;
+    const std::size_t N = hn::Lanes(df);
+    const auto abs = hn::Set(dw, 0x7fff), below = hn::Set(dw, static_cast<std::int16_t>(limit - 1));
+    const auto* w = reinterpret_cast<const std::int16_t*>(s);
+    const auto* h = reinterpret_cast<const hwy::float16_t*>(s);
+    auto acc = hn::Zero(dw);
+    for (; i + N <= n; i += N) {
+      if constexpr (kCheck)
+        acc = hn::Or(acc, hn::VecFromMask(dw, hn::Gt(hn::And(hn::LoadU(dw, w + i), abs), below)));
+      StoreUnorm8(df, hn::PromoteTo(df, hn::LoadU(dh, h + i)), d + i);
+    }
+    if constexpr (kCheck) any = !hn::AllFalse(dw, hn::Ne(acc, hn::Zero(dw)));
+  }
+#endif
+  for (; i < n; ++i) {
+    const std::uint16_t b = s[i];
+    if constexpr (kCheck) any |= (b & 0x7fffu) >= limit;
+    d[i] = to_unorm8(half_to_float(b));
+  }
+  return any;
 }
 
 // --- magnitudes ---------------------------------------------------------------------------------
@@ -602,6 +667,16 @@ void FloatsToUnorm8K(const float* s, std::uint8_t* d, std::size_t n) {
 bool FloatsToUnorm8CheckedK(const float* s, std::uint8_t* d, std::size_t n, std::uint32_t limit) {
   return FloatsToUnorm8Impl<true>(s, d, n, limit);
 }
+void Unorm8ToHalvesK(const std::uint8_t* s, std::uint16_t* d, std::size_t n) {
+  Unorm8ToHalves(s, d, n);
+}
+void HalvesToUnorm8K(const std::uint16_t* s, std::uint8_t* d, std::size_t n) {
+  HalvesToUnorm8Impl<false>(s, d, n, 1);
+}
+bool HalvesToUnorm8CheckedK(const std::uint16_t* s, std::uint8_t* d, std::size_t n,
+                            std::uint16_t limit) {
+  return HalvesToUnorm8Impl<true>(s, d, n, limit);
+}
 std::int64_t DepthCodesK(const float* z, float far, float* code, std::uint64_t* bits,
                          std::int64_t n) {
   return DepthCodes(z, far, code, bits, n);
@@ -634,6 +709,9 @@ HWY_EXPORT(Over16K);
 HWY_EXPORT(Unorm8ToFloatsK);
 HWY_EXPORT(FloatsToUnorm8K);
 HWY_EXPORT(FloatsToUnorm8CheckedK);
+HWY_EXPORT(Unorm8ToHalvesK);
+HWY_EXPORT(HalvesToUnorm8K);
+HWY_EXPORT(HalvesToUnorm8CheckedK);
 HWY_EXPORT(DepthCodesK);
 HWY_EXPORT(ColourCodesK);
 HWY_EXPORT(AnyAbsAtLeast32K);
@@ -695,7 +773,23 @@ bool floats_to_unorm8_checked(const float* src, std::uint8_t* dst, std::size_t n
   return HWY_DYNAMIC_DISPATCH(FloatsToUnorm8CheckedK)(src, dst, n, limit);
 }
 
+bool halves_to_unorm8_checked(const std::uint16_t* src, std::uint8_t* dst, std::size_t n,
+                              std::uint16_t limit) {
+  return HWY_DYNAMIC_DISPATCH(HalvesToUnorm8CheckedK)(src, dst, n, limit);
+}
+
+// rgba16f <-> rgba8 in one step where the halves are aligned as their type (no float staging);
+// every other pair, and halves that are not, through float in chunks.
 void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n) {
+  const auto channels = 4 * static_cast<std::size_t>(n > 0 ? n : 0);
+  if (from == ColorFormat::rgba16f && to == ColorFormat::rgba8 &&
+      reinterpret_cast<std::uintptr_t>(src) % 2 == 0)
+    return HWY_DYNAMIC_DISPATCH(HalvesToUnorm8K)(static_cast<const std::uint16_t*>(src),
+                                                 static_cast<std::uint8_t*>(dst), channels);
+  if (from == ColorFormat::rgba8 && to == ColorFormat::rgba16f &&
+      reinterpret_cast<std::uintptr_t>(dst) % 2 == 0)
+    return HWY_DYNAMIC_DISPATCH(Unorm8ToHalvesK)(static_cast<const std::uint8_t*>(src),
+                                                 static_cast<std::uint16_t*>(dst), channels);
   kernels_detail::convert_pixels(from, src, to, dst, n, unorm8_to_floats, floats_to_unorm8);
 }
 

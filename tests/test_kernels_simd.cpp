@@ -691,6 +691,56 @@ TEST(KernelsSimd, CheckedUnorm8MatchesConversionAndScan) {
   });
 }
 
+// Halves into unorm8 with the check: the bytes of widening to float and converting that (every
+// half bit pattern, on every target, lengths 0 to 1000 from unaligned starts), the answer of
+// any_abs_at_least, a bad half (at, just below and above the limit, negative, a NaN) at every
+// position of short runs, and in place (the bytes over the halves they come from).
+TEST(KernelsSimd, CheckedHalvesToUnorm8MatchConversionAndScan) {
+  std::vector<std::uint16_t> all(1 << 16);
+  for (std::size_t i = 0; i < all.size(); ++i) all[i] = static_cast<std::uint16_t>(i);
+  Rng rng(29);
+  std::vector<std::uint16_t> v(1004);
+  for (auto& x : v) x = static_cast<std::uint16_t>(rng.next() % 0x7c00 | (rng.next() % 2) << 15);
+  auto reference = [](const std::uint16_t* h, std::size_t n) {
+    std::vector<float> f(n);
+    for (std::size_t i = 0; i < n; ++i) f[i] = half_to_float(h[i]);
+    std::vector<std::uint8_t> b(n + 1, 7);
+    scalar::floats_to_unorm8(f.data(), b.data(), n);
+    return b;
+  };
+  for_each_target([&] {
+    for (const std::uint16_t limit : {std::uint16_t{0x7c00}, std::uint16_t{0x7bff}}) {
+      auto same = [&](const std::uint16_t* p, std::size_t n, const std::string& what) {
+        std::vector<std::uint8_t> got(n + 1, 7);
+        const bool bad = simd::halves_to_unorm8_checked(p, got.data(), n, limit);
+        ASSERT_EQ(got, reference(p, n)) << what;
+        ASSERT_EQ(bad, simd::any_abs_at_least(p, n, limit)) << what;
+      };
+      same(all.data(), all.size(), "every half");
+      for (std::size_t start = 0; start < 4; ++start)
+        for (std::size_t n = 0; n <= 1000; ++n)
+          same(v.data() + start, n, "start " + std::to_string(start) + " n " + std::to_string(n));
+      for (std::size_t n = 1; n <= 40; ++n)
+        for (std::size_t at = 0; at < n; ++at)
+          for (const std::uint16_t bad :
+               {limit, static_cast<std::uint16_t>(limit - 1), static_cast<std::uint16_t>(limit + 1),
+                static_cast<std::uint16_t>(limit | 0x8000), std::uint16_t{0x7e00},
+                std::uint16_t{0xffff}}) {
+            const std::uint16_t keep = v[at + 1];
+            v[at + 1] = bad;
+            same(v.data() + 1, n, "n " + std::to_string(n) + " at " + std::to_string(at));
+            v[at + 1] = keep;
+          }
+      std::vector<std::uint16_t> w(v.begin(), v.begin() + 333);
+      w[100] = limit;
+      const auto want = reference(w.data(), w.size());
+      ASSERT_TRUE(simd::halves_to_unorm8_checked(
+          w.data(), reinterpret_cast<std::uint8_t*>(w.data()), w.size(), limit));
+      ASSERT_EQ(0, std::memcmp(w.data(), want.data(), w.size()));
+    }
+  });
+}
+
 // The unorm8 steps on their own, against the rules: a million random float bit patterns and the
 // neighbourhood of every rounding boundary (k + 1/2) / 255, and all 256 bytes the other way.
 TEST(KernelsSimd, Unorm8MatchesRules) {
@@ -717,6 +767,10 @@ TEST(KernelsSimd, Unorm8MatchesRules) {
     for (std::uint32_t i = 0; i < 256; ++i)
       ASSERT_EQ(std::bit_cast<std::uint32_t>(w[i]), std::bit_cast<std::uint32_t>(from_unorm8(i)))
           << i;
+    // And into halves in one step (64 rgba8 pixels hold every byte).
+    std::vector<std::uint16_t> h(256);
+    simd::convert_pixels(ColorFormat::rgba8, bytes.data(), ColorFormat::rgba16f, h.data(), 64);
+    for (std::uint32_t i = 0; i < 256; ++i) ASSERT_EQ(h[i], float_to_half(from_unorm8(i))) << i;
   });
 }
 
