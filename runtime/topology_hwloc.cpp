@@ -405,7 +405,22 @@ void check_doctype(std::string_view xml, const std::string& source) {
   }
 }
 
+// hwloc's own XML reader (2.9; numacomp's where libxml2 is not installed or HWLOC_LIBXML_IMPORT=0)
+// works on C strings: a NUL byte ends the document there, and where the root element's start tag
+// `<topology version="X.Y"` has no '>' before that end, it reads on from the address 1 (one past
+// the null pointer strchr gave it) and crashes. XML allows no NUL byte (its Char production
+// leaves out #x0).
+void check_terminated(std::string_view xml, const std::string& source) {
+  if (const std::size_t nul = xml.find('\0'); nul != std::string_view::npos)
+    throw bad_xml(source, "it holds a NUL byte (at byte " + std::to_string(nul) +
+                              "), which XML does not allow");
+  if (const std::size_t root = xml.find("<topology");
+      root != std::string_view::npos && xml.find('>', root) == std::string_view::npos)
+    throw bad_xml(source, "its topology element has no end ('>')");
+}
+
 void check_xml(std::string_view xml, const std::string& source) {
+  check_terminated(xml, source);
   check_doctype(xml, source);
   bool root = true;
   for (std::size_t at = xml.find("<object"); at != std::string_view::npos;

@@ -314,6 +314,37 @@ TEST(TopologyXml, DoctypeWithoutSystemIdIsRefused) {
   EXPECT_EQ(load_machine_xml_text(no_doctype).to_text(), load_machine_xml_text(xml).to_text());
 }
 
+// hwloc's own XML reader (which the sanitizer runs and the topology.own_reader test use) crashed
+// on a root start tag without a '>' before the document's end or its first NUL byte
+// (tests/fuzz/corpus/fuzz_topology_xml/regress-own-reader-unclosed-root-*).
+TEST(TopologyXml, UnterminatedDocumentIsRefused) {
+  const std::string head =
+      "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<!DOCTYPE topology SYSTEM \"hwloc2.dtd\">\n";
+  const std::vector<std::pair<std::string, std::string>> refused = {
+      {head + "<topology version=\"2.0\"\xff" + "00001\" comple" + std::string(7, '\0') +
+           "\x01obj>\n",
+       "it holds a NUL byte (at byte 116)"},
+      {head + "<topology version=\"2.0\" comple", "its topology element has no end ('>')"},
+      {one_pu_machine("os_index=\"0\"") + std::string(1, '\0'), "it holds a NUL byte"},
+  };
+  for (const auto& [xml, message] : refused) {
+    try {
+      load_machine_xml_text(xml);
+      ADD_FAILURE() << "loaded: " << xml;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(message), std::string::npos) << e.what();
+    }
+  }
+  // A file too, read by hwloc itself.
+  const std::string path = testing::TempDir() + "/numacomp-unterminated.xml";
+  {
+    std::ofstream out(path, std::ios::binary);
+    out << refused[0].first;
+  }
+  EXPECT_THROW(load_machine_xml(path), Error);
+  std::remove(path.c_str());
+}
+
 TEST(TopologyXml, ThisMachineHasCpuRanks) {
   const Topology m = load_machine_hwloc();
   m.validate();

@@ -7,6 +7,10 @@ target_compile_options(test_topology PRIVATE ${NUMACOMP_CXX_FLAGS})
 target_compile_definitions(test_topology PRIVATE NUMACOMP_TOPOLOGIES_DIR="${NUMACOMP_TOPOLOGIES_DIR}")
 target_link_libraries(test_topology PRIVATE numacomp test_util GTest::gtest_main)
 numacomp_add_test(topology test_topology)
+# The XML tests again through hwloc's own XML reader, numacomp's where libxml2 is not installed
+# (hwloc picks its reader once a process, so a process of its own).
+numacomp_add_test(topology.own_reader test_topology ARGS --gtest_filter=TopologyXml.*
+                  ENVIRONMENT HWLOC_LIBXML_IMPORT=0)
 
 add_executable(test_topology_mpi test_topology_mpi.cpp)
 target_compile_options(test_topology_mpi PRIVATE ${NUMACOMP_CXX_FLAGS})
