@@ -2,7 +2,9 @@
 // the same scene (apps/scene.hpp), renders only its share into a partial image, and the ranks
 // composite the partial images with the Compositor. The root writes the result and checks it
 // against the serial float64 reference_composite of every rank's partial image. --device gpu or
-// auto composites on the GPU (apps/options.hpp, make_frame_compositor).
+// auto composites on the GPU (apps/options.hpp, make_frame_compositor), and each rank then draws
+// its part with a CUDA kernel straight into the GPU Compositor's framebuffer (apps/render_gpu.hpp)
+// with the CPU renderer's shading (apps/scene_pixels.hpp).
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -13,6 +15,10 @@
 
 #include "apps/commands.hpp"
 #include "apps/options.hpp"
+#ifdef NUMACOMP_HAVE_CUDA
+#include "apps/render_gpu.hpp"
+#include "collectives/cuda/device.hpp"
+#endif
 #include "apps/scene.hpp"
 #include "apps/stats.hpp"
 #include "collectives/compositor.hpp"
@@ -104,23 +110,18 @@ int run(const Options& opt) {
     if (rank == co.root) fs::create_directories(write_parts ? out / "parts" : out);
   });
 
-  const double t0 = now_ms();
-  const Image part = render_part(scene, opt.width, opt.height, rank, ranks, co.order);
-  double render_ms = now_ms() - t0;
-  MPI_Allreduce(MPI_IN_PLACE, &render_ms, 1, MPI_DOUBLE, MPI_MAX, comm);
-
-  if (write_parts) {
-    const std::string part_path =
-        (out / "parts" / ("part-" + std::to_string(rank) + ".exr")).string();
-    agree(comm, [&] { write_exr(part_path, part, false); });
-    if (opt.parts_only) {
-      if (rank == co.root)
-        std::printf("numacomp render: %d ranks wrote %s (%lldx%lld, %s, %s mode)\n", ranks,
-                    (out / "parts" / "part-{rank}.exr").string().c_str(),
-                    static_cast<long long>(opt.width), static_cast<long long>(opt.height),
-                    scene.describe().c_str(), std::string(to_string(co.mode)).c_str());
-      return 0;
-    }
+  // --parts-only renders on the CPU and stops before any compositing.
+  if (opt.parts_only) {
+    const Image part = render_part(scene, opt.width, opt.height, rank, ranks, co.order);
+    agree(comm, [&] {
+      write_exr((out / "parts" / ("part-" + std::to_string(rank) + ".exr")).string(), part, false);
+    });
+    if (rank == co.root)
+      std::printf("numacomp render: %d ranks wrote %s (%lldx%lld, %s, %s mode)\n", ranks,
+                  (out / "parts" / "part-{rank}.exr").string().c_str(),
+                  static_cast<long long>(opt.width), static_cast<long long>(opt.height),
+                  scene.describe().c_str(), std::string(to_string(co.mode)).c_str());
+    return 0;
   }
 
   // On the CPU the result lands in the Compositor's lent result buffer, into which the mapped
@@ -130,10 +131,47 @@ int run(const Options& opt) {
   const std::unique_ptr<Compositor> engine =
       make_frame_compositor(comm, opt.width, opt.height, co, opt.flags);
   Compositor& comp = *engine;
+
+  // On the GPU each rank draws its part with a CUDA kernel straight into the Compositor's lent
+  // framebuffer (device memory) every frame: no host copy or upload of a partial image on the way
+  // to the composite. Its part reaches the host only for the check and --parts, drawn once more
+  // into an image of its own.
+  Image part;
+#ifdef NUMACOMP_HAVE_CUDA
+  const bool check_or_parts = !opt.no_check || write_parts;
+  std::unique_ptr<GpuRenderer> gpu;
+  const bool gpu_draw = comp.device() == Device::gpu && !comp.options().interleave;
+#else
+  const bool gpu_draw = false;
+#endif
+  const double t0 = now_ms();
+  if (!gpu_draw) part = render_part(scene, opt.width, opt.height, rank, ranks, co.order);
+#ifdef NUMACOMP_HAVE_CUDA
+  if (gpu_draw) {
+    agree(comm, [&] {
+      gpu = std::make_unique<GpuRenderer>(scene, rank, ranks, co.order);
+      const ImageDesc d{opt.width, opt.height, ColorFormat::rgba32f, co.mode == Mode::z};
+      if (!check_or_parts) return gpu->draw(comp.framebuffer());
+      DeviceImage drawn(d);
+      gpu->draw(drawn.view());
+      part = Image(d);
+      drawn.download(part.view());
+    });
+  }
+#endif
+  double render_ms = now_ms() - t0;
+  MPI_Allreduce(MPI_IN_PLACE, &render_ms, 1, MPI_DOUBLE, MPI_MAX, comm);
+
+  if (write_parts) {
+    const std::string part_path =
+        (out / "parts" / ("part-" + std::to_string(rank) + ".exr")).string();
+    agree(comm, [&] { write_exr(part_path, part, false); });
+  }
+
   Image result;
   if (rank == co.root)
     result = Image(ImageDesc{opt.width, opt.height, ColorFormat::rgba32f, co.mode == Mode::z});
-  const Rect whole = Rect::full(part.desc().width, part.desc().height);
+  const Rect whole = Rect::full(opt.width, opt.height);
   FrameSeries series;
   if (comp.device() == Device::cpu && !comp.options().interleave) {
     // The renderer's last pass writes its part into the Compositor's lent framebuffer (memory
@@ -147,6 +185,15 @@ int run(const Options& opt) {
       return comp.composite(fb, out, whole);
     });
     if (rank == co.root && co.lend_result) convert(comp.result_buffer(), result.view());
+#ifdef NUMACOMP_HAVE_CUDA
+  } else if (gpu_draw) {
+    const ImageView fb = comp.framebuffer();
+    const ImageView out = rank == co.root ? result.view() : ImageView{};
+    series = composite_frames(comm, opt.flags.frames, [&] {
+      gpu->draw(fb);
+      return comp.composite(fb, out);
+    });
+#endif
   } else {
     series = composite_host_frames(comp, part, rank == co.root ? result.view() : ImageView{},
                                    opt.flags.frames, whole, co.sanitize);

@@ -1,5 +1,7 @@
 #include "apps/scene.hpp"
 
+#include "apps/scene_pixels.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -10,22 +12,6 @@
 namespace numacomp::apps {
 
 namespace {
-
-Vec3 operator+(Vec3 a, Vec3 b) {
-  return {a.x + b.x, a.y + b.y, a.z + b.z};
-}
-Vec3 operator-(Vec3 a, Vec3 b) {
-  return {a.x - b.x, a.y - b.y, a.z - b.z};
-}
-Vec3 operator*(double s, Vec3 a) {
-  return {s * a.x, s * a.y, s * a.z};
-}
-double dot(Vec3 a, Vec3 b) {
-  return a.x * b.x + a.y * b.y + a.z * b.z;
-}
-Vec3 normalize(Vec3 a) {
-  return (1.0 / std::sqrt(dot(a, a))) * a;
-}
 
 // splitmix64: a tiny generator whose output is the same on every platform and compiler, which
 // std::uniform_real_distribution does not promise; every rank must build the same scene.
@@ -55,113 +41,6 @@ Vec3 hue(double h, double s, double v) {  // HSV to RGB, h in [0, 1)
     rgb[i] = v - v * s * std::max(0.0, std::min({t, 4 - t, 1.0}));
   }
   return {rgb[0], rgb[1], rgb[2]};
-}
-
-// The fixed pinhole camera (see scene.hpp).
-struct Camera {
-  Vec3 eye{0, 0, 5.0};
-  double tan_half = std::tan(20.0 * 3.14159265358979323846 / 180.0);
-  std::int64_t width, height;
-  Vec3 ray(std::int64_t x, std::int64_t y) const {
-    const double aspect = static_cast<double>(width) / static_cast<double>(height);
-    const double u =
-        ((static_cast<double>(x) + 0.5) / static_cast<double>(width) * 2 - 1) * tan_half * aspect;
-    const double v =
-        (1 - (static_cast<double>(y) + 0.5) / static_cast<double>(height) * 2) * tan_half;
-    return normalize({u, v, -1});
-  }
-};
-
-// Nearest t > eps where the ray hits sphere s, or +infinity.
-double hit(const Sphere& s, Vec3 origin, Vec3 dir, double eps = 1e-9) {
-  const Vec3 oc = origin - s.center;
-  const double b = dot(oc, dir);
-  const double c = dot(oc, oc) - s.radius * s.radius;
-  const double disc = b * b - c;
-  if (disc < 0) return INFINITY;
-  const double q = std::sqrt(disc);
-  if (-b - q > eps) return -b - q;
-  if (-b + q > eps) return -b + q;
-  return INFINITY;
-}
-
-float encode(double linear) {  // display encoding for the PNG, see scene.hpp
-  return static_cast<float>(std::pow(std::clamp(linear, 0.0, 1.0), 1 / 2.2));
-}
-
-void render_spheres(const Scene& scene, const Camera& cam, int rank, int ranks, Image& img) {
-  const Vec3 light = normalize({0.6, 0.75, 0.8});
-  for (std::int64_t y = 0; y < cam.height; ++y) {
-    for (std::int64_t x = 0; x < cam.width; ++x) {
-      const Vec3 dir = cam.ray(x, y);
-      double best = INFINITY;
-      const Sphere* s = nullptr;
-      for (std::size_t i = static_cast<std::size_t>(rank); i < scene.spheres.size();
-           i += static_cast<std::size_t>(ranks)) {
-        const double t = hit(scene.spheres[i], cam.eye, dir);
-        if (t < best) best = t, s = &scene.spheres[i];
-      }
-      if (!s) continue;
-      const Vec3 p = cam.eye + best * dir;
-      const Vec3 n = normalize(p - s->center);
-      // Every rank holds the whole scene, so shadows may come from any sphere, not only its own.
-      bool shadow = false;
-      for (const Sphere& o : scene.spheres)
-        if (&o != s && hit(o, p, light, 1e-6) < INFINITY) {
-          shadow = true;
-          break;
-        }
-      const double diffuse = shadow ? 0.0 : std::max(0.0, dot(n, light));
-      const Vec3 h = normalize(light - dir);
-      const double spec = shadow ? 0.0 : 0.4 * std::pow(std::max(0.0, dot(n, h)), 48.0);
-      const double ambient = 0.08 + 0.07 * (0.5 + 0.5 * n.y);  // a little sky light from above
-      const Vec3 c = (ambient + 0.85 * diffuse) * s->color + Vec3{spec, spec, spec};
-      const std::int64_t i = y * cam.width + x;
-      img.set(i, {encode(c.x), encode(c.y), encode(c.z), 1.0f});
-      img.set_depth(i, static_cast<float>(best));
-    }
-  }
-}
-
-// Emission-absorption ray marching through this rank's slab, front to back, premultiplied.
-void render_slab(const Scene& scene, const Camera& cam, int position, int ranks, Image& img) {
-  const double depth = scene.slab_near - scene.slab_far;
-  const double z_front = scene.slab_near - depth * position / ranks;
-  const double z_back = scene.slab_near - depth * (position + 1) / ranks;
-  constexpr int kTotalSteps = 256;  // over the whole volume; each slab takes its share
-  const int steps = std::max(1, (kTotalSteps + ranks - 1) / ranks);
-  for (std::int64_t y = 0; y < cam.height; ++y) {
-    for (std::int64_t x = 0; x < cam.width; ++x) {
-      const Vec3 dir = cam.ray(x, y);
-      const double t0 = (z_front - cam.eye.z) / dir.z, t1 = (z_back - cam.eye.z) / dir.z;
-      const double dt = (t1 - t0) / steps;
-      double transmittance = 1, r = 0, g = 0, b = 0;
-      for (int k = 0; k < steps && transmittance > 1e-4; ++k) {
-        const Vec3 p = cam.eye + (t0 + (k + 0.5) * dt) * dir;
-        double sigma = 0;
-        Vec3 emit;
-        for (const Blob& bl : scene.blobs) {
-          const Vec3 d = p - bl.center;
-          const double d2 = dot(d, d);
-          if (d2 > 9 * bl.sigma * bl.sigma) continue;  // beyond 3 sigma: negligible
-          const double s = bl.density * std::exp(-d2 / (2 * bl.sigma * bl.sigma));
-          sigma += s;
-          emit = emit + s * bl.color;
-        }
-        if (sigma <= 0) continue;
-        const double alpha = 1 - std::exp(-sigma * dt);
-        const double w = transmittance * alpha / sigma;  // emission colour is emit / sigma
-        r += w * emit.x;
-        g += w * emit.y;
-        b += w * emit.z;
-        transmittance *= 1 - alpha;
-      }
-      if (transmittance < 1) {
-        img.set(y * cam.width + x, {static_cast<float>(r), static_cast<float>(g),
-                                    static_cast<float>(b), static_cast<float>(1 - transmittance)});
-      }
-    }
-  }
 }
 
 }  // namespace
@@ -199,26 +78,53 @@ Scene make_scene(Mode mode, int objects, std::uint32_t seed) {
   return scene;
 }
 
+Camera make_camera(std::int64_t width, std::int64_t height) {
+  Camera cam;
+  cam.tan_half = std::tan(20.0 * 3.14159265358979323846 / 180.0);
+  cam.width = width;
+  cam.height = height;
+  return cam;
+}
+
+SceneData scene_data(const Scene& scene, int rank, int ranks, const std::vector<int>& order) {
+  if (ranks < 1 || rank < 0 || rank >= ranks) throw Error("render_part: rank out of range");
+  SceneData d;
+  d.spheres = scene.spheres.data();
+  d.sphere_count = static_cast<int>(scene.spheres.size());
+  d.blobs = scene.blobs.data();
+  d.blob_count = static_cast<int>(scene.blobs.size());
+  d.slab_near = scene.slab_near;
+  d.slab_far = scene.slab_far;
+  d.rank = rank;
+  d.ranks = ranks;
+  if (scene.mode != Mode::z && !order.empty()) {
+    if (static_cast<int>(order.size()) != ranks)
+      throw Error("render_part: order has the wrong size");
+    d.rank = static_cast<int>(std::find(order.begin(), order.end(), rank) - order.begin());
+    if (d.rank == ranks) throw Error("render_part: rank missing from the order");
+  }
+  constexpr int kTotalSteps = 256;  // over the whole volume; each slab takes its share
+  d.steps = std::max(1, (kTotalSteps + ranks - 1) / ranks);
+  return d;
+}
+
 Image render_part(const Scene& scene, std::int64_t width, std::int64_t height, int rank, int ranks,
                   const std::vector<int>& order) {
   if (width <= 0 || height <= 0)
     throw Error("image size must be positive, got " + std::to_string(width) + "x" +
                 std::to_string(height));
-  if (ranks < 1 || rank < 0 || rank >= ranks) throw Error("render_part: rank out of range");
+  const SceneData d = scene_data(scene, rank, ranks, order);
   Image img(ImageDesc{width, height, ColorFormat::rgba32f, scene.mode == Mode::z});
-  const Camera cam{.width = width, .height = height};
-  if (scene.mode == Mode::z) {
-    render_spheres(scene, cam, rank, ranks, img);
-  } else {
-    int position = rank;
-    if (!order.empty()) {
-      if (static_cast<int>(order.size()) != ranks)
-        throw Error("render_part: order has the wrong size");
-      position = static_cast<int>(std::find(order.begin(), order.end(), rank) - order.begin());
-      if (position == ranks) throw Error("render_part: rank missing from the order");
+  const Camera cam = make_camera(width, height);
+  const bool spheres = scene.mode == Mode::z;
+  for (std::int64_t y = 0; y < height; ++y)
+    for (std::int64_t x = 0; x < width; ++x) {
+      const Fragment f = spheres ? sphere_fragment(d, cam, x, y) : slab_fragment(d, cam, x, y);
+      if (!f.hit) continue;
+      const std::int64_t i = y * width + x;
+      img.set(i, {f.r, f.g, f.b, f.a});
+      if (spheres) img.set_depth(i, f.depth);
     }
-    render_slab(scene, cam, position, ranks, img);
-  }
   return img;
 }
 

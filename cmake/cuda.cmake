@@ -31,13 +31,18 @@ target_compile_options(numacomp_bench PRIVATE $<$<COMPILE_LANGUAGE:CXX>:${NUMACO
 target_link_libraries(numacomp_bench PUBLIC numacomp)
 target_link_libraries(numacomp_cli PRIVATE numacomp_bench)
 
+# The demo renderer's CUDA kernel (`numacomp render --device gpu`), for the command only.
+add_library(numacomp_render_gpu STATIC ${CMAKE_CURRENT_LIST_DIR}/../apps/render_gpu.cu)
+target_link_libraries(numacomp_render_gpu PUBLIC numacomp)
+target_link_libraries(numacomp_cli PRIVATE numacomp_render_gpu)
+
 # C++20, as the rest of the project (the shared headers need it). CMake before 3.27 does not know
 # nvcc's C++20 flag; tell it.
 if(NOT CMAKE_CUDA20_STANDARD_COMPILE_OPTION)
   set(CMAKE_CUDA20_STANDARD_COMPILE_OPTION "-std=c++20")
   set(CMAKE_CUDA20_EXTENSION_COMPILE_OPTION "-std=c++20")
 endif()
-foreach(target numacomp numacomp_bench)
+foreach(target numacomp numacomp_bench numacomp_render_gpu)
   set_target_properties(${target} PROPERTIES
     CUDA_ARCHITECTURES "${NUMACOMP_CUDA_ARCHITECTURES}"
     CUDA_STANDARD 20

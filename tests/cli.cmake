@@ -212,6 +212,14 @@ cli_case(render.device_gpu NP 3 WORKDIR ${CLI_WORK}/out.render.device_gpu
          JSON ${CLI_WORK}/out.render.device_gpu/stats.json
          JSON_EXPECT ranks=3 mode=z check.passed=ON check.depth_mismatches=0)
 cli_device_tolerant(cli.render.device_gpu)
+# On a GPU the renderer draws with a CUDA kernel into the framebuffer in the working format; the
+# volume at rgba8, with its parts drawn once more and downloaded for the check and --parts.
+cli_case(render.device_gpu_over NP 3 WORKDIR ${CLI_WORK}/out.render.device_gpu_over
+         CMD ${mpirun3} render --width 61 --height 37 --out ${CLI_WORK}/out.render.device_gpu_over
+             --device gpu --mode over --precision rgba8 --parts --frames 2
+         JSON ${CLI_WORK}/out.render.device_gpu_over/stats.json
+         JSON_EXPECT ranks=3 mode=over check.passed=ON)
+cli_device_tolerant(cli.render.device_gpu_over)
 # What the GPU path cannot do, asked for with --device gpu, is one clear error on every rank.
 cli_bad(device_gpu_sparse p3z
         "rank 0: --device gpu cannot honour --encoding sparse: the device engine composites z, over or depth mode, dense at the working precision, without --opaque, --interleave or --locality (use --device auto or cpu)"

@@ -1,0 +1,113 @@
+#include "apps/render_gpu.hpp"
+
+#include <cuda_fp16.h>
+
+#include <cstdint>
+#include <string>
+
+#include "runtime/cuda_check.hpp"
+#include "runtime/error.hpp"
+
+namespace numacomp::apps {
+
+namespace {
+
+// Colour stores with the rules of numacomp::convert from rgba32f: bytes as to_unorm8, halves
+// rounded to nearest even (as Imath's float-to-half for the finite values a render gives).
+template <ColorFormat F>
+__device__ void store(void* color, std::int64_t i, const Fragment& f) {
+  if constexpr (F == ColorFormat::rgba32f) {
+    static_cast<float4*>(color)[i] = make_float4(f.r, f.g, f.b, f.a);
+  } else if constexpr (F == ColorFormat::rgba16f) {
+    __half* h = static_cast<__half*>(color) + 4 * i;
+    h[0] = __float2half_rn(f.r);
+    h[1] = __float2half_rn(f.g);
+    h[2] = __float2half_rn(f.b);
+    h[3] = __float2half_rn(f.a);
+  } else {
+    uchar4 b;
+    b.x = to_unorm8(f.r);
+    b.y = to_unorm8(f.g);
+    b.z = to_unorm8(f.b);
+    b.w = to_unorm8(f.a);
+    static_cast<uchar4*>(color)[i] = b;
+  }
+}
+
+template <ColorFormat F>
+__global__ void draw_kernel(SceneData s, Camera cam, bool spheres, void* color, float* depth) {
+  const std::int64_t n = cam.width * cam.height;
+  const std::int64_t stride = static_cast<std::int64_t>(gridDim.x) * blockDim.x;
+  for (std::int64_t i = static_cast<std::int64_t>(blockIdx.x) * blockDim.x + threadIdx.x; i < n;
+       i += stride) {
+    const std::int64_t x = i % cam.width, y = i / cam.width;
+    const Fragment f = spheres ? sphere_fragment(s, cam, x, y) : slab_fragment(s, cam, x, y);
+    store<F>(color, i, f.hit ? f : Fragment{});
+    if (depth) depth[i] = f.hit ? f.depth : INFINITY;
+  }
+}
+
+template <class T>
+T* to_device(const std::vector<T>& v) {
+  if (v.empty()) return nullptr;
+  void* p = nullptr;
+  NUMACOMP_CUDA_CHECK(cudaMalloc(&p, v.size() * sizeof(T)));
+  const cudaError_t e = cudaMemcpy(p, v.data(), v.size() * sizeof(T), cudaMemcpyHostToDevice);
+  if (e != cudaSuccess) {
+    cudaFree(p);
+    NUMACOMP_CUDA_CHECK(e);
+  }
+  return static_cast<T*>(p);
+}
+
+}  // namespace
+
+GpuRenderer::GpuRenderer(const Scene& scene, int rank, int ranks, const std::vector<int>& order)
+    : mode_(scene.mode), data_(scene_data(scene, rank, ranks, order)) {
+  spheres_ = to_device(scene.spheres);
+  try {
+    blobs_ = to_device(scene.blobs);
+  } catch (...) {
+    cudaFree(spheres_);
+    throw;
+  }
+  data_.spheres = spheres_;
+  data_.blobs = blobs_;
+}
+
+GpuRenderer::~GpuRenderer() {
+  cudaFree(spheres_);
+  cudaFree(blobs_);
+}
+
+void GpuRenderer::draw(const ImageView& target) const {
+  const ImageDesc& d = target.desc();
+  const bool spheres = mode_ == Mode::z;
+  if (!target.color() || (spheres && !target.depth()))
+    throw Error("the GPU renderer draws colour" + std::string(spheres ? " and depth" : "") +
+                ", but the target image " + d.to_string() + " has no plane for it");
+  if (d.pixels() == 0) return;
+  const Camera cam = make_camera(d.width, d.height);
+  constexpr int kThreads = 256;
+  const std::int64_t blocks = std::min<std::int64_t>((d.pixels() + kThreads - 1) / kThreads, 65535);
+  const auto grid = static_cast<unsigned>(blocks);
+  float* depth = spheres ? target.depth() : nullptr;
+  switch (d.color) {
+    case ColorFormat::rgba8:
+      draw_kernel<ColorFormat::rgba8>
+          <<<grid, kThreads>>>(data_, cam, spheres, target.color(), depth);
+      break;
+    case ColorFormat::rgba16f:
+      draw_kernel<ColorFormat::rgba16f>
+          <<<grid, kThreads>>>(data_, cam, spheres, target.color(), depth);
+      break;
+    case ColorFormat::rgba32f:
+      draw_kernel<ColorFormat::rgba32f>
+          <<<grid, kThreads>>>(data_, cam, spheres, target.color(), depth);
+      break;
+  }
+  NUMACOMP_CUDA_CHECK(cudaGetLastError());
+  NUMACOMP_CUDA_CHECK(cudaDeviceSynchronize());
+}
+
+}  // namespace numacomp::apps
