@@ -18,6 +18,13 @@ set_tests_properties(cuda_kernels PROPERTIES SKIP_RETURN_CODE ${NUMACOMP_CUDA_SK
 numacomp_add_test(cuda_kernels_emulated test_cuda_kernels LABELS cuda
                   ARGS --gtest_filter=*/emulated*)
 
+# The demo renderer's CUDA kernel against the CPU renderer (one process; skipped without a GPU).
+add_executable(test_cuda_render test_cuda_render.cpp ${PROJECT_SOURCE_DIR}/apps/scene.cpp)
+target_compile_options(test_cuda_render PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(test_cuda_render PRIVATE numacomp_render_gpu GTest::gtest)
+numacomp_add_test(cuda_render test_cuda_render LABELS cuda)
+set_tests_properties(cuda_render PROPERTIES SKIP_RETURN_CODE ${NUMACOMP_CUDA_SKIP_CODE})
+
 # The device engine against the CPU Compositor and the reference, several ranks sharing the GPU.
 set(_cuda_ranks 1 2 3 4)
 add_executable(test_cuda_engine test_cuda_engine.cpp test_cuda_mpi_main.cpp)
