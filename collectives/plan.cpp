@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <limits>
 #include <numeric>
 #include <sstream>
 
@@ -28,10 +29,24 @@ std::vector<int> parse_int_list(std::string_view s, const std::string& what) {
   return out;
 }
 
+// The product of k, which never overflows: past the largest int (more than any rank count) it
+// stops there, as it does at a factor below 1 (no plan's k has one).
 long long product(const std::vector<int>& k) {
+  constexpr long long kCap = std::numeric_limits<int>::max();
   long long p = 1;
-  for (int x : k) p *= x;
+  for (int x : k) {
+    if (x < 1) return x;
+    p = std::min(p * x, kCap + 1);
+  }
   return p;
+}
+
+// For messages: the product, or that it is beyond any rank count.
+std::string product_text(const std::vector<int>& k) {
+  const long long p = product(k);
+  return p > std::numeric_limits<int>::max()
+             ? "more than " + std::to_string(std::numeric_limits<int>::max())
+             : std::to_string(p);
 }
 
 bool is_power_of_two(int p) {
@@ -106,8 +121,8 @@ std::vector<int> resolve_k(const Strategy& s, int ranks) {
           throw Error("invalid radix-k vector [" + join_ints(s.k) +
                       "]: every k must be at least 2");
       if (product(s.k) != ranks)
-        throw Error("radix-k vector [" + join_ints(s.k) + "] multiplies to " +
-                    std::to_string(product(s.k)) + " but there are " + std::to_string(ranks) +
+        throw Error("radix-k vector [" + join_ints(s.k) + "] multiplies to " + product_text(s.k) +
+                    " but there are " + std::to_string(ranks) +
                     " ranks; the product must equal the rank count");
       return s.k;
     }
@@ -186,7 +201,7 @@ Plan make_plan(int ranks, const std::vector<int>& k, const std::vector<int>& ord
   check_order(order, ranks);
   const long long vranks = product(k);
   if (vranks > ranks || 2 * vranks < ranks)
-    throw Error("radix-k vector [" + join_ints(k) + "] multiplies to " + std::to_string(vranks) +
+    throw Error("radix-k vector [" + join_ints(k) + "] multiplies to " + product_text(k) +
                 ", which cannot serve " + std::to_string(ranks) +
                 " ranks (folding needs product <= ranks <= 2 * product)");
 
@@ -239,6 +254,8 @@ void Plan::validate() const {
   if (ranks < 1) fail("no ranks");
   if (static_cast<int>(rank.size()) != ranks) fail("per-rank table has the wrong size");
   check_order(order, ranks);
+  for (int x : k)
+    if (x < 2) fail("a k below 2 in [" + join_ints(k) + "]");
   const long long vranks = product(k);
   if (static_cast<long long>(virtual_ranks.size()) != vranks)
     fail("virtual rank count differs from prod(k)");

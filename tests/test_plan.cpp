@@ -334,6 +334,14 @@ TEST(Plan, ParseRejectsMalformedNumbers) {
       parse_plan(head + rank0 + "  round 0 input 0 4 position 0 group 0 4294967297 pieces 0 2\n"),
       Error);
   EXPECT_THROW(parse_plan("numacomp-plan 1\nranks 2\nk 4294967298\n"), Error);
+  // A parsed k whose product overflowed a long long in validate() (UBSan: signed overflow), found
+  // by a longer fuzzing run: now a k below 2 or a product beyond any rank count is refused.
+  for (const std::string k : {"2 2 2 -333333333 8 1 -33333333 2 2323 232333333 0 1",
+                              "65536 65536 65536 65536", "2 0", "2 1"}) {
+    const Plan p = parse_plan("numacomp-plan 1\nranks 4\npixels 100\nk " + k +
+                              "\norder 0 1 2 3\nvirtual 0 1 2 3\n");
+    EXPECT_THROW(p.validate(), Error) << k;
+  }
   // A second ranks line reallocated the ranks a following round line was added to.
   EXPECT_THROW(parse_plan(head + rank0 + "ranks 64\n  round 0 input 0 4 position 0 group 0 1\n"),
                Error);
