@@ -214,7 +214,7 @@ cli_case(render.device_gpu NP 3 WORKDIR ${CLI_WORK}/out.render.device_gpu
 cli_device_tolerant(cli.render.device_gpu)
 # On a GPU the renderer draws with a CUDA kernel into the framebuffer in the working format; the
 # volume at rgba8, with its parts drawn once more and downloaded for the check and --parts.
-cli_case(render.device_gpu_over NP 3 WORKDIR ${CLI_WORK}/out.render.device_gpu_over
+cli_case(render.device_gpu_over EXR NP 3 WORKDIR ${CLI_WORK}/out.render.device_gpu_over
          CMD ${mpirun3} render --width 61 --height 37 --out ${CLI_WORK}/out.render.device_gpu_over
              --device gpu --mode over --precision rgba8 --parts --frames 2
          JSON ${CLI_WORK}/out.render.device_gpu_over/stats.json
