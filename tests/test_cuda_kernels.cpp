@@ -21,6 +21,7 @@
 #include "collectives/cuda/blend_emulation.hpp"
 #include "collectives/cuda/blend_kernels.hpp"
 #include "collectives/cuda/device.hpp"
+#include "cuda_test_main.hpp"
 #include "runtime/error.hpp"
 #include "runtime/image.hpp"
 #include "runtime/operators.hpp"
@@ -28,8 +29,6 @@
 
 namespace numacomp {
 namespace {
-
-constexpr int kSkipCode = 77;
 
 #define SKIP_WITHOUT_GPU() \
   if (!cuda_usable()) GTEST_SKIP() << "no usable GPU: " << cuda_unusable_reason()
@@ -508,13 +507,5 @@ INSTANTIATE_TEST_SUITE_P(Kernels, OnBackend, testing::Bool(),
 }  // namespace numacomp
 
 int main(int argc, char** argv) {
-  testing::InitGoogleTest(&argc, argv);
-  const int rc = RUN_ALL_TESTS();
-  const testing::UnitTest& u = *testing::UnitTest::GetInstance();
-  if (rc == 0 && u.test_to_run_count() > 0 && u.skipped_test_count() == u.test_to_run_count()) {
-    std::printf("SKIPPED: no usable GPU (%s); every selected test needs one\n",
-                numacomp::cuda_unusable_reason().c_str());
-    return numacomp::kSkipCode;
-  }
-  return rc;
+  return numacomp::test::run_cuda_tests(argc, argv);
 }

@@ -9,18 +9,16 @@
 
 #include <bit>
 #include <cmath>
-#include <cstdio>
 #include <vector>
 
 #include "apps/render_gpu.hpp"
 #include "apps/scene.hpp"
 #include "collectives/cuda/device.hpp"
+#include "cuda_test_main.hpp"
 #include "runtime/image.hpp"
 
 namespace numacomp::apps {
 namespace {
-
-constexpr int kSkipCode = 77;
 
 void check_draw(Mode mode, ColorFormat fmt, int rank, int ranks, const std::vector<int>& order,
                 std::int64_t w, std::int64_t h) {
@@ -71,13 +69,5 @@ TEST(CudaRender, DrawsTheCpuPartInEveryFormat) {
 }  // namespace numacomp::apps
 
 int main(int argc, char** argv) {
-  testing::InitGoogleTest(&argc, argv);
-  const int rc = RUN_ALL_TESTS();
-  const testing::UnitTest& u = *testing::UnitTest::GetInstance();
-  if (rc == 0 && u.test_to_run_count() > 0 && u.skipped_test_count() == u.test_to_run_count()) {
-    std::printf("SKIPPED: no usable GPU (%s); every selected test needs one\n",
-                numacomp::cuda_unusable_reason().c_str());
-    return numacomp::apps::kSkipCode;
-  }
-  return rc;
+  return numacomp::test::run_cuda_tests(argc, argv);
 }
