@@ -110,12 +110,12 @@ int run(const Options& opt) {
     if (rank == co.root) fs::create_directories(write_parts ? out / "parts" : out);
   });
 
+  const std::string part_path =
+      (out / "parts" / ("part-" + std::to_string(rank) + ".exr")).string();
   // --parts-only renders on the CPU and stops before any compositing.
   if (opt.parts_only) {
     const Image part = render_part(scene, opt.width, opt.height, rank, ranks, co.order);
-    agree(comm, [&] {
-      write_exr((out / "parts" / ("part-" + std::to_string(rank) + ".exr")).string(), part, false);
-    });
+    agree(comm, [&] { write_exr(part_path, part, false); });
     if (rank == co.root)
       std::printf("numacomp render: %d ranks wrote %s (%lldx%lld, %s, %s mode)\n", ranks,
                   (out / "parts" / "part-{rank}.exr").string().c_str(),
@@ -162,11 +162,7 @@ int run(const Options& opt) {
   double render_ms = now_ms() - t0;
   MPI_Allreduce(MPI_IN_PLACE, &render_ms, 1, MPI_DOUBLE, MPI_MAX, comm);
 
-  if (write_parts) {
-    const std::string part_path =
-        (out / "parts" / ("part-" + std::to_string(rank) + ".exr")).string();
-    agree(comm, [&] { write_exr(part_path, part, false); });
-  }
+  if (write_parts) agree(comm, [&] { write_exr(part_path, part, false); });
 
   Image result;
   if (rank == co.root)
