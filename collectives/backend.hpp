@@ -107,6 +107,16 @@ class PixelBackend {
   virtual void blend_begin(Range mine, int sources, std::optional<Range> keep) = 0;
   virtual void blend_add(const WireFormat& w, const PieceView& v, bool front) = 0;
   virtual std::int64_t blend_end() = 0;
+  // Called after blend_begin of a blend with one source, before it is added: asks that the blend
+  // write every pixel of `mine` into the output `out` (where decode_own would write it, the same
+  // bytes) and leave the working planes without them. False where the backend cannot (then the
+  // blend is an ordinary one).
+  virtual bool blend_into(const ImageView& out) {
+    (void)out;
+    return false;
+  }
+  // After a blend_into blend: the pixels of `mine` that carry data (as decode_own counts them).
+  virtual std::int64_t carried_into() const { return 0; }
 
   // Writes encoded piece v, covering working range x, into the output (any colour format; host
   // or, for the device, device memory); `with_depth` as decode_piece.

@@ -785,6 +785,10 @@ void Compositor::run_round(int r) {
   };
   if (!mine.empty()) {
     backend_->blend_begin(mine, k - 1, packed_before(r + 1));
+    // The last blend of a pair may write this rank's result where the gather would copy it.
+    if (k == 2)
+      if (const auto out = result_destination(r, mine, frame_output_))
+        wrote_result_ = backend_->blend_into(*out);
     for (int m = rd.position - 1; m >= 0; --m) take(m);
     for (int m = rd.position + 1; m < k; ++m) take(m);
     blended_ += static_cast<std::uint64_t>(backend_->blend_end());
@@ -808,10 +812,8 @@ WireFormat Compositor::result_wire(bool with_depth) const {
   return g;
 }
 
-void Compositor::gather(const ImageView& output) {
-  // Whether a root wants depth back, and in which colour format and memory, is known only to that
-  // root: one root broadcasts it, several exchange it.
-  int mine[4] = {0, 0, 0, 0};
+void Compositor::root_output_info(const ImageView& output, int* mine) const {
+  std::fill_n(mine, 4, 0);
   if (my_part_ >= 0) {
     mine[0] = output.desc().depth && opts_.mode != Mode::over;
     mine[1] = static_cast<int>(output.desc().color);
@@ -824,16 +826,46 @@ void Compositor::gather(const ImageView& output) {
     }
 #endif
   }
-  const int nparts = static_cast<int>(part_ranges_.size());
-  // Per part, from its root (root_info_: sized once, 4 values a rank).
-  const int* info = mine;
-  if (opts_.parts.empty()) {
-    MPI_Bcast(mine, 4, MPI_INT, opts_.root, comm_);
-  } else {
-    MPI_Allgather(mine, 4, MPI_INT, root_info_.data(), 4, MPI_INT, comm_);
-    info = root_info_.data();
+}
+
+const int* Compositor::root_info(int p) const {
+  return opts_.parts.empty() ? root_mine_ : root_info_.data() + 4 * part_root(p);
+}
+
+std::optional<ImageView> Compositor::result_destination(int r, Range mine,
+                                                        const ImageView& output) {
+  if (!opts_.gather || !opts_.parts.empty() || r != plan_.rounds() - 1 || mine.empty() ||
+      mine != owned())
+    return std::nullopt;
+  // The bytes the result holds are the working planes' as they are (decode_own copies them).
+  if (!wire_.identity() || codec_.quantised() || opts_.mode == Mode::depth) return std::nullopt;
+  const int* info = root_info(0);
+  const bool with_depth = info[0] != 0;
+  if (!(result_wire(with_depth) == wire_) || static_cast<ColorFormat>(info[1]) != opts_.precision ||
+      info[2] != 0)
+    return std::nullopt;
+  auto at = [&](const ImageView& o) -> std::optional<ImageView> {
+    if ((wire_.has_color && o.color() == nullptr) || (with_depth && o.depth() == nullptr))
+      return std::nullopt;
+    return ImageView(ImageDesc{width_, height_, opts_.precision, with_depth}, o.color(),
+                     with_depth ? o.depth() : nullptr);
+  };
+  const int root = part_root(0);
+  if (root == rank_) return at(output);
+  if (info[3] != 1 || !maps(root)) return std::nullopt;
+  return at(result_at(transport_->peer_memory_for_write(root), 0, true, with_depth));
+}
+
+void Compositor::gather(const ImageView& output) {
+  // Whether a root wants depth back, and in which colour format and memory, is known only to that
+  // root: one root's came with the frame's agreement (root_mine_), several roots exchange theirs
+  // here (root_info_: sized once, 4 values a rank).
+  if (!opts_.parts.empty()) {
+    root_output_info(output, root_mine_);
+    MPI_Allgather(root_mine_, 4, MPI_INT, root_info_.data(), 4, MPI_INT, comm_);
   }
-  auto info_of = [&](int p) { return opts_.parts.empty() ? info : info + 4 * part_root(p); };
+  const int nparts = static_cast<int>(part_ranges_.size());
+  auto info_of = [&](int p) { return root_info(p); };
 
   // This rank's part of each other root's result. Sends are posted here and completed at the end
   // (a root's own receives come first, so two roots sending to each other never wait on each
@@ -848,10 +880,14 @@ void Compositor::gather(const ImageView& output) {
     const bool with_depth = pi[0] != 0;
     const WireFormat g = result_wire(with_depth);
     if (pi[3] != 0 && maps(root)) {
-      // Decoded as the root would decode it, into the root's memory; published when written.
-      const std::int64_t n = backend_->decode_own(
-          g, x, result_at(transport_->peer_memory_for_write(root), p, pi[3] == 1, with_depth),
-          with_depth);
+      // Decoded as the root would decode it, into the root's memory (by the last blend itself
+      // where it could); published when written.
+      const std::int64_t n =
+          wrote_result_ ? backend_->carried_into()
+                        : backend_->decode_own(g, x,
+                                               result_at(transport_->peer_memory_for_write(root), p,
+                                                         pi[3] == 1, with_depth),
+                                               with_depth);
       transport_->count_bytes(static_cast<std::uint64_t>(n) * g.pixel_bytes());
       pixels_sent_ += static_cast<std::uint64_t>(n);
       publish_parts = true;
@@ -922,7 +958,7 @@ void Compositor::gather_root(int p, const ImageView& output, const int* info) {
     }
   }
   const Range own = intersect(owned(), band);
-  if (!own.empty()) backend_->decode_own(g, own, output, with_depth);
+  if (!own.empty() && !wrote_result_) backend_->decode_own(g, own, output, with_depth);
   for (int r : plan_.virtual_ranks) {
     const Range x = result_of(r);
     if (r == rank_ || x.empty() || !maps(r) || lent) continue;
@@ -990,16 +1026,25 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
   // depth); those errors, like the arguments', must reach every rank before any of them waits on
   // a peer, so validation and loading share one agreement.
   std::int64_t active = 0;
-  agree(comm_, [&] {
-    validate_frame(input, output, valid);
-    const ConstImageView in =
-        opts_.sanitize != Sanitize::off && wire_.has_color
-            ? sanitized_input(input, wire_.color, opts_.sanitize, valid, sanitized_)
-            : input;
-    active = backend_->load(in, valid, first_blend(), packed_by_load());
-  });
+  // One root's wishes for the gather travel with the agreement (the others contribute zeros).
+  const bool one_root = opts_.gather && opts_.parts.empty();
+  std::fill_n(root_mine_, 4, 0);
+  agree(
+      comm_,
+      [&] {
+        validate_frame(input, output, valid);
+        if (one_root) root_output_info(output, root_mine_);
+        const ConstImageView in =
+            opts_.sanitize != Sanitize::off && wire_.has_color
+                ? sanitized_input(input, wire_.color, opts_.sanitize, valid, sanitized_)
+                : input;
+        active = backend_->load(in, valid, first_blend(), packed_by_load());
+      },
+      one_root ? std::span<int>(root_mine_) : std::span<int>());
   double t1 = t0;
   std::string err;
+  wrote_result_ = false;
+  frame_output_ = output;
   try {
     run_fold();
     if (plan_.rank[static_cast<std::size_t>(rank_)].fold != RankPlan::Fold::send)

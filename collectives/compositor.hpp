@@ -215,6 +215,14 @@ class Compositor {
   std::optional<Range> packed_by_load() const;
   void run_fold();
   void run_round(int r);
+  // What this rank's output, if it is a root, wants of the gather (with depth, colour format,
+  // device memory, lent; zeros elsewhere); root_info(p): part p's root's four values.
+  void root_output_info(const ImageView& output, int* mine) const;
+  const int* root_info(int p) const;
+  // Where the last blend of round r (over `mine`) may write this rank's result at once: the root's
+  // output (on the root), or its lent result (on ranks that map the root), when the result holds
+  // the working bytes as they are; none otherwise.
+  std::optional<ImageView> result_destination(int r, Range mine, const ImageView& output);
   void gather(const ImageView& output);
   // The root's side of the gather of part p (this rank's) into `output`.
   void gather_root(int p, const ImageView& output, const int* info);
@@ -288,9 +296,12 @@ class Compositor {
   // row row_of_[y]. Both empty without either. out_rows_: the row of its result that working row
   // v is written to (rows_ with one result, the row within its band with parts; empty: v).
   std::vector<std::int64_t> rows_, row_of_, out_rows_;
-  std::vector<Range> part_ranges_;  // the working pixels of each result part
-  int my_part_ = -1;                // the part this rank is the root of, or -1
-  std::vector<int> root_info_;      // with parts: what each rank's gather_root needs, per rank
+  std::vector<Range> part_ranges_;   // the working pixels of each result part
+  int my_part_ = -1;                 // the part this rank is the root of, or -1
+  std::vector<int> root_info_;       // with parts: what each rank's gather_root needs, per rank
+  int root_mine_[4] = {0, 0, 0, 0};  // this rank's values (without parts: the root's)
+  ImageView frame_output_;           // this frame's output
+  bool wrote_result_ = false;        // this frame's last blend wrote this rank's result
   // This rank's image in the working format, inside the transport's exposed memory (layout_).
   ImageView work_;
   Planes planes_;

@@ -92,7 +92,18 @@ class HostBackend final : public PixelBackend {
     blended_ = 0;
     sources_ = sources;
     added_ = 0;
+    into_ = false;
     packing(mine, keep);
+  }
+  bool blend_into(const ImageView& out) override {
+    if (sources_ != 1 || !wire_.identity() || keep_) return false;
+    into_ = true;
+    out_ = Planes{out.color(), out.depth()};
+    carried_ = 0;
+    return true;
+  }
+  std::int64_t carried_into() const override {
+    return carried_;
   }
   void blend_add(const WireFormat& w, const PieceView& v, bool front) override {
     // The first piece blended onto borrowed pixels reads them from the input (and settles those
@@ -101,6 +112,22 @@ class HostBackend final : public PixelBackend {
     if (from) {
       settle({lent_.begin, std::min(lent_.end, mine_.begin)});
       settle({std::max(lent_.begin, mine_.end), lent_.end});
+    }
+    if (into_) {
+      // Straight into the output: nothing of mine_ is settled, the working planes keep no copy.
+      std::int64_t blended = 0, carried = 0;
+      for_parts(w, v, mine_, [&](const PieceView& part, Range x) {
+        const BlendOut st =
+            blend_piece_out(w, part, planes_, valid_, x, front, from, out_, width_, out_rows_);
+#pragma omp atomic
+        blended += st.blended;
+#pragma omp atomic
+        carried += st.carried;
+      });
+      blended_ += blended;
+      carried_ += carried;
+      ++added_;
+      return;
     }
     // The last piece blended writes what the next stage sends packed.
     const std::optional<Range> keep = ++added_ == sources_ ? keep_ : std::nullopt;
@@ -114,7 +141,14 @@ class HostBackend final : public PixelBackend {
     if (from) valid_.end_lending();
   }
   std::int64_t blend_end() override {
-    end_lending();
+    if (into_) {
+      // Borrowed pixels outside mine_ were settled before the blend; those inside it went into
+      // the output.
+      valid_.end_lending();
+      into_ = false;
+    } else {
+      end_lending();
+    }
     return blended_;
   }
 
@@ -191,6 +225,9 @@ class HostBackend final : public PixelBackend {
   Lender from_;      // where the input holds them (only read)
   std::vector<std::vector<std::byte>> inbox_;
   Range mine_;
+  bool into_ = false;  // this blend writes mine_ into out_ (blend_into)
+  Planes out_;         // the whole output, rows as out_rows_ maps them
+  std::int64_t carried_ = 0;
   std::int64_t blended_ = 0;
   int sources_ = 0, added_ = 0;
   Range written_;              // what the last write stage (load or blend) covered

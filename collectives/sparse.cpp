@@ -1333,6 +1333,101 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
   return blended;
 }
 
+BlendOut blend_piece_out(const WireFormat& w, const PieceView& in, const Planes& acc,
+                         const ValidMask& valid, Range r, bool incoming_front, const Lender* from,
+                         const Planes& out, std::int64_t width,
+                         const std::vector<std::int64_t>& rows) {
+  if (!w.identity()) throw std::logic_error("blend_piece_out needs the identity wire format");
+  if (!from || !valid.lends()) from = nullptr;
+  const std::size_t bpp = bytes_per_pixel(w.work);
+  // Calls f(b, e, to) for the parts of [b, e) within one output row (all of it without a row
+  // map), `to` the output planes at working pixel b.
+  auto mapped = [&](std::int64_t b, std::int64_t e, auto&& f) {
+    auto at = [&](std::int64_t i) {
+      const auto o = static_cast<std::size_t>(
+          rows.empty() ? i : rows[static_cast<std::size_t>(i / width)] * width + i % width);
+      return Planes{out.color ? out.color + o * bpp : nullptr, out.depth ? out.depth + o : nullptr};
+    };
+    if (rows.empty()) return f(b, e, at(b));
+    for (std::int64_t i = b; i < e;) {
+      const std::int64_t end = std::min(e, (i / width + 1) * width);
+      f(i, end, at(i));
+      i = end;
+    }
+  };
+  // Calls f(planes, index, b, e) for this rank's pixels [b, e) (valid): borrowed stretches where
+  // the input holds them (row by row), the others in the accumulator.
+  auto own = [&](std::int64_t b, std::int64_t e, auto&& f) {
+    if (!from) return f(acc, b, b, e);
+    for (std::int64_t j = b; j < e;) {
+      const std::int64_t x = valid.find_borrowed(j, e, true);
+      if (x > j) f(acc, j, j, x);
+      if (x == e) break;
+      const std::int64_t nb = valid.find_borrowed(x, std::min(e, from->row_end(x)), false);
+      f(from->planes, from->at(x), x, nb);
+      j = nb;
+    }
+  };
+  // Calls valid_f(b, e) and stale_f(b, e) for the valid and stale stretches of [b, e), in order.
+  auto split = [&](std::int64_t b, std::int64_t e, auto&& valid_f, auto&& stale_f) {
+    for (std::int64_t i = b; i < e;) {
+      const std::int64_t stale = valid.find(i, e, false);
+      if (stale > i) valid_f(i, stale);
+      if (stale == e) break;
+      const std::int64_t next = valid.find(stale, e, true);
+      stale_f(stale, next);
+      i = next;
+    }
+  };
+  BlendOut st;
+  walk(
+      in, r,
+      [&](std::int64_t pos, std::int64_t len, std::int64_t k) {
+        // Incoming pixels: blended onto this rank's, or placed where it has none (the same bits
+        // with the identity wire, see blend_piece).
+        split(
+            pos, pos + len,
+            [&](std::int64_t b, std::int64_t e) {
+              own(b, e, [&](const Planes& src, std::int64_t s, std::int64_t ob, std::int64_t oe) {
+                mapped(ob, oe, [&](std::int64_t mb, std::int64_t me, const Planes& to) {
+                  blend_wire(w, in, k + (mb - pos), src, s + (mb - ob), to, 0, me - mb,
+                             incoming_front, false);
+                });
+              });
+            },
+            [&](std::int64_t b, std::int64_t e) {
+              mapped(b, e, [&](std::int64_t mb, std::int64_t me, const Planes& to) {
+                place_wire(w, in, k + (mb - pos), to, 0, me - mb, false);
+              });
+            });
+        st.blended += len;
+        st.carried += len;
+      },
+      [&](std::int64_t pos, std::int64_t len) {
+        // No incoming pixel: this rank's pixels carried over, empty ones written empty.
+        split(
+            pos, pos + len,
+            [&](std::int64_t b, std::int64_t e) {
+              own(b, e, [&](const Planes& src, std::int64_t s, std::int64_t ob, std::int64_t oe) {
+                mapped(ob, oe, [&](std::int64_t mb, std::int64_t me, const Planes& to) {
+                  const auto n = static_cast<std::size_t>(me - mb),
+                             at = static_cast<std::size_t>(s + (mb - ob));
+                  if (w.has_color && to.color) std::memcpy(to.color, src.color + at * bpp, n * bpp);
+                  if (w.has_depth && to.depth)
+                    std::memcpy(to.depth, src.depth + at, n * sizeof(float));
+                });
+              });
+              st.carried += e - b;
+            },
+            [&](std::int64_t b, std::int64_t e) {
+              mapped(b, e, [&](std::int64_t mb, std::int64_t me, const Planes& to) {
+                clear_pixels(w, to, 0, me - mb);
+              });
+            });
+      });
+  return st;
+}
+
 // --- decode to an output image -------------------------------------------------------------------
 
 void decode_piece(const WireFormat& w, const DepthCodec& codec, const PieceView& in, Range r,

@@ -423,6 +423,21 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
                          ValidMask& valid, Range r, bool incoming_front,
                          const Lender* from = nullptr, std::optional<Range> keep = std::nullopt);
 
+// The last blend of range r written into `out` instead of the accumulator (identity wire format
+// only): working pixel i at out pixel i, or where `rows` maps its row (as decode_piece maps rows;
+// `width` pixels a row). Every pixel of r is written, as blend_piece
+// followed by decode_own would write it: incoming pixels blended onto this rank's (read from the
+// accumulator, or from `from` where borrowed) or placed where it has none, this rank's pixels that
+// no incoming pixel reaches carried over, and pixels empty on both sides written empty. Neither the
+// accumulator nor the mask changes. Returns the pixels blended and those that carry data.
+struct BlendOut {
+  std::int64_t blended = 0, carried = 0;
+};
+BlendOut blend_piece_out(const WireFormat& w, const PieceView& in, const Planes& acc,
+                         const ValidMask& valid, Range r, bool incoming_front, const Lender* from,
+                         const Planes& out, std::int64_t width,
+                         const std::vector<std::int64_t>& rows);
+
 // Writes an encoded piece that covers working range r into `out` (full image, any colour format):
 // active pixels converted from the wire format, inactive ones empty. `rows` maps working rows to
 // image rows (empty: identity). In z and depth mode with `with_depth` the depth plane gets the

@@ -1,5 +1,6 @@
 #include "runtime/error.hpp"
 
+#include <algorithm>
 #include <vector>
 
 #include "runtime/watchdog.hpp"
@@ -7,14 +8,35 @@
 namespace numacomp {
 
 void agree_on_error(MPI_Comm comm, const std::string& local_error) {
+  agree_on_error(comm, local_error, std::span<int>{});
+}
+
+void agree_on_error(MPI_Comm comm, const std::string& local_error, std::span<int> max_values) {
   int rank = 0, size = 1;
   MPI_Comm_rank(comm, &rank);
   MPI_Comm_size(comm, &size);
   // [lowest failing rank, number of failing ranks]; MPI_MINLOC is overkill, two reductions in one.
+  // The first travels as size minus it, so that one maximum carries it and the values.
   int mine[2] = {local_error.empty() ? size : rank, local_error.empty() ? 0 : 1};
   int first = size, count = 0;
   const watchdog::Step step("agreeing with every rank on errors (some rank has not arrived)");
-  MPI_Allreduce(&mine[0], &first, 1, MPI_INT, MPI_MIN, comm);
+  if (max_values.empty()) {
+    MPI_Allreduce(&mine[0], &first, 1, MPI_INT, MPI_MIN, comm);
+  } else {
+    constexpr std::size_t kInline = 8;
+    int buf[kInline + 1];
+    std::vector<int> big;
+    int* v = buf;
+    if (max_values.size() > kInline) {
+      big.resize(max_values.size() + 1);
+      v = big.data();
+    }
+    v[0] = size - mine[0];
+    std::copy(max_values.begin(), max_values.end(), v + 1);
+    MPI_Allreduce(MPI_IN_PLACE, v, static_cast<int>(max_values.size()) + 1, MPI_INT, MPI_MAX, comm);
+    first = size - v[0];
+    std::copy(v + 1, v + 1 + max_values.size(), max_values.begin());
+  }
   if (first == size) return;
   MPI_Allreduce(&mine[1], &count, 1, MPI_INT, MPI_SUM, comm);
   int len = rank == first ? static_cast<int>(local_error.size()) : 0;

@@ -5,6 +5,7 @@
 
 #include <mpi.h>
 
+#include <span>
 #include <stdexcept>
 #include <string>
 
@@ -26,6 +27,9 @@ class CollectiveError : public Error {
 // If any rank has one, every rank throws the same CollectiveError, naming the lowest failing rank
 // and how many ranks failed. Costs one MPI_Allreduce when nobody failed.
 void agree_on_error(MPI_Comm comm, const std::string& local_error);
+// The same, and in the same reduction `max_values` becomes the maximum over ranks of each value
+// (when no rank failed).
+void agree_on_error(MPI_Comm comm, const std::string& local_error, std::span<int> max_values);
 
 // Collective over `comm`: every rank passes its own `value` of something all ranks must agree on
 // (e.g. a description of their options). If any differs from rank 0's, every rank throws the same
@@ -33,9 +37,10 @@ void agree_on_error(MPI_Comm comm, const std::string& local_error);
 // such R. Costs one MPI_Bcast and one MPI_Allreduce when they agree.
 void agree_on_value(MPI_Comm comm, const std::string& what, const std::string& value);
 
-// Runs `check` (which may throw numacomp::Error or std::exception) and agrees on the outcome.
+// Runs `check` (which may throw numacomp::Error or std::exception) and agrees on the outcome;
+// `max_values` as agree_on_error's.
 template <class F>
-void agree(MPI_Comm comm, F&& check) {
+void agree(MPI_Comm comm, F&& check, std::span<int> max_values = {}) {
   std::string err;
   try {
     check();
@@ -43,7 +48,7 @@ void agree(MPI_Comm comm, F&& check) {
     err = e.what();
     if (err.empty()) err = "unknown error";
   }
-  agree_on_error(comm, err);
+  agree_on_error(comm, err, max_values);
 }
 
 }  // namespace numacomp

@@ -640,6 +640,122 @@ TEST(Collectives, PartsGatherBandsOntoTheirRoots) {
 }
 
 // Bad parts and row orders: the same error on every rank.
+// Where the result holds the working bytes as they are, each rank's last blend writes its pixels
+// straight into the gathered output (on the root) or the root's lent result (ranks that map the
+// root); elsewhere, and without gather, the pixels are decoded from the working image afterwards.
+// Both give the same bytes: every rank's distributed result (gather off), sent to the root, must
+// equal the root's gathered output there bit for bit, over both modes, every precision, dense and
+// sparse pieces, interleaved rows and a lent result, and two frames in a row.
+TEST(Collectives, GatheredResultEqualsTheDistributedOne) {
+  const int P = ranks(), me = rank();
+  int n = 0;
+  for (const char* transport : {"shm", "mpi"})
+    for (Mode mode : kModes)
+      for (ColorFormat prec : kFormats)
+        for (Encoding enc : {Encoding::dense, Encoding::sparse})
+          for (int variant = 0; variant < 3; ++variant, ++n) {  // plain, interleaved, lent
+            Case c;
+            c.image(37, 23, mode, prec);
+            c.output_depth = mode == Mode::z && n % 2 == 0;
+            c.transport = transport;
+            c.root = n % P;
+            c.order = order_variant(n, 900 + n);
+            c.spec_of = [n](int r) {
+              // Few active pixels in half the cases, so that sparse pieces pay and pixels empty
+              // on every rank stay stale through the rounds.
+              return ImageSpec{test::kAllContents[(r + n) % 5], static_cast<std::uint64_t>(40 + n),
+                               n % 2 ? 0.3 : 0.02};
+            };
+            CompositeOptions o = options_of(c);
+            o.encoding = enc;
+            o.interleave = variant == 1;
+            o.lend_result = variant == 2;
+            CompositeOptions d = o;
+            d.gather = false;
+            d.lend_result = false;
+            SCOPED_TRACE(c.label() + (enc == Encoding::sparse ? " sparse" : " dense") +
+                         (variant == 1   ? " interleaved"
+                          : variant == 2 ? " lent"
+                                         : ""));
+            auto gathered = make_compositor(c, o);
+            auto distributed = make_compositor(c, d);
+            if (!gathered || !distributed) continue;
+            const Image input = input_of(c, me);
+            const ImageDesc od{c.width, c.height, c.output, c.output_depth};
+            Image out(od), part(od);
+            for (int frame = 0; frame < 2; ++frame) {
+              ImageView g = me == c.root ? out.view() : ImageView();
+              if (me == c.root && o.lend_result) {
+                g = gathered->result_buffer();
+                if (!c.output_depth) g = ImageView(od, g.color(), nullptr);
+              }
+              // Pixels left unwritten show: no output starts out looking like a result.
+              if (me == c.root) test::fill_bytes(g, static_cast<std::uint8_t>(kSentinel + frame));
+              test::fill_bytes(part.view(), static_cast<std::uint8_t>(kSentinel + 2 + frame));
+              gathered->composite(input, g);
+              distributed->composite(input, part.view());
+              // Every rank's owned pixels to the root, range by range, colour then depth.
+              const std::size_t bpp = bytes_per_pixel(c.output);
+              std::int64_t wrong = 0;
+              for (int r = 0; r < P; ++r) {
+                std::int64_t count = 0;
+                std::vector<Range> mine;
+                if (me == r) {
+                  mine = distributed->owned_pixels();
+                  count = static_cast<std::int64_t>(mine.size());
+                }
+                if (r != c.root && (me == r || me == c.root)) {
+                  if (me == r)
+                    MPI_Send(&count, 1, MPI_INT64_T, c.root, 0, world());
+                  else
+                    MPI_Recv(&count, 1, MPI_INT64_T, r, 0, world(), MPI_STATUS_IGNORE);
+                }
+                if (me != r && me != c.root) continue;
+                mine.resize(static_cast<std::size_t>(count));
+                if (r != c.root) {
+                  const int words = static_cast<int>(2 * count);
+                  if (me == r)
+                    MPI_Send(mine.data(), words, MPI_INT64_T, c.root, 1, world());
+                  else
+                    MPI_Recv(mine.data(), words, MPI_INT64_T, r, 1, world(), MPI_STATUS_IGNORE);
+                }
+                for (const Range x : mine) {
+                  const auto at = static_cast<std::size_t>(x.begin),
+                             m = static_cast<std::size_t>(x.size());
+                  std::vector<std::byte> cb(m * bpp);
+                  std::vector<float> zb(c.output_depth ? m : 0);
+                  if (me == r) {
+                    std::memcpy(cb.data(), part.view().color() + at * bpp, m * bpp);
+                    if (c.output_depth)
+                      std::memcpy(zb.data(), part.view().depth() + at, m * sizeof(float));
+                  }
+                  if (r != c.root) {
+                    if (me == r) {
+                      MPI_Send(cb.data(), static_cast<int>(cb.size()), MPI_BYTE, c.root, 2,
+                               world());
+                      if (c.output_depth)
+                        MPI_Send(zb.data(), static_cast<int>(m), MPI_FLOAT, c.root, 3, world());
+                    } else {
+                      MPI_Recv(cb.data(), static_cast<int>(cb.size()), MPI_BYTE, r, 2, world(),
+                               MPI_STATUS_IGNORE);
+                      if (c.output_depth)
+                        MPI_Recv(zb.data(), static_cast<int>(m), MPI_FLOAT, r, 3, world(),
+                                 MPI_STATUS_IGNORE);
+                    }
+                  }
+                  if (me != c.root) continue;
+                  wrong += std::memcmp(cb.data(), g.color() + at * bpp, m * bpp) != 0;
+                  if (c.output_depth)
+                    wrong += std::memcmp(zb.data(), g.depth() + at, m * sizeof(float)) != 0;
+                }
+              }
+              EXPECT_EQ(wrong, 0) << "ranges of the gathered output differ from the distributed "
+                                     "result (frame "
+                                  << frame << ")";
+            }
+          }
+}
+
 TEST(Collectives, PartsAndRowOrdersAreChecked) {
   const int P = ranks();
   auto error_of = [&](const CompositeOptions& o) -> std::string {
