@@ -382,7 +382,7 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
       for (std::int64_t j = 0; j < rows; ++j) out_rows_[static_cast<std::size_t>(row + j)] = j;
     row += rows;
   }
-  if (!opts_.parts.empty()) root_info_.resize(4 * static_cast<std::size_t>(size_));
+  root_info_.assign(opts_.parts.empty() ? 4 : 4 * static_cast<std::size_t>(size_), 0);
   for (const RankPlan& rp : plan_.rank)
     for (const Round& rd : rp.rounds) kmax_ = std::max(kmax_, static_cast<int>(rd.group.size()));
 
@@ -829,17 +829,22 @@ void Compositor::root_output_info(const ImageView& output, int* mine) const {
 }
 
 const int* Compositor::root_info(int p) const {
-  return opts_.parts.empty() ? root_mine_ : root_info_.data() + 4 * part_root(p);
+  return root_info_.data() + (opts_.parts.empty() ? 0 : 4 * part_root(p));
 }
 
 std::optional<ImageView> Compositor::result_destination(int r, Range mine,
                                                         const ImageView& output) {
-  if (!opts_.gather || !opts_.parts.empty() || r != plan_.rounds() - 1 || mine.empty() ||
-      mine != owned())
+  if (!opts_.gather || r != plan_.rounds() - 1 || mine.empty() || mine != owned())
     return std::nullopt;
+  // The result part that holds all of mine.
+  int p = 0;
+  while (p < static_cast<int>(part_ranges_.size()) &&
+         intersect(mine, part_ranges_[static_cast<std::size_t>(p)]) != mine)
+    ++p;
+  if (p == static_cast<int>(part_ranges_.size())) return std::nullopt;
   // The bytes the result holds are the working planes' as they are (decode_own copies them).
   if (!wire_.identity() || codec_.quantised() || opts_.mode == Mode::depth) return std::nullopt;
-  const int* info = root_info(0);
+  const int* info = root_info(p);
   const bool with_depth = info[0] != 0;
   if (!(result_wire(with_depth) == wire_) || static_cast<ColorFormat>(info[1]) != opts_.precision ||
       info[2] != 0)
@@ -847,23 +852,16 @@ std::optional<ImageView> Compositor::result_destination(int r, Range mine,
   auto at = [&](const ImageView& o) -> std::optional<ImageView> {
     if ((wire_.has_color && o.color() == nullptr) || (with_depth && o.depth() == nullptr))
       return std::nullopt;
-    return ImageView(ImageDesc{width_, height_, opts_.precision, with_depth}, o.color(),
+    return ImageView(ImageDesc{width_, part_rows(p), opts_.precision, with_depth}, o.color(),
                      with_depth ? o.depth() : nullptr);
   };
-  const int root = part_root(0);
+  const int root = part_root(p);
   if (root == rank_) return at(output);
   if (info[3] != 1 || !maps(root)) return std::nullopt;
-  return at(result_at(transport_->peer_memory_for_write(root), 0, true, with_depth));
+  return at(result_at(transport_->peer_memory_for_write(root), p, true, with_depth));
 }
 
 void Compositor::gather(const ImageView& output) {
-  // Whether a root wants depth back, and in which colour format and memory, is known only to that
-  // root: one root's came with the frame's agreement (root_mine_), several roots exchange theirs
-  // here (root_info_: sized once, 4 values a rank).
-  if (!opts_.parts.empty()) {
-    root_output_info(output, root_mine_);
-    MPI_Allgather(root_mine_, 4, MPI_INT, root_info_.data(), 4, MPI_INT, comm_);
-  }
   const int nparts = static_cast<int>(part_ranges_.size());
   auto info_of = [&](int p) { return root_info(p); };
 
@@ -1026,21 +1024,24 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
   // depth); those errors, like the arguments', must reach every rank before any of them waits on
   // a peer, so validation and loading share one agreement.
   std::int64_t active = 0;
-  // One root's wishes for the gather travel with the agreement (the others contribute zeros).
-  const bool one_root = opts_.gather && opts_.parts.empty();
-  std::fill_n(root_mine_, 4, 0);
+  // Whether a root wants depth back, and in which colour format and memory, is known only to that
+  // root: the roots' wishes travel with the agreement, each root's four values in its slot of
+  // root_info_ (one slot without parts), zeros elsewhere.
+  std::fill(root_info_.begin(), root_info_.end(), 0);
   agree(
       comm_,
       [&] {
         validate_frame(input, output, valid);
-        if (one_root) root_output_info(output, root_mine_);
+        if (opts_.gather && my_part_ >= 0)
+          root_output_info(output,
+                           root_info_.data() + (opts_.parts.empty() ? 0 : 4 * std::size_t(rank_)));
         const ConstImageView in =
             opts_.sanitize != Sanitize::off && wire_.has_color
                 ? sanitized_input(input, wire_.color, opts_.sanitize, valid, sanitized_)
                 : input;
         active = backend_->load(in, valid, first_blend(), packed_by_load());
       },
-      one_root ? std::span<int>(root_mine_) : std::span<int>());
+      opts_.gather ? std::span<int>(root_info_) : std::span<int>());
   double t1 = t0;
   std::string err;
   wrote_result_ = false;

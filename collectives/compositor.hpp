@@ -296,12 +296,12 @@ class Compositor {
   // row row_of_[y]. Both empty without either. out_rows_: the row of its result that working row
   // v is written to (rows_ with one result, the row within its band with parts; empty: v).
   std::vector<std::int64_t> rows_, row_of_, out_rows_;
-  std::vector<Range> part_ranges_;   // the working pixels of each result part
-  int my_part_ = -1;                 // the part this rank is the root of, or -1
-  std::vector<int> root_info_;       // with parts: what each rank's gather_root needs, per rank
-  int root_mine_[4] = {0, 0, 0, 0};  // this rank's values (without parts: the root's)
-  ImageView frame_output_;           // this frame's output
-  bool wrote_result_ = false;        // this frame's last blend wrote this rank's result
+  std::vector<Range> part_ranges_;  // the working pixels of each result part
+  int my_part_ = -1;                // the part this rank is the root of, or -1
+  // What each root's gather_root needs, 4 values a rank with parts (the one root's 4 without).
+  std::vector<int> root_info_;
+  ImageView frame_output_;     // this frame's output
+  bool wrote_result_ = false;  // this frame's last blend wrote this rank's result
   // This rank's image in the working format, inside the transport's exposed memory (layout_).
   ImageView work_;
   Planes planes_;

@@ -23,14 +23,10 @@ void agree_on_error(MPI_Comm comm, const std::string& local_error, std::span<int
   if (max_values.empty()) {
     MPI_Allreduce(&mine[0], &first, 1, MPI_INT, MPI_MIN, comm);
   } else {
-    constexpr std::size_t kInline = 8;
-    int buf[kInline + 1];
-    std::vector<int> big;
-    int* v = buf;
-    if (max_values.size() > kInline) {
-      big.resize(max_values.size() + 1);
-      v = big.data();
-    }
+    // Grown once to the largest count (no allocation per frame after that).
+    thread_local std::vector<int> buf;
+    buf.resize(max_values.size() + 1);
+    int* v = buf.data();
     v[0] = size - mine[0];
     std::copy(max_values.begin(), max_values.end(), v + 1);
     MPI_Allreduce(MPI_IN_PLACE, v, static_cast<int>(max_values.size()) + 1, MPI_INT, MPI_MAX, comm);
