@@ -48,7 +48,10 @@ namespace numacomp {
 // Memory peers synchronise through progress stages (Transport::publish/await). Within a frame,
 // stage_fold: a fold sender's image is encoded; stage_round(r): the member's round-r pieces are
 // encoded (and its header slots written); stage_gather: its result is encoded for the root (or,
-// when the root's output is its lent result, written into it by this rank). A
+// when the root's output is its lent result, written into it by this rank, in the gather or
+// already by its last blend: the root reads its lent result only after every such stage, and
+// every rank writes there only after the frame's first agreement, so never while the root's
+// caller may still read the previous frame's result). A
 // reader of round r awaits the member's stage_round(r). The ranges are safe without further
 // locking: in round r a rank writes (encodes) only the pieces it gives away and, while blending,
 // only its kept piece; peers read only their own kept pieces from it, which are disjoint from
