@@ -645,9 +645,11 @@ TEST(Collectives, PartsGatherBandsOntoTheirRoots) {
 // root); elsewhere, and without gather, the pixels are decoded from the working image afterwards.
 // Both give the same bytes: every rank's distributed result (gather off), sent to the root, must
 // equal the root's gathered output there bit for bit, over both modes, every precision, dense and
-// sparse pieces, interleaved rows and a lent result, and two frames in a row.
+// sparse pieces, interleaved rows and a lent result, every strategy (last rounds of two members,
+// written directly, and of more, decoded), and two frames in a row.
 TEST(Collectives, GatheredResultEqualsTheDistributedOne) {
   const int P = ranks(), me = rank();
+  const std::vector<Strategy> strategies = test::strategies_for(P);
   int n = 0;
   for (const char* transport : {"shm", "mpi"})
     for (Mode mode : kModes)
@@ -660,6 +662,7 @@ TEST(Collectives, GatheredResultEqualsTheDistributedOne) {
             c.transport = transport;
             c.root = n % P;
             c.order = order_variant(n, 900 + n);
+            c.strategy = strategies[static_cast<std::size_t>(n) % strategies.size()];
             c.spec_of = [n](int r) {
               // Few active pixels in half the cases, so that sparse pieces pay and pixels empty
               // on every rank stay stale through the rounds.
