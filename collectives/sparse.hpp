@@ -425,11 +425,11 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
 
 // The last blend of range r written into `out` instead of the accumulator (identity wire format
 // only): working pixel i at out pixel i, or where `rows` maps its row (as decode_piece maps rows;
-// `width` pixels a row). Every pixel of r is written, as blend_piece
-// followed by decode_own would write it: incoming pixels blended onto this rank's (read from the
-// accumulator, or from `from` where borrowed) or placed where it has none, this rank's pixels that
-// no incoming pixel reaches carried over, and pixels empty on both sides written empty. Neither the
-// accumulator nor the mask changes. Returns the pixels blended and those that carry data.
+// `width` pixels a row). Every pixel of r is written, as blend_piece followed by decode_own would
+// write it: incoming pixels blended onto this rank's (read from the accumulator, or from `from`
+// where borrowed) or placed where it has none, this rank's pixels that no incoming pixel reaches
+// carried over, and pixels empty on both sides written empty. Neither the accumulator nor the mask
+// changes. Returns the pixels blended and those that carry data.
 struct BlendOut {
   std::int64_t blended = 0, carried = 0;
 };
