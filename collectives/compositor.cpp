@@ -714,7 +714,7 @@ void Compositor::run_fold() {
   transport_->wait_all();
 }
 
-void Compositor::run_round(int r) {
+void Compositor::run_round(int r, const ImageView& output) {
   const Round& rd = plan_.rank[static_cast<std::size_t>(rank_)].rounds[static_cast<std::size_t>(r)];
   const Range mine = rd.pieces[static_cast<std::size_t>(rd.position)];
   const int k = static_cast<int>(rd.group.size());
@@ -790,7 +790,7 @@ void Compositor::run_round(int r) {
     backend_->blend_begin(mine, k - 1, packed_before(r + 1));
     // The last blend of a pair may write this rank's result where the gather would copy it.
     if (k == 2)
-      if (const auto out = result_destination(r, mine, frame_output_))
+      if (const auto out = result_destination(r, mine, output))
         wrote_result_ = backend_->blend_into(*out);
     for (int m = rd.position - 1; m >= 0; --m) take(m);
     for (int m = rd.position + 1; m < k; ++m) take(m);
@@ -866,7 +866,6 @@ std::optional<ImageView> Compositor::result_destination(int r, Range mine,
 
 void Compositor::gather(const ImageView& output) {
   const int nparts = static_cast<int>(part_ranges_.size());
-  auto info_of = [&](int p) { return root_info(p); };
 
   // This rank's part of each other root's result. Sends are posted here and completed at the end
   // (a root's own receives come first, so two roots sending to each other never wait on each
@@ -877,7 +876,7 @@ void Compositor::gather(const ImageView& output) {
     const int root = part_root(p);
     const Range x = intersect(owned(), part_ranges_[static_cast<std::size_t>(p)]);
     if (root == rank_ || x.empty()) continue;
-    const int* pi = info_of(p);
+    const int* pi = root_info(p);
     const bool with_depth = pi[0] != 0;
     const WireFormat g = result_wire(with_depth);
     if (pi[3] != 0 && maps(root)) {
@@ -907,7 +906,7 @@ void Compositor::gather(const ImageView& output) {
     sends = true;
   }
   if (publish_parts) publish(stage_gather());
-  if (my_part_ >= 0) gather_root(my_part_, output, info_of(my_part_));
+  if (my_part_ >= 0) gather_root(my_part_, output, root_info(my_part_));
   if (sends) transport_->wait_all();
 }
 
@@ -1048,11 +1047,10 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
   double t1 = t0;
   std::string err;
   wrote_result_ = false;
-  frame_output_ = output;
   try {
     run_fold();
     if (plan_.rank[static_cast<std::size_t>(rank_)].fold != RankPlan::Fold::send)
-      for (int r = 0; r < plan_.rounds(); ++r) run_round(r);
+      for (int r = 0; r < plan_.rounds(); ++r) run_round(r, output);
     backend_->flush();
     t1 = now_ms();
     if (opts_.gather)

@@ -214,7 +214,8 @@ class Compositor {
   std::optional<Range> packed_before(int r) const;
   std::optional<Range> packed_by_load() const;
   void run_fold();
-  void run_round(int r);
+  // Round r; its last blend may write this rank's result into `output` (result_destination).
+  void run_round(int r, const ImageView& output);
   // What this rank's output, if it is a root, wants of the gather (with depth, colour format,
   // device memory, lent; zeros elsewhere); root_info(p): part p's root's four values.
   void root_output_info(const ImageView& output, int* mine) const;
@@ -300,7 +301,6 @@ class Compositor {
   int my_part_ = -1;                // the part this rank is the root of, or -1
   // What each root's gather_root needs, 4 values a rank with parts (the one root's 4 without).
   std::vector<int> root_info_;
-  ImageView frame_output_;     // this frame's output
   bool wrote_result_ = false;  // this frame's last blend wrote this rank's result
   // This rank's image in the working format, inside the transport's exposed memory (layout_).
   ImageView work_;

@@ -1252,6 +1252,23 @@ PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, R
 
 // --- blend ------------------------------------------------------------------------------------
 
+// Calls f(planes, index, b, e) for the accumulator's valid pixels [b0, e0), in order: borrowed
+// stretches where `from` says the input holds them (row by row, contiguous there), the others in
+// acc at their own index.
+template <class F>
+void for_own_pixels(const ValidMask& valid, const Lender* from, const Planes& acc, std::int64_t b0,
+                    std::int64_t e0, F&& f) {
+  if (!from) return f(acc, b0, b0, e0);
+  for (std::int64_t j = b0; j < e0;) {
+    const std::int64_t b = valid.find_borrowed(j, e0, true);
+    if (b > j) f(acc, j, j, b);
+    if (b == e0) break;
+    const std::int64_t nb = valid.find_borrowed(b, std::min(e0, from->row_end(b)), false);
+    f(from->planes, from->at(b), b, nb);
+    j = nb;
+  }
+}
+
 std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes& acc,
                          ValidMask& valid, Range r, bool incoming_front, const Lender* from,
                          std::optional<Range> keep) {
@@ -1289,16 +1306,11 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
   // Valid pixels [i, e) of the accumulator, incoming wire pixels from kk on: borrowed stretches
   // are read from the input, the others from the accumulator itself.
   auto blend_valid = [&](std::int64_t kk, std::int64_t i, std::int64_t e, bool to_wire) {
-    if (!from) return blend_wire(w, in, kk, acc, i, acc, i, e - i, incoming_front, to_wire);
-    for (std::int64_t j = i; j < e;) {
-      const std::int64_t b = valid.find_borrowed(j, e, true);
-      if (b > j) blend_wire(w, in, kk + (j - i), acc, j, acc, j, b - j, incoming_front, to_wire);
-      if (b == e) break;
-      const std::int64_t nb = valid.find_borrowed(b, std::min(e, from->row_end(b)), false);
-      blend_wire(w, in, kk + (b - i), from->planes, from->at(b), acc, b, nb - b, incoming_front,
-                 to_wire);
-      j = nb;
-    }
+    for_own_pixels(valid, from, acc, i, e,
+                   [&](const Planes& src, std::int64_t s, std::int64_t b, std::int64_t nb) {
+                     blend_wire(w, in, kk + (b - i), src, s, acc, b, nb - b, incoming_front,
+                                to_wire);
+                   });
   };
   std::int64_t blended = 0;
   walk(
@@ -1355,29 +1367,15 @@ BlendOut blend_piece_out(const WireFormat& w, const PieceView& in, const Planes&
       i = end;
     }
   };
-  // Calls f(planes, index, b, e) for this rank's pixels [b, e) (valid): borrowed stretches where
-  // the input holds them (row by row), the others in the accumulator.
-  auto own = [&](std::int64_t b, std::int64_t e, auto&& f) {
-    if (!from) return f(acc, b, b, e);
-    for (std::int64_t j = b; j < e;) {
-      const std::int64_t x = valid.find_borrowed(j, e, true);
-      if (x > j) f(acc, j, j, x);
-      if (x == e) break;
-      const std::int64_t nb = valid.find_borrowed(x, std::min(e, from->row_end(x)), false);
-      f(from->planes, from->at(x), x, nb);
-      j = nb;
-    }
-  };
-  // Calls valid_f(b, e) and stale_f(b, e) for the valid and stale stretches of [b, e), in order.
-  auto split = [&](std::int64_t b, std::int64_t e, auto&& valid_f, auto&& stale_f) {
-    for (std::int64_t i = b; i < e;) {
-      const std::int64_t stale = valid.find(i, e, false);
-      if (stale > i) valid_f(i, stale);
-      if (stale == e) break;
-      const std::int64_t next = valid.find(stale, e, true);
-      stale_f(stale, next);
-      i = next;
-    }
+  // Calls f(src, s, to, at, n) for this rank's valid pixels [b, e) in pieces of n contiguous both
+  // where they lie (src at index s) and in the output (to, at working pixel at).
+  auto own_to_out = [&](std::int64_t b, std::int64_t e, auto&& f) {
+    for_own_pixels(valid, from, acc, b, e,
+                   [&](const Planes& src, std::int64_t s, std::int64_t ob, std::int64_t oe) {
+                     mapped(ob, oe, [&](std::int64_t mb, std::int64_t me, const Planes& to) {
+                       f(src, s + (mb - ob), to, mb, me - mb);
+                     });
+                   });
   };
   BlendOut st;
   walk(
@@ -1385,45 +1383,42 @@ BlendOut blend_piece_out(const WireFormat& w, const PieceView& in, const Planes&
       [&](std::int64_t pos, std::int64_t len, std::int64_t k) {
         // Incoming pixels: blended onto this rank's, or placed where it has none (the same bits
         // with the identity wire, see blend_piece).
-        split(
-            pos, pos + len,
-            [&](std::int64_t b, std::int64_t e) {
-              own(b, e, [&](const Planes& src, std::int64_t s, std::int64_t ob, std::int64_t oe) {
-                mapped(ob, oe, [&](std::int64_t mb, std::int64_t me, const Planes& to) {
-                  blend_wire(w, in, k + (mb - pos), src, s + (mb - ob), to, 0, me - mb,
-                             incoming_front, false);
-                });
-              });
-            },
-            [&](std::int64_t b, std::int64_t e) {
-              mapped(b, e, [&](std::int64_t mb, std::int64_t me, const Planes& to) {
-                place_wire(w, in, k + (mb - pos), to, 0, me - mb, false);
-              });
-            });
+        const Range x{pos, pos + len};
+        valid.for_valid(x, [&](std::int64_t b, std::int64_t e) {
+          own_to_out(b, e,
+                     [&](const Planes& src, std::int64_t s, const Planes& to, std::int64_t at,
+                         std::int64_t n) {
+                       blend_wire(w, in, k + (at - pos), src, s, to, 0, n, incoming_front, false);
+                     });
+        });
+        valid.for_stale(x, [&](std::int64_t b, std::int64_t e) {
+          mapped(b, e, [&](std::int64_t mb, std::int64_t me, const Planes& to) {
+            place_wire(w, in, k + (mb - pos), to, 0, me - mb, false);
+          });
+        });
         st.blended += len;
         st.carried += len;
       },
       [&](std::int64_t pos, std::int64_t len) {
         // No incoming pixel: this rank's pixels carried over, empty ones written empty.
-        split(
-            pos, pos + len,
-            [&](std::int64_t b, std::int64_t e) {
-              own(b, e, [&](const Planes& src, std::int64_t s, std::int64_t ob, std::int64_t oe) {
-                mapped(ob, oe, [&](std::int64_t mb, std::int64_t me, const Planes& to) {
-                  const auto n = static_cast<std::size_t>(me - mb),
-                             at = static_cast<std::size_t>(s + (mb - ob));
-                  if (w.has_color && to.color) std::memcpy(to.color, src.color + at * bpp, n * bpp);
-                  if (w.has_depth && to.depth)
-                    std::memcpy(to.depth, src.depth + at, n * sizeof(float));
-                });
-              });
-              st.carried += e - b;
-            },
-            [&](std::int64_t b, std::int64_t e) {
-              mapped(b, e, [&](std::int64_t mb, std::int64_t me, const Planes& to) {
-                clear_pixels(w, to, 0, me - mb);
-              });
-            });
+        const Range x{pos, pos + len};
+        valid.for_valid(x, [&](std::int64_t b, std::int64_t e) {
+          own_to_out(b, e,
+                     [&](const Planes& src, std::int64_t s, const Planes& to, std::int64_t,
+                         std::int64_t n) {
+                       const auto m = static_cast<std::size_t>(n), at = static_cast<std::size_t>(s);
+                       if (w.has_color && to.color)
+                         std::memcpy(to.color, src.color + at * bpp, m * bpp);
+                       if (w.has_depth && to.depth)
+                         std::memcpy(to.depth, src.depth + at, m * sizeof(float));
+                     });
+          st.carried += e - b;
+        });
+        valid.for_stale(x, [&](std::int64_t b, std::int64_t e) {
+          mapped(b, e, [&](std::int64_t mb, std::int64_t me, const Planes& to) {
+            clear_pixels(w, to, 0, me - mb);
+          });
+        });
       });
   return st;
 }
