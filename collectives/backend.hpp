@@ -21,6 +21,7 @@
 namespace numacomp {
 
 struct CompositeOptions;
+struct RowMaps;
 
 // The exposed memory of every rank, one layout for all of them: colour plane, depth plane, wire
 // planes (a wire format that is not the identity: collectives/sparse.hpp), runs plane (sparse
@@ -134,15 +135,10 @@ class PixelBackend {
 };
 
 // The host backend: working image in the transport's host memory, SIMD kernels, `threads` threads
-// per large loop (collectives/host_backend.cpp). `rows` maps working rows to input image rows
-// (interleave, a row order), `row_of` back; both empty without either. `out_rows` maps working
-// rows to the rows of the output they are decoded into (empty: the same row).
+// per large loop (collectives/host_backend.cpp); `maps` (collectives/compositor.hpp) outlives it.
 std::unique_ptr<PixelBackend> make_host_backend(const CompositeOptions& o, const WireFormat& wire,
                                                 const DepthCodec& codec, std::int64_t width,
-                                                std::int64_t height,
-                                                const std::vector<std::int64_t>& rows,
-                                                const std::vector<std::int64_t>& row_of,
-                                                const std::vector<std::int64_t>& out_rows,
+                                                std::int64_t height, const RowMaps& maps,
                                                 int threads);
 
 #ifdef NUMACOMP_HAVE_CUDA

@@ -364,25 +364,25 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
       wire_.depth = DepthWire::f32;
     }
     const int parts = static_cast<int>(plan_.virtual_ranks.size());
-    if (opts_.interleave && parts > 1 && height_ > 1) rows_ = interleaved_rows(height_, parts);
-    if (!opts_.row_order.empty()) rows_ = opts_.row_order;
-    if (!rows_.empty()) {
-      row_of_.resize(rows_.size());
-      for (std::size_t v = 0; v < rows_.size(); ++v)
-        row_of_[static_cast<std::size_t>(rows_[v])] = static_cast<std::int64_t>(v);
+    if (opts_.interleave && parts > 1 && height_ > 1) maps_.rows = interleaved_rows(height_, parts);
+    if (!opts_.row_order.empty()) maps_.rows = opts_.row_order;
+    if (!maps_.rows.empty()) {
+      maps_.row_of.resize(maps_.rows.size());
+      for (std::size_t v = 0; v < maps_.rows.size(); ++v)
+        maps_.row_of[static_cast<std::size_t>(maps_.rows[v])] = static_cast<std::int64_t>(v);
     }
-    out_rows_ = rows_;
+    maps_.out_rows = maps_.rows;
   }
   // The result parts: bands of working rows, each written from its first row on.
   const int nparts = opts_.parts.empty() ? 1 : static_cast<int>(opts_.parts.size());
-  if (!opts_.parts.empty()) out_rows_.assign(static_cast<std::size_t>(height_), 0);
+  if (!opts_.parts.empty()) maps_.out_rows.assign(static_cast<std::size_t>(height_), 0);
   std::int64_t row = 0;
   for (int p = 0; p < nparts; ++p) {
     const std::int64_t rows = part_rows(p);
     part_ranges_.push_back(Range{row * width, (row + rows) * width});
     if (part_root(p) == rank_) my_part_ = p;
     if (!opts_.parts.empty())
-      for (std::int64_t j = 0; j < rows; ++j) out_rows_[static_cast<std::size_t>(row + j)] = j;
+      for (std::int64_t j = 0; j < rows; ++j) maps_.out_rows[static_cast<std::size_t>(row + j)] = j;
     row += rows;
   }
   root_info_.assign(opts_.parts.empty() ? 4 : 4 * static_cast<std::size_t>(size_), 0);
@@ -404,8 +404,7 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
       std::memset(mem + l.result_color, 0, l.with_result - l.result_color);
       result_ = result_at(mem, my_part_, true, wd.depth);
     }
-    backend_ =
-        make_host_backend(opts_, wire_, codec_, width, height, rows_, row_of_, out_rows_, threads_);
+    backend_ = make_host_backend(opts_, wire_, codec_, width, height, maps_, threads_);
     backend_->attach(mem, *layout_);
     runs_ = layout_->runs_of(mem);
     headers_ = layout_->headers_of(mem);
@@ -455,7 +454,7 @@ Compositor::~Compositor() {
 }
 
 ImageView Compositor::framebuffer() {
-  if (!rows_.empty())
+  if (!maps_.rows.empty())
     throw Error(
         "the framebuffer is not lent with interleave or a row order: its rows are not in image "
         "order");
@@ -507,12 +506,12 @@ std::optional<Range> Compositor::packed_by_load() const {
 std::vector<Range> Compositor::owned_pixels() const {
   const Range x = owned();
   if (x.empty()) return {};
-  if (rows_.empty()) return {x};
+  if (maps_.rows.empty()) return {x};
   std::vector<Range> out;
   for (std::int64_t at = x.begin; at < x.end;) {
     const std::int64_t row = at / width_, col = at % width_;
     const std::int64_t m = std::min(x.end - at, width_ - col);
-    const std::int64_t b = rows_[static_cast<std::size_t>(row)] * width_ + col;
+    const std::int64_t b = maps_.rows[static_cast<std::size_t>(row)] * width_ + col;
     out.push_back({b, b + m});
     at += m;
   }
@@ -932,7 +931,7 @@ void Compositor::gather_root(int p, const ImageView& output, const int* info) {
   // A dense piece whose bytes the output stores as they are (working format, float depth, rows in
   // order, host memory) lands straight in the output and is not decoded; other pieces land in the
   // working planes and are decoded into the output below.
-  const bool output_as_wire = g.identity() && !codec_.quantised() && out_rows_.empty() &&
+  const bool output_as_wire = g.identity() && !codec_.quantised() && maps_.out_rows.empty() &&
                               opts_.mode != Mode::depth && out_fmt == opts_.precision &&
                               !output_on_device;
   auto post_payload_of = [&](int r) {

@@ -138,6 +138,15 @@ struct FrameStats {
 // automatic takes the CPU.
 Device resolve_device(MPI_Comm comm, const CompositeOptions& opts, std::string* note = nullptr);
 
+// How a Compositor's working rows map to the rows of its input and output (set up once, shared
+// with its pixel backend). Working row v holds image row rows[v] and image row y is working row
+// row_of[y] (interleave, a row order; both empty without either); out_rows[v] is the row of its
+// result that working row v is written to (rows with one result, the row within its band with
+// result parts; empty: v).
+struct RowMaps {
+  std::vector<std::int64_t> rows, row_of, out_rows;
+};
+
 class Compositor {
  public:
   // Collective over comm. Every rank must pass the same options and image size; a mismatch or
@@ -293,10 +302,8 @@ class Compositor {
   std::unique_ptr<ExposedLayout> layout_;
   WireFormat wire_;
   DepthCodec codec_;
-  // Interleaving or a row order: working row v holds image row rows_[v]; image row y is working
-  // row row_of_[y]. Both empty without either. out_rows_: the row of its result that working row
-  // v is written to (rows_ with one result, the row within its band with parts; empty: v).
-  std::vector<std::int64_t> rows_, row_of_, out_rows_;
+  // How working rows map to input and output rows (collectives/backend.hpp).
+  RowMaps maps_;
   std::vector<Range> part_ranges_;  // the working pixels of each result part
   int my_part_ = -1;                // the part this rank is the root of, or -1
   // What each root's gather_root needs, 4 values a rank with parts (the one root's 4 without).

@@ -25,9 +25,7 @@ constexpr std::int64_t kParallelPixels = 1 << 16;
 class HostBackend final : public PixelBackend {
  public:
   HostBackend(const CompositeOptions& o, const WireFormat& wire, const DepthCodec& codec,
-              std::int64_t width, std::int64_t height, const std::vector<std::int64_t>& rows,
-              const std::vector<std::int64_t>& row_of, const std::vector<std::int64_t>& out_rows,
-              int threads)
+              std::int64_t width, std::int64_t height, const RowMaps& maps, int threads)
       : wire_(wire),
         codec_(codec),
         opaque_(o.opaque),
@@ -36,9 +34,9 @@ class HostBackend final : public PixelBackend {
         track_(o.encoding == Encoding::sparse),
         width_(width),
         height_(height),
-        rows_(rows),
-        row_of_(row_of),
-        out_rows_(out_rows),
+        rows_(maps.rows),
+        row_of_(maps.row_of),
+        out_rows_(maps.out_rows),
         threads_(threads) {
     from_.width = width;
     from_.rows = &rows_;
@@ -384,13 +382,9 @@ ExposedLayout ExposedLayout::of(const ImageDesc& work, const WireFormat& wire, b
 
 std::unique_ptr<PixelBackend> make_host_backend(const CompositeOptions& o, const WireFormat& wire,
                                                 const DepthCodec& codec, std::int64_t width,
-                                                std::int64_t height,
-                                                const std::vector<std::int64_t>& rows,
-                                                const std::vector<std::int64_t>& row_of,
-                                                const std::vector<std::int64_t>& out_rows,
+                                                std::int64_t height, const RowMaps& maps,
                                                 int threads) {
-  return std::make_unique<HostBackend>(o, wire, codec, width, height, rows, row_of, out_rows,
-                                       threads);
+  return std::make_unique<HostBackend>(o, wire, codec, width, height, maps, threads);
 }
 
 }  // namespace numacomp
