@@ -87,7 +87,9 @@ CudaIpcTransport::CudaIpcTransport(MPI_Comm comm, int virtual_hosts, double time
 CudaIpcTransport::~CudaIpcTransport() {
   // Peers may still read our memory until they are done with the last frame; the engine's frame
   // barrier guarantees that, and this barrier keeps our allocation alive until every peer has
-  // closed its mapping of it.
+  // closed its mapping of it. After a failed frame this rank's own copies and kernels may still be
+  // reading the peers' memory: they finish before it is unmapped (their errors do not matter now).
+  if (cudaDeviceSynchronize() != cudaSuccess) cudaGetLastError();
   for (Peer& p : peers_)
     if (p.mapped) cudaIpcCloseMemHandle(const_cast<std::byte*>(p.mapped));
   if (exposed_) {
@@ -158,6 +160,16 @@ std::byte* CudaIpcTransport::expose(std::size_t bytes) {
   std::vector<const std::byte*> ptr(static_cast<std::size_t>(host_size_), nullptr);
   int visible = 0;
   if (cudaGetDeviceCount(&visible) != cudaSuccess) cudaGetLastError(), visible = 0;
+  // The visible devices' UUIDs, read before the loop: a device whose properties cannot be read is
+  // taken for not visible, so no rank leaves between this collective and the next.
+  std::vector<std::string> uuids(static_cast<std::size_t>(visible));
+  for (int d = 0; d < visible; ++d) {
+    try {
+      uuids[static_cast<std::size_t>(d)] = uuid_of(d);
+    } catch (const std::exception&) {
+      cudaGetLastError();
+    }
+  }
   for (int h = 0; h < host_size_; ++h) {
     if (h == host_me_) continue;
     const Exposed& e = all[static_cast<std::size_t>(h)];
@@ -177,7 +189,9 @@ std::byte* CudaIpcTransport::expose(std::size_t bytes) {
     } else {
       int peer_dev = -1;
       for (int d = 0; d < visible && peer_dev < 0; ++d)
-        if (uuid_of(d) == std::string(reinterpret_cast<const char*>(e.uuid), sizeof e.uuid))
+        if (!uuids[static_cast<std::size_t>(d)].empty() &&
+            uuids[static_cast<std::size_t>(d)] ==
+                std::string(reinterpret_cast<const char*>(e.uuid), sizeof e.uuid))
           peer_dev = d;
       int can = 0;
       if (peer_dev >= 0 && cudaDeviceCanAccessPeer(&can, device, peer_dev) != cudaSuccess)

@@ -76,6 +76,9 @@ class DeviceBackend final : public PixelBackend {
     flag_ = DeviceMem(sizeof(int));
   }
   ~DeviceBackend() override {
+    // Work still queued after a failed frame (copies out of mapped peers) ends before the stream
+    // and the staging buffers go; its errors do not matter any more.
+    if (stream_ && cudaStreamSynchronize(stream_) != cudaSuccess) cudaGetLastError();
     if (stream_) cudaStreamDestroy(stream_);
     if (flag_host_) cudaFreeHost(flag_host_);
   }
