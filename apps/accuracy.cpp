@@ -9,6 +9,7 @@
 
 #include "apps/accuracy_plot.hpp"
 #include "apps/accuracy_scenes.hpp"
+#include "apps/options.hpp"
 #include "apps/stats.hpp"
 #include "collectives/compositor.hpp"
 #include "runtime/error.hpp"
@@ -85,10 +86,10 @@ void add_accuracy_options(CLI::App* sub, AccuracyOptions& o, bool common) {
     sub->add_option("--width", o.width, "Image width")->capture_default_str();
     sub->add_option("--height", o.height, "Image height")->capture_default_str();
     sub->add_option("--frames", o.frames, "Measured frames per variant")
-        ->check(CLI::PositiveNumber)
+        ->check(counts_from(1))
         ->capture_default_str();
     sub->add_option("--warmup", o.warmup, "Unmeasured frames per variant first")
-        ->check(CLI::NonNegativeNumber)
+        ->check(counts_from(0))
         ->capture_default_str();
     sub->add_option("--strategy", o.strategy, "One strategy: auto, bswap, direct or radixk:K1,...")
         ->capture_default_str();

@@ -547,10 +547,10 @@ Command register_bench(CLI::App& app) {
       ->check(CLI::IsMember({"z", "over", "depth"}))
       ->capture_default_str();
   sub->add_option("--frames", opt->frames, "Measured frames per variant")
-      ->check(CLI::PositiveNumber)
+      ->check(counts_from(1))
       ->capture_default_str();
   sub->add_option("--warmup", opt->warmup, "Unmeasured frames per variant first")
-      ->check(CLI::NonNegativeNumber)
+      ->check(counts_from(0))
       ->capture_default_str();
   sub->add_option(
          "--active", opt->active,

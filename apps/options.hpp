@@ -5,6 +5,7 @@
 #include <mpi.h>
 
 #include <functional>
+#include <limits>
 #include <memory>
 #include <string>
 
@@ -48,12 +49,18 @@ struct CompositeFlags {
   double timeout = -1;  // seconds; < 0: NUMACOMP_TIMEOUT
 };
 
+// Whole-number options: their errors name the bounds ("Value -1 not in range 1 to 2147483647"),
+// where CLI11's PositiveNumber and NonNegativeNumber name the largest double.
+inline CLI::Range counts_from(int least) {
+  return CLI::Range(least, std::numeric_limits<int>::max());
+}
+
 // --threads, as composite, render and bench take it.
 inline void add_threads_option(CLI::App* sub, int& threads) {
   sub->add_option("--threads", threads,
                   "Threads each rank composites with (0: NUMACOMP_THREADS, else the cores of its "
                   "CPU binding shared among the ranks bound to them; 1 when oversubscribed)")
-      ->check(CLI::NonNegativeNumber)
+      ->check(counts_from(0))
       ->capture_default_str();
 }
 
@@ -74,7 +81,7 @@ inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::str
       ->capture_default_str();
   sub->add_option("--frames", f.frames,
                   "Composite this many times; times are the median over frames")
-      ->check(CLI::PositiveNumber)
+      ->check(counts_from(1))
       ->capture_default_str();
   sub->add_option("--stats", f.stats, "Write statistics as JSON to this file (root)");
   sub->add_option(

@@ -5,6 +5,7 @@
 
 #include <mpi.h>
 
+#include <new>
 #include <span>
 #include <stdexcept>
 #include <string>
@@ -44,6 +45,8 @@ void agree(MPI_Comm comm, F&& check, std::span<int> max_values = {}) {
   std::string err;
   try {
     check();
+  } catch (const std::bad_alloc&) {
+    err = "out of memory: this rank could not allocate what the images and their buffers need";
   } catch (const std::exception& e) {
     err = e.what();
     if (err.empty()) err = "unknown error";
