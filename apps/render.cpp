@@ -144,22 +144,30 @@ int run(const Options& opt) {
 #else
   const bool gpu_draw = false;
 #endif
-  const double t0 = now_ms();
-  if (!gpu_draw) part = render_part(scene, opt.width, opt.height, rank, ranks, co.order);
+  double render_ms = 0;
+  if (!gpu_draw) {
+    const double t0 = now_ms();
+    part = render_part(scene, opt.width, opt.height, rank, ranks, co.order);
+    render_ms = now_ms() - t0;
+  }
 #ifdef NUMACOMP_HAVE_CUDA
   if (gpu_draw) {
+    // The render time is the first drawing alone (draw() returns once the kernels are done), not
+    // the renderer's setup or the copy of the part to the host.
     agree(comm, [&] {
       gpu = std::make_unique<GpuRenderer>(scene, rank, ranks, co.order);
       const ImageDesc d{opt.width, opt.height, ColorFormat::rgba32f, co.mode == Mode::z};
-      if (!check_or_parts) return gpu->draw(comp.framebuffer());
-      DeviceImage drawn(d);
-      gpu->draw(drawn.view());
+      DeviceImage drawn;
+      if (check_or_parts) drawn = DeviceImage(d);
+      const double t0 = now_ms();
+      gpu->draw(check_or_parts ? drawn.view() : comp.framebuffer());
+      render_ms = now_ms() - t0;
+      if (!check_or_parts) return;
       part = Image(d);
       drawn.download(part.view());
     });
   }
 #endif
-  double render_ms = now_ms() - t0;
   MPI_Allreduce(MPI_IN_PLACE, &render_ms, 1, MPI_DOUBLE, MPI_MAX, comm);
 
   if (write_parts) agree(comm, [&] { write_exr(part_path, part, false); });
