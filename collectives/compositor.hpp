@@ -302,7 +302,7 @@ class Compositor {
   std::unique_ptr<ExposedLayout> layout_;
   WireFormat wire_;
   DepthCodec codec_;
-  // How working rows map to input and output rows (collectives/backend.hpp).
+  // How working rows map to input and output rows (RowMaps above).
   RowMaps maps_;
   std::vector<Range> part_ranges_;  // the working pixels of each result part
   int my_part_ = -1;                // the part this rank is the root of, or -1

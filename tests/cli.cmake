@@ -319,12 +319,13 @@ cli_case(bad.bench_cuda_mixed NP 3 WORKDIR ${CLI_WORK}/out.bad.bench_cuda
          CMD ${mpirun3} bench --width 16 --height 16 --transport cuda,shm
          EXPECT_RC 1 EXPECT_ONCE "numacomp: error: rank 0: --transport cuda runs alone")
 # A count out of range names its bounds (not the largest double); an allocation that fails says
-# that memory ran out, on every rank alike.
+# that memory ran out, on every rank alike (2^48 pixels: more bytes than a 64-bit address space
+# maps, so the allocation fails whatever the system's overcommit policy).
 cli_case(bad.bench_frames NP 3 WORKDIR ${CLI_WORK}/out.bad.bench_frames
          CMD ${mpirun3} bench --width 16 --height 16 --frames -1
          EXPECT_RC 105 EXPECT_ONCE "--frames: Value -1 not in range 1 to 2147483647")
 cli_case(bad.bench_memory NP 3 WORKDIR ${CLI_WORK}/out.bad.bench_memory
-         CMD ${mpirun3} bench --width 1000000 --height 1000000 --frames 1 --copy-mib 0
+         CMD ${mpirun3} bench --width 16777216 --height 16777216 --frames 1 --copy-mib 0
          EXPECT_RC 1 EXPECT_ONCE "numacomp: error: rank 0: out of memory: this rank could not allocate")
 # The seed paper's Scale-1 active ratios, dense against sparse: sparse must send fewer bytes.
 cli_case(bench.scale1 NP 4 WORKDIR ${CLI_WORK}/out.bench.scale1
