@@ -319,8 +319,8 @@ cli_case(bad.bench_cuda_mixed NP 3 WORKDIR ${CLI_WORK}/out.bad.bench_cuda
          CMD ${mpirun3} bench --width 16 --height 16 --transport cuda,shm
          EXPECT_RC 1 EXPECT_ONCE "numacomp: error: rank 0: --transport cuda runs alone")
 # A count out of range names its bounds (not the largest double); an allocation that fails says
-# that memory ran out, on every rank alike (2^48 pixels: more bytes than a 64-bit address space
-# maps, so the allocation fails whatever the system's overcommit policy).
+# that memory ran out, on every rank alike (2^48 pixels, 4 PiB of rgba32f: more than a process can
+# map with x86-64's 47-bit user addresses, so it fails whatever the overcommit policy).
 cli_case(bad.bench_frames NP 3 WORKDIR ${CLI_WORK}/out.bad.bench_frames
          CMD ${mpirun3} bench --width 16 --height 16 --frames -1
          EXPECT_RC 105 EXPECT_ONCE "--frames: Value -1 not in range 1 to 2147483647")
