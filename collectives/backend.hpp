@@ -132,6 +132,9 @@ class PixelBackend {
   virtual void clear_depth(const ImageView& out) = 0;
   // Waits until the work issued so far is complete.
   virtual void flush() {}
+  // The same after a failed frame, ignoring errors: work still queued (a copy out of a mapped
+  // peer's memory) must not outlive the frame whose peers and buffers it reads.
+  virtual void drain() noexcept {}
 };
 
 // The host backend: working image in the transport's host memory, SIMD kernels, `threads` threads

@@ -390,9 +390,13 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
     for (const Round& rd : rp.rounds) kmax_ = std::max(kmax_, static_cast<int>(rd.group.size()));
 
   const ImageDesc wd{width, height, opts_.precision, opts_.mode != Mode::over};
-  if (!gpu) {
+  // Header slots: the fold's, one per round and group member, one per result part.
+  const std::size_t slots = static_cast<std::size_t>(1 + plan_.rounds() * kmax_ + nparts);
+  if (gpu) {
+    host_headers_.resize(slots);
+    headers_ = host_headers_.data();
+  } else {
     // The exposed memory: colour plane, depth plane, wire planes, runs plane, header slots.
-    const std::size_t slots = static_cast<std::size_t>(1 + plan_.rounds() * kmax_ + nparts);
     layout_ = std::make_unique<ExposedLayout>(
         ExposedLayout::of(wd, wire_, opts_.encoding == Encoding::sparse, slots, 64));
     // The lent result follows the layout in the root's memory only (every rank knows where).
@@ -1058,9 +1062,11 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
       write_owned(output);
     backend_->flush();
   } catch (const PeerFailed&) {
+    backend_->drain();
     if (!agreement_) throw;
     transport_->fail();  // a peer's own error is the one to report; release our waiters too
   } catch (const std::exception& e) {
+    backend_->drain();
     if (!agreement_) throw;
     err = e.what();
     transport_->fail();  // peers waiting for this rank stop now, not at their timeout

@@ -314,7 +314,10 @@ class Compositor {
   Planes planes_;
   RunWord* runs_ = nullptr;
   ImageView result_;  // the lent result (a part's root, lend_result)
+  // The header slots: in the exposed memory on the host (mapped peers read them), in host_headers_
+  // on the device (its pieces are dense, so peers never read them).
   PieceHeader* headers_ = nullptr;
+  std::vector<PieceHeader> host_headers_;
   int kmax_ = 1;            // largest group
   bool mapped_ = false;     // some peer reads our memory in place
   bool agreement_ = false;  // frames end with an error agreement of every rank (a barrier)

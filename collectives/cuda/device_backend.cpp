@@ -106,6 +106,12 @@ class DeviceBackend final : public PixelBackend {
           "composite on the CPU)");
     if (z_ && in.pixels() > 0 && memory_space(input.depth()) != MemorySpace::device)
       throw Error("the input depth is not in device memory");
+    // The gather decides from one plane where the output lives (host outputs receive messages).
+    if (wants_output && output.color() && output.depth() &&
+        memory_space(output.color()) != memory_space(output.depth()))
+      throw Error(
+          "the output's colour and depth planes lie in different memories (one on the GPU, one "
+          "on the host): put both on the same side");
   }
 
   std::int64_t load(const ConstImageView& input, const Rect&, Range,
@@ -223,6 +229,9 @@ class DeviceBackend final : public PixelBackend {
     }
   }
   void flush() override { NUMACOMP_CUDA_CHECK(cudaStreamSynchronize(stream_)); }
+  void drain() noexcept override {
+    if (cudaStreamSynchronize(stream_) != cudaSuccess) cudaGetLastError();
+  }
 
  private:
   std::size_t px_bytes() const { return bpp_ + (z_ ? sizeof(float) : 0); }
