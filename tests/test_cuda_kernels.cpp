@@ -13,6 +13,7 @@
 
 #include <Imath/half.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -21,6 +22,7 @@
 #include "collectives/cuda/blend_emulation.hpp"
 #include "collectives/cuda/blend_kernels.hpp"
 #include "collectives/cuda/device.hpp"
+#include "collectives/sparse.hpp"
 #include "cuda_test_main.hpp"
 #include "runtime/error.hpp"
 #include "runtime/image.hpp"
@@ -104,6 +106,9 @@ struct Kernels {
   }
   void copy_depth(const float* s, float* d, std::int64_t n) const {
     gpu ? cuda_copy_depth(s, d, n, nullptr) : cuda_emulation::copy_depth(s, d, n);
+  }
+  void canonicalise(ColorFormat f, Mode m, void* c, const float* z, std::int64_t n) const {
+    gpu ? cuda_canonicalise(f, m, c, z, n, nullptr) : cuda_emulation::canonicalise(f, m, c, z, n);
   }
 };
 
@@ -472,6 +477,66 @@ TEST_P(OnBackend, DepthCopy) {
     const float want = std::isnan(z[i]) ? kEmptyDepth : z[i];
     ASSERT_EQ(std::memcmp(&got[i], &want, 4), 0) << "pixel " << i;
   }
+}
+
+// The device load (colour in the working format as it is, depth through copy_depth, then
+// canonicalise) leaves the bytes the CPU load (load_pixels) leaves: in z mode the colour of a pixel
+// without a fragment (depth NaN or +infinity) zero, in over mode no -0 channel.
+TEST_P(OnBackend, LoadedPixelsAreTheHostLoads) {
+  constexpr std::int64_t n = 3001;
+  const float pool[] = {0.0f, -0.0f, 0.25f, 1.0f, 0.5f, -0.0f, 1e-3f, 0.75f};
+  for (Mode mode : {Mode::z, Mode::over})
+    for (ColorFormat f : kFormats) {
+      SCOPED_TRACE(std::string(to_string(mode)) + " " + std::string(to_string(f)));
+      test::Rng rng(static_cast<std::uint64_t>(91 + 7 * static_cast<int>(f)));
+      Image src(ImageDesc{n, 1, f, mode == Mode::z});
+      const std::size_t bpp = bytes_per_pixel(f);
+      for (std::int64_t i = 0; i < n; ++i) {
+        std::byte* px = src.view().color() + static_cast<std::size_t>(i) * bpp;
+        // Every channel zero, signed zero or a value, whole pixels of signed zeros among them.
+        const bool zeros = rng.below(4) == 0;
+        for (int c = 0; c < 4; ++c) {
+          const float v = zeros ? (rng.below(2) ? -0.0f : 0.0f) : pool[rng.below(8)];
+          if (f == ColorFormat::rgba32f) {
+            std::memcpy(px + 4 * c, &v, 4);
+          } else if (f == ColorFormat::rgba16f) {
+            const std::uint16_t h = Imath::half(v).bits();
+            std::memcpy(px + 2 * c, &h, 2);
+          } else {
+            px[c] = static_cast<std::byte>(zeros ? 0 : rng.below(256));
+          }
+        }
+      }
+      std::vector<float> z;
+      if (mode == Mode::z) {
+        z = random_depths(n, 92);
+        z[3] = std::nanf("");
+        z[4] = -std::nanf("");
+        std::copy(z.begin(), z.end(), src.view().depth());
+      }
+      // The CPU load.
+      const WireFormat w = WireFormat::of(mode, f, f, true, DepthWire::f32);
+      std::vector<std::byte> want_c(static_cast<std::size_t>(n) * bpp);
+      std::vector<float> want_z(mode == Mode::z ? static_cast<std::size_t>(n) : 0);
+      load_pixels(w, DepthCodec{}, false, src.view(), 0,
+                  Planes{want_c.data(), mode == Mode::z ? want_z.data() : nullptr}, 0, n);
+      // The device load's steps.
+      const std::vector<std::byte> in_c(src.view().color(), src.view().color() + n * bpp);
+      Buf c(gpu(), in_c), d(gpu(), std::max<std::size_t>(z.size(), 1) * 4);
+      if (mode == Mode::z) {
+        Buf zin(gpu(), z);
+        k().copy_depth(zin.floats(), d.floats(), n);
+        k().canonicalise(f, mode, c.bytes(), d.floats(), n);
+        const auto got_z = d.get<float>(z.size());
+        ASSERT_EQ(std::memcmp(got_z.data(), want_z.data(), z.size() * 4), 0);
+      } else {
+        k().canonicalise(f, mode, c.bytes(), nullptr, n);
+      }
+      const auto got_c = c.get<std::byte>(want_c.size());
+      for (std::int64_t i = 0; i < n; ++i)
+        ASSERT_EQ(std::memcmp(got_c.data() + i * bpp, want_c.data() + i * bpp, bpp), 0)
+            << "pixel " << i;
+    }
 }
 
 TEST(CudaKernels, FillDepth) {

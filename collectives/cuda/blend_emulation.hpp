@@ -21,5 +21,6 @@ void blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfr
                    std::int64_t n);
 void convert_color(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n);
 void copy_depth(const float* src, float* dst, std::int64_t n);
+void canonicalise(ColorFormat fmt, Mode mode, void* color, const float* depth, std::int64_t n);
 
 }  // namespace numacomp::cuda_emulation

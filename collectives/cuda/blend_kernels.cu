@@ -612,6 +612,48 @@ HD void copy_depth_body(const float* src, float* dst, std::int64_t n, unsigned b
   }
 }
 
+// The load's canonical pixels (collectives/sparse.hpp, load_pixels): in z mode a pixel without a
+// fragment (depth +infinity, which NaN became) has colour 0; in over mode no float channel is -0
+// (it becomes +0). Pixels already canonical are not written. `bpp` bytes of colour a pixel (4, 8
+// or 16, the plane aligned to 4 bytes); `half` for rgba16f's 16-bit channels.
+HD void canonicalise_body(void* color, std::size_t bpp, bool half, const float* depth,
+                          std::int64_t n, unsigned block, unsigned grid, unsigned thread) {
+  const std::int64_t stride = static_cast<std::int64_t>(grid) * kThreads;
+  for (std::int64_t i = static_cast<std::int64_t>(block) * kThreads + thread; i < n; i += stride) {
+    if (depth) {
+      if (bits_of(depth[i]) != 0x7f800000u) continue;
+      auto* w = reinterpret_cast<std::uint32_t*>(static_cast<std::byte*>(color) +
+                                                 static_cast<std::size_t>(i) * bpp);
+      for (std::size_t k = 0; k < bpp / 4; ++k) w[k] = 0;
+    } else if (half) {
+      auto* c = static_cast<std::uint16_t*>(color) + 4 * i;
+      for (int k = 0; k < 4; ++k)
+        if (c[k] == 0x8000u) c[k] = 0;
+    } else {
+      auto* c = static_cast<std::uint32_t*>(color) + 4 * i;
+      for (int k = 0; k < 4; ++k)
+        if (c[k] == 0x80000000u) c[k] = 0;
+    }
+  }
+}
+
+__global__ void __launch_bounds__(kThreads)
+    canonicalise_kernel(void* color, std::size_t bpp, bool half, const float* depth,
+                        std::int64_t n) {
+  canonicalise_body(color, bpp, half, depth, n, blockIdx.x, gridDim.x, threadIdx.x);
+}
+
+// What canonicalise_body needs for (fmt, mode), or false when nothing can be off canonical (no
+// colour, or rgba8 in over mode).
+bool canonical_args(ColorFormat fmt, Mode mode, const float* depth, std::size_t& bpp, bool& half,
+                    const float*& z) {
+  if (mode == Mode::depth || (mode == Mode::over && fmt == ColorFormat::rgba8)) return false;
+  bpp = bytes_per_pixel(fmt);
+  half = fmt == ColorFormat::rgba16f;
+  z = mode == Mode::z ? depth : nullptr;
+  return true;
+}
+
 __global__ void __launch_bounds__(kThreads)
     copy_depth_kernel(const float* src, float* dst, std::int64_t n) {
   copy_depth_body(src, dst, n, blockIdx.x, gridDim.x, threadIdx.x);
@@ -670,6 +712,16 @@ void cuda_copy_depth(const float* src, float* dst, std::int64_t n, cudaStream_t 
   check_launch("depth copy kernel launch");
 }
 
+void cuda_canonicalise(ColorFormat fmt, Mode mode, void* color, const float* depth, std::int64_t n,
+                       cudaStream_t stream) {
+  std::size_t bpp = 0;
+  bool half = false;
+  const float* z = nullptr;
+  if (n <= 0 || !canonical_args(fmt, mode, depth, bpp, half, z)) return;
+  canonicalise_kernel<<<grid_for(n), kThreads, 0, stream>>>(color, bpp, half, z, n);
+  check_launch("canonicalising kernel launch");
+}
+
 void cuda_fill_depth(float* dst, float value, std::int64_t n, cudaStream_t stream) {
   if (n <= 0) return;
   fill_depth_kernel<<<grid_for(n), kThreads, 0, stream>>>(dst, value, n);
@@ -713,6 +765,16 @@ void convert_color(ColorFormat from, const void* src, ColorFormat to, void* dst,
 void copy_depth(const float* src, float* dst, std::int64_t n) {
   if (n <= 0) return;
   emulate(n, [&](unsigned b, unsigned g, unsigned th) { copy_depth_body(src, dst, n, b, g, th); });
+}
+
+void canonicalise(ColorFormat fmt, Mode mode, void* color, const float* depth, std::int64_t n) {
+  std::size_t bpp = 0;
+  bool half = false;
+  const float* z = nullptr;
+  if (n <= 0 || !canonical_args(fmt, mode, depth, bpp, half, z)) return;
+  emulate(n, [&](unsigned b, unsigned g, unsigned th) {
+    canonicalise_body(color, bpp, half, z, n, b, g, th);
+  });
 }
 
 }  // namespace cuda_emulation

@@ -67,6 +67,12 @@ void cuda_copy_depth(const float* src, float* dst, std::int64_t n, cudaStream_t 
 void cuda_count_nonfinite(ColorFormat fmt, const void* color, std::int64_t n, int* count,
                           cudaStream_t stream);
 
+// The load's canonical pixels, in place over n pixels of the working format: in z mode the colour
+// of a pixel whose depth is +infinity (no fragment; NaN was mapped to it) becomes 0, in over mode
+// every -0 channel of a float format becomes +0, as the CPU load stores them. Depth mode: nothing.
+void cuda_canonicalise(ColorFormat fmt, Mode mode, void* color, const float* depth, std::int64_t n,
+                       cudaStream_t stream);
+
 // dst[i] = value.
 void cuda_fill_depth(float* dst, float value, std::int64_t n, cudaStream_t stream);
 

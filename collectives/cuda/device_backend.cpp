@@ -133,6 +133,10 @@ class DeviceBackend final : public PixelBackend {
     // NaN depth means "no fragment": map it to +infinity so the depth test never sees NaN (in
     // place for a lent framebuffer).
     if (z_ && pixels_ > 0) cuda_copy_depth(input.depth(), work_.depth, pixels_, stream_);
+    // Background colour zero (z mode) and no -0 (over mode), as the CPU load leaves them, so the
+    // results stay the CPU Compositor's byte for byte for any input.
+    if (!depth_only_ && pixels_ > 0)
+      cuda_canonicalise(precision_, mode_, work_.color, work_.depth, pixels_, stream_);
     if (check_finite_ && !depth_only_ && from != ColorFormat::rgba8 && pixels_ > 0) {
       flush();
       if (*flag_host_ != 0)
