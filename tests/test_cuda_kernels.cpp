@@ -107,8 +107,12 @@ struct Kernels {
   void copy_depth(const float* s, float* d, std::int64_t n) const {
     gpu ? cuda_copy_depth(s, d, n, nullptr) : cuda_emulation::copy_depth(s, d, n);
   }
-  void canonicalise(ColorFormat f, Mode m, void* c, const float* z, std::int64_t n) const {
-    gpu ? cuda_canonicalise(f, m, c, z, n, nullptr) : cuda_emulation::canonicalise(f, m, c, z, n);
+  void copy_depth_clearing(const float* s, float* d, void* c, ColorFormat f, std::int64_t n) const {
+    gpu ? cuda_copy_depth(s, d, n, nullptr, c, f) : cuda_emulation::copy_depth(s, d, n, c, f);
+  }
+  void clear_negative_zeros(ColorFormat f, void* c, std::int64_t n) const {
+    gpu ? cuda_clear_negative_zeros(f, c, n, nullptr)
+        : cuda_emulation::clear_negative_zeros(f, c, n);
   }
 };
 
@@ -479,9 +483,10 @@ TEST_P(OnBackend, DepthCopy) {
   }
 }
 
-// The device load (colour in the working format as it is, depth through copy_depth, then
-// canonicalise) leaves the bytes the CPU load (load_pixels) leaves: in z mode the colour of a pixel
-// without a fragment (depth NaN or +infinity) zero, in over mode no -0 channel.
+// The device load (colour in the working format as it is; in z mode depth through copy_depth,
+// which clears the colour of pixels without a fragment; in over mode clear_negative_zeros) leaves
+// the bytes the CPU load (load_pixels) leaves: in z mode the colour of a pixel without a fragment
+// (depth NaN or +infinity) zero, in over mode no -0 channel.
 TEST_P(OnBackend, LoadedPixelsAreTheHostLoads) {
   constexpr std::int64_t n = 3001;
   const float pool[] = {0.0f, -0.0f, 0.25f, 1.0f, 0.5f, -0.0f, 1e-3f, 0.75f};
@@ -525,12 +530,11 @@ TEST_P(OnBackend, LoadedPixelsAreTheHostLoads) {
       Buf c(gpu(), in_c), d(gpu(), std::max<std::size_t>(z.size(), 1) * 4);
       if (mode == Mode::z) {
         Buf zin(gpu(), z);
-        k().copy_depth(zin.floats(), d.floats(), n);
-        k().canonicalise(f, mode, c.bytes(), d.floats(), n);
+        k().copy_depth_clearing(zin.floats(), d.floats(), c.bytes(), f, n);
         const auto got_z = d.get<float>(z.size());
         ASSERT_EQ(std::memcmp(got_z.data(), want_z.data(), z.size() * 4), 0);
       } else {
-        k().canonicalise(f, mode, c.bytes(), nullptr, n);
+        k().clear_negative_zeros(f, c.bytes(), n);
       }
       const auto got_c = c.get<std::byte>(want_c.size());
       for (std::int64_t i = 0; i < n; ++i)

@@ -20,7 +20,8 @@ void blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfr
                    const BlendSource* back, int nback, void* acc_color, float* acc_depth,
                    std::int64_t n);
 void convert_color(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n);
-void copy_depth(const float* src, float* dst, std::int64_t n);
-void canonicalise(ColorFormat fmt, Mode mode, void* color, const float* depth, std::int64_t n);
+void copy_depth(const float* src, float* dst, std::int64_t n, void* clear_color = nullptr,
+                ColorFormat fmt = ColorFormat::rgba8);
+void clear_negative_zeros(ColorFormat fmt, void* color, std::int64_t n);
 
 }  // namespace numacomp::cuda_emulation

@@ -603,29 +603,31 @@ void convert_color(const Exec& x, ColorFormat from, const void* src, ColorFormat
 // --- depth planes
 // --------------------------------------------------------------------------------------
 
-HD void copy_depth_body(const float* src, float* dst, std::int64_t n, unsigned block, unsigned grid,
-                        unsigned thread) {
+// dst[i] = src[i], NaN as +infinity. With `clear` (bpp bytes of colour a pixel, 4, 8 or 16, the
+// plane aligned to 4 bytes), the colour of every pixel whose depth is then +infinity (no fragment)
+// becomes 0, as the CPU load leaves it; other pixels' colour is not touched.
+HD void copy_depth_body(const float* src, float* dst, void* clear, std::size_t bpp, std::int64_t n,
+                        unsigned block, unsigned grid, unsigned thread) {
   const std::int64_t stride = static_cast<std::int64_t>(grid) * kThreads;
   for (std::int64_t i = static_cast<std::int64_t>(block) * kThreads + thread; i < n; i += stride) {
     const float z = src[i];
-    dst[i] = z != z ? float_of(0x7f800000u) : z;  // NaN -> +infinity
+    const float out = z != z ? float_of(0x7f800000u) : z;  // NaN -> +infinity
+    dst[i] = out;
+    if (clear && bits_of(out) == 0x7f800000u) {
+      auto* w = reinterpret_cast<std::uint32_t*>(static_cast<std::byte*>(clear) +
+                                                 static_cast<std::size_t>(i) * bpp);
+      for (std::size_t k = 0; k < bpp / 4; ++k) w[k] = 0;
+    }
   }
 }
 
-// The load's canonical pixels (collectives/sparse.hpp, load_pixels): in z mode a pixel without a
-// fragment (depth +infinity, which NaN became) has colour 0; in over mode no float channel is -0
-// (it becomes +0). Pixels already canonical are not written. `bpp` bytes of colour a pixel (4, 8
-// or 16, the plane aligned to 4 bytes); `half` for rgba16f's 16-bit channels.
-HD void canonicalise_body(void* color, std::size_t bpp, bool half, const float* depth,
-                          std::int64_t n, unsigned block, unsigned grid, unsigned thread) {
+// No float colour channel -0 (it becomes +0), as the CPU load leaves over mode's pixels; channels
+// already canonical are not written. `half`: rgba16f's 16-bit channels, else rgba32f's.
+HD void clear_negative_zeros_body(void* color, bool half, std::int64_t n, unsigned block,
+                                  unsigned grid, unsigned thread) {
   const std::int64_t stride = static_cast<std::int64_t>(grid) * kThreads;
   for (std::int64_t i = static_cast<std::int64_t>(block) * kThreads + thread; i < n; i += stride) {
-    if (depth) {
-      if (bits_of(depth[i]) != 0x7f800000u) continue;
-      auto* w = reinterpret_cast<std::uint32_t*>(static_cast<std::byte*>(color) +
-                                                 static_cast<std::size_t>(i) * bpp);
-      for (std::size_t k = 0; k < bpp / 4; ++k) w[k] = 0;
-    } else if (half) {
+    if (half) {
       auto* c = static_cast<std::uint16_t*>(color) + 4 * i;
       for (int k = 0; k < 4; ++k)
         if (c[k] == 0x8000u) c[k] = 0;
@@ -638,25 +640,13 @@ HD void canonicalise_body(void* color, std::size_t bpp, bool half, const float* 
 }
 
 __global__ void __launch_bounds__(kThreads)
-    canonicalise_kernel(void* color, std::size_t bpp, bool half, const float* depth,
-                        std::int64_t n) {
-  canonicalise_body(color, bpp, half, depth, n, blockIdx.x, gridDim.x, threadIdx.x);
-}
-
-// What canonicalise_body needs for (fmt, mode), or false when nothing can be off canonical (no
-// colour, or rgba8 in over mode).
-bool canonical_args(ColorFormat fmt, Mode mode, const float* depth, std::size_t& bpp, bool& half,
-                    const float*& z) {
-  if (mode == Mode::depth || (mode == Mode::over && fmt == ColorFormat::rgba8)) return false;
-  bpp = bytes_per_pixel(fmt);
-  half = fmt == ColorFormat::rgba16f;
-  z = mode == Mode::z ? depth : nullptr;
-  return true;
+    clear_negative_zeros_kernel(void* color, bool half, std::int64_t n) {
+  clear_negative_zeros_body(color, half, n, blockIdx.x, gridDim.x, threadIdx.x);
 }
 
 __global__ void __launch_bounds__(kThreads)
-    copy_depth_kernel(const float* src, float* dst, std::int64_t n) {
-  copy_depth_body(src, dst, n, blockIdx.x, gridDim.x, threadIdx.x);
+    copy_depth_kernel(const float* src, float* dst, void* clear, std::size_t bpp, std::int64_t n) {
+  copy_depth_body(src, dst, clear, bpp, n, blockIdx.x, gridDim.x, threadIdx.x);
 }
 
 __global__ void __launch_bounds__(kThreads) fill_depth_kernel(float* dst, float v, std::int64_t n) {
@@ -706,20 +696,19 @@ void cuda_convert_color(ColorFormat from, const void* src, ColorFormat to, void*
   convert_color(Exec{stream}, from, src, to, dst, n);
 }
 
-void cuda_copy_depth(const float* src, float* dst, std::int64_t n, cudaStream_t stream) {
+void cuda_copy_depth(const float* src, float* dst, std::int64_t n, cudaStream_t stream,
+                     void* clear_color, ColorFormat fmt) {
   if (n <= 0) return;
-  copy_depth_kernel<<<grid_for(n), kThreads, 0, stream>>>(src, dst, n);
+  copy_depth_kernel<<<grid_for(n), kThreads, 0, stream>>>(src, dst, clear_color,
+                                                          bytes_per_pixel(fmt), n);
   check_launch("depth copy kernel launch");
 }
 
-void cuda_canonicalise(ColorFormat fmt, Mode mode, void* color, const float* depth, std::int64_t n,
-                       cudaStream_t stream) {
-  std::size_t bpp = 0;
-  bool half = false;
-  const float* z = nullptr;
-  if (n <= 0 || !canonical_args(fmt, mode, depth, bpp, half, z)) return;
-  canonicalise_kernel<<<grid_for(n), kThreads, 0, stream>>>(color, bpp, half, z, n);
-  check_launch("canonicalising kernel launch");
+void cuda_clear_negative_zeros(ColorFormat fmt, void* color, std::int64_t n, cudaStream_t stream) {
+  if (n <= 0 || fmt == ColorFormat::rgba8) return;
+  clear_negative_zeros_kernel<<<grid_for(n), kThreads, 0, stream>>>(color,
+                                                                    fmt == ColorFormat::rgba16f, n);
+  check_launch("negative-zero kernel launch");
 }
 
 void cuda_fill_depth(float* dst, float value, std::int64_t n, cudaStream_t stream) {
@@ -762,18 +751,19 @@ void convert_color(ColorFormat from, const void* src, ColorFormat to, void* dst,
   numacomp::convert_color(on_host, from, src, to, dst, n);
 }
 
-void copy_depth(const float* src, float* dst, std::int64_t n) {
+void copy_depth(const float* src, float* dst, std::int64_t n, void* clear_color, ColorFormat fmt) {
   if (n <= 0) return;
-  emulate(n, [&](unsigned b, unsigned g, unsigned th) { copy_depth_body(src, dst, n, b, g, th); });
+  const std::size_t bpp = bytes_per_pixel(fmt);
+  emulate(n, [&](unsigned b, unsigned g, unsigned th) {
+    copy_depth_body(src, dst, clear_color, bpp, n, b, g, th);
+  });
 }
 
-void canonicalise(ColorFormat fmt, Mode mode, void* color, const float* depth, std::int64_t n) {
-  std::size_t bpp = 0;
-  bool half = false;
-  const float* z = nullptr;
-  if (n <= 0 || !canonical_args(fmt, mode, depth, bpp, half, z)) return;
+void clear_negative_zeros(ColorFormat fmt, void* color, std::int64_t n) {
+  if (n <= 0 || fmt == ColorFormat::rgba8) return;
+  const bool half = fmt == ColorFormat::rgba16f;
   emulate(n, [&](unsigned b, unsigned g, unsigned th) {
-    canonicalise_body(color, bpp, half, z, n, b, g, th);
+    clear_negative_zeros_body(color, half, n, b, g, th);
   });
 }
 

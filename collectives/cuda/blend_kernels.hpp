@@ -59,19 +59,20 @@ void cuda_blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, in
 void cuda_convert_color(ColorFormat from, const void* src, ColorFormat to, void* dst,
                         std::int64_t n, cudaStream_t stream);
 
-// dst[i] = isnan(src[i]) ? +infinity : src[i]  (the engine's depth input rule). May alias.
-void cuda_copy_depth(const float* src, float* dst, std::int64_t n, cudaStream_t stream);
+// dst[i] = isnan(src[i]) ? +infinity : src[i]  (the engine's depth input rule). May alias. With
+// `clear_color` (n pixels of format fmt), the colour of every pixel whose depth is then +infinity
+// (no fragment) becomes 0 in the same pass, as the CPU load stores z mode's empty pixels.
+void cuda_copy_depth(const float* src, float* dst, std::int64_t n, cudaStream_t stream,
+                     void* clear_color = nullptr, ColorFormat fmt = ColorFormat::rgba8);
 
 // *count = the pixels among n of `color` (device memory) with a NaN or infinite channel; rgba8
 // has none. Asynchronous: read *count after the stream is synchronised.
 void cuda_count_nonfinite(ColorFormat fmt, const void* color, std::int64_t n, int* count,
                           cudaStream_t stream);
 
-// The load's canonical pixels, in place over n pixels of the working format: in z mode the colour
-// of a pixel whose depth is +infinity (no fragment; NaN was mapped to it) becomes 0, in over mode
-// every -0 channel of a float format becomes +0, as the CPU load stores them. Depth mode: nothing.
-void cuda_canonicalise(ColorFormat fmt, Mode mode, void* color, const float* depth, std::int64_t n,
-                       cudaStream_t stream);
+// Every -0 channel of n pixels of a float format becomes +0, in place, as the CPU load stores over
+// mode's pixels (rgba8: nothing to do).
+void cuda_clear_negative_zeros(ColorFormat fmt, void* color, std::int64_t n, cudaStream_t stream);
 
 // dst[i] = value.
 void cuda_fill_depth(float* dst, float value, std::int64_t n, cudaStream_t stream);

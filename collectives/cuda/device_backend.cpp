@@ -131,12 +131,14 @@ class DeviceBackend final : public PixelBackend {
         cuda_convert_color(from, input.color(), precision_, work_.color, pixels_, stream_);
     }
     // NaN depth means "no fragment": map it to +infinity so the depth test never sees NaN (in
-    // place for a lent framebuffer).
-    if (z_ && pixels_ > 0) cuda_copy_depth(input.depth(), work_.depth, pixels_, stream_);
-    // Background colour zero (z mode) and no -0 (over mode), as the CPU load leaves them, so the
-    // results stay the CPU Compositor's byte for byte for any input.
-    if (!depth_only_ && pixels_ > 0)
-      cuda_canonicalise(precision_, mode_, work_.color, work_.depth, pixels_, stream_);
+    // place for a lent framebuffer). Pixels are then canonical as the CPU load leaves them, so
+    // the results stay the CPU Compositor's byte for byte for any input: in z mode the same pass
+    // zeroes the colour where there is no fragment, in over mode no channel stays -0.
+    if (z_ && pixels_ > 0)
+      cuda_copy_depth(input.depth(), work_.depth, pixels_, stream_,
+                      depth_only_ ? nullptr : work_.color, precision_);
+    if (mode_ == Mode::over && pixels_ > 0)
+      cuda_clear_negative_zeros(precision_, work_.color, pixels_, stream_);
     if (check_finite_ && !depth_only_ && from != ColorFormat::rgba8 && pixels_ > 0) {
       flush();
       if (*flag_host_ != 0)
