@@ -21,6 +21,7 @@
 namespace numacomp {
 
 struct CompositeOptions;
+struct PlanProgram;
 struct RowMaps;
 
 // The exposed memory of every rank, one layout for all of them: colour plane, depth plane, wire
@@ -128,6 +129,22 @@ class PixelBackend {
   // Returns the pixels that carry data (the others are written empty).
   virtual std::int64_t decode_own(const WireFormat& w, Range x, const ImageView& out,
                                   bool with_depth) = 0;
+  // --- One pass (CompositeOptions::one_pass): ranks that share one device take turns on it, so
+  // instead of the rounds the root runs the whole plan in one pass over every rank's pixels.
+  // The most ranks such a pass takes (0: the backend has none).
+  virtual int one_pass_ranks() const { return 0; }
+  // This rank's part of such a frame, instead of load(): checks the input's data as load() does
+  // and returns the planes the root's pass reads (colour in the working format). They are the
+  // input's own when it is the working image, or when `in_place` (the root reads its own input in
+  // its process) and its colour is in the working format; otherwise the input is copied into the
+  // working planes (colour converted) as it is, since the pass canonicalises what it reads.
+  virtual Planes stage_for_pass(const ConstImageView& input, bool in_place);
+  // On the root: the plan's result from every rank's planes (indexed by rank; the peers' in their
+  // mapped memory) into `out` (this backend's memory, the working format), every plane it has:
+  // in over mode its depth, if any, +infinity; in depth mode its colour, if any, empty.
+  virtual void run_pass(const PlanProgram& program, const std::vector<Planes>& sources,
+                        const ImageView& out);
+
   // Writes empty depth (+infinity) over the whole output depth plane.
   virtual void clear_depth(const ImageView& out) = 0;
   // Waits until the work issued so far is complete.

@@ -119,6 +119,7 @@ std::string fingerprint(std::int64_t w, std::int64_t h, const CompositeOptions& 
   add(o.interleave ? "interleave" : "-");
   add(o.lend_result ? "lend-result" : "-");
   add(o.locality ? "locality" : "-");
+  add(o.one_pass ? "one-pass" : "-");
   add(o.topology_file);
   add("sanitize");
   add(to_string(o.sanitize));
@@ -322,6 +323,18 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
                           " cannot map the memory of rank " + std::to_string(p) + ": " +
                           cuda->path(p));
       });
+      // One pass: every rank maps every other on this rank's device (a symmetric relation, so
+      // every rank finds the same; the reduction makes sure of it).
+      int one = opts_.one_pass && opts_.gather && opts_.parts.empty() && size_ > 1 &&
+                size_ <= backend_->one_pass_ranks() && width * height > 0;
+      for (int p = 0; p < size_ && one; ++p)
+        if (p != rank_ && !cuda->same_device(p)) one = 0;
+      MPI_Allreduce(MPI_IN_PLACE, &one, 1, MPI_INT, MPI_MIN, comm_);
+      if (one) {
+        one_pass_ = true;
+        program_ = plan_program(plan_);
+        pass_sources_.resize(static_cast<std::size_t>(size_));
+      }
       if (env.log_transport) {
         const std::string text = cuda->describe_all();
         if (rank_ == 0) std::fprintf(stderr, "numacomp: device transport:\n%s", text.c_str());
@@ -990,6 +1003,41 @@ void Compositor::gather_root(int p, const ImageView& output, const int* info) {
   if (output.desc().depth && !with_depth) backend_->clear_depth(output);
 }
 
+void Compositor::run_one_pass(const ImageView& output) {
+  // The other ranks' part: their staged input is complete and stays as it is until the frame's
+  // closing agreement, which the root joins only once its pass is done.
+  if (rank_ != opts_.root) {
+    publish(stage_gather());
+    return;
+  }
+  const std::int64_t n = plan_.pixels;
+  const std::size_t px = (wire_.has_color ? bytes_per_pixel(opts_.precision) : 0) +
+                         (wire_.has_depth ? sizeof(float) : 0);
+  for (int r = 0; r < size_; ++r) {
+    if (r == rank_) {
+      pass_sources_[static_cast<std::size_t>(r)] = staged_;
+      continue;
+    }
+    transport_->await(r, stage_gather());
+    pass_sources_[static_cast<std::size_t>(r)] = peer_planes(r);
+    // What crosses between ranks: every peer's pixels, read in place by this pass.
+    transport_->count_bytes(static_cast<std::uint64_t>(n) * px);
+    pixels_sent_ += static_cast<std::uint64_t>(n);
+  }
+  blended_ += static_cast<std::uint64_t>(n) * static_cast<std::uint64_t>(size_ - 1);
+  const int* info = root_info(0);
+  const bool with_depth = info[0] != 0;
+  // The pass writes the output itself where it is device memory in the working format; else it
+  // writes the working planes, which are then decoded into the output as a gathered result is.
+  if (info[2] != 0 && static_cast<ColorFormat>(info[1]) == opts_.precision) {
+    backend_->run_pass(program_, pass_sources_, output);
+    return;
+  }
+  backend_->run_pass(program_, pass_sources_, work_);
+  backend_->decode_own(result_wire(with_depth), Range{0, n}, output, with_depth);
+  if (output.desc().depth && !with_depth) backend_->clear_depth(output);
+}
+
 bool Compositor::lent_output(const ImageView& output) const {
   if (result_.desc().pixels() == 0 || output.desc().color != result_.desc().color) return false;
   if (output.color() != nullptr)
@@ -1044,22 +1092,30 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
             opts_.sanitize != Sanitize::off && wire_.has_color
                 ? sanitized_input(input, wire_.color, opts_.sanitize, valid, sanitized_)
                 : input;
-        active = backend_->load(in, valid, first_blend(), packed_by_load());
+        if (one_pass_)
+          staged_ = backend_->stage_for_pass(in, rank_ == opts_.root);
+        else
+          active = backend_->load(in, valid, first_blend(), packed_by_load());
       },
       opts_.gather ? std::span<int>(root_info_) : std::span<int>());
   double t1 = t0;
   std::string err;
   wrote_result_ = false;
   try {
-    run_fold();
-    if (plan_.rank[static_cast<std::size_t>(rank_)].fold != RankPlan::Fold::send)
-      for (int r = 0; r < plan_.rounds(); ++r) run_round(r, output);
-    backend_->flush();
-    t1 = now_ms();
-    if (opts_.gather)
-      gather(output);
-    else
-      write_owned(output);
+    if (one_pass_) {
+      run_one_pass(output);
+      t1 = now_ms();
+    } else {
+      run_fold();
+      if (plan_.rank[static_cast<std::size_t>(rank_)].fold != RankPlan::Fold::send)
+        for (int r = 0; r < plan_.rounds(); ++r) run_round(r, output);
+      backend_->flush();
+      t1 = now_ms();
+      if (opts_.gather)
+        gather(output);
+      else
+        write_owned(output);
+    }
     backend_->flush();
   } catch (const PeerFailed&) {
     backend_->drain();

@@ -110,6 +110,14 @@ struct CompositeOptions {
   // CPU binding shared among the ranks of its host bound to them (1 when oversubscribed).
   int threads = 0;
 
+  // On the GPU, where every rank maps every other's device memory and all of them share one
+  // device (they take turns on it, so spreading the plan's blends over them adds only switches
+  // and waits): the root runs the whole plan in one pass that reads every rank's pixels where they
+  // lie and writes the result (PlanProgram, collectives/plan.hpp), byte for byte the rounds'
+  // result. The other ranks only stage their input (none for a lent framebuffer). With gather and
+  // up to 16 ranks; false: the rounds, as between GPUs.
+  bool one_pass = true;
+
   // --- Topology (collectives/schedule.hpp). With locality, the machine's PCIe/NVLink tree (read
   // with hwloc, or topology_file / NUMACOMP_TOPOLOGY) orders the ranks as its leaves left to right
   // in z and depth mode, so the first rounds, which move the most pixels, stay under one switch,
@@ -215,6 +223,9 @@ class Compositor {
   const WireFormat& wire() const { return wire_; }
   MPI_Comm comm() const { return comm_; }
   int threads() const { return threads_; }
+  // Whether frames run as one pass on the root (CompositeOptions::one_pass; the same on every
+  // rank).
+  bool one_pass() const { return one_pass_; }
 
  private:
   void validate_frame(const ConstImageView& input, const ImageView& output,
@@ -248,6 +259,8 @@ class Compositor {
   std::int64_t part_rows(int p) const {
     return opts_.parts.empty() ? height_ : opts_.parts[static_cast<std::size_t>(p)].rows;
   }
+  // The frame as one pass on the root (CompositeOptions::one_pass); `input` staged by every rank.
+  void run_one_pass(const ImageView& output);
   void write_owned(const ImageView& output);
   WireFormat result_wire(bool with_depth) const;
 
@@ -329,6 +342,12 @@ class Compositor {
   std::vector<PieceView> outgoing_;              // staged pieces of a round, one per group member
   std::uint64_t pixels_sent_ = 0, blended_ = 0;  // this frame
   int threads_ = 1;
+  // One pass (CompositeOptions::one_pass): taken by every rank alike, the plan's blends per pixel,
+  // this frame's staged input, the planes the root's pass reads (by rank).
+  bool one_pass_ = false;
+  PlanProgram program_;
+  Planes staged_;
+  std::vector<Planes> pass_sources_;
 };
 
 // Maximum over ranks of the timing fields and max_blended_pixels, sum of the counts (collective).

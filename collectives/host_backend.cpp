@@ -380,6 +380,13 @@ ExposedLayout ExposedLayout::of(const ImageDesc& work, const WireFormat& wire, b
   return l;
 }
 
+Planes PixelBackend::stage_for_pass(const ConstImageView&, bool) {
+  throw Error("this pixel backend has no one-pass compositing");
+}
+void PixelBackend::run_pass(const PlanProgram&, const std::vector<Planes>&, const ImageView&) {
+  throw Error("this pixel backend has no one-pass compositing");
+}
+
 std::unique_ptr<PixelBackend> make_host_backend(const CompositeOptions& o, const WireFormat& wire,
                                                 const DepthCodec& codec, std::int64_t width,
                                                 std::int64_t height, const RowMaps& maps,

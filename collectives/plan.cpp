@@ -474,4 +474,49 @@ Plan parse_plan(std::string_view text) {
   return p;
 }
 
+PlanProgram plan_program(const Plan& plan) {
+  PlanProgram prog;
+  prog.ranks = plan.ranks;
+  // The segments: every piece boundary of every round (pieces nest, so these are the last round's
+  // pieces), and the results.
+  std::vector<std::int64_t> cuts{0, plan.pixels};
+  for (const RankPlan& rp : plan.rank) {
+    for (const Round& rd : rp.rounds)
+      for (const Range& piece : rd.pieces) cuts.insert(cuts.end(), {piece.begin, piece.end});
+    cuts.insert(cuts.end(), {rp.result.begin, rp.result.end});
+  }
+  std::sort(cuts.begin(), cuts.end());
+  cuts.erase(std::unique(cuts.begin(), cuts.end()), cuts.end());
+  auto holds = [](Range r, std::int64_t p) { return r.begin <= p && p < r.end; };
+  for (std::size_t c = 0; c + 1 < cuts.size(); ++c) {
+    PlanProgram::Segment seg;
+    seg.pixels = {cuts[c], cuts[c + 1]};
+    if (seg.pixels.empty() || seg.pixels.begin < 0 || seg.pixels.end > plan.pixels) continue;
+    const std::int64_t p = seg.pixels.begin;  // every pixel of the segment is blended alike
+    for (int r = 0; r < plan.ranks; ++r) {
+      const RankPlan& rp = plan.rank[static_cast<std::size_t>(r)];
+      if (rp.fold == RankPlan::Fold::receive) seg.blends.push_back({r, rp.fold_peer, false});
+    }
+    for (int round = 0; round < plan.rounds(); ++round)
+      for (int r = 0; r < plan.ranks; ++r) {
+        const RankPlan& rp = plan.rank[static_cast<std::size_t>(r)];
+        if (rp.fold == RankPlan::Fold::send) continue;
+        const Round& rd = rp.rounds[static_cast<std::size_t>(round)];
+        if (!holds(rd.pieces[static_cast<std::size_t>(rd.position)], p)) continue;
+        // The executor's order: members in front from nearest to farthest, then those behind.
+        for (int m = rd.position - 1; m >= 0; --m)
+          seg.blends.push_back({r, rd.group[static_cast<std::size_t>(m)], true});
+        for (int m = rd.position + 1; m < static_cast<int>(rd.group.size()); ++m)
+          seg.blends.push_back({r, rd.group[static_cast<std::size_t>(m)], false});
+      }
+    seg.result = -1;
+    for (int r = 0; r < plan.ranks; ++r)
+      if (holds(plan.rank[static_cast<std::size_t>(r)].result, p)) seg.result = r;
+    if (seg.result < 0)
+      throw Error("plan_program: no rank holds the result at pixel " + std::to_string(p));
+    prog.segments.push_back(std::move(seg));
+  }
+  return prog;
+}
+
 }  // namespace numacomp

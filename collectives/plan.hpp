@@ -85,6 +85,27 @@ struct Plan {
   void validate() const;
 };
 
+// The plan's blends at each pixel, as a pass that reads every rank's pixel at once must make them
+// to give the plan's result bit for bit: the pixels fall into segments (the last round's pieces),
+// and at every pixel of a segment the same blends run, in order, over one value per rank (its
+// input pixel, indexed by actual rank). A blend sets value `into` to from OP into (front) or
+// into OP from (behind), as the fold and the rounds blend `from`'s piece into `into`'s
+// accumulator; the result is value `result` after the last blend. P - 1 blends per segment.
+struct PlanProgram {
+  struct Blend {
+    int into = 0, from = 0;
+    bool front = false;
+  };
+  struct Segment {
+    Range pixels;
+    std::vector<Blend> blends;
+    int result = 0;
+  };
+  int ranks = 0;
+  std::vector<Segment> segments;  // the non-empty ones, tiling [0, pixels) in order
+};
+PlanProgram plan_program(const Plan& plan);
+
 // Builds the plan. `order` is a permutation of 0..ranks-1 (empty means identity). Requires
 // prod(k) = P' with P' <= ranks <= 2 P'.
 Plan make_plan(int ranks, const std::vector<int>& k, const std::vector<int>& order,

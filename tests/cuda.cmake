@@ -18,6 +18,12 @@ set_tests_properties(cuda_kernels PROPERTIES SKIP_RETURN_CODE ${NUMACOMP_CUDA_SK
 numacomp_add_test(cuda_kernels_emulated test_cuda_kernels LABELS cuda
                   ARGS --gtest_filter=*/emulated*)
 
+# The one-pass kernel, emulated on the host, against the CPU Compositor (runs everywhere).
+add_executable(test_one_pass test_one_pass.cpp)
+target_compile_options(test_one_pass PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(test_one_pass PRIVATE numacomp test_util numacomp_test_main CUDA::cudart)
+numacomp_add_mpi_test(one_pass test_one_pass RANKS 1 2 3 4 5 8)
+
 # The demo renderer's CUDA kernel against the CPU renderer (one process; skipped without a GPU).
 add_executable(test_cuda_render test_cuda_render.cpp ${PROJECT_SOURCE_DIR}/apps/scene.cpp)
 target_compile_options(test_cuda_render PRIVATE ${NUMACOMP_CXX_FLAGS})

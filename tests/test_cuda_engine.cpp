@@ -52,6 +52,7 @@ struct Case : test::CaseBase {
   Content content = Content::translucent;
   std::uint64_t seed = 1;
   int frames = 2;
+  bool one_pass = true;  // CompositeOptions::one_pass (ranks sharing the GPU: the root's pass)
 
   Case() {
     width = 61;
@@ -61,7 +62,7 @@ struct Case : test::CaseBase {
   std::string label() const {
     std::ostringstream s;
     s << base_label() << (output_on_device ? " (device)" : " (host)") << " hosts " << virtual_hosts
-      << " content " << test::to_string(content) << " seed " << seed;
+      << " content " << test::to_string(content) << " seed " << seed << (one_pass ? "" : " rounds");
     return s.str();
   }
 };
@@ -76,6 +77,7 @@ CompositeOptions gpu_options_of(const Case& c) {
   CompositeOptions o = options_of(c);
   o.device = Device::gpu;
   o.transport = c.transport;
+  o.one_pass = c.one_pass;
   return o;
 }
 
@@ -252,16 +254,18 @@ TEST(DeviceEngine, EveryStrategyModeAndFormat) {
   std::uint64_t seed = 1;
   for (const Strategy& s : test::strategies_for(ranks()))
     for (const Mode mode : kModes)
-      for (const ColorFormat f : kFormats) {
-        Case c;
-        c.strategy = s;
-        c.mode = mode;
-        c.precision = c.input = c.output = f;
-        c.output_depth = mode != Mode::over;
-        c.content = test::kAllContents[seed % 5];
-        c.seed = seed++;
-        run_case(c);
-      }
+      for (const ColorFormat f : kFormats)
+        for (const bool one_pass : {true, false}) {
+          Case c;
+          c.one_pass = one_pass;
+          c.strategy = s;
+          c.mode = mode;
+          c.precision = c.input = c.output = f;
+          c.output_depth = mode != Mode::over;
+          c.content = test::kAllContents[seed % 5];
+          c.seed = seed++;
+          run_case(c);
+        }
 }
 
 TEST(DeviceEngine, SizesOrdersRootsAndDistributed) {

@@ -158,6 +158,7 @@ std::byte* CudaIpcTransport::expose(std::size_t bytes) {
   std::vector<int> opened(static_cast<std::size_t>(host_size_), 0);
   std::vector<std::string> why(static_cast<std::size_t>(host_size_));
   std::vector<const std::byte*> ptr(static_cast<std::size_t>(host_size_), nullptr);
+  std::vector<char> one_device(static_cast<std::size_t>(host_size_), 0);
   int visible = 0;
   if (cudaGetDeviceCount(&visible) != cudaSuccess) cudaGetLastError(), visible = 0;
   // The visible devices' UUIDs, read before the loop: a device whose properties cannot be read is
@@ -186,6 +187,7 @@ std::byte* CudaIpcTransport::expose(std::size_t bytes) {
     std::string how;
     if (std::memcmp(e.uuid, me.uuid, sizeof me.uuid) == 0) {
       how = "same device";
+      one_device[static_cast<std::size_t>(h)] = 1;
     } else {
       int peer_dev = -1;
       for (int d = 0; d < visible && peer_dev < 0; ++d)
@@ -234,8 +236,13 @@ std::byte* CudaIpcTransport::expose(std::size_t bytes) {
     }
     p.mapped = ptr[h];
     p.path = why[h];
+    p.same_device = p.mapped != nullptr && one_device[h] != 0;
   }
   return static_cast<std::byte*>(exposed_);
+}
+
+bool CudaIpcTransport::same_device(int peer) const {
+  return maps_memory(peer) && peers_[static_cast<std::size_t>(peer)].same_device;
 }
 
 const std::byte* CudaIpcTransport::peer_memory(int peer) const {

@@ -56,6 +56,9 @@ class CudaIpcTransport final : public Transport {
   void await(int peer, std::uint64_t stage) override;
   void fail() override;
 
+  // Whether peer's memory is mapped and lies on this rank's own device: the two ranks take turns
+  // on one GPU. Valid after expose().
+  bool same_device(int peer) const;
   // Whether peer shares this (possibly virtual) host: only such peers have progress counters.
   bool same_host(int peer) const;
   // Why the pair (this rank, peer) is or is not mapped, e.g. "cuda-ipc (same device)",
@@ -68,6 +71,7 @@ class CudaIpcTransport final : public Transport {
   struct Peer {
     int host_rank = -1;                 // rank on this (virtual) host, -1 for other hosts
     const std::byte* mapped = nullptr;  // opened IPC mapping, when maps_memory
+    bool same_device = false;           // mapped, and on this rank's device
     std::string path;
   };
 

@@ -19,6 +19,8 @@ void blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, c
 void blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfront,
                    const BlendSource* back, int nback, void* acc_color, float* acc_depth,
                    std::int64_t n);
+void plan_pass(ColorFormat fmt, Mode mode, const PlanProgram& program, const BlendSource* sources,
+               void* out_color, float* out_depth, std::int64_t n);
 void convert_color(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n);
 void copy_depth(const float* src, float* dst, std::int64_t n, void* clear_color = nullptr,
                 ColorFormat fmt = ColorFormat::rgba8);

@@ -421,6 +421,172 @@ void blend_sources(const Exec& x, ColorFormat fmt, Mode mode, const BlendSource*
   flush();
 }
 
+// --- the whole plan in one pass
+// -------------------------------------------------------------------
+
+constexpr int kMaxPassOps = kMaxPassRanks * (kMaxPassRanks - 1);
+struct PassTable {
+  const void* color[kMaxPassRanks];
+  const float* depth[kMaxPassRanks];
+  std::int64_t seg_end[kMaxPassRanks];        // segment s ends at seg_end[s]
+  std::uint8_t seg_first[kMaxPassRanks + 1];  // its blends are [seg_first[s], seg_first[s + 1])
+  std::uint8_t seg_result[kMaxPassRanks];     // the value holding its result
+  std::uint8_t into[kMaxPassOps], from[kMaxPassOps], front[kMaxPassOps];
+  int ranks, segments;
+};
+
+// Over mode's load rule for float colour: no channel -0 (clear_negative_zeros_body's rule).
+HD std::uint32_t without_negative_zeros(std::uint32_t w) {
+  return w;  // rgba8
+}
+HD uint2 without_negative_zeros(uint2 w) {
+  auto fix = [](std::uint32_t x) {
+    if ((x & 0xffffu) == 0x8000u) x &= 0xffff0000u;
+    if ((x >> 16) == 0x8000u) x &= 0xffffu;
+    return x;
+  };
+  return make_uint2(fix(w.x), fix(w.y));
+}
+HD float4 without_negative_zeros(float4 w) {
+  auto fix = [](float c) { return bits_of(c) == 0x80000000u ? 0.0f : c; };
+  return make_float4(fix(w.x), fix(w.y), fix(w.z), fix(w.w));
+}
+
+// One value per rank, read where it lies and canonicalised as the load does, then the segment's
+// blends in order. Over mode blends colour; z and depth mode run the same blends on depth alone,
+// remembering whose fragment each value is, and read the winner's colour once at the end (a
+// fragment's colour travels with its depth, and is empty where the depth is +infinity).
+template <class P, Mode M, bool Vec>
+HD void plan_pass_body(const PassTable& t, void* out_c, float* out_z, std::int64_t n,
+                       unsigned block, unsigned grid, unsigned thread) {
+  using F = Fmt<P>;
+  using W = typename F::Word;
+  const float inf = float_of(0x7f800000u);
+  const std::int64_t stride = static_cast<std::int64_t>(grid) * kThreads;
+  int s = 0;
+  for (std::int64_t i = static_cast<std::int64_t>(block) * kThreads + thread; i < n; i += stride) {
+    while (s + 1 < t.segments && i >= t.seg_end[s]) ++s;
+    const int b0 = t.seg_first[s], b1 = t.seg_first[s + 1], res = t.seg_result[s];
+    if constexpr (M == Mode::over) {
+      W v[kMaxPassRanks];
+      for (int r = 0; r < t.ranks; ++r)
+        v[r] = without_negative_zeros(F::template load<Vec>(t.color[r], i));
+      for (int b = b0; b < b1; ++b) {
+        const int a = t.into[b], f = t.from[b];
+        v[a] = t.front[b] ? F::over(v[f], v[a]) : F::over(v[a], v[f]);
+      }
+      F::template store<Vec>(out_c, i, v[res]);
+      if (out_z) out_z[i] = inf;
+    } else {
+      float z[kMaxPassRanks];
+      std::uint8_t who[kMaxPassRanks];
+      for (int r = 0; r < t.ranks; ++r) {
+        const float d = t.depth[r][i];
+        z[r] = d != d ? inf : d;  // NaN -> +infinity
+        who[r] = static_cast<std::uint8_t>(r);
+      }
+      for (int b = b0; b < b1; ++b) {
+        const int a = t.into[b], f = t.from[b];
+        // As blend_sources_body: a front source wins where zs <= za, one behind where !(za <= zs).
+        if (t.front[b] ? front_wins(z[f], z[a]) : !front_wins(z[a], z[f])) {
+          z[a] = z[f];
+          who[a] = who[f];
+        }
+      }
+      if (out_z) out_z[i] = z[res];
+      if constexpr (M == Mode::z) {
+        W c{};
+        if (bits_of(z[res]) != 0x7f800000u) c = F::template load<Vec>(t.color[who[res]], i);
+        F::template store<Vec>(out_c, i, c);
+      }
+    }
+  }
+}
+
+template <class P, Mode M, bool Vec>
+__global__ void __launch_bounds__(kThreads)
+    plan_pass_kernel(const __grid_constant__ PassTable t, void* out_c, float* out_z,
+                     std::int64_t n) {
+  plan_pass_body<P, M, Vec>(t, out_c, out_z, n, blockIdx.x, gridDim.x, threadIdx.x);
+}
+
+template <class P, Mode M, bool Vec>
+void run_plan_pass(const Exec& x, const PassTable& t, void* out_c, float* out_z, std::int64_t n) {
+  if (x.host) {
+    emulate(n, [&](unsigned b, unsigned g, unsigned th) {
+      plan_pass_body<P, M, Vec>(t, out_c, out_z, n, b, g, th);
+    });
+    return;
+  }
+  plan_pass_kernel<P, M, Vec><<<grid_for(n), kThreads, 0, x.stream>>>(t, out_c, out_z, n);
+  check_launch("plan pass kernel launch");
+}
+
+template <class P>
+void launch_plan_pass(const Exec& x, Mode mode, const PassTable& t, void* out_c, float* out_z,
+                      std::int64_t n) {
+  bool vec = mode == Mode::depth || aligned(out_c, Fmt<P>::kAlign);
+  for (int r = 0; r < t.ranks && mode != Mode::depth; ++r)
+    vec = vec && aligned(t.color[r], Fmt<P>::kAlign);
+  switch (mode) {
+    case Mode::over:
+      return vec ? run_plan_pass<P, Mode::over, true>(x, t, out_c, out_z, n)
+                 : run_plan_pass<P, Mode::over, false>(x, t, out_c, out_z, n);
+    case Mode::z:
+      return vec ? run_plan_pass<P, Mode::z, true>(x, t, out_c, out_z, n)
+                 : run_plan_pass<P, Mode::z, false>(x, t, out_c, out_z, n);
+    case Mode::depth:
+      return run_plan_pass<Rgba8, Mode::depth, true>(x, t, nullptr, out_z, n);
+  }
+  throw Error("cuda plan pass: mode " + std::string(to_string(mode)) + " has no kernel");
+}
+
+void plan_pass(const Exec& x, ColorFormat fmt, Mode mode, const PlanProgram& prog,
+               const BlendSource* sources, void* out_color, float* out_depth, std::int64_t n) {
+  if (n <= 0) return;
+  if (prog.ranks < 1 || prog.ranks > kMaxPassRanks)
+    throw Error("cuda plan pass: " + std::to_string(prog.ranks) + " ranks (at most " +
+                std::to_string(kMaxPassRanks) + ")");
+  if (prog.segments.empty() || prog.segments.size() > kMaxPassRanks ||
+      prog.segments.back().pixels.end != n)
+    throw Error("cuda plan pass: the program does not cover the image's " + std::to_string(n) +
+                " pixels in at most " + std::to_string(kMaxPassRanks) + " segments");
+  if (mode == Mode::depth ? out_depth == nullptr : out_color == nullptr)
+    throw Error("cuda plan pass: no output plane");
+  PassTable t{};
+  t.ranks = prog.ranks;
+  t.segments = static_cast<int>(prog.segments.size());
+  for (int r = 0; r < prog.ranks; ++r) {
+    t.color[r] = sources[r].color;
+    t.depth[r] = sources[r].depth;
+  }
+  int op = 0;
+  for (std::size_t s = 0; s < prog.segments.size(); ++s) {
+    const PlanProgram::Segment& seg = prog.segments[s];
+    t.seg_end[s] = seg.pixels.end;
+    t.seg_first[s] = static_cast<std::uint8_t>(op);
+    t.seg_result[s] = static_cast<std::uint8_t>(seg.result);
+    if (static_cast<int>(seg.blends.size()) > prog.ranks - 1)
+      throw Error("cuda plan pass: a segment has more blends than ranks");
+    for (const PlanProgram::Blend& b : seg.blends) {
+      t.into[op] = static_cast<std::uint8_t>(b.into);
+      t.from[op] = static_cast<std::uint8_t>(b.from);
+      t.front[op] = b.front ? 1 : 0;
+      ++op;
+    }
+  }
+  t.seg_first[prog.segments.size()] = static_cast<std::uint8_t>(op);
+  switch (fmt) {
+    case ColorFormat::rgba8:
+      return launch_plan_pass<Rgba8>(x, mode, t, out_color, out_depth, n);
+    case ColorFormat::rgba16f:
+      return launch_plan_pass<Rgba16f>(x, mode, t, out_color, out_depth, n);
+    case ColorFormat::rgba32f:
+      return launch_plan_pass<Rgba32f>(x, mode, t, out_color, out_depth, n);
+  }
+  throw Error("cuda plan pass: invalid colour format");
+}
+
 // --- pairwise blends (out may differ from both inputs)
 // ---------------------------------------------
 
@@ -691,6 +857,12 @@ void cuda_blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, in
   blend_sources(Exec{stream}, fmt, mode, front, nfront, back, nback, acc_color, acc_depth, n);
 }
 
+void cuda_plan_pass(ColorFormat fmt, Mode mode, const PlanProgram& program,
+                    const BlendSource* sources, void* out_color, float* out_depth, std::int64_t n,
+                    cudaStream_t stream) {
+  plan_pass(Exec{stream}, fmt, mode, program, sources, out_color, out_depth, n);
+}
+
 void cuda_convert_color(ColorFormat from, const void* src, ColorFormat to, void* dst,
                         std::int64_t n, cudaStream_t stream) {
   convert_color(Exec{stream}, from, src, to, dst, n);
@@ -745,6 +917,11 @@ void blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfr
                    const BlendSource* back, int nback, void* acc_color, float* acc_depth,
                    std::int64_t n) {
   numacomp::blend_sources(on_host, fmt, mode, front, nfront, back, nback, acc_color, acc_depth, n);
+}
+
+void plan_pass(ColorFormat fmt, Mode mode, const PlanProgram& program, const BlendSource* sources,
+               void* out_color, float* out_depth, std::int64_t n) {
+  numacomp::plan_pass(on_host, fmt, mode, program, sources, out_color, out_depth, n);
 }
 
 void convert_color(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n) {

@@ -23,6 +23,7 @@
 
 #include <cstdint>
 
+#include "collectives/plan.hpp"
 #include "runtime/image.hpp"
 #include "runtime/operators.hpp"
 
@@ -51,6 +52,19 @@ struct BlendSource {
 void cuda_blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfront,
                         const BlendSource* back, int nback, void* acc_color, float* acc_depth,
                         std::int64_t n, cudaStream_t stream);
+
+// The whole plan in one pass, for ranks that share one device: at every pixel, reads each rank's
+// pixel where it lies (sources[r], by actual rank, in format fmt), canonicalised on the way as the
+// load leaves it (NaN depth is +infinity, z mode's colour is empty where there is no fragment, over
+// mode has no -0 channel), runs the segment's blends of `program` (collectives/plan.hpp) and
+// writes the result to out_color (format fmt; not in depth mode) and, where given, out_depth
+// (+infinity in over mode). Byte for byte what the plan's fold and rounds give. In z and depth mode
+// the blends run on depth alone and only the winner's colour is read. At most kMaxPassRanks ranks.
+// The output may alias one source (each thread reads every source's pixel i before writing it).
+inline constexpr int kMaxPassRanks = 16;
+void cuda_plan_pass(ColorFormat fmt, Mode mode, const PlanProgram& program,
+                    const BlendSource* sources, void* out_color, float* out_depth, std::int64_t n,
+                    cudaStream_t stream);
 
 // Colour conversion with the rules of numacomp::convert: to float as v/255 (rgba8) or exact
 // widening (half); to rgba8 by clamping to [0,1] and floor(v * 255 + 0.5); to half by rounding to

@@ -74,11 +74,13 @@ class DeviceBackend final : public PixelBackend {
     NUMACOMP_CUDA_CHECK(cudaStreamCreateWithFlags(&stream_, cudaStreamDefault));
     NUMACOMP_CUDA_CHECK(cudaMallocHost(reinterpret_cast<void**>(&flag_host_), sizeof(int)));
     flag_ = DeviceMem(sizeof(int));
+    NUMACOMP_CUDA_CHECK(cudaEventCreateWithFlags(&caller_done_, cudaEventDisableTiming));
   }
   ~DeviceBackend() override {
     // Work still queued after a failed frame (copies out of mapped peers) ends before the stream
     // and the staging buffers go; its errors do not matter any more.
     if (stream_ && cudaStreamSynchronize(stream_) != cudaSuccess) cudaGetLastError();
+    if (caller_done_) cudaEventDestroy(caller_done_);
     if (stream_) cudaStreamDestroy(stream_);
     if (flag_host_) cudaFreeHost(flag_host_);
   }
@@ -94,6 +96,7 @@ class DeviceBackend final : public PixelBackend {
     if (whole_image) host_image_ = PinnedMem(static_cast<std::size_t>(pixels_) * px_bytes());
     front_.reserve(16);
     back_.reserve(16);
+    pass_sources_.reserve(kMaxPassRanks);
   }
   std::byte* slot(std::size_t i) override { return host_slot_[i].get(); }
 
@@ -145,7 +148,53 @@ class DeviceBackend final : public PixelBackend {
         throw Error(std::to_string(*flag_host_) + " input pixel(s) have NaN or infinite colour " +
                     "(sanitise the input before the upload, or fix the renderer)");
     }
+    NUMACOMP_CUDA_CHECK(cudaEventRecord(caller_done_, stream_));
     return 0;  // active pixels are not counted on the device
+  }
+
+  int one_pass_ranks() const override { return kMaxPassRanks; }
+  Planes stage_for_pass(const ConstImageView& input, bool in_place) override {
+    const ColorFormat from = input.desc().color;
+    Planes p{};
+    if (!depth_only_ && pixels_ > 0) {
+      if (check_finite_ && from != ColorFormat::rgba8) {
+        cuda_count_nonfinite(from, input.color(), pixels_, reinterpret_cast<int*>(flag_.get()),
+                             stream_);
+        NUMACOMP_CUDA_CHECK(
+            cudaMemcpyAsync(flag_host_, flag_.get(), sizeof(int), cudaMemcpyDeviceToHost, stream_));
+        flush();
+        if (*flag_host_ != 0)
+          throw Error(std::to_string(*flag_host_) + " input pixel(s) have NaN or infinite colour " +
+                      "(sanitise the input before the upload, or fix the renderer)");
+      }
+      p.color = const_cast<std::byte*>(input.color());
+      if (from != precision_ || (!in_place && input.color() != work_.color)) {
+        cuda_convert_color(from, input.color(), precision_, work_.color, pixels_, stream_);
+        p.color = work_.color;
+      }
+    }
+    if (z_ && pixels_ > 0) {
+      p.depth = const_cast<float*>(input.depth());
+      if (!in_place && input.depth() != work_.depth) {
+        NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(work_.depth, input.depth(),
+                                            static_cast<std::size_t>(pixels_) * sizeof(float),
+                                            cudaMemcpyDeviceToDevice, stream_));
+        p.depth = work_.depth;
+      }
+    }
+    NUMACOMP_CUDA_CHECK(cudaEventRecord(caller_done_, stream_));
+    return p;
+  }
+  void run_pass(const PlanProgram& program, const std::vector<Planes>& sources,
+                const ImageView& out) override {
+    pass_sources_.clear();
+    for (const Planes& p : sources) pass_sources_.push_back(BlendSource{p.color, p.depth});
+    cuda_plan_pass(precision_, mode_, program, pass_sources_.data(),
+                   depth_only_ ? nullptr : out.color(), out.depth(), pixels_, stream_);
+    if (depth_only_ && out.color())
+      NUMACOMP_CUDA_CHECK(cudaMemsetAsync(
+          out.color(), 0, static_cast<std::size_t>(pixels_) * bytes_per_pixel(out.desc().color),
+          stream_));
   }
 
   // Dense pieces in the working format are the working planes themselves.
@@ -256,6 +305,10 @@ class DeviceBackend final : public PixelBackend {
   std::size_t bpp_;
   bool check_finite_;
   cudaStream_t stream_ = nullptr;
+  // Recorded on the stream after a load: the stream then waits for the caller's work on the legacy
+  // default stream (a render kernel drawing the input) even when the load enqueued nothing else,
+  // so a flush before a publish also covers what peers are about to read in place.
+  cudaEvent_t caller_done_ = nullptr;
   Planes work_;                       // device memory
   std::vector<PinnedMem> host_slot_;  // per group member: its piece received over MPI
   std::vector<DeviceMem> dev_slot_;   // per group member: that piece on this device
@@ -266,6 +319,7 @@ class DeviceBackend final : public PixelBackend {
   int* flag_host_ = nullptr;
   Range mine_;
   std::vector<BlendSource> front_, back_;
+  std::vector<BlendSource> pass_sources_;  // by rank
 };
 
 // Writes piece v (dense, working format, covering range x of the image) into the output,

@@ -97,6 +97,18 @@ double model_bytes(const Plan& plan, std::size_t px, std::size_t out_px, std::si
   return total + n * static_cast<double>(px + out_px);
 }
 
+// The same for the one pass (CompositeOptions::one_pass): the root reads every rank's pixels once
+// (in z and depth mode each rank's depth and the winner's colour) and writes the output; the
+// other ranks copy their input into their working image unless it was drawn there (`lent`).
+double one_pass_bytes(const Plan& plan, Mode mode, std::size_t bpp, std::size_t px,
+                      std::size_t out_px, bool lent) {
+  const double n = static_cast<double>(plan.pixels), P = plan.ranks;
+  const double read = mode == Mode::over ? P * static_cast<double>(bpp)
+                                         : P * sizeof(float) + static_cast<double>(bpp);
+  const double load = lent ? 0.0 : (P - 1) * 2.0 * static_cast<double>(px);
+  return n * (read + static_cast<double>(out_px) + load);
+}
+
 bool same_image(const Image& a, const Image& b) {
   const ConstImageView x = a.view(), y = b.view();
   if (!(x.desc() == y.desc())) return false;
@@ -196,7 +208,8 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
   MPI_Barrier(comm);
   if (rank == 0) res.copy_gbs = measure_copy_gbs();
   MPI_Bcast(&res.copy_gbs, 1, MPI_DOUBLE, 0, comm);
-  const std::size_t px = bytes_per_pixel(o.precision) + (z ? sizeof(float) : 0);
+  const std::size_t bpp = o.mode == Mode::depth ? 0 : bytes_per_pixel(o.precision);
+  const std::size_t px = bpp + (z ? sizeof(float) : 0);
   const double bytes = model_bytes(plan, px, px, px);
   const double lent_bytes = model_bytes(plan, px, px, z ? sizeof(float) : 0);
   const double bound_ms = bytes / (res.copy_gbs * 1e9) * 1e3;
@@ -260,12 +273,14 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
 
   // lent: each frame's input is copied into the engine's framebuffer before the frame (untimed),
   // as a renderer drawing there would leave it, so the frame has no input load.
-  auto run_engine = [&](const std::string& name, const std::string& transport, bool lent) {
+  auto run_engine = [&](const std::string& name, const std::string& transport, bool lent,
+                        bool one_pass) {
     DeviceBenchRow row;
     row.path = name;
     CompositeOptions go = co;
     go.device = Device::gpu;
     go.transport = transport;
+    go.one_pass = one_pass;
     Config env = Config::environment();
     env.virtual_hosts = o.virtual_hosts;
     env.timeout_s = o.timeout_s;
@@ -274,6 +289,11 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
       throw CollectiveError("the GPU benchmark needs a usable GPU on every rank: " +
                             engine.device_note());
     const ImageView fb = lent ? engine.framebuffer() : ImageView();
+    const bool passes = engine.one_pass();
+    if (passes)
+      row.path += ", one pass on the root";
+    else if (transport != "mpi" && size > 1)
+      row.path += ", rounds";
     std::vector<double> t, tc, tg;
     for (int f = 0; f < o.warmup + o.frames; ++f) {
       if (rank == 0) {  // poison (not zeros, not a valid result): the engine must write it all
@@ -301,8 +321,10 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     row.min_ms = *std::min_element(t.begin(), t.end());
     row.composite_ms = median(tc);
     row.gather_ms = median(tg);
-    row.bytes_moved = lent ? lent_bytes : bytes;
-    row.bound_ms = lent ? lent_bytes / (res.copy_gbs * 1e9) * 1e3 : bound_ms;
+    row.bytes_moved = passes ? one_pass_bytes(plan, o.mode, bpp, px, px, lent)
+                      : lent ? lent_bytes
+                             : bytes;
+    row.bound_ms = row.bytes_moved / (res.copy_gbs * 1e9) * 1e3;
     if (o.verify) {
       int same = 1;
       if (rank == 0) {
@@ -317,10 +339,16 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     res.rows.push_back(row);
   };
 
-  run_engine("device engine, cuda-ipc (P2P read+blend, one pass)", "auto", false);
-  if (o.framebuffer)
-    run_engine("device engine, cuda-ipc, lent framebuffer (no input load)", "auto", true);
-  if (o.staged_mpi) run_engine("device engine, staged via host memory (MPI)", "mpi", false);
+  // The rounds where the engine would take one pass, for comparison.
+  const bool both = o.rounds && res.devices == 1 && size > 1;
+  if (both) run_engine("device engine, cuda-ipc (P2P read+blend)", "auto", false, false);
+  run_engine("device engine, cuda-ipc (P2P read+blend)", "auto", false, true);
+  if (o.framebuffer) {
+    if (both)
+      run_engine("device engine, cuda-ipc, lent framebuffer (no input load)", "auto", true, false);
+    run_engine("device engine, cuda-ipc, lent framebuffer (no input load)", "auto", true, true);
+  }
+  if (o.staged_mpi) run_engine("device engine, staged via host memory (MPI)", "mpi", false, true);
   return res;
 }
 

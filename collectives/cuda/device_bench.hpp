@@ -32,6 +32,7 @@ struct DeviceBenchOptions {
   // blend in one kernel pass).
   bool framebuffer = true;  // device engine, input drawn into its lent framebuffer (no load)
   bool staged_mpi = true;   // device engine, every peer staged through host memory over MPI
+  bool rounds = true;       // the device engine's rounds too, where it would take one pass
   bool host_staged = true;  // D2H, CPU Compositor, H2D
   bool verify = true;       // every path's result must equal the CPU Compositor's, bit for bit
 };
