@@ -1104,6 +1104,7 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
   try {
     if (one_pass_) {
       run_one_pass(output);
+      backend_->flush();
       t1 = now_ms();
     } else {
       run_fold();

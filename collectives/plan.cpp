@@ -477,6 +477,7 @@ Plan parse_plan(std::string_view text) {
 PlanProgram plan_program(const Plan& plan) {
   PlanProgram prog;
   prog.ranks = plan.ranks;
+  prog.order = plan.order.empty() ? identity_order(plan.ranks) : plan.order;
   // The segments: every piece boundary of every round (pieces nest, so these are the last round's
   // pieces), and the results.
   std::vector<std::int64_t> cuts{0, plan.pixels};

@@ -103,6 +103,10 @@ struct PlanProgram {
   };
   int ranks = 0;
   std::vector<Segment> segments;  // the non-empty ones, tiling [0, pixels) in order
+  // The plan's visibility order (front first). Every blend is between a front and a back run of
+  // it, so where blends are depth tests won by the front on ties, they give the nearest depth
+  // and, among equal ones, the front-most rank's: z and depth mode need only this order.
+  std::vector<int> order;
 };
 PlanProgram plan_program(const Plan& plan);
 

@@ -516,7 +516,8 @@ TEST(DeviceBench, SmallRunIsIdenticalToCpu) {
   o.active = 0.5;
   const DeviceBenchResult r = run_device_bench(world(), o);
   EXPECT_EQ(r.ranks, ranks());
-  EXPECT_EQ(r.rows.size(), 4u);
+  // Ranks sharing the GPU: the rounds and the one pass, with a copied input and a lent framebuffer.
+  EXPECT_EQ(r.rows.size(), ranks() > 1 ? 6u : 4u);
   for (const DeviceBenchRow& row : r.rows) {
     EXPECT_TRUE(row.verified && row.identical) << row.path;
     EXPECT_GT(row.median_ms, 0.0) << row.path;

@@ -432,6 +432,7 @@ struct PassTable {
   std::uint8_t seg_first[kMaxPassRanks + 1];  // its blends are [seg_first[s], seg_first[s + 1])
   std::uint8_t seg_result[kMaxPassRanks];     // the value holding its result
   std::uint8_t into[kMaxPassOps], from[kMaxPassOps], front[kMaxPassOps];
+  std::uint8_t order[kMaxPassRanks];  // visibility order, front first (z and depth mode)
   int ranks, segments;
 };
 
@@ -463,11 +464,11 @@ HD void plan_pass_body(const PassTable& t, void* out_c, float* out_z, std::int64
   using W = typename F::Word;
   const float inf = float_of(0x7f800000u);
   const std::int64_t stride = static_cast<std::int64_t>(grid) * kThreads;
-  int s = 0;
+  int s = 0;  // the segment of pixel i (over mode), which only grows
   for (std::int64_t i = static_cast<std::int64_t>(block) * kThreads + thread; i < n; i += stride) {
-    while (s + 1 < t.segments && i >= t.seg_end[s]) ++s;
-    const int b0 = t.seg_first[s], b1 = t.seg_first[s + 1], res = t.seg_result[s];
     if constexpr (M == Mode::over) {
+      while (s + 1 < t.segments && i >= t.seg_end[s]) ++s;
+      const int b0 = t.seg_first[s], b1 = t.seg_first[s + 1], res = t.seg_result[s];
       W v[kMaxPassRanks];
       for (int r = 0; r < t.ranks; ++r)
         v[r] = without_negative_zeros(F::template load<Vec>(t.color[r], i));
@@ -478,25 +479,22 @@ HD void plan_pass_body(const PassTable& t, void* out_c, float* out_z, std::int64
       F::template store<Vec>(out_c, i, v[res]);
       if (out_z) out_z[i] = inf;
     } else {
-      float z[kMaxPassRanks];
-      std::uint8_t who[kMaxPassRanks];
-      for (int r = 0; r < t.ranks; ++r) {
+      // Every blend of the plan is a depth test between a front and a back run of visibility
+      // positions, the front winning ties (front_wins), so the blends give the nearest depth and,
+      // among equal ones, the front-most rank's fragment: a scan in visibility order keeping the
+      // first of the strictly nearest. No per-rank array, so it stays in registers.
+      float best = inf;
+      int who = t.order[0];
+      for (int j = 0; j < t.ranks; ++j) {
+        const int r = t.order[j];
         const float d = t.depth[r][i];
-        z[r] = d != d ? inf : d;  // NaN -> +infinity
-        who[r] = static_cast<std::uint8_t>(r);
+        const float z = d != d ? inf : d;  // NaN -> +infinity
+        if (j == 0 || !front_wins(best, z)) best = z, who = r;
       }
-      for (int b = b0; b < b1; ++b) {
-        const int a = t.into[b], f = t.from[b];
-        // As blend_sources_body: a front source wins where zs <= za, one behind where !(za <= zs).
-        if (t.front[b] ? front_wins(z[f], z[a]) : !front_wins(z[a], z[f])) {
-          z[a] = z[f];
-          who[a] = who[f];
-        }
-      }
-      if (out_z) out_z[i] = z[res];
+      if (out_z) out_z[i] = best;
       if constexpr (M == Mode::z) {
         W c{};
-        if (bits_of(z[res]) != 0x7f800000u) c = F::template load<Vec>(t.color[who[res]], i);
+        if (bits_of(best) != 0x7f800000u) c = F::template load<Vec>(t.color[who], i);
         F::template store<Vec>(out_c, i, c);
       }
     }
@@ -576,6 +574,9 @@ void plan_pass(const Exec& x, ColorFormat fmt, Mode mode, const PlanProgram& pro
     }
   }
   t.seg_first[prog.segments.size()] = static_cast<std::uint8_t>(op);
+  if (static_cast<int>(prog.order.size()) != prog.ranks)
+    throw Error("cuda plan pass: the program has no visibility order of its ranks");
+  for (int j = 0; j < prog.ranks; ++j) t.order[j] = static_cast<std::uint8_t>(prog.order[j]);
   switch (fmt) {
     case ColorFormat::rgba8:
       return launch_plan_pass<Rgba8>(x, mode, t, out_color, out_depth, n);

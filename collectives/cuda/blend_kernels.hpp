@@ -59,7 +59,8 @@ void cuda_blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, in
 // mode has no -0 channel), runs the segment's blends of `program` (collectives/plan.hpp) and
 // writes the result to out_color (format fmt; not in depth mode) and, where given, out_depth
 // (+infinity in over mode). Byte for byte what the plan's fold and rounds give. In z and depth mode
-// the blends run on depth alone and only the winner's colour is read. At most kMaxPassRanks ranks.
+// the blends reduce to a scan in visibility order (PlanProgram::order) and only the winner's
+// colour is read. At most kMaxPassRanks ranks.
 // The output may alias one source (each thread reads every source's pixel i before writing it).
 inline constexpr int kMaxPassRanks = 16;
 void cuda_plan_pass(ColorFormat fmt, Mode mode, const PlanProgram& program,
