@@ -3,7 +3,7 @@
 // rgba8+depth, and CTest runs it small as a smoke test (exit code 77, skipped, without a GPU).
 //
 //   mpirun -n 4 test_cuda_bench [--width W] [--height H] [--precision rgba8|rgba16f|rgba32f]
-//       [--mode z|over] [--strategy auto|bswap|direct|radixk:...] [--frames N] [--warmup N]
+//       [--mode z|over|depth] [--strategy auto|bswap|direct|radixk:...] [--frames N] [--warmup N]
 //       [--active F] [--markdown FILE] [--quick]
 //
 // --quick times only the default path (CUDA IPC, read-and-blend), the same with the input drawn

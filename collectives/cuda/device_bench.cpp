@@ -164,7 +164,7 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     if (o.frames < 1 || o.warmup < 0) throw Error("benchmark needs frames >= 1 and warmup >= 0");
     plan = make_plan(size, resolve_k(o.strategy, size), o.order, o.width * o.height);
   });
-  const bool z = o.mode == Mode::z;
+  const bool z = o.mode != Mode::over;  // with depth (z and depth mode)
   const std::int64_t n = o.width * o.height;
   CompositeOptions co;
   co.mode = o.mode;
@@ -301,8 +301,9 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
         if (z) NUMACOMP_CUDA_CHECK(cudaMemset(out_view.depth(), 0xa5, out_desc.depth_bytes()));
       }
       if (lent) {
-        NUMACOMP_CUDA_CHECK(cudaMemcpy(fb.color(), input.view().color(), in_desc.color_bytes(),
-                                       cudaMemcpyDeviceToDevice));
+        if (fb.color())  // none in depth mode
+          NUMACOMP_CUDA_CHECK(cudaMemcpy(fb.color(), input.view().color(), in_desc.color_bytes(),
+                                         cudaMemcpyDeviceToDevice));
         if (z)
           NUMACOMP_CUDA_CHECK(cudaMemcpy(fb.depth(), input.view().depth(), in_desc.depth_bytes(),
                                          cudaMemcpyDeviceToDevice));
