@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <sstream>
@@ -441,6 +442,67 @@ TEST(DeviceEngine, FramebufferEqualsCopiedInput) {
             << test::first_difference(a.view(), b.view(), {0, N});
       }));
     }
+}
+
+// NaN colour in one rank's float input is one error on every rank, the output untouched, and the
+// next frame composites again; with the one pass (the root checks every rank's colour) and with
+// the rounds (each rank checks its own).
+TEST(DeviceEngine, NonFiniteColourIsOneErrorOnEveryRank) {
+  SKIP_WITHOUT_GPU();
+  const int me = rank(), P = ranks();
+  const std::int64_t w = 37, h = 11, N = w * h;
+  for (const bool one_pass : {true, false})
+    for (const Mode mode : {Mode::z, Mode::over})
+      for (const ColorFormat f : {ColorFormat::rgba16f, ColorFormat::rgba32f}) {
+        SCOPED_TRACE(std::string(to_string(mode)) + " " + std::string(to_string(f)) +
+                     (one_pass ? " one pass" : " rounds"));
+        CompositeOptions o;
+        o.mode = mode;
+        o.precision = f;
+        o.device = Device::gpu;
+        o.one_pass = one_pass;
+        Compositor c(world(), w, h, o);
+        const ImageDesc d{w, h, f, mode != Mode::over};
+        std::vector<Image> inputs = test::make_images(d, P, [](int) { return ImageSpec{}; });
+        Image bad(d);
+        DeviceImage din(d), out(d);
+        Image host_out(d);
+        if (!local_step("uploading", [&] {
+              bad = test::make_image(d, ImageSpec{}, me);
+              if (me == P - 1) {  // one channel of pixel 3 becomes NaN
+                if (f == ColorFormat::rgba32f) {
+                  const float nan = std::numeric_limits<float>::quiet_NaN();
+                  std::memcpy(bad.view().color() + 3 * 16 + 4, &nan, 4);
+                } else {
+                  const std::uint16_t nan = 0x7e00u;
+                  std::memcpy(bad.view().color() + 3 * 8 + 2, &nan, 2);
+                }
+              }
+              din.upload(bad);
+              test::fill_bytes(host_out.view(), kSentinel);
+              out.upload(host_out);
+            }))
+          return;
+        std::string what;
+        try {
+          c.composite(din, me == 0 ? out.view() : ImageView());
+          ADD_FAILURE() << "rank " << me << ": no error";
+        } catch (const CollectiveError& e) {
+          what = e.what();
+        }
+        EXPECT_NE(what.find("NaN or infinite colour"), std::string::npos) << what;
+        const std::vector<std::string> all = test::allgather_strings(world(), what);
+        for (const std::string& m : all) EXPECT_EQ(m, all[0]);
+        EXPECT_TRUE(local_step("checking the output", [&] {
+          if (me != 0) return;
+          out.download(host_out.view());
+          EXPECT_TRUE(test::all_bytes(host_out.view(), {0, N}, kSentinel)) << "output written";
+        }));
+        // The next frame, with every input finite, composites.
+        if (!local_step("uploading", [&] { din.upload(inputs[static_cast<std::size_t>(me)]); }))
+          return;
+        EXPECT_NO_THROW(c.composite(din, me == 0 ? out.view() : ImageView()));
+      }
 }
 
 TEST(DeviceEngine, BadArgumentsThrowOnEveryRank) {

@@ -72,8 +72,10 @@ class DeviceBackend final : public PixelBackend {
     // A blocking stream: the engine's work is ordered after the caller's work on the legacy
     // default stream (a render kernel, a cudaMemcpy), as a cudaMemcpy would be.
     NUMACOMP_CUDA_CHECK(cudaStreamCreateWithFlags(&stream_, cudaStreamDefault));
-    NUMACOMP_CUDA_CHECK(cudaMallocHost(reinterpret_cast<void**>(&flag_host_), sizeof(int)));
-    flag_ = DeviceMem(sizeof(int));
+    // One count per rank: the root of a one pass checks every rank's colour.
+    NUMACOMP_CUDA_CHECK(
+        cudaMallocHost(reinterpret_cast<void**>(&flag_host_), kMaxPassRanks * sizeof(int)));
+    flag_ = DeviceMem(kMaxPassRanks * sizeof(int));
     NUMACOMP_CUDA_CHECK(cudaEventCreateWithFlags(&caller_done_, cudaEventDisableTiming));
   }
   ~DeviceBackend() override {
@@ -156,8 +158,12 @@ class DeviceBackend final : public PixelBackend {
   Planes stage_for_pass(const ConstImageView& input, bool in_place) override {
     const ColorFormat from = input.desc().color;
     Planes p{};
+    bool enqueued = false;
     if (!depth_only_ && pixels_ > 0) {
-      if (check_finite_ && from != ColorFormat::rgba8) {
+      // A float input converted to another format is checked here, where its own values are;
+      // colour the pass reads as it is (and converted colour in a float working format) is
+      // checked by the root, for every rank in one context (run_pass).
+      if (check_finite_ && from != ColorFormat::rgba8 && from != precision_) {
         cuda_count_nonfinite(from, input.color(), pixels_, reinterpret_cast<int*>(flag_.get()),
                              stream_);
         NUMACOMP_CUDA_CHECK(
@@ -171,6 +177,7 @@ class DeviceBackend final : public PixelBackend {
       if (from != precision_ || (!in_place && input.color() != work_.color)) {
         cuda_convert_color(from, input.color(), precision_, work_.color, pixels_, stream_);
         p.color = work_.color;
+        enqueued = true;
       }
     }
     if (z_ && pixels_ > 0) {
@@ -180,15 +187,38 @@ class DeviceBackend final : public PixelBackend {
                                             static_cast<std::size_t>(pixels_) * sizeof(float),
                                             cudaMemcpyDeviceToDevice, stream_));
         p.depth = work_.depth;
+        enqueued = true;
       }
     }
-    NUMACOMP_CUDA_CHECK(cudaEventRecord(caller_done_, stream_));
+    // A copy on the stream follows the caller's work on the legacy default stream, and the flush
+    // before the publish waits for it. Where nothing was enqueued (a lent framebuffer) the root
+    // still reads what the caller drew: wait for the legacy stream from the host, which puts no
+    // work of this rank on the shared GPU. The root's own pass is ordered after its caller's work.
+    if (!in_place && !enqueued) NUMACOMP_CUDA_CHECK(cudaStreamSynchronize(cudaStreamLegacy));
     return p;
   }
   void run_pass(const PlanProgram& program, const std::vector<Planes>& sources,
                 const ImageView& out) override {
     pass_sources_.clear();
     for (const Planes& p : sources) pass_sources_.push_back(BlendSource{p.color, p.depth});
+    const int ranks = static_cast<int>(pass_sources_.size());
+    if (check_finite_ && !depth_only_ && precision_ != ColorFormat::rgba8 && pixels_ > 0) {
+      // Every rank's colour checked before the output is written: one error for every rank.
+      int* counts = reinterpret_cast<int*>(flag_.get());
+      for (int r = 0; r < ranks; ++r)
+        cuda_count_nonfinite(precision_, pass_sources_[static_cast<std::size_t>(r)].color, pixels_,
+                             counts + r, stream_);
+      NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(flag_host_, counts,
+                                          static_cast<std::size_t>(ranks) * sizeof(int),
+                                          cudaMemcpyDeviceToHost, stream_));
+      flush();
+      for (int r = 0; r < ranks; ++r)
+        if (flag_host_[r] != 0)
+          throw Error("the input of rank " + std::to_string(r) + " has " +
+                      std::to_string(flag_host_[r]) +
+                      " pixel(s) with NaN or infinite colour (sanitise the input before the "
+                      "upload, or fix the renderer)");
+    }
     cuda_plan_pass(precision_, mode_, program, pass_sources_.data(),
                    depth_only_ ? nullptr : out.color(), out.depth(), pixels_, stream_);
     if (depth_only_ && out.color())
