@@ -45,8 +45,9 @@ struct CompositeFlags {
   bool locality = false;
   std::string topology;  // hwloc XML or `numacomp topo --save` file; empty: NUMACOMP_TOPOLOGY
   std::string device = "cpu";
-  int threads = 0;      // 0: NUMACOMP_THREADS, else the cores each rank has
-  double timeout = -1;  // seconds; < 0: NUMACOMP_TIMEOUT
+  std::string one_pass = "on";  // CompositeOptions::one_pass
+  int threads = 0;              // 0: NUMACOMP_THREADS, else the cores each rank has
+  double timeout = -1;          // seconds; < 0: NUMACOMP_TIMEOUT
 };
 
 // Whole-number options: their errors name the bounds ("Value -1 not in range 1 to 2147483647"),
@@ -130,6 +131,12 @@ inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::str
          "has one and no flag needs the CPU, else the CPU")
       ->check(CLI::IsMember({"cpu", "gpu", "auto"}))
       ->capture_default_str();
+  sub->add_option("--one-pass", f.one_pass,
+                  "On the GPU, where the ranks share one device: on, the root composites every "
+                  "rank's pixels in one pass; off, the ranks run the plan's rounds (the same "
+                  "result, byte for byte)")
+      ->check(CLI::IsMember({"on", "off"}))
+      ->capture_default_str();
 }
 
 // The first flag the GPU path (resolve_device in collectives/compositor.hpp) cannot honour, ""
@@ -173,6 +180,7 @@ inline CompositeOptions resolve_composite_flags(MPI_Comm comm, const CompositeFl
     o.interleave = f.interleave;
     o.sanitize = parse_sanitize(f.sanitize);
     o.threads = f.threads;
+    o.one_pass = f.one_pass != "off";
     o.locality = f.locality || !f.topology.empty();
     o.topology_file = f.topology;
     if (f.transport == "cuda" && f.device == "cpu")
@@ -242,7 +250,8 @@ inline std::unique_ptr<Compositor> make_frame_compositor(MPI_Comm comm, std::int
 // For summaries: "device gpu", "device cpu" or "device cpu (gpu unavailable: <why>)".
 inline std::string device_summary(const Compositor& comp) {
   return "device " + std::string(to_string(comp.device())) +
-         (comp.device_note().empty() ? "" : " (" + comp.device_note() + ")");
+         (comp.device_note().empty() ? "" : " (" + comp.device_note() + ")") +
+         (comp.one_pass() ? ", one pass on the root" : "");
 }
 
 // Collective: composites `input` (host memory, never modified; pixels outside `valid` empty)
@@ -302,6 +311,7 @@ inline nlohmann::json stats_json(const Compositor& comp, const FrameSeries& s, s
   j["composite_ms_per_frame"] = s.composite_ms;
   j["gather_ms_per_frame"] = s.gather_ms;
   j["device"] = std::string(to_string(comp.device()));
+  j["one_pass"] = comp.one_pass();
   return j;
 }
 
