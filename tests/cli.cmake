@@ -212,6 +212,16 @@ cli_case(render.device_gpu NP 3 WORKDIR ${CLI_WORK}/out.render.device_gpu
          JSON ${CLI_WORK}/out.render.device_gpu/stats.json
          JSON_EXPECT ranks=3 mode=z check.passed=ON check.depth_mismatches=0)
 cli_device_tolerant(cli.render.device_gpu)
+# --one-pass: the rounds asked for (on the CPU they are what runs anyway); a bad value is one
+# error.
+cli_case(render.one_pass_off NP 3 WORKDIR ${CLI_WORK}/out.render.one_pass_off
+         CMD ${mpirun3} render --width 33 --height 17 --out ${CLI_WORK}/out.render.one_pass_off
+             --one-pass off --frames 2
+         JSON ${CLI_WORK}/out.render.one_pass_off/stats.json
+         JSON_EXPECT ranks=3 one_pass=OFF check.passed=ON)
+cli_case(bad.one_pass NP 3 WORKDIR ${CLI_WORK}/out.bad.one_pass
+         CMD ${mpirun3} render --width 16 --height 8 --one-pass maybe
+         EXPECT_RC 105 EXPECT_ONCE "--one-pass: maybe not in {on,off}")
 # On a GPU the renderer draws with a CUDA kernel into the framebuffer in the working format; the
 # volume at rgba8, with its parts drawn once more and downloaded for the check and --parts.
 cli_case(render.device_gpu_over EXR NP 3 WORKDIR ${CLI_WORK}/out.render.device_gpu_over
