@@ -5,15 +5,19 @@
 # for a stopped rank, say on stderr which rank gave up waiting for what.
 #
 #   stalled_rank.sh MPIEXEC NUMACOMP RANKS TRANSPORT STOP|KILL WORKDIR
+#
+# TRANSPORT mpi or shm, or cuda (with --device gpu, on a GPU machine: scripts/gpu-check).
 set -u
 mpiexec=$1 numacomp=$2 ranks=$3 transport=$4 sig=$5 work=$6
 timeout_s=3   # the job's --timeout
 bound_s=40    # how long after the signal the job may still run
 mkdir -p "$work"
 log="$work/log.txt"
+device=()
+[ "$transport" = cuda ] && device=(--device gpu)  # CUDA IPC between ranks sharing a GPU
 "$mpiexec" -n "$ranks" --oversubscribe --bind-to none "$numacomp" render --width 256 --height 256 \
-  --frames 100000000 --no-check --transport "$transport" --timeout "$timeout_s" --out "$work" \
-  >"$log" 2>&1 &
+  --frames 100000000 --no-check --transport "$transport" "${device[@]}" --timeout "$timeout_s" \
+  --out "$work" >"$log" 2>&1 &
 job=$!
 cleanup() {
   for p in $(pgrep -P "$job" 2>/dev/null); do kill -CONT "$p" 2>/dev/null; kill -KILL "$p" 2>/dev/null; done
