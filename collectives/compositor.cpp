@@ -64,6 +64,12 @@ namespace numacomp {
 // device, ends each frame, so no rank's next load overwrites memory a peer (or the gathering root)
 // is still reading, and an error on one rank (a corrupt header, a CUDA error) reaches all of them
 // there: a failing rank first releases the peers waiting for it (Transport::fail).
+//
+// One pass (CompositeOptions::one_pass, ranks that share one GPU): no fold and no rounds. Every
+// rank stages its input in the frame's first agreement (a copy into its exposed memory, or none
+// for a lent framebuffer) and the other ranks publish stage_gather; the root awaits each of them,
+// runs plan_program(plan_) over every rank's pixels in one kernel and writes its output. The
+// closing agreement keeps every rank's staged pixels unchanged until the root's pass is done.
 
 namespace {
 

@@ -194,8 +194,8 @@ class Compositor {
   // use rules: draw only between composite() calls (peers read this memory during one), and draw
   // every frame anew, since composite() leaves its contents undefined. On the GPU it is device
   // memory (the memory peers map over CUDA IPC): a render kernel draws there, and the load only
-  // checks it and maps NaN depth to +infinity in place. Throws Error with interleave or a row
-  // order, whose working rows are not in image order.
+  // checks it and maps NaN depth to +infinity in place (with the one pass it is read as it is).
+  // Throws Error with interleave or a row order, whose working rows are not in image order.
   ImageView framebuffer();
 
   // With CompositeOptions::lend_result, on the root: the output image in exposed memory (the
