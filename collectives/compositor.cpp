@@ -1017,8 +1017,7 @@ void Compositor::run_one_pass(const ImageView& output) {
     return;
   }
   const std::int64_t n = plan_.pixels;
-  const std::size_t px = (wire_.has_color ? bytes_per_pixel(opts_.precision) : 0) +
-                         (wire_.has_depth ? sizeof(float) : 0);
+  const std::size_t px = wire_.pixel_bytes();  // the device's wire is the working format
   for (int r = 0; r < size_; ++r) {
     if (r == rank_) {
       pass_sources_[static_cast<std::size_t>(r)] = staged_;

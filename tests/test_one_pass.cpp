@@ -30,13 +30,13 @@ using test::ranks;
 using test::world;
 
 // Rank r's input: the spec's pixels, then in float formats some channels -0 (over mode's load
-// clears them; z mode keeps them where they win), at the same channels on every rank.
+// clears them; z mode keeps them where they win), at the same channels on every rank, so a -0
+// survives the blends unless the loads clear it.
 Image input_of(const ImageDesc& d, const ImageSpec& spec, int r) {
   Image im = test::make_image(d, spec, r);
   if (d.color == ColorFormat::rgba8) return im;
   const std::size_t channel = d.color == ColorFormat::rgba32f ? 4 : 2;
   std::byte* c = im.view().color();
-  (void)r;  // the same channels on every rank, so a -0 survives the blends unless loads clear it
   for (std::int64_t i = 0; i < d.pixels(); i += 5) {
     std::byte* at =
         c + static_cast<std::size_t>(i) * 4 * channel + static_cast<std::size_t>(i % 4) * channel;

@@ -124,12 +124,7 @@ class DeviceBackend final : public PixelBackend {
     const ColorFormat from = input.desc().color;
     if (!depth_only_ && pixels_ > 0) {
       // Non-finite colour is an error, as on the host; only float formats can hold it.
-      if (check_finite_ && from != ColorFormat::rgba8) {
-        cuda_count_nonfinite(from, input.color(), pixels_, reinterpret_cast<int*>(flag_.get()),
-                             stream_);
-        NUMACOMP_CUDA_CHECK(
-            cudaMemcpyAsync(flag_host_, flag_.get(), sizeof(int), cudaMemcpyDeviceToHost, stream_));
-      }
+      if (check_finite_ && from != ColorFormat::rgba8) count_nonfinite(from, input.color());
       // A lent framebuffer (the input is the working image) in the working format stays where
       // it is: compositing starts without copying it.
       if (input.color() != work_.color || from != precision_)
@@ -146,9 +141,7 @@ class DeviceBackend final : public PixelBackend {
       cuda_clear_negative_zeros(precision_, work_.color, pixels_, stream_);
     if (check_finite_ && !depth_only_ && from != ColorFormat::rgba8 && pixels_ > 0) {
       flush();
-      if (*flag_host_ != 0)
-        throw Error(std::to_string(*flag_host_) + " input pixel(s) have NaN or infinite colour " +
-                    "(sanitise the input before the upload, or fix the renderer)");
+      throw_if_nonfinite();
     }
     NUMACOMP_CUDA_CHECK(cudaEventRecord(caller_done_, stream_));
     return 0;  // active pixels are not counted on the device
@@ -164,14 +157,9 @@ class DeviceBackend final : public PixelBackend {
       // colour the pass reads as it is (and converted colour in a float working format) is
       // checked by the root, for every rank in one context (run_pass).
       if (check_finite_ && from != ColorFormat::rgba8 && from != precision_) {
-        cuda_count_nonfinite(from, input.color(), pixels_, reinterpret_cast<int*>(flag_.get()),
-                             stream_);
-        NUMACOMP_CUDA_CHECK(
-            cudaMemcpyAsync(flag_host_, flag_.get(), sizeof(int), cudaMemcpyDeviceToHost, stream_));
+        count_nonfinite(from, input.color());
         flush();
-        if (*flag_host_ != 0)
-          throw Error(std::to_string(*flag_host_) + " input pixel(s) have NaN or infinite colour " +
-                      "(sanitise the input before the upload, or fix the renderer)");
+        throw_if_nonfinite();
       }
       p.color = const_cast<std::byte*>(input.color());
       if (from != precision_ || (!in_place && input.color() != work_.color)) {
@@ -320,6 +308,18 @@ class DeviceBackend final : public PixelBackend {
 
  private:
   std::size_t px_bytes() const { return bpp_ + (z_ ? sizeof(float) : 0); }
+  // The input's pixels with a NaN or infinite channel, counted on the stream into flag_host_[0];
+  // throw_if_nonfinite reads the count after a flush.
+  void count_nonfinite(ColorFormat from, const std::byte* color) {
+    cuda_count_nonfinite(from, color, pixels_, reinterpret_cast<int*>(flag_.get()), stream_);
+    NUMACOMP_CUDA_CHECK(
+        cudaMemcpyAsync(flag_host_, flag_.get(), sizeof(int), cudaMemcpyDeviceToHost, stream_));
+  }
+  void throw_if_nonfinite() const {
+    if (*flag_host_ != 0)
+      throw Error(std::to_string(*flag_host_) + " input pixel(s) have NaN or infinite colour " +
+                  "(sanitise the input before the upload, or fix the renderer)");
+  }
   std::byte* host_c(std::int64_t at) const {
     return host_image_.get() + static_cast<std::size_t>(at) * bpp_;
   }
