@@ -417,6 +417,11 @@ int run_gpu(const Options& opt, Mode mode) {
     o.height = opt.height;
     o.mode = mode;
     o.active = active_fractions(opt, comm_size(comm)).at(0);
+    if (o.active < 1 && opt.pattern == "rows")
+      throw Error(
+          "--device gpu lays out --active's pixels with --pattern random or rects, not rows");
+    o.rects = opt.pattern == "rects";
+    o.sparse = parse_encoding(split_list(opt.encodings, "--encoding").at(0)) == Encoding::sparse;
     o.frames = opt.frames;
     o.warmup = opt.warmup;
     o.precision = parse_color_format(split_list(opt.precisions, "--precision").at(0));

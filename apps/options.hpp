@@ -92,8 +92,9 @@ inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::str
          "default NUMACOMP_TRANSPORT or auto")
       ->check(CLI::IsMember({"auto", "mpi", "shm", "cuda"}));
   sub->add_option("--encoding", f.encoding,
-                  "sparse: only active pixels travel (runs; never more than dense plus a header), "
-                  "dense: every pixel; default: sparse on the CPU, dense (its only one) on the GPU")
+                  "sparse: only active pixels travel (on the CPU in runs, never more than dense "
+                  "plus a header; on the GPU the pixels of empty 32x32 tiles are not read), "
+                  "dense: every pixel; default: sparse on the CPU, dense on the GPU")
       ->check(CLI::IsMember({"dense", "sparse"}));
   sub->add_option("--wire-color", f.wire_color,
                   "Colour precision on the wire when narrower than --precision: rgba8 or rgba16f")
@@ -142,7 +143,6 @@ inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::str
 // The first flag the GPU path (resolve_device in collectives/compositor.hpp) cannot honour, ""
 // if none.
 inline std::string gpu_unsupported_flag(const CompositeFlags& f) {
-  if (f.encoding == "sparse") return "--encoding sparse";
   if (!f.wire_color.empty() && f.wire_color != f.precision) return "--wire-color " + f.wire_color;
   if (f.wire_depth != "f32") return "--wire-depth " + f.wire_depth;
   if (f.opaque) return "--opaque";
@@ -186,10 +186,9 @@ inline CompositeOptions resolve_composite_flags(MPI_Comm comm, const CompositeFl
     if (f.transport == "cuda" && f.device == "cpu")
       throw Error("--transport cuda is for images in GPU memory: add --device gpu or auto");
     if (const std::string flag = gpu_unsupported_flag(f); f.device == "gpu" && !flag.empty())
-      throw Error(
-          "--device gpu cannot honour " + flag +
-          ": the device engine composites z, over or depth mode, dense at the working precision, "
-          "without --opaque, --interleave or --locality (use --device auto or cpu)");
+      throw Error("--device gpu cannot honour " + flag +
+                  ": the device engine composites z, over or depth mode at the working precision, "
+                  "without --opaque, --interleave or --locality (use --device auto or cpu)");
     // auto: what the GPU path cannot honour runs on the CPU, silently.
     o.device = gpu_unsupported_flag(f).empty() ? parse_device(f.device) : Device::cpu;
     if (rank == o.root) {
@@ -221,7 +220,7 @@ inline FrameSeries composite_frames(MPI_Comm comm, int frames,
 }
 
 // The Compositor `numacomp composite` and `render` composite with (--device, in `o.device`): on
-// a GPU the ranks first bind one each (select_device), pieces travel dense unless --encoding says
+// a GPU the ranks first bind one each (select_device), the encoding is dense unless --encoding says
 // otherwise (the commands' default, sparse, is the CPU's), and the input is checked or sanitised
 // on the host before its one upload (composite_host_frames), so the GPU Compositor gets sanitize
 // off.

@@ -193,8 +193,11 @@ int run(const Options& opt) {
   } else if (gpu_draw) {
     const ImageView fb = comp.framebuffer();
     const ImageView out = rank == co.root ? result.view() : ImageView{};
+    // With the sparse encoding the renderer also flags the tiles it leaves empty.
+    TileMask tiles;
+    if (comp.options().encoding == Encoding::sparse) tiles = comp.framebuffer_tiles();
     series = composite_frames(comm, opt.flags.frames, [&] {
-      gpu->draw(fb);
+      gpu->draw(fb, tiles.flags ? &tiles : nullptr);
       return comp.composite(fb, out);
     });
 #endif

@@ -47,6 +47,31 @@ __global__ void draw_kernel(SceneData s, Camera cam, bool spheres, void* color, 
   }
 }
 
+// The same a tile of TileMask::kSide x kSide pixels a block (kSide * kSide / blockDim.x rows of
+// it a thread), flagging the tile from its pixels: 1 if any was hit.
+template <ColorFormat F>
+__global__ void draw_tiles_kernel(SceneData s, Camera cam, bool spheres, void* color, float* depth,
+                                  TileMask tiles) {
+  constexpr std::int64_t side = TileMask::kSide;
+  const std::int64_t rows = blockDim.x / side;
+  for (std::int64_t t = blockIdx.x; t < tiles.tiles_x * tiles.tiles_y; t += gridDim.x) {
+    const std::int64_t x = (t % tiles.tiles_x) * side + threadIdx.x % side;
+    const std::int64_t top = (t / tiles.tiles_x) * side;
+    int hit = 0;
+    // Every thread reaches the barrier below, also those whose column is past the image's edge.
+    for (std::int64_t y = top + threadIdx.x / side;
+         x < cam.width && y < cam.height && y < top + side; y += rows) {
+      const std::int64_t i = y * cam.width + x;
+      const Fragment f = spheres ? sphere_fragment(s, cam, x, y) : slab_fragment(s, cam, x, y);
+      store<F>(color, i, f.hit ? f : Fragment{});
+      if (depth) depth[i] = f.hit ? f.depth : INFINITY;
+      hit |= f.hit ? 1 : 0;
+    }
+    hit = __syncthreads_or(hit);
+    if (threadIdx.x == 0) tiles.flags[t] = hit ? 1 : 0;
+  }
+}
+
 template <class T>
 T* to_device(const std::vector<T>& v) {
   if (v.empty()) return nullptr;
@@ -80,7 +105,7 @@ GpuRenderer::~GpuRenderer() {
   cudaFree(blobs_);
 }
 
-void GpuRenderer::draw(const ImageView& target) const {
+void GpuRenderer::draw(const ImageView& target, const TileMask* tiles) const {
   const ImageDesc& d = target.desc();
   const bool spheres = mode_ == Mode::z;
   if (!target.color() || (spheres && !target.depth()))
@@ -92,6 +117,28 @@ void GpuRenderer::draw(const ImageView& target) const {
   const std::int64_t blocks = std::min<std::int64_t>((d.pixels() + kThreads - 1) / kThreads, 65535);
   const auto grid = static_cast<unsigned>(blocks);
   float* depth = spheres ? target.depth() : nullptr;
+  if (tiles) {
+    if (tiles->tiles_x != TileMask::across(d.width) || tiles->tiles_y != TileMask::across(d.height))
+      throw Error("the GPU renderer's tile flags do not match the target image " + d.to_string());
+    const auto tgrid = static_cast<unsigned>(std::min<std::int64_t>(tiles->count(), 65535));
+    switch (d.color) {
+      case ColorFormat::rgba8:
+        draw_tiles_kernel<ColorFormat::rgba8>
+            <<<tgrid, kThreads>>>(data_, cam, spheres, target.color(), depth, *tiles);
+        break;
+      case ColorFormat::rgba16f:
+        draw_tiles_kernel<ColorFormat::rgba16f>
+            <<<tgrid, kThreads>>>(data_, cam, spheres, target.color(), depth, *tiles);
+        break;
+      case ColorFormat::rgba32f:
+        draw_tiles_kernel<ColorFormat::rgba32f>
+            <<<tgrid, kThreads>>>(data_, cam, spheres, target.color(), depth, *tiles);
+        break;
+    }
+    NUMACOMP_CUDA_CHECK(cudaGetLastError());
+    NUMACOMP_CUDA_CHECK(cudaDeviceSynchronize());
+    return;
+  }
   switch (d.color) {
     case ColorFormat::rgba8:
       draw_kernel<ColorFormat::rgba8>

@@ -25,8 +25,10 @@ class GpuRenderer {
   // Draws every pixel of this rank's part into `target` (device memory of the current device,
   // any colour format, a depth plane in z mode): render_part's image converted to the target's
   // format, up to the last bits of exp and pow (apps/scene_pixels.hpp). Empty pixels are colour
-  // 0 and depth +infinity. Returns when the drawing is done.
-  void draw(const ImageView& target) const;
+  // 0 and depth +infinity. With `tiles` (device memory, the target's TileMask: the GPU
+  // Compositor's framebuffer_tiles()), each tile's flag is written too, 1 where a pixel of the
+  // tile was hit and 0 elsewhere, as the pixels are drawn. Returns when the drawing is done.
+  void draw(const ImageView& target, const TileMask* tiles = nullptr) const;
 
  private:
   Mode mode_;

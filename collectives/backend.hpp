@@ -26,23 +26,26 @@ struct RowMaps;
 
 // The exposed memory of every rank, one layout for all of them: colour plane, depth plane, wire
 // planes (a wire format that is not the identity: collectives/sparse.hpp), runs plane (sparse
-// encoding) and piece-header slots, each starting on `align` bytes. A mapped peer's
+// encoding), tile flags (the GPU's sparse encoding: `tile_flags` bytes, a TileMask) and
+// piece-header slots, each starting on `align` bytes. A mapped peer's
 // memory is read through the same layout at the peer's base address. The root of a lent result
 // (CompositeOptions::lend_result) exposes `with_result` bytes: after them, the result's colour at
 // `result_color` and its depth (z and depth mode) at `result_depth`, in the working format.
 struct ExposedLayout {
-  std::size_t color = 0, depth = 0, wire_color = 0, wire_depth = 0, runs = 0, headers = 0,
-              bytes = 0;
+  std::size_t color = 0, depth = 0, wire_color = 0, wire_depth = 0, runs = 0, tiles = 0,
+              headers = 0, bytes = 0;
   std::size_t result_color = 0, result_depth = 0, with_result = 0;
-  bool has_color = false, has_depth = false, has_wire_color = false, has_wire_depth = false;
+  bool has_color = false, has_depth = false, has_wire_color = false, has_wire_depth = false,
+       has_tiles = false;
 
   static ExposedLayout of(const ImageDesc& work, const WireFormat& wire, bool sparse,
-                          std::size_t header_slots, std::size_t align);
+                          std::size_t header_slots, std::size_t align, std::size_t tile_flags = 0);
   Planes planes(std::byte* base) const {
     return Planes{has_color ? base + color : nullptr,
                   has_depth ? reinterpret_cast<float*>(base + depth) : nullptr,
                   has_wire_color ? base + wire_color : nullptr,
-                  has_wire_depth ? base + wire_depth : nullptr};
+                  has_wire_depth ? base + wire_depth : nullptr,
+                  has_tiles ? reinterpret_cast<std::uint8_t*>(base + tiles) : nullptr};
   }
   // A peer's memory is only read through these; Planes is shared with the writing kernels.
   Planes planes(const std::byte* base) const { return planes(const_cast<std::byte*>(base)); }

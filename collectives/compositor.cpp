@@ -177,7 +177,6 @@ void check_options(const CompositeOptions& o) {
 [[maybe_unused]] std::string gpu_refusal(const CompositeOptions& o) {
   if (o.mode != Mode::z && o.mode != Mode::over && o.mode != Mode::depth)
     return std::string(to_string(o.mode)) + " mode";
-  if (o.encoding != Encoding::dense) return "the sparse encoding";
   if (o.wire_color && *o.wire_color != o.precision) return "a wire colour narrower than precision";
   if (o.wire_depth != DepthWire::f32) return "quantised wire depth";
   if (o.opaque) return "opaque colour";
@@ -316,9 +315,14 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
       transport_ = std::move(tx);
       wire_ = WireFormat::of(opts_.mode, opts_.precision, opts_.precision, true, DepthWire::f32);
       backend_ = make_device_backend(opts_, wire_, width, height);
+      // With the sparse encoding, the framebuffer's tile flags follow its planes (TileMask).
+      const std::size_t tile_flags =
+          opts_.encoding == Encoding::sparse
+              ? static_cast<std::size_t>(TileMask::across(width) * TileMask::across(height))
+              : 0;
       layout_ = std::make_unique<ExposedLayout>(
           ExposedLayout::of(ImageDesc{width, height, opts_.precision, opts_.mode != Mode::over},
-                            wire_, false, 0, 256));
+                            wire_, false, 0, 256, tile_flags));
       mem = transport_->expose(std::max<std::size_t>(layout_->bytes, 256));
       backend_->attach(mem, *layout_);
       agree(comm_, [&] {
@@ -357,6 +361,8 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
     throw;
   }
   const bool gpu = opts_.device == Device::gpu;
+  // Pieces travel dense on the GPU, whose sparse encoding is tile activity (the one pass's).
+  pieces_ = gpu ? Encoding::dense : opts_.encoding;
   threads_ = gpu ? 1 : compositing_threads(comm_, opts_.threads > 0 ? opts_.threads : env.threads);
   mapped_ = transport_->maps_any_memory();
   // The end-of-frame agreement is collective: every rank takes part when any rank maps a peer
@@ -483,6 +489,15 @@ ImageView Compositor::framebuffer() {
         "order");
   const ImageDesc d = work_.desc();
   return ImageView(d, wire_.has_color ? work_.color() : nullptr, work_.depth());
+}
+
+TileMask Compositor::framebuffer_tiles() {
+  if (opts_.device != Device::gpu || !planes_.tiles)
+    throw Error(
+        std::string("tile flags belong to the GPU's sparse encoding; this compositor runs ") +
+        (opts_.device == Device::gpu ? "the dense encoding"
+                                     : "on the CPU, which finds active pixels itself"));
+  return TileMask{planes_.tiles, TileMask::across(width_), TileMask::across(height_)};
 }
 
 Range Compositor::owned() const {
@@ -613,7 +628,7 @@ void Compositor::publish(std::uint64_t stage) {
 
 void Compositor::send_piece(int peer, int tag, const PieceView& v, const WireFormat& w) {
   const PieceHeader& h = v.h;
-  const bool sparse = opts_.encoding == Encoding::sparse;
+  const bool sparse = pieces_ == Encoding::sparse;
   if (sparse) transport_->post_send(peer, tag + kHeader, cbytes_of(&h, sizeof h));
   pixels_sent_ += h.carried();
   if (sparse && h.carried() == 0) return;  // the header says it all
@@ -625,7 +640,7 @@ void Compositor::send_piece(int peer, int tag, const PieceView& v, const WireFor
 void Compositor::post_payload(int peer, int tag, const PieceHeader& h, const WireFormat& w,
                               std::byte* runs, std::byte* color, std::byte* depth, Incoming& in) {
   in.count = 0;
-  if (opts_.encoding == Encoding::sparse && h.carried() == 0) return;
+  if (pieces_ == Encoding::sparse && h.carried() == 0) return;
   if (h.runs)
     in.parts[in.count++] = transport_->post_recv(peer, tag + kRuns, bytes_of(runs, h.run_bytes()));
   if (w.has_color)
@@ -663,7 +678,7 @@ void Compositor::check_header(const PieceHeader& h, Range x, const WireFormat& w
 PieceView Compositor::peer_piece(int peer, int slot, Range x, const WireFormat& w,
                                  std::uint64_t stage) {
   transport_->await(peer, stage);
-  const bool sparse = opts_.encoding == Encoding::sparse;
+  const bool sparse = pieces_ == Encoding::sparse;
   const PieceHeader h = sparse ? peer_headers(peer)[slot] : PieceHeader::dense_of(x.size());
   if (sparse) check_header(h, x, w, peer);
   transport_->count_bytes((sparse ? sizeof h : 0) + h.payload_bytes(w));
@@ -700,7 +715,7 @@ void Compositor::run_fold() {
   const bool mapped = maps(me.fold_peer);
   const Range all{0, n};
   if (me.fold == RankPlan::Fold::send) {
-    header_slot(0) = backend_->encode(wire_, all, opts_.encoding, mapped);
+    header_slot(0) = backend_->encode(wire_, all, pieces_, mapped);
     if (mapped) {
       publish(stage_fold());  // the receiver reads our image in place
       return;
@@ -716,7 +731,7 @@ void Compositor::run_fold() {
     backend_->blend_add(wire_, peer_piece(me.fold_peer, 0, all, wire_, stage_fold()), false);
   } else {
     PieceHeader& h = in_headers_[0];
-    if (opts_.encoding == Encoding::sparse) {
+    if (pieces_ == Encoding::sparse) {
       transport_->wait(
           transport_->post_recv(me.fold_peer, kFoldTag + kHeader, bytes_of(&h, sizeof h)));
       check_header(h, all, wire_, me.fold_peer);
@@ -740,7 +755,7 @@ void Compositor::run_round(int r, const ImageView& output) {
   const Round& rd = plan_.rank[static_cast<std::size_t>(rank_)].rounds[static_cast<std::size_t>(r)];
   const Range mine = rd.pieces[static_cast<std::size_t>(rd.position)];
   const int k = static_cast<int>(rd.group.size());
-  const bool sparse = opts_.encoding == Encoding::sparse;
+  const bool sparse = pieces_ == Encoding::sparse;
   const int tag = round_tag(r);
   auto slot = [&](int m) { return m < rd.position ? m : m - 1; };
   auto peer = [&](int m) { return rd.group[static_cast<std::size_t>(m)]; };
@@ -752,8 +767,7 @@ void Compositor::run_round(int r, const ImageView& output) {
   bool sends = false;
   for (int m = 0; m < k; ++m) {
     if (m == rd.position) continue;
-    header_slot(round_slot(r, m)) =
-        backend_->encode(wire_, piece(m), opts_.encoding, maps(peer(m)));
+    header_slot(round_slot(r, m)) = backend_->encode(wire_, piece(m), pieces_, maps(peer(m)));
     if (messages(m) && !piece(m).empty()) {
       outgoing_[static_cast<std::size_t>(m)] =
           backend_->outgoing(wire_, header_slot(round_slot(r, m)), piece(m));
@@ -917,7 +931,7 @@ void Compositor::gather(const ImageView& output) {
     }
     // A root that reads our memory reads the piece in place: with runs, only its active pixels.
     const bool mapped = maps(root);
-    header_slot(gather_slot(p)) = backend_->encode(g, x, opts_.encoding, mapped);
+    header_slot(gather_slot(p)) = backend_->encode(g, x, pieces_, mapped);
     if (mapped) {
       publish_parts = true;  // the root reads it in place
       continue;
@@ -940,7 +954,7 @@ void Compositor::gather_root(int p, const ImageView& output, const int* info) {
   const bool lent = info[3] != 0;
   const WireFormat g = result_wire(with_depth);
   const Range band = part_ranges_[static_cast<std::size_t>(p)];
-  const bool sparse = opts_.encoding == Encoding::sparse;
+  const bool sparse = pieces_ == Encoding::sparse;
   const int gs = gather_slot(p);
 
   // Message peers' results land in the root's own working planes at their range (which the root

@@ -55,6 +55,10 @@ struct CompositeOptions {
   // --- What travels (docs/SPARSE.md). The defaults send every pixel at the working precision.
   // sparse: a header per piece, then only its active pixels in runs (or the piece dense when that
   // is smaller); ranks whose valid region misses a piece send an empty header and no pixels.
+  // On the GPU, sparse is activity a tile at a time (TileMask, runtime/image.hpp): the engine finds
+  // the empty tiles of an input it copies, a renderer drawing into the lent framebuffer flags them
+  // (framebuffer_tiles()), and the one pass reads no pixel of a rank's empty tile; the rounds
+  // still move every pixel, with a flagged tile's pixels made empty first.
   Encoding encoding = Encoding::dense;
   // Colour precision of everything that leaves a rank (fold, rounds, gather); unset = precision.
   // It may be narrower than precision (e.g. composite in rgba32f, send rgba16f or rgba8); every
@@ -197,6 +201,14 @@ class Compositor {
   // checks it and maps NaN depth to +infinity in place (with the one pass it is read as it is).
   // Throws Error with interleave or a row order, whose working rows are not in image order.
   ImageView framebuffer();
+  // On the GPU with the sparse encoding: the lent framebuffer's tile activity (device memory,
+  // exposed with it; TileMask, runtime/image.hpp). A renderer drawing into framebuffer() writes 0
+  // for each tile it leaves empty and 1 for the others; compositing the framebuffer then reads
+  // the pixels of the tiles flagged 1 only, and takes the others as empty whatever they hold.
+  // Every tile is flagged 1 at construction; composite() leaves the flags undefined, as it leaves
+  // the framebuffer, so draw them every frame with it. Throws Error elsewhere (on the CPU the
+  // sparse encoding finds the active pixels itself).
+  TileMask framebuffer_tiles();
 
   // With CompositeOptions::lend_result, on the root: the output image in exposed memory (the
   // working precision, with a depth plane in z and depth mode), allocated once. Passed to
@@ -347,6 +359,7 @@ class Compositor {
   bool one_pass_ = false;
   PlanProgram program_;
   Planes staged_;
+  Encoding pieces_ = Encoding::dense;  // how pieces travel (the GPU's are dense)
   std::vector<Planes> pass_sources_;
 };
 

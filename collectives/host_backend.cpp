@@ -357,7 +357,8 @@ static std::size_t align_to(std::size_t n, std::size_t a) {
 }
 
 ExposedLayout ExposedLayout::of(const ImageDesc& work, const WireFormat& wire, bool sparse,
-                                std::size_t header_slots, std::size_t align) {
+                                std::size_t header_slots, std::size_t align,
+                                std::size_t tile_flags) {
   ExposedLayout l;
   const auto pixels = static_cast<std::size_t>(work.pixels());
   l.has_color = wire.has_color;
@@ -372,7 +373,9 @@ ExposedLayout ExposedLayout::of(const ImageDesc& work, const WireFormat& wire, b
   l.wire_depth =
       align_to(l.wire_color + (l.has_wire_color ? pixels * bytes_per_pixel(wire.color) : 0), align);
   l.runs = align_to(l.wire_depth + (l.has_wire_depth ? pixels * wire.depth_bytes() : 0), align);
-  l.headers = align_to(l.runs + (sparse ? pixels * sizeof(RunWord) : 0), align);
+  l.has_tiles = tile_flags > 0;
+  l.tiles = align_to(l.runs + (sparse ? pixels * sizeof(RunWord) : 0), align);
+  l.headers = align_to(l.tiles + tile_flags, align);
   l.bytes = l.headers + header_slots * sizeof(PieceHeader);
   l.result_color = align_to(l.bytes, align);
   l.result_depth = align_to(l.result_color + work.color_bytes(), align);

@@ -222,12 +222,14 @@ struct BufferLayout {
 // Working planes: colour (working format, null in depth mode) and depth (null in over mode), and,
 // for a wire format that is not the identity, the wire planes where pieces lie narrowed: the wire
 // colour and depth of working pixel i at wire_color + i * color_bytes() and wire_depth + i *
-// depth_bytes() (a piece of range r is compacted to start at r.begin's slots).
+// depth_bytes() (a piece of range r is compacted to start at r.begin's slots). On the GPU with the
+// sparse encoding, `tiles` are the image's TileMask flags (runtime/image.hpp; null: none).
 struct Planes {
   std::byte* color = nullptr;
   float* depth = nullptr;
   std::byte* wire_color = nullptr;
   std::byte* wire_depth = nullptr;
+  std::uint8_t* tiles = nullptr;
 };
 
 // Where the pixels a working image borrows lie in the caller's input: working pixel d (row

@@ -125,6 +125,19 @@ class Image {
   std::vector<float> depth_;
 };
 
+// Which tiles of a partial image hold fragments (the GPU's sparse encoding): one byte per tile of
+// kSide x kSide pixels, row-major, tiles_x = across(width) tiles a row and across(height) rows of
+// them, the last column and row cut at the image's edge. A zero byte says the tile is empty: its
+// pixels are composited as empty (colour 0, depth +infinity) and are never read, whatever they
+// hold; any other byte says it may hold fragments, which are then read as they are.
+struct TileMask {
+  static constexpr std::int64_t kSide = 32;
+  static constexpr std::int64_t across(std::int64_t pixels) { return (pixels + kSide - 1) / kSide; }
+  std::uint8_t* flags = nullptr;
+  std::int64_t tiles_x = 0, tiles_y = 0;
+  std::int64_t count() const { return tiles_x * tiles_y; }
+};
+
 // Reads pixel i of any view as float RGBA (rgba8 as v/255, half widened exactly).
 Rgba32f load_pixel(const ConstImageView& v, std::int64_t i);
 

@@ -196,15 +196,24 @@ cli_case(device.gpu EXR NP 3 WORKDIR ${work}/gpu
          FIXTURES_REQUIRED cli_p3z cli_device_cpu)
 cli_device_tolerant(cli.device.gpu)
 # auto falls back silently, and a flag only the CPU honours selects the CPU.
-cli_case(device.auto_sparse EXR NP 3 WORKDIR ${work}/auto
+cli_case(device.auto_interleave EXR NP 3 WORKDIR ${work}/auto
          CMD ${mpirun3} composite --input ${CLI_WORK}/p3z/part-{rank}.exr
              --output ${work}/auto/result.exr --stats ${work}/auto/stats.json --device auto
-             --encoding sparse
+             --interleave
          EXPECT_OUT_ONCE ", device cpu"
          JSON ${work}/auto/stats.json JSON_EXPECT device=cpu encoding=sparse
          CHECK ${CMAKE_COMMAND} -E compare_files ${work}/cpu/result.exr ${work}/auto/result.exr
          FIXTURES_REQUIRED cli_p3z cli_device_cpu)
-set_tests_properties(cli.device.auto_sparse PROPERTIES FAIL_REGULAR_EXPRESSION "gpu unavailable")
+set_tests_properties(cli.device.auto_interleave PROPERTIES FAIL_REGULAR_EXPRESSION
+                                                           "gpu unavailable")
+# The GPU's sparse encoding (empty tiles not read) gives the CPU's bytes.
+cli_case(device.gpu_sparse EXR NP 3 WORKDIR ${work}/gpu_sparse
+         CMD ${mpirun3} composite --input ${CLI_WORK}/p3z/part-{rank}.exr
+             --output ${work}/gpu_sparse/result.exr --device gpu --encoding sparse --frames 2
+         CHECK ${CMAKE_COMMAND} -E compare_files ${work}/cpu/result.exr
+             ${work}/gpu_sparse/result.exr
+         FIXTURES_REQUIRED cli_p3z cli_device_cpu)
+cli_device_tolerant(cli.device.gpu_sparse)
 cli_composite(p4.over.device_auto p4o over rgba16f --device auto --strategy radixk:2,2)
 cli_case(render.device_gpu NP 3 WORKDIR ${CLI_WORK}/out.render.device_gpu
          CMD ${mpirun3} render --width 64 --height 48 --out ${CLI_WORK}/out.render.device_gpu
@@ -212,6 +221,13 @@ cli_case(render.device_gpu NP 3 WORKDIR ${CLI_WORK}/out.render.device_gpu
          JSON ${CLI_WORK}/out.render.device_gpu/stats.json
          JSON_EXPECT ranks=3 mode=z check.passed=ON check.depth_mismatches=0)
 cli_device_tolerant(cli.render.device_gpu)
+# The renderer flags the framebuffer's empty tiles as it draws (--encoding sparse).
+cli_case(render.device_gpu_sparse NP 3 WORKDIR ${CLI_WORK}/out.render.device_gpu_sparse
+         CMD ${mpirun3} render --width 83 --height 45 --out ${CLI_WORK}/out.render.device_gpu_sparse
+             --device gpu --encoding sparse --frames 2
+         JSON ${CLI_WORK}/out.render.device_gpu_sparse/stats.json
+         JSON_EXPECT ranks=3 mode=z check.passed=ON check.depth_mismatches=0)
+cli_device_tolerant(cli.render.device_gpu_sparse)
 # --one-pass: the rounds asked for (on the CPU they are what runs anyway); a bad value is one
 # error.
 cli_case(render.one_pass_off NP 3 WORKDIR ${CLI_WORK}/out.render.one_pass_off
@@ -231,9 +247,9 @@ cli_case(render.device_gpu_over EXR NP 3 WORKDIR ${CLI_WORK}/out.render.device_g
          JSON_EXPECT ranks=3 mode=over check.passed=ON)
 cli_device_tolerant(cli.render.device_gpu_over)
 # What the GPU path cannot do, asked for with --device gpu, is one clear error on every rank.
-cli_bad(device_gpu_sparse p3z
-        "rank 0: --device gpu cannot honour --encoding sparse: the device engine composites z, over or depth mode, dense at the working precision, without --opaque, --interleave or --locality (use --device auto or cpu)"
-        --device gpu --encoding sparse)
+cli_bad(device_gpu_opaque p3z
+        "rank 0: --device gpu cannot honour --opaque: the device engine composites z, over or depth mode at the working precision, without --opaque, --interleave or --locality (use --device auto or cpu)"
+        --device gpu --opaque)
 cli_bad(transport_cuda_cpu p3z
         "rank 0: --transport cuda is for images in GPU memory: add --device gpu or auto"
         --transport cuda)

@@ -4,9 +4,10 @@
 //
 //   mpirun -n 4 test_cuda_bench [--width W] [--height H] [--precision rgba8|rgba16f|rgba32f]
 //       [--mode z|over|depth] [--strategy auto|bswap|direct|radixk:...] [--frames N] [--warmup N]
-//       [--active F] [--markdown FILE] [--quick]
+//       [--active F] [--rects] [--sparse] [--markdown FILE] [--quick]
 //
-// --quick times only the default path (CUDA IPC, read-and-blend), the same with the input drawn
+// --rects puts the active pixels in four rectangles a rank (else at random); --sparse composites
+// with the sparse encoding (tile activity). --quick times only the default path (CUDA IPC, read-and-blend), the same with the input drawn
 // into the lent framebuffer, and the host-staged path.
 // Exit code 1 when any path's result differs from the CPU Compositor's.
 #include <mpi.h>
@@ -50,6 +51,10 @@ int main(int argc, char** argv) {
         o.warmup = std::stoi(value());
       else if (a == "--active")
         o.active = std::stod(value());
+      else if (a == "--rects")
+        o.rects = true;
+      else if (a == "--sparse")
+        o.sparse = true;
       else if (a == "--markdown")
         markdown = value();
       else if (a == "--quick")

@@ -445,6 +445,76 @@ TEST(DeviceEngine, FramebufferEqualsCopiedInput) {
     }
 }
 
+// The sparse encoding on the GPU (tiles, TileMask): a copied input's tiles found by the engine give
+// the CPU Compositor's bytes for that input; a lent framebuffer with half its tiles flagged empty
+// gives the CPU Compositor's bytes for the input with those tiles cleared, whatever they hold;
+// with the one pass and with the rounds, three frames each.
+TEST(DeviceEngine, SparseTilesEqualTheCompositor) {
+  SKIP_WITHOUT_GPU();
+  const int me = rank(), P = ranks();
+  const std::int64_t w = 83, h = 70, N = w * h;
+  for (const Mode mode : kModes)
+    for (const ColorFormat f : kFormats)
+      for (const bool one_pass : {true, false}) {
+        SCOPED_TRACE(std::string(to_string(mode)) + " " + std::string(to_string(f)) +
+                     (one_pass ? " one pass" : " rounds"));
+        CompositeOptions o;
+        o.mode = mode;
+        o.precision = f;
+        o.transport = "mpi";
+        const ImageDesc d{w, h, f, mode != Mode::over};
+        const std::vector<Image> inputs = test::make_images(d, P, [&](int r) {
+          return ImageSpec{test::kAllContents[static_cast<std::size_t>(r) % 5], 43, 0.3};
+        });
+        const Image& mine = inputs[static_cast<std::size_t>(me)];
+        const std::vector<std::uint8_t> flags = test::tile_flags(w, h, 17, me);
+        Image want_found(d), want_flagged(d);
+        {
+          Compositor cpu(world(), w, h, o);
+          cpu.composite(mine, me == 0 ? want_found.view() : ImageView());
+          cpu.composite(test::without_empty_tiles(mine, flags),
+                        me == 0 ? want_flagged.view() : ImageView());
+        }
+        o.device = Device::gpu;
+        o.transport = "auto";
+        o.encoding = Encoding::sparse;
+        o.one_pass = one_pass;
+        Compositor copied(world(), w, h, o), lent(world(), w, h, o);
+        DeviceImage din(d), dout(d);
+        Image got(d);
+        if (!local_step("uploading", [&] { din.upload(mine); })) return;
+        auto compare = [&](const char* what, const Image& want, int frame) {
+          EXPECT_TRUE(local_step("comparing", [&] {
+            if (me != 0) return;
+            dout.download(got.view());
+            EXPECT_TRUE(test::same_bytes(got.view(), want.view(), {0, N}))
+                << what << ", frame " << frame << ": "
+                << test::first_difference(got.view(), want.view(), {0, N});
+          }));
+        };
+        for (int frame = 0; frame < 3; ++frame) {
+          copied.composite(din, me == 0 ? dout.view() : ImageView());
+          compare("found tiles", want_found, frame);
+          if (!local_step("drawing", [&] {
+                const ImageView fb = lent.framebuffer();
+                const TileMask t = lent.framebuffer_tiles();
+                ASSERT_EQ(static_cast<std::size_t>(t.count()), flags.size());
+                if (mode != Mode::depth)
+                  NUMACOMP_CUDA_CHECK(cudaMemcpy(fb.color(), mine.view().color(), d.color_bytes(),
+                                                 cudaMemcpyHostToDevice));
+                if (d.depth)
+                  NUMACOMP_CUDA_CHECK(cudaMemcpy(fb.depth(), mine.view().depth(), d.depth_bytes(),
+                                                 cudaMemcpyHostToDevice));
+                NUMACOMP_CUDA_CHECK(
+                    cudaMemcpy(t.flags, flags.data(), flags.size(), cudaMemcpyHostToDevice));
+              }))
+            return;
+          lent.composite(lent.framebuffer(), me == 0 ? dout.view() : ImageView());
+          compare("flagged tiles", want_flagged, frame);
+        }
+      }
+}
+
 // NaN colour in one rank's float input is one error on every rank, the output untouched, and the
 // next frame composites again; with the one pass (the root checks every rank's colour) and with
 // the rounds (each rank checks its own).
@@ -586,6 +656,24 @@ TEST(DeviceBench, SmallRunIsIdenticalToCpu) {
     EXPECT_GT(row.median_ms, 0.0) << row.path;
   }
   EXPECT_GT(r.copy_gbs, 0.0);
+  if (rank() == 0) std::printf("%s", r.to_markdown().c_str());
+}
+
+// The same with the active pixels in rectangles and the sparse encoding (tiles).
+TEST(DeviceBench, SparseRectsAreIdenticalToCpu) {
+  SKIP_WITHOUT_GPU();
+  DeviceBenchOptions o;
+  o.width = 200;
+  o.height = 131;
+  o.frames = 2;
+  o.warmup = 1;
+  o.active = 0.25;
+  o.rects = true;
+  o.sparse = true;
+  o.host_staged = false;
+  const DeviceBenchResult r = run_device_bench(world(), o);
+  EXPECT_EQ(r.rows.size(), ranks() > 1 ? 5u : 3u);
+  for (const DeviceBenchRow& row : r.rows) EXPECT_TRUE(row.verified && row.identical) << row.path;
   if (rank() == 0) std::printf("%s", r.to_markdown().c_str());
 }
 

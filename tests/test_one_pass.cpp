@@ -11,7 +11,9 @@
 #include <gtest/gtest.h>
 #include <mpi.h>
 
+#include <algorithm>
 #include <cstring>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -51,6 +53,31 @@ Image input_of(const ImageDesc& d, const ImageSpec& spec, int r) {
   return im;
 }
 
+// The contents the cases cycle through.
+Content content_of(int c) {
+  return c % 3 == 0 ? Content::sparse : c % 3 == 1 ? Content::ties : Content::translucent;
+}
+
+CompositeOptions options_of(Mode mode, ColorFormat fmt, const Strategy& strategy) {
+  CompositeOptions o;
+  o.mode = mode;
+  o.precision = fmt;
+  o.strategy = strategy;
+  o.transport = "mpi";
+  return o;
+}
+
+// The pass's output against the gathered result: depth alone in depth mode, else every byte.
+void expect_same_result(Mode mode, const Image& got, const Image& want, const std::string& what) {
+  const ImageDesc& d = want.desc();
+  if (mode == Mode::depth) {
+    EXPECT_EQ(0, std::memcmp(got.view().depth(), want.view().depth(), d.depth_bytes())) << what;
+  } else {
+    EXPECT_TRUE(test::same_bytes(got.view(), want.view(), Range{0, d.pixels()}))
+        << what << ": " << test::first_difference(got.view(), want.view(), Range{0, d.pixels()});
+  }
+}
+
 TEST(OnePass, EmulatedPassEqualsTheCompositor) {
   const int P = ranks();
   int cases = 0;
@@ -59,18 +86,11 @@ TEST(OnePass, EmulatedPassEqualsTheCompositor) {
       for (const Strategy& strategy : test::strategies_for(P))
         for (const bool shuffled : {false, true})
           for (const auto& [w, h] : {std::pair<int, int>{1, 1}, {7, 5}, {33, 17}}) {
-            const Content content = (cases % 3 == 0)   ? Content::sparse
-                                    : (cases % 3 == 1) ? Content::ties
-                                                       : Content::translucent;
-            ++cases;
-            CompositeOptions o;
-            o.mode = mode;
-            o.precision = fmt;
-            o.strategy = strategy;
+            const Content content = content_of(cases++);
+            CompositeOptions o = options_of(mode, fmt, strategy);
             o.order = shuffled ? test::random_order(P, 7u + static_cast<unsigned>(cases))
                                : std::vector<int>{};
             o.root = (cases * 5) % P;
-            o.transport = "mpi";
             const bool z = mode != Mode::over;
             const ImageDesc in_desc{w, h, fmt, z};
             const ImageDesc out_desc{w, h, fmt, true};  // over mode: depth +infinity
@@ -98,17 +118,146 @@ TEST(OnePass, EmulatedPassEqualsTheCompositor) {
                                      " order " + test::to_string(c.plan().order) + " " +
                                      std::to_string(w) + "x" + std::to_string(h) + " " +
                                      std::string(test::to_string(content));
-            if (mode == Mode::depth) {
-              EXPECT_EQ(0,
-                        std::memcmp(got.view().depth(), out.view().depth(), out_desc.depth_bytes()))
-                  << what;
-            } else {
-              EXPECT_TRUE(test::same_bytes(got.view(), out.view(), Range{0, out_desc.pixels()}))
-                  << what << ": "
-                  << test::first_difference(got.view(), out.view(), Range{0, out_desc.pixels()});
-            }
+            expect_same_result(mode, got, out, what);
           }
   EXPECT_GT(cases, 0);
+}
+
+// The tiled pass: ranks whose tiles are flagged by the caller (rank % 3 == 0) composite as their
+// input with those tiles cleared, whatever the tiles hold; ranks whose tiles the engine finds
+// (rank % 3 == 1, find_tiles, which also copies the pixels) and ranks without tiles (the rest, as
+// the root's own input) composite as their input. Byte for byte the CPU Compositor's result on
+// those inputs.
+TEST(OnePass, TiledPassEqualsTheCompositorOnWhatTheTilesLeave) {
+  const int P = ranks();
+  int cases = 0;
+  for (const Mode mode : {Mode::z, Mode::over, Mode::depth})
+    for (const ColorFormat fmt : test::kFormats)
+      for (const Strategy& strategy : test::strategies_for(P))
+        for (const auto& [w, h] : {std::pair<int, int>{1, 1}, {33, 17}, {70, 65}}) {
+          const Content content = content_of(cases++);
+          CompositeOptions o = options_of(mode, fmt, strategy);
+          o.order = cases % 2 ? test::random_order(P, 5u + static_cast<unsigned>(cases))
+                              : std::vector<int>{};
+          o.root = (cases * 3) % P;
+          const bool z = mode != Mode::over;
+          const ImageDesc in_desc{w, h, fmt, z};
+          const ImageDesc out_desc{w, h, fmt, true};
+          const ImageSpec spec{content, 29u + static_cast<unsigned>(cases)};
+          const unsigned tile_seed = 41u + static_cast<unsigned>(cases);
+          auto composited_as = [&](int r) {
+            const Image in = input_of(in_desc, spec, r);
+            return r % 3 == 0 ? test::without_empty_tiles(in, test::tile_flags(w, h, tile_seed, r))
+                              : in;
+          };
+          Compositor c(world(), w, h, o);
+          const Image mine = composited_as(rank());
+          Image out = rank() == o.root ? Image(out_desc) : Image();
+          c.composite(mine.view(), rank() == o.root ? out.view() : ImageView());
+          if (rank() != o.root) continue;
+
+          std::vector<Image> inputs, copies;
+          std::vector<std::vector<std::uint8_t>> tiles(static_cast<std::size_t>(P));
+          std::vector<const std::uint8_t*> tile_ptrs;
+          std::vector<BlendSource> sources;
+          for (int r = 0; r < P; ++r) {
+            inputs.push_back(input_of(in_desc, spec, r));
+            copies.emplace_back(in_desc);
+            test::fill_bytes(copies.back().view(), 0x5a);
+          }
+          const std::string what = std::string(to_string(mode)) + " " +
+                                   std::string(to_string(fmt)) + " " + strategy.to_string() +
+                                   " order " + test::to_string(c.plan().order) + " " +
+                                   std::to_string(w) + "x" + std::to_string(h) + " " +
+                                   std::string(test::to_string(content));
+          for (int r = 0; r < P; ++r) {
+            const auto ri = static_cast<std::size_t>(r);
+            const ConstImageView in = inputs[ri].view();
+            const ImageView cp = copies[ri].view();
+            const void* color = mode == Mode::depth ? nullptr : in.color();
+            const float* depth = z ? in.depth() : nullptr;
+            if (r % 3 == 0) {
+              tiles[ri] = test::tile_flags(w, h, tile_seed, r);
+            } else if (r % 3 == 1) {
+              tiles[ri].assign(static_cast<std::size_t>(TileMask::across(w) * TileMask::across(h)),
+                               7);
+              cuda_emulation::find_tiles(fmt, mode, color, depth, w, h, tiles[ri].data(),
+                                         mode == Mode::depth ? nullptr : cp.color(),
+                                         z ? cp.depth() : nullptr);
+              // The copy is the input as it is, and the tiles found are exact: clearing the
+              // others changes nothing.
+              if (mode != Mode::depth)
+                EXPECT_EQ(0, std::memcmp(cp.color(), in.color(), in_desc.color_bytes())) << what;
+              if (z) EXPECT_EQ(0, std::memcmp(cp.depth(), in.depth(), in_desc.depth_bytes()));
+              // (Over mode's empty tiles may hold -0 channels, which the pass reads as +0; the
+              // comparison of results below covers them.)
+              if (z) {
+                const Image c2 = test::without_empty_tiles(inputs[ri], tiles[ri]);
+                for (std::int64_t i = 0; i < in_desc.pixels(); ++i) {
+                  const float a = c2.depth(i), b = inputs[ri].depth(i);
+                  EXPECT_TRUE(a == b || (a == kEmptyDepth && b != b))  // NaN: no fragment
+                      << what << ": a tile holding a fragment at " << i << " was found empty";
+                }
+              }
+              color = mode == Mode::depth ? nullptr : cp.color();
+              depth = z ? cp.depth() : nullptr;
+            }
+            sources.push_back(BlendSource{color, depth});
+            tile_ptrs.push_back(r % 3 == 2 ? nullptr : tiles[ri].data());
+          }
+          Image got(out_desc);
+          test::fill_bytes(got.view(), 0xa5);
+          cuda_emulation::plan_pass(fmt, mode, plan_program(c.plan()), sources.data(),
+                                    mode == Mode::depth ? nullptr : got.view().color(),
+                                    got.view().depth(), in_desc.pixels(), tile_ptrs.data(), w);
+          expect_same_result(mode, got, out, what);
+        }
+  EXPECT_GT(cases, 0);
+}
+
+// Tiles flagged empty are cleared whole, and only they; NaN colour counts only in tiles not
+// flagged empty; in z mode a tile whose only remarkable pixel is a NaN colour at +infinity depth
+// is found active, so the pass's check sees it.
+TEST(OnePass, TileClearsCountsAndFinds) {
+  if (rank() != 0) return;
+  for (const ColorFormat fmt : {ColorFormat::rgba16f, ColorFormat::rgba32f})
+    for (const auto& [w, h] : {std::pair<int, int>{1, 1}, {33, 17}, {70, 65}, {64, 96}}) {
+      const ImageDesc d{w, h, fmt, true};
+      const ImageSpec spec{Content::translucent, 3u};
+      const Image in = test::make_image(d, spec, 1);
+      const std::vector<std::uint8_t> tiles = test::tile_flags(w, h, 9u, 2);
+      Image got = in;
+      cuda_emulation::clear_empty_tiles(fmt, got.view().color(), got.view().depth(), w, h,
+                                        tiles.data());
+      const Image want = test::without_empty_tiles(in, tiles);
+      EXPECT_TRUE(test::same_bytes(got.view(), want.view(), Range{0, d.pixels()}))
+          << w << "x" << h << ": "
+          << test::first_difference(got.view(), want.view(), Range{0, d.pixels()});
+
+      // One NaN channel per tile, at the tile's last pixel inside the image.
+      Image bad(d);
+      int in_active = 0;
+      const std::int64_t tx = TileMask::across(w), ty = TileMask::across(h);
+      for (std::int64_t t = 0; t < tx * ty; ++t) {
+        const std::int64_t x = std::min<std::int64_t>((t % tx + 1) * TileMask::kSide, w) - 1;
+        const std::int64_t y = std::min<std::int64_t>((t / tx + 1) * TileMask::kSide, h) - 1;
+        bad.set(y * w + x, Rgba32f{std::numeric_limits<float>::quiet_NaN(), 0, 0, 0});
+        in_active += tiles[static_cast<std::size_t>(t)] != 0;
+      }
+      EXPECT_EQ(cuda_emulation::count_nonfinite(fmt, bad.view().color(), w, h, tiles.data()),
+                in_active)
+          << w << "x" << h;
+      EXPECT_EQ(cuda_emulation::count_nonfinite(fmt, bad.view().color(), w, h, nullptr),
+                static_cast<int>(tx * ty));
+      // No fragment anywhere (depth +infinity), so only the NaN makes each tile active.
+      std::vector<std::uint8_t> found(static_cast<std::size_t>(tx * ty), 7);
+      cuda_emulation::find_tiles(fmt, Mode::z, bad.view().color(), bad.view().depth(), w, h,
+                                 found.data(), nullptr, nullptr);
+      for (std::size_t t = 0; t < found.size(); ++t) EXPECT_EQ(found[t], 1) << "tile " << t;
+      cuda_emulation::find_tiles(fmt, Mode::depth, nullptr, bad.view().depth(), w, h, found.data(),
+                                 nullptr, nullptr);
+      for (std::size_t t = 0; t < found.size(); ++t) EXPECT_EQ(found[t], 0) << "tile " << t;
+    }
 }
 
 // The program's shape: segments tile the image, each has P - 1 blends, and every rank but the

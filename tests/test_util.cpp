@@ -197,6 +197,30 @@ std::vector<ConstImageView> views(const std::vector<Image>& images) {
   return v;
 }
 
+std::vector<std::uint8_t> tile_flags(std::int64_t w, std::int64_t h, std::uint64_t seed, int rank) {
+  std::vector<std::uint8_t> t(static_cast<std::size_t>(TileMask::across(w) * TileMask::across(h)));
+  for (std::size_t i = 0; i < t.size(); ++i)
+    t[i] = hash_of(seed, static_cast<std::uint64_t>(rank), i) % 2 ? 1 : 0;
+  return t;
+}
+
+Image without_empty_tiles(const Image& im, const std::vector<std::uint8_t>& flags) {
+  Image out = im;
+  const ImageDesc& d = im.desc();
+  const std::size_t bpp = bytes_per_pixel(d.color);
+  for (std::int64_t y = 0; y < d.height; ++y)
+    for (std::int64_t x = 0; x < d.width; ++x) {
+      const auto t = static_cast<std::size_t>((y / TileMask::kSide) * TileMask::across(d.width) +
+                                              x / TileMask::kSide);
+      if (flags[t] != 0) continue;
+      const std::int64_t i = y * d.width + x;
+      if (out.view().color())
+        std::memset(out.view().color() + static_cast<std::size_t>(i) * bpp, 0, bpp);
+      if (d.depth) out.set_depth(i, kEmptyDepth);
+    }
+  return out;
+}
+
 void fill_bytes(const ImageView& v, std::uint8_t byte) {
   if (v.color()) std::memset(v.color(), byte, v.desc().color_bytes());
   if (v.depth()) std::memset(v.depth(), byte, v.desc().depth_bytes());

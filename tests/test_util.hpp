@@ -81,6 +81,12 @@ std::vector<Image> make_images(const ImageDesc& desc, int ranks,
                                const std::function<ImageSpec(int)>& spec_of);
 std::vector<ConstImageView> views(const std::vector<Image>& images);
 
+// TileMask flags (runtime/image.hpp) for a w x h image: about half the tiles flagged empty, a pure
+// function of (seed, rank).
+std::vector<std::uint8_t> tile_flags(std::int64_t w, std::int64_t h, std::uint64_t seed, int rank);
+// What flagged-empty tiles stand for: `im` with their pixels empty (colour 0, depth +infinity).
+Image without_empty_tiles(const Image& im, const std::vector<std::uint8_t>& flags);
+
 // Fills every byte of colour and depth with `byte` (a sentinel to detect writes).
 void fill_bytes(const ImageView& v, std::uint8_t byte);
 // True when pixels [r.begin, r.end) of a and b have the same colour bytes and depth bytes (when

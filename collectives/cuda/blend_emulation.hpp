@@ -20,7 +20,17 @@ void blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfr
                    const BlendSource* back, int nback, void* acc_color, float* acc_depth,
                    std::int64_t n);
 void plan_pass(ColorFormat fmt, Mode mode, const PlanProgram& program, const BlendSource* sources,
-               void* out_color, float* out_depth, std::int64_t n);
+               void* out_color, float* out_depth, std::int64_t n,
+               const std::uint8_t* const* tiles = nullptr, std::int64_t width = 0);
+void find_tiles(ColorFormat fmt, Mode mode, const void* color, const float* depth,
+                std::int64_t width, std::int64_t height, std::uint8_t* tiles, void* copy_color,
+                float* copy_depth);
+void clear_empty_tiles(ColorFormat fmt, void* color, float* depth, std::int64_t width,
+                       std::int64_t height, const std::uint8_t* tiles);
+// The pixels with a NaN or infinite channel among those of tiles not flagged empty (every pixel
+// without tiles), as cuda_count_nonfinite counts them with tiles.
+int count_nonfinite(ColorFormat fmt, const void* color, std::int64_t width, std::int64_t height,
+                    const std::uint8_t* tiles);
 void convert_color(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n);
 void copy_depth(const float* src, float* dst, std::int64_t n, void* clear_color = nullptr,
                 ColorFormat fmt = ColorFormat::rgba8);

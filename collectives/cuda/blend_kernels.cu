@@ -233,6 +233,55 @@ void emulate(std::int64_t n, Body&& body) {
     for (unsigned t = 0; t < static_cast<unsigned>(kThreads); ++t) body(b, g, t);
 }
 
+// --- tiles (TileMask): a block handles a tile of 32 x 32 pixels, each warp a row of it at a time,
+// thread t the pixels of column t % 32 in rows t / 32, + 8, + 16 and + 24 of the tile: a warp's
+// accesses are one row's 32 consecutive pixels. Blocks stride over tiles.
+constexpr std::int64_t kSide = TileMask::kSide;
+static_assert(kThreads % kSide == 0 && kSide * kSide % kThreads == 0);
+constexpr int kTileRows = kThreads / static_cast<int>(kSide);           // rows at a time
+constexpr int kTileSteps = static_cast<int>(kSide * kSide) / kThreads;  // per thread
+
+struct TileGeom {
+  std::int64_t width = 0, height = 0, tiles_x = 0, count = 0;
+  static TileGeom of(std::int64_t width, std::int64_t height) {
+    const std::int64_t tx = TileMask::across(width);
+    return TileGeom{width, height, tx, tx * TileMask::across(height)};
+  }
+};
+
+unsigned grid_for_tiles(std::int64_t tiles) {
+  return static_cast<unsigned>(std::clamp<std::int64_t>(tiles, 1, 1 << 20));
+}
+
+// Calls f(i) for each pixel i of tile `tile` that `thread` handles, rows in increasing order.
+template <class F>
+HD void for_tile_pixels(const TileGeom& g, std::int64_t tile, unsigned thread, F&& f) {
+  const std::int64_t x = (tile % g.tiles_x) * kSide + thread % kSide;
+  if (x >= g.width) return;
+  const std::int64_t y0 = (tile / g.tiles_x) * kSide + thread / kSide;
+#pragma unroll
+  for (int k = 0; k < kTileSteps; ++k) {
+    const std::int64_t y = y0 + k * kTileRows;
+    if (y < g.height) f(y * g.width + x);
+  }
+}
+
+// Runs body(block, grid, thread) for every thread of the launch geometry of `tiles` tiles.
+template <class Body>
+void emulate_tiles(std::int64_t tiles, Body&& body) {
+  const unsigned g = grid_for_tiles(tiles);
+  for (unsigned b = 0; b < g; ++b)
+    for (unsigned t = 0; t < static_cast<unsigned>(kThreads); ++t) body(b, g, t);
+}
+
+HD void add_count(int* count, int v) {
+#ifdef __CUDA_ARCH__
+  atomicAdd(count, v);
+#else
+  *count += v;
+#endif
+}
+
 void check_launch(const char* what) {
   const cudaError_t e = cudaGetLastError();
   if (e != cudaSuccess) cuda_detail::throw_cuda_error(e, what, __FILE__, __LINE__);
@@ -434,6 +483,8 @@ struct PassTable {
   std::uint8_t into[kMaxPassOps], from[kMaxPassOps], front[kMaxPassOps];
   std::uint8_t order[kMaxPassRanks];  // visibility order, front first (z and depth mode)
   int ranks, segments;
+  const std::uint8_t* tiles[kMaxPassRanks];  // the tiled pass: each rank's TileMask, or null
+  TileGeom geom;
 };
 
 // Over mode's load rule for float colour: no channel -0 (clear_negative_zeros_body's rule).
@@ -456,48 +507,74 @@ HD float4 without_negative_zeros(float4 w) {
 // One value per rank, read where it lies and canonicalised as the load does, then the segment's
 // blends in order. Over mode blends colour; z and depth mode run the same blends on depth alone,
 // remembering whose fragment each value is, and read the winner's colour once at the end (a
-// fragment's colour travels with its depth, and is empty where the depth is +infinity).
+// fragment's colour travels with its depth, and is empty where the depth is +infinity). Ranks
+// whose bit in `active` is clear are empty here and not read (their tile is empty); `s` is the
+// segment of the previous pixel of this thread, which must not lie after pixel i.
 template <class P, Mode M, bool Vec>
-HD void plan_pass_body(const PassTable& t, void* out_c, float* out_z, std::int64_t n,
-                       unsigned block, unsigned grid, unsigned thread) {
+HD void pass_pixel(const PassTable& t, void* out_c, float* out_z, std::int64_t i, unsigned active,
+                   int& s) {
   using F = Fmt<P>;
   using W = typename F::Word;
   const float inf = float_of(0x7f800000u);
+  if constexpr (M == Mode::over) {
+    while (s + 1 < t.segments && i >= t.seg_end[s]) ++s;
+    const int b0 = t.seg_first[s], b1 = t.seg_first[s + 1], res = t.seg_result[s];
+    W v[kMaxPassRanks];
+    for (int r = 0; r < t.ranks; ++r)
+      v[r] =
+          (active >> r) & 1u ? without_negative_zeros(F::template load<Vec>(t.color[r], i)) : W{};
+    for (int b = b0; b < b1; ++b) {
+      const int a = t.into[b], f = t.from[b];
+      v[a] = t.front[b] ? F::over(v[f], v[a]) : F::over(v[a], v[f]);
+    }
+    F::template store<Vec>(out_c, i, v[res]);
+    if (out_z) out_z[i] = inf;
+  } else {
+    // Every blend of the plan is a depth test between a front and a back run of visibility
+    // positions, the front winning ties (front_wins), so the blends give the nearest depth and,
+    // among equal ones, the front-most rank's fragment: a scan in visibility order keeping the
+    // first of the strictly nearest. No per-rank array, so it stays in registers. An empty rank
+    // (+infinity) never replaces a value, and where every value is +infinity the colour is empty
+    // whoever holds it, so skipping empty ranks changes nothing.
+    float best = inf;
+    int who = t.order[0];
+    for (int j = 0; j < t.ranks; ++j) {
+      const int r = t.order[j];
+      if (!((active >> r) & 1u)) continue;
+      const float d = t.depth[r][i];
+      const float z = d != d ? inf : d;  // NaN -> +infinity
+      if (j == 0 || !front_wins(best, z)) best = z, who = r;
+    }
+    if (out_z) out_z[i] = best;
+    if constexpr (M == Mode::z) {
+      W c{};
+      if (bits_of(best) != 0x7f800000u) c = F::template load<Vec>(t.color[who], i);
+      F::template store<Vec>(out_c, i, c);
+    }
+  }
+}
+
+template <class P, Mode M, bool Vec>
+HD void plan_pass_body(const PassTable& t, void* out_c, float* out_z, std::int64_t n,
+                       unsigned block, unsigned grid, unsigned thread) {
   const std::int64_t stride = static_cast<std::int64_t>(grid) * kThreads;
   int s = 0;  // the segment of pixel i (over mode), which only grows
-  for (std::int64_t i = static_cast<std::int64_t>(block) * kThreads + thread; i < n; i += stride) {
-    if constexpr (M == Mode::over) {
-      while (s + 1 < t.segments && i >= t.seg_end[s]) ++s;
-      const int b0 = t.seg_first[s], b1 = t.seg_first[s + 1], res = t.seg_result[s];
-      W v[kMaxPassRanks];
-      for (int r = 0; r < t.ranks; ++r)
-        v[r] = without_negative_zeros(F::template load<Vec>(t.color[r], i));
-      for (int b = b0; b < b1; ++b) {
-        const int a = t.into[b], f = t.from[b];
-        v[a] = t.front[b] ? F::over(v[f], v[a]) : F::over(v[a], v[f]);
-      }
-      F::template store<Vec>(out_c, i, v[res]);
-      if (out_z) out_z[i] = inf;
-    } else {
-      // Every blend of the plan is a depth test between a front and a back run of visibility
-      // positions, the front winning ties (front_wins), so the blends give the nearest depth and,
-      // among equal ones, the front-most rank's fragment: a scan in visibility order keeping the
-      // first of the strictly nearest. No per-rank array, so it stays in registers.
-      float best = inf;
-      int who = t.order[0];
-      for (int j = 0; j < t.ranks; ++j) {
-        const int r = t.order[j];
-        const float d = t.depth[r][i];
-        const float z = d != d ? inf : d;  // NaN -> +infinity
-        if (j == 0 || !front_wins(best, z)) best = z, who = r;
-      }
-      if (out_z) out_z[i] = best;
-      if constexpr (M == Mode::z) {
-        W c{};
-        if (bits_of(best) != 0x7f800000u) c = F::template load<Vec>(t.color[who], i);
-        F::template store<Vec>(out_c, i, c);
-      }
-    }
+  for (std::int64_t i = static_cast<std::int64_t>(block) * kThreads + thread; i < n; i += stride)
+    pass_pixel<P, M, Vec>(t, out_c, out_z, i, ~0u, s);
+}
+
+// The same a tile at a time: a rank whose tile is flagged empty is not read in it, and a tile
+// empty on every rank is written empty without reading anything.
+template <class P, Mode M, bool Vec>
+HD void plan_pass_tiles_body(const PassTable& t, void* out_c, float* out_z, unsigned block,
+                             unsigned grid, unsigned thread) {
+  for (std::int64_t tile = block; tile < t.geom.count; tile += grid) {
+    unsigned active = 0;
+    for (int r = 0; r < t.ranks; ++r)
+      if (!t.tiles[r] || t.tiles[r][tile] != 0) active |= 1u << r;
+    int s = 0;
+    for_tile_pixels(t.geom, tile, thread,
+                    [&](std::int64_t i) { pass_pixel<P, M, Vec>(t, out_c, out_z, i, active, s); });
   }
 }
 
@@ -509,7 +586,25 @@ __global__ void __launch_bounds__(kThreads)
 }
 
 template <class P, Mode M, bool Vec>
+__global__ void __launch_bounds__(kThreads)
+    plan_pass_tiles_kernel(const __grid_constant__ PassTable t, void* out_c, float* out_z) {
+  plan_pass_tiles_body<P, M, Vec>(t, out_c, out_z, blockIdx.x, gridDim.x, threadIdx.x);
+}
+
+template <class P, Mode M, bool Vec>
 void run_plan_pass(const Exec& x, const PassTable& t, void* out_c, float* out_z, std::int64_t n) {
+  if (t.geom.count > 0) {
+    if (x.host) {
+      emulate_tiles(t.geom.count, [&](unsigned b, unsigned g, unsigned th) {
+        plan_pass_tiles_body<P, M, Vec>(t, out_c, out_z, b, g, th);
+      });
+      return;
+    }
+    plan_pass_tiles_kernel<P, M, Vec>
+        <<<grid_for_tiles(t.geom.count), kThreads, 0, x.stream>>>(t, out_c, out_z);
+    check_launch("tiled plan pass kernel launch");
+    return;
+  }
   if (x.host) {
     emulate(n, [&](unsigned b, unsigned g, unsigned th) {
       plan_pass_body<P, M, Vec>(t, out_c, out_z, n, b, g, th);
@@ -540,8 +635,12 @@ void launch_plan_pass(const Exec& x, Mode mode, const PassTable& t, void* out_c,
 }
 
 void plan_pass(const Exec& x, ColorFormat fmt, Mode mode, const PlanProgram& prog,
-               const BlendSource* sources, void* out_color, float* out_depth, std::int64_t n) {
+               const BlendSource* sources, void* out_color, float* out_depth, std::int64_t n,
+               const std::uint8_t* const* tiles, std::int64_t width) {
   if (n <= 0) return;
+  if (tiles && (width <= 0 || n % width != 0))
+    throw Error("cuda plan pass: tiles need the image's width (" + std::to_string(width) +
+                " does not divide " + std::to_string(n) + " pixels)");
   if (prog.ranks < 1 || prog.ranks > kMaxPassRanks)
     throw Error("cuda plan pass: " + std::to_string(prog.ranks) + " ranks (at most " +
                 std::to_string(kMaxPassRanks) + ")");
@@ -577,6 +676,10 @@ void plan_pass(const Exec& x, ColorFormat fmt, Mode mode, const PlanProgram& pro
   if (static_cast<int>(prog.order.size()) != prog.ranks)
     throw Error("cuda plan pass: the program has no visibility order of its ranks");
   for (int j = 0; j < prog.ranks; ++j) t.order[j] = static_cast<std::uint8_t>(prog.order[j]);
+  if (tiles) {
+    t.geom = TileGeom::of(width, n / width);
+    for (int r = 0; r < prog.ranks; ++r) t.tiles[r] = tiles[r];
+  }
   switch (fmt) {
     case ColorFormat::rgba8:
       return launch_plan_pass<Rgba8>(x, mode, t, out_color, out_depth, n);
@@ -838,6 +941,195 @@ __global__ void __launch_bounds__(kThreads)
   if (bad) atomicAdd(count, bad);
 }
 
+// --- tile activity (TileMask) ------------------------------------------------------------------
+
+// Whether a colour word holds anything but zero channels (+0 or -0): over mode's fragment.
+HD bool holds_colour(std::uint32_t w) {
+  return w != 0;  // rgba8
+}
+HD bool holds_colour(uint2 w) {
+  return ((w.x | w.y) & 0x7fff7fffu) != 0;
+}
+HD bool holds_colour(float4 w) {
+  return ((bits_of(w.x) | bits_of(w.y) | bits_of(w.z) | bits_of(w.w)) & 0x7fffffffu) != 0;
+}
+
+// Whether no channel of a colour word is NaN or infinite.
+HD bool finite_colour(std::uint32_t) {
+  return true;  // rgba8
+}
+HD bool finite_colour(uint2 w) {
+  auto fin = [](std::uint32_t h) { return (h & 0x7c00u) != 0x7c00u; };
+  return fin(w.x) && fin(w.x >> 16) && fin(w.y) && fin(w.y >> 16);
+}
+HD bool finite_colour(float4 w) {
+  auto fin = [](float c) { return (bits_of(c) & 0x7f800000u) != 0x7f800000u; };
+  return fin(w.x) && fin(w.y) && fin(w.z) && fin(w.w);
+}
+
+// tiles[t] = 1 for every tile holding a fragment (the caller zeroed them): in z and depth mode a
+// depth that is neither NaN nor +infinity, in over mode a colour channel other than +-0; in z
+// mode also a NaN or infinite colour channel (an error the pass's check must see). With cc / cz
+// the pixels are copied there as they are.
+template <class P, Mode M, bool Vec>
+HD void find_tiles_body(const TileGeom g, const void* color, const float* depth,
+                        std::uint8_t* tiles, void* cc, float* cz, unsigned block, unsigned grid,
+                        unsigned thread) {
+  using F = Fmt<P>;
+  for (std::int64_t tile = block; tile < g.count; tile += grid) {
+    bool any = false;
+    for_tile_pixels(g, tile, thread, [&](std::int64_t i) {
+      if constexpr (M == Mode::over) {
+        const auto w = F::template load<Vec>(color, i);
+        any = any || holds_colour(w);
+        if (cc) F::template store<Vec>(cc, i, w);
+      } else {
+        const float z = depth[i];
+        any = any || (z == z && bits_of(z) != 0x7f800000u);
+        if (cz) cz[i] = z;
+        if constexpr (M == Mode::z) {
+          // Non-finite colour counts too, so that the check of the pass finds it in any pixel.
+          const auto w = F::template load<Vec>(color, i);
+          any = any || !finite_colour(w);
+          if (cc) F::template store<Vec>(cc, i, w);
+        }
+      }
+    });
+    if (any) tiles[tile] = 1;
+  }
+}
+
+template <class P, Mode M, bool Vec>
+__global__ void __launch_bounds__(kThreads)
+    find_tiles_kernel(const TileGeom g, const void* color, const float* depth, std::uint8_t* tiles,
+                      void* cc, float* cz) {
+  find_tiles_body<P, M, Vec>(g, color, depth, tiles, cc, cz, blockIdx.x, gridDim.x, threadIdx.x);
+}
+
+template <class P, Mode M, bool Vec>
+void run_find_tiles(const Exec& x, const TileGeom& g, const void* color, const float* depth,
+                    std::uint8_t* tiles, void* cc, float* cz) {
+  if (x.host) {
+    emulate_tiles(g.count, [&](unsigned b, unsigned gr, unsigned th) {
+      find_tiles_body<P, M, Vec>(g, color, depth, tiles, cc, cz, b, gr, th);
+    });
+    return;
+  }
+  find_tiles_kernel<P, M, Vec>
+      <<<grid_for_tiles(g.count), kThreads, 0, x.stream>>>(g, color, depth, tiles, cc, cz);
+  check_launch("tile activity kernel launch");
+}
+
+template <class P>
+void launch_find_tiles(const Exec& x, Mode mode, const TileGeom& g, const void* color,
+                       const float* depth, std::uint8_t* tiles, void* cc, float* cz) {
+  const bool vec = aligned(color, Fmt<P>::kAlign) && aligned(cc, Fmt<P>::kAlign);
+  switch (mode) {
+    case Mode::over:
+      return vec ? run_find_tiles<P, Mode::over, true>(x, g, color, depth, tiles, cc, cz)
+                 : run_find_tiles<P, Mode::over, false>(x, g, color, depth, tiles, cc, cz);
+    case Mode::z:
+      return vec ? run_find_tiles<P, Mode::z, true>(x, g, color, depth, tiles, cc, cz)
+                 : run_find_tiles<P, Mode::z, false>(x, g, color, depth, tiles, cc, cz);
+    case Mode::depth:
+      return run_find_tiles<Rgba8, Mode::depth, true>(x, g, nullptr, depth, tiles, nullptr, cz);
+  }
+  throw Error("cuda tile activity: mode " + std::string(to_string(mode)) + " has no kernel");
+}
+
+void find_tiles(const Exec& x, ColorFormat fmt, Mode mode, const void* color, const float* depth,
+                std::int64_t width, std::int64_t height, std::uint8_t* tiles, void* copy_color,
+                float* copy_depth) {
+  const TileGeom g = TileGeom::of(width, height);
+  if (g.count <= 0) return;
+  if (x.host)
+    std::memset(tiles, 0, static_cast<std::size_t>(g.count));
+  else
+    NUMACOMP_CUDA_CHECK(cudaMemsetAsync(tiles, 0, static_cast<std::size_t>(g.count), x.stream));
+  switch (fmt) {
+    case ColorFormat::rgba8:
+      return launch_find_tiles<Rgba8>(x, mode, g, color, depth, tiles, copy_color, copy_depth);
+    case ColorFormat::rgba16f:
+      return launch_find_tiles<Rgba16f>(x, mode, g, color, depth, tiles, copy_color, copy_depth);
+    case ColorFormat::rgba32f:
+      return launch_find_tiles<Rgba32f>(x, mode, g, color, depth, tiles, copy_color, copy_depth);
+  }
+  throw Error("cuda tile activity: invalid colour format");
+}
+
+// Every pixel of a tile flagged empty becomes empty: colour (bpp bytes a pixel, a multiple of 4,
+// the plane 4-byte aligned) 0, depth +infinity.
+HD void clear_empty_tiles_body(const TileGeom g, void* color, std::size_t bpp, float* depth,
+                               const std::uint8_t* tiles, unsigned block, unsigned grid,
+                               unsigned thread) {
+  for (std::int64_t tile = block; tile < g.count; tile += grid) {
+    if (tiles[tile] != 0) continue;
+    for_tile_pixels(g, tile, thread, [&](std::int64_t i) {
+      if (color) {
+        auto* w = reinterpret_cast<std::uint32_t*>(static_cast<std::byte*>(color) +
+                                                   static_cast<std::size_t>(i) * bpp);
+        for (std::size_t k = 0; k < bpp / 4; ++k) w[k] = 0;
+      }
+      if (depth) depth[i] = float_of(0x7f800000u);
+    });
+  }
+}
+
+__global__ void __launch_bounds__(kThreads)
+    clear_empty_tiles_kernel(const TileGeom g, void* color, std::size_t bpp, float* depth,
+                             const std::uint8_t* tiles) {
+  clear_empty_tiles_body(g, color, bpp, depth, tiles, blockIdx.x, gridDim.x, threadIdx.x);
+}
+
+// Pixels with a NaN or infinite channel among those of tiles not flagged empty (all, without
+// tiles), added to *count; W and Exp as nonfinite_kernel's.
+template <class W, W Exp>
+HD void nonfinite_tiles_body(const TileGeom g, const W* c, const std::uint8_t* tiles, int* count,
+                             unsigned block, unsigned grid, unsigned thread) {
+  int bad = 0;
+  for (std::int64_t tile = block; tile < g.count; tile += grid) {
+    if (tiles && tiles[tile] == 0) continue;
+    for_tile_pixels(g, tile, thread, [&](std::int64_t i) {
+      const W* q = c + 4 * i;
+      bad +=
+          (q[0] & Exp) == Exp || (q[1] & Exp) == Exp || (q[2] & Exp) == Exp || (q[3] & Exp) == Exp;
+    });
+  }
+  if (bad) add_count(count, bad);
+}
+
+template <class W, W Exp>
+__global__ void __launch_bounds__(kThreads)
+    nonfinite_tiles_kernel(const TileGeom g, const W* c, const std::uint8_t* tiles, int* count) {
+  nonfinite_tiles_body<W, Exp>(g, c, tiles, count, blockIdx.x, gridDim.x, threadIdx.x);
+}
+
+void count_nonfinite_tiles(const Exec& x, ColorFormat fmt, const void* color, std::int64_t width,
+                           std::int64_t height, const std::uint8_t* tiles, int* count) {
+  const TileGeom g = TileGeom::of(width, height);
+  if (g.count <= 0 || fmt == ColorFormat::rgba8) return;
+  const bool half = fmt == ColorFormat::rgba16f;
+  if (x.host) {
+    emulate_tiles(g.count, [&](unsigned b, unsigned gr, unsigned th) {
+      if (half)
+        nonfinite_tiles_body<std::uint16_t, 0x7c00>(g, static_cast<const std::uint16_t*>(color),
+                                                    tiles, count, b, gr, th);
+      else
+        nonfinite_tiles_body<std::uint32_t, 0x7f800000u>(
+            g, static_cast<const std::uint32_t*>(color), tiles, count, b, gr, th);
+    });
+    return;
+  }
+  const unsigned grid = grid_for_tiles(g.count);
+  if (half)
+    nonfinite_tiles_kernel<std::uint16_t, 0x7c00><<<grid, kThreads, 0, x.stream>>>(
+        g, static_cast<const std::uint16_t*>(color), tiles, count);
+  else
+    nonfinite_tiles_kernel<std::uint32_t, 0x7f800000u><<<grid, kThreads, 0, x.stream>>>(
+        g, static_cast<const std::uint32_t*>(color), tiles, count);
+  check_launch("non-finite check kernel launch");
+}
+
 constexpr Exec on_host{nullptr, true};
 
 }  // namespace
@@ -860,8 +1152,8 @@ void cuda_blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, in
 
 void cuda_plan_pass(ColorFormat fmt, Mode mode, const PlanProgram& program,
                     const BlendSource* sources, void* out_color, float* out_depth, std::int64_t n,
-                    cudaStream_t stream) {
-  plan_pass(Exec{stream}, fmt, mode, program, sources, out_color, out_depth, n);
+                    cudaStream_t stream, const std::uint8_t* const* tiles, std::int64_t width) {
+  plan_pass(Exec{stream}, fmt, mode, program, sources, out_color, out_depth, n, tiles, width);
 }
 
 void cuda_convert_color(ColorFormat from, const void* src, ColorFormat to, void* dst,
@@ -891,9 +1183,10 @@ void cuda_fill_depth(float* dst, float value, std::int64_t n, cudaStream_t strea
 }
 
 void cuda_count_nonfinite(ColorFormat fmt, const void* color, std::int64_t n, int* count,
-                          cudaStream_t stream) {
+                          cudaStream_t stream, const std::uint8_t* tiles, std::int64_t width) {
   NUMACOMP_CUDA_CHECK(cudaMemsetAsync(count, 0, sizeof(int), stream));
   if (n <= 0 || fmt == ColorFormat::rgba8) return;
+  if (tiles) return count_nonfinite_tiles(Exec{stream}, fmt, color, width, n / width, tiles, count);
   if (fmt == ColorFormat::rgba32f)
     nonfinite_kernel<std::uint32_t, 0x7f800000u>
         <<<grid_for(n), kThreads, 0, stream>>>(static_cast<const std::uint32_t*>(color), n, count);
@@ -903,7 +1196,45 @@ void cuda_count_nonfinite(ColorFormat fmt, const void* color, std::int64_t n, in
   check_launch("non-finite check kernel launch");
 }
 
+void cuda_find_tiles(ColorFormat fmt, Mode mode, const void* color, const float* depth,
+                     std::int64_t width, std::int64_t height, std::uint8_t* tiles, void* copy_color,
+                     float* copy_depth, cudaStream_t stream) {
+  find_tiles(Exec{stream}, fmt, mode, color, depth, width, height, tiles, copy_color, copy_depth);
+}
+
+void cuda_clear_empty_tiles(ColorFormat fmt, void* color, float* depth, std::int64_t width,
+                            std::int64_t height, const std::uint8_t* tiles, cudaStream_t stream) {
+  const TileGeom g = TileGeom::of(width, height);
+  if (g.count <= 0) return;
+  clear_empty_tiles_kernel<<<grid_for_tiles(g.count), kThreads, 0, stream>>>(
+      g, color, color ? bytes_per_pixel(fmt) : 0, depth, tiles);
+  check_launch("empty tile kernel launch");
+}
+
 namespace cuda_emulation {
+
+void find_tiles(ColorFormat fmt, Mode mode, const void* color, const float* depth,
+                std::int64_t width, std::int64_t height, std::uint8_t* tiles, void* copy_color,
+                float* copy_depth) {
+  numacomp::find_tiles(on_host, fmt, mode, color, depth, width, height, tiles, copy_color,
+                       copy_depth);
+}
+
+void clear_empty_tiles(ColorFormat fmt, void* color, float* depth, std::int64_t width,
+                       std::int64_t height, const std::uint8_t* tiles) {
+  const TileGeom g = TileGeom::of(width, height);
+  const std::size_t bpp = color ? bytes_per_pixel(fmt) : 0;
+  emulate_tiles(g.count, [&](unsigned b, unsigned gr, unsigned th) {
+    clear_empty_tiles_body(g, color, bpp, depth, tiles, b, gr, th);
+  });
+}
+
+int count_nonfinite(ColorFormat fmt, const void* color, std::int64_t width, std::int64_t height,
+                    const std::uint8_t* tiles) {
+  int count = 0;
+  numacomp::count_nonfinite_tiles(on_host, fmt, color, width, height, tiles, &count);
+  return count;
+}
 
 void blend_over(ColorFormat fmt, const void* front, const void* back, void* out, std::int64_t n) {
   blend_pair(on_host, fmt, false, front, nullptr, back, nullptr, out, nullptr, n);
@@ -921,8 +1252,9 @@ void blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfr
 }
 
 void plan_pass(ColorFormat fmt, Mode mode, const PlanProgram& program, const BlendSource* sources,
-               void* out_color, float* out_depth, std::int64_t n) {
-  numacomp::plan_pass(on_host, fmt, mode, program, sources, out_color, out_depth, n);
+               void* out_color, float* out_depth, std::int64_t n, const std::uint8_t* const* tiles,
+               std::int64_t width) {
+  numacomp::plan_pass(on_host, fmt, mode, program, sources, out_color, out_depth, n, tiles, width);
 }
 
 void convert_color(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n) {

@@ -62,10 +62,29 @@ void cuda_blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, in
 // the blends reduce to a scan in visibility order (PlanProgram::order) and only the winner's
 // colour is read. At most kMaxPassRanks ranks.
 // The output may alias one source (each thread reads every source's pixel i before writing it).
+// With `tiles` (per rank a TileMask's flags, runtime/image.hpp, or null for a rank whose every
+// tile may hold fragments; the image is n / width rows of `width`), the pass runs a tile at a
+// time and a rank whose tile is flagged empty is taken as empty there and not read.
 inline constexpr int kMaxPassRanks = 16;
 void cuda_plan_pass(ColorFormat fmt, Mode mode, const PlanProgram& program,
                     const BlendSource* sources, void* out_color, float* out_depth, std::int64_t n,
-                    cudaStream_t stream);
+                    cudaStream_t stream, const std::uint8_t* const* tiles = nullptr,
+                    std::int64_t width = 0);
+
+// The TileMask (runtime/image.hpp) of a width x height image: flags (device memory, one byte per
+// tile) set to 1 for every tile holding a fragment, in z and depth mode a depth that is neither
+// NaN nor +infinity (or, in z mode, a NaN or infinite colour channel, which the pass's check of
+// the tiles then finds), in over mode a colour channel other than +0 and -0, and 0 for the others.
+// With copy_color / copy_depth (null: none), the pixels are copied there as they are in the same
+// pass (colour in fmt; no colour in depth mode, where `color` may be null).
+void cuda_find_tiles(ColorFormat fmt, Mode mode, const void* color, const float* depth,
+                     std::int64_t width, std::int64_t height, std::uint8_t* tiles, void* copy_color,
+                     float* copy_depth, cudaStream_t stream);
+
+// Every pixel of a tile flagged empty in `tiles` becomes empty in place (colour 0, depth
+// +infinity; either plane may be null), so that pixels read whole afterwards agree with the mask.
+void cuda_clear_empty_tiles(ColorFormat fmt, void* color, float* depth, std::int64_t width,
+                            std::int64_t height, const std::uint8_t* tiles, cudaStream_t stream);
 
 // Colour conversion with the rules of numacomp::convert: to float as v/255 (rgba8) or exact
 // widening (half); to rgba8 by clamping to [0,1] and floor(v * 255 + 0.5); to half by rounding to
@@ -81,9 +100,11 @@ void cuda_copy_depth(const float* src, float* dst, std::int64_t n, cudaStream_t 
                      void* clear_color = nullptr, ColorFormat fmt = ColorFormat::rgba8);
 
 // *count = the pixels among n of `color` (device memory) with a NaN or infinite channel; rgba8
-// has none. Asynchronous: read *count after the stream is synchronised.
+// has none. With `tiles` (a TileMask's flags of an image `width` pixels wide), only the pixels of
+// tiles not flagged empty count. Asynchronous: read *count after the stream is synchronised.
 void cuda_count_nonfinite(ColorFormat fmt, const void* color, std::int64_t n, int* count,
-                          cudaStream_t stream);
+                          cudaStream_t stream, const std::uint8_t* tiles = nullptr,
+                          std::int64_t width = 0);
 
 // Every -0 channel of n pixels of a float format becomes +0, in place, as the CPU load stores over
 // mode's pixels (rgba8: nothing to do).

@@ -64,6 +64,8 @@ class DeviceBackend final : public PixelBackend {
   DeviceBackend(const CompositeOptions& o, std::int64_t width, std::int64_t height)
       : mode_(o.mode),
         precision_(o.precision),
+        width_(width),
+        height_(height),
         pixels_(width * height),
         z_(o.mode != Mode::over),
         depth_only_(o.mode == Mode::depth),
@@ -89,6 +91,11 @@ class DeviceBackend final : public PixelBackend {
 
   void attach(std::byte* exposed, const ExposedLayout& layout) override {
     work_ = layout.planes(exposed);
+    // A lent framebuffer's tiles start as all possibly active, until a renderer flags them.
+    if (work_.tiles) {
+      NUMACOMP_CUDA_CHECK(cudaMemset(work_.tiles, 1, tile_count()));
+      NUMACOMP_CUDA_CHECK(cudaDeviceSynchronize());
+    }
   }
   void reserve(std::size_t slots, std::size_t bytes, bool whole_image) override {
     for (std::size_t i = 0; i < slots; ++i) {
@@ -99,6 +106,7 @@ class DeviceBackend final : public PixelBackend {
     front_.reserve(16);
     back_.reserve(16);
     pass_sources_.reserve(kMaxPassRanks);
+    pass_tiles_.reserve(kMaxPassRanks);
   }
   std::byte* slot(std::size_t i) override { return host_slot_[i].get(); }
 
@@ -139,6 +147,11 @@ class DeviceBackend final : public PixelBackend {
                       depth_only_ ? nullptr : work_.color, precision_);
     if (mode_ == Mode::over && pixels_ > 0)
       cuda_clear_negative_zeros(precision_, work_.color, pixels_, stream_);
+    // The rounds read every pixel: a lent framebuffer's tiles flagged empty are made empty first,
+    // so they composite as the one pass takes them. (An input of the caller's own has no flags.)
+    if (work_.tiles && lent(input))
+      cuda_clear_empty_tiles(precision_, depth_only_ ? nullptr : work_.color, work_.depth, width_,
+                             height_, work_.tiles, stream_);
     if (check_finite_ && !depth_only_ && from != ColorFormat::rgba8 && pixels_ > 0) {
       flush();
       throw_if_nonfinite();
@@ -162,15 +175,32 @@ class DeviceBackend final : public PixelBackend {
         throw_if_nonfinite();
       }
       p.color = const_cast<std::byte*>(input.color());
-      if (from != precision_ || (!in_place && input.color() != work_.color)) {
+    }
+    if (z_ && pixels_ > 0) p.depth = const_cast<float*>(input.depth());
+    const bool is_lent = lent(input);
+    if (work_.tiles && is_lent) {
+      p.tiles = work_.tiles;  // as the renderer flagged them
+    } else if (work_.tiles && !in_place && pixels_ > 0) {
+      // Copied with its tiles found in the same pass (colour converted first where it must be).
+      const bool convert = !depth_only_ && from != precision_;
+      if (convert)
+        cuda_convert_color(from, input.color(), precision_, work_.color, pixels_, stream_);
+      cuda_find_tiles(precision_, mode_, depth_only_ ? nullptr : (convert ? work_.color : p.color),
+                      p.depth, width_, height_, work_.tiles,
+                      depth_only_ || convert ? nullptr : work_.color, z_ ? work_.depth : nullptr,
+                      stream_);
+      if (!depth_only_) p.color = work_.color;
+      if (z_) p.depth = work_.depth;
+      p.tiles = work_.tiles;
+      enqueued = true;
+    } else {
+      if (!depth_only_ && pixels_ > 0 &&
+          (from != precision_ || (!in_place && input.color() != work_.color))) {
         cuda_convert_color(from, input.color(), precision_, work_.color, pixels_, stream_);
         p.color = work_.color;
         enqueued = true;
       }
-    }
-    if (z_ && pixels_ > 0) {
-      p.depth = const_cast<float*>(input.depth());
-      if (!in_place && input.depth() != work_.depth) {
+      if (z_ && pixels_ > 0 && !in_place && input.depth() != work_.depth) {
         NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(work_.depth, input.depth(),
                                             static_cast<std::size_t>(pixels_) * sizeof(float),
                                             cudaMemcpyDeviceToDevice, stream_));
@@ -195,7 +225,8 @@ class DeviceBackend final : public PixelBackend {
       int* counts = reinterpret_cast<int*>(flag_.get());
       for (int r = 0; r < ranks; ++r)
         cuda_count_nonfinite(precision_, pass_sources_[static_cast<std::size_t>(r)].color, pixels_,
-                             counts + r, stream_);
+                             counts + r, stream_, sources[static_cast<std::size_t>(r)].tiles,
+                             width_);
       NUMACOMP_CUDA_CHECK(cudaMemcpyAsync(flag_host_, counts,
                                           static_cast<std::size_t>(ranks) * sizeof(int),
                                           cudaMemcpyDeviceToHost, stream_));
@@ -207,8 +238,15 @@ class DeviceBackend final : public PixelBackend {
                       " pixel(s) with NaN or infinite colour (sanitise the input before the "
                       "upload, or fix the renderer)");
     }
+    pass_tiles_.clear();
+    bool tiled = false;
+    for (const Planes& p : sources) {
+      pass_tiles_.push_back(p.tiles);
+      tiled = tiled || p.tiles != nullptr;
+    }
     cuda_plan_pass(precision_, mode_, program, pass_sources_.data(),
-                   depth_only_ ? nullptr : out.color(), out.depth(), pixels_, stream_);
+                   depth_only_ ? nullptr : out.color(), out.depth(), pixels_, stream_,
+                   tiled ? pass_tiles_.data() : nullptr, width_);
     if (depth_only_ && out.color())
       NUMACOMP_CUDA_CHECK(cudaMemsetAsync(
           out.color(), 0, static_cast<std::size_t>(pixels_) * bytes_per_pixel(out.desc().color),
@@ -308,6 +346,14 @@ class DeviceBackend final : public PixelBackend {
 
  private:
   std::size_t px_bytes() const { return bpp_ + (z_ ? sizeof(float) : 0); }
+  std::size_t tile_count() const {
+    return static_cast<std::size_t>(TileMask::across(width_) * TileMask::across(height_));
+  }
+  // Whether the input is the lent framebuffer (the working planes themselves).
+  bool lent(const ConstImageView& input) const {
+    return depth_only_ ? input.depth() == work_.depth
+                       : input.color() == reinterpret_cast<const std::byte*>(work_.color);
+  }
   // The input's pixels with a NaN or infinite channel, counted on the stream into flag_host_[0];
   // throw_if_nonfinite reads the count after a flush.
   void count_nonfinite(ColorFormat from, const std::byte* color) {
@@ -330,7 +376,7 @@ class DeviceBackend final : public PixelBackend {
 
   Mode mode_;
   ColorFormat precision_;
-  std::int64_t pixels_;
+  std::int64_t width_, height_, pixels_;
   bool z_, depth_only_;
   std::size_t bpp_;
   bool check_finite_;
@@ -349,7 +395,8 @@ class DeviceBackend final : public PixelBackend {
   int* flag_host_ = nullptr;
   Range mine_;
   std::vector<BlendSource> front_, back_;
-  std::vector<BlendSource> pass_sources_;  // by rank
+  std::vector<BlendSource> pass_sources_;        // by rank
+  std::vector<const std::uint8_t*> pass_tiles_;  // by rank: TileMask flags, or null
 };
 
 // Writes piece v (dense, working format, covering range x of the image) into the output,

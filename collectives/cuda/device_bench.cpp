@@ -100,13 +100,15 @@ double model_bytes(const Plan& plan, std::size_t px, std::size_t out_px, std::si
 // The same for the one pass (CompositeOptions::one_pass): the root reads every rank's pixels once
 // (in z and depth mode each rank's depth and the winner's colour) and writes the output; the
 // other ranks copy their input into their working image unless it was drawn there (`lent`).
+// With tiles, a rank's pixels are read in its active tiles only (`read` of them, on average over
+// the ranks) and the winner's colour where any rank is active (`any` of the tiles).
 double one_pass_bytes(const Plan& plan, Mode mode, std::size_t bpp, std::size_t px,
-                      std::size_t out_px, bool lent) {
+                      std::size_t out_px, bool lent, double read = 1, double any = 1) {
   const double n = static_cast<double>(plan.pixels), P = plan.ranks;
-  const double read = mode == Mode::over ? P * static_cast<double>(bpp)
-                                         : P * sizeof(float) + static_cast<double>(bpp);
+  const double in = mode == Mode::over ? read * P * static_cast<double>(bpp)
+                                       : read * P * sizeof(float) + any * static_cast<double>(bpp);
   const double load = lent ? 0.0 : (P - 1) * 2.0 * static_cast<double>(px);
-  return n * (read + static_cast<double>(out_px) + load);
+  return n * (in + static_cast<double>(out_px) + load);
 }
 
 bool same_image(const Image& a, const Image& b) {
@@ -178,7 +180,9 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
   res.ranks = size;
   res.k = plan.k;
   res.image = ImageDesc{o.width, o.height, o.precision, z}.to_string() + ", " +
-              std::string(to_string(o.mode)) + ", " + fixed(100.0 * o.active, 0) + "% active";
+              std::string(to_string(o.mode)) + ", " + fixed(100.0 * o.active, 0) + "% active" +
+              (o.active < 1 ? (o.rects ? " in four rectangles a rank" : " at random") : "") +
+              (o.sparse ? ", sparse (tiles)" : "");
   {
     cudaDeviceProp prop{};
     NUMACOMP_CUDA_CHECK(cudaGetDeviceProperties(&prop, dev));
@@ -196,13 +200,59 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
   DeviceImage input(in_desc);
   {
     DeviceImage f(ImageDesc{o.width, o.height, ColorFormat::rgba32f, false});
-    cuda_synthetic_image(reinterpret_cast<float*>(f.view().color()),
-                         z ? input.view().depth() : nullptr, n,
-                         0x9e3779b9u * static_cast<std::uint32_t>(rank + 1), o.active, nullptr);
+    const std::uint32_t seed = 0x9e3779b9u * static_cast<std::uint32_t>(rank + 1);
+    if (o.rects)
+      cuda_synthetic_rects(reinterpret_cast<float*>(f.view().color()),
+                           z ? input.view().depth() : nullptr, o.width, o.height, seed, o.active,
+                           nullptr);
+    else
+      cuda_synthetic_image(reinterpret_cast<float*>(f.view().color()),
+                           z ? input.view().depth() : nullptr, n, seed, o.active, nullptr);
     cuda_convert_color(ColorFormat::rgba32f, f.view().color(), o.precision, input.view().color(), n,
                        nullptr);
     NUMACOMP_CUDA_CHECK(cudaDeviceSynchronize());
   }
+
+  // With tiles: this rank's TileMask, as its renderer would flag it, and the share of tiles
+  // active on a rank (mean over ranks) and on any rank, for the bytes model.
+  const std::int64_t ntiles = TileMask::across(o.width) * TileMask::across(o.height);
+  std::uint8_t* tiles = nullptr;
+  double tiles_read = 1, tiles_any = 1;
+  if (o.sparse) {
+    NUMACOMP_CUDA_CHECK(
+        cudaMalloc(reinterpret_cast<void**>(&tiles), static_cast<std::size_t>(ntiles)));
+    cuda_find_tiles(o.precision, o.mode, o.mode == Mode::depth ? nullptr : input.view().color(),
+                    input.view().depth(), o.width, o.height, tiles, nullptr, nullptr, nullptr);
+    std::vector<std::uint8_t> mine(static_cast<std::size_t>(ntiles)),
+        all(rank == 0 ? mine.size() * static_cast<std::size_t>(size) : 0);
+    NUMACOMP_CUDA_CHECK(cudaMemcpy(mine.data(), tiles, mine.size(), cudaMemcpyDeviceToHost));
+    MPI_Gather(mine.data(), static_cast<int>(ntiles), MPI_BYTE, all.data(),
+               static_cast<int>(ntiles), MPI_BYTE, 0, comm);
+    if (rank == 0 && ntiles > 0) {
+      std::int64_t on = 0, any = 0;
+      for (std::int64_t t = 0; t < ntiles; ++t) {
+        bool a = false;
+        for (int r = 0; r < size; ++r) {
+          const bool f = all[static_cast<std::size_t>(r * ntiles + t)] != 0;
+          on += f;
+          a = a || f;
+        }
+        any += a;
+      }
+      tiles_read = static_cast<double>(on) / static_cast<double>(ntiles * size);
+      tiles_any = static_cast<double>(any) / static_cast<double>(ntiles);
+    }
+    double v[2] = {tiles_read, tiles_any};
+    MPI_Bcast(v, 2, MPI_DOUBLE, 0, comm);
+    tiles_read = v[0];
+    tiles_any = v[1];
+  }
+  struct FreeTiles {
+    std::uint8_t* p;
+    ~FreeTiles() {
+      if (p) cudaFree(p);
+    }
+  } free_tiles{tiles};
 
   // The copy ceiling, measured by rank 0 alone while the others wait.
   MPI_Barrier(comm);
@@ -281,6 +331,7 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     go.device = Device::gpu;
     go.transport = transport;
     go.one_pass = one_pass;
+    if (o.sparse) go.encoding = Encoding::sparse;
     Config env = Config::environment();
     env.virtual_hosts = o.virtual_hosts;
     env.timeout_s = o.timeout_s;
@@ -289,6 +340,7 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
       throw CollectiveError("the GPU benchmark needs a usable GPU on every rank: " +
                             engine.device_note());
     const ImageView fb = lent ? engine.framebuffer() : ImageView();
+    const TileMask fb_tiles = lent && o.sparse ? engine.framebuffer_tiles() : TileMask{};
     const bool passes = engine.one_pass();
     if (passes)
       row.path += ", one pass on the root";
@@ -307,6 +359,9 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
         if (z)
           NUMACOMP_CUDA_CHECK(cudaMemcpy(fb.depth(), input.view().depth(), in_desc.depth_bytes(),
                                          cudaMemcpyDeviceToDevice));
+        if (fb_tiles.flags)
+          NUMACOMP_CUDA_CHECK(cudaMemcpy(fb_tiles.flags, tiles, static_cast<std::size_t>(ntiles),
+                                         cudaMemcpyDeviceToDevice));
         NUMACOMP_CUDA_CHECK(cudaDeviceSynchronize());
       }
       MPI_Barrier(comm);
@@ -322,7 +377,8 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     row.min_ms = *std::min_element(t.begin(), t.end());
     row.composite_ms = median(tc);
     row.gather_ms = median(tg);
-    row.bytes_moved = passes ? one_pass_bytes(plan, o.mode, bpp, px, px, lent)
+    row.bytes_moved = passes
+                          ? one_pass_bytes(plan, o.mode, bpp, px, px, lent, tiles_read, tiles_any)
                       : lent ? lent_bytes
                              : bytes;
     row.bound_ms = row.bytes_moved / (res.copy_gbs * 1e9) * 1e3;

@@ -26,6 +26,12 @@ struct DeviceBenchOptions {
   int frames = 10;                             // timed frames per path (median reported)
   int warmup = 2;
   double active = 1.0;  // fraction of each rank's pixels that hold a fragment
+  // Where they lie: false, each pixel independently; true, in four rectangles a rank (a
+  // renderer's objects, as `numacomp bench --pattern rects`).
+  bool rects = false;
+  // The sparse encoding (tile activity, TileMask): the copied input's tiles found by the engine,
+  // the lent framebuffer's flagged with the pixels as a renderer would (untimed, like them).
+  bool sparse = false;
   int virtual_hosts = 0;
   double timeout_s = 120;
   // Which paths to time besides the default one (the device engine over CUDA IPC, P2P read and
