@@ -387,5 +387,21 @@ TEST(Frames, FramebufferRefusedWithInterleave) {
   }
 }
 
+// Tile flags belong to the GPU's sparse encoding; on the CPU, which finds active pixels itself,
+// asking for them is an error that says so.
+TEST(Frames, FramebufferTilesAreTheGpus) {
+  CompositeOptions o;
+  o.encoding = Encoding::sparse;
+  Compositor comp(world(), 40, 33, o);
+  try {
+    comp.framebuffer_tiles();
+    ADD_FAILURE() << "framebuffer_tiles() on the CPU did not throw";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("on the CPU, which finds active pixels itself"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace numacomp
