@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 #include <mpi.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -507,6 +508,18 @@ TEST(DeviceEngine, SparseTilesEqualTheCompositor) {
                                                  cudaMemcpyHostToDevice));
                 NUMACOMP_CUDA_CHECK(
                     cudaMemcpy(t.flags, flags.data(), flags.size(), cudaMemcpyHostToDevice));
+                // NaN colour in a tile flagged empty is never read, so it is no error.
+                const auto empty = std::find(flags.begin(), flags.end(), 0);
+                if (mode != Mode::depth && f != ColorFormat::rgba8 && empty != flags.end()) {
+                  const std::int64_t tile = empty - flags.begin(), tx = TileMask::across(w);
+                  Image nan(ImageDesc{1, 1, f, false});
+                  nan.set(0, Rgba32f{std::numeric_limits<float>::quiet_NaN(), 0, 0, 1});
+                  const std::size_t bpp = bytes_per_pixel(f);
+                  const std::int64_t i =
+                      (tile / tx) * TileMask::kSide * w + (tile % tx) * TileMask::kSide;
+                  NUMACOMP_CUDA_CHECK(cudaMemcpy(fb.color() + static_cast<std::size_t>(i) * bpp,
+                                                 nan.view().color(), bpp, cudaMemcpyHostToDevice));
+                }
               }))
             return;
           lent.composite(lent.framebuffer(), me == 0 ? dout.view() : ImageView());

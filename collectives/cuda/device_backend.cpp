@@ -132,7 +132,9 @@ class DeviceBackend final : public PixelBackend {
     const ColorFormat from = input.desc().color;
     if (!depth_only_ && pixels_ > 0) {
       // Non-finite colour is an error, as on the host; only float formats can hold it.
-      if (check_finite_ && from != ColorFormat::rgba8) count_nonfinite(from, input.color());
+      // (In a lent framebuffer's tiles flagged empty nothing is read, so nothing is checked.)
+      if (check_finite_ && from != ColorFormat::rgba8)
+        count_nonfinite(from, input.color(), lent(input) ? work_.tiles : nullptr);
       // A lent framebuffer (the input is the working image) in the working format stays where
       // it is: compositing starts without copying it.
       if (input.color() != work_.color || from != precision_)
@@ -354,10 +356,12 @@ class DeviceBackend final : public PixelBackend {
     return depth_only_ ? input.depth() == work_.depth
                        : input.color() == reinterpret_cast<const std::byte*>(work_.color);
   }
-  // The input's pixels with a NaN or infinite channel, counted on the stream into flag_host_[0];
-  // throw_if_nonfinite reads the count after a flush.
-  void count_nonfinite(ColorFormat from, const std::byte* color) {
-    cuda_count_nonfinite(from, color, pixels_, reinterpret_cast<int*>(flag_.get()), stream_);
+  // The input's pixels with a NaN or infinite channel (with tiles, in those not flagged empty),
+  // counted on the stream into flag_host_[0]; throw_if_nonfinite reads the count after a flush.
+  void count_nonfinite(ColorFormat from, const std::byte* color,
+                       const std::uint8_t* tiles = nullptr) {
+    cuda_count_nonfinite(from, color, pixels_, reinterpret_cast<int*>(flag_.get()), stream_, tiles,
+                         width_);
     NUMACOMP_CUDA_CHECK(
         cudaMemcpyAsync(flag_host_, flag_.get(), sizeof(int), cudaMemcpyDeviceToHost, stream_));
   }
