@@ -598,9 +598,10 @@ TEST(DeviceEngine, BadArgumentsThrowOnEveryRank) {
   o.device = Device::gpu;
   EXPECT_THROW(Compositor(world(), -16, 8, o), CollectiveError);
   // Options the GPU does not implement, asked for explicitly.
-  CompositeOptions sparse = o;
-  sparse.encoding = Encoding::sparse;
-  EXPECT_THROW(Compositor(world(), 16, 8, sparse), CollectiveError);
+  CompositeOptions narrow = o;
+  narrow.wire_color = ColorFormat::rgba8;
+  narrow.precision = ColorFormat::rgba32f;
+  EXPECT_THROW(Compositor(world(), 16, 8, narrow), CollectiveError);
   CompositeOptions bad = o;
   bad.transport = "carrier-pigeon";
   EXPECT_THROW(Compositor(world(), 16, 8, bad), CollectiveError);
@@ -608,7 +609,7 @@ TEST(DeviceEngine, BadArgumentsThrowOnEveryRank) {
   sanitize.sanitize = Sanitize::zero;
   EXPECT_THROW(Compositor(world(), 16, 8, sanitize), CollectiveError);
   // With auto, what the GPU cannot do runs on the CPU.
-  CompositeOptions fallback = sparse;
+  CompositeOptions fallback = narrow;
   fallback.device = Device::automatic;
   EXPECT_EQ(Compositor(world(), 16, 8, fallback).device(), Device::cpu);
   // Ranks that disagree.

@@ -186,9 +186,12 @@ TEST(OnePass, TiledPassEqualsTheCompositorOnWhatTheTilesLeave) {
                                          z ? cp.depth() : nullptr);
               // The copy is the input as it is, and the tiles found are exact: clearing the
               // others changes nothing.
-              if (mode != Mode::depth)
+              if (mode != Mode::depth) {
                 EXPECT_EQ(0, std::memcmp(cp.color(), in.color(), in_desc.color_bytes())) << what;
-              if (z) EXPECT_EQ(0, std::memcmp(cp.depth(), in.depth(), in_desc.depth_bytes()));
+              }
+              if (z) {
+                EXPECT_EQ(0, std::memcmp(cp.depth(), in.depth(), in_desc.depth_bytes())) << what;
+              }
               // (Over mode's empty tiles may hold -0 channels, which the pass reads as +0; the
               // comparison of results below covers them.)
               if (z) {
@@ -258,6 +261,49 @@ TEST(OnePass, TileClearsCountsAndFinds) {
                                  nullptr, nullptr);
       for (std::size_t t = 0; t < found.size(); ++t) EXPECT_EQ(found[t], 0) << "tile " << t;
     }
+}
+
+// Over mode keeps 2 to 8 ranks' values in registers when every plane is aligned for vector
+// access, and takes an array of values otherwise: both give the same bytes at every rank count
+// the pass takes, dense and tiled (the unaligned copies sit one pixel-struct alignment off).
+TEST(OnePass, RegisterValuesEqualTheArrayAtEveryRankCount) {
+  if (rank() != 0) return;
+  const std::int64_t w = 45, h = 37, n = w * h;
+  for (const ColorFormat fmt : test::kFormats)
+    for (int P = 2; P <= kMaxPassRanks; ++P)
+      for (const bool tiled : {false, true}) {
+        const ImageDesc d{w, h, fmt, false};
+        const std::size_t bpp = bytes_per_pixel(fmt), bytes = d.color_bytes();
+        const std::size_t off = fmt == ColorFormat::rgba8 ? 1 : fmt == ColorFormat::rgba16f ? 2 : 4;
+        const Plan plan = make_plan(P, resolve_k(Strategy{}, P), test::random_order(P, 9u + P), n);
+        const PlanProgram prog = plan_program(plan);
+        std::vector<Image> in;
+        std::vector<std::vector<std::byte>> shifted;
+        std::vector<std::vector<std::uint8_t>> tiles;
+        std::vector<BlendSource> a, b;
+        std::vector<const std::uint8_t*> t;
+        for (int r = 0; r < P; ++r) {
+          in.push_back(input_of(d, ImageSpec{content_of(r), 5u + static_cast<unsigned>(P)}, r));
+          shifted.emplace_back(bytes + off);
+          std::memcpy(shifted.back().data() + off, in.back().view().color(), bytes);
+          tiles.push_back(test::tile_flags(w, h, 13u + static_cast<unsigned>(P), r));
+        }
+        for (int r = 0; r < P; ++r) {
+          const auto ri = static_cast<std::size_t>(r);
+          a.push_back(BlendSource{in[ri].view().color(), nullptr});
+          b.push_back(BlendSource{shifted[ri].data() + off, nullptr});
+          t.push_back(tiles[ri].data());
+        }
+        Image got(d);
+        std::vector<std::byte> want(bytes + off);
+        cuda_emulation::plan_pass(fmt, Mode::over, prog, a.data(), got.view().color(), nullptr, n,
+                                  tiled ? t.data() : nullptr, w);
+        cuda_emulation::plan_pass(fmt, Mode::over, prog, b.data(), want.data() + off, nullptr, n,
+                                  tiled ? t.data() : nullptr, w);
+        EXPECT_EQ(0, std::memcmp(got.view().color(), want.data() + off, bytes))
+            << to_string(fmt) << " " << P << " ranks" << (tiled ? " tiled" : "") << " (bpp " << bpp
+            << ")";
+      }
 }
 
 // The program's shape: segments tile the image, each has P - 1 blends, and every rank but the

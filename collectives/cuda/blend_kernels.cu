@@ -504,13 +504,39 @@ HD float4 without_negative_zeros(float4 w) {
   return make_float4(fix(w.x), fix(w.y), fix(w.z), fix(w.w));
 }
 
+// The per-rank values of the over pass. With R > 0 (the ranks known at compile time) they stay in
+// registers: every index is resolved by selects over the R values. R = 0: an array indexed at run
+// time (local memory), for any count up to kMaxPassRanks.
+template <class W, int R>
+struct PassValues {
+  W v[R];
+  HD W get(int i) const {
+    W x = v[0];
+#pragma unroll
+    for (int r = 1; r < R; ++r)
+      if (i == r) x = v[r];
+    return x;
+  }
+  HD void set(int i, W x) {
+#pragma unroll
+    for (int r = 0; r < R; ++r)
+      if (i == r) v[r] = x;
+  }
+};
+template <class W>
+struct PassValues<W, 0> {
+  W v[kMaxPassRanks];
+  HD W get(int i) const { return v[i]; }
+  HD void set(int i, W x) { v[i] = x; }
+};
+
 // One value per rank, read where it lies and canonicalised as the load does, then the segment's
 // blends in order. Over mode blends colour; z and depth mode run the same blends on depth alone,
 // remembering whose fragment each value is, and read the winner's colour once at the end (a
 // fragment's colour travels with its depth, and is empty where the depth is +infinity). Ranks
 // whose bit in `active` is clear are empty here and not read (their tile is empty); `s` is the
 // segment of the previous pixel of this thread, which must not lie after pixel i.
-template <class P, Mode M, bool Vec>
+template <class P, Mode M, bool Vec, int R>
 HD void pass_pixel(const PassTable& t, void* out_c, float* out_z, std::int64_t i, unsigned active,
                    int& s) {
   using F = Fmt<P>;
@@ -519,15 +545,33 @@ HD void pass_pixel(const PassTable& t, void* out_c, float* out_z, std::int64_t i
   if constexpr (M == Mode::over) {
     while (s + 1 < t.segments && i >= t.seg_end[s]) ++s;
     const int b0 = t.seg_first[s], b1 = t.seg_first[s + 1], res = t.seg_result[s];
-    W v[kMaxPassRanks];
-    for (int r = 0; r < t.ranks; ++r)
-      v[r] =
-          (active >> r) & 1u ? without_negative_zeros(F::template load<Vec>(t.color[r], i)) : W{};
+    PassValues<W, R> v;
+    auto value = [&](int r) {
+      return (active >> r) & 1u ? without_negative_zeros(F::template load<Vec>(t.color[r], i))
+                                : W{};
+    };
+    if constexpr (R > 0) {
+#pragma unroll
+      for (int r = 0; r < R; ++r) v.v[r] = value(r);
+    } else {
+      for (int r = 0; r < t.ranks; ++r) v.v[r] = value(r);
+    }
+    // An empty value (of a rank empty here, or a blend of such) leaves the other side of a blend
+    // as it is, over(0, b) = b and over(a, 0) = a exactly for canonical pixels (finite, no -0) in
+    // every format, so those blends are skipped: `live` marks the values that may hold colour.
+    unsigned live = active;
     for (int b = b0; b < b1; ++b) {
       const int a = t.into[b], f = t.from[b];
-      v[a] = t.front[b] ? F::over(v[f], v[a]) : F::over(v[a], v[f]);
+      if (!((live >> f) & 1u)) continue;
+      if (!((live >> a) & 1u)) {
+        v.set(a, v.get(f));
+        live |= 1u << a;
+        continue;
+      }
+      const W x = v.get(f), y = v.get(a);
+      v.set(a, t.front[b] ? F::over(x, y) : F::over(y, x));
     }
-    F::template store<Vec>(out_c, i, v[res]);
+    F::template store<Vec>(out_c, i, v.get(res));
     if (out_z) out_z[i] = inf;
   } else {
     // Every blend of the plan is a depth test between a front and a back run of visibility
@@ -554,18 +598,18 @@ HD void pass_pixel(const PassTable& t, void* out_c, float* out_z, std::int64_t i
   }
 }
 
-template <class P, Mode M, bool Vec>
+template <class P, Mode M, bool Vec, int R>
 HD void plan_pass_body(const PassTable& t, void* out_c, float* out_z, std::int64_t n,
                        unsigned block, unsigned grid, unsigned thread) {
   const std::int64_t stride = static_cast<std::int64_t>(grid) * kThreads;
   int s = 0;  // the segment of pixel i (over mode), which only grows
   for (std::int64_t i = static_cast<std::int64_t>(block) * kThreads + thread; i < n; i += stride)
-    pass_pixel<P, M, Vec>(t, out_c, out_z, i, ~0u, s);
+    pass_pixel<P, M, Vec, R>(t, out_c, out_z, i, ~0u, s);
 }
 
 // The same a tile at a time: a rank whose tile is flagged empty is not read in it, and a tile
 // empty on every rank is written empty without reading anything.
-template <class P, Mode M, bool Vec>
+template <class P, Mode M, bool Vec, int R>
 HD void plan_pass_tiles_body(const PassTable& t, void* out_c, float* out_z, unsigned block,
                              unsigned grid, unsigned thread) {
   for (std::int64_t tile = block; tile < t.geom.count; tile += grid) {
@@ -573,46 +617,75 @@ HD void plan_pass_tiles_body(const PassTable& t, void* out_c, float* out_z, unsi
     for (int r = 0; r < t.ranks; ++r)
       if (!t.tiles[r] || t.tiles[r][tile] != 0) active |= 1u << r;
     int s = 0;
-    for_tile_pixels(t.geom, tile, thread,
-                    [&](std::int64_t i) { pass_pixel<P, M, Vec>(t, out_c, out_z, i, active, s); });
+    for_tile_pixels(t.geom, tile, thread, [&](std::int64_t i) {
+      pass_pixel<P, M, Vec, R>(t, out_c, out_z, i, active, s);
+    });
   }
 }
 
-template <class P, Mode M, bool Vec>
+template <class P, Mode M, bool Vec, int R>
 __global__ void __launch_bounds__(kThreads)
     plan_pass_kernel(const __grid_constant__ PassTable t, void* out_c, float* out_z,
                      std::int64_t n) {
-  plan_pass_body<P, M, Vec>(t, out_c, out_z, n, blockIdx.x, gridDim.x, threadIdx.x);
+  plan_pass_body<P, M, Vec, R>(t, out_c, out_z, n, blockIdx.x, gridDim.x, threadIdx.x);
 }
 
-template <class P, Mode M, bool Vec>
+template <class P, Mode M, bool Vec, int R>
 __global__ void __launch_bounds__(kThreads)
     plan_pass_tiles_kernel(const __grid_constant__ PassTable t, void* out_c, float* out_z) {
-  plan_pass_tiles_body<P, M, Vec>(t, out_c, out_z, blockIdx.x, gridDim.x, threadIdx.x);
+  plan_pass_tiles_body<P, M, Vec, R>(t, out_c, out_z, blockIdx.x, gridDim.x, threadIdx.x);
 }
 
-template <class P, Mode M, bool Vec>
+template <class P, Mode M, bool Vec, int R = 0>
 void run_plan_pass(const Exec& x, const PassTable& t, void* out_c, float* out_z, std::int64_t n) {
   if (t.geom.count > 0) {
     if (x.host) {
       emulate_tiles(t.geom.count, [&](unsigned b, unsigned g, unsigned th) {
-        plan_pass_tiles_body<P, M, Vec>(t, out_c, out_z, b, g, th);
+        plan_pass_tiles_body<P, M, Vec, R>(t, out_c, out_z, b, g, th);
       });
       return;
     }
-    plan_pass_tiles_kernel<P, M, Vec>
+    plan_pass_tiles_kernel<P, M, Vec, R>
         <<<grid_for_tiles(t.geom.count), kThreads, 0, x.stream>>>(t, out_c, out_z);
     check_launch("tiled plan pass kernel launch");
     return;
   }
   if (x.host) {
     emulate(n, [&](unsigned b, unsigned g, unsigned th) {
-      plan_pass_body<P, M, Vec>(t, out_c, out_z, n, b, g, th);
+      plan_pass_body<P, M, Vec, R>(t, out_c, out_z, n, b, g, th);
     });
     return;
   }
-  plan_pass_kernel<P, M, Vec><<<grid_for(n), kThreads, 0, x.stream>>>(t, out_c, out_z, n);
+  plan_pass_kernel<P, M, Vec, R><<<grid_for(n), kThreads, 0, x.stream>>>(t, out_c, out_z, n);
   check_launch("plan pass kernel launch");
+}
+
+// Over mode with aligned planes and 2 to 8 ranks keeps the ranks' values in registers (R): in the
+// array they take 64, 128 or 256 bytes of local memory a thread (rgba8, rgba16f, rgba32f), and 4
+// ranks of rgba32f took 0.6 of the time in registers. Other counts and unaligned planes take the
+// array.
+template <class P>
+void run_over_pass(const Exec& x, const PassTable& t, void* out_c, float* out_z, std::int64_t n,
+                   bool vec) {
+  if (!vec) return run_plan_pass<P, Mode::over, false>(x, t, out_c, out_z, n);
+  switch (t.ranks) {
+    case 2:
+      return run_plan_pass<P, Mode::over, true, 2>(x, t, out_c, out_z, n);
+    case 3:
+      return run_plan_pass<P, Mode::over, true, 3>(x, t, out_c, out_z, n);
+    case 4:
+      return run_plan_pass<P, Mode::over, true, 4>(x, t, out_c, out_z, n);
+    case 5:
+      return run_plan_pass<P, Mode::over, true, 5>(x, t, out_c, out_z, n);
+    case 6:
+      return run_plan_pass<P, Mode::over, true, 6>(x, t, out_c, out_z, n);
+    case 7:
+      return run_plan_pass<P, Mode::over, true, 7>(x, t, out_c, out_z, n);
+    case 8:
+      return run_plan_pass<P, Mode::over, true, 8>(x, t, out_c, out_z, n);
+    default:
+      return run_plan_pass<P, Mode::over, true>(x, t, out_c, out_z, n);
+  }
 }
 
 template <class P>
@@ -623,8 +696,7 @@ void launch_plan_pass(const Exec& x, Mode mode, const PassTable& t, void* out_c,
     vec = vec && aligned(t.color[r], Fmt<P>::kAlign);
   switch (mode) {
     case Mode::over:
-      return vec ? run_plan_pass<P, Mode::over, true>(x, t, out_c, out_z, n)
-                 : run_plan_pass<P, Mode::over, false>(x, t, out_c, out_z, n);
+      return run_over_pass<P>(x, t, out_c, out_z, n, vec);
     case Mode::z:
       return vec ? run_plan_pass<P, Mode::z, true>(x, t, out_c, out_z, n)
                  : run_plan_pass<P, Mode::z, false>(x, t, out_c, out_z, n);
