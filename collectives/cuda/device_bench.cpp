@@ -216,11 +216,19 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
   // With tiles: this rank's TileMask, as its renderer would flag it, and the share of tiles
   // active on a rank (mean over ranks) and on any rank, for the bytes model.
   const std::int64_t ntiles = TileMask::across(o.width) * TileMask::across(o.height);
-  std::uint8_t* tiles = nullptr;
+  struct FreeTiles {
+    std::uint8_t* p = nullptr;
+    ~FreeTiles() {
+      if (p) cudaFree(p);
+    }
+  } owned_tiles;
   double tiles_read = 1, tiles_any = 1;
   if (o.sparse) {
     NUMACOMP_CUDA_CHECK(
-        cudaMalloc(reinterpret_cast<void**>(&tiles), static_cast<std::size_t>(ntiles)));
+        cudaMalloc(reinterpret_cast<void**>(&owned_tiles.p), static_cast<std::size_t>(ntiles)));
+  }
+  std::uint8_t* const tiles = owned_tiles.p;
+  if (o.sparse) {
     cuda_find_tiles(o.precision, o.mode, o.mode == Mode::depth ? nullptr : input.view().color(),
                     input.view().depth(), o.width, o.height, tiles, nullptr, nullptr, nullptr);
     std::vector<std::uint8_t> mine(static_cast<std::size_t>(ntiles)),
@@ -247,12 +255,6 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     tiles_read = v[0];
     tiles_any = v[1];
   }
-  struct FreeTiles {
-    std::uint8_t* p;
-    ~FreeTiles() {
-      if (p) cudaFree(p);
-    }
-  } free_tiles{tiles};
 
   // The copy ceiling, measured by rank 0 alone while the others wait.
   MPI_Barrier(comm);
