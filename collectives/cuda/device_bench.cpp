@@ -82,12 +82,15 @@ double measure_copy_gbs() {
 // write working image: `load_px` bytes of each pixel, px when copied, the depth alone in z mode
 // for a lent framebuffer), the fold receiver's blend (read both, write), each round's fused blend
 // (read own piece and k-1 peer pieces, write own piece), and the gather (read results, write the
-// output). A lower bound on what any implementation of the plan moves on one GPU.
-double model_bytes(const Plan& plan, std::size_t px, std::size_t out_px, std::size_t load_px) {
+// output), and with float colour each rank's check of its own colour for NaN and infinity
+// (`check_px` bytes a pixel, read once more). A lower bound on what any implementation of the
+// plan moves on one GPU.
+double model_bytes(const Plan& plan, std::size_t px, std::size_t out_px, std::size_t load_px,
+                   std::size_t check_px) {
   const double n = static_cast<double>(plan.pixels);
   double total = 0;
   for (const RankPlan& rp : plan.rank) {
-    total += n * 2.0 * static_cast<double>(load_px);
+    total += n * (2.0 * static_cast<double>(load_px) + static_cast<double>(check_px));
     if (rp.fold == RankPlan::Fold::receive) total += 3.0 * n * static_cast<double>(px);
     for (const Round& rd : rp.rounds)
       total += static_cast<double>(rd.group.size() + 1) *
@@ -100,13 +103,18 @@ double model_bytes(const Plan& plan, std::size_t px, std::size_t out_px, std::si
 // The same for the one pass (CompositeOptions::one_pass): the root reads every rank's pixels once
 // (in z and depth mode each rank's depth and the winner's colour) and writes the output; the
 // other ranks copy their input into their working image unless it was drawn there (`lent`).
-// With tiles, a rank's pixels are read in its active tiles only (`read` of them, on average over
-// the ranks) and the winner's colour where any rank is active (`any` of the tiles).
+// Float colour (`checked`) is first read once more by the root's check for NaN and infinity, every
+// rank's colour before the output is written. With tiles, a rank's pixels are read in its active
+// tiles only (`read` of them, on average over the ranks) and the winner's colour where any rank
+// is active (`any` of the tiles).
 double one_pass_bytes(const Plan& plan, Mode mode, std::size_t bpp, std::size_t px,
-                      std::size_t out_px, bool lent, double read = 1, double any = 1) {
+                      std::size_t out_px, bool lent, bool checked, double read = 1,
+                      double any = 1) {
   const double n = static_cast<double>(plan.pixels), P = plan.ranks;
-  const double in = mode == Mode::over ? read * P * static_cast<double>(bpp)
-                                       : read * P * sizeof(float) + any * static_cast<double>(bpp);
+  const double check = checked ? read * P * static_cast<double>(bpp) : 0.0;
+  const double in =
+      check + (mode == Mode::over ? read * P * static_cast<double>(bpp)
+                                  : read * P * sizeof(float) + any * static_cast<double>(bpp));
   const double load = lent ? 0.0 : (P - 1) * 2.0 * static_cast<double>(px);
   return n * (in + static_cast<double>(out_px) + load);
 }
@@ -262,8 +270,10 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
   MPI_Bcast(&res.copy_gbs, 1, MPI_DOUBLE, 0, comm);
   const std::size_t bpp = o.mode == Mode::depth ? 0 : bytes_per_pixel(o.precision);
   const std::size_t px = bpp + (z ? sizeof(float) : 0);
-  const double bytes = model_bytes(plan, px, px, px);
-  const double lent_bytes = model_bytes(plan, px, px, z ? sizeof(float) : 0);
+  const bool checked = o.mode != Mode::depth && o.precision != ColorFormat::rgba8;
+  const std::size_t check_px = checked ? bpp : 0;
+  const double bytes = model_bytes(plan, px, px, px, check_px);
+  const double lent_bytes = model_bytes(plan, px, px, z ? sizeof(float) : 0, check_px);
   const double bound_ms = bytes / (res.copy_gbs * 1e9) * 1e3;
 
   const ImageDesc out_desc{o.width, o.height, o.precision, z};
@@ -379,10 +389,10 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     row.min_ms = *std::min_element(t.begin(), t.end());
     row.composite_ms = median(tc);
     row.gather_ms = median(tg);
-    row.bytes_moved = passes
-                          ? one_pass_bytes(plan, o.mode, bpp, px, px, lent, tiles_read, tiles_any)
-                      : lent ? lent_bytes
-                             : bytes;
+    row.bytes_moved =
+        passes ? one_pass_bytes(plan, o.mode, bpp, px, px, lent, checked, tiles_read, tiles_any)
+        : lent ? lent_bytes
+               : bytes;
     row.bound_ms = row.bytes_moved / (res.copy_gbs * 1e9) * 1e3;
     if (o.verify) {
       int same = 1;
