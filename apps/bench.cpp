@@ -417,9 +417,6 @@ int run_gpu(const Options& opt, Mode mode) {
     o.height = opt.height;
     o.mode = mode;
     o.active = active_fractions(opt, comm_size(comm)).at(0);
-    if (o.active < 1 && opt.pattern == "rows")
-      throw Error(
-          "--device gpu lays out --active's pixels with --pattern random or rects, not rows");
     o.rects = opt.pattern == "rects";
     o.sparse = parse_encoding(split_list(opt.encodings, "--encoding").at(0)) == Encoding::sparse;
     o.frames = opt.frames;
@@ -475,10 +472,14 @@ int run(const Options& opt) {
           "D2H + CPU + H2D) side by side on images in GPU memory");
   });
   agree(comm, [&] {
-    if ((opt.device == "gpu" || cuda) && (modes.size() != 1 || modes[0] == Mode::depth))
+    if (opt.device != "gpu" && !cuda) return;
+    if (modes.size() != 1)
+      throw Error("the GPU benchmark measures one mode (z, over or depth), not " +
+                  std::to_string(modes.size()));
+    if (opt.pattern == "rows" &&
+        std::any_of(opt.active.begin(), opt.active.end(), [](double a) { return a < 1; }))
       throw Error(
-          "the GPU benchmark measures one mode, z or over (depth mode runs on the GPU through "
-          "numacomp composite --device gpu)");
+          "--device gpu lays out --active's pixels with --pattern random or rects, not rows");
   });
   if (opt.device == "gpu" || cuda) return run_gpu(opt, modes[0]);
   std::vector<double> active;

@@ -337,9 +337,13 @@ cli_case(bench.modes NP 3 WORKDIR ${CLI_WORK}/out.bench.modes
          JSON ${CLI_WORK}/out.bench.modes/bench.json
          JSON_EXPECT mode=z,depth "#variants=2" variants.0.mode=z variants.0.bytes_sent=25600
                      variants.1.mode=depth variants.1.bytes_sent=12800)
-cli_case(bad.bench_gpu_depth NP 3 WORKDIR ${CLI_WORK}/out.bad.bench_gpu_depth
-         CMD ${mpirun3} bench --width 16 --height 16 --mode depth --device gpu
-         EXPECT_RC 1 EXPECT_ONCE "numacomp: error: rank 0: the GPU benchmark measures one mode, z or over")
+cli_case(bad.bench_gpu_modes NP 3 WORKDIR ${CLI_WORK}/out.bad.bench_gpu_modes
+         CMD ${mpirun3} bench --width 16 --height 16 --mode z,depth --device gpu
+         EXPECT_RC 1 EXPECT_ONCE "numacomp: error: rank 0: the GPU benchmark measures one mode (z, over or depth), not 2")
+# The GPU benchmark lays out a fraction of active pixels at random or in rectangles only.
+cli_case(bad.bench_gpu_rows NP 3 WORKDIR ${CLI_WORK}/out.bad.bench_gpu_rows
+         CMD ${mpirun3} bench --width 16 --height 16 --device gpu --active 0.5
+         EXPECT_RC 1 EXPECT_ONCE "numacomp: error: rank 0: --device gpu lays out --active's pixels with --pattern random or rects, not rows")
 # `--transport cuda` is the GPU comparison and stands alone.
 cli_case(bad.bench_cuda_mixed NP 3 WORKDIR ${CLI_WORK}/out.bad.bench_cuda
          CMD ${mpirun3} bench --width 16 --height 16 --transport cuda,shm
