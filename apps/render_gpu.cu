@@ -34,17 +34,25 @@ __device__ void store(void* color, std::int64_t i, const Fragment& f) {
   }
 }
 
+// Draws pixel (x, y): its fragment, or an empty pixel (colour 0, depth +infinity) where none hits.
+// Returns whether one hit.
+template <ColorFormat F>
+__device__ bool draw_pixel(const SceneData& s, const Camera& cam, bool spheres, void* color,
+                           float* depth, std::int64_t x, std::int64_t y) {
+  const std::int64_t i = y * cam.width + x;
+  const Fragment f = spheres ? sphere_fragment(s, cam, x, y) : slab_fragment(s, cam, x, y);
+  store<F>(color, i, f.hit ? f : Fragment{});
+  if (depth) depth[i] = f.hit ? f.depth : INFINITY;
+  return f.hit;
+}
+
 template <ColorFormat F>
 __global__ void draw_kernel(SceneData s, Camera cam, bool spheres, void* color, float* depth) {
   const std::int64_t n = cam.width * cam.height;
   const std::int64_t stride = static_cast<std::int64_t>(gridDim.x) * blockDim.x;
   for (std::int64_t i = static_cast<std::int64_t>(blockIdx.x) * blockDim.x + threadIdx.x; i < n;
-       i += stride) {
-    const std::int64_t x = i % cam.width, y = i / cam.width;
-    const Fragment f = spheres ? sphere_fragment(s, cam, x, y) : slab_fragment(s, cam, x, y);
-    store<F>(color, i, f.hit ? f : Fragment{});
-    if (depth) depth[i] = f.hit ? f.depth : INFINITY;
-  }
+       i += stride)
+    draw_pixel<F>(s, cam, spheres, color, depth, i % cam.width, i / cam.width);
 }
 
 // The same a tile of TileMask::kSide x kSide pixels a block (kSide * kSide / blockDim.x rows of
@@ -60,13 +68,8 @@ __global__ void draw_tiles_kernel(SceneData s, Camera cam, bool spheres, void* c
     int hit = 0;
     // Every thread reaches the barrier below, also those whose column is past the image's edge.
     for (std::int64_t y = top + threadIdx.x / side;
-         x < cam.width && y < cam.height && y < top + side; y += rows) {
-      const std::int64_t i = y * cam.width + x;
-      const Fragment f = spheres ? sphere_fragment(s, cam, x, y) : slab_fragment(s, cam, x, y);
-      store<F>(color, i, f.hit ? f : Fragment{});
-      if (depth) depth[i] = f.hit ? f.depth : INFINITY;
-      hit |= f.hit ? 1 : 0;
-    }
+         x < cam.width && y < cam.height && y < top + side; y += rows)
+      hit |= draw_pixel<F>(s, cam, spheres, color, depth, x, y) ? 1 : 0;
     hit = __syncthreads_or(hit);
     if (threadIdx.x == 0) tiles.flags[t] = hit ? 1 : 0;
   }

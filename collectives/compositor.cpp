@@ -318,7 +318,7 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
       // With the sparse encoding, the framebuffer's tile flags follow its planes (TileMask).
       const std::size_t tile_flags =
           opts_.encoding == Encoding::sparse
-              ? static_cast<std::size_t>(TileMask::across(width) * TileMask::across(height))
+              ? static_cast<std::size_t>(TileMask::count_for(width, height))
               : 0;
       layout_ = std::make_unique<ExposedLayout>(
           ExposedLayout::of(ImageDesc{width, height, opts_.precision, opts_.mode != Mode::over},

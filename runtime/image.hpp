@@ -133,6 +133,10 @@ class Image {
 struct TileMask {
   static constexpr std::int64_t kSide = 32;
   static constexpr std::int64_t across(std::int64_t pixels) { return (pixels + kSide - 1) / kSide; }
+  // The tiles (flag bytes) of a width x height image.
+  static constexpr std::int64_t count_for(std::int64_t width, std::int64_t height) {
+    return across(width) * across(height);
+  }
   std::uint8_t* flags = nullptr;
   std::int64_t tiles_x = 0, tiles_y = 0;
   std::int64_t count() const { return tiles_x * tiles_y; }

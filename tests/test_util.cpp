@@ -198,7 +198,7 @@ std::vector<ConstImageView> views(const std::vector<Image>& images) {
 }
 
 std::vector<std::uint8_t> tile_flags(std::int64_t w, std::int64_t h, std::uint64_t seed, int rank) {
-  std::vector<std::uint8_t> t(static_cast<std::size_t>(TileMask::across(w) * TileMask::across(h)));
+  std::vector<std::uint8_t> t(static_cast<std::size_t>(TileMask::count_for(w, h)));
   for (std::size_t i = 0; i < t.size(); ++i)
     t[i] = hash_of(seed, static_cast<std::uint64_t>(rank), i) % 2 ? 1 : 0;
   return t;

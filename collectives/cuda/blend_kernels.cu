@@ -244,8 +244,7 @@ constexpr int kTileSteps = static_cast<int>(kSide * kSide) / kThreads;  // per t
 struct TileGeom {
   std::int64_t width = 0, height = 0, tiles_x = 0, count = 0;
   static TileGeom of(std::int64_t width, std::int64_t height) {
-    const std::int64_t tx = TileMask::across(width);
-    return TileGeom{width, height, tx, tx * TileMask::across(height)};
+    return TileGeom{width, height, TileMask::across(width), TileMask::count_for(width, height)};
   }
 };
 
@@ -945,6 +944,13 @@ void convert_color(const Exec& x, ColorFormat from, const void* src, ColorFormat
 // --- depth planes
 // --------------------------------------------------------------------------------------
 
+// Pixel i's colour (bpp bytes a pixel, a multiple of 4, the plane 4-byte aligned) becomes 0.
+HD void clear_colour(void* color, std::size_t bpp, std::int64_t i) {
+  auto* w = reinterpret_cast<std::uint32_t*>(static_cast<std::byte*>(color) +
+                                             static_cast<std::size_t>(i) * bpp);
+  for (std::size_t k = 0; k < bpp / 4; ++k) w[k] = 0;
+}
+
 // dst[i] = src[i], NaN as +infinity. With `clear` (bpp bytes of colour a pixel, 4, 8 or 16, the
 // plane aligned to 4 bytes), the colour of every pixel whose depth is then +infinity (no fragment)
 // becomes 0, as the CPU load leaves it; other pixels' colour is not touched.
@@ -955,11 +961,7 @@ HD void copy_depth_body(const float* src, float* dst, void* clear, std::size_t b
     const float z = src[i];
     const float out = z != z ? float_of(0x7f800000u) : z;  // NaN -> +infinity
     dst[i] = out;
-    if (clear && bits_of(out) == 0x7f800000u) {
-      auto* w = reinterpret_cast<std::uint32_t*>(static_cast<std::byte*>(clear) +
-                                                 static_cast<std::size_t>(i) * bpp);
-      for (std::size_t k = 0; k < bpp / 4; ++k) w[k] = 0;
-    }
+    if (clear && bits_of(out) == 0x7f800000u) clear_colour(clear, bpp, i);
   }
 }
 
@@ -998,8 +1000,14 @@ __global__ void __launch_bounds__(kThreads) fill_depth_kernel(float* dst, float 
     dst[i] = v;
 }
 
-// Pixels with a NaN or infinite channel (exponent bits `Exp` all ones in a channel word W: float
-// or half), counted into *count.
+// Whether pixel q (four channel words W: float or half bits) has a NaN or infinite channel, its
+// exponent bits `Exp` all ones.
+template <class W, W Exp>
+HD bool nonfinite_pixel(const W* q) {
+  return (q[0] & Exp) == Exp || (q[1] & Exp) == Exp || (q[2] & Exp) == Exp || (q[3] & Exp) == Exp;
+}
+
+// Pixels with a NaN or infinite channel (nonfinite_pixel), counted into *count.
 template <class W, W Exp>
 __global__ void __launch_bounds__(kThreads)
     nonfinite_kernel(const W* c, std::int64_t n, int* count) {
@@ -1007,8 +1015,7 @@ __global__ void __launch_bounds__(kThreads)
   int bad = 0;
   for (std::int64_t i = static_cast<std::int64_t>(blockIdx.x) * kThreads + threadIdx.x; i < n;
        i += stride) {
-    const W* q = c + 4 * i;
-    bad += (q[0] & Exp) == Exp || (q[1] & Exp) == Exp || (q[2] & Exp) == Exp || (q[3] & Exp) == Exp;
+    bad += nonfinite_pixel<W, Exp>(c + 4 * i);
   }
   if (bad) atomicAdd(count, bad);
 }
@@ -1129,19 +1136,14 @@ void find_tiles(const Exec& x, ColorFormat fmt, Mode mode, const void* color, co
   throw Error("cuda tile activity: invalid colour format");
 }
 
-// Every pixel of a tile flagged empty becomes empty: colour (bpp bytes a pixel, a multiple of 4,
-// the plane 4-byte aligned) 0, depth +infinity.
+// Every pixel of a tile flagged empty becomes empty: colour 0 (clear_colour), depth +infinity.
 HD void clear_empty_tiles_body(const TileGeom g, void* color, std::size_t bpp, float* depth,
                                const std::uint8_t* tiles, unsigned block, unsigned grid,
                                unsigned thread) {
   for (std::int64_t tile = block; tile < g.count; tile += grid) {
     if (tiles[tile] != 0) continue;
     for_tile_pixels(g, tile, thread, [&](std::int64_t i) {
-      if (color) {
-        auto* w = reinterpret_cast<std::uint32_t*>(static_cast<std::byte*>(color) +
-                                                   static_cast<std::size_t>(i) * bpp);
-        for (std::size_t k = 0; k < bpp / 4; ++k) w[k] = 0;
-      }
+      if (color) clear_colour(color, bpp, i);
       if (depth) depth[i] = float_of(0x7f800000u);
     });
   }
@@ -1161,11 +1163,8 @@ HD void nonfinite_tiles_body(const TileGeom g, const W* c, const std::uint8_t* t
   int bad = 0;
   for (std::int64_t tile = block; tile < g.count; tile += grid) {
     if (tiles && tiles[tile] == 0) continue;
-    for_tile_pixels(g, tile, thread, [&](std::int64_t i) {
-      const W* q = c + 4 * i;
-      bad +=
-          (q[0] & Exp) == Exp || (q[1] & Exp) == Exp || (q[2] & Exp) == Exp || (q[3] & Exp) == Exp;
-    });
+    for_tile_pixels(g, tile, thread,
+                    [&](std::int64_t i) { bad += nonfinite_pixel<W, Exp>(c + 4 * i); });
   }
   if (bad) add_count(count, bad);
 }

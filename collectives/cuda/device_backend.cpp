@@ -137,7 +137,7 @@ class DeviceBackend final : public PixelBackend {
         count_nonfinite(from, input.color(), lent(input) ? work_.tiles : nullptr);
       // A lent framebuffer (the input is the working image) in the working format stays where
       // it is: compositing starts without copying it.
-      if (input.color() != work_.color || from != precision_)
+      if (!lent(input) || from != precision_)
         cuda_convert_color(from, input.color(), precision_, work_.color, pixels_, stream_);
     }
     // NaN depth means "no fragment": map it to +infinity so the depth test never sees NaN (in
@@ -349,7 +349,7 @@ class DeviceBackend final : public PixelBackend {
  private:
   std::size_t px_bytes() const { return bpp_ + (z_ ? sizeof(float) : 0); }
   std::size_t tile_count() const {
-    return static_cast<std::size_t>(TileMask::across(width_) * TileMask::across(height_));
+    return static_cast<std::size_t>(TileMask::count_for(width_, height_));
   }
   // Whether the input is the lent framebuffer (the working planes themselves).
   bool lent(const ConstImageView& input) const {

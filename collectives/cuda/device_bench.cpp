@@ -223,7 +223,7 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
 
   // With tiles: this rank's TileMask, as its renderer would flag it, and the share of tiles
   // active on a rank (mean over ranks) and on any rank, for the bytes model.
-  const std::int64_t ntiles = TileMask::across(o.width) * TileMask::across(o.height);
+  const std::int64_t ntiles = TileMask::count_for(o.width, o.height);
   struct FreeTiles {
     std::uint8_t* p = nullptr;
     ~FreeTiles() {
