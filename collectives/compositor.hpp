@@ -57,8 +57,8 @@ struct CompositeOptions {
   // is smaller); ranks whose valid region misses a piece send an empty header and no pixels.
   // On the GPU, sparse is activity a tile at a time (TileMask, runtime/image.hpp): the engine finds
   // the empty tiles of an input it copies, a renderer drawing into the lent framebuffer flags them
-  // (framebuffer_tiles()), and the one pass reads no pixel of a rank's empty tile; the rounds
-  // still move every pixel, with a flagged tile's pixels made empty first.
+  // (framebuffer_tiles()), and the one pass, the rounds and the gather read no pixel of a rank's
+  // empty tile (pieces that travel as messages go whole).
   Encoding encoding = Encoding::dense;
   // Colour precision of everything that leaves a rank (fold, rounds, gather); unset = precision.
   // It may be narrower than precision (e.g. composite in rgba32f, send rgba16f or rgba8); every

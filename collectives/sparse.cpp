@@ -1239,6 +1239,7 @@ PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, R
   v.runs = runs;
   if (w.identity()) {
     v.in_place = in_place;
+    v.tiles = p.tiles;
     if (w.has_color)
       v.color = p.color + static_cast<std::size_t>(r.begin) * bytes_per_pixel(w.work);
     if (w.has_depth) v.depth = reinterpret_cast<const std::byte*>(p.depth + r.begin);

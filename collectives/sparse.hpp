@@ -210,6 +210,9 @@ struct PieceView {
   const std::byte* color = nullptr;
   const std::byte* depth = nullptr;
   bool in_place = false;  // runs name pixels at their own positions in the piece (not compacted)
+  // The TileMask flags of the image the piece lies in (Planes::tiles; null: none), indexed by
+  // image pixel, not by the piece's.
+  const std::uint8_t* tiles = nullptr;
 };
 
 // A receive buffer's layout for a piece: runs, colour and depth each on a 64-byte boundary.

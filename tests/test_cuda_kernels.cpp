@@ -17,6 +17,8 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <memory>
+#include <tuple>
 #include <vector>
 
 #include "collectives/cuda/blend_emulation.hpp"
@@ -96,9 +98,16 @@ struct Kernels {
         : cuda_emulation::blend_z(f, cf, zf, cb, zb, co, zo, n);
   }
   void blend_sources(ColorFormat f, Mode m, const BlendSource* fr, int nf, const BlendSource* bk,
-                     int nb, void* ac, float* az, std::int64_t n) const {
-    gpu ? cuda_blend_sources(f, m, fr, nf, bk, nb, ac, az, n, nullptr)
-        : cuda_emulation::blend_sources(f, m, fr, nf, bk, nb, ac, az, n);
+                     int nb, void* ac, float* az, std::int64_t n,
+                     const TileSpan* tiles = nullptr) const {
+    gpu ? cuda_blend_sources(f, m, fr, nf, bk, nb, ac, az, n, nullptr, tiles)
+        : cuda_emulation::blend_sources(f, m, fr, nf, bk, nb, ac, az, n, tiles);
+  }
+  void copy_tiles(const void* sc, const float* sz, std::size_t bpp, const std::uint8_t* tiles,
+                  std::int64_t offset, std::int64_t width, void* dc, float* dz,
+                  std::int64_t n) const {
+    gpu ? cuda_copy_tiles(sc, sz, bpp, tiles, offset, width, dc, dz, n, nullptr)
+        : cuda_emulation::copy_tiles(sc, sz, bpp, tiles, offset, width, dc, dz, n);
   }
   void convert(ColorFormat from, const void* s, ColorFormat to, void* d, std::int64_t n) const {
     gpu ? cuda_convert_color(from, s, to, d, n, nullptr)
@@ -390,6 +399,167 @@ TEST_P(PerFormat, FusedSourcesMatchPairwiseSequence) {
       }
       (void)bpp;
     }
+  }
+}
+
+// Pixel i of a width-wide image lies in tile (i / width / kSide) * across(width) + i % width /
+// kSide (TileMask order).
+std::int64_t tile_of_pixel(std::int64_t i, std::int64_t width) {
+  return (i / width / TileMask::kSide) * TileMask::across(width) + i % width / TileMask::kSide;
+}
+
+// Pixels as the load leaves them (no -0 colour channel; in z mode no colour where depth is
+// +infinity), with the tiles flagged 0 in `flags` (when given) made empty: colour 0, depth
+// +infinity.
+void canonical_with_tiles(ColorFormat f, Mode mode, std::vector<std::byte>& c,
+                          std::vector<float>& z, const std::vector<std::uint8_t>* flags,
+                          std::int64_t width) {
+  const std::size_t bpp = bytes_per_pixel(f);
+  const std::int64_t n = static_cast<std::int64_t>(z.size());
+  for (std::int64_t i = 0; i < n; ++i) {
+    std::byte* p = c.data() + static_cast<std::size_t>(i) * bpp;
+    if (f == ColorFormat::rgba32f)
+      for (int ch = 0; ch < 4; ++ch) {
+        std::uint32_t u;
+        std::memcpy(&u, p + 4 * ch, 4);
+        if (u == 0x80000000u) std::memset(p + 4 * ch, 0, 4);
+      }
+    if (f == ColorFormat::rgba16f)
+      for (int ch = 0; ch < 4; ++ch) {
+        std::uint16_t h;
+        std::memcpy(&h, p + 2 * ch, 2);
+        if (h == 0x8000u) std::memset(p + 2 * ch, 0, 2);
+      }
+    const bool empty = flags && (*flags)[static_cast<std::size_t>(tile_of_pixel(i, width))] == 0;
+    if (empty) z[static_cast<std::size_t>(i)] = kEmptyDepth;
+    if (empty || (mode == Mode::z && z[static_cast<std::size_t>(i)] == kEmptyDepth))
+      std::memset(p, 0, bpp);
+  }
+}
+
+// A blend given tiles (TileSpan) writes what the blend without them writes, when the tiles flagged
+// 0 hold empty pixels, and raises exactly the accumulator's flags of the tiles in its range where
+// some source may hold a fragment: sources with and without tiles, more sources than one launch
+// takes, a range starting and ending inside tiles of an odd-sized image.
+TEST_P(PerFormat, TiledSourcesEqualTheBlendWithoutTiles) {
+  const ColorFormat f = fmt();
+  const std::int64_t width = 77, height = 45, pixels = width * height;
+  const std::int64_t ntiles = TileMask::count_for(width, height);
+  for (const Mode mode : {Mode::z, Mode::over, Mode::depth}) {
+    const bool has_depth = mode != Mode::over;
+    for (const auto& [nf, nb] : {std::pair{1, 0}, {0, 1}, {2, 3}, {9, 11}}) {
+      const std::uint64_t seed = 7000 + 100 * nf + nb + 10 * static_cast<std::uint64_t>(mode);
+      test::Rng rng(seed);
+      const std::int64_t offset = 123 + rng.below(40), n = pixels - offset - 50;
+      auto random_flags = [&] {
+        std::vector<std::uint8_t> t(static_cast<std::size_t>(ntiles));
+        for (auto& v : t) v = static_cast<std::uint8_t>(rng.below(2));
+        return t;
+      };
+      // The accumulator: the whole image, blended over range [offset, offset + n).
+      std::vector<std::uint8_t> acc_flags = random_flags();
+      auto acc = random_colors(f, pixels, seed + 1, true);
+      auto accz = random_depths(pixels, seed + 2);
+      canonical_with_tiles(f, mode, acc, accz, &acc_flags, width);
+      const int count = nf + nb;
+      std::vector<std::vector<std::byte>> srcs(static_cast<std::size_t>(count));
+      std::vector<std::vector<float>> srcz(static_cast<std::size_t>(count));
+      std::vector<std::vector<std::uint8_t>> flags(static_cast<std::size_t>(count));
+      std::vector<bool> has_tiles(static_cast<std::size_t>(count));
+      std::vector<std::uint8_t> want_flags = acc_flags;
+      for (int j = 0; j < count; ++j) {
+        const auto sj = static_cast<std::size_t>(j);
+        has_tiles[sj] = j % 4 != 3;  // every fourth source has no tiles: all may be active
+        flags[sj] = random_flags();
+        srcs[sj] = random_colors(f, pixels, seed + 10 + j, true);
+        srcz[sj] = random_depths(pixels, seed + 50 + j);
+        canonical_with_tiles(f, mode, srcs[sj], srcz[sj], has_tiles[sj] ? &flags[sj] : nullptr,
+                             width);
+        for (std::int64_t i = offset; i < offset + n; ++i) {
+          const std::int64_t t = tile_of_pixel(i, width);
+          if (!has_tiles[sj] || flags[sj][static_cast<std::size_t>(t)])
+            want_flags[static_cast<std::size_t>(t)] = 1;
+        }
+      }
+      auto blend = [&](bool tiled) {
+        Buf dacc(gpu(), acc), daccz(gpu(), accz), dflags(gpu(), acc_flags);
+        std::vector<std::unique_ptr<Buf>> dc, dz, dt;
+        std::vector<BlendSource> front, back;
+        const std::size_t bpp = bytes_per_pixel(f), off = static_cast<std::size_t>(offset);
+        for (int j = 0; j < count; ++j) {
+          const auto sj = static_cast<std::size_t>(j);
+          dc.push_back(std::make_unique<Buf>(gpu(), srcs[sj]));
+          dz.push_back(std::make_unique<Buf>(gpu(), srcz[sj]));
+          dt.push_back(std::make_unique<Buf>(gpu(), flags[sj]));
+          const BlendSource s{mode == Mode::depth ? nullptr : dc.back()->bytes() + off * bpp,
+                              has_depth ? dz.back()->floats() + offset : nullptr,
+                              tiled && has_tiles[sj]
+                                  ? reinterpret_cast<const std::uint8_t*>(dt.back()->bytes())
+                                  : nullptr};
+          (j < nf ? front : back).push_back(s);
+        }
+        const TileSpan span{reinterpret_cast<std::uint8_t*>(dflags.bytes()), offset, width};
+        k().blend_sources(f, mode, front.data(), nf, back.data(), nb,
+                          mode == Mode::depth ? nullptr : dacc.bytes() + off * bpp,
+                          has_depth ? daccz.floats() + offset : nullptr, n,
+                          tiled ? &span : nullptr);
+        return std::tuple{dacc.get<std::byte>(acc.size()), daccz.get<float>(accz.size()),
+                          dflags.get<std::uint8_t>(acc_flags.size())};
+      };
+      const auto [want_c, want_z, unused] = blend(false);
+      const auto [got_c, got_z, got_flags] = blend(true);
+      (void)unused;
+      const std::string what = std::string(to_string(f)) + " " + std::string(to_string(mode)) +
+                               " front " + std::to_string(nf) + " back " + std::to_string(nb);
+      std::string first;
+      if (mode != Mode::depth) {
+        EXPECT_EQ(count_diffs(f, got_c, want_c, pixels, &first), 0) << what << ": " << first;
+      }
+      if (has_depth) {
+        EXPECT_EQ(std::memcmp(got_z.data(), want_z.data(), want_z.size() * 4), 0) << what;
+      }
+      EXPECT_EQ(got_flags, want_flags) << what;
+    }
+  }
+}
+
+// A tile copy writes the source's pixels, and empty ones (colour 0, depth +infinity) for those of
+// tiles flagged 0, over exactly its range, with or without depth.
+TEST_P(PerFormat, TileCopyWritesEmptyTilesAndTheRest) {
+  const ColorFormat f = fmt();
+  const std::size_t bpp = bytes_per_pixel(f);
+  const std::int64_t width = 70, height = 37, pixels = width * height, offset = 101,
+                     n = pixels - offset - 33;
+  test::Rng rng(91);
+  std::vector<std::uint8_t> flags(static_cast<std::size_t>(TileMask::count_for(width, height)));
+  for (auto& v : flags) v = static_cast<std::uint8_t>(rng.below(2));
+  const auto c = random_colors(f, pixels, 92, true);
+  const auto z = random_depths(pixels, 93);
+  for (const bool with_depth : {true, false}) {
+    const std::vector<std::byte> poison(c.size(), std::byte{0xa5});
+    const std::vector<float> zpoison(z.size(), -2.0f);
+    Buf sc(gpu(), c), sz(gpu(), z), tf(gpu(), flags), dc(gpu(), poison), dz(gpu(), zpoison);
+    k().copy_tiles(sc.bytes() + static_cast<std::size_t>(offset) * bpp, sz.floats() + offset, bpp,
+                   reinterpret_cast<const std::uint8_t*>(tf.bytes()), offset, width,
+                   dc.bytes() + static_cast<std::size_t>(offset) * bpp,
+                   with_depth ? dz.floats() + offset : nullptr, n);
+    const auto gc = dc.get<std::byte>(c.size());
+    const auto gz = dz.get<float>(z.size());
+    std::int64_t bad = 0;
+    for (std::int64_t i = 0; i < pixels; ++i) {
+      const auto si = static_cast<std::size_t>(i);
+      const bool in = i >= offset && i < offset + n;
+      const bool empty = flags[static_cast<std::size_t>(tile_of_pixel(i, width))] == 0;
+      std::vector<std::byte> want_c(c.begin() + static_cast<std::ptrdiff_t>(si * bpp),
+                                    c.begin() + static_cast<std::ptrdiff_t>((si + 1) * bpp));
+      if (!in) std::fill(want_c.begin(), want_c.end(), std::byte{0xa5});
+      if (in && empty) std::fill(want_c.begin(), want_c.end(), std::byte{0});
+      const float want_z = !in || !with_depth ? -2.0f : empty ? kEmptyDepth : z[si];
+      if (std::memcmp(gc.data() + si * bpp, want_c.data(), bpp) != 0 ||
+          std::memcmp(&gz[si], &want_z, 4) != 0)
+        ++bad;
+    }
+    EXPECT_EQ(bad, 0) << to_string(f) << (with_depth ? " with depth" : " colour only");
   }
 }
 

@@ -18,7 +18,10 @@ void blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, c
              void* cout, float* zout, std::int64_t n);
 void blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfront,
                    const BlendSource* back, int nback, void* acc_color, float* acc_depth,
-                   std::int64_t n);
+                   std::int64_t n, const TileSpan* tiles = nullptr);
+void copy_tiles(const void* src_color, const float* src_depth, std::size_t bpp,
+                const std::uint8_t* tiles, std::int64_t offset, std::int64_t width, void* dst_color,
+                float* dst_depth, std::int64_t n);
 void plan_pass(ColorFormat fmt, Mode mode, const PlanProgram& program, const BlendSource* sources,
                void* out_color, float* out_depth, std::int64_t n,
                const std::uint8_t* const* tiles = nullptr, std::int64_t width = 0);

@@ -252,6 +252,32 @@ unsigned grid_for_tiles(std::int64_t tiles) {
   return static_cast<unsigned>(std::clamp<std::int64_t>(tiles, 1, 1 << 20));
 }
 
+// Where a range of pixels lies among an image's tiles: pixel i of the range is image pixel
+// offset + i, the image `width` pixels and `tiles_x` tiles wide.
+struct TileAt {
+  std::int64_t offset = 0, width = 0, tiles_x = 0;
+  static TileAt of(std::int64_t offset, std::int64_t width) {
+    return TileAt{offset, width, TileMask::across(width)};
+  }
+};
+
+// The tile (TileMask order) of range pixel i.
+HD std::int64_t tile_of(const TileAt& at, std::int64_t i) {
+  const std::uint64_t p = static_cast<std::uint64_t>(at.offset + i);
+  std::uint64_t y, x;
+  if (p <= 0xffffffffu && at.width <= 0xffffffff) {  // 32-bit division where it suffices
+    const std::uint32_t w = static_cast<std::uint32_t>(at.width),
+                        q = static_cast<std::uint32_t>(p) / w;
+    y = q;
+    x = static_cast<std::uint32_t>(p) - q * w;
+  } else {
+    y = p / static_cast<std::uint64_t>(at.width);
+    x = p - y * static_cast<std::uint64_t>(at.width);
+  }
+  return static_cast<std::int64_t>((y / kSide) * static_cast<std::uint64_t>(at.tiles_x) +
+                                   x / kSide);
+}
+
 // Calls f(i) for each pixel i of tile `tile` that `thread` handles, rows in increasing order.
 template <class F>
 HD void for_tile_pixels(const TileGeom& g, std::int64_t tile, unsigned thread, F&& f) {
@@ -293,29 +319,55 @@ constexpr int kMaxSources = 16;
 struct SourceTable {
   const void* color[kMaxSources];
   const float* depth[kMaxSources];
+  const std::uint8_t* tiles[kMaxSources];  // with acc_tiles: null where every tile may be active
   int nfront;  // sources [0, nfront) go in front of acc, [nfront, count) behind
   int count;
+  // A tiled blend (TileSpan): the accumulator's flags (null: every source is read at every
+  // pixel) and where the range lies among the tiles.
+  std::uint8_t* acc_tiles;
+  TileAt at;
 };
+
+// The sources (bit j) that may hold a fragment at pixel i of a blend's range: every source
+// without tiles and those whose tile is not flagged 0. Where there are some, the accumulator's
+// tile is flagged 1 (the blend may write a fragment there).
+HD std::uint32_t sources_at(const SourceTable& t, std::int64_t i) {
+  const std::int64_t tile = tile_of(t.at, i);
+  std::uint32_t live = 0;
+  for (int j = 0; j < t.count; ++j)
+    if (!t.tiles[j] || t.tiles[j][tile]) live |= 1u << j;
+  if (live && !t.acc_tiles[tile]) t.acc_tiles[tile] = 1;
+  return live;
+}
 
 template <class P, bool Z, bool Vec>
 HD void blend_sources_body(const SourceTable& t, void* acc_c, float* acc_z, std::int64_t n,
                            unsigned block, unsigned grid, unsigned thread) {
   using F = Fmt<P>;
   using W = typename F::Word;
+  const std::uint32_t every = (1u << t.count) - 1;  // count <= kMaxSources < 32
   for (std::int64_t tile = block; tile * kTile < n; tile += grid) {
     const std::int64_t first = tile * kTile + thread;
+    // The sources to blend at each of the thread's pixels (none past the range).
+    std::uint32_t live[kUnroll];
+#pragma unroll
+    for (int u = 0; u < kUnroll; ++u) {
+      const std::int64_t i = first + u * kThreads;
+      live[u] = i >= n ? 0u : t.acc_tiles ? sources_at(t, i) : every;
+    }
     W a[kUnroll] = {};
     float za[kUnroll] = {};
 #pragma unroll
     for (int u = 0; u < kUnroll; ++u) {
       const std::int64_t i = first + u * kThreads;
-      if (i < n) {
+      if (live[u]) {
         a[u] = F::template load<Vec>(acc_c, i);
         if constexpr (Z) za[u] = acc_z[i];
       }
     }
     for (int j = 0; j < t.count; ++j) {
       const bool front = j < t.nfront;
+      const std::uint32_t bit = 1u << j;
       if constexpr (Z) {
         // blend_z(front=src, back=acc) takes the source where zs <= za; blend_z(front=acc,
         // back=src) keeps acc where za <= zs, so it takes the source where !(za <= zs).
@@ -323,12 +375,12 @@ HD void blend_sources_body(const SourceTable& t, void* acc_c, float* acc_z, std:
 #pragma unroll
         for (int u = 0; u < kUnroll; ++u) {
           const std::int64_t i = first + u * kThreads;
-          zs[u] = i < n ? t.depth[j][i] : 0.0f;
+          zs[u] = live[u] & bit ? t.depth[j][i] : 0.0f;
         }
 #pragma unroll
         for (int u = 0; u < kUnroll; ++u) {
           const std::int64_t i = first + u * kThreads;
-          if (i < n && (front ? front_wins(zs[u], za[u]) : !front_wins(za[u], zs[u]))) {
+          if ((live[u] & bit) && (front ? front_wins(zs[u], za[u]) : !front_wins(za[u], zs[u]))) {
             a[u] = F::template load<Vec>(t.color[j], i);
             za[u] = zs[u];
           }
@@ -339,12 +391,12 @@ HD void blend_sources_body(const SourceTable& t, void* acc_c, float* acc_z, std:
         for (int u = 0; u < kUnroll; ++u) {
           const std::int64_t i = first + u * kThreads;
           // Behind an opaque accumulator a source cannot change it (exact for rgba8 only).
-          if (i < n && (front || !F::opaque(a[u]))) s[u] = F::template load<Vec>(t.color[j], i);
+          if ((live[u] & bit) && (front || !F::opaque(a[u])))
+            s[u] = F::template load<Vec>(t.color[j], i);
         }
 #pragma unroll
         for (int u = 0; u < kUnroll; ++u) {
-          const std::int64_t i = first + u * kThreads;
-          if (i < n) {
+          if (live[u] & bit) {
             if (front)
               a[u] = F::over(s[u], a[u]);
             else if (!F::opaque(a[u]))
@@ -356,7 +408,7 @@ HD void blend_sources_body(const SourceTable& t, void* acc_c, float* acc_z, std:
 #pragma unroll
     for (int u = 0; u < kUnroll; ++u) {
       const std::int64_t i = first + u * kThreads;
-      if (i < n) {
+      if (live[u]) {
         F::template store<Vec>(acc_c, i, a[u]);
         if constexpr (Z) acc_z[i] = za[u];
       }
@@ -389,8 +441,11 @@ HD void blend_depths_body(const SourceTable& t, float* acc_z, std::int64_t n, un
                           unsigned grid, unsigned thread) {
   const std::int64_t stride = static_cast<std::int64_t>(grid) * kThreads;
   for (std::int64_t i = static_cast<std::int64_t>(block) * kThreads + thread; i < n; i += stride) {
+    const std::uint32_t live = t.acc_tiles ? sources_at(t, i) : ~0u;
+    if (!live) continue;
     float za = acc_z[i];
     for (int j = 0; j < t.count; ++j) {
+      if (!(live & (1u << j))) continue;
       const float zs = t.depth[j][i];
       // blend_depth(src, acc) takes zs when zs <= za; blend_depth(acc, src) when !(za <= zs).
       if (j < t.nfront ? front_wins(zs, za) : !front_wins(za, zs)) za = zs;
@@ -443,29 +498,38 @@ void launch_table(const Exec& x, ColorFormat fmt, Mode mode, const SourceTable& 
 
 void blend_sources(const Exec& x, ColorFormat fmt, Mode mode, const BlendSource* front, int nfront,
                    const BlendSource* back, int nback, void* acc_color, float* acc_depth,
-                   std::int64_t n) {
+                   std::int64_t n, const TileSpan* tiles) {
   if (mode != Mode::z && mode != Mode::over && mode != Mode::depth)
     throw Error("cuda_blend_sources: mode " + std::string(to_string(mode)) + " has no kernel");
   if (n <= 0 || nfront + nback == 0) return;
+  if (tiles && (!tiles->acc || tiles->width <= 0 || tiles->offset < 0))
+    throw Error("cuda_blend_sources: tiles need the accumulator's flags and the image's width");
   // More sources than one kernel's table holds: consecutive launches over the same accumulator
   // apply them in the same order, so the result does not depend on the table size.
   SourceTable t{};
+  auto start = [&] {
+    t = SourceTable{};
+    if (!tiles) return;
+    t.acc_tiles = tiles->acc;
+    t.at = TileAt::of(tiles->offset, tiles->width);
+  };
   auto flush = [&] {
     if (t.count > 0) launch_table(x, fmt, mode, t, acc_color, acc_depth, n);
-    t = SourceTable{};
+    start();
   };
-  for (int j = 0; j < nfront; ++j) {
+  auto add = [&](const BlendSource& s) {
     if (t.count == kMaxSources) flush();
-    t.color[t.count] = front[j].color;
-    t.depth[t.count] = front[j].depth;
-    t.nfront = ++t.count;
-  }
-  for (int j = 0; j < nback; ++j) {
-    if (t.count == kMaxSources) flush();
-    t.color[t.count] = back[j].color;
-    t.depth[t.count] = back[j].depth;
+    t.color[t.count] = s.color;
+    t.depth[t.count] = s.depth;
+    t.tiles[t.count] = s.tiles;
     ++t.count;
+  };
+  start();
+  for (int j = 0; j < nfront; ++j) {
+    add(front[j]);
+    t.nfront = t.count;
   }
+  for (int j = 0; j < nback; ++j) add(back[j]);
   flush();
 }
 
@@ -993,6 +1057,37 @@ __global__ void __launch_bounds__(kThreads)
   copy_depth_body(src, dst, clear, bpp, n, blockIdx.x, gridDim.x, threadIdx.x);
 }
 
+// cuda_copy_tiles: pixel i copied from src, or written empty where its tile is flagged 0.
+HD void copy_tiles_body(const void* src_c, const float* src_z, std::size_t bpp,
+                        const std::uint8_t* tiles, const TileAt& at, void* dst_c, float* dst_z,
+                        std::int64_t n, unsigned block, unsigned grid, unsigned thread) {
+  const std::int64_t stride = static_cast<std::int64_t>(grid) * kThreads;
+  const std::size_t words = bpp / 4;
+  for (std::int64_t i = static_cast<std::int64_t>(block) * kThreads + thread; i < n; i += stride) {
+    if (!tiles[tile_of(at, i)]) {
+      if (dst_c) clear_colour(dst_c, bpp, i);
+      if (dst_z) dst_z[i] = float_of(0x7f800000u);
+      continue;
+    }
+    if (dst_c) {
+      const auto* s = reinterpret_cast<const std::uint32_t*>(static_cast<const std::byte*>(src_c) +
+                                                             static_cast<std::size_t>(i) * bpp);
+      auto* d = reinterpret_cast<std::uint32_t*>(static_cast<std::byte*>(dst_c) +
+                                                 static_cast<std::size_t>(i) * bpp);
+      for (std::size_t k = 0; k < words; ++k) d[k] = s[k];
+    }
+    if (dst_z) dst_z[i] = src_z[i];
+  }
+}
+
+__global__ void __launch_bounds__(kThreads)
+    copy_tiles_kernel(const void* src_c, const float* src_z, std::size_t bpp,
+                      const std::uint8_t* tiles, const TileAt at, void* dst_c, float* dst_z,
+                      std::int64_t n) {
+  copy_tiles_body(src_c, src_z, bpp, tiles, at, dst_c, dst_z, n, blockIdx.x, gridDim.x,
+                  threadIdx.x);
+}
+
 __global__ void __launch_bounds__(kThreads) fill_depth_kernel(float* dst, float v, std::int64_t n) {
   const std::int64_t stride = static_cast<std::int64_t>(gridDim.x) * kThreads;
   for (std::int64_t i = static_cast<std::int64_t>(blockIdx.x) * kThreads + threadIdx.x; i < n;
@@ -1217,8 +1312,21 @@ void cuda_blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* 
 
 void cuda_blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfront,
                         const BlendSource* back, int nback, void* acc_color, float* acc_depth,
-                        std::int64_t n, cudaStream_t stream) {
-  blend_sources(Exec{stream}, fmt, mode, front, nfront, back, nback, acc_color, acc_depth, n);
+                        std::int64_t n, cudaStream_t stream, const TileSpan* tiles) {
+  blend_sources(Exec{stream}, fmt, mode, front, nfront, back, nback, acc_color, acc_depth, n,
+                tiles);
+}
+
+void cuda_copy_tiles(const void* src_color, const float* src_depth, std::size_t bpp,
+                     const std::uint8_t* tiles, std::int64_t offset, std::int64_t width,
+                     void* dst_color, float* dst_depth, std::int64_t n, cudaStream_t stream) {
+  if (n <= 0) return;
+  if (!tiles || width <= 0 || offset < 0)
+    throw Error("cuda_copy_tiles: needs the tiles' flags and the image's width");
+  const TileAt at = TileAt::of(offset, width);
+  copy_tiles_kernel<<<grid_for(n), kThreads, 0, stream>>>(src_color, src_depth, bpp, tiles, at,
+                                                          dst_color, dst_depth, n);
+  check_launch("tile copy kernel launch");
 }
 
 void cuda_plan_pass(ColorFormat fmt, Mode mode, const PlanProgram& program,
@@ -1318,8 +1426,21 @@ void blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, c
 
 void blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfront,
                    const BlendSource* back, int nback, void* acc_color, float* acc_depth,
-                   std::int64_t n) {
-  numacomp::blend_sources(on_host, fmt, mode, front, nfront, back, nback, acc_color, acc_depth, n);
+                   std::int64_t n, const TileSpan* tiles) {
+  numacomp::blend_sources(on_host, fmt, mode, front, nfront, back, nback, acc_color, acc_depth, n,
+                          tiles);
+}
+
+void copy_tiles(const void* src_color, const float* src_depth, std::size_t bpp,
+                const std::uint8_t* tiles, std::int64_t offset, std::int64_t width, void* dst_color,
+                float* dst_depth, std::int64_t n) {
+  if (n <= 0) return;
+  if (!tiles || width <= 0 || offset < 0)
+    throw Error("copy_tiles: needs the tiles' flags and the image's width");
+  const TileAt at = TileAt::of(offset, width);
+  emulate(n, [&](unsigned b, unsigned g, unsigned th) {
+    copy_tiles_body(src_color, src_depth, bpp, tiles, at, dst_color, dst_depth, n, b, g, th);
+  });
 }
 
 void plan_pass(ColorFormat fmt, Mode mode, const PlanProgram& program, const BlendSource* sources,

@@ -48,10 +48,32 @@ void cuda_blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* 
 struct BlendSource {
   const void* color = nullptr;
   const float* depth = nullptr;  // z and depth mode
+  // The flags of the TileMask (runtime/image.hpp) of the image the source lies in, or null when
+  // every tile may hold fragments; read only by a blend given a TileSpan.
+  const std::uint8_t* tiles = nullptr;
 };
+// Where a blend's n pixels lie among the tiles: pixel i of the range is pixel offset + i of an
+// image `width` pixels wide, whose accumulator has the TileMask flags `acc`.
+struct TileSpan {
+  std::uint8_t* acc = nullptr;
+  std::int64_t offset = 0, width = 0;
+};
+// With `tiles`, a source whose tile is flagged 0 is taken as empty there (as its pixels are) and
+// not read, a pixel where every source is so is neither read nor written, and the accumulator's
+// tile is flagged 1 wherever a source's is not 0 (flags only rise: 0 stays true of a tile none of
+// whose pixels a source may have made non-empty). The result is the blend without tiles, bit for
+// bit, when every tile flagged 0 holds empty pixels only (z mode: depth +infinity, colour 0;
+// over mode: colour 0).
 void cuda_blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfront,
                         const BlendSource* back, int nback, void* acc_color, float* acc_depth,
-                        std::int64_t n, cudaStream_t stream);
+                        std::int64_t n, cudaStream_t stream, const TileSpan* tiles = nullptr);
+
+// Copies n pixels (colour of bpp bytes each, depth; either may be null on both sides) from src to
+// dst, where pixel i is pixel offset + i of an image `width` pixels wide with the TileMask flags
+// `tiles`: pixels of tiles flagged 0 are written empty (colour 0, depth +infinity), not read.
+void cuda_copy_tiles(const void* src_color, const float* src_depth, std::size_t bpp,
+                     const std::uint8_t* tiles, std::int64_t offset, std::int64_t width,
+                     void* dst_color, float* dst_depth, std::int64_t n, cudaStream_t stream);
 
 // The whole plan in one pass, for ranks that share one device: at every pixel, reads each rank's
 // pixel where it lies (sources[r], by actual rank, in format fmt), canonicalised on the way as the

@@ -129,6 +129,7 @@ class DeviceBackend final : public PixelBackend {
 
   std::int64_t load(const ConstImageView& input, const Rect&, Range,
                     std::optional<Range>) override {
+    rounds_frame_ = true;
     const ColorFormat from = input.desc().color;
     if (!depth_only_ && pixels_ > 0) {
       // Non-finite colour is an error, as on the host; only float formats can hold it.
@@ -149,11 +150,15 @@ class DeviceBackend final : public PixelBackend {
                       depth_only_ ? nullptr : work_.color, precision_);
     if (mode_ == Mode::over && pixels_ > 0)
       cuda_clear_negative_zeros(precision_, work_.color, pixels_, stream_);
-    // The rounds read every pixel: a lent framebuffer's tiles flagged empty are made empty first,
-    // so they composite as the one pass takes them. (An input of the caller's own has no flags.)
+    // The rounds skip a source's tiles flagged empty and read the others whole: a lent
+    // framebuffer's tiles flagged empty are made empty first, so they composite as the one pass
+    // takes them; an input of the caller's own has its tiles found once it is canonical.
     if (work_.tiles && lent(input))
       cuda_clear_empty_tiles(precision_, depth_only_ ? nullptr : work_.color, work_.depth, width_,
                              height_, work_.tiles, stream_);
+    else if (work_.tiles && pixels_ > 0)
+      cuda_find_tiles(precision_, mode_, depth_only_ ? nullptr : work_.color, work_.depth, width_,
+                      height_, work_.tiles, nullptr, nullptr, stream_);
     if (check_finite_ && !depth_only_ && from != ColorFormat::rgba8 && pixels_ > 0) {
       flush();
       throw_if_nonfinite();
@@ -164,6 +169,7 @@ class DeviceBackend final : public PixelBackend {
 
   int one_pass_ranks() const override { return kMaxPassRanks; }
   Planes stage_for_pass(const ConstImageView& input, bool in_place) override {
+    rounds_frame_ = false;
     const ColorFormat from = input.desc().color;
     Planes p{};
     bool enqueued = false;
@@ -312,16 +318,21 @@ class DeviceBackend final : public PixelBackend {
     back_.clear();
   }
   void blend_add(const WireFormat&, const PieceView& v, bool front) override {
-    const BlendSource s{v.color, reinterpret_cast<const float*>(v.depth)};
+    const BlendSource s{v.color, reinterpret_cast<const float*>(v.depth), v.tiles};
     (front ? front_ : back_).push_back(s);
   }
   std::int64_t blend_end() override {
     if (mine_.empty() || (front_.empty() && back_.empty())) return 0;
     const std::size_t at = static_cast<std::size_t>(mine_.begin);
+    // With tiles, sources' empty tiles are not read and this rank's flags rise where the blend
+    // may write a fragment, so the next round's reader of a piece and the gather skip its tiles
+    // that are still empty.
+    const TileSpan span{work_.tiles, mine_.begin, width_};
     cuda_blend_sources(precision_, mode_, front_.data(), static_cast<int>(front_.size()),
                        back_.data(), static_cast<int>(back_.size()),
                        bpp_ ? work_.color + at * bpp_ : nullptr,
-                       z_ ? work_.depth + mine_.begin : nullptr, mine_.size(), stream_);
+                       z_ ? work_.depth + mine_.begin : nullptr, mine_.size(), stream_,
+                       work_.tiles ? &span : nullptr);
     return mine_.size() * static_cast<std::int64_t>(front_.size() + back_.size());
   }
 
@@ -330,7 +341,11 @@ class DeviceBackend final : public PixelBackend {
   std::int64_t decode_own(const WireFormat& w, Range x, const ImageView& out,
                           bool with_depth) override {
     const PieceHeader h = encode(w, x, Encoding::dense, false);
-    decode(w, piece_at(w, h, work_, x, nullptr), x, out, with_depth);
+    PieceView v = piece_at(w, h, work_, x, nullptr);
+    // After a one pass the working planes hold its result, which the flags (this rank's input's)
+    // do not describe.
+    if (!rounds_frame_) v.tiles = nullptr;
+    decode(w, v, x, out, with_depth);
     return x.size();
   }
   void clear_depth(const ImageView& out) override {
@@ -398,6 +413,7 @@ class DeviceBackend final : public PixelBackend {
   DeviceMem flag_;  // non-finite count of the input
   int* flag_host_ = nullptr;
   Range mine_;
+  bool rounds_frame_ = true;  // this frame loaded its input for the rounds (not a one pass)
   std::vector<BlendSource> front_, back_;
   std::vector<BlendSource> pass_sources_;        // by rank
   std::vector<const std::uint8_t*> pass_tiles_;  // by rank: TileMask flags, or null
@@ -412,6 +428,16 @@ void DeviceBackend::decode(const WireFormat& w, const PieceView& v, Range x, con
   const std::size_t obpp = bytes_per_pixel(of), len = static_cast<std::size_t>(x.size()),
                     off = static_cast<std::size_t>(x.begin);
   std::byte* d = out.color() ? out.color() + off * obpp : nullptr;
+  // A piece with tiles (a mapped peer's result, or this rank's own) into device planes of the
+  // working format: its empty tiles are written empty, not read.
+  const bool copy_depth = out.depth() && with_depth && w.has_depth;
+  if (v.tiles && d && !depth_only_ && of == precision_ && memory_space(d) == MemorySpace::device &&
+      (!out.depth() || (copy_depth && memory_space(out.depth()) == MemorySpace::device))) {
+    cuda_copy_tiles(v.color, copy_depth ? reinterpret_cast<const float*>(v.depth) : nullptr, bpp_,
+                    v.tiles, x.begin, width_, d, copy_depth ? out.depth() + off : nullptr, x.size(),
+                    stream_);
+    return;
+  }
   if (depth_only_) {
     // No colour travels; the output's colour, if it has a buffer, is written empty (zero bytes).
     if (d && memory_space(d) == MemorySpace::device) {

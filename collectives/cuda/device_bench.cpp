@@ -100,6 +100,80 @@ double model_bytes(const Plan& plan, std::size_t px, std::size_t out_px, std::si
   return total + n * static_cast<double>(px + out_px);
 }
 
+// Calls f(tile, pixels) for each tile that range x of a width x height image reaches, with the
+// number of its pixels in x (TileMask order; a tile may come once per row it has in x).
+template <class F>
+void for_range_tiles(Range x, std::int64_t width, F&& f) {
+  const std::int64_t tiles_x = TileMask::across(width), side = TileMask::kSide;
+  for (std::int64_t y = x.begin / width; x.size() > 0 && y <= (x.end - 1) / width; ++y) {
+    const std::int64_t x0 = std::max<std::int64_t>(x.begin - y * width, 0),
+                       x1 = std::min<std::int64_t>(x.end - y * width, width);
+    for (std::int64_t tx = x0 / side; tx * side < x1; ++tx)
+      f((y / side) * tiles_x + tx, std::min(x1, (tx + 1) * side) - std::max(x0, tx * side));
+  }
+}
+
+// model_bytes with tiles (the rounds of the sparse encoding): each rank's flags (`flags`, rank
+// after rank, as rank 0 gathered them) rise through the plan as the blends raise them, a source
+// is read in its active tiles only, an accumulator pixel read and written where some source is
+// active, the gather reads a result's active tiles and writes the whole output. The load: a lent
+// framebuffer's depth rewritten in place and its empty tiles cleared (`lent`; float colour then
+// checked in active tiles), else the input copied (px a pixel), checked whole and its tiles found
+// (`find_px`).
+double tiled_round_bytes(const Plan& plan, std::vector<std::uint8_t> flags, std::int64_t width,
+                         std::size_t px, std::size_t out_px, bool lent, std::size_t depth_px,
+                         std::size_t find_px, std::size_t check_px) {
+  const double n = static_cast<double>(plan.pixels);
+  const std::int64_t ntiles = TileMask::count_for(width, plan.pixels / width);
+  auto mask = [&](int r) { return flags.data() + static_cast<std::size_t>(r) * ntiles; };
+  const Range all{0, plan.pixels};
+  double total = 0;
+  for (int r = 0; r < plan.ranks; ++r) {
+    double active = 0;
+    for_range_tiles(all, width, [&](std::int64_t t, std::int64_t c) {
+      if (mask(r)[t]) active += static_cast<double>(c);
+    });
+    total += lent ? 2.0 * n * static_cast<double>(depth_px) + (n - active) * static_cast<double>(px)
+                  : n * static_cast<double>(2 * px + find_px);
+    total += (lent ? active : n) * static_cast<double>(check_px);
+  }
+  // One blend of `sources` into a rank's range x; the flags it raises go to `next`.
+  auto blend = [&](const std::vector<int>& sources, Range x, std::uint8_t* next) {
+    for_range_tiles(x, width, [&](std::int64_t t, std::int64_t c) {
+      int live = 0;
+      for (int s : sources) live += mask(s)[t] != 0;
+      total += static_cast<double>(c) * static_cast<double>(px) * (live + (live ? 2 : 0));
+      if (live) next[t] = 1;
+    });
+  };
+  std::vector<std::uint8_t> next = flags;
+  for (int r = 0; r < plan.ranks; ++r) {
+    const RankPlan& rp = plan.rank[static_cast<std::size_t>(r)];
+    if (rp.fold == RankPlan::Fold::receive)
+      blend({rp.fold_peer}, all, next.data() + static_cast<std::size_t>(r) * ntiles);
+  }
+  flags = next;
+  for (int q = 0; q < plan.rounds(); ++q) {
+    for (int r = 0; r < plan.ranks; ++r) {
+      const RankPlan& rp = plan.rank[static_cast<std::size_t>(r)];
+      if (q >= static_cast<int>(rp.rounds.size())) continue;
+      const Round& rd = rp.rounds[static_cast<std::size_t>(q)];
+      std::vector<int> sources;
+      for (std::size_t m = 0; m < rd.group.size(); ++m)
+        if (static_cast<int>(m) != rd.position) sources.push_back(rd.group[m]);
+      blend(sources, rd.pieces[static_cast<std::size_t>(rd.position)],
+            next.data() + static_cast<std::size_t>(r) * ntiles);
+    }
+    flags = next;
+  }
+  for (int r = 0; r < plan.ranks; ++r)
+    for_range_tiles(plan.rank[static_cast<std::size_t>(r)].result, width,
+                    [&](std::int64_t t, std::int64_t c) {
+                      if (mask(r)[t]) total += static_cast<double>(c) * static_cast<double>(px);
+                    });
+  return total + n * static_cast<double>(out_px);
+}
+
 // The same for the one pass (CompositeOptions::one_pass): the root reads every rank's pixels once
 // (in z and depth mode each rank's depth and the winner's colour) and writes the output; the
 // other ranks copy their input into their working image unless it was drawn there (`lent`).
@@ -231,6 +305,7 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     }
   } owned_tiles;
   double tiles_read = 1, tiles_any = 1;
+  std::vector<std::uint8_t> all_flags;  // rank 0: every rank's, rank after rank
   if (o.sparse) {
     NUMACOMP_CUDA_CHECK(
         cudaMalloc(reinterpret_cast<void**>(&owned_tiles.p), static_cast<std::size_t>(ntiles)));
@@ -257,6 +332,7 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
       }
       tiles_read = static_cast<double>(on) / static_cast<double>(ntiles * size);
       tiles_any = static_cast<double>(any) / static_cast<double>(ntiles);
+      all_flags = std::move(all);
     }
     double v[2] = {tiles_read, tiles_any};
     MPI_Bcast(v, 2, MPI_DOUBLE, 0, comm);
@@ -273,7 +349,20 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
   const bool checked = o.mode != Mode::depth && o.precision != ColorFormat::rgba8;
   const std::size_t check_px = checked ? bpp : 0;
   const double bytes = model_bytes(plan, px, px, px, check_px);
-  const double lent_bytes = model_bytes(plan, px, px, z ? sizeof(float) : 0, check_px);
+  double rounds_bytes = bytes;
+  double lent_bytes = model_bytes(plan, px, px, z ? sizeof(float) : 0, check_px);
+  if (o.sparse) {  // the rounds read active tiles only (the host-staged path stays dense)
+    double b[2] = {0, 0};
+    if (rank == 0) {
+      const std::size_t depth_px = z ? sizeof(float) : 0, find_px = z ? sizeof(float) : bpp;
+      b[0] =
+          tiled_round_bytes(plan, all_flags, o.width, px, px, false, depth_px, find_px, check_px);
+      b[1] = tiled_round_bytes(plan, all_flags, o.width, px, px, true, depth_px, find_px, check_px);
+    }
+    MPI_Bcast(b, 2, MPI_DOUBLE, 0, comm);
+    rounds_bytes = b[0];
+    lent_bytes = b[1];
+  }
   const double bound_ms = bytes / (res.copy_gbs * 1e9) * 1e3;
 
   const ImageDesc out_desc{o.width, o.height, o.precision, z};
@@ -392,7 +481,7 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     row.bytes_moved =
         passes ? one_pass_bytes(plan, o.mode, bpp, px, px, lent, checked, tiles_read, tiles_any)
         : lent ? lent_bytes
-               : bytes;
+               : rounds_bytes;
     row.bound_ms = row.bytes_moved / (res.copy_gbs * 1e9) * 1e3;
     if (o.verify) {
       int same = 1;
