@@ -480,8 +480,9 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     row.gather_ms = median(tg);
     row.bytes_moved =
         passes ? one_pass_bytes(plan, o.mode, bpp, px, px, lent, checked, tiles_read, tiles_any)
-        : lent ? lent_bytes
-               : rounds_bytes;
+        : transport == "mpi" ? bytes  // pieces through host memory carry no tiles
+        : lent               ? lent_bytes
+                             : rounds_bytes;
     row.bound_ms = row.bytes_moved / (res.copy_gbs * 1e9) * 1e3;
     if (o.verify) {
       int same = 1;
