@@ -1088,6 +1088,24 @@ __global__ void __launch_bounds__(kThreads)
                   threadIdx.x);
 }
 
+void copy_tiles(const Exec& x, const void* src_c, const float* src_z, std::size_t bpp,
+                const std::uint8_t* tiles, std::int64_t offset, std::int64_t width, void* dst_c,
+                float* dst_z, std::int64_t n) {
+  if (n <= 0) return;
+  if (!tiles || width <= 0 || offset < 0)
+    throw Error("cuda_copy_tiles: needs the tiles' flags and the image's width");
+  const TileAt at = TileAt::of(offset, width);
+  if (x.host) {
+    emulate(n, [&](unsigned b, unsigned g, unsigned th) {
+      copy_tiles_body(src_c, src_z, bpp, tiles, at, dst_c, dst_z, n, b, g, th);
+    });
+    return;
+  }
+  copy_tiles_kernel<<<grid_for(n), kThreads, 0, x.stream>>>(src_c, src_z, bpp, tiles, at, dst_c,
+                                                            dst_z, n);
+  check_launch("tile copy kernel launch");
+}
+
 __global__ void __launch_bounds__(kThreads) fill_depth_kernel(float* dst, float v, std::int64_t n) {
   const std::int64_t stride = static_cast<std::int64_t>(gridDim.x) * kThreads;
   for (std::int64_t i = static_cast<std::int64_t>(blockIdx.x) * kThreads + threadIdx.x; i < n;
@@ -1320,13 +1338,8 @@ void cuda_blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, in
 void cuda_copy_tiles(const void* src_color, const float* src_depth, std::size_t bpp,
                      const std::uint8_t* tiles, std::int64_t offset, std::int64_t width,
                      void* dst_color, float* dst_depth, std::int64_t n, cudaStream_t stream) {
-  if (n <= 0) return;
-  if (!tiles || width <= 0 || offset < 0)
-    throw Error("cuda_copy_tiles: needs the tiles' flags and the image's width");
-  const TileAt at = TileAt::of(offset, width);
-  copy_tiles_kernel<<<grid_for(n), kThreads, 0, stream>>>(src_color, src_depth, bpp, tiles, at,
-                                                          dst_color, dst_depth, n);
-  check_launch("tile copy kernel launch");
+  copy_tiles(Exec{stream}, src_color, src_depth, bpp, tiles, offset, width, dst_color, dst_depth,
+             n);
 }
 
 void cuda_plan_pass(ColorFormat fmt, Mode mode, const PlanProgram& program,
@@ -1434,13 +1447,8 @@ void blend_sources(ColorFormat fmt, Mode mode, const BlendSource* front, int nfr
 void copy_tiles(const void* src_color, const float* src_depth, std::size_t bpp,
                 const std::uint8_t* tiles, std::int64_t offset, std::int64_t width, void* dst_color,
                 float* dst_depth, std::int64_t n) {
-  if (n <= 0) return;
-  if (!tiles || width <= 0 || offset < 0)
-    throw Error("copy_tiles: needs the tiles' flags and the image's width");
-  const TileAt at = TileAt::of(offset, width);
-  emulate(n, [&](unsigned b, unsigned g, unsigned th) {
-    copy_tiles_body(src_color, src_depth, bpp, tiles, at, dst_color, dst_depth, n, b, g, th);
-  });
+  numacomp::copy_tiles(on_host, src_color, src_depth, bpp, tiles, offset, width, dst_color,
+                       dst_depth, n);
 }
 
 void plan_pass(ColorFormat fmt, Mode mode, const PlanProgram& program, const BlendSource* sources,
