@@ -116,27 +116,31 @@ void for_range_tiles(Range x, std::int64_t width, F&& f) {
 // model_bytes with tiles (the rounds of the sparse encoding): each rank's flags (`flags`, rank
 // after rank, as rank 0 gathered them) rise through the plan as the blends raise them, a source
 // is read in its active tiles only, an accumulator pixel read and written where some source is
-// active, the gather reads a result's active tiles and writes the whole output. The load: a lent
-// framebuffer's depth rewritten in place and its empty tiles cleared (`lent`; float colour then
-// checked in active tiles), else the input copied (px a pixel), checked whole and its tiles found
-// (`find_px`).
-double tiled_round_bytes(const Plan& plan, std::vector<std::uint8_t> flags, std::int64_t width,
-                         std::size_t px, std::size_t out_px, bool lent, std::size_t depth_px,
-                         std::size_t find_px, std::size_t check_px) {
+// active, the gather reads a result's active tiles and writes the whole output. The load, for a
+// copied input (`copied`): the input copied (px a pixel), checked whole and its tiles found
+// (`find_px`); for a lent framebuffer (`lent`): its depth rewritten in place and its empty tiles
+// cleared, float colour checked in active tiles.
+struct TiledBytes {
+  double copied = 0, lent = 0;
+};
+TiledBytes tiled_round_bytes(const Plan& plan, std::vector<std::uint8_t> flags, std::int64_t width,
+                             std::size_t px, std::size_t out_px, std::size_t depth_px,
+                             std::size_t find_px, std::size_t check_px) {
   const double n = static_cast<double>(plan.pixels);
   const std::int64_t ntiles = TileMask::count_for(width, plan.pixels / width);
   auto mask = [&](int r) { return flags.data() + static_cast<std::size_t>(r) * ntiles; };
   const Range all{0, plan.pixels};
-  double total = 0;
+  TiledBytes load;
   for (int r = 0; r < plan.ranks; ++r) {
     double active = 0;
     for_range_tiles(all, width, [&](std::int64_t t, std::int64_t c) {
       if (mask(r)[t]) active += static_cast<double>(c);
     });
-    total += lent ? 2.0 * n * static_cast<double>(depth_px) + (n - active) * static_cast<double>(px)
-                  : n * static_cast<double>(2 * px + find_px);
-    total += (lent ? active : n) * static_cast<double>(check_px);
+    load.copied += n * static_cast<double>(2 * px + find_px + check_px);
+    load.lent += 2.0 * n * static_cast<double>(depth_px) + (n - active) * static_cast<double>(px) +
+                 active * static_cast<double>(check_px);
   }
+  double total = 0;
   // One blend of `sources` into a rank's range x; the flags it raises go to `next`.
   auto blend = [&](const std::vector<int>& sources, Range x, std::uint8_t* next) {
     for_range_tiles(x, width, [&](std::int64_t t, std::int64_t c) {
@@ -171,7 +175,8 @@ double tiled_round_bytes(const Plan& plan, std::vector<std::uint8_t> flags, std:
                     [&](std::int64_t t, std::int64_t c) {
                       if (mask(r)[t]) total += static_cast<double>(c) * static_cast<double>(px);
                     });
-  return total + n * static_cast<double>(out_px);
+  total += n * static_cast<double>(out_px);
+  return TiledBytes{total + load.copied, total + load.lent};
 }
 
 // The same for the one pass (CompositeOptions::one_pass): the root reads every rank's pixels once
@@ -309,14 +314,13 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
   if (o.sparse) {
     NUMACOMP_CUDA_CHECK(
         cudaMalloc(reinterpret_cast<void**>(&owned_tiles.p), static_cast<std::size_t>(ntiles)));
-  }
-  std::uint8_t* const tiles = owned_tiles.p;
-  if (o.sparse) {
     cuda_find_tiles(o.precision, o.mode, o.mode == Mode::depth ? nullptr : input.view().color(),
-                    input.view().depth(), o.width, o.height, tiles, nullptr, nullptr, nullptr);
+                    input.view().depth(), o.width, o.height, owned_tiles.p, nullptr, nullptr,
+                    nullptr);
     std::vector<std::uint8_t> mine(static_cast<std::size_t>(ntiles)),
         all(rank == 0 ? mine.size() * static_cast<std::size_t>(size) : 0);
-    NUMACOMP_CUDA_CHECK(cudaMemcpy(mine.data(), tiles, mine.size(), cudaMemcpyDeviceToHost));
+    NUMACOMP_CUDA_CHECK(
+        cudaMemcpy(mine.data(), owned_tiles.p, mine.size(), cudaMemcpyDeviceToHost));
     MPI_Gather(mine.data(), static_cast<int>(ntiles), MPI_BYTE, all.data(),
                static_cast<int>(ntiles), MPI_BYTE, 0, comm);
     if (rank == 0 && ntiles > 0) {
@@ -339,6 +343,7 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     tiles_read = v[0];
     tiles_any = v[1];
   }
+  std::uint8_t* const tiles = owned_tiles.p;
 
   // The copy ceiling, measured by rank 0 alone while the others wait.
   MPI_Barrier(comm);
@@ -355,9 +360,10 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
     double b[2] = {0, 0};
     if (rank == 0) {
       const std::size_t depth_px = z ? sizeof(float) : 0, find_px = z ? sizeof(float) : bpp;
-      b[0] =
-          tiled_round_bytes(plan, all_flags, o.width, px, px, false, depth_px, find_px, check_px);
-      b[1] = tiled_round_bytes(plan, all_flags, o.width, px, px, true, depth_px, find_px, check_px);
+      const TiledBytes t =
+          tiled_round_bytes(plan, all_flags, o.width, px, px, depth_px, find_px, check_px);
+      b[0] = t.copied;
+      b[1] = t.lent;
     }
     MPI_Bcast(b, 2, MPI_DOUBLE, 0, comm);
     rounds_bytes = b[0];
