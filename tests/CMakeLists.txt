@@ -164,10 +164,15 @@ function(numacomp_add_install_test name source script labels)
   if(NOT NUMACOMP_SANITIZE STREQUAL "")
     return()
   endif()
+  # The prefixes this build found its dependencies under (Highway outside the system's paths,
+  # say), which a consumer needs as well: as a colon list, since a CMake list would split the
+  # argument.
+  string(REPLACE ";" ":" prefixes "${CMAKE_PREFIX_PATH}")
   add_test(NAME ${name}
            COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR}
                    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/${name} -DSOURCE_DIR=${source}
-                   -DMPIEXEC=${MPIEXEC_EXECUTABLE} ${ARGN} -P ${script})
+                   -DMPIEXEC=${MPIEXEC_EXECUTABLE} -DDEPENDENCY_PREFIXES=${prefixes} ${ARGN}
+                   -P ${script})
   set_tests_properties(${name} PROPERTIES LABELS "${labels}" TIMEOUT ${NUMACOMP_TEST_TIMEOUT}
                        ENVIRONMENT "${NUMACOMP_MPI_TEST_ENV}" PROCESSORS 2)
 endfunction()

@@ -20,9 +20,10 @@ target_link_libraries(test_topology_mpi PRIVATE numacomp numacomp_test_main)
 numacomp_add_mpi_test(topology_discovery test_topology_mpi RANKS 1 4)
 
 # `numacomp topo` end to end: the paper's UD9 plans binary swap bottom-up; under mpirun with two
-# virtual hosts the path-class matrix shows NET pairs; --json is JSON; a malformed XML fails
-# cleanly (exit 1, one message: hwloc's libxml2 reader refuses the file when it is opened, its own
-# reader, which the sanitizer runs use, when it is loaded).
+# virtual hosts the path-class matrix shows NET pairs (ranks 0 and 1 within a NUMA node, or on one
+# GPU where the machine has one); --json is JSON; a malformed XML fails cleanly (exit 1, one
+# message: hwloc's libxml2 reader refuses the file when it is opened, its own reader, which the
+# sanitizer runs use, when it is loaded).
 set(_topo_env ${NUMACOMP_MPI_TEST_ENV})
 add_test(NAME topo.cli.ud9
          COMMAND numacomp_cli topo --topology ${NUMACOMP_TOPOLOGIES_DIR}/ud9.xml --ranks 4
@@ -51,4 +52,4 @@ set_tests_properties(topo.cli.replay PROPERTIES LABELS "cli" TIMEOUT 60 ENVIRONM
 numacomp_add_mpi_test(topo.cli.virtual_hosts numacomp_cli ARGS topo RANKS 4
                       ENVIRONMENT NUMACOMP_VIRTUAL_HOSTS=2)
 set_tests_properties(topo.cli.virtual_hosts.np4 PROPERTIES
-                     PASS_REGULAR_EXPRESSION "on 2 hosts.*r0 +X +NODE +NET +NET")
+                     PASS_REGULAR_EXPRESSION "on 2 hosts.*r0 +X +(NODE|X) +NET +NET")

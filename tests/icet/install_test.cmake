@@ -17,6 +17,10 @@ run(${MPIEXEC} -n 3 --oversubscribe --bind-to none ${WORK_DIR}/cmake-build/hello
 find_program(PKG_CONFIG pkg-config REQUIRED)
 file(GLOB pc_dirs ${prefix}/lib*/pkgconfig ${prefix}/lib/*/pkgconfig)
 list(JOIN pc_dirs ":" pc_path)
+# Before the caller's own (which may name where numacomp's dependencies' .pc files lie).
+if(DEFINED ENV{PKG_CONFIG_PATH} AND NOT "$ENV{PKG_CONFIG_PATH}" STREQUAL "")
+  set(pc_path "${pc_path}:$ENV{PKG_CONFIG_PATH}")
+endif()
 set(ENV{PKG_CONFIG_PATH} "${pc_path}")
 execute_process(COMMAND ${PKG_CONFIG} --cflags --libs numacomp-icet RESULT_VARIABLE rc
                 OUTPUT_VARIABLE flags ERROR_VARIABLE err OUTPUT_STRIP_TRAILING_WHITESPACE)
