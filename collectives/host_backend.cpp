@@ -3,6 +3,7 @@
 // are shared among the rank's threads (OpenMP). Messages are sent straight from the working
 // planes and received into plain buffers or, for the gather, into the working planes.
 #include <algorithm>
+#include <array>
 #include <exception>
 #include <optional>
 #include <stdexcept>
@@ -21,6 +22,20 @@ namespace {
 
 // Regions below this many pixels stay on one thread: a parallel region costs microseconds.
 constexpr std::int64_t kParallelPixels = 1 << 16;
+// The most streams of working memory the first blend walks at once to read the input in its own
+// order (HostBackend::input_order): each is two streams (the peer's piece and the accumulator)
+// beside the input's one, and a core's prefetchers follow about a dozen.
+constexpr int kMaxStreams = 4;
+
+// The part of dense piece v, over r, that covers x (within r).
+PieceView dense_part(const WireFormat& w, const PieceView& v, Range r, Range x) {
+  const auto off = static_cast<std::size_t>(x.begin - r.begin);
+  PieceView part = v;
+  part.h = PieceHeader::dense_of(x.size());
+  if (v.color) part.color = v.color + off * w.color_bytes();
+  if (v.depth) part.depth = v.depth + off * w.depth_bytes();
+  return part;
+}
 
 class HostBackend final : public PixelBackend {
  public:
@@ -114,7 +129,7 @@ class HostBackend final : public PixelBackend {
     if (into_) {
       // Straight into the output: nothing of mine_ is settled, the working planes keep no copy.
       std::int64_t blended = 0, carried = 0;
-      for_parts(w, v, mine_, [&](const PieceView& part, Range x) {
+      for_blend_parts(w, v, mine_, from, [&](const PieceView& part, Range x) {
         const BlendOut st =
             blend_piece_out(w, part, planes_, valid_, x, front, from, out_, width_, out_rows_);
 #pragma omp atomic
@@ -130,7 +145,7 @@ class HostBackend final : public PixelBackend {
     // The last piece blended writes what the next stage sends packed.
     const std::optional<Range> keep = ++added_ == sources_ ? keep_ : std::nullopt;
     std::int64_t blended = 0;
-    for_parts(w, v, mine_, [&](const PieceView& part, Range x) {
+    for_blend_parts(w, v, mine_, from, [&](const PieceView& part, Range x) {
       const std::int64_t n = blend_piece(w, part, planes_, valid_, x, front, from, keep);
 #pragma omp atomic
       blended += n;
@@ -202,9 +217,14 @@ class HostBackend final : public PixelBackend {
     return !inside;
   }
   template <class F>
+  void in_parallel(int parts, F&& f);
+  template <class F>
   void for_ranges(Range r, F&& f);
   template <class F>
   void for_parts(const WireFormat& w, const PieceView& v, Range r, F&& f);
+  bool input_order(Range r);
+  template <class F>
+  void for_blend_parts(const WireFormat& w, const PieceView& v, Range r, const Lender* from, F&& f);
 
   WireFormat wire_;
   DepthCodec codec_;
@@ -228,8 +248,10 @@ class HostBackend final : public PixelBackend {
   std::int64_t carried_ = 0;
   std::int64_t blended_ = 0;
   int sources_ = 0, added_ = 0;
-  Range written_;              // what the last write stage (load or blend) covered
-  std::optional<Range> keep_;  // what it did not pack (none: it packed nothing)
+  Range written_;                   // what the last write stage (load or blend) covered
+  std::optional<Range> keep_;       // what it did not pack (none: it packed nothing)
+  std::vector<Range> order_, cut_;  // input_order's ranges; cut into one group a thread
+  std::vector<std::size_t> group_;  // where each thread's group of cut_ starts
 };
 
 std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, Range first_blend,
@@ -312,19 +334,15 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, R
   return active;
 }
 
-// Calls f(part) for parts of range r: one per thread, in parallel, when r is large, else r
-// whole. Part borders fall on multiples of 64 pixels, so threads rarely share a word of the valid
-// mask. The first exception of a part is rethrown once all parts are done.
+// Calls f(i) for i in [0, parts) on the rank's threads. The first exception is rethrown once
+// every call is done.
 template <class F>
-void HostBackend::for_ranges(Range r, F&& f) {
-  if (threads_ <= 1 || r.size() < kParallelPixels) return f(r);
-  const std::int64_t step = (r.size() / threads_ + 63) / 64 * 64;
-  const int parts = static_cast<int>((r.size() + step - 1) / step);
+void HostBackend::in_parallel(int parts, F&& f) {
   std::exception_ptr error;
 #pragma omp parallel for num_threads(threads_) schedule(static)
   for (int i = 0; i < parts; ++i) {
     try {
-      f(Range{r.begin + i * step, std::min(r.end, r.begin + (i + 1) * step)});
+      f(i);
     } catch (...) {
 #pragma omp critical(numacomp_part_error)
       if (!error) error = std::current_exception();
@@ -333,20 +351,96 @@ void HostBackend::for_ranges(Range r, F&& f) {
   if (error) std::rethrow_exception(error);
 }
 
+// Calls f(part) for parts of range r: one per thread, in parallel, when r is large, else r
+// whole. Part borders fall on multiples of 64 pixels, so threads rarely share a word of the valid
+// mask.
+template <class F>
+void HostBackend::for_ranges(Range r, F&& f) {
+  if (threads_ <= 1 || r.size() < kParallelPixels) return f(r);
+  const std::int64_t step = (r.size() / threads_ + 63) / 64 * 64;
+  const int parts = static_cast<int>((r.size() + step - 1) / step);
+  in_parallel(parts, [&](int i) {
+    f(Range{r.begin + i * step, std::min(r.end, r.begin + (i + 1) * step)});
+  });
+}
+
 // Calls f(part, range) for parts of piece v over r: a dense piece split as for_ranges splits r
 // (its pixels are contiguous on the wire, and every pixel is blended or decoded on its own, so the
 // bytes do not depend on the split), a sparse one whole.
 template <class F>
 void HostBackend::for_parts(const WireFormat& w, const PieceView& v, Range r, F&& f) {
   if (!v.h.dense) return f(v, r);
-  const std::size_t cb = w.color_bytes(), db = w.depth_bytes();
-  for_ranges(r, [&](Range x) {
-    const std::size_t off = static_cast<std::size_t>(x.begin - r.begin);
-    PieceView part = v;
-    part.h = PieceHeader::dense_of(x.size());
-    if (v.color) part.color = v.color + off * cb;
-    if (v.depth) part.depth = v.depth + off * db;
-    f(part, x);
+  for_ranges(r, [&](Range x) { f(dense_part(w, v, r, x), x); });
+}
+
+// Where the working rows hold the image's rows out of order (a row map: interleaved rows, or the
+// tiles of a grid stacked into one column, whose rows are pieces of the input's rows), the ranges
+// of r in the order the input holds them: r's pieces of working rows, walked by image row, those
+// that follow each other in working memory merged, into order_. True when that order differs
+// from r's own and r's rows form at most kMaxStreams runs of working memory in it (the tiles of a
+// grid's row of tiles, the interleaved row classes of r). A row map walked in working order reads
+// the input in short stretches with jumps between them, and each jump costs the hardware
+// prefetcher a new stream to find (one thread of a 2-core AMD EPYC blended 16 KiB stretches a jump
+// apart in 1.45x the time of contiguous rows, docs/RESULTS.md); walked in the input's order the
+// input is read as it lies, and the working memory in a few long streams.
+bool HostBackend::input_order(Range r) {
+  order_.clear();
+  if (row_of_.empty() || r.empty()) return false;
+  std::array<std::int64_t, kMaxStreams> ends{};
+  int streams = 0;
+  for (const std::int64_t k : row_of_) {
+    const Range x = intersect(r, Range{k * width_, (k + 1) * width_});
+    if (x.empty()) continue;
+    int s = 0;
+    while (s < streams && ends[static_cast<std::size_t>(s)] != x.begin) ++s;
+    if (s == streams) {
+      if (streams == kMaxStreams) return false;
+      ++streams;
+    }
+    ends[static_cast<std::size_t>(s)] = x.end;
+    if (!order_.empty() && order_.back().end == x.begin)
+      order_.back().end = x.end;
+    else
+      order_.push_back(x);
+  }
+  return order_.size() > 1;
+}
+
+// Calls f(part, range) for parts of piece v over r, as for_parts does; for the first blend, which
+// reads this rank's own pixels from the input (`from`), a dense piece in the input's order
+// (input_order), each thread taking consecutive ranges of that order with about equal pixels.
+// Every pixel is blended on its own, so the bytes do not depend on the order.
+template <class F>
+void HostBackend::for_blend_parts(const WireFormat& w, const PieceView& v, Range r,
+                                  const Lender* from, F&& f) {
+  if (!from || !v.h.dense || !input_order(r)) return for_parts(w, v, r, f);
+  if (threads_ <= 1 || r.size() < kParallelPixels) {
+    for (const Range& x : order_) f(dense_part(w, v, r, x), x);
+    return;
+  }
+  // Cut order_ into one group a thread, borders on multiples of 64 pixels within a range.
+  const std::int64_t step = (r.size() + threads_ - 1) / threads_;
+  cut_.clear();
+  group_.assign(1, 0);
+  std::int64_t room = step;
+  for (Range x : order_) {
+    while (!x.empty()) {
+      if (room <= 0) {
+        group_.push_back(cut_.size());
+        room = step;
+      }
+      const std::int64_t at =
+          x.size() > room ? std::min(x.end, x.begin + (room + 63) / 64 * 64) : x.end;
+      cut_.push_back(Range{x.begin, at});
+      room -= at - x.begin;
+      x.begin = at;
+    }
+  }
+  group_.push_back(cut_.size());
+  in_parallel(static_cast<int>(group_.size()) - 1, [&](int g) {
+    for (std::size_t i = group_[static_cast<std::size_t>(g)];
+         i < group_[static_cast<std::size_t>(g) + 1]; ++i)
+      f(dense_part(w, v, r, cut_[i]), cut_[i]);
   });
 }
 

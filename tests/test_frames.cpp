@@ -16,6 +16,7 @@
 
 #include "collectives/compositor.hpp"
 #include "runtime/error.hpp"
+#include "runtime/reference.hpp"
 #include "test_util.hpp"
 
 // Counting replacements of the global allocation functions: while `counting` is set, every C++
@@ -376,6 +377,50 @@ TEST(Frames, ThreadsGiveIdenticalBytes) {
           EXPECT_TRUE(test::same_bytes(out[0].view(), out[1].view(), {0, w * h}));
           EXPECT_TRUE(test::same_bytes(out[0].view(), out[2].view(), {0, w * h}));
         }
+}
+
+// The same with the working rows out of the input's order, where the first blend walks them in
+// the input's order and the threads share that walk: interleaved rows, and rows ordered as the
+// IceT layer stacks a grid of two and of three tile columns (every second or third image row in
+// turn). Each thread count also against the reference.
+TEST(Frames, ThreadsGiveIdenticalBytesWithRowMaps) {
+  const std::int64_t w = 601, h = 499;
+  for (Mode mode : {Mode::z, Mode::over})
+    for (Encoding e : {Encoding::dense, Encoding::sparse})
+      for (int map = 0; map < 3; ++map) {
+        FrameSetup s{mode, mode == Mode::z ? ColorFormat::rgba8 : ColorFormat::rgba32f,
+                     e,    "shm",
+                     true, std::nullopt};
+        SCOPED_TRACE(s.label() + " map " + std::to_string(map));
+        CompositeOptions base = s.options();
+        if (map == 0) base.interleave = true;
+        for (std::int64_t c = 0; map > 0 && c < map + 1; ++c)
+          for (std::int64_t y = c; y < h; y += map + 1) base.row_order.push_back(y);
+        const ImageDesc in_desc{w, h, ColorFormat::rgba32f, mode != Mode::over};
+        const Image input = test::make_image(in_desc, spec_of(mode, 1, rank()), rank());
+        const ImageDesc out_desc{w, h, s.precision, mode != Mode::over};
+        std::vector<Image> out;
+        for (int threads : {1, 2, 3}) {
+          CompositeOptions o = base;
+          o.threads = threads;
+          Compositor comp(world(), w, h, o);
+          out.emplace_back(out_desc);
+          test::fill_bytes(out.back().view(), 0x33);
+          comp.composite(input, rank() == o.root ? out.back().view() : ImageView());
+        }
+        if (rank() != base.root) continue;
+        std::vector<Image> inputs;
+        std::vector<ConstImageView> views;
+        for (int r = 0; r < ranks(); ++r)
+          inputs.push_back(test::make_image(in_desc, spec_of(mode, 1, r), r));
+        for (const Image& i : inputs) views.push_back(i.view());
+        const ReferenceImage ref = reference_composite(views, mode, base.order, s.precision);
+        for (const Image& o : out)
+          EXPECT_TRUE(
+              test::matches_reference(o.view(), ref, {0, w * h}, mode, s.precision, ranks()));
+        EXPECT_TRUE(test::same_bytes(out[0].view(), out[1].view(), {0, w * h}));
+        EXPECT_TRUE(test::same_bytes(out[0].view(), out[2].view(), {0, w * h}));
+      }
 }
 
 TEST(Frames, FramebufferRefusedWithInterleave) {
