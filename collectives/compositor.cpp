@@ -389,7 +389,8 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
       wire_.depth = DepthWire::f32;
     }
     const int parts = static_cast<int>(plan_.virtual_ranks.size());
-    if (opts_.interleave && parts > 1 && height_ > 1) maps_.rows = interleaved_rows(height_, parts);
+    if (opts_.interleave && parts > 1 && height_ > 1)
+      maps_.rows = interleaved_rows(height_, parts, interleave_block(width, height_, parts));
     if (!opts_.row_order.empty()) maps_.rows = opts_.row_order;
     if (!maps_.rows.empty()) {
       maps_.row_of.resize(maps_.rows.size());

@@ -74,8 +74,9 @@ struct CompositeOptions {
   // z mode: every fragment has alpha 1, so colour travels as RGB (alpha is rebuilt from depth).
   // An input fragment with another alpha is an error.
   bool opaque = false;
-  // Deal image rows round-robin over the final pieces (see interleaved_rows), so clustered active
-  // pixels spread evenly over the ranks; the gather puts the rows back.
+  // Deal image rows round-robin over the final pieces, in blocks of interleave_block rows (a few
+  // rows of a large image, one of a small one; see interleaved_rows), so clustered active pixels
+  // spread evenly over the ranks; the gather puts the rows back.
   bool interleave = false;
   // NaN or infinite colour/alpha in an input: an error naming the rank and pixel count (off), or
   // replaced in a private copy of the input by the given rule (runtime/sanitize.hpp).

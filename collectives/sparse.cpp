@@ -1541,13 +1541,20 @@ std::int64_t decode_own(const WireFormat& w, const DepthCodec& codec, const Plan
   return carried;
 }
 
-std::vector<std::int64_t> interleaved_rows(std::int64_t height, int parts) {
+std::vector<std::int64_t> interleaved_rows(std::int64_t height, int parts, std::int64_t block) {
   std::vector<std::int64_t> rows;
   rows.reserve(static_cast<std::size_t>(height));
-  const std::int64_t k = std::max(parts, 1);
+  const std::int64_t k = std::max(parts, 1), b = std::max<std::int64_t>(block, 1);
   for (std::int64_t c = 0; c < k; ++c)
-    for (std::int64_t y = c; y < height; y += k) rows.push_back(y);
+    for (std::int64_t y0 = c * b; y0 < height; y0 += k * b)
+      for (std::int64_t y = y0; y < std::min(height, y0 + b); ++y) rows.push_back(y);
   return rows;
+}
+
+std::int64_t interleave_block(std::int64_t width, std::int64_t height, int parts) {
+  const std::int64_t want = (kInterleaveBlockPixels + width - 1) / std::max<std::int64_t>(width, 1);
+  const std::int64_t most = height / (kInterleaveBlocks * std::max(parts, 1));
+  return std::max<std::int64_t>(1, std::min(want, most));
 }
 
 }  // namespace numacomp

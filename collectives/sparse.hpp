@@ -459,10 +459,18 @@ std::int64_t decode_own(const WireFormat& w, const DepthCodec& codec, const Plan
                         const ValidMask& valid, Range r, const ImageView& out,
                         const std::vector<std::int64_t>& rows, bool with_depth);
 
-// Row interleaving for load balance: working row v holds image row rows[v]. Rows are dealt
-// round-robin to `parts` classes (row y to class y mod parts) and the classes laid out one after
-// another, so every contiguous part of the working image, and so every radix-k piece, samples the
-// whole image. Returns the identity when parts <= 1.
-std::vector<std::int64_t> interleaved_rows(std::int64_t height, int parts);
+// Row interleaving for load balance: working row v holds image row rows[v]. Blocks of `block`
+// rows are dealt round-robin to `parts` classes (row y to class (y / block) mod parts) and the
+// classes laid out one after another, so every contiguous part of the working image, and so every
+// radix-k piece, samples the whole image. Returns the identity when parts <= 1.
+std::vector<std::int64_t> interleaved_rows(std::int64_t height, int parts, std::int64_t block = 1);
+// The block interleave deals a width x height image in, for `parts` classes: rows enough for
+// kInterleaveBlockPixels pixels, so that a rank reads and writes its rows in long stretches (each
+// jump between stretches costs the hardware prefetcher a new stream), but no more than leaves
+// every class kInterleaveBlocks blocks, so that the classes still sample the whole image; 1 row
+// for small images.
+inline constexpr std::int64_t kInterleaveBlockPixels = std::int64_t{1} << 15;
+inline constexpr std::int64_t kInterleaveBlocks = 8;
+std::int64_t interleave_block(std::int64_t width, std::int64_t height, int parts);
 
 }  // namespace numacomp

@@ -123,13 +123,16 @@ Rect bbox(const Image& img) {
   return x1 > x0 ? Rect{x0, y0, x1 - x0, y1 - y0} : Rect{};
 }
 
-// A working image of one wire format, loaded through the engine's own load_pixels.
+// A working image of one wire format, loaded through the engine's own load_pixels, with the wire
+// planes a narrowing wire format encodes into (as the compositor's exposed memory has them).
 struct Work {
   WireFormat w;
-  std::vector<std::byte> color;
+  std::vector<std::byte> color, wire_color, wire_depth;
   std::vector<float> depth;
   Planes planes() {
-    return {w.has_color ? color.data() : nullptr, w.has_depth ? depth.data() : nullptr};
+    return {w.has_color ? color.data() : nullptr, w.has_depth ? depth.data() : nullptr,
+            wire_color.empty() ? nullptr : wire_color.data(),
+            wire_depth.empty() ? nullptr : wire_depth.data()};
   }
 };
 
@@ -139,6 +142,10 @@ Work load(const WireFormat& w, const Image& src) {
   const std::int64_t n = src.desc().pixels();
   k.color.resize(w.has_color ? static_cast<std::size_t>(n) * bytes_per_pixel(w.work) : 0);
   k.depth.resize(w.has_depth ? static_cast<std::size_t>(n) : 0);
+  if (!w.identity()) {
+    k.wire_color.resize(w.has_color ? static_cast<std::size_t>(n) * bytes_per_pixel(w.color) : 0);
+    k.wire_depth.resize(w.has_depth ? static_cast<std::size_t>(n) * w.depth_bytes() : 0);
+  }
   load_pixels(w, DepthCodec{w.depth, 0.0, 4.0}, !w.alpha, src, 0, k.planes(), 0, n);
   return k;
 }
@@ -443,8 +450,9 @@ void section_c(std::int64_t side) {
       "\nC. Load balance: active pixels received per rank (all rounds), max / mean over "
       "ranks, and the worst round's max / mean (%lldx%lld, scenes per rank)\n",
       static_cast<long long>(side), static_cast<long long>(side));
-  std::printf("%-4s %-10s %-10s %14s %14s %14s %14s\n", "P", "k", "scene", "total max/mean",
-              "interleaved", "worst round", "interleaved");
+  std::printf("%-4s %-10s %-10s %14s %14s %14s %14s %14s %14s\n", "P", "k", "scene",
+              "total max/mean", "interleaved", "in blocks", "worst round", "interleaved",
+              "in blocks");
   for (int P : {4, 8, 16})
     for (Scene s : {Scene::scale1, Scene::clustered})
       for (const Strategy& st :
@@ -453,10 +461,13 @@ void section_c(std::int64_t side) {
         const Plan plan = make_plan(P, k, {}, side * side);
         std::vector<Image> imgs;
         for (int r = 0; r < P; ++r) imgs.push_back(make_scene(s, side, side, r, 0, true));
-        double res[2][2];
-        for (int inter = 0; inter < 2; ++inter) {
+        double res[3][2];
+        // Not interleaved; single rows; blocks as the Compositor deals them (interleave_block).
+        for (int inter = 0; inter < 3; ++inter) {
+          const int parts = static_cast<int>(plan.virtual_ranks.size());
           const std::vector<std::int64_t> rows =
-              inter ? interleaved_rows(side, static_cast<int>(plan.virtual_ranks.size()))
+              inter ? interleaved_rows(side, parts,
+                                       inter == 2 ? interleave_block(side, side, parts) : 1)
                     : std::vector<std::int64_t>{};
           std::vector<Bits> act;
           for (const Image& img : imgs) act.push_back(activity(img, rows));
@@ -485,8 +496,9 @@ void section_c(std::int64_t side) {
           res[inter][0] = tsum > 0 ? tmax / (tsum / cnt) : 1;
           res[inter][1] = worst;
         }
-        std::printf("%-4d %-10s %-10s %14.2f %14.2f %14.2f %14.2f\n", P, test::to_string(k).c_str(),
-                    name(s), res[0][0], res[1][0], res[0][1], res[1][1]);
+        std::printf("%-4d %-10s %-10s %14.2f %14.2f %14.2f %14.2f %14.2f %14.2f\n", P,
+                    test::to_string(k).c_str(), name(s), res[0][0], res[1][0], res[2][0], res[0][1],
+                    res[1][1], res[2][1]);
       }
 }
 

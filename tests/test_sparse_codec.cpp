@@ -722,17 +722,51 @@ TEST(SparseCodec, ValidMaskClearsOnlyWhatBecomesValid) {
 
 TEST(SparseCodec, InterleavedRowsArePermutationsDealtRoundRobin) {
   for (std::int64_t h : {0, 1, 2, 7, 503})
-    for (int parts : {1, 2, 3, 8, 600}) {
-      const std::vector<std::int64_t> rows = interleaved_rows(h, parts);
-      ASSERT_EQ(static_cast<std::int64_t>(rows.size()), h);
-      std::vector<std::int64_t> sorted = rows;
-      std::sort(sorted.begin(), sorted.end());
-      for (std::int64_t y = 0; y < h; ++y) EXPECT_EQ(sorted[static_cast<std::size_t>(y)], y);
-      for (std::size_t v = 1; v < rows.size(); ++v)
-        if (rows[v] % parts == rows[v - 1] % parts) {
-          EXPECT_EQ(rows[v], rows[v - 1] + parts);
+    for (int parts : {1, 2, 3, 8, 600})
+      for (std::int64_t block : {1, 2, 5, 16}) {
+        SCOPED_TRACE("height " + std::to_string(h) + " parts " + std::to_string(parts) + " block " +
+                     std::to_string(block));
+        const std::vector<std::int64_t> rows = interleaved_rows(h, parts, block);
+        ASSERT_EQ(static_cast<std::int64_t>(rows.size()), h);
+        std::vector<std::int64_t> sorted = rows;
+        std::sort(sorted.begin(), sorted.end());
+        for (std::int64_t y = 0; y < h; ++y) EXPECT_EQ(sorted[static_cast<std::size_t>(y)], y);
+        // Classes in order, each its blocks in order: a row follows the one before it in its
+        // block, or starts the class's next block, parts blocks on.
+        auto cls = [&](std::int64_t y) { return y / block % parts; };
+        for (std::size_t v = 1; v < rows.size(); ++v) {
+          const std::int64_t y = rows[v], x = rows[v - 1];
+          if (cls(y) != cls(x)) {
+            EXPECT_EQ(cls(y), cls(x) + 1);
+            EXPECT_EQ(y, cls(y) * block);
+          } else if (y % block != 0) {
+            EXPECT_EQ(y, x + 1);
+          } else {
+            EXPECT_EQ(y, (x / block + parts) * block);
+          }
         }
-    }
+      }
+}
+
+// Blocks of about kInterleaveBlockPixels, every class at least kInterleaveBlocks of them where
+// the image has the rows, else single rows.
+TEST(SparseCodec, InterleaveBlocksAreLongButSampleTheImage) {
+  EXPECT_EQ(interleave_block(2048, 2048, 4), 16);  // 32768 pixels, 32 blocks a class
+  EXPECT_EQ(interleave_block(1000, 4000, 4), 33);  // rounded up to whole rows
+  EXPECT_EQ(interleave_block(2048, 256, 4), 8);    // 8 blocks a class
+  EXPECT_EQ(interleave_block(37, 23, 4), 1);       // small: single rows
+  EXPECT_EQ(interleave_block(64, 64, 64), 1);
+  EXPECT_EQ(interleave_block(0, 0, 4), 1);
+  for (std::int64_t w : {1, 7, 640, 4096})
+    for (std::int64_t h : {1, 9, 480, 4096})
+      for (int parts : {2, 3, 8}) {
+        const std::int64_t b = interleave_block(w, h, parts);
+        EXPECT_GE(b, 1);
+        if (b > 1) {
+          EXPECT_GE(h / (b * parts), kInterleaveBlocks);
+          EXPECT_LT((b - 1) * w, kInterleaveBlockPixels);
+        }
+      }
 }
 
 // The engine's typed conversions agree bit for bit with convert() from runtime/image.hpp: every
