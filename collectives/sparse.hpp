@@ -464,7 +464,7 @@ std::int64_t decode_own(const WireFormat& w, const DepthCodec& codec, const Plan
 // classes laid out one after another, so every contiguous part of the working image, and so every
 // radix-k piece, samples the whole image. Returns the identity when parts <= 1.
 std::vector<std::int64_t> interleaved_rows(std::int64_t height, int parts, std::int64_t block = 1);
-// The block interleave deals a width x height image in, for `parts` classes: rows enough for
+// The rows of a block when a width x height image is interleaved over `parts` classes: enough for
 // kInterleaveBlockPixels pixels, so that a rank reads and writes its rows in long stretches (each
 // jump between stretches costs the hardware prefetcher a new stream), but no more than leaves
 // every class kInterleaveBlocks blocks, so that the classes still sample the whole image; 1 row
