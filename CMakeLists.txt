@@ -209,6 +209,16 @@ foreach(dir runtime collectives transport)
 endforeach()
 install(FILES numacomp.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/numacomp)
 install(EXPORT numacompTargets NAMESPACE numacomp:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/numacomp)
+# Which optional packages the build used, as booleans for the package config (a package that was
+# not looked for, or not found, may leave its _FOUND variable empty, and `if()` of nothing is
+# false but `if(NOT)` of nothing is false too).
+foreach(pkg Imath OpenEXR PNG)
+  if(${pkg}_FOUND)
+    set(NUMACOMP_CONFIG_${pkg} TRUE)
+  else()
+    set(NUMACOMP_CONFIG_${pkg} FALSE)
+  endif()
+endforeach()
 configure_package_config_file(cmake/numacompConfig.cmake.in
   ${CMAKE_CURRENT_BINARY_DIR}/numacompConfig.cmake
   INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/numacomp)
