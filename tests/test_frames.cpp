@@ -409,12 +409,10 @@ TEST(Frames, ThreadsGiveIdenticalBytesWithRowMaps) {
           comp.composite(input, rank() == o.root ? out.back().view() : ImageView());
         }
         if (rank() != base.root) continue;
-        std::vector<Image> inputs;
-        std::vector<ConstImageView> views;
-        for (int r = 0; r < ranks(); ++r)
-          inputs.push_back(test::make_image(in_desc, spec_of(mode, 1, r), r));
-        for (const Image& i : inputs) views.push_back(i.view());
-        const ReferenceImage ref = reference_composite(views, mode, base.order, s.precision);
+        const std::vector<Image> inputs =
+            test::make_images(in_desc, ranks(), [mode](int r) { return spec_of(mode, 1, r); });
+        const ReferenceImage ref =
+            reference_composite(test::views(inputs), mode, base.order, s.precision);
         for (const Image& o : out)
           EXPECT_TRUE(
               test::matches_reference(o.view(), ref, {0, w * h}, mode, s.precision, ranks()));
