@@ -11,6 +11,7 @@
 // takes at that bandwidth (collectives/bound.hpp): `x bound` says how far a variant is from what
 // the memory allows, where `ratio` only compares variants with each other.
 #include <algorithm>
+#include <barrier>
 #include <cctype>
 #include <chrono>
 #include <cstdio>
@@ -198,20 +199,51 @@ void idle_barrier(MPI_Comm comm) {
 // The copy bandwidth in bytes touched per second (a memcpy of B bytes reads B and writes B):
 // `single` with the root copying while the others sleep, `aggregate` with every rank copying at
 // once (all ranks' bytes over the slowest rank's time), each the median of `reps` repetitions.
-// The buffers are written before timing, so page faults are not timed. Collective.
-Bandwidth measure_bandwidth(MPI_Comm comm, int root, std::size_t bytes, int reps) {
+// Each rank copies with the threads it composites with (`threads`, each a contiguous share of
+// the buffer, timed from a common start to the last one's end), so that the bound of a rank
+// that composites with several threads is what its threads can copy, not what one can. The
+// buffers are written before timing, so page faults are not timed. Collective.
+Bandwidth measure_bandwidth(MPI_Comm comm, int root, std::size_t bytes, int reps, int threads) {
   if (bytes == 0) return {};
   const int rank = comm_rank(comm), ranks = comm_size(comm);
+  const auto team = static_cast<std::size_t>(std::max(threads, 1));
   std::vector<std::byte> src, dst;
   agree(comm, [&] {  // a rank that cannot allocate them stops every rank, before any waits
     src.assign(bytes, std::byte{1});
     dst.assign(bytes, std::byte{0});
   });
   volatile std::byte sink{};  // one byte of every copy is read, so no copy can be left out
+  // Thread i copies share i (shares end on 64-byte multiples, the last takes the rest).
+  auto share = [&](std::size_t i) {
+    const std::size_t step = (bytes / team + 63) / 64 * 64;
+    const std::size_t b = std::min(bytes, i * step);
+    return std::pair{b, i + 1 == team ? bytes : std::min(bytes, b + step)};
+  };
   auto copy_ms = [&] {
-    const auto t0 = std::chrono::steady_clock::now();
-    std::memcpy(dst.data(), src.data(), bytes);
-    const auto t1 = std::chrono::steady_clock::now();
+    std::chrono::steady_clock::time_point t0, t1;
+    if (team == 1) {
+      t0 = std::chrono::steady_clock::now();
+      std::memcpy(dst.data(), src.data(), bytes);
+      t1 = std::chrono::steady_clock::now();
+    } else {
+      // The threads start together after the first barrier and the clock stops when the last
+      // of them reaches the second, so their start-up is not timed.
+      std::barrier start(static_cast<std::ptrdiff_t>(team) + 1),
+          done(static_cast<std::ptrdiff_t>(team) + 1);
+      std::vector<std::thread> workers;
+      for (std::size_t i = 0; i < team; ++i)
+        workers.emplace_back([&, i] {
+          start.arrive_and_wait();
+          const auto [b, e] = share(i);
+          std::memcpy(dst.data() + b, src.data() + b, e - b);
+          done.arrive_and_wait();
+        });
+      start.arrive_and_wait();
+      t0 = std::chrono::steady_clock::now();
+      done.arrive_and_wait();
+      t1 = std::chrono::steady_clock::now();
+      for (std::thread& t : workers) t.join();
+    }
     sink = dst[bytes - 1];
     return std::chrono::duration<double, std::milli>(t1 - t0).count();
   };
@@ -232,7 +264,7 @@ Bandwidth measure_bandwidth(MPI_Comm comm, int root, std::size_t bytes, int reps
     MPI_Bcast(&t, 1, MPI_DOUBLE, root, comm);
     single.push_back(touched / (t * 1e-3));
   }
-  return Bandwidth{median(single), median(aggregate)};
+  return Bandwidth{median(single), median(aggregate), static_cast<int>(team)};
 }
 
 // The model's bytes for one variant's frame (every rank computes the same).
@@ -329,9 +361,10 @@ void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
   constexpr double kGiB = 1024.0 * 1024 * 1024;
   if (bw.single > 0)
     std::printf(
-        "  copy bandwidth (memcpy of %d MiB a rank, bytes read + written): 1 rank %.2f GiB/s, %d "
-        "ranks at once %.2f GiB/s\n",
-        opt.copy_mib, bw.single / kGiB, ranks, bw.aggregate / kGiB);
+        "  copy bandwidth (memcpy of %d MiB a rank by its %d compositing thread%s, bytes read + "
+        "written): 1 rank %.2f GiB/s, %d ranks at once %.2f GiB/s\n",
+        opt.copy_mib, bw.threads, bw.threads == 1 ? "" : "s", bw.single / kGiB, ranks,
+        bw.aggregate / kGiB);
   else
     std::printf("  copy bandwidth not measured (--copy-mib 0): no bound\n");
   if (!variants.empty())
@@ -384,7 +417,8 @@ void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
   if (!opt.json.empty()) {
     const nlohmann::json jbw{{"copy_bytes", static_cast<std::uint64_t>(opt.copy_mib) << 20},
                              {"single_bytes_per_s", bw.single},
-                             {"aggregate_bytes_per_s", bw.aggregate}};
+                             {"aggregate_bytes_per_s", bw.aggregate},
+                             {"threads_per_rank", bw.threads}};
     nlohmann::json j{{"ranks", ranks},
                      {"width", opt.width},
                      {"height", opt.height},
@@ -484,10 +518,6 @@ int run(const Options& opt) {
   if (opt.device == "gpu" || cuda) return run_gpu(opt, modes[0]);
   std::vector<double> active;
   agree(comm, [&] { active = active_fractions(opt, ranks); });
-  // Measured first, while the variants' images do not yet take memory, and in the same run, so
-  // the bound reflects the machine as it is now (other jobs included).
-  const Bandwidth bw =
-      measure_bandwidth(comm, opt.root, static_cast<std::size_t>(opt.copy_mib) << 20, 5);
   // One run holds every mode's variants, so their times are measured side by side. z and depth
   // mode composite the same images (depth mode reads only their depth).
   std::vector<Variant> variants;
@@ -502,6 +532,12 @@ int run(const Options& opt) {
       variants.push_back(std::move(v));
     }
   }
+  // Measured in the same run, so the bound reflects the machine as it is now (other jobs
+  // included), with the threads the variants composite with on this rank.
+  int threads = 1;
+  for (const Variant& v : variants) threads = std::max(threads, v.comp->threads());
+  const Bandwidth bw =
+      measure_bandwidth(comm, opt.root, static_cast<std::size_t>(opt.copy_mib) << 20, 5, threads);
 
   const std::size_t n = variants.size();
   for (Variant& v : variants) v.series.reserve(static_cast<std::size_t>(opt.frames));

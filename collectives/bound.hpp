@@ -93,6 +93,7 @@ FrameTraffic frame_traffic(const Plan& plan, const std::vector<double>& active,
 struct Bandwidth {
   double single = 0;     // one rank copying alone
   double aggregate = 0;  // every rank copying at once, summed over ranks
+  int threads = 1;       // threads each rank copied with (the root's, as printed)
 };
 
 struct Bound {

@@ -375,9 +375,10 @@ cli_case(bench.bound NP 2 WORKDIR ${CLI_WORK}/out.bench.bound
          CMD ${mpirun2} bench --width 64 --height 48 --frames 2 --warmup 0 --precision rgba8
              --strategy bswap --encoding dense --copy-mib 8
              --json ${CLI_WORK}/out.bench.bound/bench.json
-         EXPECT_OUT_ONCE "copy bandwidth (memcpy of 8 MiB a rank, bytes read + written): 1 rank"
+         EXPECT_OUT_ONCE "copy bandwidth (memcpy of 8 MiB a rank by its 1 compositing thread, bytes read + written): 1 rank"
          JSON ${CLI_WORK}/out.bench.bound/bench.json
-         JSON_EXPECT "#variants=1" bandwidth.copy_bytes=8388608 variants.0.touched_bytes=221184
+         JSON_EXPECT "#variants=1" bandwidth.copy_bytes=8388608 bandwidth.threads_per_rank=1
+                     variants.0.touched_bytes=221184
                      variants.0.touched_max_rank_bytes=135168)
 cli_case(bench.bound.sparse NP 4 WORKDIR ${CLI_WORK}/out.bench.bound.sparse
          CMD ${mpirun4} bench --width 64 --height 48 --frames 2 --warmup 0 --precision rgba8

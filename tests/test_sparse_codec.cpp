@@ -272,7 +272,9 @@ TEST(SparseCodec, AlternatingIsTheWorstCaseAndStaysWithinTheBound) {
       const bool sparse = sparse_pays(half, half, static_cast<std::uint64_t>(n), w.pixel_bytes());
       EXPECT_EQ(h.payload_bytes(w), sparse ? as_runs : dense) << "n " << n;
       EXPECT_EQ(h.dense, sparse ? 0u : 1u) << "n " << n;
-      if (n >= 64) EXPECT_EQ(h.dense, 1u) << "noise must travel dense, n " << n;
+      if (n >= 64) {
+        EXPECT_EQ(h.dense, 1u) << "noise must travel dense, n " << n;
+      }
     }
   }
 }
