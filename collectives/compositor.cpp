@@ -47,7 +47,8 @@ namespace numacomp {
 //
 // Memory peers synchronise through progress stages (Transport::publish/await). Within a frame,
 // stage_fold: a fold sender's image is encoded; stage_round(r): the member's round-r pieces are
-// encoded (and its header slots written); stage_gather: its result is encoded for the root (or,
+// encoded (and its header slots written); stage_read: the member's last round is blended, so it
+// reads no peer's pieces any more; stage_gather: its result is encoded for the root (or,
 // when the root's output is its lent result, written into it by this rank, in the gather or
 // already by its last blend: the root reads its lent result only after every such stage, and
 // every rank writes there only after the frame's first agreement, so never while the root's
@@ -57,9 +58,13 @@ namespace numacomp {
 // only its kept piece; peers read only their own kept pieces from it, which are disjoint from
 // each other and from ours; round r+1 writes inside the round-r kept piece, which no peer read in
 // round r. (What a peer reads of a piece, compacted or in place, lies inside the piece's range and
-// its runs; each piece has one reader, so whether it is compacted is decided per piece.) The root
-// receives a message peer's result into its own planes only once that result exists, which needs
-// every rank that took part of its range from the root to have finished that round's reading.
+// its runs; each piece has one reader, so whether it is compacted is decided per piece.) That
+// holds in bytes where every stage lays pixel i out at the same slot; a result wire with wider
+// colour slots than the rounds' (an opaque scene's gather without depth restores alpha) puts a
+// rank's result over bytes that held other pieces of it, so the gather then first awaits the
+// stage_read of every memory peer that read this rank's pieces (Compositor::await_readers). The
+// root receives a message peer's result into its own planes only once that result exists, which
+// needs every rank that took part of its range from the root to have finished that round's reading.
 // An error agreement of every rank (a barrier), when any rank maps a peer or the pixels live on a
 // device, ends each frame, so no rank's next load overwrites memory a peer (or the gathering root)
 // is still reading, and an error on one rank (a corrupt header, a CUDA error) reaches all of them
@@ -901,8 +906,28 @@ std::optional<ImageView> Compositor::result_destination(int r, Range mine,
   return at(result_at(transport_->peer_memory_for_write(root), p, true, with_depth));
 }
 
+bool Compositor::result_slots_differ() const {
+  if (wire_.identity() || !wire_.has_color) return false;
+  const int roots = opts_.parts.empty() ? 1 : static_cast<int>(opts_.parts.size());
+  for (int p = 0; p < roots; ++p) {
+    const WireFormat g = result_wire(root_info(p)[0] != 0);
+    if (!g.identity() && g.color_bytes() != wire_.color_bytes()) return true;
+  }
+  return false;
+}
+
+// Every memory peer that read pieces of this rank in its rounds has blended its last round.
+void Compositor::await_readers() {
+  for (const Round& rd : plan_.rank[static_cast<std::size_t>(rank_)].rounds)
+    for (const int m : rd.group)
+      if (m != rank_ && maps(m)) transport_->await(m, stage_read());
+}
+
 void Compositor::gather(const ImageView& output) {
   const int nparts = static_cast<int>(part_ranges_.size());
+  // The result (encoded here, or landing on a root) in wider wire slots than the rounds' covers
+  // bytes of pieces that peers may still be reading (see the top of the file).
+  if (result_slots_differ()) await_readers();
 
   // This rank's part of each other root's result. Sends are posted here and completed at the end
   // (a root's own receives come first, so two roots sending to each other never wait on each
@@ -1130,6 +1155,7 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
       run_fold();
       if (plan_.rank[static_cast<std::size_t>(rank_)].fold != RankPlan::Fold::send)
         for (int r = 0; r < plan_.rounds(); ++r) run_round(r, output);
+      if (transport_->maps_any_memory()) publish(stage_read());
       backend_->flush();
       t1 = now_ms();
       if (opts_.gather)

@@ -305,12 +305,17 @@ class Compositor {
   void publish(std::uint64_t stage);
 
   // Progress stages published to memory peers, unique per frame (see compositor.cpp).
-  std::uint64_t stage_base() const { return frame_ * (plan_.k.size() + 3); }
+  std::uint64_t stage_base() const { return frame_ * (plan_.k.size() + 4); }
   std::uint64_t stage_fold() const { return stage_base() + 1; }
   std::uint64_t stage_round(int r) const {
     return stage_base() + 2 + static_cast<std::uint64_t>(r);
   }
-  std::uint64_t stage_gather() const { return stage_base() + 2 + plan_.k.size(); }
+  std::uint64_t stage_read() const { return stage_base() + 2 + plan_.k.size(); }
+  std::uint64_t stage_gather() const { return stage_base() + 3 + plan_.k.size(); }
+  // Whether some root's result wire lays colour out in wider slots than the rounds' wire (the
+  // alpha an opaque scene's gather restores), and the wait that makes writing them safe.
+  bool result_slots_differ() const;
+  void await_readers();
 
   // A peer's exposed memory, same layout as ours.
   Planes peer_planes(int peer) const;

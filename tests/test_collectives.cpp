@@ -19,6 +19,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <memory>
 #include <numeric>
@@ -520,6 +521,58 @@ TEST(Collectives, InterleavedCompositors) {
     }
 }
 
+// The result part rooted on rank `me` (index -1 when none): its number, first working row and
+// rows.
+struct MyPart {
+  int index = -1;
+  std::int64_t start = 0, rows = 0;
+};
+MyPart my_part(const CompositeOptions& o, int me) {
+  MyPart m;
+  std::int64_t at = 0;
+  for (std::size_t i = 0; i < o.parts.size(); at += o.parts[i].rows, ++i)
+    if (o.parts[i].root == me) m = {static_cast<int>(i), at, o.parts[i].rows};
+  return m;
+}
+
+// Rank 0's whole result to every rank.
+void broadcast_result(Image& all) {
+  const ImageDesc d = all.desc();
+  const std::size_t cbytes = static_cast<std::size_t>(d.pixels()) * bytes_per_pixel(d.color);
+  MPI_Bcast(all.view().color(), static_cast<int>(cbytes), MPI_BYTE, 0, world());
+  if (d.depth) MPI_Bcast(all.view().depth(), static_cast<int>(d.pixels()), MPI_FLOAT, 0, world());
+}
+
+// Rows (colour or depth) of part `m` in `out` that differ from the whole result's rows they hold:
+// part row j is working row m.start + j, image row row_order[m.start + j].
+std::int64_t rows_differing(const ImageView& out, const Image& all, const MyPart& m,
+                            const std::vector<std::int64_t>& row_order, bool depth) {
+  const std::int64_t w = all.desc().width;
+  const std::size_t bpp = bytes_per_pixel(out.desc().color);
+  std::int64_t wrong = 0;
+  for (std::int64_t j = 0; j < m.rows; ++j) {
+    const std::int64_t v = m.start + j;
+    const std::int64_t y = row_order.empty() ? v : row_order[static_cast<std::size_t>(v)];
+    wrong += std::memcmp(out.color() + j * w * bpp, all.view().color() + y * w * bpp, w * bpp) != 0;
+    if (depth)
+      wrong += std::memcmp(out.depth() + j * w, all.view().depth() + y * w, w * sizeof(float)) != 0;
+  }
+  return wrong;
+}
+
+// After a frame: a rank that roots no part left its decoy output alone; a part's root holds its
+// rows of the whole result.
+void check_part(const ImageView& out, const Image& decoy, const Image& all, const MyPart& m,
+                const std::vector<std::int64_t>& row_order, bool depth, int frame) {
+  if (m.index < 0) {
+    EXPECT_TRUE(test::all_bytes(decoy, {0, decoy.desc().pixels()}, kSentinel))
+        << "a rank that roots no part had its output written";
+    return;
+  }
+  EXPECT_EQ(rows_differing(out, all, m, row_order, depth), 0)
+      << "rows of part " << m.index << " differ from the whole result (frame " << frame << ")";
+}
+
 // Result parts: each band of working rows lands on its own root, in one collective. A part's
 // output row j holds working row (band start + j), which is image row row_order[band start + j];
 // the same composite gathered whole on one root (checked against the reference) gives the bytes
@@ -591,52 +644,153 @@ TEST(Collectives, PartsGatherBandsOntoTheirRoots) {
                                               mode, prec, P));
         }
         // Rank 0 sends the whole result to every rank, which checks its part against it.
-        const std::size_t cbytes = static_cast<std::size_t>(w * h) * bytes_per_pixel(c.output);
-        MPI_Bcast(all.view().color(), static_cast<int>(cbytes), MPI_BYTE, 0, world());
-        if (c.output_depth) MPI_Bcast(all.view().depth(), w * h, MPI_FLOAT, 0, world());
+        broadcast_result(all);
 
         Compositor comp(world(), w, h, opts);
-        int mine = -1;
-        std::int64_t start = 0;
-        for (std::size_t i = 0, at = 0; i < opts.parts.size(); at += opts.parts[i].rows, ++i)
-          if (opts.parts[i].root == me) {
-            mine = static_cast<int>(i);
-            start = static_cast<std::int64_t>(at);
-          }
-        const std::int64_t my_rows = mine >= 0 ? opts.parts[mine].rows : 0;
+        const MyPart mine = my_part(opts, me);
+        const std::int64_t my_rows = mine.rows;
         const ImageDesc pd{w, my_rows, c.output, c.output_depth};
         Image own(pd), decoy(od);
         test::fill_bytes(own.view(), kSentinel);
         test::fill_bytes(decoy.view(), kSentinel);
         for (int frame = 0; frame < 2; ++frame) {
-          ImageView out = mine < 0 ? decoy.view() : own.view();
-          if (mine >= 0 && opts.lend_result) {
+          ImageView out = mine.index < 0 ? decoy.view() : own.view();
+          if (mine.index >= 0 && opts.lend_result) {
             out = comp.result_buffer();
             EXPECT_EQ(out.desc().height, my_rows);
             if (!c.output_depth)
               out = ImageView(ImageDesc{w, my_rows, prec, false}, out.color(), nullptr);
           }
           comp.composite(input, out);
-          if (mine < 0) {
-            EXPECT_TRUE(test::all_bytes(decoy, {0, w * h}, kSentinel))
-                << "a rank that roots no part had its output written";
-            continue;
-          }
-          const std::size_t bpp = bytes_per_pixel(c.output);
-          std::int64_t wrong = 0;
-          for (std::int64_t j = 0; j < my_rows; ++j) {
-            const std::int64_t v = start + j;
-            const std::int64_t y = base.row_order.empty() ? v : base.row_order[v];
-            wrong += std::memcmp(out.color() + j * w * bpp, all.view().color() + y * w * bpp,
-                                 w * bpp) != 0;
-            if (c.output_depth)
-              wrong += std::memcmp(out.depth() + j * w, all.view().depth() + y * w,
-                                   w * sizeof(float)) != 0;
-          }
-          EXPECT_EQ(wrong, 0) << "rows of part " << mine << " differ from the whole result (frame "
-                              << frame << ")";
+          check_part(out, decoy, all, mine, base.row_order, c.output_depth, frame);
         }
       }
+}
+
+// Random combinations of result parts with the other options at once: row orders (random, or a
+// grid's columns stacked as the IceT layer stacks them), a narrower wire, dense and sparse
+// pieces, lent results, lent framebuffers, threads, every strategy, order and transport. The
+// oracle is the same composite gathered whole on rank 0 by a compositor without parts, dense,
+// one thread, from a copied input (itself checked against the reference where the reference is
+// exact or has a stated tolerance): every part must hold its rows of it bit for bit, two frames
+// in a row. Each case is a pure function of (seed, case number), printed on failure;
+// NUMACOMP_SOAK_CASES=N and NUMACOMP_SOAK_SEED=S run other or more of them.
+TEST(Collectives, RandomPartsCombinations) {
+  const int P = ranks(), me = rank();
+  auto env = [](const char* name, std::uint64_t fallback) {
+    const char* v = std::getenv(name);
+    return v ? std::stoull(v) : fallback;
+  };
+  const std::uint64_t cases = env("NUMACOMP_SOAK_CASES", 12), seed = env("NUMACOMP_SOAK_SEED", 1);
+  const std::vector<Strategy> strategies = test::strategies_for(P);
+  for (std::uint64_t n = 0; n < cases; ++n) {
+    test::Rng rng(test::hash_of(seed, 0x9a27, n));
+    auto pick = [&](int k) { return rng.below(k); };
+    const bool large = pick(4) == 0;  // large enough that the threads split the work
+    const std::int64_t w = large ? 256 + pick(70) : 1 + pick(40),
+                       h = large ? 256 + pick(40) : 1 + pick(30);
+    Case c;
+    c.image(w, h, pick(2) ? Mode::over : Mode::z, kFormats[pick(3)]);
+    c.input = kFormats[pick(3)];
+    c.output = kFormats[pick(3)];
+    c.output_depth = c.mode == Mode::z && pick(3) != 0;
+    c.transport = kTransports[pick(3)];
+    c.order = order_variant(pick(3), test::hash_of(seed, 0x0d, n));
+    c.strategy = strategies[static_cast<std::size_t>(pick(static_cast<int>(strategies.size())))];
+    const std::uint64_t content_seed = rng.next(), contents = rng.next();
+    const double active = 0.02 + 0.9 * rng.uniform();
+    c.spec_of = [=](int r) {
+      return ImageSpec{test::kAllContents[(contents >> (3 * (r % 21))) % 5], content_seed, active};
+    };
+    CompositeOptions base = options_of(c);
+    const int wire = pick(4);
+    if (wire < 3 && static_cast<int>(kFormats[wire]) <= static_cast<int>(c.precision))
+      base.wire_color = kFormats[wire];
+    const int layout = pick(3);  // rows in order, a random row order, stacked columns
+    const int columns = 2 + pick(2);
+    if (layout == 1) {
+      base.row_order.resize(static_cast<std::size_t>(h));
+      std::iota(base.row_order.begin(), base.row_order.end(), 0);
+      for (std::int64_t i = h - 1; i > 0; --i)
+        std::swap(base.row_order[i], base.row_order[rng.below(static_cast<int>(i) + 1)]);
+    } else if (layout == 2) {  // working row v: image row j * columns + t of column t
+      for (int t = 0; t < columns; ++t)
+        for (std::int64_t y = t; y < h; y += columns) base.row_order.push_back(y);
+    }
+    CompositeOptions opts = base;
+    opts.encoding = pick(2) ? Encoding::sparse : Encoding::dense;
+    opts.lend_result = pick(2) == 0;
+    // A lent result holds the working precision.
+    if (opts.lend_result) c.output = c.precision;
+    opts.threads = large ? 1 + pick(3) : 1;
+    const bool lend_input = base.row_order.empty() && pick(2) == 0;
+    // A renderer draws into a lent framebuffer at the working precision.
+    if (lend_input) c.input = c.precision;
+    // Parts: random bands (some empty), roots distinct ranks in random order.
+    const int nparts = 1 + pick(P);
+    const std::vector<int> roots = test::random_order(P, test::hash_of(seed, 0x1207, n));
+    for (int i = 0; i < nparts; ++i) {
+      std::int64_t left = h;
+      for (const auto& q : opts.parts) left -= q.rows;
+      const std::int64_t rows =
+          i + 1 == nparts ? left : std::min<std::int64_t>(left, rng.below(static_cast<int>(h) + 1));
+      opts.parts.push_back({rows, roots[static_cast<std::size_t>(i)]});
+    }
+    base.encoding = Encoding::dense;
+    base.threads = 1;
+    std::ostringstream label;
+    label << c.label() << " wire "
+          << (base.wire_color ? std::string(to_string(*base.wire_color)) : "=") << " layout "
+          << layout << " columns " << columns << " parts";
+    for (const auto& q : opts.parts) label << " " << q.rows << "@" << q.root;
+    label << (opts.encoding == Encoding::sparse ? " sparse" : " dense")
+          << (opts.lend_result ? " lent-result" : "") << (lend_input ? " lent-input" : "")
+          << " threads " << opts.threads << " case " << n << " seed " << seed;
+    SCOPED_TRACE(label.str());
+
+    auto whole = make_compositor(c, base);
+    auto comp = whole ? make_compositor(c, opts) : nullptr;
+    if (!whole || !comp) break;
+    const Image input = input_of(c, me);
+    const ImageDesc od{w, h, c.output, c.output_depth};
+    Image all(od);
+    whole->composite(input, me == 0 ? all.view() : ImageView());
+    if (me == 0) {
+      const ColorFormat at = base.wire_color.value_or(c.precision);
+      if (c.mode == Mode::z || !base.wire_color) {
+        std::vector<Image> in;
+        for (int r = 0; r < P; ++r) in.push_back(input_of(c, r));
+        const ReferenceImage ref = reference_composite(test::views(in), c.mode, c.order, at);
+        EXPECT_TRUE(test::matches_reference(all.view(), ref, {0, w * h}, c.mode, at, P));
+      }
+    }
+    broadcast_result(all);
+
+    const MyPart mine = my_part(opts, me);
+    const std::int64_t my_rows = mine.rows;
+    Image own(ImageDesc{w, my_rows, c.output, c.output_depth}), decoy(od);
+    test::fill_bytes(decoy.view(), kSentinel);
+    for (int frame = 0; frame < 2; ++frame) {
+      test::fill_bytes(own.view(), static_cast<std::uint8_t>(kSentinel + frame));
+      ImageView out = mine.index < 0 ? decoy.view() : own.view();
+      if (mine.index >= 0 && opts.lend_result) {
+        out = comp->result_buffer();
+        test::fill_bytes(out, static_cast<std::uint8_t>(kSentinel + frame));
+        if (!c.output_depth)
+          out = ImageView(ImageDesc{w, my_rows, c.precision, false}, out.color(), nullptr);
+      }
+      if (lend_input) {
+        const ImageView fb = comp->framebuffer();
+        convert(input, fb);
+        comp->composite(fb, out);
+      } else {
+        comp->composite(input, out);
+      }
+      check_part(out, decoy, all, mine, base.row_order, c.output_depth, frame);
+    }
+    // The first failing case's label is the one to reproduce; every rank stops there.
+    if (!test::all_ranks(world(), !HasFailure())) break;
+  }
 }
 
 // Bad parts and row orders: the same error on every rank.

@@ -15,6 +15,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <functional>
 #include <limits>
@@ -108,13 +109,15 @@ struct Case : test::CaseBase {
   // Replaces the generated depth of rank r's pixel i (quantised-depth tests).
   std::function<float(int, std::int64_t, float)> depth_of;
   bool reference = true;  // z mode: also compare with the serial reference
+  int threads = 0;        // CompositeOptions::threads (0: the default)
 
   std::string label() const {
     std::ostringstream s;
     s << base_label() << " wire " << (wire_color ? to_string(*wire_color) : "=")
       << (opaque ? " opaque" : "") << " depth " << to_string(wire_depth)
-      << (interleave ? " interleave" : "") << (windowed ? " windowed" : "") << " region "
-      << name(region) << " seed " << seed << " inputs:";
+      << (interleave ? " interleave" : "") << (windowed ? " windowed" : "")
+      << (threads ? " threads " + std::to_string(threads) : "") << " region " << name(region)
+      << " seed " << seed << " inputs:";
     for (int r = 0; r < ranks(); ++r) s << " " << spec_of(r).to_string();
     return s.str();
   }
@@ -130,6 +133,7 @@ CompositeOptions options_of(const Case& c, Encoding e) {
   o.depth_near = c.near;
   o.depth_far = c.far;
   o.interleave = c.interleave;
+  o.threads = c.threads;
   return o;
 }
 
@@ -346,6 +350,10 @@ std::vector<int> order_variant(int variant, std::uint64_t seed) {
 }
 
 const char* const kTransports[] = {"mpi", "shm"};
+
+std::uint64_t hash_of_case(std::uint64_t seed, std::uint64_t n) {
+  return test::hash_of(seed, 0x5eed, n);
+}
 
 // The core collective checks with sparse images: every strategy x mode x precision, the other
 // dimensions rotating with the case number.
@@ -832,6 +840,91 @@ TEST(Sparse, InputRowsAtAPitch) {
           }
         }
       }
+}
+
+// An opaque scene through a narrower wire, gathered without depth: the result travels with alpha
+// restored, in wider colour slots than the rounds' pieces, so a rank's result overlaps the bytes
+// of pieces it gave away. Written before the peers that read those pieces in place were done, it
+// corrupted them (found by RandomCombinations below: at 4 ranks, the last quarter of the result
+// empty); the gather now waits for them. Every root, two frames each.
+TEST(Sparse, OpaqueResultWithoutDepthWaitsForReaders) {
+  for (int root = 0; root < ranks(); ++root)
+    for (const char* transport : kTransports) {
+      Case c;
+      c.width = 40;
+      c.height = 8;
+      c.mode = Mode::z;
+      c.precision = ColorFormat::rgba32f;
+      c.output_depth = false;
+      c.wire_color = ColorFormat::rgba8;
+      c.opaque = true;
+      c.strategy = Strategy{Strategy::Kind::bswap, {}};
+      c.root = root;
+      c.transport = transport;
+      c.region = Region::border;
+      c.seed = 70 + static_cast<std::uint64_t>(root);
+      c.spec_of = [](int r) { return ImageSpec{r == 0 ? Content::opaque : Content::empty, 71}; };
+      SCOPED_TRACE(c.label());
+      std::unique_ptr<Compositor> sparse, dense;
+      if (!make_compositors(c, sparse, dense)) return;
+      for (int frame = 0; frame < 2; ++frame) run_frame(c, *sparse, *dense);
+    }
+}
+
+// Random combinations of every dimension above at once (mode, precisions of input, work, wire
+// and output, opaque colour, strategy, order, root, gather, transport, region, region-sized
+// input, interleaving, contents and threads), so that options tested one at a time are also
+// tested together: sparse equals dense bit for bit, and z mode equals the serial reference. Each
+// case is a pure function of (seed, case number), printed on failure;
+// NUMACOMP_SOAK_CASES=N and NUMACOMP_SOAK_SEED=S run other or more of them.
+TEST(Sparse, RandomCombinations) {
+  auto env = [](const char* name, std::uint64_t fallback) {
+    const char* v = std::getenv(name);
+    return v ? std::stoull(v) : fallback;
+  };
+  const std::uint64_t cases = env("NUMACOMP_SOAK_CASES", 16), seed = env("NUMACOMP_SOAK_SEED", 1);
+  const std::vector<Strategy> strategies = test::strategies_for(ranks());
+  for (std::uint64_t n = 0; n < cases; ++n) {
+    test::Rng rng(test::hash_of(seed, 0x50a4, n));
+    auto pick = [&](int k) { return rng.below(k); };
+    Case c;
+    // Mostly small odd sizes; one case in four large enough that the threads split the work.
+    const bool large = pick(4) == 0;
+    c.width = large ? 257 + pick(80) : 1 + pick(45);
+    c.height = large ? 255 + pick(40) : 1 + pick(33);
+    c.mode = pick(2) ? Mode::over : Mode::z;
+    c.precision = kFormats[pick(3)];
+    c.input = kFormats[pick(3)];
+    c.output = kFormats[pick(3)];
+    c.output_depth = c.mode == Mode::z && pick(3) != 0;
+    // A wire no wider than the working precision, or none.
+    const int wire = pick(4);
+    if (wire < 3 && static_cast<int>(kFormats[wire]) <= static_cast<int>(c.precision))
+      c.wire_color = kFormats[wire];
+    c.opaque = c.mode == Mode::z && pick(4) == 0;
+    c.strategy = strategies[static_cast<std::size_t>(pick(static_cast<int>(strategies.size())))];
+    c.order = order_variant(pick(3), hash_of_case(seed, n));
+    c.root = pick(ranks());
+    c.gather = pick(4) != 0;
+    c.transport = kTransports[pick(2)];
+    c.region = kRegions[pick(8)];
+    c.windowed = pick(3) == 0;
+    c.interleave = pick(3) == 0;
+    c.threads = large ? 1 + pick(3) : 1;
+    c.seed = hash_of_case(seed, n);
+    const bool opaque = c.opaque;
+    const std::uint64_t content_seed = rng.next(), contents = rng.next();
+    const double active = 0.05 + 0.9 * rng.uniform();
+    c.spec_of = [=](int r) {
+      const int k = static_cast<int>((contents >> (3 * (r % 21))) & 7);
+      const Content content =
+          opaque ? (k % 2 ? Content::opaque : Content::empty) : test::kAllContents[k % 5];
+      return ImageSpec{content, content_seed, active};
+    };
+    run_case(c);
+    // The first failing case's label is the one to reproduce; every rank stops there.
+    if (!test::all_ranks(world(), !HasFailure())) break;
+  }
 }
 
 }  // namespace
