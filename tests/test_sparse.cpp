@@ -872,9 +872,10 @@ TEST(Sparse, OpaqueResultWithoutDepthWaitsForReaders) {
 }
 
 // Random combinations of every dimension above at once (mode, precisions of input, work, wire
-// and output, opaque colour, strategy, order, root, gather, transport, region, region-sized
-// input, interleaving, contents and threads), so that options tested one at a time are also
-// tested together: sparse equals dense bit for bit, and z mode equals the serial reference. Each
+// and output, opaque colour, quantised depth, strategy, order, root, gather, transport, region,
+// region-sized input, interleaving, contents and threads), so that options tested one at a time
+// are also tested together: sparse equals dense bit for bit, and z mode with float depth equals
+// the serial reference. Each
 // case is a pure function of (seed, case number), printed on failure;
 // NUMACOMP_SOAK_CASES=N and NUMACOMP_SOAK_SEED=S run other or more of them.
 TEST(Sparse, RandomCombinations) {
@@ -892,16 +893,23 @@ TEST(Sparse, RandomCombinations) {
     const bool large = pick(4) == 0;
     c.width = large ? 257 + pick(80) : 1 + pick(45);
     c.height = large ? 255 + pick(40) : 1 + pick(33);
-    c.mode = pick(2) ? Mode::over : Mode::z;
+    const int mode = pick(20);
+    c.mode = mode < 9 ? Mode::z : mode < 17 ? Mode::over : Mode::depth;
     c.precision = kFormats[pick(3)];
     c.input = kFormats[pick(3)];
     c.output = kFormats[pick(3)];
-    c.output_depth = c.mode == Mode::z && pick(3) != 0;
+    c.output_depth = c.mode == Mode::depth || (c.mode == Mode::z && pick(3) != 0);
     // A wire no wider than the working precision, or none.
     const int wire = pick(4);
     if (wire < 3 && static_cast<int>(kFormats[wire]) <= static_cast<int>(c.precision))
       c.wire_color = kFormats[wire];
     c.opaque = c.mode == Mode::z && pick(4) == 0;
+    // Quantised depth over a range that holds every generated depth ([0, 1], and -0).
+    if (c.mode != Mode::over && pick(3) == 0) {
+      c.wire_depth = pick(2) ? DepthWire::u16 : DepthWire::u24;
+      c.near = -0.5 * rng.uniform();
+      c.far = 1.0 + rng.uniform();
+    }
     c.strategy = strategies[static_cast<std::size_t>(pick(static_cast<int>(strategies.size())))];
     c.order = order_variant(pick(3), hash_of_case(seed, n));
     c.root = pick(ranks());
