@@ -314,6 +314,53 @@ TEST(DeviceEngine, FormatConversionsAndOutputs) {
       }
 }
 
+// Random combinations of the dimensions above at once: mode, the precisions of input, work and
+// output, output depth and memory, strategy, order, root, gather or distributed, the paths between
+// ranks, one pass or rounds, contents and sizes up to some 300x300. Each case is a pure function
+// of (seed, case number); NUMACOMP_SOAK_CASES=N and NUMACOMP_SOAK_SEED=S run other or more.
+TEST(DeviceEngine, RandomCombinations) {
+  SKIP_WITHOUT_GPU();
+  auto env = [](const char* name, std::uint64_t fallback) {
+    const char* v = std::getenv(name);
+    return v ? std::stoull(v) : fallback;
+  };
+  const std::uint64_t cases = env("NUMACOMP_SOAK_CASES", 8), seed = env("NUMACOMP_SOAK_SEED", 1);
+  const std::vector<Strategy> strategies = test::strategies_for(ranks());
+  struct Path {
+    const char* transport;
+    int hosts;
+  };
+  const Path paths[] = {{"mpi", 0}, {"auto", 2}, {"auto", 0}, {"cuda", 0}, {"shm", 2}};
+  for (std::uint64_t n = 0; n < cases; ++n) {
+    test::Rng rng(test::hash_of(seed, 0xc0da, n));
+    auto pick = [&](int k) { return rng.below(k); };
+    Case c;
+    const bool large = pick(4) == 0;
+    c.width = large ? 200 + pick(120) : 1 + pick(60);
+    c.height = large ? 200 + pick(120) : 1 + pick(40);
+    c.mode = kModes[pick(3)];
+    c.precision = kFormats[pick(3)];
+    c.input = kFormats[pick(3)];
+    c.output = kFormats[pick(3)];
+    c.output_depth = c.mode == Mode::depth || pick(3) != 0;
+    c.output_on_device = pick(2) == 0;
+    c.strategy = strategies[static_cast<std::size_t>(pick(static_cast<int>(strategies.size())))];
+    c.order = pick(2) ? test::random_order(ranks(), rng.next()) : std::vector<int>{};
+    c.root = pick(ranks());
+    c.gather = pick(4) != 0;
+    const Path& path = paths[pick(5)];
+    c.transport = path.transport;
+    c.virtual_hosts = path.hosts;
+    c.one_pass = pick(2) == 0;
+    c.content = test::kAllContents[pick(5)];
+    c.seed = rng.next();
+    c.frames = 2;
+    run_case(c);
+    // The first failing case's label is the one to reproduce; every rank stops there.
+    if (!test::all_ranks(world(), !HasFailure())) break;
+  }
+}
+
 // The same results over every path between ranks: all staged through host memory, half the ranks
 // on another (virtual) host, and CUDA IPC required.
 TEST(DeviceEngine, TransportsAgree) {

@@ -6,7 +6,9 @@
  *               on every other frame) and blend (float, ordered, with and without background
  *               correction), ICET_STRATEGY_SEQUENTIAL and ICET_STRATEGY_REDUCE with several
  *               single-image strategies, DIRECT and VTREE; per-rank valid pixels viewports that
- *               cross tile borders, and one rank whose bounds miss every tile
+ *               cross tile borders, and one rank whose bounds miss every tile; the same on random
+ *               layouts (grids of equal and of unequal columns, loose tiles that overlap or leave
+ *               gaps), two by default, ICET_TEST_RANDOM_LAYOUTS=N and ICET_TEST_SEED=S for more
  *   distributed ICET_COLLECT_IMAGES off: each rank's piece of the last tile, as IceT's sequential
  *               strategy leaves it
  *   draw        icetDrawFrame with a draw callback that renders each rank's geometry through the
@@ -71,6 +73,60 @@ static const Layout kLayouts[] = {
     {"2x1 overlapping", 2, {0, 0, TILE_W, TILE_H, TILE_W - 16, 8, TILE_W, TILE_H}},
 };
 #define NUM_LAYOUTS 5
+
+/* Random layouts for the composite checks, a pure function of (seed, number), so that every rank
+ * builds the same: grids of equal-width columns (which the IceT layer composites as one display),
+ * grids whose columns differ in width, and loose tiles that may overlap or leave gaps, at most
+ * four tiles and at most one a rank, tiles of 1 to 40 x 1 to 30 pixels anywhere near the origin.
+ * ICET_TEST_RANDOM_LAYOUTS=N (default 2) and ICET_TEST_SEED=S run others or more. */
+static unsigned long long g_rng;
+static int rnd(int n) {
+  g_rng = g_rng * 6364136223846793005ull + 1442695040888963407ull;
+  return (int)((g_rng >> 33) % (unsigned long long)n);
+}
+
+static Layout random_layout(int k) {
+  static char names[64][48];
+  Layout l;
+  const int most = g_size < 4 ? g_size : 4;
+  const int kind = rnd(3);
+  int i;
+  memset(&l, 0, sizeof l);
+  snprintf(names[k % 64], sizeof names[0], "random %d (%s)", k,
+           kind == 0   ? "grid"
+           : kind == 1 ? "uneven grid"
+                       : "loose");
+  l.name = names[k % 64];
+  if (kind < 2) {
+    int cols = 1 + rnd(most), rows, c, r, x, y;
+    const int w = 1 + rnd(40), ox = rnd(9), oy = rnd(9);
+    rows = 1 + rnd(most / cols);
+    l.num_tiles = cols * rows;
+    for (r = 0, y = oy; r < rows; ++r) {
+      const int h = 1 + rnd(30);
+      for (c = 0, x = ox; c < cols; ++c) {
+        const int cw = kind == 0 ? w : 1 + rnd(40);
+        IceTInt* v = l.viewports + 4 * (r * cols + c);
+        v[0] = x;
+        v[1] = y;
+        v[2] = cw;
+        v[3] = h;
+        x += cw;
+      }
+      y += h;
+    }
+  } else {
+    l.num_tiles = 1 + rnd(most);
+    for (i = 0; i < l.num_tiles; ++i) {
+      IceTInt* v = l.viewports + 4 * i;
+      v[0] = rnd(50);
+      v[1] = rnd(40);
+      v[2] = 1 + rnd(40);
+      v[3] = 1 + rnd(30);
+    }
+  }
+  return l;
+}
 
 static double* alloc_d(long n) {
   return malloc(sizeof(double) * (size_t)(n > 0 ? n : 1));
@@ -170,9 +226,14 @@ static void test_composite(void) {
   const IceTFloat background[4] = {0.25f, 0.5f, 0.75f, 1.0f};
   IceTInt* order = malloc(sizeof(IceTInt) * (size_t)g_size);
   IceTInt* valid = malloc(sizeof(IceTInt) * 4 * (size_t)g_size);
+  const char* nr = getenv("ICET_TEST_RANDOM_LAYOUTS");
+  const char* seed = getenv("ICET_TEST_SEED");
+  const int randoms = nr ? atoi(nr) : 2;
   int frame = 0, li, pi, mode;
-  for (li = 0; li < NUM_LAYOUTS; ++li) {
-    const Layout* l = &kLayouts[li];
+  g_rng = seed ? strtoull(seed, NULL, 10) : 1u;
+  for (li = 0; li < NUM_LAYOUTS + randoms; ++li) {
+    const Layout random = li >= NUM_LAYOUTS ? random_layout(li - NUM_LAYOUTS) : kLayouts[0];
+    const Layout* l = li < NUM_LAYOUTS ? &kLayouts[li] : &random;
     IceTInt g[4];
     if (l->num_tiles > g_size) {
       if (g_rank == 0) printf("tiles: %s skipped (more tiles than ranks)\n", l->name);
@@ -220,14 +281,19 @@ static void test_composite(void) {
           icetEnable(ICET_CORRECT_COLORED_BACKGROUND);
         else
           icetDisable(ICET_CORRECT_COLORED_BACKGROUND);
+        /* IceT's default interlaces; one frame in five does not. */
+        if (frame % 5 == 4)
+          icetDisable(ICET_INTERLACE_IMAGES);
+        else
+          icetEnable(ICET_INTERLACE_IMAGES);
         if (g_rank == missing)
           icetBoundingBoxd(1.25, 1.75, -0.5, 0.5, -0.5, 0.5); /* right of the display */
         else
           icetBoundingVertices(0, ICET_VOID, 0, 0, NULL);
-        snprintf(what, sizeof what, "composite %s %s%s %s/%s shift %d%s%s", l->name,
+        snprintf(what, sizeof what, "composite %s %s%s %s/%s shift %d%s%s%s", l->name,
                  blend ? "blend" : "z", mode == 0 ? " ubyte" : " float", icetGetStrategyName(),
                  icetGetSingleImageStrategyName(), shift, with_depth ? " with depth" : "",
-                 ordered ? " ordered" : "");
+                 ordered ? " ordered" : "", frame % 5 == 4 ? " not interlaced" : "");
 
         make_partial(&f, g_rank, &part);
         image =
@@ -258,6 +324,7 @@ static void test_composite(void) {
   icetBoundingVertices(0, ICET_VOID, 0, 0, NULL);
   icetEnable(ICET_COMPOSITE_ONE_BUFFER);
   icetDisable(ICET_CORRECT_COLORED_BACKGROUND);
+  icetEnable(ICET_INTERLACE_IMAGES);
   free(order);
   free(valid);
 }
