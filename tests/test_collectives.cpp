@@ -677,11 +677,7 @@ TEST(Collectives, PartsGatherBandsOntoTheirRoots) {
 // NUMACOMP_SOAK_CASES=N and NUMACOMP_SOAK_SEED=S run other or more of them.
 TEST(Collectives, RandomPartsCombinations) {
   const int P = ranks(), me = rank();
-  auto env = [](const char* name, std::uint64_t fallback) {
-    const char* v = std::getenv(name);
-    return v ? std::stoull(v) : fallback;
-  };
-  const std::uint64_t cases = env("NUMACOMP_SOAK_CASES", 12), seed = env("NUMACOMP_SOAK_SEED", 1);
+  const auto [cases, seed] = test::soak(12);
   const std::vector<Strategy> strategies = test::strategies_for(P);
   for (std::uint64_t n = 0; n < cases; ++n) {
     test::Rng rng(test::hash_of(seed, 0x9a27, n));

@@ -320,11 +320,7 @@ TEST(DeviceEngine, FormatConversionsAndOutputs) {
 // of (seed, case number); NUMACOMP_SOAK_CASES=N and NUMACOMP_SOAK_SEED=S run other or more.
 TEST(DeviceEngine, RandomCombinations) {
   SKIP_WITHOUT_GPU();
-  auto env = [](const char* name, std::uint64_t fallback) {
-    const char* v = std::getenv(name);
-    return v ? std::stoull(v) : fallback;
-  };
-  const std::uint64_t cases = env("NUMACOMP_SOAK_CASES", 8), seed = env("NUMACOMP_SOAK_SEED", 1);
+  const auto [cases, seed] = test::soak(8);
   const std::vector<Strategy> strategies = test::strategies_for(ranks());
   struct Path {
     const char* transport;

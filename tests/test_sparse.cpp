@@ -879,11 +879,7 @@ TEST(Sparse, OpaqueResultWithoutDepthWaitsForReaders) {
 // case is a pure function of (seed, case number), printed on failure;
 // NUMACOMP_SOAK_CASES=N and NUMACOMP_SOAK_SEED=S run other or more of them.
 TEST(Sparse, RandomCombinations) {
-  auto env = [](const char* name, std::uint64_t fallback) {
-    const char* v = std::getenv(name);
-    return v ? std::stoull(v) : fallback;
-  };
-  const std::uint64_t cases = env("NUMACOMP_SOAK_CASES", 16), seed = env("NUMACOMP_SOAK_SEED", 1);
+  const auto [cases, seed] = test::soak(16);
   const std::vector<Strategy> strategies = test::strategies_for(ranks());
   for (std::uint64_t n = 0; n < cases; ++n) {
     test::Rng rng(test::hash_of(seed, 0x50a4, n));

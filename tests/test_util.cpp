@@ -7,6 +7,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <limits>
 #include <numeric>
@@ -292,6 +293,14 @@ std::vector<int> random_order(int n, std::uint64_t seed) {
   Rng rng(seed);
   for (int i = n - 1; i > 0; --i) std::swap(order[i], order[rng.below(i + 1)]);  // Fisher-Yates
   return order;
+}
+
+Soak soak(std::uint64_t cases) {
+  auto env = [](const char* name, std::uint64_t fallback) {
+    const char* v = std::getenv(name);
+    return v ? std::stoull(v) : fallback;
+  };
+  return {env("NUMACOMP_SOAK_CASES", cases), env("NUMACOMP_SOAK_SEED", 1)};
 }
 
 std::vector<std::vector<int>> factorisations(int n) {
