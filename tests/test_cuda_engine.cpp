@@ -317,7 +317,8 @@ TEST(DeviceEngine, FormatConversionsAndOutputs) {
 // Random combinations of the dimensions above at once: mode, the precisions of input, work and
 // output, output depth and memory, strategy, order, root, gather or distributed, the paths between
 // ranks, one pass or rounds, contents and sizes up to some 300x300. Each case is a pure function
-// of (seed, case number); NUMACOMP_SOAK_CASES=N and NUMACOMP_SOAK_SEED=S run other or more.
+// of (seed, case number), both printed on failure; NUMACOMP_SOAK_CASES=N and NUMACOMP_SOAK_SEED=S
+// run other or more.
 TEST(DeviceEngine, RandomCombinations) {
   SKIP_WITHOUT_GPU();
   const auto [cases, seed] = test::soak(8);
@@ -328,6 +329,7 @@ TEST(DeviceEngine, RandomCombinations) {
   };
   const Path paths[] = {{"mpi", 0}, {"auto", 2}, {"auto", 0}, {"cuda", 0}, {"shm", 2}};
   for (std::uint64_t n = 0; n < cases; ++n) {
+    SCOPED_TRACE("case " + std::to_string(n) + " of seed " + std::to_string(seed));
     test::Rng rng(test::hash_of(seed, 0xc0da, n));
     auto pick = [&](int k) { return rng.below(k); };
     Case c;

@@ -875,13 +875,13 @@ TEST(Sparse, OpaqueResultWithoutDepthWaitsForReaders) {
 // and output, opaque colour, quantised depth, strategy, order, root, gather, transport, region,
 // region-sized input, interleaving, contents and threads), so that options tested one at a time
 // are also tested together: sparse equals dense bit for bit, and z mode with float depth equals
-// the serial reference. Each
-// case is a pure function of (seed, case number), printed on failure;
-// NUMACOMP_SOAK_CASES=N and NUMACOMP_SOAK_SEED=S run other or more of them.
+// the serial reference. Each case is a pure function of (seed, case number), both printed on
+// failure; NUMACOMP_SOAK_CASES=N and NUMACOMP_SOAK_SEED=S run other or more of them.
 TEST(Sparse, RandomCombinations) {
   const auto [cases, seed] = test::soak(16);
   const std::vector<Strategy> strategies = test::strategies_for(ranks());
   for (std::uint64_t n = 0; n < cases; ++n) {
+    SCOPED_TRACE("case " + std::to_string(n) + " of seed " + std::to_string(seed));
     test::Rng rng(test::hash_of(seed, 0x50a4, n));
     auto pick = [&](int k) { return rng.below(k); };
     Case c;
