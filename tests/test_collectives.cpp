@@ -668,8 +668,8 @@ TEST(Collectives, PartsGatherBandsOntoTheirRoots) {
 }
 
 // Random combinations of result parts with the other options at once: row orders (random, or a
-// grid's columns stacked as the IceT layer stacks them), a narrower wire, dense and sparse
-// pieces, lent results, lent framebuffers, threads, every strategy, order and transport. The
+// grid's columns stacked as the IceT layer stacks them), a narrower wire, opaque colour, dense and
+// sparse pieces, lent results, lent framebuffers, threads, every strategy, order and transport. The
 // oracle is the same composite gathered whole on rank 0 by a compositor without parts, dense,
 // one thread, from a copied input (itself checked against the reference where the reference is
 // exact or has a stated tolerance): every part must hold its rows of it bit for bit, two frames
@@ -695,10 +695,15 @@ TEST(Collectives, RandomPartsCombinations) {
     c.strategy = strategies[static_cast<std::size_t>(pick(static_cast<int>(strategies.size())))];
     const std::uint64_t content_seed = rng.next(), contents = rng.next();
     const double active = 0.02 + 0.9 * rng.uniform();
+    // Opaque colour (z mode): every rank's image opaque or empty.
+    const bool opaque = c.mode == Mode::z && pick(4) == 0;
     c.spec_of = [=](int r) {
-      return ImageSpec{test::kAllContents[(contents >> (3 * (r % 21))) % 5], content_seed, active};
+      const auto k = (contents >> (3 * (r % 21))) % 5;
+      return ImageSpec{opaque ? (k % 2 ? Content::opaque : Content::empty) : test::kAllContents[k],
+                       content_seed, active};
     };
     CompositeOptions base = options_of(c);
+    base.opaque = opaque;
     const int wire = pick(4);
     if (wire < 3 && static_cast<int>(kFormats[wire]) <= static_cast<int>(c.precision))
       base.wire_color = kFormats[wire];
@@ -735,7 +740,7 @@ TEST(Collectives, RandomPartsCombinations) {
     base.encoding = Encoding::dense;
     base.threads = 1;
     std::ostringstream label;
-    label << c.label() << " wire "
+    label << c.label() << (opaque ? " opaque" : "") << " wire "
           << (base.wire_color ? std::string(to_string(*base.wire_color)) : "=") << " layout "
           << layout << " columns " << columns << " parts";
     for (const auto& q : opts.parts) label << " " << q.rows << "@" << q.root;
