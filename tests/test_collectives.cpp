@@ -677,10 +677,8 @@ TEST(Collectives, PartsGatherBandsOntoTheirRoots) {
 // NUMACOMP_SOAK_CASES=N and NUMACOMP_SOAK_SEED=S run other or more of them.
 TEST(Collectives, RandomPartsCombinations) {
   const int P = ranks(), me = rank();
-  const auto [cases, seed] = test::soak(12);
   const std::vector<Strategy> strategies = test::strategies_for(P);
-  for (std::uint64_t n = 0; n < cases; ++n) {
-    test::Rng rng(test::hash_of(seed, 0x9a27, n));
+  test::soak_cases(12, 0x9a27, [&](test::Rng& rng, std::uint64_t n, std::uint64_t seed) {
     auto pick = [&](int k) { return rng.below(k); };
     const bool large = pick(4) == 0;  // large enough that the threads split the work
     const std::int64_t w = large ? 256 + pick(70) : 1 + pick(40),
@@ -746,12 +744,12 @@ TEST(Collectives, RandomPartsCombinations) {
     for (const auto& q : opts.parts) label << " " << q.rows << "@" << q.root;
     label << (opts.encoding == Encoding::sparse ? " sparse" : " dense")
           << (opts.lend_result ? " lent-result" : "") << (lend_input ? " lent-input" : "")
-          << " threads " << opts.threads << " case " << n << " seed " << seed;
+          << " threads " << opts.threads;
     SCOPED_TRACE(label.str());
 
     auto whole = make_compositor(c, base);
     auto comp = whole ? make_compositor(c, opts) : nullptr;
-    if (!whole || !comp) break;
+    if (!whole || !comp) return;  // a failure: the cases stop here
     const Image input = input_of(c, me);
     const ImageDesc od{w, h, c.output, c.output_depth};
     Image all(od);
@@ -789,9 +787,7 @@ TEST(Collectives, RandomPartsCombinations) {
       }
       check_part(out, decoy, all, mine, base.row_order, c.output_depth, frame);
     }
-    // The first failing case's label is the one to reproduce; every rank stops there.
-    if (!test::all_ranks(world(), !HasFailure())) break;
-  }
+  });
 }
 
 // Bad parts and row orders: the same error on every rank.

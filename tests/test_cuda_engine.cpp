@@ -314,6 +314,14 @@ TEST(DeviceEngine, FormatConversionsAndOutputs) {
       }
 }
 
+// The paths between ranks: all staged through host memory, half the ranks on another (virtual)
+// host, CUDA IPC where it works, CUDA IPC required, shared memory with two hosts.
+struct Path {
+  const char* transport;
+  int hosts;
+};
+constexpr Path kPaths[] = {{"mpi", 0}, {"auto", 2}, {"auto", 0}, {"cuda", 0}, {"shm", 2}};
+
 // Random combinations of the dimensions above at once: mode, the precisions of input, work and
 // output, output depth and memory, strategy, order, root, gather or distributed, the paths between
 // ranks, one pass or rounds, contents and sizes up to some 300x300. Each case is a pure function
@@ -321,16 +329,8 @@ TEST(DeviceEngine, FormatConversionsAndOutputs) {
 // run other or more.
 TEST(DeviceEngine, RandomCombinations) {
   SKIP_WITHOUT_GPU();
-  const auto [cases, seed] = test::soak(8);
   const std::vector<Strategy> strategies = test::strategies_for(ranks());
-  struct Path {
-    const char* transport;
-    int hosts;
-  };
-  const Path paths[] = {{"mpi", 0}, {"auto", 2}, {"auto", 0}, {"cuda", 0}, {"shm", 2}};
-  for (std::uint64_t n = 0; n < cases; ++n) {
-    SCOPED_TRACE("case " + std::to_string(n) + " of seed " + std::to_string(seed));
-    test::Rng rng(test::hash_of(seed, 0xc0da, n));
+  test::soak_cases(8, 0xc0da, [&](test::Rng& rng, std::uint64_t, std::uint64_t) {
     auto pick = [&](int k) { return rng.below(k); };
     Case c;
     const bool large = pick(4) == 0;
@@ -346,7 +346,7 @@ TEST(DeviceEngine, RandomCombinations) {
     c.order = pick(2) ? test::random_order(ranks(), rng.next()) : std::vector<int>{};
     c.root = pick(ranks());
     c.gather = pick(4) != 0;
-    const Path& path = paths[pick(5)];
+    const Path& path = kPaths[pick(5)];
     c.transport = path.transport;
     c.virtual_hosts = path.hosts;
     c.one_pass = pick(2) == 0;
@@ -354,9 +354,7 @@ TEST(DeviceEngine, RandomCombinations) {
     c.seed = rng.next();
     c.frames = 2;
     run_case(c);
-    // The first failing case's label is the one to reproduce; every rank stops there.
-    if (!test::all_ranks(world(), !HasFailure())) break;
-  }
+  });
 }
 
 // The same results over every path between ranks: all staged through host memory, half the ranks
@@ -365,12 +363,7 @@ TEST(DeviceEngine, TransportsAgree) {
   SKIP_WITHOUT_GPU();
   const int P = ranks();
   std::uint64_t seed = 300;
-  struct Path {
-    const char* transport;
-    int hosts;
-  };
-  const Path paths[] = {{"mpi", 0}, {"auto", 2}, {"auto", 0}, {"cuda", 0}, {"shm", 2}};
-  for (const Path& p : paths)
+  for (const Path& p : kPaths)
     for (const Mode mode : kModes)
       for (const Strategy& s : {Strategy::parse("auto"), Strategy::parse("direct")}) {
         Case c;

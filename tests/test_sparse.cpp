@@ -878,11 +878,8 @@ TEST(Sparse, OpaqueResultWithoutDepthWaitsForReaders) {
 // the serial reference. Each case is a pure function of (seed, case number), both printed on
 // failure; NUMACOMP_SOAK_CASES=N and NUMACOMP_SOAK_SEED=S run other or more of them.
 TEST(Sparse, RandomCombinations) {
-  const auto [cases, seed] = test::soak(16);
   const std::vector<Strategy> strategies = test::strategies_for(ranks());
-  for (std::uint64_t n = 0; n < cases; ++n) {
-    SCOPED_TRACE("case " + std::to_string(n) + " of seed " + std::to_string(seed));
-    test::Rng rng(test::hash_of(seed, 0x50a4, n));
+  test::soak_cases(16, 0x50a4, [&](test::Rng& rng, std::uint64_t n, std::uint64_t seed) {
     auto pick = [&](int k) { return rng.below(k); };
     Case c;
     // Mostly small odd sizes; one case in four large enough that the threads split the work.
@@ -926,9 +923,7 @@ TEST(Sparse, RandomCombinations) {
       return ImageSpec{content, content_seed, active};
     };
     run_case(c);
-    // The first failing case's label is the one to reproduce; every rank stops there.
-    if (!test::all_ranks(world(), !HasFailure())) break;
-  }
+  });
 }
 
 }  // namespace

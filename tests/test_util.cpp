@@ -295,12 +295,22 @@ std::vector<int> random_order(int n, std::uint64_t seed) {
   return order;
 }
 
-Soak soak(std::uint64_t cases) {
+void soak_cases(std::uint64_t cases, std::uint64_t salt,
+                const std::function<void(Rng& rng, std::uint64_t n, std::uint64_t seed)>& each) {
   auto env = [](const char* name, std::uint64_t fallback) {
     const char* v = std::getenv(name);
     return v ? std::stoull(v) : fallback;
   };
-  return {env("NUMACOMP_SOAK_CASES", cases), env("NUMACOMP_SOAK_SEED", 1)};
+  const std::uint64_t count = env("NUMACOMP_SOAK_CASES", cases),
+                      seed = env("NUMACOMP_SOAK_SEED", 1);
+  for (std::uint64_t n = 0; n < count; ++n) {
+    {
+      SCOPED_TRACE("case " + std::to_string(n) + " of seed " + std::to_string(seed));
+      Rng rng(hash_of(seed, salt, n));
+      each(rng, n, seed);
+    }
+    if (!all_ranks(world(), !::testing::Test::HasFailure())) break;
+  }
 }
 
 std::vector<std::vector<int>> factorisations(int n) {

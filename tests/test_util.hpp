@@ -103,12 +103,13 @@ bool all_bytes(const ConstImageView& v, Range r, std::uint8_t byte);
 // of 0..n-1 that depends only on the seed (so every rank gets the same one).
 std::vector<int> random_order(int n, std::uint64_t seed);
 
-// How many cases a random-combination test runs and from which seed: NUMACOMP_SOAK_CASES
-// (default `cases`) and NUMACOMP_SOAK_SEED (default 1).
-struct Soak {
-  std::uint64_t cases = 0, seed = 1;
-};
-Soak soak(std::uint64_t cases);
+// Runs the cases of a random-combination test: NUMACOMP_SOAK_CASES of them (default `cases`) from
+// NUMACOMP_SOAK_SEED (default 1), case n drawing from an Rng seeded by (seed, salt, n), with its
+// number and the seed in the trace of any failure. Collective: every rank stops after the first
+// case that failed on any rank, so that case is the one to reproduce and no rank is left in a
+// collective the others have left.
+void soak_cases(std::uint64_t cases, std::uint64_t salt,
+                const std::function<void(Rng& rng, std::uint64_t n, std::uint64_t seed)>& each);
 // Every ordered factorisation of n into factors >= 2 ({{}} for n = 1), e.g. 12 -> [12], [2,6],
 // [6,2], [3,4], [4,3], [2,2,3], [2,3,2], [3,2,2].
 std::vector<std::vector<int>> factorisations(int n);
