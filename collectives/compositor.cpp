@@ -378,6 +378,10 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
   MPI_Allreduce(MPI_IN_PLACE, any, 2, MPI_INT, MPI_MAX, comm_);
   agreement_ = any[0] != 0;
   const bool all_mapped = any[1] == 0;
+  // A frame's agreements then reduce through shared memory: the first carries root_info_.
+  if (all_mapped)
+    host_max_ = HostMax::create(comm_, env.virtual_hosts,
+                                1 + 4 * static_cast<std::size_t>(opts_.parts.empty() ? 1 : size_));
 
   if (!gpu) {
     wire_ = WireFormat::of(opts_.mode, opts_.precision, opts_.wire_color.value_or(opts_.precision),
@@ -1142,7 +1146,7 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
         else
           active = backend_->load(in, valid, first_blend(), packed_by_load());
       },
-      opts_.gather ? std::span<int>(root_info_) : std::span<int>());
+      opts_.gather ? std::span<int>(root_info_) : std::span<int>(), host_max_.get());
   double t1 = t0;
   std::string err;
   wrote_result_ = false;
@@ -1178,7 +1182,7 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
     // After a failed frame every rank's stage is set to this frame's last before any rank starts
     // the next frame.
     try {
-      agree_on_error(comm_, err);
+      agree_on_error(comm_, err, {}, host_max_.get());
     } catch (...) {
       transport_->publish(stage_gather());
       {

@@ -26,6 +26,7 @@
 namespace numacomp {
 
 class PixelBackend;
+class HostMax;
 struct ExposedLayout;
 
 // Where the images are and the compositing runs. cpu: host memory. gpu (built with CUDA): the
@@ -352,6 +353,9 @@ class Compositor {
   int kmax_ = 1;            // largest group
   bool mapped_ = false;     // some peer reads our memory in place
   bool agreement_ = false;  // frames end with an error agreement of every rank (a barrier)
+  // The agreements' reductions through shared memory where every rank maps every other (null:
+  // MPI_Allreduce).
+  std::unique_ptr<HostMax> host_max_;
   std::uint64_t frame_ = 0;
   Image sanitized_;              // the sanitised copy of a bad input (CompositeOptions::sanitize)
   std::size_t inbox_bytes_ = 0;  // size of each receive buffer

@@ -19,6 +19,7 @@
 
 #include "collectives/compositor.hpp"
 #include "collectives/plan.hpp"
+#include "transport/progress.hpp"
 
 namespace numacomp::icet {
 
@@ -191,6 +192,10 @@ struct Context {
   std::vector<std::byte> render_color;
   std::vector<float> render_depth;
   std::string schedule_name;
+  // The frame's agreement through shared memory when every rank shares one host (made in the
+  // first frame, which every rank runs; null: MPI_Allreduce).
+  std::unique_ptr<HostMax> host_max;
+  bool host_max_made = false;
 
   bool is_enabled(IceTEnum pname) const { return enabled[pname - ICET_STATE_ENABLE_START]; }
 };

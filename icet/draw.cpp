@@ -390,7 +390,13 @@ bool agree_frame(const Context& c, IceTEnum code, const std::string& message, bo
                  display ? -display[0] : 0,
                  display && display[1] ? 1 : 0};
   int all[7] = {0, 0, 0, 0, 0, 0, 0};
-  MPI_Allreduce(mine, all, 7, MPI_INT, MPI_MIN, c.mpi);
+  if (c.host_max) {  // the minimum as the maximum of the negated values
+    for (int i = 0; i < 7; ++i) all[i] = -mine[i];
+    c.host_max->max(all);
+    for (int& v : all) v = -v;
+  } else {
+    MPI_Allreduce(mine, all, 7, MPI_INT, MPI_MIN, c.mpi);
+  }
   if (all[0] == c.size) {
     if (all[2] != -all[3])
       throw IcetError(ICET_INVALID_VALUE,
@@ -1042,6 +1048,10 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
                                                : 0;
   int display[2] = {kind, kind == kNoDisplay || display_matches(c, f, kind, width, height, digest)};
   const bool local_stale = ok && !assign_compositors(c, f);
+  if (!c.host_max_made) {  // collective: every rank reaches this point of its first frame
+    c.host_max = HostMax::create(c.mpi, Config::environment().virtual_hosts, 7);
+    c.host_max_made = true;
+  }
   const bool rebuild = agree_frame(c, code, message, local_stale, digest, display);
   IceTImage image = icetImageNull();
   if (display[0] != kNoDisplay) {

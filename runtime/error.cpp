@@ -11,7 +11,8 @@ void agree_on_error(MPI_Comm comm, const std::string& local_error) {
   agree_on_error(comm, local_error, std::span<int>{});
 }
 
-void agree_on_error(MPI_Comm comm, const std::string& local_error, std::span<int> max_values) {
+void agree_on_error(MPI_Comm comm, const std::string& local_error, std::span<int> max_values,
+                    MaxReducer* reducer) {
   int rank = 0, size = 1;
   MPI_Comm_rank(comm, &rank);
   MPI_Comm_size(comm, &size);
@@ -20,7 +21,7 @@ void agree_on_error(MPI_Comm comm, const std::string& local_error, std::span<int
   int mine[2] = {local_error.empty() ? size : rank, local_error.empty() ? 0 : 1};
   int first = size, count = 0;
   const watchdog::Step step("agreeing with every rank on errors (some rank has not arrived)");
-  if (max_values.empty()) {
+  if (max_values.empty() && !reducer) {
     MPI_Allreduce(&mine[0], &first, 1, MPI_INT, MPI_MIN, comm);
   } else {
     // Grown once to the largest count (no allocation per frame after that).
@@ -29,7 +30,11 @@ void agree_on_error(MPI_Comm comm, const std::string& local_error, std::span<int
     int* v = buf.data();
     v[0] = size - mine[0];
     std::copy(max_values.begin(), max_values.end(), v + 1);
-    MPI_Allreduce(MPI_IN_PLACE, v, static_cast<int>(max_values.size()) + 1, MPI_INT, MPI_MAX, comm);
+    if (reducer)
+      reducer->max(std::span<int>(v, max_values.size() + 1));
+    else
+      MPI_Allreduce(MPI_IN_PLACE, v, static_cast<int>(max_values.size()) + 1, MPI_INT, MPI_MAX,
+                    comm);
     first = size - v[0];
     std::copy(v + 1, v + 1 + max_values.size(), max_values.begin());
   }

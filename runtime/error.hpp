@@ -24,13 +24,24 @@ class CollectiveError : public Error {
   explicit CollectiveError(const std::string& what) : Error(what) {}
 };
 
+// The reduction of an agreement without MPI_Allreduce, where a faster one exists (the ranks of
+// one host, through shared memory: HostMax in transport/progress.hpp). Collective over the ranks
+// of the communicator it was made for: each of `values` becomes its maximum over those ranks.
+class MaxReducer {
+ public:
+  virtual ~MaxReducer() = default;
+  virtual void max(std::span<int> values) = 0;
+};
+
 // Collective over `comm`: every rank passes its local error message (empty when it has none).
 // If any rank has one, every rank throws the same CollectiveError, naming the lowest failing rank
-// and how many ranks failed. Costs one MPI_Allreduce when nobody failed.
+// and how many ranks failed. Costs one MPI_Allreduce when nobody failed (one reduction of
+// `reducer`, for the ranks of comm, when given).
 void agree_on_error(MPI_Comm comm, const std::string& local_error);
 // The same, and in the same reduction `max_values` becomes the maximum over ranks of each value
 // (when no rank failed).
-void agree_on_error(MPI_Comm comm, const std::string& local_error, std::span<int> max_values);
+void agree_on_error(MPI_Comm comm, const std::string& local_error, std::span<int> max_values,
+                    MaxReducer* reducer = nullptr);
 
 // Collective over `comm`: every rank passes its own `value` of something all ranks must agree on
 // (e.g. a description of their options). If any differs from rank 0's, every rank throws the same
@@ -39,9 +50,10 @@ void agree_on_error(MPI_Comm comm, const std::string& local_error, std::span<int
 void agree_on_value(MPI_Comm comm, const std::string& what, const std::string& value);
 
 // Runs `check` (which may throw numacomp::Error or std::exception) and agrees on the outcome;
-// `max_values` as agree_on_error's.
+// `max_values` and `reducer` as agree_on_error's.
 template <class F>
-void agree(MPI_Comm comm, F&& check, std::span<int> max_values = {}) {
+void agree(MPI_Comm comm, F&& check, std::span<int> max_values = {},
+           MaxReducer* reducer = nullptr) {
   std::string err;
   try {
     check();
@@ -51,7 +63,7 @@ void agree(MPI_Comm comm, F&& check, std::span<int> max_values = {}) {
     err = e.what();
     if (err.empty()) err = "unknown error";
   }
-  agree_on_error(comm, err, max_values);
+  agree_on_error(comm, err, max_values, reducer);
 }
 
 }  // namespace numacomp

@@ -6,9 +6,11 @@
 
 #include <algorithm>
 #include <cctype>
+#include <chrono>
 #include <functional>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "collectives/compositor.hpp"
@@ -317,6 +319,43 @@ TEST(Errors, ProgressWaitersStopAtOnceWhenThePeerFails) {
     MPI_Barrier(host);
   }
   MPI_Comm_free(&host);
+}
+
+// The agreements' reduction through shared memory gives MPI_Allreduce's maxima, reduction after
+// reduction with no barrier between them (its two buffers a rank: a rank that runs ahead must not
+// overwrite values a slower one still reads; ranks sleep at random to run ahead), and the same
+// error on every rank as the MPI path.
+TEST(Errors, HostReductionEqualsAllreduce) {
+  std::unique_ptr<HostMax> hm = HostMax::create(world(), 1, 9);
+  if (ranks() == 1) {
+    EXPECT_EQ(hm, nullptr);
+    return;
+  }
+  ASSERT_NE(hm, nullptr);  // the tests' ranks share one host
+  test::Rng rng(77 + static_cast<std::uint64_t>(rank()));
+  for (int i = 0; i < 400; ++i) {
+    const std::size_t n = 1 + static_cast<std::size_t>(i % 9);
+    std::vector<int> v(n);
+    for (int& x : v) x = static_cast<int>(rng.next() % 2001) - 1000;
+    std::vector<int> want(n);
+    MPI_Allreduce(v.data(), want.data(), static_cast<int>(n), MPI_INT, MPI_MAX, world());
+    if (rng.next() % 4 == 0) std::this_thread::sleep_for(std::chrono::microseconds(200));
+    hm->max(v);
+    ASSERT_EQ(v, want) << "reduction " << i << " on rank " << rank();
+  }
+  for (int bad = 0; bad < ranks(); ++bad) {
+    int values[2] = {rank(), -rank()};
+    const std::string got = expect_same_error("rank " + std::to_string(bad) + " fails", [&] {
+      agree_on_error(world(), rank() == bad ? "broken input" : "", values, hm.get());
+    });
+    EXPECT_EQ(got, "rank " + std::to_string(bad) + ": broken input");
+    int ok[2] = {rank(), -rank()};
+    EXPECT_NO_THROW(agree_on_error(world(), "", ok, hm.get()));
+    EXPECT_EQ(ok[0], last());
+    EXPECT_EQ(ok[1], 0);
+  }
+  std::vector<int> too_many(10, 0);
+  EXPECT_THROW(hm->max(too_many), Error);
 }
 
 }  // namespace

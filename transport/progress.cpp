@@ -2,11 +2,14 @@
 
 #include <sched.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <string>
 
 #include "runtime/error.hpp"
+#include "runtime/hosts.hpp"
+#include "runtime/watchdog.hpp"
 #include "transport/transport.hpp"
 
 namespace numacomp {
@@ -73,6 +76,65 @@ void ProgressFlags::await(int host_rank, std::uint64_t stage, MPI_Comm progress,
                     " to reach stage " + std::to_string(stage) + " (it is at " +
                     std::to_string(flag.load()) + ")");
     }
+  }
+}
+
+namespace {
+constexpr std::size_t kLine = 64;
+std::size_t buffer_bytes(std::size_t capacity) {
+  return (capacity * sizeof(int) + kLine - 1) / kLine * kLine;
+}
+}  // namespace
+
+std::unique_ptr<HostMax> HostMax::create(MPI_Comm comm, int virtual_hosts, std::size_t capacity) {
+  int size = 1, host_size = 1;
+  MPI_Comm_size(comm, &size);
+  MPI_Comm host = split_host(comm, virtual_hosts);
+  MPI_Comm_size(host, &host_size);
+  MPI_Comm_free(&host);
+  // Every rank sees the same answer: one rank's host holds every rank exactly when all do.
+  if (host_size != size || size < 2) return nullptr;
+  return std::unique_ptr<HostMax>(new HostMax(comm, capacity));
+}
+
+HostMax::HostMax(MPI_Comm comm, std::size_t capacity) : capacity_(capacity) {
+  int n = 1;
+  MPI_Comm_rank(comm, &me_);
+  MPI_Comm_size(comm, &n);
+  void* mine = nullptr;
+  const auto bytes = static_cast<MPI_Aint>(kLine + 2 * buffer_bytes(capacity));
+  MPI_Info info;
+  MPI_Info_create(&info);
+  MPI_Info_set(info, "alloc_shared_noncontig", "true");
+  MPI_Win_allocate_shared(bytes, 1, info, comm, &mine, &win_);
+  MPI_Info_free(&info);
+  segments_ = shared_segments(win_, n);
+  std::atomic_ref<std::uint64_t>(*static_cast<std::uint64_t*>(mine))
+      .store(0, std::memory_order_release);
+  MPI_Barrier(comm);  // sequence numbers are zero before anybody reads one
+}
+
+HostMax::~HostMax() {
+  if (win_ != MPI_WIN_NULL) MPI_Win_free(&win_);
+}
+
+void HostMax::max(std::span<int> values) {
+  if (values.size() > capacity_)
+    throw Error("internal: a host reduction of " + std::to_string(values.size()) +
+                " values exceeds its capacity of " + std::to_string(capacity_));
+  const std::uint64_t seq = ++seq_;
+  const std::size_t at = kLine + (seq & 1u) * buffer_bytes(capacity_);
+  std::copy(values.begin(), values.end(),
+            reinterpret_cast<int*>(segments_[static_cast<std::size_t>(me_)] + at));
+  std::atomic_ref<std::uint64_t>(
+      *reinterpret_cast<std::uint64_t*>(segments_[static_cast<std::size_t>(me_)]))
+      .store(seq, std::memory_order_release);
+  for (std::size_t r = 0; r < segments_.size(); ++r) {
+    if (static_cast<int>(r) == me_) continue;
+    std::atomic_ref<std::uint64_t> flag(*reinterpret_cast<std::uint64_t*>(segments_[r]));
+    while (flag.load(std::memory_order_acquire) < seq) sched_yield();
+    const int* v = reinterpret_cast<const int*>(segments_[r] + at);
+    for (std::size_t i = 0; i < values.size(); ++i) values[i] = std::max(values[i], v[i]);
   }
 }
 

@@ -12,6 +12,8 @@
 #include <mpi.h>
 
 #include <cstdint>
+#include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -49,6 +51,35 @@ class ProgressFlags {
   int me_ = 0;
   double timeout_s_;
   std::vector<std::uint64_t*> flags_;  // by host rank
+};
+
+// MaxReducer for the ranks of one host: each rank writes its values into its own lines of an
+// MPI_Win_allocate_shared window and publishes a sequence number (a release store after them);
+// every rank awaits every other's number (acquire loads, yielding as ProgressFlags::await does)
+// and takes the maximum itself. Among oversubscribed ranks this costs a rank about one turn of
+// each peer on the cores, where MPI_Allreduce's exchanges in log2(ranks) steps cost several (8
+// ranks on 2 cores: 30 against 69 microseconds). Values alternate between two buffers a rank: a
+// rank writes reduction n + 2 only after every rank published n + 1, which each does only after
+// it read everybody's values of n. A rank that never arrives is left to the watchdog, as in an
+// MPI collective.
+class HostMax final : public MaxReducer {
+ public:
+  // Collective over `comm`: null unless every rank of comm shares this rank's host (split_host
+  // with `virtual_hosts`); `capacity`: the most values one reduction takes.
+  static std::unique_ptr<HostMax> create(MPI_Comm comm, int virtual_hosts, std::size_t capacity);
+  ~HostMax() override;
+  HostMax(const HostMax&) = delete;
+  HostMax& operator=(const HostMax&) = delete;
+
+  void max(std::span<int> values) override;
+
+ private:
+  HostMax(MPI_Comm comm, std::size_t capacity);
+  MPI_Win win_ = MPI_WIN_NULL;
+  int me_ = 0;
+  std::size_t capacity_;
+  std::uint64_t seq_ = 0;
+  std::vector<std::byte*> segments_;  // by rank: its sequence number, then its two buffers
 };
 
 }  // namespace numacomp
