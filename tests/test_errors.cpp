@@ -321,10 +321,11 @@ TEST(Errors, ProgressWaitersStopAtOnceWhenThePeerFails) {
   MPI_Comm_free(&host);
 }
 
-// The agreements' reduction through shared memory gives MPI_Allreduce's maxima, reduction after
-// reduction with no barrier between them (its two buffers a rank: a rank that runs ahead must not
-// overwrite values a slower one still reads; ranks sleep at random to run ahead), and the same
-// error on every rank as the MPI path.
+// The agreements' reduction through shared memory gives the maxima, reduction after reduction
+// with nothing else between them (its two buffers a rank: a rank that runs ahead must not
+// overwrite values a slower one still reads; ranks sleep at random so that some run ahead; every
+// rank's values are a function of reduction, rank and index, so each knows the maxima itself),
+// and the same error on every rank as the MPI path.
 TEST(Errors, HostReductionEqualsAllreduce) {
   std::unique_ptr<HostMax> hm = HostMax::create(world(), 1, 9);
   if (ranks() == 1) {
@@ -332,17 +333,28 @@ TEST(Errors, HostReductionEqualsAllreduce) {
     return;
   }
   ASSERT_NE(hm, nullptr);  // the tests' ranks share one host
+  auto value = [](int i, int r, std::size_t j) {
+    std::uint64_t h = (static_cast<std::uint64_t>(i) * 131 + static_cast<std::uint64_t>(r)) * 977 +
+                      j * 0x9E3779B97F4A7C15ull;
+    h ^= h >> 29;
+    h *= 0xBF58476D1CE4E5B9ull;
+    h ^= h >> 32;
+    return static_cast<int>(h % 2001) - 1000;
+  };
   test::Rng rng(77 + static_cast<std::uint64_t>(rank()));
+  int wrong = 0;
   for (int i = 0; i < 400; ++i) {
     const std::size_t n = 1 + static_cast<std::size_t>(i % 9);
-    std::vector<int> v(n);
-    for (int& x : v) x = static_cast<int>(rng.next() % 2001) - 1000;
-    std::vector<int> want(n);
-    MPI_Allreduce(v.data(), want.data(), static_cast<int>(n), MPI_INT, MPI_MAX, world());
+    std::vector<int> v(n), want(n, -1000);
+    for (std::size_t j = 0; j < n; ++j) {
+      v[j] = value(i, rank(), j);
+      for (int r = 0; r < ranks(); ++r) want[j] = std::max(want[j], value(i, r, j));
+    }
     if (rng.next() % 4 == 0) std::this_thread::sleep_for(std::chrono::microseconds(200));
     hm->max(v);
-    ASSERT_EQ(v, want) << "reduction " << i << " on rank " << rank();
+    if (v != want && wrong++ == 0) ADD_FAILURE() << "reduction " << i << " on rank " << rank();
   }
+  EXPECT_EQ(wrong, 0);
   for (int bad = 0; bad < ranks(); ++bad) {
     int values[2] = {rank(), -rank()};
     const std::string got = expect_same_error("rank " + std::to_string(bad) + " fails", [&] {

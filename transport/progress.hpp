@@ -65,7 +65,7 @@ class ProgressFlags {
 class HostMax final : public MaxReducer {
  public:
   // Collective over `comm`: null unless every rank of comm shares this rank's host (split_host
-  // with `virtual_hosts`); `capacity`: the most values one reduction takes.
+  // with `virtual_hosts`), and for one rank; `capacity`: the most values one reduction takes.
   static std::unique_ptr<HostMax> create(MPI_Comm comm, int virtual_hosts, std::size_t capacity);
   ~HostMax() override;
   HostMax(const HostMax&) = delete;
