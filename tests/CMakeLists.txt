@@ -126,6 +126,12 @@ add_executable(test_kernels_simd test_kernels_simd.cpp)
 target_compile_options(test_kernels_simd PRIVATE ${NUMACOMP_CXX_FLAGS})
 target_link_libraries(test_kernels_simd PRIVATE numacomp test_util hwy::hwy GTest::gtest_main)
 numacomp_add_test(kernels_simd test_kernels_simd)
+# An agreement's reduction, MPI_Allreduce against HostMax (not a test):
+# mpirun -n P build/tests/agreement_bench [reductions] [values].
+add_executable(agreement_bench agreement_bench.cpp)
+target_compile_options(agreement_bench PRIVATE ${NUMACOMP_CXX_FLAGS})
+target_link_libraries(agreement_bench PRIVATE numacomp)
+
 # Their speed, scalar against vectorised (not a test): build/tests/kernels_bench [pixels] [runs].
 add_executable(kernels_bench kernels_bench.cpp)
 target_compile_options(kernels_bench PRIVATE ${NUMACOMP_CXX_FLAGS})
