@@ -9,28 +9,46 @@
 
 #include "runtime/error.hpp"
 #include "runtime/hosts.hpp"
-#include "runtime/watchdog.hpp"
 #include "transport/transport.hpp"
 
 namespace numacomp {
 
-ProgressFlags::ProgressFlags(MPI_Comm host, double timeout_s) : timeout_s_(timeout_s) {
-  constexpr MPI_Aint kLine = 64;
+namespace {
+
+constexpr std::size_t kLine = 64;
+
+// HostMax's buffer of `capacity` values, in whole lines.
+std::size_t buffer_bytes(std::size_t capacity) {
+  return (capacity * sizeof(int) + kLine - 1) / kLine * kLine;
+}
+
+// A window of `bytes` a rank over `comm` (each rank's segment separately, so first touch places
+// it on that rank's NUMA node) whose first 64-bit word, a counter, is zero on every rank before
+// any rank returns. `segments`: every rank's segment as mapped here, by rank.
+MPI_Win allocate_counted(MPI_Comm comm, std::size_t bytes, std::vector<std::byte*>& segments) {
   int n = 1;
-  MPI_Comm_rank(host, &me_);
-  MPI_Comm_size(host, &n);
-  // Each rank's line separately, so first touch places it on that rank's NUMA node.
+  MPI_Comm_size(comm, &n);
   MPI_Info info;
   MPI_Info_create(&info);
   MPI_Info_set(info, "alloc_shared_noncontig", "true");
   void* mine = nullptr;
-  MPI_Win_allocate_shared(kLine, kLine, info, host, &mine, &win_);
+  MPI_Win win = MPI_WIN_NULL;
+  MPI_Win_allocate_shared(static_cast<MPI_Aint>(bytes), 1, info, comm, &mine, &win);
   MPI_Info_free(&info);
-  for (std::byte* p : shared_segments(win_, n))
-    flags_.push_back(reinterpret_cast<std::uint64_t*>(p));
+  segments = shared_segments(win, n);
   std::atomic_ref<std::uint64_t>(*static_cast<std::uint64_t*>(mine))
       .store(0, std::memory_order_release);
-  MPI_Barrier(host);  // counters are zero before anybody reads one
+  MPI_Barrier(comm);  // counters are zero before anybody reads one
+  return win;
+}
+
+}  // namespace
+
+ProgressFlags::ProgressFlags(MPI_Comm host, double timeout_s) : timeout_s_(timeout_s) {
+  MPI_Comm_rank(host, &me_);
+  std::vector<std::byte*> segments;
+  win_ = allocate_counted(host, kLine, segments);
+  for (std::byte* p : segments) flags_.push_back(reinterpret_cast<std::uint64_t*>(p));
 }
 
 ProgressFlags::~ProgressFlags() {
@@ -79,13 +97,6 @@ void ProgressFlags::await(int host_rank, std::uint64_t stage, MPI_Comm progress,
   }
 }
 
-namespace {
-constexpr std::size_t kLine = 64;
-std::size_t buffer_bytes(std::size_t capacity) {
-  return (capacity * sizeof(int) + kLine - 1) / kLine * kLine;
-}
-}  // namespace
-
 std::unique_ptr<HostMax> HostMax::create(MPI_Comm comm, int virtual_hosts, std::size_t capacity) {
   int size = 1, host_size = 1;
   MPI_Comm_size(comm, &size);
@@ -98,20 +109,8 @@ std::unique_ptr<HostMax> HostMax::create(MPI_Comm comm, int virtual_hosts, std::
 }
 
 HostMax::HostMax(MPI_Comm comm, std::size_t capacity) : capacity_(capacity) {
-  int n = 1;
   MPI_Comm_rank(comm, &me_);
-  MPI_Comm_size(comm, &n);
-  void* mine = nullptr;
-  const auto bytes = static_cast<MPI_Aint>(kLine + 2 * buffer_bytes(capacity));
-  MPI_Info info;
-  MPI_Info_create(&info);
-  MPI_Info_set(info, "alloc_shared_noncontig", "true");
-  MPI_Win_allocate_shared(bytes, 1, info, comm, &mine, &win_);
-  MPI_Info_free(&info);
-  segments_ = shared_segments(win_, n);
-  std::atomic_ref<std::uint64_t>(*static_cast<std::uint64_t*>(mine))
-      .store(0, std::memory_order_release);
-  MPI_Barrier(comm);  // sequence numbers are zero before anybody reads one
+  win_ = allocate_counted(comm, kLine + 2 * buffer_bytes(capacity), segments_);
 }
 
 HostMax::~HostMax() {
