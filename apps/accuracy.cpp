@@ -91,7 +91,8 @@ void add_accuracy_options(CLI::App* sub, AccuracyOptions& o, bool common) {
     sub->add_option("--warmup", o.warmup, "Unmeasured frames per variant first")
         ->check(counts_from(0))
         ->capture_default_str();
-    sub->add_option("--strategy", o.strategy, "One strategy: auto, bswap, direct or radixk:K1,...")
+    sub->add_option("--strategy", o.strategy,
+                    "One strategy: auto, bswap, direct, root or radixk:K1,...")
         ->capture_default_str();
     sub->add_option("--transport", o.transport, "auto, mpi or shm (default: NUMACOMP_TRANSPORT)");
     sub->add_option("--root", o.root, "Rank that gathers the result")->capture_default_str();
@@ -191,7 +192,7 @@ void time_runs(MPI_Comm comm, const std::vector<Run*>& runs, const AccuracyOptio
       const FrameStats s = reduce_stats(comm, r.comp->composite(r.input, out));
       if (f < o.warmup) continue;
       r.series.add(s);
-      r.total_ms.push_back(s.composite_ms + s.gather_ms);
+      r.total_ms.push_back(s.frame_ms);
     }
 }
 

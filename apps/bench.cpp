@@ -379,8 +379,9 @@ void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
   std::printf("  x bound: median composite + gather over the larger of touched at the %d-rank\n",
               ranks);
   std::printf("  bandwidth and the busiest rank's bytes at the 1-rank bandwidth\n");
-  std::printf("  %-34s %-10s %21s %21s %13s %7s %13s %8s\n", "variant", "k", "composite ms med/min",
-              "gather ms med/min", "sent/frame", "ratio", "touched", "x bound");
+  std::printf("  %-34s %-10s %21s %21s %9s %13s %7s %13s %8s\n", "variant", "k",
+              "composite ms med/min", "gather ms med/min", "frame ms", "sent/frame", "ratio",
+              "touched", "x bound");
   nlohmann::json jv = nlohmann::json::array();
   for (const Variant& v : variants) {
     const FrameSeries& s = v.series;
@@ -389,9 +390,9 @@ void report(const Options& opt, const std::vector<Variant>& variants, int ranks,
     const double x_bound = b.ms() > 0 ? s.frame_median() / b.ms() : 0;
     char xb[16] = "-";
     if (b.ms() > 0) std::snprintf(xb, sizeof xb, "%.2f", x_bound);
-    std::printf("  %-34s %-10s %10.3f %10.3f %10.3f %10.3f %13s %7.2f %13s %8s\n",
-                v.label().c_str(), k_to_string(v.comp->plan().k).c_str(), s.composite_median(),
-                minimum(s.composite_ms), s.gather_median(), minimum(s.gather_ms),
+    std::printf("  %-34s %-10s %10.3f %10.3f %10.3f %10.3f %9.3f %13s %7.2f %13s %8s\n",
+                v.label().c_str(), plan_label(v.comp->plan()).c_str(), s.composite_median(),
+                minimum(s.composite_ms), s.gather_median(), minimum(s.gather_ms), s.frame_median(),
                 format_bytes(s.bytes_per_frame()).c_str(), ratio,
                 format_bytes(v.traffic.total()).c_str(), xb);
     nlohmann::json j = stats_json(*v.comp, s, opt.width, opt.height);
@@ -570,8 +571,8 @@ Command register_bench(CLI::App& app) {
   sub->add_option("--precision", opt->precisions, "Comma-separated formats: rgba8,rgba16f,rgba32f")
       ->capture_default_str();
   sub->add_option("--strategy", opt->strategies,
-                  "Comma-separated strategies, e.g. bswap,direct,radixk:2,2 (numbers after radixk: "
-                  "belong to it)")
+                  "Comma-separated strategies, e.g. bswap,direct,root,radixk:2,2 (numbers after "
+                  "radixk: belong to it)")
       ->capture_default_str();
   sub->add_option("--transport", opt->transports,
                   "Comma-separated transports to compare: auto, mpi (point-to-point messages), shm "

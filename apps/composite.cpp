@@ -135,7 +135,7 @@ int run(const Options& opt) {
         "%s, %s\n",
         ranks, static_cast<long long>(width), static_cast<long long>(height),
         std::string(to_string(co.mode)).c_str(), co.strategy.to_string().c_str(),
-        k_to_string(comp.plan().k).c_str(), k_description(comp.plan().k, ranks).c_str(),
+        plan_label(comp.plan()).c_str(), k_description(comp.plan()).c_str(),
         std::string(to_string(co.precision)).c_str(), std::string(comp.transport_name()).c_str(),
         device_summary(comp).c_str());
     std::printf(

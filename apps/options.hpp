@@ -71,8 +71,9 @@ inline void add_composite_flags(CLI::App* sub, CompositeFlags& f, const std::str
                   "Visibility order front to back for over mode, a permutation of 0..P-1 such as "
                   "3,1,0,2 (default 0,1,...,P-1)");
   sub->add_option("--strategy", f.strategy,
-                  "auto, bswap (binary swap), direct (direct send) or radixk:K1,K2,... (the k "
-                  "factors must multiply to the number of ranks)")
+                  "auto, bswap (binary swap), direct (direct send), root (every image blended on "
+                  "the root) or radixk:K1,K2,... (the k factors must multiply to the number of "
+                  "ranks)")
       ->capture_default_str();
   sub->add_option("--precision", f.precision,
                   "Format composited and sent: rgba8, rgba16f or rgba32f")

@@ -245,9 +245,8 @@ int run(const Options& opt) {
                 static_cast<long long>(opt.width), static_cast<long long>(opt.height),
                 std::string(to_string(co.mode)).c_str(), scene.describe().c_str());
     std::printf("  strategy %s: k=%s (%s), precision %s, transport %s, %s\n",
-                co.strategy.to_string().c_str(), k_to_string(comp.plan().k).c_str(),
-                k_description(comp.plan().k, ranks).c_str(),
-                std::string(to_string(co.precision)).c_str(),
+                co.strategy.to_string().c_str(), plan_label(comp.plan()).c_str(),
+                k_description(comp.plan()).c_str(), std::string(to_string(co.precision)).c_str(),
                 std::string(comp.transport_name()).c_str(), device_summary(comp).c_str());
     std::printf(
         "  render %.1f ms, composite %.3f ms, gather %.3f ms (max over ranks; median of %zu "

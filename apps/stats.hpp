@@ -35,13 +35,13 @@ inline double minimum(const std::vector<double>& v) {
 // Frame statistics already reduced over ranks (reduce_stats: max of times, sum of bytes), one
 // entry per frame, summarised as the median over frames.
 struct FrameSeries {
-  std::vector<double> composite_ms, gather_ms;
+  std::vector<double> composite_ms, gather_ms, frame_ms;
   std::vector<std::uint64_t> bytes_sent;
 
   // Room for `frames` entries, touched now: appending them later neither allocates nor grows the
   // resident memory that a long run is checked by.
   void reserve(std::size_t frames) {
-    for (auto* v : {&composite_ms, &gather_ms}) {
+    for (auto* v : {&composite_ms, &gather_ms, &frame_ms}) {
       v->resize(frames);
       v->clear();
     }
@@ -51,18 +51,15 @@ struct FrameSeries {
   void add(const FrameStats& s) {
     composite_ms.push_back(s.composite_ms);
     gather_ms.push_back(s.gather_ms);
+    frame_ms.push_back(s.frame_ms);
     bytes_sent.push_back(s.bytes_sent);
   }
   std::size_t frames() const { return composite_ms.size(); }
   double composite_median() const { return median(composite_ms); }
   double gather_median() const { return median(gather_ms); }
-  // Median over frames of composite plus gather: the whole frame, which is what a bound on the
-  // frame's memory traffic compares with (the two medians may come from different frames).
-  double frame_median() const {
-    std::vector<double> t(composite_ms.size());
-    for (std::size_t i = 0; i < t.size(); ++i) t[i] = composite_ms[i] + gather_ms[i];
-    return median(t);
-  }
+  // Median over frames of the whole frame (the slowest rank's composite plus gather), which is
+  // what a bound on the frame's memory traffic compares with.
+  double frame_median() const { return median(frame_ms); }
   // Bytes per frame. A plan sends the same bytes every frame; the median guards against a
   // transport that, say, sends a one-off handshake in the first frame.
   std::uint64_t bytes_per_frame() const {
@@ -87,6 +84,11 @@ inline std::string k_to_string(const std::vector<int>& k) {
   return s;
 }
 
+// A plan's k-vector, and "root" for the plan that blends everything on the root.
+inline std::string plan_label(const Plan& plan) {
+  return plan.onto_root() ? "[" + std::to_string(plan.ranks) + "] root" : k_to_string(plan.k);
+}
+
 // What a k-vector amounts to at P ranks, for summaries: binary swap, direct send or radix-k.
 inline std::string k_description(const std::vector<int>& k, int ranks) {
   if (k.empty()) return "single rank";
@@ -99,6 +101,9 @@ inline std::string k_description(const std::vector<int>& k, int ranks) {
   std::string s = k.size() == 1 ? "direct send" : all2 ? "binary swap" : "radix-k";
   if (prod < ranks) s += ", " + std::to_string(ranks - prod) + " rank(s) folded";
   return s;
+}
+inline std::string k_description(const Plan& plan) {
+  return plan.onto_root() ? "every image blended on the root" : k_description(plan.k, plan.ranks);
 }
 
 // Checks that `path` could be created: its directory exists. Cheap, so commands call it before

@@ -469,7 +469,7 @@ Command register_topo(CLI::App& app) {
                   "NUMA nodes (default: this job's ranks, placed where they run)");
   cmd->add_option("--virtual-hosts", f->virtual_hosts,
                   "Split the ranks into this many hosts (default: NUMACOMP_VIRTUAL_HOSTS)");
-  cmd->add_option("--strategy", f->strategy, "auto, bswap, direct or radixk:K1,K2,...")
+  cmd->add_option("--strategy", f->strategy, "auto, bswap, direct, root or radixk:K1,K2,...")
       ->capture_default_str();
   cmd->add_option("--mode", f->mode,
                   "z (order free: locality order) or over (visibility order kept)")

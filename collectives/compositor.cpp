@@ -274,6 +274,8 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
     const bool gpu = opts_.device == Device::gpu;
     // A CPU fallback of a GPU request takes the host's transports.
     if (!gpu && opts_.transport == "cuda" && opts.device != Device::cpu) opts_.transport = "auto";
+    // Asked of every rank whatever its options, which are compared only below.
+    const HostShape shape = host_shape(comm_, env.virtual_hosts);
     // Locality (seed paper 4.1): the machine's tree orders the ranks and picks k bottom-up. In over
     // mode the caller's visibility order stands (correctness first) and only k follows the tree.
     std::vector<int> order = opts.order, k_topology;
@@ -303,8 +305,17 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
             "(sanitized_input, runtime/sanitize.hpp); the GPU checks that it is finite");
       check_options(opts_);
       check_parts(opts_, height, size_);
-      plan_ = make_plan(size_, k_topology.empty() ? resolve_k(opts.strategy, size_) : k_topology,
-                        order, width * height);
+      // Small frames among ranks that take turns on the cores: every image onto the root.
+      const int bpp =
+          (opts.mode == Mode::depth ? 0 : static_cast<int>(bytes_per_pixel(opts.precision))) +
+          (opts.mode == Mode::over ? 0 : 4);
+      if (opts.strategy.kind == Strategy::Kind::automatic && !gpu && opts.gather &&
+          shape.one_host && shape.crowded && root_plan_pays(size_, width * height, bpp))
+        plan_ = make_root_plan(size_, order, width * height, opts.root);
+      else
+        plan_ = k_topology.empty()
+                    ? plan_for(opts.strategy, size_, order, width * height, opts.root)
+                    : make_plan(size_, k_topology, order, width * height);
     });
     // Every rank passed its own checks; now make sure they all asked for the same thing.
     agree_on_value(comm_,
@@ -382,6 +393,13 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
   if (all_mapped)
     host_max_ = HostMax::create(comm_, env.virtual_hosts,
                                 1 + 4 * static_cast<std::size_t>(opts_.parts.empty() ? 1 : size_));
+  // One round in which the gathering root keeps every pixel (the root plan, or a direct send of
+  // fewer pixels than ranks that gives them all to it), one result, every rank mapping every
+  // other: no rank but the root waits on a peer (it reads every input in place), and no rank needs
+  // the root's wishes (only the root holds a result), so the frame's loads need no agreement
+  // before the round; the closing one still ends every frame.
+  lone_load_ = host_max_ && !gpu && opts_.gather && opts_.parts.empty() && plan_.onto_root() &&
+               plan_.rank[static_cast<std::size_t>(opts_.root)].result == Range{0, plan_.pixels};
 
   if (!gpu) {
     wire_ = WireFormat::of(opts_.mode, opts_.precision, opts_.wire_color.value_or(opts_.precision),
@@ -1130,27 +1148,31 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
   // root: the roots' wishes travel with the agreement, each root's four values in its slot of
   // root_info_ (one slot without parts), zeros elsewhere.
   std::fill(root_info_.begin(), root_info_.end(), 0);
-  agree(
-      comm_,
-      [&] {
-        validate_frame(input, output, valid);
-        if (opts_.gather && my_part_ >= 0)
-          root_output_info(output,
-                           root_info_.data() + (opts_.parts.empty() ? 0 : 4 * std::size_t(rank_)));
-        const ConstImageView in =
-            opts_.sanitize != Sanitize::off && wire_.has_color
-                ? sanitized_input(input, wire_.color, opts_.sanitize, valid, sanitized_)
-                : input;
-        if (one_pass_)
-          staged_ = backend_->stage_for_pass(in, rank_ == opts_.root);
-        else
-          active = backend_->load(in, valid, first_blend(), packed_by_load());
-      },
-      opts_.gather ? std::span<int>(root_info_) : std::span<int>(), host_max_.get());
+  auto load = [&] {
+    validate_frame(input, output, valid);
+    if (opts_.gather && my_part_ >= 0)
+      root_output_info(output,
+                       root_info_.data() + (opts_.parts.empty() ? 0 : 4 * std::size_t(rank_)));
+    const ConstImageView in =
+        opts_.sanitize != Sanitize::off && wire_.has_color
+            ? sanitized_input(input, wire_.color, opts_.sanitize, valid, sanitized_)
+            : input;
+    if (one_pass_)
+      staged_ = backend_->stage_for_pass(in, rank_ == opts_.root);
+    else
+      active = backend_->load(in, valid, first_blend(), packed_by_load());
+  };
+  if (!lone_load_)
+    agree(comm_, load, opts_.gather ? std::span<int>(root_info_) : std::span<int>(),
+          host_max_.get());
   double t1 = t0;
   std::string err;
   wrote_result_ = false;
   try {
+    // Without the agreement, a rank whose load fails gives up on the frame (below) like one that
+    // fails in a round: the root, the only rank that waits on others, stops waiting for it, and
+    // the closing agreement reports its error on every rank before the root writes any output.
+    if (lone_load_) load();
     if (one_pass_) {
       run_one_pass(output);
       backend_->flush();
@@ -1175,7 +1197,7 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
   } catch (const std::exception& e) {
     backend_->drain();
     if (!agreement_) throw;
-    err = e.what();
+    err = error_message(e);
     transport_->fail();  // peers waiting for this rank stop now, not at their timeout
   }
   if (agreement_) {
@@ -1194,7 +1216,9 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
   }
   if (t1 == t0) t1 = now_ms();
   st.composite_ms = t1 - t0;
-  st.gather_ms = now_ms() - t1;
+  const double t2 = now_ms();
+  st.gather_ms = t2 - t1;
+  st.frame_ms = t2 - t0;
   st.bytes_sent = transport_->bytes_sent() - sent0;
   st.active_pixels = static_cast<std::uint64_t>(active);
   st.pixels_sent = pixels_sent_;
@@ -1204,8 +1228,8 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
 
 FrameStats reduce_stats(MPI_Comm comm, const FrameStats& local) {
   FrameStats out;
-  double t[2] = {local.composite_ms, local.gather_ms};
-  MPI_Allreduce(MPI_IN_PLACE, t, 2, MPI_DOUBLE, MPI_MAX, comm);
+  double t[3] = {local.composite_ms, local.gather_ms, local.frame_ms};
+  MPI_Allreduce(MPI_IN_PLACE, t, 3, MPI_DOUBLE, MPI_MAX, comm);
   std::uint64_t b[4] = {local.bytes_sent, local.active_pixels, local.pixels_sent,
                         local.blended_pixels};
   MPI_Allreduce(MPI_IN_PLACE, b, 4, MPI_UINT64_T, MPI_SUM, comm);
@@ -1213,6 +1237,7 @@ FrameStats reduce_stats(MPI_Comm comm, const FrameStats& local) {
   MPI_Allreduce(MPI_IN_PLACE, &mx, 1, MPI_UINT64_T, MPI_MAX, comm);
   out.composite_ms = t[0];
   out.gather_ms = t[1];
+  out.frame_ms = t[2];
   out.bytes_sent = b[0];
   out.active_pixels = b[1];
   out.pixels_sent = b[2];

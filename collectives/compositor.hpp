@@ -135,6 +135,9 @@ struct CompositeOptions {
 struct FrameStats {
   double composite_ms = 0;  // fold plus radix-k rounds, this rank
   double gather_ms = 0;     // collecting the result on the root, this rank
+  // The whole call, this rank; reduced: the slowest rank's (not the sum of the two maxima, which
+  // come from different ranks where the root blends while the others wait).
+  double frame_ms = 0;
   std::uint64_t bytes_sent = 0;
   // Sparse accounting (like bytes_sent, a memory peer counts what it reads):
   std::uint64_t active_pixels = 0;       // active pixels of this rank's input (in its region)
@@ -353,6 +356,9 @@ class Compositor {
   int kmax_ = 1;            // largest group
   bool mapped_ = false;     // some peer reads our memory in place
   bool agreement_ = false;  // frames end with an error agreement of every rank (a barrier)
+  // The frame's loads need no agreement of their own: the root plan among ranks that all map
+  // each other, on the CPU, one result (see the constructor).
+  bool lone_load_ = false;
   // The agreements' reductions through shared memory where every rank maps every other (null:
   // MPI_Allreduce).
   std::unique_ptr<HostMax> host_max_;

@@ -81,6 +81,10 @@ Strategy Strategy::parse(std::string_view s) {
     st.kind = Kind::direct;
     return st;
   }
+  if (s == "root") {
+    st.kind = Kind::root;
+    return st;
+  }
   constexpr std::string_view prefix = "radixk:";
   if (s.substr(0, prefix.size()) == prefix) {
     st.kind = Kind::radixk;
@@ -91,7 +95,7 @@ Strategy Strategy::parse(std::string_view s) {
     return st;
   }
   throw Error("unknown strategy '" + std::string(s) +
-              "' (expected auto, bswap, direct or radixk:K1,K2,...)");
+              "' (expected auto, bswap, direct, root or radixk:K1,K2,...)");
 }
 
 std::string Strategy::to_string() const {
@@ -102,6 +106,8 @@ std::string Strategy::to_string() const {
       return "bswap";
     case Kind::direct:
       return "direct";
+    case Kind::root:
+      return "root";
     case Kind::radixk:
       return "radixk:" + join_ints(k);
   }
@@ -112,6 +118,7 @@ std::vector<int> resolve_k(const Strategy& s, int ranks) {
   if (ranks < 1) throw Error("need at least one rank, got " + std::to_string(ranks));
   switch (s.kind) {
     case Strategy::Kind::direct:
+    case Strategy::Kind::root:
       return ranks == 1 ? std::vector<int>{} : std::vector<int>{ranks};
     case Strategy::Kind::bswap:
       return binary_swap_k(ranks);
@@ -247,6 +254,47 @@ Plan make_plan(int ranks, const std::vector<int>& k, const std::vector<int>& ord
     rp.result = range;
   }
   return plan;
+}
+
+Plan make_root_plan(int ranks, const std::vector<int>& order, std::int64_t pixels, int root) {
+  if (root < 0 || root >= ranks)
+    throw Error("root " + std::to_string(root) + " is not a rank of a " + std::to_string(ranks) +
+                "-rank plan");
+  Plan plan =
+      make_plan(ranks, ranks > 1 ? std::vector<int>{ranks} : std::vector<int>{}, order, pixels);
+  for (RankPlan& rp : plan.rank) {
+    if (rp.rounds.empty()) continue;
+    Round& rd = rp.rounds.front();
+    // Pieces tile the range in order: empty ones before the root's, the whole range, empty ones.
+    bool past = false;
+    for (std::size_t m = 0; m < rd.group.size(); ++m) {
+      const bool mine = rd.group[m] == root;
+      rd.pieces[m] = mine ? Range{0, pixels} : past ? Range{pixels, pixels} : Range{0, 0};
+      past = past || mine;
+    }
+    rp.result = rd.pieces[static_cast<std::size_t>(rd.position)];
+  }
+  return plan;
+}
+
+bool Plan::onto_root() const {
+  if (ranks < 2 || k.size() != 1 || k[0] != ranks || pixels == 0) return false;
+  for (const RankPlan& rp : rank)
+    if (rp.result == Range{0, pixels}) return true;
+  return false;
+}
+
+bool root_plan_pays(int ranks, std::int64_t pixels, int bytes_per_pixel) {
+  if (ranks < 2 || pixels <= 0 || bytes_per_pixel <= 0) return false;
+  // In doubles: no product of a huge image overflows.
+  return static_cast<double>(ranks - 1) * static_cast<double>(pixels) * bytes_per_pixel <
+         static_cast<double>(kRootPlanBytes);
+}
+
+Plan plan_for(const Strategy& s, int ranks, const std::vector<int>& order, std::int64_t pixels,
+              int root) {
+  return s.kind == Strategy::Kind::root ? make_root_plan(ranks, order, pixels, root)
+                                        : make_plan(ranks, resolve_k(s, ranks), order, pixels);
 }
 
 void Plan::validate() const {

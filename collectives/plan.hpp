@@ -39,9 +39,11 @@ inline Range intersect(Range a, Range b) {
 }
 
 // The strategy a user asks for. `auto` and `bswap` may fold; an explicit radixk k-vector must
-// multiply to P exactly.
+// multiply to P exactly. `root`: one round in which every rank gives its whole image to the
+// gathering root, which blends them all (k = [P], the root keeping every pixel): the fewest
+// synchronisations a frame can have, at the price of the root doing every blend.
 struct Strategy {
-  enum class Kind { automatic, bswap, direct, radixk };
+  enum class Kind { automatic, bswap, direct, radixk, root };
   Kind kind = Kind::automatic;
   std::vector<int> k;  // only for radixk
 
@@ -78,6 +80,9 @@ struct Plan {
   std::vector<RankPlan> rank;      // indexed by actual rank
 
   int rounds() const { return static_cast<int>(k.size()); }
+  // Whether this is make_root_plan's plan: one round of every rank, one of them keeping every
+  // pixel (a direct send's plan keeps them apart).
+  bool onto_root() const;
   // Human-readable, line-oriented dump; parse_plan reads it back exactly, so a plan can be diffed
   // in a test, shown to a user and replayed.
   std::string to_text() const;
@@ -114,6 +119,23 @@ PlanProgram plan_program(const Plan& plan);
 // prod(k) = P' with P' <= ranks <= 2 P'.
 Plan make_plan(int ranks, const std::vector<int>& k, const std::vector<int>& order,
                std::int64_t pixels);
+// The plan of Strategy::Kind::root: one round, every rank in one group in visibility order, the
+// member `root` keeping the whole range and every other member an empty piece (so it receives
+// nothing, blends nothing and holds no result). One rank: no rounds.
+Plan make_root_plan(int ranks, const std::vector<int>& order, std::int64_t pixels, int root);
+// Whether Strategy auto takes make_root_plan's plan, for ranks of one host that outnumber its
+// cores (HostShape::crowded, runtime/hosts.hpp) and gather onto one root: when the root's reads of
+// every other rank's image, (ranks - 1) * pixels * bytes_per_pixel (the working format), stay
+// below kRootPlanBytes. Such ranks take turns on the cores, so every step that waits on other
+// ranks (each round, the gather) costs tens of microseconds; below that size the root blends
+// every image, in its cache, in less time than the steps it saves (measured: 3 to 8 ranks on 2
+// cores gain up to 1.9 MiB at 8 ranks and 0.6 to 0.9 MiB at 3 to 4 in z mode with rgba8, less with
+// rgba32f colour over; with no core shared the rounds win at every size, as at 2 ranks on 2).
+inline constexpr std::int64_t kRootPlanBytes = 512 * 1024;
+bool root_plan_pays(int ranks, std::int64_t pixels, int bytes_per_pixel);
+// make_root_plan for Strategy::Kind::root, make_plan with resolve_k's k-vector otherwise.
+Plan plan_for(const Strategy& s, int ranks, const std::vector<int>& order, std::int64_t pixels,
+              int root);
 Plan parse_plan(std::string_view text);
 
 // The order [0, 1, ..., n-1], and a parser for "3,1,0,2" that checks it is a permutation of 0..n-1.

@@ -429,7 +429,8 @@ Schedule make_schedule(const Topology& t, const ScheduleRequest& req) {
   }
   const bool automatic = req.strategy.kind == Strategy::Kind::automatic;
   s.k = automatic ? choose_k_bottom_up(t, s.order, P) : resolve_k(req.strategy, P);
-  s.plan = make_plan(P, s.k, s.order, req.pixels);
+  s.plan = automatic ? make_plan(P, s.k, s.order, req.pixels)
+                     : plan_for(req.strategy, P, s.order, req.pixels, req.traffic.root);
   s.plan.validate();
   s.traffic = simulate_traffic(t, s.plan, req.traffic);
   s.rounds = analyze_groups(t, s.plan);
@@ -447,7 +448,8 @@ Schedule make_schedule(const Topology& t, const ScheduleRequest& req) {
   if (req.ordered && s.order != s.locality) {
     s.order_kept_for_visibility = true;
     s.locality_k = automatic ? choose_k_bottom_up(t, s.locality, P) : s.k;
-    const Plan lp = make_plan(P, s.locality_k, s.locality, req.pixels);
+    const Plan lp = automatic ? make_plan(P, s.locality_k, s.locality, req.pixels)
+                              : plan_for(req.strategy, P, s.locality, req.pixels, req.traffic.root);
     s.locality_traffic = simulate_traffic(t, lp, req.traffic);
     const double ioh = s.traffic.through_kind(t, NodeKind::hostbridge);
     const double ioh_l = s.locality_traffic.through_kind(t, NodeKind::hostbridge);

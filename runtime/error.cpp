@@ -1,11 +1,19 @@
 #include "runtime/error.hpp"
 
 #include <algorithm>
+#include <new>
 #include <vector>
 
 #include "runtime/watchdog.hpp"
 
 namespace numacomp {
+
+std::string error_message(const std::exception& e) {
+  if (dynamic_cast<const std::bad_alloc*>(&e))
+    return "out of memory: this rank could not allocate what the images and their buffers need";
+  std::string m = e.what();
+  return m.empty() ? "unknown error" : m;
+}
 
 void agree_on_error(MPI_Comm comm, const std::string& local_error) {
   agree_on_error(comm, local_error, std::span<int>{});

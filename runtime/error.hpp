@@ -5,7 +5,6 @@
 
 #include <mpi.h>
 
-#include <new>
 #include <span>
 #include <stdexcept>
 #include <string>
@@ -49,6 +48,10 @@ void agree_on_error(MPI_Comm comm, const std::string& local_error, std::span<int
 // such R. Costs one MPI_Bcast and one MPI_Allreduce when they agree.
 void agree_on_value(MPI_Comm comm, const std::string& what, const std::string& value);
 
+// What a rank reports of an exception in an agreement: its message, or for std::bad_alloc what
+// could not be allocated.
+std::string error_message(const std::exception& e);
+
 // Runs `check` (which may throw numacomp::Error or std::exception) and agrees on the outcome;
 // `max_values` and `reducer` as agree_on_error's.
 template <class F>
@@ -57,11 +60,8 @@ void agree(MPI_Comm comm, F&& check, std::span<int> max_values = {},
   std::string err;
   try {
     check();
-  } catch (const std::bad_alloc&) {
-    err = "out of memory: this rank could not allocate what the images and their buffers need";
   } catch (const std::exception& e) {
-    err = e.what();
-    if (err.empty()) err = "unknown error";
+    err = error_message(e);
   }
   agree_on_error(comm, err, max_values, reducer);
 }

@@ -55,10 +55,8 @@ const Binding& process_binding() {
   return b;
 }
 
-}  // namespace
-
-int compositing_threads(MPI_Comm comm, int requested) {
-  // Every rank takes part in the collective steps, whatever it was asked for.
+// The ranks of this rank's real host (this one included) bound to any of its units. Collective.
+int binding_sharers(MPI_Comm comm) {
   const Binding& me = process_binding();
   MPI_Comm host = split_host(comm, 1);
   int n = 1;
@@ -66,15 +64,35 @@ int compositing_threads(MPI_Comm comm, int requested) {
   std::vector<unsigned long> all(static_cast<std::size_t>(n) * kWords);
   MPI_Allgather(me.set, kWords, MPI_UNSIGNED_LONG, all.data(), kWords, MPI_UNSIGNED_LONG, host);
   MPI_Comm_free(&host);
-  if (requested > 0) return requested;
-  int sharers = 0;  // ranks of this host (this one included) bound to any of this rank's units
+  int sharers = 0;
   for (int r = 0; r < n; ++r) {
     bool overlap = false;
     for (int w = 0; w < kWords; ++w)
       overlap = overlap || (all[static_cast<std::size_t>(r) * kWords + w] & me.set[w]) != 0;
     sharers += overlap;
   }
-  return std::max(1, me.units / std::max(1, sharers));
+  return sharers;
+}
+
+}  // namespace
+
+int compositing_threads(MPI_Comm comm, int requested) {
+  // Every rank takes part in the collective steps, whatever it was asked for.
+  const int sharers = binding_sharers(comm);
+  if (requested > 0) return requested;
+  return std::max(1, process_binding().units / std::max(1, sharers));
+}
+
+HostShape host_shape(MPI_Comm comm, int virtual_hosts) {
+  int size = 1, host_size = 1;
+  MPI_Comm_size(comm, &size);
+  MPI_Comm host = split_host(comm, virtual_hosts);
+  MPI_Comm_size(host, &host_size);
+  MPI_Comm_free(&host);
+  // [ranks off this rank's host, whether its units are oversubscribed]: one maximum for both.
+  int v[2] = {size - host_size, binding_sharers(comm) > process_binding().units ? 1 : 0};
+  MPI_Allreduce(MPI_IN_PLACE, v, 2, MPI_INT, MPI_MAX, comm);
+  return HostShape{v[0] == 0, v[1] != 0};
 }
 
 }  // namespace numacomp

@@ -25,4 +25,14 @@ MPI_Comm split_host(MPI_Comm comm, int virtual_hosts);
 // compete with their own threads). Collective over comm.
 int compositing_threads(MPI_Comm comm, int requested);
 
+// Where the ranks of comm run, as every rank sees it: whether they all share one host (split_host
+// with `virtual_hosts`), and whether on some host the ranks bound to a processing unit outnumber
+// the units of their bindings (oversubscribed ranks take turns on the cores, so every step that
+// waits for all of them costs each a turn). Collective over comm.
+struct HostShape {
+  bool one_host = false;
+  bool crowded = false;
+};
+HostShape host_shape(MPI_Comm comm, int virtual_hosts);
+
 }  // namespace numacomp

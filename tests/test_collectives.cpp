@@ -210,7 +210,16 @@ void run_case(const Case& c) {
   const std::unique_ptr<Compositor> comp = make_compositor(c, opts);
   if (!comp) return;
   const int me = rank();
-  EXPECT_EQ(comp->plan().k, resolve_k(c.strategy, ranks()));
+  if (c.strategy.kind == Strategy::Kind::automatic &&
+      comp->plan().k != resolve_k(c.strategy, ranks())) {
+    // A small frame among ranks that share cores goes onto the gathering root (root_plan_pays).
+    EXPECT_TRUE(c.gather);
+    EXPECT_LT(static_cast<double>(ranks() - 1) * static_cast<double>(N),
+              static_cast<double>(kRootPlanBytes));
+    EXPECT_EQ(comp->plan().rank[static_cast<std::size_t>(c.root)].result, (Range{0, N}));
+  } else {
+    EXPECT_EQ(comp->plan().k, resolve_k(c.strategy, ranks()));
+  }
   EXPECT_EQ(comp->options().order, c.order.empty() ? identity_order(ranks()) : c.order);
   EXPECT_EQ(comp->working_desc(), (ImageDesc{c.width, c.height, c.precision, c.mode == Mode::z}));
 
@@ -831,6 +840,11 @@ TEST(Collectives, GatheredResultEqualsTheDistributedOne) {
                           : variant == 2 ? " lent"
                                          : ""));
             auto gathered = make_compositor(c, o);
+            // Auto may give a small gathered frame to the root (root_plan_pays); the distributed
+            // result then takes the same plan.
+            if (gathered && c.strategy.kind == Strategy::Kind::automatic &&
+                gathered->plan().onto_root())
+              d.strategy = Strategy{Strategy::Kind::root, {}};
             auto distributed = make_compositor(c, d);
             if (!gathered || !distributed) continue;
             const Image input = input_of(c, me);

@@ -7,9 +7,9 @@
 //       [--active F] [--rects] [--sparse] [--markdown FILE] [--quick]
 //
 // --rects puts the active pixels in four rectangles a rank (else at random); --sparse composites
-// with the sparse encoding (tile activity). --quick times only the default path (CUDA IPC, read-and-blend), the same with the input drawn
-// into the lent framebuffer, and the host-staged path.
-// Exit code 1 when any path's result differs from the CPU Compositor's.
+// with the sparse encoding (tile activity). --quick times only the default path (CUDA IPC,
+// read-and-blend), the same with the input drawn into the lent framebuffer, and the host-staged
+// path. Exit code 1 when any path's result differs from the CPU Compositor's.
 #include <mpi.h>
 
 #include <cstdio>

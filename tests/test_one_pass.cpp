@@ -313,7 +313,7 @@ TEST(OnePass, ProgramBlendsEveryRankOnce) {
   for (int P = 1; P <= 16; ++P)
     for (const Strategy& s : test::strategies_for(P))
       for (const std::int64_t n : {std::int64_t{1}, std::int64_t{P}, std::int64_t{1000003}}) {
-        const Plan plan = make_plan(P, resolve_k(s, P), test::random_order(P, 3u + P), n);
+        const Plan plan = plan_for(s, P, test::random_order(P, 3u + P), n, P / 2);
         const PlanProgram prog = plan_program(plan);
         ASSERT_FALSE(prog.segments.empty());
         std::int64_t at = 0;

@@ -315,6 +315,67 @@ TEST(Plan, TextRoundTrip) {
       }
 }
 
+// The root plan: one round of every rank in visibility order, the root keeping every pixel and
+// the others nothing, at every rank count, order, root and size; valid, read back from its text,
+// and its program one segment of P - 1 blends whose result is the root's.
+TEST(Plan, RootPlanKeepsEveryPixelOnTheRoot) {
+  int plans = 0;
+  for (int P = 1; P <= 9; ++P)
+    for (const std::vector<int>& order : orders_for(P))
+      for (const std::int64_t N :
+           {std::int64_t{0}, std::int64_t{1}, std::int64_t{7}, std::int64_t{509 * 503}})
+        for (int root = 0; root < P; ++root) {
+          SCOPED_TRACE(label(P, {P}, order, N) + " root " + std::to_string(root));
+          const Plan plan = make_root_plan(P, order, N, root);
+          EXPECT_NO_THROW(plan.validate());
+          EXPECT_EQ(plan.onto_root(), P > 1 && N > 0);
+          EXPECT_EQ(plan.k, P > 1 ? std::vector<int>{P} : std::vector<int>{});
+          for (int r = 0; r < P; ++r) {
+            const RankPlan& rp = plan.rank[static_cast<std::size_t>(r)];
+            EXPECT_EQ(rp.fold, RankPlan::Fold::none);
+            if (r == root)
+              EXPECT_EQ(rp.result, (Range{0, N}));
+            else
+              EXPECT_TRUE(rp.result.empty())
+                  << "rank " << r << " holds " << rp.result.begin << ".." << rp.result.end;
+            if (P == 1) continue;
+            ASSERT_EQ(rp.rounds.size(), 1u);
+            EXPECT_EQ(rp.rounds[0].group, order.empty() ? identity_order(P) : order);
+          }
+          expect_same_plan(plan, parse_plan(plan.to_text()));
+          if (N > 0) {
+            const PlanProgram prog = plan_program(plan);
+            ASSERT_EQ(prog.segments.size(), 1u);
+            EXPECT_EQ(prog.segments[0].result, root);
+            EXPECT_EQ(static_cast<int>(prog.segments[0].blends.size()), P - 1);
+          }
+          ++plans;
+        }
+  EXPECT_GT(plans, 300);
+  EXPECT_THROW(make_root_plan(4, {}, 10, 4), Error) << "root out of range";
+  EXPECT_THROW(make_root_plan(4, {}, 10, -1), Error) << "negative root";
+  EXPECT_THROW(make_root_plan(4, {0, 1, 2}, 10, 0), Error) << "order too short";
+  // A direct send's plan has the same k-vector and is not the root plan.
+  EXPECT_FALSE(make_plan(4, {4}, {}, 10).onto_root());
+  // plan_for takes the root plan for the root strategy only.
+  EXPECT_TRUE(plan_for(Strategy::parse("root"), 5, {}, 10, 3).onto_root());
+  EXPECT_EQ(plan_for(Strategy::parse("root"), 5, {}, 10, 3).rank[3].result, (Range{0, 10}));
+  EXPECT_FALSE(plan_for(Strategy::parse("direct"), 5, {}, 10, 3).onto_root());
+}
+
+// The size below which Strategy auto gives every image to the root (ranks that share cores).
+TEST(Plan, RootPlanPaysBelowTheRootsReadBytes) {
+  EXPECT_FALSE(root_plan_pays(1, 64 * 64, 8)) << "one rank has no rounds";
+  EXPECT_TRUE(root_plan_pays(2, 64 * 64, 8));
+  EXPECT_TRUE(root_plan_pays(8, 64 * 64, 8));  // 7 images of 32 KiB
+  EXPECT_FALSE(root_plan_pays(8, 128 * 128, 8));
+  // The bound itself: below kRootPlanBytes of reads by the root, not at it.
+  EXPECT_TRUE(root_plan_pays(5, kRootPlanBytes / 4 / 8 - 1, 8));
+  EXPECT_FALSE(root_plan_pays(5, kRootPlanBytes / 4 / 8, 8));
+  EXPECT_FALSE(root_plan_pays(4, 0, 8)) << "no pixels";
+  EXPECT_FALSE(root_plan_pays(4, std::int64_t{1} << 40, 20)) << "no overflow";
+}
+
 TEST(Plan, ParseRejectsJunk) {
   EXPECT_THROW(parse_plan("this is not a plan"), Error);
   EXPECT_THROW(parse_plan(""), Error);
@@ -506,7 +567,8 @@ TEST(ResolveK, RejectsBadVectors) {
 }
 
 TEST(Strategy, ParseAndToStringRoundTrip) {
-  for (const char* t : {"auto", "bswap", "direct", "radixk:4,2", "radixk:2,3,2", "radixk:16"}) {
+  for (const char* t :
+       {"auto", "bswap", "direct", "root", "radixk:4,2", "radixk:2,3,2", "radixk:16"}) {
     const Strategy s = Strategy::parse(t);
     EXPECT_EQ(s.to_string(), t);
     const Strategy back = Strategy::parse(s.to_string());
@@ -516,6 +578,9 @@ TEST(Strategy, ParseAndToStringRoundTrip) {
   EXPECT_EQ(Strategy::parse("auto").kind, Strategy::Kind::automatic);
   EXPECT_EQ(Strategy::parse("bswap").kind, Strategy::Kind::bswap);
   EXPECT_EQ(Strategy::parse("direct").kind, Strategy::Kind::direct);
+  EXPECT_EQ(Strategy::parse("root").kind, Strategy::Kind::root);
+  EXPECT_EQ(resolve_k(Strategy::parse("root"), 6), std::vector<int>{6});
+  EXPECT_TRUE(resolve_k(Strategy::parse("root"), 1).empty());
   const Strategy r = Strategy::parse("radixk:2,3,2");
   EXPECT_EQ(r.kind, Strategy::Kind::radixk);
   EXPECT_EQ(r.k, (std::vector<int>{2, 3, 2}));

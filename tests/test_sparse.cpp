@@ -711,6 +711,8 @@ TEST(Sparse, InterleavingBalancesClusteredPixels) {
     c.transport = transport;
     c.region = Region::cluster;
     c.gather = true;
+    // The rounds' balance: auto would give this small frame to the root among crowded ranks.
+    c.strategy = Strategy{Strategy::Kind::bswap, {}};
     c.spec_of = [](int r) { return ImageSpec{Content::opaque, 77}; };
     Case i = c;
     i.interleave = true;

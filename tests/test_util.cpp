@@ -336,8 +336,10 @@ std::string to_string(const std::vector<int>& v) {
 }
 
 std::vector<Strategy> strategies_for(int ranks) {
-  std::vector<Strategy> out = {
-      {Strategy::Kind::automatic, {}}, {Strategy::Kind::bswap, {}}, {Strategy::Kind::direct, {}}};
+  std::vector<Strategy> out = {{Strategy::Kind::automatic, {}},
+                               {Strategy::Kind::bswap, {}},
+                               {Strategy::Kind::direct, {}},
+                               {Strategy::Kind::root, {}}};
   if (ranks > 1)
     for (const std::vector<int>& k : factorisations(ranks))
       out.push_back({Strategy::Kind::radixk, k});

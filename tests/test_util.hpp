@@ -146,7 +146,8 @@ struct CaseBase {
   // The options these fields set (mode, precision, strategy, order, root, gather, transport).
   CompositeOptions base_options() const;
 };
-// The strategies valid at P ranks: auto, bswap, direct and radixk for every factorisation of P.
+// The strategies valid at P ranks: auto, bswap, direct, root and radixk for every factorisation
+// of P.
 std::vector<Strategy> strategies_for(int ranks);
 
 // --- tolerances

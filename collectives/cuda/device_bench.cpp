@@ -251,7 +251,7 @@ DeviceBenchResult run_device_bench(MPI_Comm comm, const DeviceBenchOptions& o) {
                   (dev < 0 ? std::string("no CUDA device is visible") : cuda_unusable_reason()));
     if (o.width <= 0 || o.height <= 0) throw Error("benchmark image size must be positive");
     if (o.frames < 1 || o.warmup < 0) throw Error("benchmark needs frames >= 1 and warmup >= 0");
-    plan = make_plan(size, resolve_k(o.strategy, size), o.order, o.width * o.height);
+    plan = plan_for(o.strategy, size, o.order, o.width * o.height, 0);
   });
   const bool z = o.mode != Mode::over;  // with depth (z and depth mode)
   const std::int64_t n = o.width * o.height;

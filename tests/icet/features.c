@@ -61,8 +61,13 @@ static void test_blend_ubyte(void) {
   shuffled_order(g_size, 99u, order);
   icetCompositeOrder(order);
   icetEnable(ICET_CORRECT_COLORED_BACKGROUND);
-  composite_and_check(&f, g_rank, g_size, display, order, bg, 1, g_size * 0.5 / 255.0 + 1e-9, -1.0,
-                      "blend_ubyte");
+  /* The background is one more layer: P blends of 8-bit colour, each a rounding of rho = 1/510
+   * reaching the result through its colour and (scaled by the colour behind) its alpha, the
+   * bound of docs/ACCURACY.md, 2 (L - 1) rho (1 + L rho) for L = P + 1 layers, whatever order
+   * the strategy blends them in. */
+  const double rho = 0.5 / 255.0;
+  composite_and_check(&f, g_rank, g_size, display, order, bg, 1,
+                      2.0 * g_size * rho * (1.0 + (g_size + 1) * rho) + 1e-9, -1.0, "blend_ubyte");
   icetDisable(ICET_CORRECT_COLORED_BACKGROUND);
   icetDisable(ICET_ORDERED_COMPOSITE);
   free(order);
