@@ -287,8 +287,7 @@ bool Plan::onto_root() const {
 bool root_plan_pays(int ranks, std::int64_t pixels, int bytes_per_pixel) {
   if (ranks < 2 || pixels <= 0 || bytes_per_pixel <= 0) return false;
   // In doubles: no product of a huge image overflows.
-  return static_cast<double>(ranks - 1) * static_cast<double>(pixels) * bytes_per_pixel <
-         static_cast<double>(kRootPlanBytes);
+  return static_cast<double>(pixels) * bytes_per_pixel < static_cast<double>(kRootPlanImageBytes);
 }
 
 Plan plan_for(const Strategy& s, int ranks, const std::vector<int>& order, std::int64_t pixels,

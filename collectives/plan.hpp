@@ -124,14 +124,14 @@ Plan make_plan(int ranks, const std::vector<int>& k, const std::vector<int>& ord
 // nothing, blends nothing and holds no result). One rank: no rounds.
 Plan make_root_plan(int ranks, const std::vector<int>& order, std::int64_t pixels, int root);
 // Whether Strategy auto takes make_root_plan's plan, for ranks of one host that outnumber its
-// cores (HostShape::crowded, runtime/hosts.hpp) and gather onto one root: when the root's reads of
-// every other rank's image, (ranks - 1) * pixels * bytes_per_pixel (the working format), stay
-// below kRootPlanBytes. Such ranks take turns on the cores, so every step that waits on other
-// ranks (each round, the gather) costs tens of microseconds; below that size the root blends
-// every image, in its cache, in less time than the steps it saves (measured: 3 to 8 ranks on 2
-// cores gain up to 1.9 MiB at 8 ranks and 0.6 to 0.9 MiB at 3 to 4 in z mode with rgba8, less with
-// rgba32f colour over; with no core shared the rounds win at every size, as at 2 ranks on 2).
-inline constexpr std::int64_t kRootPlanBytes = 512 * 1024;
+// cores (HostShape::crowded, runtime/hosts.hpp) and gather onto one root: when one image in the
+// working format, pixels * bytes_per_pixel, is below kRootPlanImageBytes. Such ranks take turns on
+// the cores, so every step that waits on other ranks (each round, the gather, the agreement that
+// the root plan needs not) costs tens of microseconds; below that size the root blends every
+// image in less time than the steps it saves. Measured on 2 cores (3, 4, 5 and 8 ranks, z mode
+// with rgba8 and over mode with rgba32f colour): the root plan is faster up to 0.6-1 MiB an image
+// and level or slower beyond; with a core for every rank the rounds win at every size.
+inline constexpr std::int64_t kRootPlanImageBytes = 256 * 1024;
 bool root_plan_pays(int ranks, std::int64_t pixels, int bytes_per_pixel);
 // make_root_plan for Strategy::Kind::root, make_plan with resolve_k's k-vector otherwise.
 Plan plan_for(const Strategy& s, int ranks, const std::vector<int>& order, std::int64_t pixels,

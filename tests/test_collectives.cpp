@@ -214,8 +214,7 @@ void run_case(const Case& c) {
       comp->plan().k != resolve_k(c.strategy, ranks())) {
     // A small frame among ranks that share cores goes onto the gathering root (root_plan_pays).
     EXPECT_TRUE(c.gather);
-    EXPECT_LT(static_cast<double>(ranks() - 1) * static_cast<double>(N),
-              static_cast<double>(kRootPlanBytes));
+    EXPECT_LT(N * 4, kRootPlanImageBytes);  // at least 4 bytes a pixel
     EXPECT_EQ(comp->plan().rank[static_cast<std::size_t>(c.root)].result, (Range{0, N}));
   } else {
     EXPECT_EQ(comp->plan().k, resolve_k(c.strategy, ranks()));

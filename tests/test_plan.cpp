@@ -364,14 +364,15 @@ TEST(Plan, RootPlanKeepsEveryPixelOnTheRoot) {
 }
 
 // The size below which Strategy auto gives every image to the root (ranks that share cores).
-TEST(Plan, RootPlanPaysBelowTheRootsReadBytes) {
+TEST(Plan, RootPlanPaysBelowTheImageBytes) {
   EXPECT_FALSE(root_plan_pays(1, 64 * 64, 8)) << "one rank has no rounds";
   EXPECT_TRUE(root_plan_pays(2, 64 * 64, 8));
-  EXPECT_TRUE(root_plan_pays(8, 64 * 64, 8));  // 7 images of 32 KiB
-  EXPECT_FALSE(root_plan_pays(8, 128 * 128, 8));
-  // The bound itself: below kRootPlanBytes of reads by the root, not at it.
-  EXPECT_TRUE(root_plan_pays(5, kRootPlanBytes / 4 / 8 - 1, 8));
-  EXPECT_FALSE(root_plan_pays(5, kRootPlanBytes / 4 / 8, 8));
+  EXPECT_TRUE(root_plan_pays(8, 128 * 128, 8));  // images of 128 KiB
+  EXPECT_FALSE(root_plan_pays(8, 256 * 256, 8));
+  EXPECT_FALSE(root_plan_pays(3, 128 * 128, 16));  // rgba32f over: 256 KiB
+  // The bound itself: below kRootPlanImageBytes an image, not at it.
+  EXPECT_TRUE(root_plan_pays(5, kRootPlanImageBytes / 20 - 1, 20));
+  EXPECT_FALSE(root_plan_pays(5, kRootPlanImageBytes / 8, 8));
   EXPECT_FALSE(root_plan_pays(4, 0, 8)) << "no pixels";
   EXPECT_FALSE(root_plan_pays(4, std::int64_t{1} << 40, 20)) << "no overflow";
 }
