@@ -8,6 +8,7 @@
 #include <cctype>
 #include <chrono>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <string>
 #include <thread>
@@ -275,6 +276,58 @@ TEST(Errors, OutputOfWrongSizeWhenDistributed) {
 }
 
 // Errors at several frames in a row, interleaved with good frames: no state leaks between them.
+// The root plan among ranks that map each other loads without an agreement of its own (only the
+// root waits on peers): a NaN in any rank's input, the root's or another's, still fails the frame
+// on every rank with one message before the root writes any output, and the frames after it
+// composite correctly, in both modes and with the root first or last.
+TEST(Errors, RootPlanLoadFailsOnEveryRank) {
+  const std::int64_t w = 23, h = 9, n = w * h;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  int cases = 0;
+  for (const Mode mode : {Mode::z, Mode::over})
+    for (const int root : {0, last()}) {
+      CompositeOptions o;
+      o.mode = mode;
+      o.precision = ColorFormat::rgba32f;
+      o.root = root;
+      o.strategy = Strategy{Strategy::Kind::root, {}};
+      Compositor comp(world(), w, h, o);
+      EXPECT_EQ(comp.plan().onto_root(), ranks() > 1);
+      const ImageDesc d{w, h, ColorFormat::rgba32f, mode == Mode::z};
+      const std::vector<Image> in = test::make_images(d, ranks(), [&](int r) {
+        return ImageSpec{Content::translucent, static_cast<std::uint64_t>(60 + r + 7 * cases)};
+      });
+      const ReferenceImage ref =
+          reference_composite(test::views(in), mode, {}, ColorFormat::rgba32f);
+      Image out(d);
+      for (int frame = 0; frame < 4; ++frame) {
+        // Frames 1 and 2 fail: the root's input, then the next rank's (the root's again with one).
+        const int bad = frame == 1 ? root : frame == 2 ? (root + 1) % ranks() : -1;
+        Image mine = in[static_cast<std::size_t>(rank())];
+        if (rank() == bad) mine.view().pixels<float>()[4 * ((5 * frame) % n) + 1] = nan;
+        test::fill_bytes(out.view(), 0xa5);
+        const ImageView ov = rank() == root ? out.view() : ImageView{};
+        const std::string what = std::string(to_string(mode)) + " root " + std::to_string(root) +
+                                 " frame " + std::to_string(frame);
+        if (bad >= 0) {
+          const std::string msg = expect_same_error(what, [&] { comp.composite(mine, ov); });
+          expect_mentions(msg, "rank " + std::to_string(bad) + ":");
+          expect_mentions(msg, "NaN");
+          if (rank() == root)
+            EXPECT_TRUE(test::all_bytes(out.view(), {0, n}, 0xa5))
+                << what << ": output written despite the error";
+        } else {
+          comp.composite(mine, ov);
+          if (rank() == root)
+            EXPECT_TRUE(test::matches_reference(out.view(), ref, {0, n}, mode, ColorFormat::rgba32f,
+                                                ranks()))
+                << what;
+        }
+      }
+      ++cases;
+    }
+}
+
 TEST(Errors, RepeatedRejectionsNeverHang) {
   CompositeOptions o = z_options();
   o.mode = Mode::over;
