@@ -80,8 +80,9 @@ struct Plan {
   std::vector<RankPlan> rank;      // indexed by actual rank
 
   int rounds() const { return static_cast<int>(k.size()); }
-  // Whether this is make_root_plan's plan: one round of every rank, one of them keeping every
-  // pixel (a direct send's plan keeps them apart).
+  // Whether one round of every rank leaves every pixel with one of them: make_root_plan's plan,
+  // or a direct send of fewer pixels than ranks that happens to (an ordinary direct send splits
+  // the image among all of them).
   bool onto_root() const;
   // Human-readable, line-oriented dump; parse_plan reads it back exactly, so a plan can be diffed
   // in a test, shown to a user and replayed.
@@ -129,8 +130,9 @@ Plan make_root_plan(int ranks, const std::vector<int>& order, std::int64_t pixel
 // the cores, so every step that waits on other ranks (each round, the gather, the agreement that
 // the root plan needs not) costs tens of microseconds; below that size the root blends every
 // image in less time than the steps it saves. Measured on 2 cores (3, 4, 5 and 8 ranks, z mode
-// with rgba8 and over mode with rgba32f colour): the root plan is faster up to 0.6-1 MiB an image
-// and level or slower beyond; with a core for every rank the rounds win at every size.
+// with rgba8 and over mode with rgba32f colour): the root plan is faster up to 0.5 MiB an image
+// (0.8 MiB at 3 and 8 ranks) and level or slower beyond; with a core for every rank the rounds
+// mostly win.
 inline constexpr std::int64_t kRootPlanImageBytes = 256 * 1024;
 bool root_plan_pays(int ranks, std::int64_t pixels, int bytes_per_pixel);
 // make_root_plan for Strategy::Kind::root, make_plan with resolve_k's k-vector otherwise.
