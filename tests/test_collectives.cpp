@@ -317,7 +317,7 @@ const char* const kTransports[] = {"mpi", "shm", ""};
 TEST(Collectives, EveryStrategyModeAndPrecision) {
   const std::pair<int, int> sizes[] = {{1, 1}, {1, 13}, {7, 3}, {64, 48}};
   int n = 0;
-  for (const Strategy& s : test::strategies_for(ranks()))
+  for (const Strategy& s : test::strategies_with_root(ranks()))
     for (Mode mode : kModes)
       for (ColorFormat prec : kFormats)
         for (auto [w, h] : sizes) {
@@ -684,7 +684,7 @@ TEST(Collectives, PartsGatherBandsOntoTheirRoots) {
 // NUMACOMP_SOAK_CASES=N and NUMACOMP_SOAK_SEED=S run other or more of them.
 TEST(Collectives, RandomPartsCombinations) {
   const int P = ranks(), me = rank();
-  const std::vector<Strategy> strategies = test::strategies_for(P);
+  const std::vector<Strategy> strategies = test::strategies_with_root(P);
   test::soak_cases(12, 0x9a27, [&](test::Rng& rng, std::uint64_t n, std::uint64_t seed) {
     auto pick = [&](int k) { return rng.below(k); };
     const bool large = pick(4) == 0;  // large enough that the threads split the work
@@ -807,7 +807,7 @@ TEST(Collectives, RandomPartsCombinations) {
 // written directly, and of more, decoded), and two frames in a row.
 TEST(Collectives, GatheredResultEqualsTheDistributedOne) {
   const int P = ranks(), me = rank();
-  const std::vector<Strategy> strategies = test::strategies_for(P);
+  const std::vector<Strategy> strategies = test::strategies_with_root(P);
   int n = 0;
   for (const char* transport : {"shm", "mpi"})
     for (Mode mode : kModes)

@@ -313,15 +313,17 @@ TEST(Errors, RootPlanLoadFailsOnEveryRank) {
           const std::string msg = expect_same_error(what, [&] { comp.composite(mine, ov); });
           expect_mentions(msg, "rank " + std::to_string(bad) + ":");
           expect_mentions(msg, "NaN");
-          if (rank() == root)
+          if (rank() == root) {
             EXPECT_TRUE(test::all_bytes(out.view(), {0, n}, 0xa5))
                 << what << ": output written despite the error";
+          }
         } else {
           comp.composite(mine, ov);
-          if (rank() == root)
+          if (rank() == root) {
             EXPECT_TRUE(test::matches_reference(out.view(), ref, {0, n}, mode, ColorFormat::rgba32f,
                                                 ranks()))
                 << what;
+          }
         }
       }
       ++cases;

@@ -311,7 +311,7 @@ TEST(OnePass, RegisterValuesEqualTheArrayAtEveryRankCount) {
 TEST(OnePass, ProgramBlendsEveryRankOnce) {
   if (rank() != 0) return;
   for (int P = 1; P <= 16; ++P)
-    for (const Strategy& s : test::strategies_for(P))
+    for (const Strategy& s : test::strategies_with_root(P))
       for (const std::int64_t n : {std::int64_t{1}, std::int64_t{P}, std::int64_t{1000003}}) {
         const Plan plan = plan_for(s, P, test::random_order(P, 3u + P), n, P / 2);
         const PlanProgram prog = plan_program(plan);

@@ -333,11 +333,12 @@ TEST(Plan, RootPlanKeepsEveryPixelOnTheRoot) {
           for (int r = 0; r < P; ++r) {
             const RankPlan& rp = plan.rank[static_cast<std::size_t>(r)];
             EXPECT_EQ(rp.fold, RankPlan::Fold::none);
-            if (r == root)
+            if (r == root) {
               EXPECT_EQ(rp.result, (Range{0, N}));
-            else
+            } else {
               EXPECT_TRUE(rp.result.empty())
                   << "rank " << r << " holds " << rp.result.begin << ".." << rp.result.end;
+            }
             if (P == 1) continue;
             ASSERT_EQ(rp.rounds.size(), 1u);
             EXPECT_EQ(rp.rounds[0].group, order.empty() ? identity_order(P) : order);

@@ -359,7 +359,7 @@ std::uint64_t hash_of_case(std::uint64_t seed, std::uint64_t n) {
 TEST(Sparse, EveryStrategyModeAndPrecision) {
   const std::pair<int, int> sizes[] = {{1, 1}, {7, 3}, {37, 23}};
   int n = 0;
-  for (const Strategy& s : test::strategies_for(ranks()))
+  for (const Strategy& s : test::strategies_with_root(ranks()))
     for (Mode mode : {Mode::z, Mode::over})
       for (ColorFormat prec : kFormats) {
         Case c;
@@ -879,7 +879,7 @@ TEST(Sparse, OpaqueResultWithoutDepthWaitsForReaders) {
 // the serial reference. Each case is a pure function of (seed, case number), both printed on
 // failure; NUMACOMP_SOAK_CASES=N and NUMACOMP_SOAK_SEED=S run other or more of them.
 TEST(Sparse, RandomCombinations) {
-  const std::vector<Strategy> strategies = test::strategies_for(ranks());
+  const std::vector<Strategy> strategies = test::strategies_with_root(ranks());
   test::soak_cases(16, 0x50a4, [&](test::Rng& rng, std::uint64_t n, std::uint64_t seed) {
     auto pick = [&](int k) { return rng.below(k); };
     Case c;

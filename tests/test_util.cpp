@@ -336,13 +336,17 @@ std::string to_string(const std::vector<int>& v) {
 }
 
 std::vector<Strategy> strategies_for(int ranks) {
-  std::vector<Strategy> out = {{Strategy::Kind::automatic, {}},
-                               {Strategy::Kind::bswap, {}},
-                               {Strategy::Kind::direct, {}},
-                               {Strategy::Kind::root, {}}};
+  std::vector<Strategy> out = {
+      {Strategy::Kind::automatic, {}}, {Strategy::Kind::bswap, {}}, {Strategy::Kind::direct, {}}};
   if (ranks > 1)
     for (const std::vector<int>& k : factorisations(ranks))
       out.push_back({Strategy::Kind::radixk, k});
+  return out;
+}
+
+std::vector<Strategy> strategies_with_root(int ranks) {
+  std::vector<Strategy> out = strategies_for(ranks);
+  out.push_back({Strategy::Kind::root, {}});
   return out;
 }
 

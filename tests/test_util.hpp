@@ -146,9 +146,11 @@ struct CaseBase {
   // The options these fields set (mode, precision, strategy, order, root, gather, transport).
   CompositeOptions base_options() const;
 };
-// The strategies valid at P ranks: auto, bswap, direct, root and radixk for every factorisation
-// of P.
+// The strategies valid at P ranks: auto, bswap, direct and radixk for every factorisation of P.
 std::vector<Strategy> strategies_for(int ranks);
+// The same and root, whose plan is new to the executor (its arithmetic is a direct send's: the
+// blends of the direct-send piece that the root's visibility position keeps).
+std::vector<Strategy> strategies_with_root(int ranks);
 
 // --- tolerances
 // ------------------------------------------------------------------------------------- The largest
