@@ -269,13 +269,14 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
   MPI_Comm_dup(comm, &comm_);
   MPI_Comm_rank(comm_, &rank_);
   MPI_Comm_size(comm_, &size_);
+  HostShape shape;
   try {
     opts_.device = resolve_device(comm_, opts_, &device_note_);
     const bool gpu = opts_.device == Device::gpu;
     // A CPU fallback of a GPU request takes the host's transports.
     if (!gpu && opts_.transport == "cuda" && opts.device != Device::cpu) opts_.transport = "auto";
     // Asked of every rank whatever its options, which are compared only below.
-    const HostShape shape = host_shape(comm_, env.virtual_hosts);
+    shape = host_shape(comm_, env.virtual_hosts);
     // Locality (seed paper 4.1): the machine's tree orders the ranks and picks k bottom-up. In over
     // mode the caller's visibility order stands (correctness first) and only k follows the tree.
     std::vector<int> order = opts.order, k_topology;
@@ -306,9 +307,9 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
       check_options(opts_);
       check_parts(opts_, height, size_);
       // Small frames among ranks that take turns on the cores: every image onto the root.
-      const int bpp =
-          (opts.mode == Mode::depth ? 0 : static_cast<int>(bytes_per_pixel(opts.precision))) +
-          (opts.mode == Mode::over ? 0 : 4);
+      const auto bpp = static_cast<int>(
+          WireFormat::of(opts.mode, opts.precision, opts.precision, true, DepthWire::f32)
+              .pixel_bytes());  // the working format's
       if (opts.strategy.kind == Strategy::Kind::automatic && !gpu && opts.gather &&
           shape.one_host && shape.crowded && root_plan_pays(size_, width * height, bpp))
         plan_ = make_root_plan(size_, order, width * height, opts.root);
@@ -379,7 +380,8 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
   const bool gpu = opts_.device == Device::gpu;
   // Pieces travel dense on the GPU, whose sparse encoding is tile activity (the one pass's).
   pieces_ = gpu ? Encoding::dense : opts_.encoding;
-  threads_ = gpu ? 1 : compositing_threads(comm_, opts_.threads > 0 ? opts_.threads : env.threads);
+  const int requested = opts_.threads > 0 ? opts_.threads : env.threads;
+  threads_ = gpu ? 1 : requested > 0 ? requested : shape.threads;
   mapped_ = transport_->maps_any_memory();
   // The end-of-frame agreement is collective: every rank takes part when any rank maps a peer
   // (with several hosts some ranks map nobody, yet their partners on other hosts still wait in

@@ -76,23 +76,24 @@ int binding_sharers(MPI_Comm comm) {
 
 }  // namespace
 
-int compositing_threads(MPI_Comm comm, int requested) {
-  // Every rank takes part in the collective steps, whatever it was asked for.
-  const int sharers = binding_sharers(comm);
-  if (requested > 0) return requested;
-  return std::max(1, process_binding().units / std::max(1, sharers));
-}
-
-HostShape host_shape(MPI_Comm comm, int virtual_hosts) {
+bool on_one_host(MPI_Comm comm, int virtual_hosts) {
   int size = 1, host_size = 1;
   MPI_Comm_size(comm, &size);
   MPI_Comm host = split_host(comm, virtual_hosts);
   MPI_Comm_size(host, &host_size);
   MPI_Comm_free(&host);
-  // [ranks off this rank's host, whether its units are oversubscribed]: one maximum for both.
-  int v[2] = {size - host_size, binding_sharers(comm) > process_binding().units ? 1 : 0};
-  MPI_Allreduce(MPI_IN_PLACE, v, 2, MPI_INT, MPI_MAX, comm);
-  return HostShape{v[0] == 0, v[1] != 0};
+  return host_size == size;
+}
+
+HostShape host_shape(MPI_Comm comm, int virtual_hosts) {
+  HostShape s;
+  s.one_host = on_one_host(comm, virtual_hosts);
+  const int sharers = binding_sharers(comm), units = process_binding().units;
+  s.threads = std::max(1, units / std::max(1, sharers));
+  int crowded = sharers > units ? 1 : 0;
+  MPI_Allreduce(MPI_IN_PLACE, &crowded, 1, MPI_INT, MPI_MAX, comm);
+  s.crowded = crowded != 0;
+  return s;
 }
 
 }  // namespace numacomp

@@ -19,19 +19,23 @@ int virtual_host_block(int node_rank, int node_size, int virtual_hosts);
 // the real host). Collective; the caller frees the result.
 MPI_Comm split_host(MPI_Comm comm, int virtual_hosts);
 
-// The threads a rank of comm composites with: `requested` when positive; else the processing
-// units of this process's CPU binding (hwloc), divided among the ranks of its real host whose
-// bindings overlap it, and 1 when those ranks outnumber them (oversubscribed ranks must not
-// compete with their own threads). Collective over comm.
-int compositing_threads(MPI_Comm comm, int requested);
+// Whether every rank of comm shares this rank's host (split_host with `virtual_hosts`): the same
+// answer on every rank, since one rank's host holds every rank exactly when all do. Collective.
+bool on_one_host(MPI_Comm comm, int virtual_hosts);
 
-// Where the ranks of comm run, as every rank sees it: whether they all share one host (split_host
-// with `virtual_hosts`), and whether on some host the ranks bound to a processing unit outnumber
-// the units of their bindings (oversubscribed ranks take turns on the cores, so every step that
-// waits for all of them costs each a turn). Collective over comm.
+// Where the ranks of comm run. Collective over comm.
 struct HostShape {
+  // Every rank sees the same: whether they all share one host (on_one_host), and whether on some
+  // host the ranks bound to a processing unit outnumber the units of their bindings
+  // (oversubscribed ranks take turns on the cores, so every step that waits for all of them costs
+  // each a turn).
   bool one_host = false;
   bool crowded = false;
+  // This rank's: the threads it composites with unless asked for a number, the processing units
+  // of its CPU binding (hwloc) divided among the ranks of its real host whose bindings overlap
+  // it, and 1 when those ranks outnumber them (oversubscribed ranks must not compete with their
+  // own threads).
+  int threads = 1;
 };
 HostShape host_shape(MPI_Comm comm, int virtual_hosts);
 

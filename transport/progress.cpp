@@ -98,13 +98,9 @@ void ProgressFlags::await(int host_rank, std::uint64_t stage, MPI_Comm progress,
 }
 
 std::unique_ptr<HostMax> HostMax::create(MPI_Comm comm, int virtual_hosts, std::size_t capacity) {
-  int size = 1, host_size = 1;
+  int size = 1;
   MPI_Comm_size(comm, &size);
-  MPI_Comm host = split_host(comm, virtual_hosts);
-  MPI_Comm_size(host, &host_size);
-  MPI_Comm_free(&host);
-  // Every rank sees the same answer: one rank's host holds every rank exactly when all do.
-  if (host_size != size || size < 2) return nullptr;
+  if (!on_one_host(comm, virtual_hosts) || size < 2) return nullptr;
   return std::unique_ptr<HostMax>(new HostMax(comm, capacity));
 }
 
