@@ -59,3 +59,12 @@ target_compile_definitions(numacomp PUBLIC NUMACOMP_HAVE_CUDA=1)
 # The public headers of the CUDA parts need no CUDA headers, but the library's objects need the
 # runtime: consumers of an installed numacomp therefore need find_dependency(CUDAToolkit).
 target_link_libraries(numacomp PUBLIC CUDA::cudart)
+
+# How ranks sharing a GPU order their stages: host counters against stream-ordered signals
+# (transport/cuda_signal_bench.cu). A measuring program for GPU machines; not installed.
+add_executable(cuda_signal_bench ${CMAKE_CURRENT_LIST_DIR}/../transport/cuda_signal_bench.cu)
+target_link_libraries(cuda_signal_bench PRIVATE MPI::MPI_CXX CUDA::cudart CUDA::cuda_driver)
+set_target_properties(cuda_signal_bench PROPERTIES
+  CUDA_ARCHITECTURES "${NUMACOMP_CUDA_ARCHITECTURES}"
+  CUDA_STANDARD 20
+  CUDA_STANDARD_REQUIRED ON)

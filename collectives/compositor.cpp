@@ -1151,6 +1151,7 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
   // root_info_ (one slot without parts), zeros elsewhere.
   std::fill(root_info_.begin(), root_info_.end(), 0);
   auto load = [&] {
+    if (abstain_) throw Error(*abstain_);
     validate_frame(input, output, valid);
     if (opts_.gather && my_part_ >= 0)
       root_output_info(output,
@@ -1226,6 +1227,18 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
   st.pixels_sent = pixels_sent_;
   st.blended_pixels = st.max_blended_pixels = blended_;
   return st;
+}
+
+void Compositor::abstain(const std::string& reason) {
+  abstain_ = &reason;
+  try {
+    composite(ConstImageView{}, ImageView{}, Rect{});
+  } catch (...) {
+    abstain_ = nullptr;
+    throw;
+  }
+  abstain_ = nullptr;
+  throw Error("internal error: a frame this rank abstained from succeeded");
 }
 
 FrameStats reduce_stats(MPI_Comm comm, const FrameStats& local) {

@@ -195,6 +195,13 @@ class Compositor {
   // `width` are the image's (a tile of a larger framebuffer, read in place); only those are read,
   // so the last row may end after them.
   FrameStats composite(const ConstImageView& input, const ImageView& output, const Rect& valid);
+  // Collective, in place of composite() on a rank that cannot composite this frame (its caller
+  // found a problem the other ranks do not know of): the rank takes part as one whose input failed
+  // to load with `reason`, so every rank's call of this frame throws the same CollectiveError, the
+  // lowest failing rank's message, and no output is written. Never returns. Lets a layer above
+  // skip an agreement of its own in frames where nothing changed: the rank where something did
+  // changes the frame's outcome on every rank instead.
+  [[noreturn]] void abstain(const std::string& reason);
 
   // The working image, in the memory the transport exposes to peers, lent to the caller: draw this
   // rank's partial image into it (colour in the working precision, depth in z and depth mode; no
@@ -359,6 +366,7 @@ class Compositor {
   // The frame's loads need no agreement of their own: the root plan among ranks that all map
   // each other, on the CPU, one result (see the constructor).
   bool lone_load_ = false;
+  const std::string* abstain_ = nullptr;  // during abstain(): the reason this rank's load fails
   // The agreements' reductions through shared memory where every rank maps every other (null:
   // MPI_Allreduce).
   std::unique_ptr<HostMax> host_max_;

@@ -196,6 +196,15 @@ struct Context {
   // first frame, which every rank runs; null: MPI_Allreduce).
   std::unique_ptr<HostMax> host_max;
   bool host_max_made = false;
+  // The last frame's agreement while it stands (draw.cpp, "frames on a standing agreement"): the
+  // first Compositor that frame called (null: none stands, the same on every rank), its tiles'
+  // digest and display kind; dirty while this rank has not finished a frame since.
+  struct Agreed {
+    Compositor* first = nullptr;
+    std::uint32_t digest = 0;
+    int kind = 0;
+    bool dirty = false;
+  } agreed;
 
   bool is_enabled(IceTEnum pname) const { return enabled[pname - ICET_STATE_ENABLE_START]; }
 };

@@ -844,6 +844,35 @@ Source render_tile(Context& c, const FrameSetup& f, std::size_t i, bool& floatin
   return src;
 }
 
+// --- frames on a standing agreement ------------------------------------------------------------
+//
+// The frame's agreement (agree_frame) costs every rank a turn on the cores, which for small frames
+// among oversubscribed ranks is a fifth of the frame. Where it would only repeat the last frame's
+// outcome it is skipped: after a frame whose Compositors all succeeded, every rank keeps that
+// outcome (Context::agreed), and in the next frame a rank whose own part of it is unchanged (no
+// local error, the same tiles, display kind and current Compositors, the last frame finished
+// here) goes straight to compositing. A rank where something changed cannot know whether the
+// others changed too, so it takes part in the first collective the others are in, the first
+// Compositor of the standing outcome, with Compositor::abstain: that frame fails on every rank
+// with kStateChanged (or with a real error of a lower rank, reported as usual), every rank drops
+// the standing outcome, agrees as in a frame without one, and composites again. Whether an outcome
+// stands is the same on every rank: it is set only right after a Compositor call succeeded (on
+// every rank) and dropped only where every rank agrees again.
+
+constexpr const char* kStateChanged =
+    "the IceT state or a frame argument changed on this process since the last frame";
+
+bool state_changed(const std::exception& e) {
+  return std::strstr(e.what(), kStateChanged) != nullptr;
+}
+
+// After a Compositor call of a frame of display kind `kind` succeeded: the outcome stands.
+void stand(Context& c, int kind, std::uint32_t digest) {
+  Compositor* first =
+      kind != kNoDisplay ? c.display_compositor.get() : c.compositors[c.tile_compositor[0]].get();
+  c.agreed = Context::Agreed{first, digest, kind, true};
+}
+
 // Composites the display Compositor's frame from `input` (valid region `valid`) and, on a display
 // rank, turns its tile's part of the lent result into IceT's result image.
 void composite_parts(Context& c, const FrameSetup& f, const ConstImageView& input,
@@ -860,6 +889,7 @@ void composite_parts(Context& c, const FrameSetup& f, const ConstImageView& inpu
                     want_depth ? lent.depth() : nullptr);
   }
   const FrameStats st = comp.composite(input, out, valid);
+  stand(c, c.display_kind, c.display_digest);
   c.timing.blend += st.composite_ms / 1000;
   c.timing.collect += st.gather_ms / 1000;
   c.timing.bytes_sent += st.bytes_sent;
@@ -973,6 +1003,96 @@ void composite_stack(Context& c, const FrameSetup& f, const Rect& valid, IceTIma
   composite_parts(c, f, ConstImageView(fb), valid, image);
 }
 
+// Steps 2 and 3 of a frame (the top of the file): the agreement unless `standing`, then the
+// compositing. `local_display`: this rank's display kind and whether its display Compositor is
+// current.
+IceTImage composite_frame(Context& c, const FrameSetup& f, const FrameInput& in, bool standing,
+                          IceTEnum code, const std::string& message, bool local_stale,
+                          std::uint32_t digest, const int* local_display, std::int64_t columns,
+                          const std::optional<Rect>& region, std::int64_t width,
+                          std::int64_t height) {
+  const int kind = local_display[0];
+  if (!c.host_max_made) {  // collective: every rank reaches this point of its first frame
+    c.host_max = HostMax::create(c.mpi, Config::environment().virtual_hosts, 7);
+    c.host_max_made = true;
+  }
+  bool rebuild = false;
+  int display[2] = {local_display[0], local_display[1]};
+  if (!standing) {
+    c.agreed = {};  // every rank agrees here: none stands until a Compositor call succeeds
+    rebuild = agree_frame(c, code, message, local_stale, digest, display);
+  }
+  IceTImage image = icetImageNull();
+  if (display[0] != kNoDisplay) {
+    if (kind == kGrid) {
+      if (!display[1]) build_grid_compositor(c, f, columns, digest);
+      composite_display(c, f, in, columns, *region, image);
+    } else {
+      if (!display[1]) build_display_compositor(c, f, kStack, width, height, {}, digest);
+      composite_stack(c, f, *region, image);
+    }
+    return image;
+  }
+  if (rebuild) build_compositors(c, f);
+
+  // 3. Composite the tiles one after another, each among all ranks: render (draw callback) or
+  // cut out this rank's part of the tile, stage it, composite it onto the tile's display rank.
+  // The result holder asks for depth when IceT returns it or when empty pixels need the
+  // background colour (numacomp gives them colour 0).
+  const std::int64_t gw = f.global.w;
+  bool floating = false;
+  for (std::size_t i = 0; i < c.tiles.size(); ++i) {
+    const Tile& t = c.tiles[i];
+    const Viewport region = tile_region(c, i);
+    Source src;
+    if (in.pre_rendered) {
+      // The buffers are the global viewport's; the tile sits at its offset in them.
+      src = {static_cast<const std::byte*>(in.color), static_cast<const float*>(in.depth), gw,
+             (t.y - f.global.y) * gw + (t.x - f.global.x), gw * f.global.h};
+    } else {
+      src = render_tile(c, f, i, floating);
+    }
+    const auto tb = Clock::now();
+    const Staged staged = stage_input(c, f, t, src, region);
+    c.timing.buffer_read += seconds_since(tb);
+
+    const bool holds = holds_result(c, f, t);
+    Compositor& comp = *c.compositors[c.tile_compositor[i]];
+    ImageView out;
+    if (holds) {
+      const bool want_depth = f.opts.mode != Mode::over && (f.result_depth || f.fill_background);
+      // Gathered: into the Compositor's lent result (RGBA in the working format; RGB float is
+      // composited as RGBA and narrowed by finish_result).
+      const ImageView lent = f.collect ? comp.result_buffer() : ImageView{};
+      std::byte* colour = c.color_format == ICET_IMAGE_COLOR_NONE        ? nullptr
+                          : f.collect                                    ? lent.color()
+                          : c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT ? c.out_rgba.data()
+                                                                         : c.result_color.data();
+      float* depth = !want_depth ? nullptr : f.collect ? lent.depth() : c.result_depth.data();
+      out = ImageView(ImageDesc{t.width, t.height, f.opts.precision, want_depth}, colour, depth);
+    }
+    const FrameStats st = comp.composite(staged.input, out, staged.valid);
+    stand(c, kNoDisplay, digest);
+    c.timing.blend += st.composite_ms / 1000;
+    c.timing.collect += st.gather_ms / 1000;
+    c.timing.bytes_sent += st.bytes_sent;
+
+    // 4. IceT's result: the displayed tile, or without ICET_COLLECT_IMAGES this rank's piece of
+    // the last tile (IceT's sequential strategy keeps the piece of each tile in turn).
+    const bool last = i + 1 == c.tiles.size();
+    if (holds && (f.collect || last)) {
+      const std::int64_t pixels = static_cast<std::int64_t>(t.width) * t.height;
+      const Range range = f.collect ? Range{0, pixels} : comp.owned();
+      finish_result(c, f, t, range, out);
+      c.valid_tile = range.empty() ? -1 : static_cast<IceTInt>(i);
+      c.valid_offset = static_cast<IceTInt>(range.begin);
+      c.valid_num = static_cast<IceTInt>(range.size());
+      image = make_image(&c.result);
+    }
+  }
+  return image;
+}
+
 IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
                      const IceTDouble* modelview, const IceTFloat* background) {
   Context& c = require_current();
@@ -1048,83 +1168,40 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
                                                : 0;
   int display[2] = {kind, kind == kNoDisplay || display_matches(c, f, kind, width, height, digest)};
   const bool local_stale = ok && !assign_compositors(c, f);
-  if (!c.host_max_made) {  // collective: every rank reaches this point of its first frame
-    c.host_max = HostMax::create(c.mpi, Config::environment().virtual_hosts, 7);
-    c.host_max_made = true;
-  }
-  const bool rebuild = agree_frame(c, code, message, local_stale, digest, display);
-  IceTImage image = icetImageNull();
-  if (display[0] != kNoDisplay) {
-    if (kind == kGrid) {
-      if (!display[1]) build_grid_compositor(c, f, columns, digest);
-      composite_display(c, f, in, columns, *region, image);
+  // 2b. On a standing agreement (above), a rank whose part of it is unchanged composites at once;
+  // one where something changed makes the frame fail on every rank, so that all agree below.
+  const bool standing_here = c.agreed.first && !c.agreed.dirty && ok && !local_stale &&
+                             display[1] != 0 && digest == c.agreed.digest && kind == c.agreed.kind;
+  bool standing = false;
+  if (c.agreed.first) {
+    c.agreed.dirty = true;
+    if (standing_here) {
+      standing = true;
     } else {
-      if (!display[1]) build_display_compositor(c, f, kStack, width, height, {}, digest);
-      composite_stack(c, f, *region, image);
-    }
-    c.timing.total_draw = seconds_since(t0);
-    c.timing.composite = c.timing.total_draw - c.timing.render - c.timing.buffer_read;
-    return image;
-  }
-  if (rebuild) build_compositors(c, f);
-
-  // 3. Composite the tiles one after another, each among all ranks: render (draw callback) or
-  // cut out this rank's part of the tile, stage it, composite it onto the tile's display rank.
-  // The result holder asks for depth when IceT returns it or when empty pixels need the
-  // background colour (numacomp gives them colour 0).
-  const std::int64_t gw = f.global.w;
-  bool floating = false;
-  for (std::size_t i = 0; i < c.tiles.size(); ++i) {
-    const Tile& t = c.tiles[i];
-    const Viewport region = tile_region(c, i);
-    Source src;
-    if (in.pre_rendered) {
-      // The buffers are the global viewport's; the tile sits at its offset in them.
-      src = {static_cast<const std::byte*>(in.color), static_cast<const float*>(in.depth), gw,
-             (t.y - f.global.y) * gw + (t.x - f.global.x), gw * f.global.h};
-    } else {
-      src = render_tile(c, f, i, floating);
-    }
-    const auto tb = Clock::now();
-    const Staged staged = stage_input(c, f, t, src, region);
-    c.timing.buffer_read += seconds_since(tb);
-
-    const bool holds = holds_result(c, f, t);
-    Compositor& comp = *c.compositors[c.tile_compositor[i]];
-    ImageView out;
-    if (holds) {
-      const bool want_depth = f.opts.mode != Mode::over && (f.result_depth || f.fill_background);
-      // Gathered: into the Compositor's lent result (RGBA in the working format; RGB float is
-      // composited as RGBA and narrowed by finish_result).
-      const ImageView lent = f.collect ? comp.result_buffer() : ImageView{};
-      std::byte* colour = c.color_format == ICET_IMAGE_COLOR_NONE        ? nullptr
-                          : f.collect                                    ? lent.color()
-                          : c.color_format == ICET_IMAGE_COLOR_RGB_FLOAT ? c.out_rgba.data()
-                                                                         : c.result_color.data();
-      float* depth = !want_depth ? nullptr : f.collect ? lent.depth() : c.result_depth.data();
-      out = ImageView(ImageDesc{t.width, t.height, f.opts.precision, want_depth}, colour, depth);
-    }
-    const FrameStats st = comp.composite(staged.input, out, staged.valid);
-    c.timing.blend += st.composite_ms / 1000;
-    c.timing.collect += st.gather_ms / 1000;
-    c.timing.bytes_sent += st.bytes_sent;
-
-    // 4. IceT's result: the displayed tile, or without ICET_COLLECT_IMAGES this rank's piece of
-    // the last tile (IceT's sequential strategy keeps the piece of each tile in turn).
-    const bool last = i + 1 == c.tiles.size();
-    if (holds && (f.collect || last)) {
-      const std::int64_t pixels = static_cast<std::int64_t>(t.width) * t.height;
-      const Range range = f.collect ? Range{0, pixels} : comp.owned();
-      finish_result(c, f, t, range, out);
-      c.valid_tile = range.empty() ? -1 : static_cast<IceTInt>(i);
-      c.valid_offset = static_cast<IceTInt>(range.begin);
-      c.valid_num = static_cast<IceTInt>(range.size());
-      image = make_image(&c.result);
+      try {
+        c.agreed.first->abstain(kStateChanged);
+      } catch (const std::exception& e) {
+        if (!state_changed(e)) throw;  // a lower rank's own error, the frame's on every rank
+      }
+      c.agreed = {};
     }
   }
-  c.timing.total_draw = seconds_since(t0);
-  c.timing.composite = c.timing.total_draw - c.timing.render - c.timing.buffer_read;
-  return image;
+  for (;;) {
+    try {
+      IceTImage image = composite_frame(c, f, in, standing, code, message, local_stale, digest,
+                                        display, columns, region, width, height);
+      c.agreed.dirty = false;
+      c.timing.total_draw = seconds_since(t0);
+      c.timing.composite = c.timing.total_draw - c.timing.render - c.timing.buffer_read;
+      return image;
+    } catch (const std::exception& e) {
+      if (!standing || !state_changed(e)) throw;
+      // Another rank's state changed: every rank agrees and composites the frame again.
+      standing = false;
+      c.agreed = {};
+      c.timing = Timing{};
+    }
+  }
 }
 
 }  // namespace

@@ -330,6 +330,63 @@ TEST(Errors, RootPlanLoadFailsOnEveryRank) {
     }
 }
 
+// Compositor::abstain: a rank that takes part in a frame without compositing makes the frame fail
+// on every rank with its reason (or a lower rank's own error), writes no output, and leaves the
+// Compositor usable; with every plan's way of loading (the root plan, which has no load agreement
+// among mapped ranks, and the rounds), over shared memory and over messages.
+TEST(Errors, AbstainingRankFailsTheFrameOnEveryRank) {
+  const std::int64_t w = 19, h = 7, n = w * h;
+  int cases = 0;
+  for (const char* transport : {"shm", "mpi"})
+    for (const Strategy::Kind kind : {Strategy::Kind::root, Strategy::Kind::bswap})
+      for (const int root : {0, last()}) {
+        CompositeOptions o;
+        o.mode = Mode::z;
+        o.precision = ColorFormat::rgba8;
+        o.root = root;
+        o.transport = transport;
+        o.strategy = Strategy{kind, {}};
+        Compositor comp(world(), w, h, o);
+        const ImageDesc d{w, h, ColorFormat::rgba8, true};
+        const std::vector<Image> in = test::make_images(d, ranks(), [&](int r) {
+          return ImageSpec{Content::opaque, static_cast<std::uint64_t>(90 + r + 5 * cases)};
+        });
+        const ReferenceImage ref = reference_composite(test::views(in), Mode::z, {}, o.precision);
+        Image out(d);
+        const std::string reason = "this rank abstains";
+        for (int frame = 0; frame < 5; ++frame) {
+          // Frame 1: the last rank abstains; frame 3: every rank, so rank 0's reason is the one.
+          const bool abstains = (frame == 1 && rank() == last()) || frame == 3;
+          test::fill_bytes(out.view(), 0xa5);
+          const ImageView ov = rank() == root ? out.view() : ImageView{};
+          const std::string what =
+              std::string(transport) + (kind == Strategy::Kind::root ? " root plan" : " bswap") +
+              " root " + std::to_string(root) + " frame " + std::to_string(frame);
+          if (frame == 1 || frame == 3) {
+            const std::string msg = expect_same_error(what, [&] {
+              if (abstains)
+                comp.abstain(reason);
+              else
+                comp.composite(in[static_cast<std::size_t>(rank())], ov);
+            });
+            expect_mentions(msg, "rank " + std::to_string(frame == 1 ? last() : 0) + ": " + reason);
+            if (rank() == root) {
+              EXPECT_TRUE(test::all_bytes(out.view(), {0, n}, 0xa5))
+                  << what << ": output written despite the error";
+            }
+          } else {
+            comp.composite(in[static_cast<std::size_t>(rank())], ov);
+            if (rank() == root) {
+              EXPECT_TRUE(
+                  test::matches_reference(out.view(), ref, {0, n}, Mode::z, o.precision, ranks()))
+                  << what;
+            }
+          }
+        }
+        ++cases;
+      }
+}
+
 TEST(Errors, RepeatedRejectionsNeverHang) {
   CompositeOptions o = z_options();
   o.mode = Mode::over;

@@ -7,6 +7,7 @@
 #include <IceT.h>
 #include <IceTDevState.h>
 #include <IceTMPI.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -174,6 +175,82 @@ static void test_frames(void) {
   free_partial(&part);
 }
 
+/* Frames after frames that succeeded, whose agreement the ranks may skip where nothing changed:
+ * a change or an error on one rank still gives every rank the same outcome, and the frames
+ * after it composite correctly. Under the root plan (small frames among crowded ranks) and
+ * binary swap, whose frames load in an agreement of their own. */
+static void good_frames(const TestFrame* f, int n, const float bg[4], const char* what) {
+  int i;
+  for (i = 0; i < n; ++i)
+    composite_and_check(f, g_rank, g_size, 0, NULL, bg, 0, f->blend ? 2e-6 : 1e-12, -1.0, what);
+}
+
+static void test_standing_agreement(void) {
+  const float bg[4] = {0, 0, 0, 1};
+  const IceTEnum si[2] = {ICET_SINGLE_IMAGE_STRATEGY_AUTOMATIC, ICET_SINGLE_IMAGE_STRATEGY_BSWAP};
+  int s;
+  icetStrategy(ICET_STRATEGY_SEQUENTIAL);
+  for (s = 0; s < 2; ++s) {
+    TestFrame z = {0, 0, 13, 11, ICET_IMAGE_COLOR_RGBA_UBYTE, 0, 31u + (unsigned)s, 1};
+    TestFrame b = {0, 0, 13, 11, ICET_IMAGE_COLOR_RGBA_FLOAT, 1, 41u + (unsigned)s, 1};
+    Partial part;
+    IceTImage image;
+    icetSingleImageStrategy(si[s]);
+    use_frame(&z, 0);
+    good_frames(&z, 3, bg, "steady frames");
+
+    /* One rank forgets its colour buffer. */
+    make_partial(&z, g_rank, &part);
+    image = icetCompositeImage(g_rank == g_size - 1 ? NULL : part.color, part.depth, NULL, NULL,
+                               NULL, bg);
+    expect_collective_failure(image, ICET_INVALID_VALUE, "NULL colour after steady frames");
+    good_frames(&z, 2, bg, "frames after a NULL colour");
+
+    /* One rank changes its tile: the ranks disagree. */
+    icetResetTiles();
+    icetAddTile(0, 0, g_rank == 0 && g_size > 1 ? z.width - 1 : z.width, z.height, 0);
+    image = icetCompositeImage(part.color, part.depth, NULL, NULL, NULL, bg);
+    expect_disagreement(image, "a tile changed on one rank after steady frames",
+                        "one rank, a tile changed after steady frames");
+    use_frame(&z, 0);
+    good_frames(&z, 2, bg, "frames after the tile sizes agree again");
+    /* One rank moves its tile, which keeps its size (and Compositor). */
+    icetResetTiles();
+    icetAddTile(g_rank == 0 && g_size > 1 ? 1 : 0, 0, z.width, z.height, 0);
+    image = icetCompositeImage(part.color, part.depth, NULL, NULL, NULL, bg);
+    expect_disagreement(image, "a tile moved on one rank after steady frames",
+                        "one rank, a tile moved after steady frames");
+    free_partial(&part);
+    use_frame(&z, 0);
+    good_frames(&z, 2, bg, "frames after the tiles agree again");
+
+    /* Every rank changes its mode, format and tile size together. */
+    use_frame(&b, 0);
+    good_frames(&b, 2, bg, "blend frames after z frames");
+
+    /* A NaN on one rank's colour, found while compositing: every rank fails. */
+    make_partial(&b, g_rank, &part);
+    if (g_rank == g_size - 1) ((float*)part.color)[4 * 17 + 1] = (float)NAN;
+    image = icetCompositeImage(part.color, NULL, NULL, NULL, NULL, bg);
+    expect_collective_failure(image, ICET_INVALID_VALUE, "a NaN after steady frames");
+    free_partial(&part);
+    good_frames(&b, 2, bg, "frames after a NaN");
+
+    /* A NaN on rank 0 while the last rank changes its tile in the same frame: rank 0's error is
+     * the frame's on every rank, the changed one's too. */
+    make_partial(&b, g_rank, &part);
+    if (g_rank == 0) ((float*)part.color)[4 * 3] = (float)NAN;
+    icetResetTiles();
+    icetAddTile(0, 0, g_rank == g_size - 1 ? b.width - 1 : b.width, b.height, 0);
+    image = icetCompositeImage(part.color, NULL, NULL, NULL, NULL, bg);
+    expect_collective_failure(image, ICET_INVALID_VALUE, "a changed tile and a NaN");
+    free_partial(&part);
+    use_frame(&b, 0);
+    good_frames(&b, 2, bg, "frames after a changed tile and a NaN");
+  }
+  icetSingleImageStrategy(ICET_SINGLE_IMAGE_STRATEGY_AUTOMATIC);
+}
+
 static void test_no_context(void) {
   IceTContext saved = icetGetContext();
   IceTInt v = -7;
@@ -205,6 +282,7 @@ int main(int argc, char** argv) {
   test_bad_enums();
   test_composite_order();
   test_frames();
+  test_standing_agreement();
   test_no_context();
 
   return end_test("icet_errors", handles);
