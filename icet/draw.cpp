@@ -4,7 +4,8 @@
 // A frame runs in these steps:
 //   1. local: read the state and arguments, project the geometry bounds onto the global viewport
 //      (the union of the tiles) and find the tiles they overlap. Nothing here communicates.
-//   2. agree: one MPI_Allreduce tells every rank whether any rank failed step 1 (all then raise
+//   2. agree (unless the last frame's outcome stands, see "frames on a standing agreement"): one
+//      MPI_Allreduce tells every rank whether any rank failed step 1 (all then raise
 //      the same error and return the null image, nobody blocks in a Compositor), whether the
 //      ranks define the same tiles, and whether any rank lacks a Compositor for some tile because
 //      the tiles or the options changed (all then rebuild the cache together: one Compositor per
@@ -847,17 +848,19 @@ Source render_tile(Context& c, const FrameSetup& f, std::size_t i, bool& floatin
 // --- frames on a standing agreement ------------------------------------------------------------
 //
 // The frame's agreement (agree_frame) costs every rank a turn on the cores, which for small frames
-// among oversubscribed ranks is a fifth of the frame. Where it would only repeat the last frame's
-// outcome it is skipped: after a frame whose Compositors all succeeded, every rank keeps that
-// outcome (Context::agreed), and in the next frame a rank whose own part of it is unchanged (no
-// local error, the same tiles, display kind and current Compositors, the last frame finished
+// among oversubscribed ranks is up to a third of the frame. Where it would only repeat the last
+// frame's outcome it is skipped: after a frame whose Compositors all succeeded, every rank keeps
+// that outcome (Context::agreed), and in the next frame a rank whose own part of it is unchanged
+// (no local error, the same tiles, display kind and current Compositors, the last frame finished
 // here) goes straight to compositing. A rank where something changed cannot know whether the
 // others changed too, so it takes part in the first collective the others are in, the first
 // Compositor of the standing outcome, with Compositor::abstain: that frame fails on every rank
 // with kStateChanged (or with a real error of a lower rank, reported as usual), every rank drops
 // the standing outcome, agrees as in a frame without one, and composites again. Whether an outcome
 // stands is the same on every rank: it is set only right after a Compositor call succeeded (on
-// every rank) and dropped only where every rank agrees again.
+// every rank) and dropped only where every rank agrees again. In a frame that is composited again,
+// a rank that was on the standing outcome has already drawn (icetDrawFrame) the tiles before its
+// first Compositor call, and draws them again.
 
 constexpr const char* kStateChanged =
     "the IceT state or a frame argument changed on this process since the last frame";

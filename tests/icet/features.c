@@ -228,6 +228,22 @@ static void test_draw_callback(void) {
     if (g_rank == g_size - 1)
       check_against_reference(image, &f, g_size, NULL, boxes, bg, 0, 1e-12, -1.0, "draw_callback");
   }
+  /* After those frames, the last rank loses its callback: every rank fails (the others, which
+   * find nothing changed on their side, draw first), then a frame with it back is correct. */
+  if (g_rank == g_size - 1) icetDrawCallback(NULL);
+  {
+    const IceTImage image = icetDrawFrame(identity, identity, bg);
+    expect_error(ICET_INVALID_OPERATION, "icetDrawFrame without a callback on the last rank");
+    if (!icetImageIsNull(image)) fail_check("a failed icetDrawFrame returned an image");
+  }
+  icetDrawCallback(draw);
+  for (pass = 0; pass < 2; ++pass) {
+    const IceTImage image = icetDrawFrame(identity, identity, bg);
+    expect_error(ICET_NO_ERROR, "icetDrawFrame after a frame without a callback");
+    if (g_rank == g_size - 1)
+      check_against_reference(image, &f, g_size, NULL, boxes, bg, 0, 1e-12, -1.0,
+                              "draw_callback after a frame without a callback");
+  }
   icetDisable(ICET_RENDER_EMPTY_IMAGES);
   /* A render window of exactly the tile, rows not interlaced: numacomp lends the callback its
    * Compositor's working image, of which only the readback viewport may count (the callback
