@@ -196,6 +196,19 @@ static void draw_box(int r, IceTInt box[4], double ndc[4]) {
   box[3] = b1 - b0;
 }
 
+/* Two frames through icetDrawFrame, each checked on the display rank (the last). */
+static void draw_and_check(const TestFrame* f, const IceTInt* boxes, const float bg[4],
+                           const char* what) {
+  const IceTDouble identity[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+  int pass;
+  for (pass = 0; pass < 2; ++pass) {
+    const IceTImage image = icetDrawFrame(identity, identity, bg);
+    expect_error(ICET_NO_ERROR, what);
+    if (g_rank == g_size - 1)
+      check_against_reference(image, f, g_size, NULL, boxes, bg, 0, 1e-12, -1.0, what);
+  }
+}
+
 static void test_draw_callback(void) {
   const IceTDouble identity[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
   const float bg[4] = {0.1f, 0.2f, 0.3f, 1.0f};
@@ -237,13 +250,7 @@ static void test_draw_callback(void) {
     if (!icetImageIsNull(image)) fail_check("a failed icetDrawFrame returned an image");
   }
   icetDrawCallback(draw);
-  for (pass = 0; pass < 2; ++pass) {
-    const IceTImage image = icetDrawFrame(identity, identity, bg);
-    expect_error(ICET_NO_ERROR, "icetDrawFrame after a frame without a callback");
-    if (g_rank == g_size - 1)
-      check_against_reference(image, &f, g_size, NULL, boxes, bg, 0, 1e-12, -1.0,
-                              "draw_callback after a frame without a callback");
-  }
+  draw_and_check(&f, boxes, bg, "draw_callback after a frame without a callback");
   icetDisable(ICET_RENDER_EMPTY_IMAGES);
   /* A render window of exactly the tile, rows not interlaced: numacomp lends the callback its
    * Compositor's working image, of which only the readback viewport may count (the callback
@@ -253,13 +260,7 @@ static void test_draw_callback(void) {
   icetDisable(ICET_INTERLACE_IMAGES);
   g_physical_w = f.width;
   g_physical_h = f.height;
-  for (pass = 0; pass < 2; ++pass) {
-    const IceTImage image = icetDrawFrame(identity, identity, bg);
-    expect_error(ICET_NO_ERROR, "icetDrawFrame (render window of the tile's size)");
-    if (g_rank == g_size - 1)
-      check_against_reference(image, &f, g_size, NULL, boxes, bg, 0, 1e-12, -1.0,
-                              "draw_callback, render window of the tile's size");
-  }
+  draw_and_check(&f, boxes, bg, "draw_callback, render window of the tile's size");
   icetEnable(ICET_INTERLACE_IMAGES);
   g_physical_w = 40;
   g_physical_h = 20;
