@@ -197,11 +197,16 @@ struct Context {
   std::unique_ptr<HostMax> host_max;
   bool host_max_made = false;
   // The last frame's agreement while it stands (draw.cpp, "frames on a standing agreement"): the
-  // first Compositor that frame called (null: none stands, the same on every rank), its tiles'
-  // digest and display kind; dirty while this rank has not finished a frame since.
+  // first Compositor that frame called (null: none stands, the same on every rank); this rank's
+  // part of the agreement as the next frame would bring it if nothing changed (its tiles' digest,
+  // its display kind, whether it lacks a tile Compositor, whether its display Compositor is
+  // current); the agreed display kind; dirty while this rank has not finished a frame since.
   struct Agreed {
     Compositor* first = nullptr;
     std::uint32_t digest = 0;
+    int local_kind = 0;
+    bool local_stale = false;
+    bool display_current = false;
     int kind = 0;
     bool dirty = false;
   } agreed;

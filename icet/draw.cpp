@@ -869,17 +869,18 @@ bool state_changed(const std::exception& e) {
   return std::strstr(e.what(), kStateChanged) != nullptr;
 }
 
-// After a Compositor call of a frame of display kind `kind` succeeded: the outcome stands.
-void stand(Context& c, int kind, std::uint32_t digest) {
-  Compositor* first =
-      kind != kNoDisplay ? c.display_compositor.get() : c.compositors[c.tile_compositor[0]].get();
-  c.agreed = Context::Agreed{first, digest, kind, true};
+// After a Compositor call of the frame succeeded: `next` (its first Compositor set here) stands.
+void stand(Context& c, Context::Agreed next) {
+  next.first = next.kind != kNoDisplay ? c.display_compositor.get()
+                                       : c.compositors[c.tile_compositor[0]].get();
+  next.dirty = true;
+  c.agreed = next;
 }
 
 // Composites the display Compositor's frame from `input` (valid region `valid`) and, on a display
 // rank, turns its tile's part of the lent result into IceT's result image.
 void composite_parts(Context& c, const FrameSetup& f, const ConstImageView& input,
-                     const Rect& valid, IceTImage& image) {
+                     const Rect& valid, const Context::Agreed& next, IceTImage& image) {
   Compositor& comp = *c.display_compositor;
   const bool has_depth = f.opts.mode != Mode::over;
   const IceTInt shown = f.display.displayed;
@@ -892,7 +893,7 @@ void composite_parts(Context& c, const FrameSetup& f, const ConstImageView& inpu
                     want_depth ? lent.depth() : nullptr);
   }
   const FrameStats st = comp.composite(input, out, valid);
-  stand(c, c.display_kind, c.display_digest);
+  stand(c, next);
   c.timing.blend += st.composite_ms / 1000;
   c.timing.collect += st.gather_ms / 1000;
   c.timing.bytes_sent += st.bytes_sent;
@@ -909,13 +910,13 @@ void composite_parts(Context& c, const FrameSetup& f, const ConstImageView& inpu
 // The frame as one display (see above): every rank's buffers read in place, each tile's result
 // on its display rank, in the display Compositor's lent result.
 void composite_display(Context& c, const FrameSetup& f, const FrameInput& in, std::int64_t columns,
-                       const Rect& valid, IceTImage& image) {
+                       const Rect& valid, const Context::Agreed& next, IceTImage& image) {
   const std::int64_t w = f.global.w / columns, rows = f.global.h * columns;
   const bool has_depth = f.opts.mode != Mode::over;
   const ConstImageView input(ImageDesc{w, rows, f.opts.precision, has_depth},
                              static_cast<const std::byte*>(in.color),
                              has_depth ? static_cast<const float*>(in.depth) : nullptr);
-  composite_parts(c, f, input, valid, image);
+  composite_parts(c, f, input, valid, next, image);
 }
 
 // --- tiles drawn as one stack -------------------------------------------------------------------
@@ -988,7 +989,8 @@ void clear_outside_regions(const Context& c, const ImageView& fb, const Rect& va
 }
 
 // Draws every tile into its band of the display Compositor's framebuffer and composites them.
-void composite_stack(Context& c, const FrameSetup& f, const Rect& valid, IceTImage& image) {
+void composite_stack(Context& c, const FrameSetup& f, const Rect& valid,
+                     const Context::Agreed& next, IceTImage& image) {
   const ImageView fb = c.display_compositor->framebuffer();
   const std::int64_t w = c.tiles[0].width, h = c.tiles[0].height;
   const std::size_t bpp = fb.color() ? bytes_per_pixel(fb.desc().color) : 0;
@@ -1003,7 +1005,7 @@ void composite_stack(Context& c, const FrameSetup& f, const Rect& valid, IceTIma
   const auto tb = Clock::now();
   clear_outside_regions(c, fb, valid);
   c.timing.buffer_read += seconds_since(tb);
-  composite_parts(c, f, ConstImageView(fb), valid, image);
+  composite_parts(c, f, ConstImageView(fb), valid, next, image);
 }
 
 // Steps 2 and 3 of a frame (the top of the file): the agreement unless `standing`, then the
@@ -1014,25 +1016,40 @@ IceTImage composite_frame(Context& c, const FrameSetup& f, const FrameInput& in,
                           std::uint32_t digest, const int* local_display, std::int64_t columns,
                           const std::optional<Rect>& region, std::int64_t width,
                           std::int64_t height) {
-  const int kind = local_display[0];
   if (!c.host_max_made) {  // collective: every rank reaches this point of its first frame
     c.host_max = HostMax::create(c.mpi, Config::environment().virtual_hosts, 7);
     c.host_max_made = true;
   }
   bool rebuild = false;
+  // The agreement's outcome: the display kind every rank composites (kNoDisplay unless all have
+  // the same) and whether every rank's display Compositor is current; on a standing agreement,
+  // the last frame's (with its Compositors built).
   int display[2] = {local_display[0], local_display[1]};
-  if (!standing) {
+  if (standing) {
+    display[0] = c.agreed.kind;
+    display[1] = 1;
+  } else {
     c.agreed = {};  // every rank agrees here: none stands until a Compositor call succeeds
     rebuild = agree_frame(c, code, message, local_stale, digest, display);
   }
+  // What stands once a Compositor call succeeded: this rank's part of the agreement as the next
+  // frame brings it if nothing changes, the builds below done.
+  const bool builds_display = display[0] != kNoDisplay && !display[1];
+  const Context::Agreed next{nullptr,
+                             digest,
+                             local_display[0],
+                             local_stale && !(display[0] == kNoDisplay && rebuild),
+                             local_display[1] != 0 || builds_display,
+                             display[0],
+                             true};
   IceTImage image = icetImageNull();
   if (display[0] != kNoDisplay) {
-    if (kind == kGrid) {
-      if (!display[1]) build_grid_compositor(c, f, columns, digest);
-      composite_display(c, f, in, columns, *region, image);
+    if (display[0] == kGrid) {
+      if (builds_display) build_grid_compositor(c, f, columns, digest);
+      composite_display(c, f, in, columns, *region, next, image);
     } else {
-      if (!display[1]) build_display_compositor(c, f, kStack, width, height, {}, digest);
-      composite_stack(c, f, *region, image);
+      if (builds_display) build_display_compositor(c, f, kStack, width, height, {}, digest);
+      composite_stack(c, f, *region, next, image);
     }
     return image;
   }
@@ -1075,7 +1092,7 @@ IceTImage composite_frame(Context& c, const FrameSetup& f, const FrameInput& in,
       out = ImageView(ImageDesc{t.width, t.height, f.opts.precision, want_depth}, colour, depth);
     }
     const FrameStats st = comp.composite(staged.input, out, staged.valid);
-    stand(c, kNoDisplay, digest);
+    stand(c, next);
     c.timing.blend += st.composite_ms / 1000;
     c.timing.collect += st.gather_ms / 1000;
     c.timing.bytes_sent += st.bytes_sent;
@@ -1173,8 +1190,9 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
   const bool local_stale = ok && !assign_compositors(c, f);
   // 2b. On a standing agreement (above), a rank whose part of it is unchanged composites at once;
   // one where something changed makes the frame fail on every rank, so that all agree below.
-  const bool standing_here = c.agreed.first && !c.agreed.dirty && ok && !local_stale &&
-                             display[1] != 0 && digest == c.agreed.digest && kind == c.agreed.kind;
+  const bool standing_here = c.agreed.first && !c.agreed.dirty && ok && digest == c.agreed.digest &&
+                             kind == c.agreed.local_kind && local_stale == c.agreed.local_stale &&
+                             (display[1] != 0) == c.agreed.display_current;
   bool standing = false;
   if (c.agreed.first) {
     c.agreed.dirty = true;

@@ -249,6 +249,32 @@ static void test_standing_agreement(void) {
     good_frames(&b, 2, bg, "frames after a changed tile and a NaN");
   }
   icetSingleImageStrategy(ICET_SINGLE_IMAGE_STRATEGY_AUTOMATIC);
+
+  /* A grid of two tiles side by side, composited as one display: a NULL buffer on one rank after
+   * steady frames fails every rank, and the frames after it succeed. */
+  if (g_size > 1) {
+    TestFrame g = {0, 0, 26, 11, ICET_IMAGE_COLOR_RGBA_UBYTE, 0, 51u, 1};
+    Partial part;
+    IceTImage image;
+    int i;
+    use_frame_formats(&g);
+    icetResetTiles();
+    icetAddTile(0, 0, 13, 11, 0);
+    icetAddTile(13, 0, 13, 11, g_size - 1);
+    make_partial(&g, g_rank, &part);
+    for (i = 0; i < 5; ++i) {
+      const int broken = i == 2 && g_rank == 1;
+      image = icetCompositeImage(broken ? NULL : part.color, part.depth, NULL, NULL, NULL, bg);
+      if (i == 2) {
+        expect_collective_failure(image, ICET_INVALID_VALUE, "NULL colour in a steady grid");
+      } else {
+        expect_error(ICET_NO_ERROR, "a steady grid frame");
+        if ((g_rank == 0 || g_rank == g_size - 1) && icetImageIsNull(image))
+          fail_check("a steady grid frame: no image on a display rank");
+      }
+    }
+    free_partial(&part);
+  }
 }
 
 static void test_no_context(void) {
