@@ -850,17 +850,18 @@ Source render_tile(Context& c, const FrameSetup& f, std::size_t i, bool& floatin
 // The frame's agreement (agree_frame) costs every rank a turn on the cores, which for small frames
 // among oversubscribed ranks is up to a third of the frame. Where it would only repeat the last
 // frame's outcome it is skipped: after a frame whose Compositors all succeeded, every rank keeps
-// that outcome (Context::agreed), and in the next frame a rank whose own part of it is unchanged
-// (no local error, the same tiles, display kind and current Compositors, the last frame finished
-// here) goes straight to compositing. A rank where something changed cannot know whether the
-// others changed too, so it takes part in the first collective the others are in, the first
-// Compositor of the standing outcome, with Compositor::abstain: that frame fails on every rank
-// with kStateChanged (or with a real error of a lower rank, reported as usual), every rank drops
-// the standing outcome, agrees as in a frame without one, and composites again. Whether an outcome
-// stands is the same on every rank: it is set only right after a Compositor call succeeded (on
-// every rank) and dropped only where every rank agrees again. In a frame that is composited again,
-// a rank that was on the standing outcome has already drawn (icetDrawFrame) the tiles before its
-// first Compositor call, and draws them again.
+// that outcome (Context::agreed), and in the next frame a rank whose own part of the agreement is
+// what it was then (no local error, the same tiles, its own display kind, the same Compositors
+// missing or current, the last frame finished here) goes straight to compositing: if every rank's
+// part is unchanged, the agreement would give the same outcome. A rank where something changed
+// cannot know whether the others changed too, so it takes part in the first collective the others
+// are in, the first Compositor of the standing outcome, with Compositor::abstain: that frame fails
+// on every rank with kStateChanged (or with a real error of a lower rank, reported as usual), every
+// rank drops the standing outcome, agrees as in a frame without one, and composites again. Whether
+// an outcome stands is the same on every rank: it is set only right after a Compositor call
+// succeeded (on every rank) and dropped only where every rank agrees again. In a frame that is
+// composited again, a rank that was on the standing outcome has already drawn (icetDrawFrame) the
+// tiles before its first Compositor call, and draws them again.
 
 constexpr const char* kStateChanged =
     "the IceT state or a frame argument changed on this process since the last frame";
