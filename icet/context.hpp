@@ -196,17 +196,23 @@ struct Context {
   // first frame, which every rank runs; null: MPI_Allreduce).
   std::unique_ptr<HostMax> host_max;
   bool host_max_made = false;
+  // This rank's part of a frame's agreement besides its error (draw.cpp): its tiles' digest, the
+  // display kind it can composite, whether it lacks a tile Compositor, whether its display
+  // Compositor is current.
+  struct FramePart {
+    std::uint32_t digest = 0;
+    int kind = 0;
+    bool stale = false;
+    bool display_current = false;
+    bool operator==(const FramePart&) const = default;
+  };
   // The last frame's agreement while it stands (draw.cpp, "frames on a standing agreement"): the
   // first Compositor that frame called (null: none stands, the same on every rank); this rank's
-  // part of the agreement as the next frame would bring it if nothing changed (its tiles' digest,
-  // its display kind, whether it lacks a tile Compositor, whether its display Compositor is
-  // current); the agreed display kind; dirty while this rank has not finished a frame since.
+  // part as the next frame would bring it if nothing changed; the agreed display kind; dirty while
+  // this rank has not finished a frame since.
   struct Agreed {
     Compositor* first = nullptr;
-    std::uint32_t digest = 0;
-    int local_kind = 0;
-    bool local_stale = false;
-    bool display_current = false;
+    FramePart part;
     int kind = 0;
     bool dirty = false;
   } agreed;

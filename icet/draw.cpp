@@ -1010,13 +1010,11 @@ void composite_stack(Context& c, const FrameSetup& f, const Rect& valid,
 }
 
 // Steps 2 and 3 of a frame (the top of the file): the agreement unless `standing`, then the
-// compositing. `local_display`: this rank's display kind and whether its display Compositor is
-// current.
+// compositing. `part`: this rank's part of the agreement besides its error (`code`, `message`).
 IceTImage composite_frame(Context& c, const FrameSetup& f, const FrameInput& in, bool standing,
-                          IceTEnum code, const std::string& message, bool local_stale,
-                          std::uint32_t digest, const int* local_display, std::int64_t columns,
-                          const std::optional<Rect>& region, std::int64_t width,
-                          std::int64_t height) {
+                          IceTEnum code, const std::string& message, const Context::FramePart& part,
+                          std::int64_t columns, const std::optional<Rect>& region,
+                          std::int64_t width, std::int64_t height) {
   if (!c.host_max_made) {  // collective: every rank reaches this point of its first frame
     c.host_max = HostMax::create(c.mpi, Config::environment().virtual_hosts, 7);
     c.host_max_made = true;
@@ -1025,31 +1023,30 @@ IceTImage composite_frame(Context& c, const FrameSetup& f, const FrameInput& in,
   // The agreement's outcome: the display kind every rank composites (kNoDisplay unless all have
   // the same) and whether every rank's display Compositor is current; on a standing agreement,
   // the last frame's (with its Compositors built).
-  int display[2] = {local_display[0], local_display[1]};
+  int display[2] = {part.kind, part.display_current};
   if (standing) {
     display[0] = c.agreed.kind;
     display[1] = 1;
   } else {
     c.agreed = {};  // every rank agrees here: none stands until a Compositor call succeeds
-    rebuild = agree_frame(c, code, message, local_stale, digest, display);
+    rebuild = agree_frame(c, code, message, part.stale, part.digest, display);
   }
   // What stands once a Compositor call succeeded: this rank's part of the agreement as the next
   // frame brings it if nothing changes, the builds below done.
   const bool builds_display = display[0] != kNoDisplay && !display[1];
-  const Context::Agreed next{nullptr,
-                             digest,
-                             local_display[0],
-                             local_stale && !(display[0] == kNoDisplay && rebuild),
-                             local_display[1] != 0 || builds_display,
-                             display[0],
-                             true};
+  const Context::Agreed next{
+      nullptr,
+      {part.digest, part.kind, part.stale && !(display[0] == kNoDisplay && rebuild),
+       part.display_current || builds_display},
+      display[0],
+      true};
   IceTImage image = icetImageNull();
   if (display[0] != kNoDisplay) {
     if (display[0] == kGrid) {
-      if (builds_display) build_grid_compositor(c, f, columns, digest);
+      if (builds_display) build_grid_compositor(c, f, columns, part.digest);
       composite_display(c, f, in, columns, *region, next, image);
     } else {
-      if (builds_display) build_display_compositor(c, f, kStack, width, height, {}, digest);
+      if (builds_display) build_display_compositor(c, f, kStack, width, height, {}, part.digest);
       composite_stack(c, f, *region, next, image);
     }
     return image;
@@ -1187,13 +1184,12 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
   const std::int64_t height = kind == kGrid    ? f.global.h * columns
                               : kind == kStack ? c.tiles[0].height * tiles
                                                : 0;
-  int display[2] = {kind, kind == kNoDisplay || display_matches(c, f, kind, width, height, digest)};
-  const bool local_stale = ok && !assign_compositors(c, f);
+  const Context::FramePart part{
+      digest, kind, ok && !assign_compositors(c, f),
+      kind == kNoDisplay || display_matches(c, f, kind, width, height, digest)};
   // 2b. On a standing agreement (above), a rank whose part of it is unchanged composites at once;
   // one where something changed makes the frame fail on every rank, so that all agree below.
-  const bool standing_here = c.agreed.first && !c.agreed.dirty && ok && digest == c.agreed.digest &&
-                             kind == c.agreed.local_kind && local_stale == c.agreed.local_stale &&
-                             (display[1] != 0) == c.agreed.display_current;
+  const bool standing_here = c.agreed.first && !c.agreed.dirty && ok && part == c.agreed.part;
   bool standing = false;
   if (c.agreed.first) {
     c.agreed.dirty = true;
@@ -1210,8 +1206,8 @@ IceTImage draw_frame(const FrameInput& in, const IceTDouble* projection,
   }
   for (;;) {
     try {
-      IceTImage image = composite_frame(c, f, in, standing, code, message, local_stale, digest,
-                                        display, columns, region, width, height);
+      IceTImage image =
+          composite_frame(c, f, in, standing, code, message, part, columns, region, width, height);
       c.agreed.dirty = false;
       c.timing.total_draw = seconds_since(t0);
       c.timing.composite = c.timing.total_draw - c.timing.render - c.timing.buffer_read;
