@@ -870,7 +870,8 @@ bool state_changed(const std::exception& e) {
   return std::strstr(e.what(), kStateChanged) != nullptr;
 }
 
-// After a Compositor call of the frame succeeded: `next` (its first Compositor set here) stands.
+// After a Compositor call of the frame succeeded: `next` stands, with its first Compositor set
+// here and dirty until the frame ends.
 void stand(Context& c, Context::Agreed next) {
   next.first = next.kind != kNoDisplay ? c.display_compositor.get()
                                        : c.compositors[c.tile_compositor[0]].get();
@@ -1034,12 +1035,10 @@ IceTImage composite_frame(Context& c, const FrameSetup& f, const FrameInput& in,
   // What stands once a Compositor call succeeded: this rank's part of the agreement as the next
   // frame brings it if nothing changes, the builds below done.
   const bool builds_display = display[0] != kNoDisplay && !display[1];
-  const Context::Agreed next{
-      nullptr,
-      {part.digest, part.kind, part.stale && !(display[0] == kNoDisplay && rebuild),
-       part.display_current || builds_display},
-      display[0],
-      true};
+  Context::Agreed next;  // its first Compositor and dirty flag are stand()'s
+  next.part = {part.digest, part.kind, part.stale && !(display[0] == kNoDisplay && rebuild),
+               part.display_current || builds_display};
+  next.kind = display[0];
   IceTImage image = icetImageNull();
   if (display[0] != kNoDisplay) {
     if (display[0] == kGrid) {
