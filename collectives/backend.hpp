@@ -89,8 +89,16 @@ class PixelBackend {
   // `keep` (given with a wire format that is not the identity, when the stage after the load
   // encodes every loaded pixel outside working range *keep in that format): those pixels may be
   // written packed (collectives/sparse.hpp), and encode() then finds them so.
+  // `defer` (host only; rgba32f over mode, the identity wire, an rgba32f input that is not the
+  // working image): the load leaves the pixels of `first_blend` unread, and the first blend's
+  // kernel looks at them as it blends them (OwnCheck, collectives/sparse.hpp), so each is read
+  // from memory once; afterwards deferred_failed() says whether any of them is not finite and
+  // deferred_active() counts the active ones. An error in the rest of the input is the one
+  // loading every pixel gives (the first in the input's order).
   virtual std::int64_t load(const ConstImageView& input, const Rect& valid, Range first_blend,
-                            std::optional<Range> keep) = 0;
+                            std::optional<Range> keep, bool defer) = 0;
+  virtual bool deferred_failed() const { return false; }
+  virtual std::int64_t deferred_active() const { return 0; }
   // Encodes range x of the working planes in place for one reader (encode_piece); returns the
   // header. The piece then lies at piece_at(w, h, planes, x, runs + x.begin, in_place).
   virtual PieceHeader encode(const WireFormat& w, Range x, Encoding e, bool in_place) = 0;

@@ -443,6 +443,13 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
   root_info_.assign(opts_.parts.empty() ? 4 : 4 * static_cast<std::size_t>(size_), 0);
   for (const RankPlan& rp : plan_.rank)
     for (const Round& rd : rp.rounds) kmax_ = std::max(kmax_, static_cast<int>(rd.group.size()));
+  // The first round writes no output when another follows, or when its groups are larger than
+  // pairs (only a pair's last blend writes the result in place).
+  defer_check_ = !gpu && agreement_ && host_max_ && !lone_load_ &&
+                 opts_.check_in_first_blend >= 0 && plan_.pixels >= opts_.check_in_first_blend &&
+                 opts_.mode == Mode::over && opts_.precision == ColorFormat::rgba32f &&
+                 wire_.identity() && !opts_.opaque &&
+                 (plan_.rounds() >= 2 || (plan_.rounds() == 1 && kmax_ > 2));
 
   const ImageDesc wd{width, height, opts_.precision, opts_.mode != Mode::over};
   // Header slots: the fold's, one per round and group member, one per result part.
@@ -1150,6 +1157,7 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
   // root: the roots' wishes travel with the agreement, each root's four values in its slot of
   // root_info_ (one slot without parts), zeros elsewhere.
   std::fill(root_info_.begin(), root_info_.end(), 0);
+  ConstImageView loaded;  // what the backend loaded (the input, or its sanitised copy)
   auto load = [&] {
     if (abstain_) throw Error(*abstain_);
     validate_frame(input, output, valid);
@@ -1160,14 +1168,32 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
         opts_.sanitize != Sanitize::off && wire_.has_color
             ? sanitized_input(input, wire_.color, opts_.sanitize, valid, sanitized_)
             : input;
+    loaded = in;
     if (one_pass_)
       staged_ = backend_->stage_for_pass(in, rank_ == opts_.root);
     else
-      active = backend_->load(in, valid, first_blend(), packed_by_load());
+      active = backend_->load(in, valid, first_blend(), packed_by_load(), defer_check_);
   };
-  if (!lone_load_)
-    agree(comm_, load, opts_.gather ? std::span<int>(root_info_) : std::span<int>(),
-          host_max_.get());
+  const std::span<int> wishes = opts_.gather ? std::span<int>(root_info_) : std::span<int>();
+  if (defer_check_) {
+    std::string err;
+    try {
+      load();
+    } catch (const std::exception& e) {
+      err = error_message(e);
+    }
+    try {
+      agree_on_error(comm_, err, wishes, host_max_.get());
+    } catch (const CollectiveError&) {
+      // Some rank failed: the others check what they left to the first blend, so that the
+      // frame's error names the ranks and the pixels that checking in the load names.
+      if (err.empty()) err = load_error(loaded, valid);
+      agree_on_error(comm_, err, {}, host_max_.get());
+      throw Error("internal error: a failed agreement found no error when agreeing again");
+    }
+  } else if (!lone_load_) {
+    agree(comm_, load, wishes, host_max_.get());
+  }
   double t1 = t0;
   std::string err;
   wrote_result_ = false;
@@ -1182,8 +1208,14 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
       t1 = now_ms();
     } else {
       run_fold();
-      if (plan_.rank[static_cast<std::size_t>(rank_)].fold != RankPlan::Fold::send)
-        for (int r = 0; r < plan_.rounds(); ++r) run_round(r, output);
+      if (plan_.rank[static_cast<std::size_t>(rank_)].fold != RankPlan::Fold::send) {
+        for (int r = 0; r < plan_.rounds(); ++r) {
+          run_round(r, output);
+          if (r == 0 && defer_check_) agree_on_first_blend(loaded, valid, active);
+        }
+      } else if (defer_check_) {
+        agree_on_first_blend(loaded, valid, active);
+      }
       if (transport_->maps_any_memory()) publish(stage_read());
       backend_->flush();
       t1 = now_ms();
@@ -1193,6 +1225,16 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
         write_owned(output);
     }
     backend_->flush();
+  } catch (const CollectiveError&) {
+    // The agreement after the first round failed on every rank: no output was written. As after
+    // a failed closing agreement, every rank's stage is this frame's last before the next frame.
+    backend_->drain();
+    transport_->publish(stage_gather());
+    {
+      const watchdog::Step wait("waiting for every rank after a failed frame");
+      MPI_Barrier(comm_);
+    }
+    throw;
   } catch (const PeerFailed&) {
     backend_->drain();
     if (!agreement_) throw;
@@ -1227,6 +1269,32 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
   st.pixels_sent = pixels_sent_;
   st.blended_pixels = st.max_blended_pixels = blended_;
   return st;
+}
+
+std::string Compositor::load_error(const ConstImageView& in, const Rect& valid) {
+  try {
+    backend_->load(in, valid, first_blend(), packed_by_load(), false);
+  } catch (const std::exception& e) {
+    return error_message(e);
+  }
+  return "";
+}
+
+void Compositor::agree_on_first_blend(const ConstImageView& in, const Rect& valid,
+                                      std::int64_t& active) {
+  active += backend_->deferred_active();
+  std::string err;
+  if (backend_->deferred_failed()) {
+    // The frame fails: the working image is loaded again, in order, for the load's own error
+    // (peers may still read pieces of it; nobody uses what they read).
+    backend_->flush();
+    err = load_error(in, valid);
+    if (err.empty())
+      err =
+          "internal error: the first blend found input pixels that break a promise, which "
+          "loading them again did not find";
+  }
+  agree_on_error(comm_, err, {}, host_max_.get());
 }
 
 void Compositor::abstain(const std::string& reason) {

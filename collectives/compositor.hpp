@@ -124,6 +124,15 @@ struct CompositeOptions {
   // up to 16 ranks; false: the rounds, as between GPUs.
   bool one_pass = true;
 
+  // On the CPU, over-mode rgba32f frames (colour not narrowed on the wire, input in rgba32f) of at
+  // least this many pixels among ranks that all map each other's memory (one host) and whose
+  // first round writes no output: the pixels a rank's first blend reads of its own input are not
+  // read by the load but looked at (finite colour, -0, activity) by the blend's kernel as it
+  // blends them, so they are read from memory once; an agreement of every rank on what it found
+  // then follows the first round. The errors are those of checking in the load. 0: every such
+  // frame; negative: none.
+  std::int64_t check_in_first_blend = std::int64_t{1} << 18;
+
   // --- Topology (collectives/schedule.hpp). With locality, the machine's PCIe/NVLink tree (read
   // with hwloc, or topology_file / NUMACOMP_TOPOLOGY) orders the ranks as its leaves left to right
   // in z and depth mode, so the first rounds, which move the most pixels, stay under one switch,
@@ -283,6 +292,11 @@ class Compositor {
   std::int64_t part_rows(int p) const {
     return opts_.parts.empty() ? height_ : opts_.parts[static_cast<std::size_t>(p)].rows;
   }
+  // After the first round of a frame that checks the first blend's pixels there: every rank
+  // agrees on those checks (an error is the one loading `in` whole gives).
+  void agree_on_first_blend(const ConstImageView& in, const Rect& valid, std::int64_t& active);
+  // The error loading `in` whole gives ("" when none).
+  std::string load_error(const ConstImageView& in, const Rect& valid);
   // The frame as one pass on the root (CompositeOptions::one_pass); `input` staged by every rank.
   void run_one_pass(const ImageView& output);
   void write_owned(const ImageView& output);
@@ -366,6 +380,9 @@ class Compositor {
   // The frame's loads need no agreement of their own: the root plan among ranks that all map
   // each other, on the CPU, one result (see the constructor).
   bool lone_load_ = false;
+  // Frames check the first blend's own pixels in that blend
+  // (CompositeOptions::check_in_first_blend).
+  bool defer_check_ = false;
   const std::string* abstain_ = nullptr;  // during abstain(): the reason this rank's load fails
   // The agreements' reductions through shared memory where every rank maps every other (null:
   // MPI_Allreduce).

@@ -83,7 +83,13 @@ class HostBackend final : public PixelBackend {
 #endif
   }
   std::int64_t load(const ConstImageView& input, const Rect& valid, Range first_blend,
-                    std::optional<Range> keep) override;
+                    std::optional<Range> keep, bool defer) override;
+  bool deferred_failed() const override {
+    return check_finite_ && check_.failed.load(std::memory_order_relaxed);
+  }
+  std::int64_t deferred_active() const override {
+    return check_.active.load(std::memory_order_relaxed);
+  }
 
   PieceHeader encode(const WireFormat& w, Range x, Encoding e, bool in_place) override {
     settle(x);
@@ -126,6 +132,10 @@ class HostBackend final : public PixelBackend {
       settle({lent_.begin, std::min(lent_.end, mine_.begin)});
       settle({std::max(lent_.begin, mine_.end), lent_.end});
     }
+    // Unchecked pixels are looked at by blend_piece; a blend into the output reads them settled.
+    if (deferred_ && into_) settle(mine_);
+    OwnCheck* check = deferred_ && !into_ ? &check_ : nullptr;
+    deferred_ = false;
     if (into_) {
       // Straight into the output: nothing of mine_ is settled, the working planes keep no copy.
       std::int64_t blended = 0, carried = 0;
@@ -146,7 +156,7 @@ class HostBackend final : public PixelBackend {
     const std::optional<Range> keep = ++added_ == sources_ ? keep_ : std::nullopt;
     std::int64_t blended = 0;
     for_blend_parts(w, v, mine_, from, [&](const PieceView& part, Range x) {
-      const std::int64_t n = blend_piece(w, part, planes_, valid_, x, front, from, keep);
+      const std::int64_t n = blend_piece(w, part, planes_, valid_, x, front, from, keep, check);
 #pragma omp atomic
       blended += n;
     });
@@ -194,11 +204,16 @@ class HostBackend final : public PixelBackend {
   void settle(Range x) {
     if (!valid_.lends()) return;
     const Range r = intersect(x, lent_);
-    if (!r.empty()) valid_.settle(wire_, from_, planes_, r);
+    if (r.empty()) return;
+    if (deferred_)
+      valid_.settle_checking(wire_, from_, planes_, r, check_);
+    else
+      valid_.settle(wire_, from_, planes_, r);
   }
   void end_lending() {
     settle(lent_);
     valid_.end_lending();
+    deferred_ = false;
   }
   // The write stage now starting (the load, or a blend) covers `written`; with `keep`, it packs
   // the pixels outside it.
@@ -241,6 +256,10 @@ class HostBackend final : public PixelBackend {
   ValidMask valid_;  // which working pixels hold data this frame
   Range lent_;       // where this frame's pixels may be borrowed from the input
   Lender from_;      // where the input holds them (only read)
+  // The borrowed pixels are unchecked (the load left them to the first blend, OwnCheck), and
+  // what the blend found in them.
+  bool deferred_ = false;
+  OwnCheck check_;
   std::vector<std::vector<std::byte>> inbox_;
   Range mine_;
   bool into_ = false;  // this blend writes mine_ into out_ (blend_into)
@@ -255,8 +274,10 @@ class HostBackend final : public PixelBackend {
 };
 
 std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, Range first_blend,
-                               std::optional<Range> keep) {
+                               std::optional<Range> keep, bool defer) {
   packing(Range{0, width_ * height_}, keep);
+  deferred_ = false;
+  check_.reset();
   // A full-size input, possibly with rows at a pitch wider than the image, or the valid region's
   // pixels alone.
   const bool full = input.desc().width >= width_ && input.desc().height == height_;
@@ -266,6 +287,12 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, R
   // nor written.
   const bool lending = !first_blend.empty();
   lent_ = lending ? first_blend : Range{};
+  // The first blend's own pixels may be left unread for that blend to look at (OwnCheck): rgba32f
+  // over mode, input and working image alike, nothing narrowed, not the working image itself.
+  const bool unread = defer && lending && wire_.mode == Mode::over && wire_.identity() &&
+                      wire_.work == ColorFormat::rgba32f &&
+                      input.desc().color == ColorFormat::rgba32f && !opaque_ &&
+                      input.color() != planes_.color && !valid.empty();
   // The working geometry (width, row map) is the Compositor's; the input's is this frame's.
   from_.planes = Planes{const_cast<std::byte*>(input.color()), const_cast<float*>(input.depth())};
   from_.stride = pitch;
@@ -293,11 +320,24 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, R
     const std::int64_t src = (full ? y * pitch + valid.x : (y - valid.y) * valid.w) + x0;
     if (pitched && x0 == 0 && y + 1 < valid.y + valid.h)
       prefetch_pixels(input, src + pitch, std::min(kLoadAhead, valid.w));
-    const LoadStats st =
-        load_active(wire_, codec_, opaque_, input, src, planes_, row * width_ + valid.x + x0, len,
-                    valid_, check, far_, lent_, keep_, pitched);
-    nonfinite = nonfinite || st.nonfinite;
-    return st.active;
+    const std::int64_t d = row * width_ + valid.x + x0;
+    // [b, e) of the item's working pixels, loaded.
+    auto span = [&](std::int64_t b, std::int64_t e) -> std::int64_t {
+      if (b >= e) return 0;
+      const LoadStats st = load_active(wire_, codec_, opaque_, input, src + (b - d), planes_, b,
+                                       e - b, valid_, check, far_, lent_, keep_, pitched);
+      nonfinite = nonfinite || st.nonfinite;
+      return st.active;
+    };
+    if (!unread) return span(d, d + len);
+    // The part in the first blend's range: valid and borrowed, unread.
+    const std::int64_t lb = std::clamp(first_blend.begin, d, d + len);
+    const std::int64_t le = std::clamp(first_blend.end, lb, d + len);
+    if (lb < le) {
+      valid_.set(lb, le);
+      valid_.lend(lb, le);
+    }
+    return span(d, lb) + span(le, d + len);
   };
   auto serial = [&](bool& nonfinite) {
     std::int64_t active = 0;
@@ -331,6 +371,7 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, R
     throw;
   }
   if (nonfinite) require_finite(input, wire_.color, valid);
+  deferred_ = unread;
   return active;
 }
 

@@ -127,6 +127,22 @@ void set_range(std::vector<std::uint64_t>& bits, std::int64_t b, std::int64_t e,
   }
 }
 
+// Clears the bits of [b, e) of a mask, as set_range sets them.
+void clear_range(std::vector<std::uint64_t>& bits, std::int64_t b, std::int64_t e,
+                 bool concurrent) {
+  for (std::int64_t i = b; i < e;) {
+    const std::int64_t word = i >> 6, bit = i & 63, n = std::min<std::int64_t>(64 - bit, e - i);
+    std::uint64_t& w = bits[static_cast<std::size_t>(word)];
+    if (n == 64)
+      w = 0;
+    else if (const std::uint64_t keep = ~(((std::uint64_t{1} << n) - 1) << bit); concurrent)
+      std::atomic_ref<std::uint64_t>(w).fetch_and(keep, std::memory_order_relaxed);
+    else
+      w &= keep;
+    i += n;
+  }
+}
+
 }  // namespace
 
 void ValidMask::set(std::int64_t b, std::int64_t e) {
@@ -1253,6 +1269,38 @@ PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, R
 
 // --- blend ------------------------------------------------------------------------------------
 
+void ValidMask::settle_checking(const WireFormat& w, const Lender& from, const Planes& p, Range r,
+                                OwnCheck& check) {
+  if (!lent_any_) return;
+  constexpr std::size_t bpp = sizeof(Rgba32f);
+  std::int64_t active = 0;
+  bool nonfinite = false;
+  for_stretches(lent_, r, [&](std::int64_t b, std::int64_t e) {
+    for (std::int64_t i = b; i < e;) {  // row by row: contiguous in the input
+      const std::int64_t end = std::min(e, from.row_end(i));
+      for (std::int64_t j = i; j < end; j += kChunk) {
+        const std::int64_t m = std::min(kChunk, end - j);
+        std::byte* to = p.color + static_cast<std::size_t>(j) * bpp;
+        std::memcpy(to, from.planes.color + static_cast<std::size_t>(from.at(j)) * bpp,
+                    static_cast<std::size_t>(m) * bpp);
+        std::uint64_t frag[kChunk / 64];
+        ColourScan scan;
+        active += colour_codes(w.work, to, frag, m, scan);
+        if (scan.negative_zero) {
+          std::uint8_t on[kChunk];
+          canonicalise_colors(w.work, to, m, on);
+        }
+        nonfinite = nonfinite || scan.nonfinite;
+        add_active(j, frag, m);
+      }
+      i = end;
+    }
+    clear_range(lent_, b, e, concurrent_);
+  });
+  check.active.fetch_add(active, std::memory_order_relaxed);
+  if (nonfinite) check.failed.store(true, std::memory_order_relaxed);
+}
+
 // Calls f(planes, index, b, e) for the accumulator's valid pixels [b0, e0), in order: borrowed
 // stretches where `from` says the input holds them (row by row, contiguous there), the others in
 // acc at their own index.
@@ -1270,10 +1318,39 @@ void for_own_pixels(const ValidMask& valid, const Lender* from, const Planes& ac
   }
 }
 
+// blend_wire of n identity-wire pixels onto own pixels borrowed from the input, which the load
+// left unchecked: looked at as they are blended (OwnCheck).
+void blend_own_checked(const WireFormat& w, const PieceView& in, std::int64_t k, const Planes& from,
+                       std::int64_t from_at, const Planes& acc, std::int64_t at, std::int64_t n,
+                       bool incoming_front, OwnCheck& check) {
+  constexpr std::size_t bpp = sizeof(Rgba32f);
+  const std::byte* own = from.color + static_cast<std::size_t>(from_at) * bpp;
+  std::byte* out = acc.color + static_cast<std::size_t>(at) * bpp;
+  ColourScan scan;
+  const std::int64_t active =
+      over_own_rgba32f(reinterpret_cast<const float*>(own),
+                       reinterpret_cast<const float*>(in.color + static_cast<std::size_t>(k) * bpp),
+                       reinterpret_cast<float*>(out), n, !incoming_front, scan);
+  check.active.fetch_add(active, std::memory_order_relaxed);
+  if (scan.nonfinite) check.failed.store(true, std::memory_order_relaxed);
+  if (scan.negative_zero) {
+    // Loading stores -0 as +0, which over can tell apart (a -0 in front of a +0 behind an alpha
+    // above 1): the stretch is loaded as loading would, then blended from there.
+    std::memcpy(out, own, static_cast<std::size_t>(n) * bpp);
+    for (std::int64_t j = 0; j < n; j += kChunk) {
+      std::uint8_t on[kChunk];
+      canonicalise_colors(w.work, out + static_cast<std::size_t>(j) * bpp, std::min(kChunk, n - j),
+                          on);
+    }
+    blend_wire(w, in, k, acc, at, acc, at, n, incoming_front, false);
+  }
+}
+
 std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes& acc,
                          ValidMask& valid, Range r, bool incoming_front, const Lender* from,
-                         std::optional<Range> keep) {
+                         std::optional<Range> keep, OwnCheck* check) {
   if (!from || !valid.lends()) from = nullptr;
+  if (!from) check = nullptr;
   // Calls f(b, e, to_wire) for the parts of [b, e) inside keep (to_wire false) and outside it.
   const bool packing = keep && !w.identity();
   auto parts = [&](std::int64_t b, std::int64_t e, auto&& f) {
@@ -1286,7 +1363,10 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
   // Pixels of [b, e) that no incoming pixel reaches: borrowed ones settled, and outside keep the
   // valid ones narrowed from the accumulator into the wire planes.
   auto untouched = [&](std::int64_t b, std::int64_t e) {
-    if (from) valid.settle(w, *from, acc, {b, e});
+    if (check)
+      valid.settle_checking(w, *from, acc, {b, e}, *check);
+    else if (from)
+      valid.settle(w, *from, acc, {b, e});
     parts(b, e, [&](std::int64_t pb, std::int64_t pe, bool to_wire) {
       if (!to_wire) return;
       valid.for_valid({pb, pe}, [&](std::int64_t vb, std::int64_t ve) {
@@ -1307,11 +1387,14 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
   // Valid pixels [i, e) of the accumulator, incoming wire pixels from kk on: borrowed stretches
   // are read from the input, the others from the accumulator itself.
   auto blend_valid = [&](std::int64_t kk, std::int64_t i, std::int64_t e, bool to_wire) {
-    for_own_pixels(valid, from, acc, i, e,
-                   [&](const Planes& src, std::int64_t s, std::int64_t b, std::int64_t nb) {
-                     blend_wire(w, in, kk + (b - i), src, s, acc, b, nb - b, incoming_front,
-                                to_wire);
-                   });
+    for_own_pixels(
+        valid, from, acc, i, e,
+        [&](const Planes& src, std::int64_t s, std::int64_t b, std::int64_t nb) {
+          if (check && src.color != acc.color)  // borrowed
+            blend_own_checked(w, in, kk + (b - i), src, s, acc, b, nb - b, incoming_front, *check);
+          else
+            blend_wire(w, in, kk + (b - i), src, s, acc, b, nb - b, incoming_front, to_wire);
+        });
   };
   std::int64_t blended = 0;
   walk(

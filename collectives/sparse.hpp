@@ -36,6 +36,7 @@
 // the piece's offset in both cases.
 #pragma once
 
+#include <atomic>
 #include <bit>
 #include <cstddef>
 #include <cstdint>
@@ -253,6 +254,21 @@ struct Lender {
   std::int64_t row_end(std::int64_t d) const { return (d / width + 1) * width; }
 };
 
+// What the first blend finds in a rank's own pixels that its load left unread (over mode, rgba32f,
+// the identity wire): the load marks them valid and borrowed without reading them, and the blend
+// that reads them looks at them as it blends them (over_own_rgba32f), so each is read from memory
+// once. A -0 channel is handled where it is found (the stretch blended again from its canonical
+// copy), so the bytes are loading's; non-finite colour fails the frame, which the caller learns
+// from `failed` before any output is written.
+struct OwnCheck {
+  std::atomic<bool> failed{false};
+  std::atomic<std::int64_t> active{0};  // active pixels among them
+  void reset() {
+    failed.store(false, std::memory_order_relaxed);
+    active.store(0, std::memory_order_relaxed);
+  }
+};
+
 // Which pixels of a working image hold data: one bit per pixel. Pixels whose bit is clear are
 // empty by definition and their memory is stale, so an image with a small valid region is neither
 // read nor cleared outside it. Operations touch only the range they are given: pieces that share
@@ -322,6 +338,11 @@ class ValidMask {
   }
   // Copies the borrowed pixels of r from `from` into the working planes p; they stay marked.
   void settle(const WireFormat& w, const Lender& from, const Planes& p, Range r) const;
+  // settle() for borrowed pixels the load left unchecked (OwnCheck): each copied, then looked at
+  // and marked as loading would have (-0 stored as +0, active pixels marked and counted,
+  // non-finite colour noted), and borrowed no longer. rgba32f over mode with the identity wire.
+  void settle_checking(const WireFormat& w, const Lender& from, const Planes& p, Range r,
+                       OwnCheck& check);
   // Nothing is borrowed any more (every borrowed pixel was blended or settled).
   void end_lending();
 
@@ -424,9 +445,12 @@ PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, R
 // With `keep` (a wire format that is not the identity; the last piece blended into r this
 // round), the valid pixels of r outside *keep are packed as load_active packs them: blended ones
 // written straight into the wire planes, the others narrowed there from the accumulator.
+// `check`: the borrowed pixels are unchecked ones (OwnCheck), looked at as they are blended or
+// settled.
 std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes& acc,
                          ValidMask& valid, Range r, bool incoming_front,
-                         const Lender* from = nullptr, std::optional<Range> keep = std::nullopt);
+                         const Lender* from = nullptr, std::optional<Range> keep = std::nullopt,
+                         OwnCheck* check = nullptr);
 
 // The last blend of range r written into `out` instead of the accumulator (identity wire format
 // only): working pixel i at out pixel i, or where `rows` maps its row (as decode_piece maps rows;

@@ -50,6 +50,13 @@ struct ColourScan {
 std::int64_t colour_codes(ColorFormat f, const void* px, std::uint64_t* bits, std::int64_t n,
                           ColourScan& scan);
 
+// rgba32f over of n pixels, one side a rank's own input pixels `own` (the front when own_front),
+// the other `other`, into out (which may be other, not own), the same bits as blend_over; own is
+// looked at as colour_codes looks at it (negative_zero, nonfinite), and the number of its active
+// pixels is returned. A load can leave its own pixels to the blend that reads them this way.
+std::int64_t over_own_rgba32f(const float* own, const float* other, float* out, std::int64_t n,
+                              bool own_front, ColourScan& scan);
+
 namespace scalar {
 
 void blend_over(ColorFormat fmt, const void* front, const void* back, void* out, std::int64_t n);
@@ -57,6 +64,8 @@ void blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, c
              void* cout, float* zout, std::int64_t n);
 void blend_depth(const float* zf, const float* zb, float* zout, std::int64_t n);
 void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n);
+std::int64_t over_own_rgba32f(const float* own, const float* other, float* out, std::int64_t n,
+                              bool own_front, ColourScan& scan);
 
 // n channels each way. unorm8_to_floats: no overlap. floats_to_unorm8: dst may start at or before
 // src (in bytes), as the in-place packing needs.
@@ -86,6 +95,8 @@ void blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, c
              void* cout, float* zout, std::int64_t n);
 void blend_depth(const float* zf, const float* zb, float* zout, std::int64_t n);
 void convert_pixels(ColorFormat from, const void* src, ColorFormat to, void* dst, std::int64_t n);
+std::int64_t over_own_rgba32f(const float* own, const float* other, float* out, std::int64_t n,
+                              bool own_front, ColourScan& scan);
 void unorm8_to_floats(const std::uint8_t* src, float* dst, std::size_t n);
 void floats_to_unorm8(const float* src, std::uint8_t* dst, std::size_t n);
 bool floats_to_unorm8_checked(const float* src, std::uint8_t* dst, std::size_t n,

@@ -204,6 +204,57 @@ void Over32(const float* f, const float* b, float* o, std::int64_t n) {
                      i, n);
 }
 
+// Over32 with one side a rank's own input pixels, looked at as ColourCodes looks at them while
+// they are in registers: the same running minimum (-0) and maximum of the magnitudes (non-finite
+// channels), and the empty pixels counted a vector at a time (both 64-bit halves of a pixel's
+// magnitudes zero), so the pass costs no read beyond the blend's own.
+template <bool kOwnFront>
+std::int64_t OverOwn32(const float* own, const float* other, float* o, std::int64_t n,
+                       ColourScan& scan) {
+  std::int64_t i = 0, active = 0;  // pixels
+#if NUMACOMP_VECTOR
+  {
+    const hn::ScalableTag<float> d;
+    const hn::RebindToUnsigned<decltype(d)> du;
+    const hn::Repartition<std::int32_t, decltype(d)> di;
+    const hn::Repartition<std::uint64_t, decltype(d)> d64;
+    const std::int64_t N = static_cast<std::int64_t>(hn::Lanes(d));  // a multiple of 4
+    const auto one = hn::Set(d, 1.0f);
+    const auto mag = hn::Set(du, 0x7fffffffu);
+    auto low = hn::Zero(di);
+    auto high = hn::Zero(du);
+    auto empty = hn::Zero(d64);  // two a pixel with no active channel
+    for (; 4 * i + N <= 4 * n; i += N / 4) {
+      const auto O = hn::LoadU(d, own + 4 * i), X = hn::LoadU(d, other + 4 * i);
+      const auto F = kOwnFront ? O : X, B = kOwnFront ? X : O;
+      const auto t = hn::Sub(one, hn::Broadcast<3>(F));
+      hn::StoreU(hn::Add(F, hn::Mul(t, B)), d, o + 4 * i);
+      const auto v = hn::BitCast(du, O);
+      const auto a = hn::And(v, mag);
+      low = hn::Min(low, hn::BitCast(di, v));
+      high = hn::Max(high, a);
+      const auto a64 = hn::BitCast(d64, a);
+      const auto none = hn::Eq(hn::Or(a64, hn::Shuffle01(a64)), hn::Zero(d64));
+      empty = hn::Sub(empty, hn::VecFromMask(d64, none));  // all ones: minus -1
+    }
+    if (!hn::AllFalse(di, hn::Eq(low, hn::Set(di, std::numeric_limits<std::int32_t>::min()))))
+      scan.negative_zero = true;
+    if (!hn::AllFalse(du, hn::Gt(high, hn::Set(du, 0x7f7fffffu)))) scan.nonfinite = true;
+    active = i - static_cast<std::int64_t>(hn::GetLane(hn::SumOfLanes(d64, empty)) / 2);
+  }
+#endif
+  for (; i < n; ++i) {
+    Rgba32f po, px;
+    std::memcpy(&po, own + 4 * i, sizeof po);
+    std::memcpy(&px, other + 4 * i, sizeof px);
+    const Rgba32f r = kOwnFront ? over(po, px) : over(px, po);
+    std::memcpy(o + 4 * i, &r, sizeof r);
+    active += kernels_detail::colour_active(ColorFormat::rgba32f,
+                                            reinterpret_cast<const std::byte*>(own + 4 * i), scan);
+  }
+  return active;
+}
+
 // rgba16f: each pixel's halves widened to four float lanes (exact), blended as Over32 does, and
 // narrowed with round to nearest even, which is what the scalar rule does through Imath for every
 // NaN-free input (0 x infinity gives the default quiet NaN, which both narrow alike). Steps with a
@@ -658,6 +709,11 @@ void Over32K(const float* f, const float* b, float* o, std::int64_t n) {
 void Over16K(const void* f, const void* b, void* o, std::int64_t n) {
   Over16(f, b, o, n);
 }
+std::int64_t OverOwn32K(const float* own, const float* other, float* o, std::int64_t n,
+                        bool own_front, ColourScan& scan) {
+  return own_front ? OverOwn32<true>(own, other, o, n, scan)
+                   : OverOwn32<false>(own, other, o, n, scan);
+}
 void Unorm8ToFloatsK(const std::uint8_t* s, float* d, std::size_t n) {
   Unorm8ToFloats(s, d, n);
 }
@@ -706,6 +762,7 @@ HWY_EXPORT(ZRgba32fK);
 HWY_EXPORT(Over8K);
 HWY_EXPORT(Over32K);
 HWY_EXPORT(Over16K);
+HWY_EXPORT(OverOwn32K);
 HWY_EXPORT(Unorm8ToFloatsK);
 HWY_EXPORT(FloatsToUnorm8K);
 HWY_EXPORT(FloatsToUnorm8CheckedK);
@@ -740,6 +797,12 @@ void blend_over(ColorFormat fmt, const void* front, const void* back, void* out,
       return over32_dispatch(static_cast<const float*>(front), static_cast<const float*>(back),
                              static_cast<float*>(out), n);
   }
+}
+
+std::int64_t over_own_rgba32f(const float* own, const float* other, float* out, std::int64_t n,
+                              bool own_front, ColourScan& scan) {
+  if (n <= 0) return 0;
+  return HWY_DYNAMIC_DISPATCH(OverOwn32K)(own, other, out, n, own_front, scan);
 }
 
 void blend_z(ColorFormat fmt, const void* cf, const float* zf, const void* cb, const float* zb,

@@ -166,7 +166,27 @@ std::int64_t colour_codes(ColorFormat f, const void* px, std::uint64_t* bits, st
   return count;
 }
 
+std::int64_t over_own_rgba32f(const float* own, const float* other, float* out, std::int64_t n,
+                              bool own_front, ColourScan& scan) {
+  std::int64_t active = 0;
+  for (std::int64_t i = 0; i < n; ++i) {
+    Rgba32f po, px;
+    std::memcpy(&po, own + 4 * i, sizeof po);
+    std::memcpy(&px, other + 4 * i, sizeof px);
+    const Rgba32f r = own_front ? over(po, px) : over(px, po);
+    std::memcpy(out + 4 * i, &r, sizeof r);
+    active += kernels_detail::colour_active(ColorFormat::rgba32f,
+                                            reinterpret_cast<const std::byte*>(own + 4 * i), scan);
+  }
+  return active;
+}
+
 }  // namespace scalar
+
+std::int64_t over_own_rgba32f(const float* own, const float* other, float* out, std::int64_t n,
+                              bool own_front, ColourScan& scan) {
+  return simd::over_own_rgba32f(own, other, out, n, own_front, scan);
+}
 
 std::int64_t colour_codes(ColorFormat f, const void* px, std::uint64_t* bits, std::int64_t n,
                           ColourScan& scan) {

@@ -387,6 +387,103 @@ TEST(Errors, AbstainingRankFailsTheFrameOnEveryRank) {
       }
 }
 
+// The working range of rank r's first blend in plan p (where checks in the first blend check its
+// own pixels): the fold's whole image, its first round's piece, or nothing.
+Range first_blend_of(const Plan& p, int r) {
+  const RankPlan& me = p.rank[static_cast<std::size_t>(r)];
+  if (me.fold == RankPlan::Fold::receive) return {0, p.pixels};
+  if (me.fold == RankPlan::Fold::send || me.rounds.empty()) return {};
+  const Round& rd = me.rounds.front();
+  return rd.pieces[static_cast<std::size_t>(rd.position)];
+}
+
+// Checks in the first blend (CompositeOptions::check_in_first_blend 0) fail a frame as checks in
+// the load do (-1): the same message on every rank, naming the same ranks and pixel, no output
+// written, the input intact, and the next frame composites correctly. Broken promises in a rank's
+// own first-blend pixels and in the pixels it sends, on one rank and on two at once (the lower
+// rank's own pixels and the higher one's sent ones, and the reverse); in an opaque scene, a
+// translucent fragment in each part, where the first in the input's order is the one named.
+TEST(Errors, ChecksInTheFirstBlendFailAsTheLoadsDo) {
+  const std::int64_t w = 37, h = 23, n = w * h;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  int cases = 0;
+  for (const Mode mode : {Mode::z, Mode::over})
+    for (const char* strategy : {"bswap", "direct"})
+      for (const bool opaque : {false, true}) {
+        if (opaque && mode != Mode::z) continue;  // the opaque promise is z mode's
+        CompositeOptions o;
+        o.mode = mode;
+        o.precision = ColorFormat::rgba32f;
+        o.transport = "shm";
+        o.strategy = Strategy::parse(strategy);
+        o.root = last();
+        o.opaque = opaque;
+        const ImageDesc d{w, h, ColorFormat::rgba32f, mode == Mode::z};
+        const std::vector<Image> in = test::make_images(d, ranks(), [&](int r) {
+          return ImageSpec{opaque ? Content::opaque : Content::translucent,
+                           static_cast<std::uint64_t>(40 + r + 3 * cases)};
+        });
+        const ReferenceImage ref = reference_composite(test::views(in), mode, {}, o.precision);
+        std::vector<std::string> messages[2];
+        for (int which = 0; which < 2; ++which) {
+          o.check_in_first_blend = which == 0 ? -1 : 0;
+          Compositor comp(world(), w, h, o);
+          const Range own = first_blend_of(comp.plan(), rank());
+          // A pixel of this rank's first blend, and one it sends (outside that range).
+          const std::int64_t mine = own.empty() ? -1 : (own.begin + own.end) / 2;
+          const std::int64_t sent = own.begin > 0 ? own.begin / 2 : own.end < n ? n - 1 : -1;
+          Image out(d);
+          for (int scenario = 0; scenario < 5; ++scenario) {
+            Image bad = in[static_cast<std::size_t>(rank())];
+            float* px = bad.view().pixels<float>();
+            int spoiled = 0;
+            auto spoil = [&](std::int64_t i) {
+              if (i < 0) return;
+              spoiled = 1;
+              if (opaque)
+                px[4 * i + 3] = 0.5f;  // a translucent fragment
+              else
+                px[4 * i + 1] = nan;
+            };
+            const bool low = rank() == 0, high = rank() == last();
+            if (scenario == 0 && low) spoil(mine);
+            if (scenario == 1 && high) spoil(sent);
+            if (scenario == 2 && low) spoil(mine);
+            if (scenario == 2 && high) spoil(sent);
+            if (scenario == 3 && low) spoil(sent);
+            if (scenario == 3 && high) spoil(mine);
+            if (scenario == 4) {
+              spoil(mine);
+              spoil(sent);
+            }
+            const Image copy = bad;
+            test::fill_bytes(out.view(), 0xa5);
+            const ImageView ov = rank() == o.root ? out.view() : ImageView{};
+            const std::string what = std::string(to_string(mode)) + " " + strategy +
+                                     (opaque ? " opaque" : "") + " checks in " +
+                                     (which == 0 ? "the load" : "the first blend") + " scenario " +
+                                     std::to_string(scenario);
+            MPI_Allreduce(MPI_IN_PLACE, &spoiled, 1, MPI_INT, MPI_MAX, world());
+            if (!spoiled) continue;
+            messages[which].push_back(expect_same_error(what, [&] { comp.composite(bad, ov); }));
+            EXPECT_TRUE(test::same_bytes(bad.view(), copy.view(), {0, n})) << what;
+            if (rank() == o.root) {
+              EXPECT_TRUE(test::all_bytes(out.view(), {0, n}, 0xa5))
+                  << what << ": output written despite the error";
+            }
+            comp.composite(in[static_cast<std::size_t>(rank())], ov);
+            if (rank() == o.root) {
+              EXPECT_TRUE(
+                  test::matches_reference(out.view(), ref, {0, n}, mode, o.precision, ranks()))
+                  << what << ": the frame after the error";
+            }
+          }
+        }
+        EXPECT_EQ(messages[0], messages[1]);
+        ++cases;
+      }
+}
+
 TEST(Errors, RepeatedRejectionsNeverHang) {
   CompositeOptions o = z_options();
   o.mode = Mode::over;

@@ -560,6 +560,78 @@ TEST(KernelsSimd, ColourCodesFlagEachSpecialAlone) {
   });
 }
 
+// over_own_rgba32f (over onto a rank's own pixels, looked at as it reads them) against blend_over
+// and colour_codes of the scalar kernels, own in front and behind, the output separate and in
+// place of the other side, lengths 0 to 1000 at unaligned starts; own pixels empty, finite, with
+// one -0, and with any specials (NaN, infinities, -0, denormals); the scalar twin alike.
+TEST(KernelsSimd, OverOwnMatchesBlendAndColourCodes) {
+  for_each_target([] {
+    Rng rng(31);
+    constexpr std::size_t bpp = sizeof(Rgba32f);
+    int bad = 0;
+    for (const int variant : {0, 1, 2}) {
+      std::vector<std::uint8_t> own = random_colour(ColorFormat::rgba32f, kMaxLen + 4, rng);
+      const std::vector<std::uint8_t> other = random_colour(ColorFormat::rgba32f, kMaxLen + 4, rng);
+      if (variant < 2) {
+        for (std::size_t i = 0; i < kMaxLen + 4; ++i)
+          for (std::size_t c = 0; c < 4; ++c) {
+            const float v = rng.below(3) == 0 ? 0.0f : static_cast<float>(rng.uniform());
+            std::memcpy(&own[i * bpp + 4 * c], &v, 4);
+          }
+        if (variant == 1) {
+          const float neg = -0.0f;
+          std::memcpy(&own[(kMaxLen / 2) * bpp + 8], &neg, 4);
+        }
+      }
+      for (std::int64_t n = 0; n <= kMaxLen && bad < 5; n += n < 160 ? 1 : 7)
+        for (std::size_t off = 0; off < 3; ++off)
+          for (const bool own_front : {false, true})
+            for (const bool in_place : {false, true}) {
+              const std::size_t len = static_cast<std::size_t>(n) * bpp, start = off * 4;
+              Arena o(len + 64), x(len + 64), want(len + 64), got(len + 64), twin(len + 64);
+              std::memcpy(o.at(start), own.data() + off * bpp, len);
+              std::memcpy(x.at(start), other.data() + off * bpp, len);
+              const auto* op = reinterpret_cast<const float*>(o.at(start));
+              const auto* xp = reinterpret_cast<const float*>(x.at(start));
+              scalar::blend_over(ColorFormat::rgba32f, own_front ? op : xp, own_front ? xp : op,
+                                 want.at(start), n);
+              std::vector<std::uint64_t> bits(static_cast<std::size_t>((n + 63) / 64) + 1);
+              ColourScan ws, gs, ts;
+              const std::int64_t wa =
+                  scalar::colour_codes(ColorFormat::rgba32f, op, bits.data(), n, ws);
+              auto run = [&](Arena& out, ColourScan& scan, auto kernel) {
+                float* to = reinterpret_cast<float*>(out.at(start));
+                if (in_place) {
+                  std::memcpy(out.at(start), xp, len);
+                  return kernel(op, to, to, scan);
+                }
+                return kernel(op, xp, to, scan);
+              };
+              const std::int64_t ga =
+                  run(got, gs, [&](const float* a, const float* b, float* to, ColourScan& sc) {
+                    return simd::over_own_rgba32f(a, b, to, n, own_front, sc);
+                  });
+              const std::int64_t ta =
+                  run(twin, ts, [&](const float* a, const float* b, float* to, ColourScan& sc) {
+                    return scalar::over_own_rgba32f(a, b, to, n, own_front, sc);
+                  });
+              const bool same = same_blended_colour(ColorFormat::rgba32f, want, got, start, len) &&
+                                same_blended_colour(ColorFormat::rgba32f, want, twin, start, len) &&
+                                ga == wa && ta == wa && gs.negative_zero == ws.negative_zero &&
+                                gs.nonfinite == ws.nonfinite &&
+                                ts.negative_zero == ws.negative_zero &&
+                                ts.nonfinite == ws.nonfinite;
+              if (!same && ++bad <= 5)
+                ADD_FAILURE() << "variant " << variant << " n=" << n << " offset=" << off
+                              << (own_front ? " own in front" : " own behind")
+                              << (in_place ? " in place" : "") << ": active " << wa << "/" << ga
+                              << "/" << ta << ", -0 " << ws.negative_zero << "/" << gs.negative_zero
+                              << ", nonfinite " << ws.nonfinite << "/" << gs.nonfinite;
+            }
+    }
+  });
+}
+
 // Every pair of formats, at lengths 0 to 1000 and unaligned starts, in separate buffers and, where
 // the destination is not wider, in place with the destination at or before the source (the
 // in-place packing of collectives/sparse.cpp).

@@ -127,8 +127,8 @@ class DeviceBackend final : public PixelBackend {
           "on the host): put both on the same side");
   }
 
-  std::int64_t load(const ConstImageView& input, const Rect&, Range,
-                    std::optional<Range>) override {
+  std::int64_t load(const ConstImageView& input, const Rect&, Range, std::optional<Range>,
+                    bool) override {
     rounds_frame_ = true;
     const ColorFormat from = input.desc().color;
     if (!depth_only_ && pixels_ > 0) {
