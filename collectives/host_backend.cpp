@@ -4,6 +4,7 @@
 // planes and received into plain buffers or, for the gather, into the working planes.
 #include <algorithm>
 #include <array>
+#include <cstring>
 #include <exception>
 #include <optional>
 #include <stdexcept>
@@ -26,6 +27,9 @@ constexpr std::int64_t kParallelPixels = 1 << 16;
 // order (HostBackend::input_order): each is two streams (the peer's piece and the accumulator)
 // beside the input's one, and a core's prefetchers follow about a dozen.
 constexpr int kMaxStreams = 4;
+// The blocks in which a load that leaves the first blend's own pixels unread (OwnCheck) decides
+// whether to, from three of their pixels (three cache lines in 128).
+constexpr std::int64_t kProbedBlock = 512;
 
 // The part of dense piece v, over r, that covers x (within r).
 PieceView dense_part(const WireFormat& w, const PieceView& v, Range r, Range x) {
@@ -322,22 +326,44 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, R
       prefetch_pixels(input, src + pitch, std::min(kLoadAhead, valid.w));
     const std::int64_t d = row * width_ + valid.x + x0;
     // [b, e) of the item's working pixels, loaded.
-    auto span = [&](std::int64_t b, std::int64_t e) -> std::int64_t {
+    auto span = [&](std::int64_t b, std::int64_t e, Range lend) -> std::int64_t {
       if (b >= e) return 0;
       const LoadStats st = load_active(wire_, codec_, opaque_, input, src + (b - d), planes_, b,
-                                       e - b, valid_, check, far_, lent_, keep_, pitched);
+                                       e - b, valid_, check, far_, lend, keep_, pitched);
       nonfinite = nonfinite || st.nonfinite;
       return st.active;
     };
-    if (!unread) return span(d, d + len);
-    // The part in the first blend's range: valid and borrowed, unread.
+    if (!unread) return span(d, d + len, lent_);
+    // The part in the first blend's range, in blocks: a block whose first, middle and last pixels
+    // are active (most of a dense image, the inside of a rectangle) is left unread, valid and
+    // borrowed; the others are loaded, and not lent (so every borrowed pixel is an unread one).
+    // Loading finds background without a write and makes it stale, which the blend then neither
+    // reads nor settles: for a block of background, reading it once here is the cheaper way.
     const std::int64_t lb = std::clamp(first_blend.begin, d, d + len);
     const std::int64_t le = std::clamp(first_blend.end, lb, d + len);
-    if (lb < le) {
-      valid_.set(lb, le);
-      valid_.lend(lb, le);
+    auto probe = [&](std::int64_t i) {  // working pixel i's input colour has a channel not ±0
+      std::uint32_t c[4];
+      std::memcpy(c, input.color() + static_cast<std::size_t>(src + (i - d)) * sizeof c, sizeof c);
+      return ((c[0] | c[1] | c[2] | c[3]) & 0x7fffffffu) != 0;
+    };
+    std::int64_t active = span(d, lb, {}) + span(le, d + len, {});
+    for (std::int64_t b = lb; b < le;) {
+      auto unread_block = [&](std::int64_t at) {
+        const std::int64_t end = std::min(le, at + kProbedBlock);
+        return probe(at) && probe(at + (end - at) / 2) && probe(end - 1);
+      };
+      const bool skip = unread_block(b);
+      std::int64_t e = std::min(le, b + kProbedBlock);
+      while (e < le && unread_block(e) == skip) e = std::min(le, e + kProbedBlock);
+      if (skip) {
+        valid_.set(b, e);
+        valid_.lend(b, e);
+      } else {
+        active += span(b, e, {});
+      }
+      b = e;
     }
-    return span(d, lb) + span(le, d + len);
+    return active;
   };
   auto serial = [&](bool& nonfinite) {
     std::int64_t active = 0;
