@@ -120,7 +120,7 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
     for (const std::string& e : split_list(opt.encodings, "--encoding"))
       encodings.push_back(parse_encoding(e));
     for (const std::string& t : split_list(opt.transports, "--transport")) {
-      if (t != "auto" && t != "mpi" && t != "shm" && t != "shm-load")
+      if (t != "auto" && t != "mpi" && t != "shm")
         throw Error("unknown transport '" + t + "' in --transport (expected auto, mpi or shm)");
       transports.push_back(t);
     }
@@ -150,8 +150,7 @@ std::vector<Variant> make_variants(MPI_Comm comm, const Options& opt, Mode mode,
               co.precision = p;
               co.strategy = s;
               co.root = opt.root;
-              co.transport = t == "shm-load" ? "shm" : t;
-              if (t == "shm-load") co.check_in_first_blend = -1;
+              co.transport = t;
               co.encoding = e;
               co.threads = opt.threads;
               co.lend_result = lr;
