@@ -346,7 +346,7 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, R
       std::memcpy(c, input.color() + static_cast<std::size_t>(src + (i - d)) * sizeof c, sizeof c);
       return ((c[0] | c[1] | c[2] | c[3]) & 0x7fffffffu) != 0;
     };
-    std::int64_t active = span(d, lb, {}) + span(le, d + len, {});
+    std::int64_t active = span(d, lb, {});
     for (std::int64_t b = lb; b < le;) {
       auto unread_block = [&](std::int64_t at) {
         const std::int64_t end = std::min(le, at + kProbedBlock);
@@ -363,7 +363,7 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, R
       }
       b = e;
     }
-    return active;
+    return active + span(le, d + len, {});
   };
   auto serial = [&](bool& nonfinite) {
     std::int64_t active = 0;
