@@ -243,16 +243,8 @@ std::int64_t OverOwn32(const float* own, const float* other, float* o, std::int6
     active = i - static_cast<std::int64_t>(hn::GetLane(hn::SumOfLanes(d64, empty)) / 2);
   }
 #endif
-  for (; i < n; ++i) {
-    Rgba32f po, px;
-    std::memcpy(&po, own + 4 * i, sizeof po);
-    std::memcpy(&px, other + 4 * i, sizeof px);
-    const Rgba32f r = kOwnFront ? over(po, px) : over(px, po);
-    std::memcpy(o + 4 * i, &r, sizeof r);
-    active += kernels_detail::colour_active(ColorFormat::rgba32f,
-                                            reinterpret_cast<const std::byte*>(own + 4 * i), scan);
-  }
-  return active;
+  return active +
+         scalar::over_own_rgba32f(own + 4 * i, other + 4 * i, o + 4 * i, n - i, kOwnFront, scan);
 }
 
 // rgba16f: each pixel's halves widened to four float lanes (exact), blended as Over32 does, and
