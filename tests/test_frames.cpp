@@ -351,10 +351,10 @@ TEST(Frames, FarDepthEqualsMappedInput) {
 
 // A rank's own pixels of its first blend left to that blend's kernel
 // (CompositeOptions::check_in_first_blend 0) give the bytes and the active-pixel counts of checking
-// and loading them in the load (-1): every mode (over rgba32f defers, the others load as before),
-// rgba8 and rgba32f, dense and sparse, strategies whose first round writes no output and those
-// whose first round does (which then check in the load), interleaved rows, a valid region of each
-// rank, a quantised depth wire, -0 channels in over (alone, in empty pixels, and in front of an
+// and loading them in the load (-1): over rgba32f (which defers) and, as controls that load as
+// before, over rgba8 and z on the small frame; dense and sparse, strategies whose first round
+// writes no output and those whose first round does (which then check in the load), interleaved
+// rows, a valid region of each rank, -0 channels (alone, in empty pixels, and in front of an
 // alpha above 1, where over tells -0 from +0), over shared memory, two frames each; and with
 // threads on a frame large enough for them to share the blends.
 TEST(Frames, ChecksInTheFirstBlendGiveTheLoadsBytes) {
@@ -363,14 +363,14 @@ TEST(Frames, ChecksInTheFirstBlendGiveTheLoadsBytes) {
     int threads;
   };
   for (const Shape sh : {Shape{67, 41, 1}, Shape{601, 499, 3}})
-    for (Mode mode : {Mode::z, Mode::over, Mode::depth})
+    for (Mode mode : {Mode::over, Mode::z})
       for (ColorFormat f : {ColorFormat::rgba8, ColorFormat::rgba32f})
         for (Encoding e : {Encoding::dense, Encoding::sparse})
           for (const char* strategy : {"auto", "bswap", "direct"})
             for (int variant = 0; variant < 4; ++variant) {
-              if (mode == Mode::depth && f != ColorFormat::rgba32f) continue;
+              const bool control = mode != Mode::over || f != ColorFormat::rgba32f;
+              if (control && (sh.threads > 1 || variant > 0 || e != Encoding::sparse)) continue;
               if (sh.threads > 1 && (variant > 1 || std::string(strategy) == "direct")) continue;
-              if (variant == 3 && mode == Mode::depth) continue;
               const std::int64_t w = sh.w, h = sh.h;
               SCOPED_TRACE(std::string(to_string(mode)) + " " + std::string(to_string(f)) + " " +
                            std::string(to_string(e)) + " " + strategy + " variant " +
@@ -386,11 +386,6 @@ TEST(Frames, ChecksInTheFirstBlendGiveTheLoadsBytes) {
               o.root = ranks() - 1;
               o.threads = sh.threads;
               o.interleave = variant == 1;
-              if (variant == 3 && mode == Mode::z) {
-                o.wire_depth = DepthWire::u16;
-                o.depth_near = 0;
-                o.depth_far = 1;
-              }
               const ImageDesc in_desc{w, h, ColorFormat::rgba32f, mode != Mode::over};
               Image input = test::make_image(in_desc, spec_of(mode, variant, rank()), rank());
               if (variant == 3 && mode == Mode::over) {
