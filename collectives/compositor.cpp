@@ -448,7 +448,7 @@ Compositor::Compositor(MPI_Comm comm, std::int64_t width, std::int64_t height,
   defer_check_ = !gpu && agreement_ && host_max_ && !lone_load_ &&
                  opts_.check_in_first_blend >= 0 && plan_.pixels >= opts_.check_in_first_blend &&
                  opts_.mode == Mode::over && opts_.precision == ColorFormat::rgba32f &&
-                 wire_.identity() && !opts_.opaque &&
+                 wire_.alpha && !opts_.opaque &&
                  (plan_.rounds() >= 2 || (plan_.rounds() == 1 && kmax_ > 2));
 
   const ImageDesc wd{width, height, opts_.precision, opts_.mode != Mode::over};

@@ -124,7 +124,7 @@ struct CompositeOptions {
   // up to 16 ranks; false: the rounds, as between GPUs.
   bool one_pass = true;
 
-  // On the CPU, over-mode rgba32f frames (colour not narrowed on the wire, input in rgba32f) of at
+  // On the CPU, over-mode rgba32f frames (any wire colour format, input in rgba32f) of at
   // least this many pixels among ranks that all map each other's memory (one host) and whose
   // first round writes no output: the pixels a rank's first blend reads of its own input are not
   // read by the load but looked at (finite colour, -0, activity) by the blend's kernel as it

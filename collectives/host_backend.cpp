@@ -292,8 +292,9 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, R
   const bool lending = !first_blend.empty();
   lent_ = lending ? first_blend : Range{};
   // The first blend's own pixels may be left unread for that blend to look at (OwnCheck): rgba32f
-  // over mode, input and working image alike, nothing narrowed, not the working image itself.
-  const bool unread = defer && lending && wire_.mode == Mode::over && wire_.identity() &&
+  // over mode, input and working image alike (the wire's colour may be narrower), not the working
+  // image itself.
+  const bool unread = defer && lending && wire_.mode == Mode::over && wire_.alpha &&
                       wire_.work == ColorFormat::rgba32f &&
                       input.desc().color == ColorFormat::rgba32f && !opaque_ &&
                       input.color() != planes_.color && !valid.empty();

@@ -1269,6 +1269,38 @@ PieceView piece_at(const WireFormat& w, const PieceHeader& h, const Planes& p, R
 
 // --- blend ------------------------------------------------------------------------------------
 
+namespace {
+
+// Loads m (at most kChunk) unread own pixels (OwnCheck) from `own` into `to` as load_active loads
+// them: through the wire's colour format when it is narrower (rounded once, widened exactly), -0
+// made +0, their activity in frag (m bits), non-finite colour noted as the load notes it (an rgba8
+// wire by its checked conversion of the input, a float wire in the wire's precision). Returns how
+// many are active.
+std::int64_t load_unread(const WireFormat& w, const std::byte* own, std::byte* to, std::int64_t m,
+                         std::uint64_t* frag, bool& nonfinite) {
+  if (w.color == w.work) {
+    std::memcpy(to, own, static_cast<std::size_t>(m) * sizeof(Rgba32f));
+  } else {
+    alignas(16) std::byte narrow[kChunk * sizeof(Rgba16f)];
+    if (w.color == ColorFormat::rgba8) {
+      if (floats_to_unorm8_checked(own, narrow, m)) nonfinite = true;
+    } else {
+      convert_colors(w.work, own, w.color, narrow, m);
+    }
+    convert_colors(w.color, narrow, w.work, to, m);
+  }
+  ColourScan scan;
+  const std::int64_t active = colour_codes(w.work, to, frag, m, scan);
+  if (scan.nonfinite && w.color != ColorFormat::rgba8) nonfinite = true;
+  if (scan.negative_zero) {
+    std::uint8_t on[kChunk];
+    canonicalise_colors(w.work, to, m, on);
+  }
+  return active;
+}
+
+}  // namespace
+
 void ValidMask::settle_checking(const WireFormat& w, const Lender& from, const Planes& p, Range r,
                                 OwnCheck& check) {
   if (!lent_any_) return;
@@ -1280,17 +1312,9 @@ void ValidMask::settle_checking(const WireFormat& w, const Lender& from, const P
       const std::int64_t end = std::min(e, from.row_end(i));
       for (std::int64_t j = i; j < end; j += kChunk) {
         const std::int64_t m = std::min(kChunk, end - j);
-        std::byte* to = p.color + static_cast<std::size_t>(j) * bpp;
-        std::memcpy(to, from.planes.color + static_cast<std::size_t>(from.at(j)) * bpp,
-                    static_cast<std::size_t>(m) * bpp);
         std::uint64_t frag[kChunk / 64];
-        ColourScan scan;
-        active += colour_codes(w.work, to, frag, m, scan);
-        if (scan.negative_zero) {
-          std::uint8_t on[kChunk];
-          canonicalise_colors(w.work, to, m, on);
-        }
-        nonfinite = nonfinite || scan.nonfinite;
+        active += load_unread(w, from.planes.color + static_cast<std::size_t>(from.at(j)) * bpp,
+                              p.color + static_cast<std::size_t>(j) * bpp, m, frag, nonfinite);
         add_active(j, frag, m);
       }
       i = end;
@@ -1322,9 +1346,25 @@ void for_own_pixels(const ValidMask& valid, const Lender* from, const Planes& ac
 // left unchecked: looked at as they are blended (OwnCheck).
 void blend_own_checked(const WireFormat& w, const PieceView& in, std::int64_t k, const Planes& from,
                        std::int64_t from_at, const Planes& acc, std::int64_t at, std::int64_t n,
-                       bool incoming_front, OwnCheck& check) {
+                       bool incoming_front, bool to_wire, OwnCheck& check) {
   constexpr std::size_t bpp = sizeof(Rgba32f);
   const std::byte* own = from.color + static_cast<std::size_t>(from_at) * bpp;
+  if (!w.identity()) {
+    // A narrower wire: each chunk loaded as the load would into a buffer in cache, blended from
+    // there.
+    std::int64_t active = 0;
+    bool nonfinite = false;
+    for (std::int64_t j = 0; j < n; j += kChunk) {
+      const std::int64_t m = std::min(kChunk, n - j);
+      alignas(16) std::byte loaded[kChunk * sizeof(Rgba32f)];
+      std::uint64_t frag[kChunk / 64];
+      active += load_unread(w, own + static_cast<std::size_t>(j) * bpp, loaded, m, frag, nonfinite);
+      blend_wire(w, in, k + j, Planes{loaded, nullptr}, 0, acc, at + j, m, incoming_front, to_wire);
+    }
+    check.active.fetch_add(active, std::memory_order_relaxed);
+    if (nonfinite) check.failed.store(true, std::memory_order_relaxed);
+    return;
+  }
   std::byte* out = acc.color + static_cast<std::size_t>(at) * bpp;
   ColourScan scan;
   const std::int64_t active =
@@ -1387,14 +1427,15 @@ std::int64_t blend_piece(const WireFormat& w, const PieceView& in, const Planes&
   // Valid pixels [i, e) of the accumulator, incoming wire pixels from kk on: borrowed stretches
   // are read from the input, the others from the accumulator itself.
   auto blend_valid = [&](std::int64_t kk, std::int64_t i, std::int64_t e, bool to_wire) {
-    for_own_pixels(
-        valid, from, acc, i, e,
-        [&](const Planes& src, std::int64_t s, std::int64_t b, std::int64_t nb) {
-          if (check && src.color != acc.color)  // borrowed
-            blend_own_checked(w, in, kk + (b - i), src, s, acc, b, nb - b, incoming_front, *check);
-          else
-            blend_wire(w, in, kk + (b - i), src, s, acc, b, nb - b, incoming_front, to_wire);
-        });
+    for_own_pixels(valid, from, acc, i, e,
+                   [&](const Planes& src, std::int64_t s, std::int64_t b, std::int64_t nb) {
+                     if (check && src.color != acc.color)  // borrowed
+                       blend_own_checked(w, in, kk + (b - i), src, s, acc, b, nb - b,
+                                         incoming_front, to_wire, *check);
+                     else
+                       blend_wire(w, in, kk + (b - i), src, s, acc, b, nb - b, incoming_front,
+                                  to_wire);
+                   });
   };
   std::int64_t blended = 0;
   walk(

@@ -254,12 +254,13 @@ struct Lender {
   std::int64_t row_end(std::int64_t d) const { return (d / width + 1) * width; }
 };
 
-// What the first blend finds in a rank's own pixels that its load left unread (over mode, rgba32f,
-// the identity wire): the load marks them valid and borrowed without reading them, and the blend
-// that reads them looks at them as it blends them (over_own_rgba32f), so each is read from memory
-// once. A -0 channel is handled where it is found (the stretch blended again from its canonical
-// copy), so the bytes are loading's; non-finite colour fails the frame, which the caller learns
-// from `failed` before any output is written.
+// What the first blend finds in a rank's own pixels that its load left unread (over mode, rgba32f
+// working and input colour, any wire colour format): the load marks them valid and borrowed without
+// reading them, and the blend that reads them looks at them as it blends them (over_own_rgba32f;
+// with a narrower wire, each chunk loaded into a buffer in cache first), so each is read from
+// memory once. A -0 channel is handled where it is found (the stretch blended again from its
+// canonical copy), so the bytes are loading's; non-finite colour fails the frame, which the caller
+// learns from `failed` before any output is written.
 struct OwnCheck {
   std::atomic<bool> failed{false};
   std::atomic<std::int64_t> active{0};  // active pixels among them
@@ -340,7 +341,7 @@ class ValidMask {
   void settle(const WireFormat& w, const Lender& from, const Planes& p, Range r) const;
   // settle() for borrowed pixels the load left unchecked (OwnCheck): each copied, then looked at
   // and marked as loading would have (-0 stored as +0, active pixels marked and counted,
-  // non-finite colour noted), and borrowed no longer. rgba32f over mode with the identity wire.
+  // non-finite colour noted), and borrowed no longer. rgba32f over mode.
   void settle_checking(const WireFormat& w, const Lender& from, const Planes& p, Range r,
                        OwnCheck& check);
   // Nothing is borrowed any more (every borrowed pixel was blended or settled).

@@ -409,9 +409,14 @@ TEST(Errors, ChecksInTheFirstBlendFailAsTheLoadsDo) {
   int cases = 0;
   for (const Mode mode : {Mode::z, Mode::over})
     for (const char* strategy : {"bswap", "direct"})
-      for (const bool opaque : {false, true}) {
-        if (opaque && mode != Mode::z) continue;  // the opaque promise is z mode's
+      for (const int opaque_or_wire : {0, 1, 2}) {
+        // z: translucent, then opaque (the opaque promise is z mode's); over: the identity wire,
+        // then rgba16f and rgba8 wire colour
+        if (mode == Mode::z && opaque_or_wire == 2) continue;
+        const bool opaque = mode == Mode::z && opaque_or_wire == 1;
         CompositeOptions o;
+        if (mode == Mode::over && opaque_or_wire > 0)
+          o.wire_color = opaque_or_wire == 1 ? ColorFormat::rgba16f : ColorFormat::rgba8;
         o.mode = mode;
         o.precision = ColorFormat::rgba32f;
         o.transport = "shm";
@@ -432,7 +437,9 @@ TEST(Errors, ChecksInTheFirstBlendFailAsTheLoadsDo) {
           // A pixel of this rank's first blend, and one it sends (outside that range).
           const std::int64_t mine = own.empty() ? -1 : (own.begin + own.end) / 2;
           const std::int64_t sent = own.begin > 0 ? own.begin / 2 : own.end < n ? n - 1 : -1;
-          Image out(d);
+          Image out(d), clean(d);
+          comp.composite(in[static_cast<std::size_t>(rank())],
+                         rank() == o.root ? clean.view() : ImageView{});
           for (int scenario = 0; scenario < 5; ++scenario) {
             Image bad = in[static_cast<std::size_t>(rank())];
             float* px = bad.view().pixels<float>();
@@ -459,10 +466,11 @@ TEST(Errors, ChecksInTheFirstBlendFailAsTheLoadsDo) {
             const Image copy = bad;
             test::fill_bytes(out.view(), 0xa5);
             const ImageView ov = rank() == o.root ? out.view() : ImageView{};
-            const std::string what = std::string(to_string(mode)) + " " + strategy +
-                                     (opaque ? " opaque" : "") + " checks in " +
-                                     (which == 0 ? "the load" : "the first blend") + " scenario " +
-                                     std::to_string(scenario);
+            const std::string what =
+                std::string(to_string(mode)) + " " + strategy + (opaque ? " opaque" : "") +
+                (o.wire_color ? " wire " + std::string(to_string(*o.wire_color)) : "") +
+                " checks in " + (which == 0 ? "the load" : "the first blend") + " scenario " +
+                std::to_string(scenario);
             MPI_Allreduce(MPI_IN_PLACE, &spoiled, 1, MPI_INT, MPI_MAX, world());
             if (!spoiled) continue;
             messages[which].push_back(expect_same_error(what, [&] { comp.composite(bad, ov); }));
@@ -472,9 +480,14 @@ TEST(Errors, ChecksInTheFirstBlendFailAsTheLoadsDo) {
                   << what << ": output written despite the error";
             }
             comp.composite(in[static_cast<std::size_t>(rank())], ov);
-            if (rank() == o.root) {
+            if (rank() == o.root && !o.wire_color) {
               EXPECT_TRUE(
                   test::matches_reference(out.view(), ref, {0, n}, mode, o.precision, ranks()))
+                  << what << ": the frame after the error";
+            }
+            if (rank() == o.root &&
+                o.wire_color) {  // (the reference's tolerance is not the wire's)
+              EXPECT_TRUE(test::same_bytes(out.view(), clean.view(), {0, n}))
                   << what << ": the frame after the error";
             }
           }

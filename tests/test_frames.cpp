@@ -351,12 +351,13 @@ TEST(Frames, FarDepthEqualsMappedInput) {
 
 // A rank's own pixels of its first blend left to that blend's kernel
 // (CompositeOptions::check_in_first_blend 0) give the bytes and the active-pixel counts of checking
-// and loading them in the load (-1): over rgba32f (which defers) and, as controls that load as
-// before, over rgba8 and z on the small frame; dense and sparse, strategies whose first round
-// writes no output and those whose first round does (which then check in the load), interleaved
-// rows, a valid region of each rank, -0 channels (alone, in empty pixels, and in front of an
-// alpha above 1, where over tells -0 from +0), over shared memory, two frames each; and with
-// threads on a frame large enough for them to share the blends.
+// and loading them in the load (-1): over rgba32f (which defers), with the identity wire and
+// rgba16f and rgba8 wire colour, and, as controls that load as before, over rgba8 and z on the
+// small frame; dense and sparse, strategies whose first round writes no output and those whose
+// first round does (which then check in the load), interleaved rows, a valid region of each rank,
+// -0 channels (alone, in empty pixels, and in front of an alpha above 1, where over tells -0 from
+// +0), over shared memory, two frames each; and with threads on a frame large enough for them to
+// share the blends.
 TEST(Frames, ChecksInTheFirstBlendGiveTheLoadsBytes) {
   struct Shape {
     std::int64_t w, h;
@@ -367,64 +368,70 @@ TEST(Frames, ChecksInTheFirstBlendGiveTheLoadsBytes) {
       for (ColorFormat f : {ColorFormat::rgba8, ColorFormat::rgba32f})
         for (Encoding e : {Encoding::dense, Encoding::sparse})
           for (const char* strategy : {"auto", "bswap", "direct"})
-            for (int variant = 0; variant < 4; ++variant) {
-              const bool control = mode != Mode::over || f != ColorFormat::rgba32f;
-              if (control && (sh.threads > 1 || variant > 0 || e != Encoding::sparse)) continue;
-              if (sh.threads > 1 && (variant > 1 || std::string(strategy) == "direct")) continue;
-              const std::int64_t w = sh.w, h = sh.h;
-              SCOPED_TRACE(std::string(to_string(mode)) + " " + std::string(to_string(f)) + " " +
-                           std::string(to_string(e)) + " " + strategy + " variant " +
-                           std::to_string(variant) + " " + std::to_string(w) + "x" +
-                           std::to_string(h));
-              CompositeOptions o;
-              o.mode = mode;
-              o.precision = f;
-              o.encoding = e;
-              o.transport = "shm";
-              o.strategy = Strategy::parse(strategy);
-              o.order = test::random_order(ranks(), 5);
-              o.root = ranks() - 1;
-              o.threads = sh.threads;
-              o.interleave = variant == 1;
-              const ImageDesc in_desc{w, h, ColorFormat::rgba32f, mode != Mode::over};
-              Image input = test::make_image(in_desc, spec_of(mode, variant, rank()), rank());
-              if (variant == 3 && mode == Mode::over) {
-                float* px = input.view().pixels<float>();
-                for (std::int64_t i = 0; i < w * h; ++i) {
-                  if (i % 7 == 0) px[4 * i + i % 4] = -0.0f;
-                  if (i % 11 == 0) std::fill_n(px + 4 * i, 4, -0.0f);
-                  if (i % 13 == 0) {
-                    px[4 * i + 3] = 1.5f;
-                    px[4 * i + 1] = -0.0f;
+            for (int variant = 0; variant < 4; ++variant)
+              for (int narrowed = 0; narrowed < 3; ++narrowed) {
+                const ColorFormat wire = narrowed == 0   ? f
+                                         : narrowed == 1 ? ColorFormat::rgba16f
+                                                         : ColorFormat::rgba8;
+                const bool control = mode != Mode::over || f != ColorFormat::rgba32f;
+                if (control && (sh.threads > 1 || variant > 0 || e != Encoding::sparse)) continue;
+                if (narrowed > 0 && (control || (sh.threads > 1 && variant > 0))) continue;
+                if (sh.threads > 1 && (variant > 1 || std::string(strategy) == "direct")) continue;
+                const std::int64_t w = sh.w, h = sh.h;
+                SCOPED_TRACE(std::string(to_string(mode)) + " " + std::string(to_string(f)) + " " +
+                             std::string(to_string(e)) + " " + strategy + " variant " +
+                             std::to_string(variant) + " wire " + std::string(to_string(wire)) +
+                             " " + std::to_string(w) + "x" + std::to_string(h));
+                CompositeOptions o;
+                o.mode = mode;
+                o.precision = f;
+                o.encoding = e;
+                o.transport = "shm";
+                o.strategy = Strategy::parse(strategy);
+                o.order = test::random_order(ranks(), 5);
+                o.root = ranks() - 1;
+                o.threads = sh.threads;
+                o.interleave = variant == 1;
+                if (narrowed > 0) o.wire_color = wire;
+                const ImageDesc in_desc{w, h, ColorFormat::rgba32f, mode != Mode::over};
+                Image input = test::make_image(in_desc, spec_of(mode, variant, rank()), rank());
+                if (variant == 3 && mode == Mode::over) {
+                  float* px = input.view().pixels<float>();
+                  for (std::int64_t i = 0; i < w * h; ++i) {
+                    if (i % 7 == 0) px[4 * i + i % 4] = -0.0f;
+                    if (i % 11 == 0) std::fill_n(px + 4 * i, 4, -0.0f);
+                    if (i % 13 == 0) {
+                      px[4 * i + 3] = 1.5f;
+                      px[4 * i + 1] = -0.0f;
+                    }
+                  }
+                }
+                const Rect valid = variant == 2 ? Rect{3 + rank() % 3, 2, w - 9, h - 5 - rank() % 4}
+                                                : Rect::full(w, h);
+                const ImageDesc out_desc{w, h, f, mode != Mode::over};
+                std::vector<Image> out;
+                std::vector<std::uint64_t> active;
+                for (const std::int64_t from : {std::int64_t{-1}, std::int64_t{0}}) {
+                  o.check_in_first_blend = from;
+                  Compositor comp(world(), w, h, o);
+                  for (int frame = 0; frame < 2; ++frame) {
+                    out.emplace_back(out_desc);
+                    test::fill_bytes(out.back().view(), 0x33);
+                    const FrameStats st = comp.composite(
+                        input, rank() == o.root ? out.back().view() : ImageView(), valid);
+                    active.push_back(st.active_pixels);
+                  }
+                }
+                for (int frame = 0; frame < 2; ++frame) {
+                  EXPECT_EQ(active[static_cast<std::size_t>(frame)],
+                            active[static_cast<std::size_t>(2 + frame)]);
+                  if (rank() == o.root) {
+                    EXPECT_TRUE(test::same_bytes(out[static_cast<std::size_t>(frame)].view(),
+                                                 out[static_cast<std::size_t>(2 + frame)].view(),
+                                                 {0, w * h}));
                   }
                 }
               }
-              const Rect valid = variant == 2 ? Rect{3 + rank() % 3, 2, w - 9, h - 5 - rank() % 4}
-                                              : Rect::full(w, h);
-              const ImageDesc out_desc{w, h, f, mode != Mode::over};
-              std::vector<Image> out;
-              std::vector<std::uint64_t> active;
-              for (const std::int64_t from : {std::int64_t{-1}, std::int64_t{0}}) {
-                o.check_in_first_blend = from;
-                Compositor comp(world(), w, h, o);
-                for (int frame = 0; frame < 2; ++frame) {
-                  out.emplace_back(out_desc);
-                  test::fill_bytes(out.back().view(), 0x33);
-                  const FrameStats st = comp.composite(
-                      input, rank() == o.root ? out.back().view() : ImageView(), valid);
-                  active.push_back(st.active_pixels);
-                }
-              }
-              for (int frame = 0; frame < 2; ++frame) {
-                EXPECT_EQ(active[static_cast<std::size_t>(frame)],
-                          active[static_cast<std::size_t>(2 + frame)]);
-                if (rank() == o.root) {
-                  EXPECT_TRUE(test::same_bytes(out[static_cast<std::size_t>(frame)].view(),
-                                               out[static_cast<std::size_t>(2 + frame)].view(),
-                                               {0, w * h}));
-                }
-              }
-            }
 }
 
 // Threads split large loads, blends and gathers; the bytes do not depend on how many.

@@ -635,127 +635,131 @@ TEST(SparseCodec, BorrowedPixelsBlendAsLoadedOnes) {
   EXPECT_GT(lent_over, 10) << "lending happened in over mode in only " << lent_over << " cases";
 }
 
-// Own pixels the load left unread (OwnCheck: valid and borrowed, rgba32f over, the identity wire)
-// blend and settle to the bytes, the activity marks and the active count that loading them first
-// gives: every pattern of own and incoming activity, both sides, dense, sparse and empty pieces,
+// Own pixels the load left unread (OwnCheck: valid and borrowed, rgba32f over, the identity wire
+// and the rgba16f and rgba8 wires) blend and settle to the bytes, the activity marks and the active
+// count that loading them first gives: every pattern of own and incoming activity, both sides,
+// dense, sparse and empty pieces,
 // rows in order and interleaved, a second piece after the first; own pixels with -0 channels, -0
 // pixels and, in front of an alpha above 1, a -0 over a +0 (the one case where over tells them
 // apart). A non-finite own pixel is reported (failed), whether blended or settled.
 TEST(SparseCodec, UncheckedOwnPixelsBlendAsLoadedOnes) {
   const std::int64_t width = 301, height = 7, n = width * height;
   const Range r{13, n - 21};
-  const WireFormat w =
-      WireFormat::of(Mode::over, ColorFormat::rgba32f, ColorFormat::rgba32f, true, DepthWire::f32);
-  const DepthCodec codec{w.depth, 0.0, 1.0};
   std::uint64_t seed = 7001;
   int negative_zero_differs = 0;
-  for (const Pattern p : kPatterns)
-    for (const bool front : {true, false})
-      for (const int parts : {1, 3})
-        for (const Encoding e : {Encoding::sparse, Encoding::dense})
-          for (const Pattern sp : {Pattern::none, Pattern::spans, Pattern::random, Pattern::all})
-            for (const bool nan : {false, true}) {
-              ++seed;
-              SCOPED_TRACE("pattern " + std::to_string(static_cast<int>(p)) +
-                           (front ? " front " : " back ") + std::string(to_string(e)) +
-                           " sender pattern " + std::to_string(static_cast<int>(sp)) +
-                           " interleave " + std::to_string(parts) + (nan ? " NaN" : ""));
-              Image src = make_source(w, n, p, seed);
-              for (std::int64_t i = 3; i < n; i += 29) {
-                const Rgba32f c = src.get(i);
-                src.set(i, {-0.0f, c.g, c.b, c.a});
-              }
-              for (std::int64_t i = 5; i < n; i += 41) src.set(i, {-0.0f, -0.0f, -0.0f, -0.0f});
-              for (std::int64_t i = 7; i < n; i += 43) src.set(i, {0.25f, -0.0f, 0.5f, 1.5f});
-              // A NaN where an incoming piece reaches it (pattern all) or not (none).
-              if (nan) src.set(r.begin + 2 * width + 17, {0.5f, std::nanf(""), 0.5f, 0.5f});
-              const ConstImageView in = src;
-              const std::vector<std::int64_t> rows =
-                  parts > 1 ? interleaved_rows(height, parts) : std::vector<std::int64_t>{};
-              std::vector<std::int64_t> row_of(static_cast<std::size_t>(height));
-              for (std::int64_t y = 0; y < height; ++y)
-                row_of[static_cast<std::size_t>(
-                    rows.empty() ? y : rows[static_cast<std::size_t>(y)])] = y;
-              const Lender from{
-                  {const_cast<std::byte*>(in.color()), nullptr}, width, width, 0, 0, &rows};
-              Work a = empty_work(w, width, height);
-              std::fill(a.color.begin(), a.color.end(), std::byte{0xcd});
-              Work b = a;
-              ValidMask ta, tb;
-              ta.reset(n, true);
-              tb.reset(n, true, true);
-              std::int64_t loaded = 0, left = 0;
-              bool nonfinite = false;
-              for (std::int64_t y = 0; y < height; ++y) {
-                const std::int64_t d = row_of[static_cast<std::size_t>(y)] * width;
-                const LoadStats st = load_active(w, codec, false, in, y * width, a.planes(), d,
-                                                 width, ta, true, 1.0f, {});
-                loaded += st.active;
-                nonfinite = nonfinite || st.nonfinite;
-                // b: the part in r unread, the rest loaded.
-                const std::int64_t lb = std::clamp(r.begin, d, d + width);
-                const std::int64_t le = std::clamp(r.end, lb, d + width);
-                auto part = [&](std::int64_t pb, std::int64_t pe) {
-                  if (pb < pe)
-                    left += load_active(w, codec, false, in, y * width + (pb - d), b.planes(), pb,
-                                        pe - pb, tb, true, 1.0f, {})
-                                .active;
+  for (const ColorFormat wc : kFormats)
+    for (const Pattern p : kPatterns)
+      for (const bool front : {true, false})
+        for (const int parts : {1, 3})
+          for (const Encoding e : {Encoding::sparse, Encoding::dense})
+            for (const Pattern sp : {Pattern::none, Pattern::spans, Pattern::random, Pattern::all})
+              for (const bool nan : {false, true}) {
+                ++seed;
+                const WireFormat w =
+                    WireFormat::of(Mode::over, ColorFormat::rgba32f, wc, true, DepthWire::f32);
+                const DepthCodec codec{w.depth, 0.0, 1.0};
+                SCOPED_TRACE("wire " + std::string(to_string(wc)) + " pattern " +
+                             std::to_string(static_cast<int>(p)) + (front ? " front " : " back ") +
+                             std::string(to_string(e)) + " sender pattern " +
+                             std::to_string(static_cast<int>(sp)) + " interleave " +
+                             std::to_string(parts) + (nan ? " NaN" : ""));
+                Image src = make_source(w, n, p, seed);
+                for (std::int64_t i = 3; i < n; i += 29) {
+                  const Rgba32f c = src.get(i);
+                  src.set(i, {-0.0f, c.g, c.b, c.a});
+                }
+                for (std::int64_t i = 5; i < n; i += 41) src.set(i, {-0.0f, -0.0f, -0.0f, -0.0f});
+                for (std::int64_t i = 7; i < n; i += 43) src.set(i, {0.25f, -0.0f, 0.5f, 1.5f});
+                // A NaN where an incoming piece reaches it (pattern all) or not (none).
+                if (nan) src.set(r.begin + 2 * width + 17, {0.5f, std::nanf(""), 0.5f, 0.5f});
+                const ConstImageView in = src;
+                const std::vector<std::int64_t> rows =
+                    parts > 1 ? interleaved_rows(height, parts) : std::vector<std::int64_t>{};
+                std::vector<std::int64_t> row_of(static_cast<std::size_t>(height));
+                for (std::int64_t y = 0; y < height; ++y)
+                  row_of[static_cast<std::size_t>(
+                      rows.empty() ? y : rows[static_cast<std::size_t>(y)])] = y;
+                const Lender from{
+                    {const_cast<std::byte*>(in.color()), nullptr}, width, width, 0, 0, &rows};
+                Work a = empty_work(w, width, height);
+                std::fill(a.color.begin(), a.color.end(), std::byte{0xcd});
+                Work b = a;
+                ValidMask ta, tb;
+                ta.reset(n, true);
+                tb.reset(n, true, true);
+                std::int64_t loaded = 0, left = 0;
+                bool nonfinite = false;
+                for (std::int64_t y = 0; y < height; ++y) {
+                  const std::int64_t d = row_of[static_cast<std::size_t>(y)] * width;
+                  const LoadStats st = load_active(w, codec, false, in, y * width, a.planes(), d,
+                                                   width, ta, true, 1.0f, {});
+                  loaded += st.active;
+                  nonfinite = nonfinite || st.nonfinite;
+                  // b: the part in r unread, the rest loaded.
+                  const std::int64_t lb = std::clamp(r.begin, d, d + width);
+                  const std::int64_t le = std::clamp(r.end, lb, d + width);
+                  auto part = [&](std::int64_t pb, std::int64_t pe) {
+                    if (pb < pe)
+                      left += load_active(w, codec, false, in, y * width + (pb - d), b.planes(), pb,
+                                          pe - pb, tb, true, 1.0f, {})
+                                  .active;
+                  };
+                  part(d, lb);
+                  part(le, d + width);
+                  if (lb < le) {
+                    tb.set(lb, le);
+                    tb.lend(lb, le);
+                  }
+                }
+                EXPECT_EQ(nonfinite, nan);
+                Work sender = make_work(w, width, height, sp, seed + 99);
+                ValidMask vs = all_valid(width, height);
+                std::vector<RunWord> runs(static_cast<std::size_t>(n));
+                const PieceHeader h =
+                    encode_piece(w, sender.planes(), vs, r, runs.data() + r.begin, e);
+                const PieceView v = piece_at(w, h, sender.planes(), r, runs.data() + r.begin);
+                OwnCheck check;
+                EXPECT_EQ(blend_piece(w, v, a.planes(), ta, r, front),
+                          blend_piece(w, v, b.planes(), tb, r, front, &from, std::nullopt, &check));
+                tb.end_lending();
+                EXPECT_EQ(check.failed.load(), nan);
+                if (nan) continue;  // the frame fails: the working image is not used
+                EXPECT_EQ(loaded, left + check.active.load()) << "active pixels counted";
+                // The pixels of r, and their activity marks.
+                // (A stale pixel is empty: its bytes are garbage.)
+                auto same_pixels = [&](Range x) {
+                  for (std::int64_t i = x.begin; i < x.end; ++i) {
+                    std::byte pa[16] = {}, pb[16] = {};
+                    if (ta.find(i, i + 1, true) == i) std::memcpy(pa, a.color.data() + i * 16, 16);
+                    if (tb.find(i, i + 1, true) == i) std::memcpy(pb, b.color.data() + i * 16, 16);
+                    if (std::memcmp(pa, pb, 16) != 0) return false;
+                  }
+                  return true;
                 };
-                part(d, lb);
-                part(le, d + width);
-                if (lb < le) {
-                  tb.set(lb, le);
-                  tb.lend(lb, le);
-                }
-              }
-              EXPECT_EQ(nonfinite, nan);
-              Work sender = make_work(w, width, height, sp, seed + 99);
-              ValidMask vs = all_valid(width, height);
-              std::vector<RunWord> runs(static_cast<std::size_t>(n));
-              const PieceHeader h =
-                  encode_piece(w, sender.planes(), vs, r, runs.data() + r.begin, e);
-              const PieceView v = piece_at(w, h, sender.planes(), r, runs.data() + r.begin);
-              OwnCheck check;
-              EXPECT_EQ(blend_piece(w, v, a.planes(), ta, r, front),
-                        blend_piece(w, v, b.planes(), tb, r, front, &from, std::nullopt, &check));
-              tb.end_lending();
-              EXPECT_EQ(check.failed.load(), nan);
-              if (nan) continue;  // the frame fails: the working image is not used
-              EXPECT_EQ(loaded, left + check.active.load()) << "active pixels counted";
-              // The pixels of r, and their activity marks.
-              // (A stale pixel is empty: its bytes are garbage.)
-              auto same_pixels = [&](Range x) {
-                for (std::int64_t i = x.begin; i < x.end; ++i) {
-                  std::byte pa[16] = {}, pb[16] = {};
+                EXPECT_TRUE(same_pixels(r));
+                std::vector<Range> aa, ab;
+                ta.for_active(r, [&](std::int64_t i, std::int64_t j) { aa.push_back({i, j}); });
+                tb.for_active(r, [&](std::int64_t i, std::int64_t j) { ab.push_back({i, j}); });
+                EXPECT_TRUE(aa == ab) << "activity marks";
+                // The same blend with the own pixels as they are in the input (-0 kept).
+                if (!w.identity()) continue;
+                Work c = empty_work(w, width, height);
+                ValidMask tc = all_valid(width, height);
+                for (std::int64_t i = r.begin; i < r.end; ++i)
+                  std::memcpy(c.color.data() + i * 16, in.color() + from.at(i) * 16, 16);
+                blend_piece(w, v, c.planes(), tc, r, front);
+                for (std::int64_t i = r.begin; i < r.end; ++i) {
+                  std::byte pa[16] = {};
                   if (ta.find(i, i + 1, true) == i) std::memcpy(pa, a.color.data() + i * 16, 16);
-                  if (tb.find(i, i + 1, true) == i) std::memcpy(pb, b.color.data() + i * 16, 16);
-                  if (std::memcmp(pa, pb, 16) != 0) return false;
+                  if (std::memcmp(pa, c.color.data() + i * 16, 16) != 0) {
+                    ++negative_zero_differs;
+                    break;
+                  }
                 }
-                return true;
-              };
-              EXPECT_TRUE(same_pixels(r));
-              std::vector<Range> aa, ab;
-              ta.for_active(r, [&](std::int64_t i, std::int64_t j) { aa.push_back({i, j}); });
-              tb.for_active(r, [&](std::int64_t i, std::int64_t j) { ab.push_back({i, j}); });
-              EXPECT_TRUE(aa == ab) << "activity marks";
-              // The same blend with the own pixels as they are in the input (-0 kept).
-              Work c = empty_work(w, width, height);
-              ValidMask tc = all_valid(width, height);
-              for (std::int64_t i = r.begin; i < r.end; ++i)
-                std::memcpy(c.color.data() + i * 16, in.color() + from.at(i) * 16, 16);
-              blend_piece(w, v, c.planes(), tc, r, front);
-              for (std::int64_t i = r.begin; i < r.end; ++i) {
-                std::byte pa[16] = {};
-                if (ta.find(i, i + 1, true) == i) std::memcpy(pa, a.color.data() + i * 16, 16);
-                if (std::memcmp(pa, c.color.data() + i * 16, 16) != 0) {
-                  ++negative_zero_differs;
-                  break;
-                }
+                blend_piece(w, v, a.planes(), ta, r, !front);
+                blend_piece(w, v, b.planes(), tb, r, !front);
+                EXPECT_TRUE(same_pixels(r));
               }
-              blend_piece(w, v, a.planes(), ta, r, !front);
-              blend_piece(w, v, b.planes(), tb, r, !front);
-              EXPECT_TRUE(same_pixels(r));
-            }
   EXPECT_GT(negative_zero_differs, 10) << "the -0 case made no difference";
 }
 
