@@ -89,10 +89,10 @@ class PixelBackend {
   // `keep` (given with a wire format that is not the identity, when the stage after the load
   // encodes every loaded pixel outside working range *keep in that format): those pixels may be
   // written packed (collectives/sparse.hpp), and encode() then finds them so.
-  // `defer` (host only; rgba32f over mode, an rgba32f input that is not the
-  // working image): the load leaves the pixels of `first_blend` unread, and the first blend's
-  // kernel looks at them as it blends them (OwnCheck, collectives/sparse.hpp), so each is read
-  // from memory once; afterwards deferred_failed() says whether any of them is not finite and
+  // `defer` (host only; rgba32f over mode, an rgba32f input that is not the working image): the
+  // load leaves the blocks of `first_blend` that look dense unread, and the first blend looks at
+  // them as it blends them (OwnCheck, collectives/sparse.hpp), so each is read from memory once;
+  // afterwards deferred_failed() says whether any of them is not finite and
   // deferred_active() counts the active ones. An error in the rest of the input is the one
   // loading every pixel gives (the first in the input's order).
   virtual std::int64_t load(const ConstImageView& input, const Rect& valid, Range first_blend,
