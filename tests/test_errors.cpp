@@ -401,8 +401,10 @@ Range first_blend_of(const Plan& p, int r) {
 // the load do (-1): the same message on every rank, naming the same ranks and pixel, no output
 // written, the input intact, and the next frame composites correctly. Broken promises in a rank's
 // own first-blend pixels and in the pixels it sends, on one rank and on two at once (the lower
-// rank's own pixels and the higher one's sent ones, and the reverse); in an opaque scene, a
-// translucent fragment in each part, where the first in the input's order is the one named.
+// rank's own pixels and the higher one's sent ones, and the reverse); over with the identity,
+// rgba16f and rgba8 wires (which check in the first blend) and z (which checks in the load either
+// way); in an opaque z scene, a translucent fragment in each part, where the first in the input's
+// order is the one named.
 TEST(Errors, ChecksInTheFirstBlendFailAsTheLoadsDo) {
   const std::int64_t w = 37, h = 23, n = w * h;
   const float nan = std::numeric_limits<float>::quiet_NaN();
