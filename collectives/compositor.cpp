@@ -1229,11 +1229,7 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
     // The agreement after the first round failed on every rank: no output was written. As after
     // a failed closing agreement, every rank's stage is this frame's last before the next frame.
     backend_->drain();
-    transport_->publish(stage_gather());
-    {
-      const watchdog::Step wait("waiting for every rank after a failed frame");
-      MPI_Barrier(comm_);
-    }
+    end_failed_frame();
     throw;
   } catch (const PeerFailed&) {
     backend_->drain();
@@ -1251,11 +1247,7 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
     try {
       agree_on_error(comm_, err, {}, host_max_.get());
     } catch (...) {
-      transport_->publish(stage_gather());
-      {
-        const watchdog::Step wait("waiting for every rank after a failed frame");
-        MPI_Barrier(comm_);
-      }
+      end_failed_frame();
       throw;
     }
   }
@@ -1269,6 +1261,12 @@ FrameStats Compositor::composite(const ConstImageView& input, const ImageView& o
   st.pixels_sent = pixels_sent_;
   st.blended_pixels = st.max_blended_pixels = blended_;
   return st;
+}
+
+void Compositor::end_failed_frame() {
+  transport_->publish(stage_gather());
+  const watchdog::Step wait("waiting for every rank after a failed frame");
+  MPI_Barrier(comm_);
 }
 
 std::string Compositor::load_error(const ConstImageView& in, const Rect& valid) {

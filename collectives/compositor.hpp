@@ -295,6 +295,9 @@ class Compositor {
   // After the first round of a frame that checks the first blend's pixels there: every rank
   // agrees on those checks (an error is the one loading `in` whole gives).
   void agree_on_first_blend(const ConstImageView& in, const Rect& valid, std::int64_t& active);
+  // After a frame that failed on every rank: this rank's stage set to the frame's last, then a
+  // barrier, so no rank starts the next frame before every stage is.
+  void end_failed_frame();
   // The error loading `in` whole gives ("" when none).
   std::string load_error(const ConstImageView& in, const Rect& valid);
   // The frame as one pass on the root (CompositeOptions::one_pass); `input` staged by every rank.

@@ -347,12 +347,12 @@ std::int64_t HostBackend::load(const ConstImageView& input, const Rect& valid, R
       std::memcpy(c, input.color() + static_cast<std::size_t>(src + (i - d)) * sizeof c, sizeof c);
       return ((c[0] | c[1] | c[2] | c[3]) & 0x7fffffffu) != 0;
     };
+    auto unread_block = [&](std::int64_t at) {
+      const std::int64_t end = std::min(le, at + kProbedBlock);
+      return probe(at) && probe(at + (end - at) / 2) && probe(end - 1);
+    };
     std::int64_t active = span(d, lb, {});
     for (std::int64_t b = lb; b < le;) {
-      auto unread_block = [&](std::int64_t at) {
-        const std::int64_t end = std::min(le, at + kProbedBlock);
-        return probe(at) && probe(at + (end - at) / 2) && probe(end - 1);
-      };
       const bool skip = unread_block(b);
       std::int64_t e = std::min(le, b + kProbedBlock);
       while (e < le && unread_block(e) == skip) e = std::min(le, e + kProbedBlock);

@@ -1342,47 +1342,53 @@ void for_own_pixels(const ValidMask& valid, const Lender* from, const Planes& ac
   }
 }
 
-// blend_wire of n identity-wire pixels onto own pixels borrowed from the input, which the load
-// left unchecked: looked at as they are blended (OwnCheck).
+// blend_wire of n incoming pixels onto unread own pixels at `own`, each chunk loaded as the load
+// would (load_unread) into a buffer in cache and blended from there. Returns how many of them are
+// active; notes non-finite colour.
+std::int64_t blend_own_loaded(const WireFormat& w, const PieceView& in, std::int64_t k,
+                              const std::byte* own, const Planes& acc, std::int64_t at,
+                              std::int64_t n, bool incoming_front, bool to_wire, bool& nonfinite) {
+  std::int64_t active = 0;
+  for (std::int64_t j = 0; j < n; j += kChunk) {
+    const std::int64_t m = std::min(kChunk, n - j);
+    alignas(16) std::byte loaded[kChunk * sizeof(Rgba32f)];
+    std::uint64_t frag[kChunk / 64];
+    active += load_unread(w, own + static_cast<std::size_t>(j) * sizeof(Rgba32f), loaded, m, frag,
+                          nonfinite);
+    blend_wire(w, in, k + j, Planes{loaded, nullptr}, 0, acc, at + j, m, incoming_front, to_wire);
+  }
+  return active;
+}
+
+// blend_wire of n incoming pixels onto own pixels borrowed from the input, which the load left
+// unchecked: looked at as they are blended (OwnCheck).
 void blend_own_checked(const WireFormat& w, const PieceView& in, std::int64_t k, const Planes& from,
                        std::int64_t from_at, const Planes& acc, std::int64_t at, std::int64_t n,
                        bool incoming_front, bool to_wire, OwnCheck& check) {
   constexpr std::size_t bpp = sizeof(Rgba32f);
   const std::byte* own = from.color + static_cast<std::size_t>(from_at) * bpp;
-  if (!w.identity()) {
-    // A narrower wire: each chunk loaded as the load would into a buffer in cache, blended from
-    // there.
-    std::int64_t active = 0;
+  if (!w.identity()) {  // a narrower wire: loaded through its format, in cache
     bool nonfinite = false;
-    for (std::int64_t j = 0; j < n; j += kChunk) {
-      const std::int64_t m = std::min(kChunk, n - j);
-      alignas(16) std::byte loaded[kChunk * sizeof(Rgba32f)];
-      std::uint64_t frag[kChunk / 64];
-      active += load_unread(w, own + static_cast<std::size_t>(j) * bpp, loaded, m, frag, nonfinite);
-      blend_wire(w, in, k + j, Planes{loaded, nullptr}, 0, acc, at + j, m, incoming_front, to_wire);
-    }
+    const std::int64_t active =
+        blend_own_loaded(w, in, k, own, acc, at, n, incoming_front, to_wire, nonfinite);
     check.active.fetch_add(active, std::memory_order_relaxed);
     if (nonfinite) check.failed.store(true, std::memory_order_relaxed);
     return;
   }
-  std::byte* out = acc.color + static_cast<std::size_t>(at) * bpp;
   ColourScan scan;
   const std::int64_t active =
       over_own_rgba32f(reinterpret_cast<const float*>(own),
                        reinterpret_cast<const float*>(in.color + static_cast<std::size_t>(k) * bpp),
-                       reinterpret_cast<float*>(out), n, !incoming_front, scan);
+                       reinterpret_cast<float*>(acc.color + static_cast<std::size_t>(at) * bpp), n,
+                       !incoming_front, scan);
   check.active.fetch_add(active, std::memory_order_relaxed);
   if (scan.nonfinite) check.failed.store(true, std::memory_order_relaxed);
   if (scan.negative_zero) {
     // Loading stores -0 as +0, which over can tell apart (a -0 in front of a +0 behind an alpha
-    // above 1): the stretch is loaded as loading would, then blended from there.
-    std::memcpy(out, own, static_cast<std::size_t>(n) * bpp);
-    for (std::int64_t j = 0; j < n; j += kChunk) {
-      std::uint8_t on[kChunk];
-      canonicalise_colors(w.work, out + static_cast<std::size_t>(j) * bpp, std::min(kChunk, n - j),
-                          on);
-    }
-    blend_wire(w, in, k, acc, at, acc, at, n, incoming_front, false);
+    // above 1): the stretch is blended again from its pixels loaded as loading would (what that
+    // finds was counted above).
+    bool found = false;
+    blend_own_loaded(w, in, k, own, acc, at, n, incoming_front, false, found);
   }
 }
 
